@@ -1,0 +1,411 @@
+"""The one spacecraft description: a TOML file read once into frozen, typed dataclasses.
+
+The FMM (:mod:`sim.fmm`), the MPM (:mod:`sim.mpm`) and the thruster plume model all
+take the :class:`Spacecraft` returned by :func:`load_config`; none of them reads the
+TOML itself. Every quantity is SI and every key names its unit as a suffix.
+
+Schema (all tables required unless said otherwise)::
+
+    name = "IKAROS"                      # free text
+
+    [body]                               # main body: a cylinder about the spin axis Z
+    mass_kg, radius_m, height_m          # > 0
+    ix_kg_m2, iz_kg_m2                   # optional, both or neither: explicit inertia
+                                         # about X (= Y) and Z through the centre of mass;
+                                         # without them the uniform-cylinder formulas apply
+
+    [sail]                               # square membrane centred on the spin axis
+    diagonal_m                           # corner-to-corner distance
+    corner_azimuth_deg                   # body-frame azimuth of one corner (from X to Y)
+    thickness_m, density_kg_m3           # membrane: areal density = thickness * density
+    youngs_modulus_pa, poisson_ratio     # membrane elasticity (the MPM's springs)
+    attachment_radius_m                  # ra: radius of the inner hole, where the tethers
+                                         # meet the membrane; the FMM's hinge line
+    tip_mass_kg                          # one at each of the four corners
+
+    [[sail.patches]]                     # optional, any number: cells, steering devices
+    name, kind                           # kind: "solar_cell" | "steering_device" | "other"
+    area_m2, areal_density_kg_m2         # per copy; mass added on top of the membrane
+    radial_span_m = [r_in, r_out]        # a rectangle along the ray at azimuth_deg, of
+    azimuth_deg                          # radial length r_out - r_in and width
+    copies                               # area / (r_out - r_in); `copies` copies spaced
+                                         # evenly by 360 / copies degrees
+
+    [tether]                             # radial tethers from the body rim to the hole
+    count, mass_kg (each), axial_stiffness_n (EA, per tether)
+                                         # length = attachment_radius - body radius
+
+    [spin]
+    rate_hz                              # nominal spin rate about Z, > 0
+
+    [[thrusters]]                        # 0..4 entries
+    id                                   # 1..4, unique
+    position_m = [x, y, z]               # body frame, from the body's centre; on or
+                                         # outside the body's surface
+    direction = [dx, dy, dz]             # unit vector of the exhaust (plume axis); the
+                                         # reaction force on the craft is -thrust_n * direction
+    thrust_n                             # > 0
+
+    [plume]                              # optional: thruster plume gas parameters. Its
+                                         # schema belongs to the plume model; until that
+                                         # lands it is kept as an immutable raw mapping.
+
+Bad input raises :class:`ingest.errors.InputError` naming the file and the key.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from types import MappingProxyType
+from typing import Any
+
+from ingest.errors import InputError
+
+PATCH_KINDS = ("solar_cell", "steering_device", "other")
+THRUSTER_IDS = (1, 2, 3, 4)
+# A thruster direction is accepted as unit if | |d| - 1 | is below this.
+UNIT_VECTOR_TOL = 1e-6
+# Positions closer than this inside the body's surface still count as "on" it (m):
+# a mounting tolerance, so that a thruster placed exactly on the rim is accepted.
+SURFACE_TOL_M = 1e-9
+# Only the four corners of a square carry tip masses (paper section 2.1).
+TIP_MASS_COUNT = 4
+
+
+@dataclass(frozen=True)
+class Body:
+    """Main body: a cylinder of ``radius_m`` and ``height_m`` about Z."""
+
+    mass_kg: float
+    radius_m: float
+    height_m: float
+    # Explicit inertia about X (= Y) and Z [kg m^2]; None: uniform cylinder.
+    ix_kg_m2: float | None = None
+    iz_kg_m2: float | None = None
+
+
+@dataclass(frozen=True)
+class Patch:
+    """Extra areal mass on the membrane (thin-film solar cells, steering devices)."""
+
+    name: str
+    kind: str
+    area_m2: float
+    areal_density_kg_m2: float
+    radial_span_m: tuple[float, float]
+    azimuth_deg: float
+    copies: int
+
+    @property
+    def width_m(self) -> float:
+        """Width across the ray [m]: area over radial length."""
+        return self.area_m2 / (self.radial_span_m[1] - self.radial_span_m[0])
+
+    @property
+    def mass_kg(self) -> float:
+        """Mass of one copy [kg]."""
+        return self.area_m2 * self.areal_density_kg_m2
+
+    def azimuths_rad(self) -> tuple[float, ...]:
+        """Azimuth of each copy's centre line [rad], body frame from X towards Y."""
+        return tuple(
+            math.radians(self.azimuth_deg + 360.0 * k / self.copies) for k in range(self.copies)
+        )
+
+
+@dataclass(frozen=True)
+class Sail:
+    """Square membrane, its patches and tip masses."""
+
+    diagonal_m: float
+    corner_azimuth_deg: float
+    thickness_m: float
+    density_kg_m3: float
+    youngs_modulus_pa: float
+    poisson_ratio: float
+    attachment_radius_m: float
+    tip_mass_kg: float
+    patches: tuple[Patch, ...] = ()
+
+    @property
+    def half_diagonal_m(self) -> float:
+        """Distance from the spin axis to a corner (where the tip masses sit) [m]."""
+        return self.diagonal_m / 2.0
+
+    @property
+    def side_m(self) -> float:
+        """Edge length of the square [m]."""
+        return self.diagonal_m / math.sqrt(2.0)
+
+    @property
+    def areal_density_kg_m2(self) -> float:
+        """Bare membrane mass per area [kg/m^2]."""
+        return self.thickness_m * self.density_kg_m3
+
+    def corner_azimuths_rad(self) -> tuple[float, ...]:
+        """Azimuths of the four corners (tip masses) [rad]."""
+        return tuple(math.radians(self.corner_azimuth_deg + 90.0 * k) for k in range(4))
+
+
+@dataclass(frozen=True)
+class Tether:
+    """Radial tethers from the body rim to the membrane's inner hole."""
+
+    count: int
+    mass_kg: float
+    axial_stiffness_n: float
+    length_m: float
+
+
+@dataclass(frozen=True)
+class Thruster:
+    """One thruster on the main body."""
+
+    id: int
+    position_m: tuple[float, float, float]
+    direction: tuple[float, float, float]
+    thrust_n: float
+
+    @property
+    def force_on_craft_n(self) -> tuple[float, float, float]:
+        """Reaction force on the craft [N], body frame: opposite to the exhaust."""
+        return tuple(-self.thrust_n * d for d in self.direction)
+
+
+@dataclass(frozen=True)
+class Spacecraft:
+    """The whole craft, as read from one TOML file."""
+
+    name: str
+    body: Body
+    sail: Sail
+    tether: Tether
+    spin_rate_hz: float
+    thrusters: tuple[Thruster, ...]
+    # Raw [plume] table (read-only) until the plume model defines its schema.
+    plume: Mapping[str, Any] | None = None
+    source: str = "<memory>"
+
+    @property
+    def spin_rate_rad_s(self) -> float:
+        """Nominal spin rate Omega [rad/s]."""
+        return 2.0 * math.pi * self.spin_rate_hz
+
+    def thruster(self, thruster_id: int) -> Thruster:
+        """The thruster with this id; InputError if the config has none."""
+        for t in self.thrusters:
+            if t.id == thruster_id:
+                return t
+        raise InputError(f"{self.source}: thrusters: no thruster with id {thruster_id}; add it to the config")
+
+
+# ---- loading and validation -------------------------------------------------------
+
+
+class _Table:
+    """A TOML table with the path of keys that led to it, for error messages."""
+
+    def __init__(self, data: Any, where: str, source: str):
+        if not isinstance(data, Mapping):
+            raise InputError(f"{source}: {where}: expected a table; got {type(data).__name__}")
+        self.data = data
+        self.where = where
+        self.source = source
+        self.used: set[str] = set()
+
+    def key(self, name: str) -> str:
+        return f"{self.where}.{name}" if self.where else name
+
+    def fail(self, name: str, what: str) -> InputError:
+        return InputError(f"{self.source}: {self.key(name)}: {what}")
+
+    def has(self, name: str) -> bool:
+        return name in self.data
+
+    def raw(self, name: str) -> Any:
+        if name not in self.data:
+            raise self.fail(name, "missing; add it to the config")
+        self.used.add(name)
+        return self.data[name]
+
+    def number(self, name: str, *, positive: bool = False, nonneg: bool = False,
+               below: float | None = None) -> float:
+        value = self.raw(name)
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise self.fail(name, f"expected a number; got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise self.fail(name, f"must be finite; got {value!r}")
+        if positive and not value > 0:
+            raise self.fail(name, f"must be > 0; got {value!r}")
+        if nonneg and value < 0:
+            raise self.fail(name, f"must be >= 0; got {value!r}")
+        if below is not None and not value < below:
+            raise self.fail(name, f"must be < {below}; got {value!r}")
+        return value
+
+    def integer(self, name: str, *, minimum: int) -> int:
+        value = self.raw(name)
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise self.fail(name, f"expected an integer; got {value!r}")
+        if value < minimum:
+            raise self.fail(name, f"must be >= {minimum}; got {value!r}")
+        return value
+
+    def string(self, name: str) -> str:
+        value = self.raw(name)
+        if not isinstance(value, str):
+            raise self.fail(name, f"expected a string; got {value!r}")
+        return value
+
+    def vector(self, name: str, n: int) -> tuple[float, ...]:
+        value = self.raw(name)
+        if (not isinstance(value, list) or len(value) != n
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise self.fail(name, f"expected a list of {n} numbers; got {value!r}")
+        out = tuple(float(v) for v in value)
+        if not all(math.isfinite(v) for v in out):
+            raise self.fail(name, f"must be finite; got {value!r}")
+        return out
+
+    def table(self, name: str) -> _Table:
+        return _Table(self.raw(name), self.key(name), self.source)
+
+    def tables(self, name: str) -> list[_Table]:
+        value = self.raw(name) if self.has(name) else []
+        if not isinstance(value, list):
+            raise self.fail(name, "expected an array of tables ([[...]])")
+        return [_Table(v, f"{self.key(name)}[{i}]", self.source) for i, v in enumerate(value)]
+
+    def done(self) -> None:
+        extra = sorted(set(self.data) - self.used)
+        if extra:
+            raise self.fail(extra[0], "unknown key; check its spelling against sim/config.py")
+
+
+def _body(t: _Table) -> Body:
+    mass = t.number("mass_kg", positive=True)
+    radius = t.number("radius_m", positive=True)
+    height = t.number("height_m", positive=True)
+    ix = iz = None
+    if t.has("ix_kg_m2") or t.has("iz_kg_m2"):
+        ix = t.number("ix_kg_m2", positive=True)
+        iz = t.number("iz_kg_m2", positive=True)
+    t.done()
+    return Body(mass, radius, height, ix, iz)
+
+
+def _patch(t: _Table, ra: float, r_corner: float) -> Patch:
+    name = t.string("name")
+    kind = t.string("kind")
+    if kind not in PATCH_KINDS:
+        raise t.fail("kind", f"must be one of {', '.join(PATCH_KINDS)}; got {kind!r}")
+    area = t.number("area_m2", positive=True)
+    sigma = t.number("areal_density_kg_m2", nonneg=True)
+    r_in, r_out = t.vector("radial_span_m", 2)
+    if not ra <= r_in < r_out <= r_corner:
+        raise t.fail("radial_span_m", f"need attachment_radius_m ({ra}) <= r_in < r_out <= half the "
+                                      f"diagonal ({r_corner}); got [{r_in}, {r_out}]")
+    azimuth = t.number("azimuth_deg")
+    copies = t.integer("copies", minimum=1)
+    t.done()
+    return Patch(name, kind, area, sigma, (r_in, r_out), azimuth, copies)
+
+
+def _sail(t: _Table, body: Body) -> Sail:
+    diagonal = t.number("diagonal_m", positive=True)
+    corner_az = t.number("corner_azimuth_deg")
+    thickness = t.number("thickness_m", positive=True)
+    density = t.number("density_kg_m3", positive=True)
+    young = t.number("youngs_modulus_pa", positive=True)
+    # Isotropic elasticity needs -1 < nu < 0.5; a membrane has nu >= 0 in practice.
+    nu = t.number("poisson_ratio", nonneg=True, below=0.5)
+    ra = t.number("attachment_radius_m", positive=True)
+    if ra < body.radius_m:
+        raise t.fail("attachment_radius_m", f"must be >= body.radius_m ({body.radius_m}); got {ra}")
+    # The inner hole must lie inside the square's inscribed circle (half the side).
+    if not ra < diagonal / (2.0 * math.sqrt(2.0)):
+        raise t.fail("attachment_radius_m",
+                     f"must be < half the sail's side ({diagonal / (2 * math.sqrt(2)):.6g} m); got {ra}")
+    tip = t.number("tip_mass_kg", nonneg=True)
+    patches = tuple(_patch(p, ra, diagonal / 2.0) for p in t.tables("patches"))
+    t.done()
+    return Sail(diagonal, corner_az, thickness, density, young, nu, ra, tip, patches)
+
+
+def _tether(t: _Table, body: Body, sail: Sail) -> Tether:
+    count = t.integer("count", minimum=0)
+    mass = t.number("mass_kg", nonneg=True)
+    ea = t.number("axial_stiffness_n", positive=True)
+    t.done()
+    return Tether(count, mass, ea, sail.attachment_radius_m - body.radius_m)
+
+
+def _inside_body(p: tuple[float, float, float], body: Body) -> bool:
+    rho = math.hypot(p[0], p[1])
+    return rho < body.radius_m - SURFACE_TOL_M and abs(p[2]) < body.height_m / 2.0 - SURFACE_TOL_M
+
+
+def _thruster(t: _Table, body: Body) -> Thruster:
+    tid = t.integer("id", minimum=1)
+    if tid not in THRUSTER_IDS:
+        raise t.fail("id", f"must be one of {THRUSTER_IDS}; got {tid}")
+    pos = t.vector("position_m", 3)
+    if _inside_body(pos, body):
+        raise t.fail("position_m", f"{list(pos)} is inside the main body (radius {body.radius_m} m, "
+                                   f"height {body.height_m} m); put it on or outside the surface")
+    d = t.vector("direction", 3)
+    norm = math.sqrt(sum(c * c for c in d))
+    if abs(norm - 1.0) > UNIT_VECTOR_TOL:
+        raise t.fail("direction", f"must be a unit vector; |d| = {norm:.9g}")
+    thrust = t.number("thrust_n", positive=True)
+    t.done()
+    return Thruster(tid, pos, d, thrust)
+
+
+def _freeze(value: Any) -> Any:
+    if isinstance(value, Mapping):
+        return MappingProxyType({k: _freeze(v) for k, v in value.items()})
+    if isinstance(value, list):
+        return tuple(_freeze(v) for v in value)
+    return value
+
+
+def spacecraft_from_mapping(data: Mapping[str, Any], source: str = "<memory>") -> Spacecraft:
+    """Validate a parsed TOML document and build the :class:`Spacecraft`."""
+    top = _Table(data, "", source)
+    name = top.string("name")
+    body = _body(top.table("body"))
+    sail = _sail(top.table("sail"), body)
+    tether = _tether(top.table("tether"), body, sail)
+    spin = top.table("spin")
+    spin_rate = spin.number("rate_hz", positive=True)
+    spin.done()
+    thrusters = tuple(_thruster(t, body) for t in top.tables("thrusters"))
+    ids = [t.id for t in thrusters]
+    if len(set(ids)) != len(ids):
+        raise top.fail("thrusters", f"ids must be unique; got {ids}")
+    plume = None
+    if top.has("plume"):
+        plume = _freeze(top.table("plume").data)
+        top.used.add("plume")
+    top.done()
+    return Spacecraft(name, body, sail, tether, spin_rate, thrusters, plume, source)
+
+
+def load_config(path: str | os.PathLike) -> Spacecraft:
+    """Read a spacecraft TOML file (once) into a frozen :class:`Spacecraft`."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such config file; pass an existing TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    return spacecraft_from_mapping(data, source=str(path))
