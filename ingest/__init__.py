@@ -1,0 +1,24 @@
+"""Raw gyro telemetry to canonical Parquet.
+
+`read_telemetry` is the one reader of the canonical schema (see `ingest.canonical`);
+`ingest_file` turns a raw file and its mapping into a canonical file and a
+quarantine file beside it.
+"""
+
+from ingest.canonical import make_metadata, read_metadata, read_telemetry, write_telemetry
+from ingest.errors import InputError
+from ingest.mapping import Mapping, load_mapping
+from ingest.run import IngestResult, ingest_file, quarantine_path
+
+__all__ = [
+    "InputError",
+    "IngestResult",
+    "Mapping",
+    "ingest_file",
+    "load_mapping",
+    "make_metadata",
+    "quarantine_path",
+    "read_metadata",
+    "read_telemetry",
+    "write_telemetry",
+]

@@ -1,9 +1,108 @@
-"""`spinsail ingest` (placeholder until the ingest stage lands in this session)."""
+"""`spinsail ingest`: raw gyro telemetry to canonical Parquet."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
 
 import click
 
+from ingest.errors import InputError
+from ingest.mapping import DELIMITERS, FORMATS, RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping
+from ingest.run import ingest_file
+
+
+def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
+    out = {}
+    for item in values:
+        name, sep, value = item.partition("=")
+        if not sep or not name or not value:
+            raise InputError(f"{option} {item!r}: write NAME=VALUE, e.g. {option} wx=gyro_x")
+        out[name.strip()] = value.strip()
+    return out
+
 
 @click.command()
-def ingest() -> None:
-    """Raw gyro telemetry to canonical Parquet."""
-    raise click.ClickException("not implemented yet")
+@click.argument("raw", type=click.Path(path_type=Path))
+@click.option("--mapping", "mapping_path", type=click.Path(path_type=Path),
+              help="TOML mapping of the raw file onto t, wx, wy, wz (see README). Options below override it.")
+@click.option("--out", type=click.Path(path_type=Path),
+              help="Canonical Parquet to write [default: outputs/telemetry/<raw name>.parquet]. "
+                   "Rejected rows go beside it in <name>.quarantine.parquet.")
+@click.option("--format", "fmt", type=click.Choice(FORMATS), help="Raw file format.")
+@click.option("--delimiter", type=click.Choice(["comma", "tab", "whitespace"]), help="Field separator of text files.")
+@click.option("--header/--no-header", default=None, help="Whether the first row names the columns.")
+@click.option("--col", "cols", multiple=True, metavar="NAME=RAW",
+              help="Map a canonical column (t, wx, wy, wz) to a raw column name, or a 0-based index with --no-header.")
+@click.option("--time-format", type=click.Choice(TIME_FORMATS),
+              help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts.")
+@click.option("--epoch-utc", help="ISO 8601 UTC instant of t = 0 s (for ISO time the default is the first sample).")
+@click.option("--counts-scale-s", type=float, help="Seconds per spacecraft clock count (with --time-format counts).")
+@click.option("--rate-unit", type=click.Choice(list(RATE_UNITS)), help="Unit of all three raw rate columns.")
+@click.option("--unit", "units", multiple=True, metavar="NAME=UNIT", help="Unit of one rate column, e.g. wz=rpm.")
+@click.option("--source", type=click.Choice(["flight", "surrogate", "mpm"]), help="Where the data come from.")
+@click.option("--spacecraft", help="Spacecraft name recorded in the metadata.")
+@click.option("--max-rate-rad-s", type=float, help="Rates beyond this magnitude [rad/s] are quarantined.")
+@click.option("--json", "as_json", is_flag=True, help="Print the row counts and output paths as JSON.")
+def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, epoch_utc, counts_scale_s,
+           rate_unit, units, source, spacecraft, max_rate_rad_s, as_json) -> None:
+    """Ingest RAW telemetry into the canonical Parquet (t [s], wx, wy, wz [rad/s]).
+
+    Rows that cannot be used are not dropped silently: each goes to the
+    quarantine file with its raw row number and the reason.
+    """
+    mapping = load_mapping(mapping_path) if mapping_path else Mapping(origin="command line")
+    changes: dict = {}
+    if fmt:
+        changes["format"] = fmt
+    if delimiter:
+        changes["delimiter"] = DELIMITERS[delimiter]
+    if header is not None:
+        changes["header"] = header
+    if cols:
+        columns = dict(mapping.columns)
+        for name, value in _pairs(cols, "--col").items():
+            columns[name] = int(value) if value.isdigit() else value
+        changes["columns"] = columns
+    if time_format:
+        changes["time_format"] = time_format
+    if epoch_utc:
+        changes["epoch_utc"] = epoch_utc
+    if counts_scale_s is not None:
+        changes["counts_scale_s"] = counts_scale_s
+    if rate_unit or units:
+        merged = dict(mapping.units)
+        if rate_unit:
+            merged.update({c: rate_unit for c in RATE_COLUMNS})
+        merged.update(_pairs(units, "--unit"))
+        changes["units"] = merged
+    if source:
+        changes["source"] = source
+    if spacecraft:
+        changes["spacecraft"] = spacecraft
+    if max_rate_rad_s is not None:
+        changes["max_rate_rad_s"] = max_rate_rad_s
+    mapping = mapping.replace(**changes) if changes else mapping
+    mapping.validate()
+    if out is None:
+        out = Path("outputs/telemetry") / (raw.name.split(".")[0] + ".parquet")
+    result = ingest_file(raw, mapping, out)
+    summary = {
+        "out": str(result.out),
+        "quarantine": str(result.quarantine),
+        "rows_read": result.rows_read,
+        "rows_kept": result.rows_kept,
+        "rows_quarantined": result.rows_quarantined,
+        "duplicates_dropped": result.duplicates_dropped,
+        "sample_period_s": result.metadata["sample_period_s"],
+        "gaps": len(result.metadata["gaps"]),
+    }
+    if as_json:
+        click.echo(json.dumps(summary, indent=2))
+    else:
+        click.echo(
+            f"{raw}: {result.rows_read} rows read, {result.rows_kept} kept, "
+            f"{result.rows_quarantined} quarantined, {result.duplicates_dropped} exact duplicates dropped; "
+            f"period {summary['sample_period_s']:.6g} s, {summary['gaps']} gap(s)\n"
+            f"  -> {result.out}\n  -> {result.quarantine}"
+        )

@@ -1,0 +1,150 @@
+"""From a RawTable to canonical rows and quarantined rows, losing nothing.
+
+Every record read ends in exactly one of three places: kept, quarantined (with
+its raw row number and a reason) or dropped as an exact duplicate of a kept
+row. Samples that pass are kept exactly: no resampling, no filtering.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pandas as pd
+
+from ingest.errors import InputError
+from ingest.mapping import RATE_COLUMNS, Mapping
+from ingest.readers import RawTable
+
+QUARANTINE_COLUMNS = ("raw_row", "reason", "raw_text")
+
+
+@dataclass
+class Cleaned:
+    frame: pd.DataFrame  # canonical columns, sorted by t
+    quarantine: pd.DataFrame  # raw_row, reason, raw_text and the canonical values where known
+    duplicates_dropped: int
+    epoch_utc: str | None
+
+    @property
+    def rows_read(self) -> int:
+        return len(self.frame) + len(self.quarantine) + self.duplicates_dropped
+
+
+def format_utc(ns: int) -> str:
+    """ISO 8601 UTC with nanoseconds trimmed of trailing zeros (but whole seconds kept)."""
+    stamp = pd.Timestamp(ns, unit="ns", tz="UTC")
+    text = stamp.strftime("%Y-%m-%dT%H:%M:%S")
+    frac = f"{stamp.microsecond * 1000 + stamp.nanosecond:09d}".rstrip("0")
+    return f"{text}.{frac}Z" if frac else f"{text}Z"
+
+
+def parse_utc(text: str, where: str) -> int:
+    """Nanoseconds since 1970 of an ISO 8601 UTC string (naive strings are taken as UTC)."""
+    try:
+        stamp = pd.Timestamp(text)
+    except (ValueError, TypeError):
+        raise InputError(f"{where}: epoch {text!r} is not an ISO 8601 time (e.g. 2010-06-09T00:00:00Z)") from None
+    stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
+    return int(stamp.value)
+
+
+def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndarray, str | None]:
+    """Seconds since the epoch for every record (NaN where the time did not parse), and the epoch."""
+    col = raw.fields["t"]
+    if mapping.time_format == "iso8601":
+        if col.dtype == object:
+            stamps = pd.to_datetime(pd.Series(col), utc=True, format="ISO8601", errors="coerce")
+            ns = stamps.array.asi8 if hasattr(stamps.array, "asi8") else stamps.astype("int64").to_numpy()
+            ns = np.asarray(ns, dtype=np.int64)
+            bad = stamps.isna().to_numpy() & (reason == None)  # noqa: E711
+            for i in np.nonzero(bad)[0]:
+                reason[i] = f"time tag {col[i]!r} is not ISO 8601 UTC" if col[i] is not None else "field t is empty"
+            valid = ~stamps.isna().to_numpy()
+        else:
+            ns = col.astype("datetime64[ns]").astype(np.int64)
+            valid = reason == None  # noqa: E711
+        valid &= reason == None  # noqa: E711
+        if mapping.epoch_utc is not None:
+            epoch_ns = parse_utc(mapping.epoch_utc, f"{mapping.origin}: [time] epoch_utc")
+        elif valid.any():
+            epoch_ns = int(ns[valid].min())
+        else:
+            return np.full(len(raw), np.nan), None
+        t = np.where(valid, (ns - epoch_ns) / 1e9, np.nan)
+        return t, format_utc(epoch_ns)
+    values = col * mapping.scale.get("t", 1.0) + mapping.offset.get("t", 0.0)
+    if mapping.time_format == "counts":
+        values = (values - mapping.counts_offset) * mapping.counts_scale_s
+    epoch = None
+    if mapping.epoch_utc is not None:
+        epoch = format_utc(parse_utc(mapping.epoch_utc, f"{mapping.origin}: [time] epoch_utc"))
+    return np.asarray(values, dtype=np.float64), epoch
+
+
+def clean(raw: RawTable, mapping: Mapping, where: str) -> Cleaned:
+    """Convert units, judge every record, sort by time and resolve duplicates."""
+    n = len(raw)
+    reason = raw.reason.copy()
+    t, epoch = _times(raw, mapping, reason)
+    columns: dict[str, np.ndarray] = {"t": t}
+    for name in RATE_COLUMNS:
+        v = raw.fields[name] * mapping.scale.get(name, 1.0) + mapping.offset.get(name, 0.0)
+        columns[name] = v * mapping.rate_factor(name)
+    for name in mapping.extra:
+        columns[name] = raw.fields[name] * mapping.scale.get(name, 1.0) + mapping.offset.get(name, 0.0)
+
+    ok = reason == None  # noqa: E711
+    for name, v in columns.items():
+        bad = ok & ~np.isfinite(v)
+        for i in np.nonzero(bad)[0]:
+            reason[i] = f"non-finite {name} ({v[i]})"
+        ok &= ~bad
+    limit = mapping.max_rate_rad_s
+    for name in RATE_COLUMNS:
+        v = columns[name]
+        bad = ok & (np.abs(v) > limit)
+        for i in np.nonzero(bad)[0]:
+            reason[i] = f"|{name}| = {abs(v[i]):.6g} rad/s is beyond the physical limit {limit:g} rad/s (max_rate_rad_s)"
+        ok &= ~bad
+
+    # Sort the good rows by time (stable: file order breaks ties) and resolve duplicates.
+    good = np.nonzero(ok)[0]
+    order = good[np.argsort(t[good], kind="stable")]
+    ts = t[order]
+    new_group = np.ones(order.size, dtype=bool)
+    new_group[1:] = ts[1:] != ts[:-1]
+    dropped = 0
+    keep = order
+    if not new_group.all():
+        gid = np.cumsum(new_group) - 1
+        first = np.nonzero(new_group)[0][gid]
+        differs = np.zeros(order.size, dtype=bool)
+        for v in columns.values():
+            vs = v[order]
+            differs |= vs != vs[first]
+        conflict = np.bincount(gid, weights=differs.astype(np.float64)) > 0
+        conflict_row = conflict[gid]
+        sizes = np.bincount(gid)
+        for pos in np.nonzero(conflict_row)[0]:
+            reason[order[pos]] = (
+                f"conflicting duplicate: {sizes[gid[pos]]} rows at t = {ts[pos]:.9g} s with different values"
+            )
+        keep = order[new_group & ~conflict_row]
+        dropped = int(np.count_nonzero(~new_group & ~conflict_row))
+
+    frame = pd.DataFrame({name: v[keep] for name, v in columns.items()})
+    rejected = np.nonzero(reason != None)[0]  # noqa: E711
+    quarantine = pd.DataFrame(
+        {
+            "raw_row": raw.raw_row[rejected],
+            "reason": pd.array(reason[rejected].tolist(), dtype="string"),
+            "raw_text": pd.array(
+                raw.raw_text[rejected].tolist() if raw.raw_text is not None else [None] * rejected.size,
+                dtype="string",
+            ),
+            **{name: v[rejected] for name, v in columns.items()},
+        }
+    )
+    assert len(frame) + len(quarantine) + dropped == n, "row accounting does not balance"
+    return Cleaned(frame=frame, quarantine=quarantine, duplicates_dropped=dropped, epoch_utc=epoch)

@@ -1,0 +1,217 @@
+"""How a raw telemetry file maps onto the canonical columns.
+
+A mapping is read from a small TOML file (see README, "Ingest") and may be
+overridden field by field from the command line. It says what the file is
+(delimited text, CCSDS packets, Parquet/Arrow), which raw column is which
+canonical quantity, how time is encoded and which unit each rate is in.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from ingest.canonical import SOURCES
+from ingest.errors import InputError
+
+RATE_COLUMNS = ("wx", "wy", "wz")
+FORMATS = ("delimited", "ccsds", "parquet", "arrow")
+TIME_FORMATS = ("iso8601", "seconds", "counts")
+DELIMITERS = {",": ",", "comma": ",", "\t": "\t", "tab": "\t", "whitespace": None, "space": None}
+# Conversion factors to rad/s.
+RATE_UNITS = {
+    "rad/s": 1.0,
+    "deg/s": math.pi / 180.0,
+    "rpm": 2.0 * math.pi / 60.0,
+}
+# A gyro rate beyond this is not physical for a spinning sail craft (IKAROS spun
+# at most ~25 rpm = 2.6 rad/s before deployment); assumed, overridable.
+DEFAULT_MAX_RATE_RAD_S = 10.0
+CCSDS_TYPES = ("uint", "int", "float", "str", "fill")
+
+
+@dataclass(frozen=True)
+class CcsdsField:
+    """One field of a fixed-length CCSDS packet's user data (after the primary header)."""
+
+    name: str
+    data_type: str
+    bit_length: int
+    byte_order: str = "big"
+
+
+@dataclass(frozen=True)
+class ExtraChannel:
+    column: str | int
+    unit: str = "1"
+
+
+@dataclass(frozen=True)
+class Mapping:
+    """Everything ingest needs to know about one raw file."""
+
+    format: str = "delimited"
+    delimiter: str | None = ","  # None: any run of white space
+    header: bool = True
+    comment: str | None = None
+    columns: dict[str, str | int] = field(default_factory=lambda: {"t": "t", "wx": "wx", "wy": "wy", "wz": "wz"})
+    time_format: str = "seconds"
+    epoch_utc: str | None = None
+    counts_scale_s: float = 1.0
+    counts_offset: float = 0.0
+    units: dict[str, str] = field(default_factory=lambda: {c: "rad/s" for c in RATE_COLUMNS})
+    # Raw value * scale + offset gives the value in `units` (integer counts in packets).
+    scale: dict[str, float] = field(default_factory=dict)
+    offset: dict[str, float] = field(default_factory=dict)
+    source: str = "flight"
+    spacecraft: str = "IKAROS"
+    max_rate_rad_s: float = DEFAULT_MAX_RATE_RAD_S
+    extra: dict[str, ExtraChannel] = field(default_factory=dict)
+    ccsds_fields: tuple[CcsdsField, ...] = ()
+    origin: str = "<defaults>"
+
+    def rate_factor(self, name: str) -> float:
+        return RATE_UNITS[self.units[name]]
+
+    def replace(self, **changes: Any) -> "Mapping":
+        merged = dataclasses.replace(self, **changes)
+        merged.validate()
+        return merged
+
+    def validate(self) -> None:
+        where = self.origin
+        if self.format not in FORMATS:
+            raise InputError(f"{where}: [file] format {self.format!r} is not one of {', '.join(FORMATS)}")
+        missing = [c for c in ("t", *RATE_COLUMNS) if c not in self.columns]
+        if missing:
+            raise InputError(
+                f"{where}: [columns] has no {', '.join(missing)}; name the raw column for each of t, wx, wy, wz"
+            )
+        if self.time_format not in TIME_FORMATS:
+            raise InputError(f"{where}: [time] format {self.time_format!r} is not one of {', '.join(TIME_FORMATS)}")
+        for name in RATE_COLUMNS:
+            unit = self.units.get(name)
+            if unit not in RATE_UNITS:
+                raise InputError(
+                    f"{where}: unknown unit {unit!r} for {name}; use one of {', '.join(RATE_UNITS)}"
+                )
+        if not (self.counts_scale_s > 0 and math.isfinite(self.counts_scale_s)):
+            raise InputError(f"{where}: [time] scale_s must be a positive number of seconds per count")
+        if not (self.max_rate_rad_s > 0):
+            raise InputError(f"{where}: [dataset] max_rate_rad_s must be positive")
+        if self.source not in SOURCES:
+            raise InputError(f"{where}: [dataset] source {self.source!r} is not one of {', '.join(SOURCES)}")
+        if self.format == "ccsds":
+            if not self.ccsds_fields:
+                raise InputError(f"{where}: format ccsds needs a [[ccsds.fields]] packet definition")
+            names = {f.name for f in self.ccsds_fields}
+            for canon, raw in self._all_columns().items():
+                if raw not in names:
+                    raise InputError(f"{where}: {canon} maps to {raw!r}, which the packet definition lacks")
+            for f in self.ccsds_fields:
+                if f.data_type not in CCSDS_TYPES:
+                    raise InputError(f"{where}: ccsds field {f.name!r} has data_type {f.data_type!r}; use {CCSDS_TYPES}")
+                if f.bit_length <= 0:
+                    raise InputError(f"{where}: ccsds field {f.name!r} needs a positive bit_length")
+        if not self.header and self.format == "delimited":
+            bad = [k for k, v in self._all_columns().items() if not isinstance(v, int)]
+            if bad:
+                raise InputError(f"{where}: header = false, so columns {', '.join(bad)} must be 0-based integer indices")
+
+    def _all_columns(self) -> dict[str, str | int]:
+        cols = dict(self.columns)
+        cols.update({name: ch.column for name, ch in self.extra.items()})
+        return cols
+
+    def all_columns(self) -> dict[str, str | int]:
+        """Canonical name -> raw column, rates and time first, then extra channels."""
+        return self._all_columns()
+
+
+def _table(doc: dict, key: str, where: str) -> dict:
+    value = doc.get(key, {})
+    if not isinstance(value, dict):
+        raise InputError(f"{where}: [{key}] must be a table")
+    return value
+
+
+def load_mapping(path: str | Path) -> Mapping:
+    """Read and validate a mapping TOML file."""
+    path = Path(path)
+    where = str(path)
+    if not path.is_file():
+        raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (see README, Ingest)")
+    try:
+        doc = tomllib.loads(path.read_text(encoding="utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{where}: not valid TOML ({exc})") from None
+    known = {"file", "columns", "time", "units", "scale", "offset", "dataset", "extra", "ccsds"}
+    unknown = sorted(set(doc) - known)
+    if unknown:
+        raise InputError(f"{where}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
+    f = _table(doc, "file", where)
+    t = _table(doc, "time", where)
+    d = _table(doc, "dataset", where)
+    kwargs: dict[str, Any] = {"origin": where}
+    if "format" in f:
+        kwargs["format"] = f["format"]
+    if "delimiter" in f:
+        if f["delimiter"] not in DELIMITERS:
+            raise InputError(f"{where}: [file] delimiter {f['delimiter']!r}; use ',', '\\t' or 'whitespace'")
+        kwargs["delimiter"] = DELIMITERS[f["delimiter"]]
+    if "header" in f:
+        kwargs["header"] = bool(f["header"])
+    if "comment" in f:
+        kwargs["comment"] = f["comment"] or None
+    if "columns" in doc:
+        kwargs["columns"] = dict(_table(doc, "columns", where))
+    if "format" in t:
+        kwargs["time_format"] = t["format"]
+    if "epoch_utc" in t:
+        kwargs["epoch_utc"] = t["epoch_utc"]
+    if "scale_s" in t:
+        kwargs["counts_scale_s"] = float(t["scale_s"])
+    if "offset_counts" in t:
+        kwargs["counts_offset"] = float(t["offset_counts"])
+    if "units" in doc:
+        units = {c: "rad/s" for c in RATE_COLUMNS}
+        units.update(_table(doc, "units", where))
+        kwargs["units"] = units
+    for key in ("scale", "offset"):
+        if key in doc:
+            kwargs[key] = {k: float(v) for k, v in _table(doc, key, where).items()}
+    if "source" in d:
+        kwargs["source"] = d["source"]
+    if "spacecraft" in d:
+        kwargs["spacecraft"] = str(d["spacecraft"])
+    if "max_rate_rad_s" in d:
+        kwargs["max_rate_rad_s"] = float(d["max_rate_rad_s"])
+    extra = {}
+    for name, spec in _table(doc, "extra", where).items():
+        if not isinstance(spec, dict) or "column" not in spec:
+            raise InputError(f"{where}: [extra.{name}] needs column = \"<raw column>\" (and unit)")
+        extra[name] = ExtraChannel(column=spec["column"], unit=str(spec.get("unit", "1")))
+    kwargs["extra"] = extra
+    ccsds = _table(doc, "ccsds", where)
+    if ccsds:
+        fields = []
+        for i, spec in enumerate(ccsds.get("fields", [])):
+            try:
+                fields.append(
+                    CcsdsField(
+                        name=str(spec["name"]),
+                        data_type=str(spec["data_type"]),
+                        bit_length=int(spec["bit_length"]),
+                        byte_order=str(spec.get("byte_order", "big")),
+                    )
+                )
+            except KeyError as exc:
+                raise InputError(f"{where}: [[ccsds.fields]] entry {i} lacks {exc.args[0]!r}") from None
+        kwargs["ccsds_fields"] = tuple(fields)
+    mapping = Mapping(**kwargs)
+    mapping.validate()
+    return mapping
