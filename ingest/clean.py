@@ -54,9 +54,9 @@ def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndar
     col = raw.fields["t"]
     if mapping.time_format == "iso8601":
         if col.dtype == object:
-            stamps = pd.to_datetime(pd.Series(col), utc=True, format="ISO8601", errors="coerce")
-            ns = stamps.array.asi8 if hasattr(stamps.array, "asi8") else stamps.astype("int64").to_numpy()
-            ns = np.asarray(ns, dtype=np.int64)
+            # pandas picks the resolution from the strings: fix it at nanoseconds.
+            stamps = pd.to_datetime(pd.Series(col), utc=True, format="ISO8601", errors="coerce").dt.as_unit("ns")
+            ns = np.asarray(stamps.array.asi8, dtype=np.int64)
             bad = stamps.isna().to_numpy() & (reason == None)  # noqa: E711
             for i in np.nonzero(bad)[0]:
                 reason[i] = f"time tag {col[i]!r} is not ISO 8601 UTC" if col[i] is not None else "field t is empty"

@@ -78,6 +78,11 @@ def _resolve_columns(path: Path, mapping: Mapping, first_line: str) -> tuple[lis
     wanted = mapping.all_columns()
     if mapping.header:
         names = [c.strip() for c in cells]
+        if wanted["t"] not in names:
+            raise InputError(
+                f"{path}: no time column {wanted['t']!r} in the header ({', '.join(names)}); "
+                "name it with --col t=NAME or [columns] t in the mapping"
+            )
         absent = [f"{canon}->{raw!r}" for canon, raw in wanted.items() if raw not in names]
         if absent:
             raise InputError(
