@@ -300,7 +300,7 @@ def _body(t: _Table) -> Body:
     return Body(mass, radius, height, ix, iz)
 
 
-def _patch(t: _Table, ra: float, r_corner: float) -> Patch:
+def _patch(t: _Table, ra: float, r_corner: float, corner_az_deg: float) -> Patch:
     name = t.string("name")
     kind = t.string("kind")
     if kind not in PATCH_KINDS:
@@ -314,7 +314,29 @@ def _patch(t: _Table, ra: float, r_corner: float) -> Patch:
     azimuth = t.number("azimuth_deg")
     copies = t.integer("copies", minimum=1)
     t.done()
-    return Patch(name, kind, area, sigma, (r_in, r_out), azimuth, copies)
+    patch = Patch(name, kind, area, sigma, (r_in, r_out), azimuth, copies)
+    for phi in patch.azimuths_rad():
+        for x, y in patch_corners_m(patch, phi):
+            if not _inside_square(x, y, r_corner, corner_az_deg):
+                raise t.fail("radial_span_m", f"a copy at {math.degrees(phi):.6g} deg reaches outside the "
+                                              f"square sail (width {patch.width_m:.6g} m = area / radial "
+                                              f"length); shrink area_m2 or move it inwards")
+    return patch
+
+
+def patch_corners_m(patch: Patch, azimuth_rad: float) -> tuple[tuple[float, float], ...]:
+    """Body-frame (x, y) corners [m] of one copy of a patch, centred on the ray at ``azimuth_rad``."""
+    c, s = math.cos(azimuth_rad), math.sin(azimuth_rad)
+    half = patch.width_m / 2.0
+    return tuple((a * c - b * s, a * s + b * c)
+                 for a in patch.radial_span_m for b in (-half, half))
+
+
+def _inside_square(x: float, y: float, half_diagonal: float, corner_az_deg: float) -> bool:
+    # In axes through the corners the square is the diamond |u| + |v| <= half_diagonal.
+    c, s = math.cos(math.radians(corner_az_deg)), math.sin(math.radians(corner_az_deg))
+    u, v = x * c + y * s, -x * s + y * c
+    return abs(u) + abs(v) <= half_diagonal * (1.0 + 1e-12)
 
 
 def _sail(t: _Table, body: Body) -> Sail:
@@ -333,7 +355,7 @@ def _sail(t: _Table, body: Body) -> Sail:
         raise t.fail("attachment_radius_m",
                      f"must be < half the sail's side ({diagonal / (2 * math.sqrt(2)):.6g} m); got {ra}")
     tip = t.number("tip_mass_kg", nonneg=True)
-    patches = tuple(_patch(p, ra, diagonal / 2.0) for p in t.tables("patches"))
+    patches = tuple(_patch(p, ra, diagonal / 2.0, corner_az) for p in t.tables("patches"))
     t.done()
     return Sail(diagonal, corner_az, thickness, density, young, nu, ra, tip, patches)
 
