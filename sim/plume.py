@@ -270,10 +270,12 @@ def _profile_moments(p: PlumeParams) -> tuple[float, float]:
         n = p.cosine_exponent
         return 2.0 * math.pi / (n + 1.0), 2.0 * math.pi / (n + 2.0)
     tm = p.simons_limit_angle_rad
-    f = lambda t: float(_profile_unnormalised(p, np.array(t)))  # noqa: E731
-    total = integrate.quad(lambda t: f(t) * math.sin(t), 0.0, tm, epsabs=0, epsrel=1e-12)[0]
-    axial = integrate.quad(lambda t: f(t) * math.sin(t) * math.cos(t), 0.0, tm,
-                           epsabs=0, epsrel=1e-12)[0]
+
+    def shape_sin(t: float) -> float:
+        return float(_profile_unnormalised(p, np.array(t))) * math.sin(t)
+
+    total = integrate.quad(shape_sin, 0.0, tm, epsabs=0, epsrel=1e-12)[0]
+    axial = integrate.quad(lambda t: shape_sin(t) * math.cos(t), 0.0, tm, epsabs=0, epsrel=1e-12)[0]
     return 2.0 * math.pi * total, 2.0 * math.pi * axial
 
 

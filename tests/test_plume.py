@@ -392,7 +392,6 @@ class _Thruster:
 def test_firing_summary_rows_add_up_and_plume_off_leaves_reaction_only():
     p = params()
     x, tris = disc_mesh(6.0, -0.6, 20, 48)            # a sail below the body's top face
-    x = x + np.array([0.0, 0.0, 0.0])
     panels = plume.cylinder_panels(0.8, 0.8)
     firing = [_Thruster((0.8, 0.0, 0.4), (0.0, -0.8660254037844387, -0.5), 0.4),
               _Thruster((0.8, 0.0, 0.4), (0.0, 0.8660254037844387, -0.5), 0.4)]
