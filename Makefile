@@ -8,7 +8,7 @@ SPINSAIL := $(VENV)/bin/spinsail
 STAMP := $(VENV)/.installed-stamp
 OUT := outputs
 
-.PHONY: all venv test validate check data clean bench-ingest
+.PHONY: all venv test validate check data clean bench-ingest bench-plume
 
 all: test
 
@@ -33,6 +33,9 @@ $(OUT)/telemetry/sample_gyro.parquet: data/sample/sample_gyro.csv data/sample/sa
 # ---- benchmarks (never part of the tests) -------------------------------------
 bench-ingest: $(STAMP)
 	$(PY) benchmarks/bench_ingest.py
+
+bench-plume: $(STAMP)
+	$(PY) benchmarks/bench_plume.py
 
 clean:
 	rm -rf $(OUT)/telemetry $(OUT)/figures bench
