@@ -1,0 +1,322 @@
+"""`spinsail fmm`: the First Mode Model's modes B0, B1, B2 (paper section 2.2, Table 2).
+
+Normalised frequencies are multiples of the spin rate (f / f_spin, dimensionless).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+from pathlib import Path
+
+import click
+import numpy as np
+
+from ingest.atomic import atomic_path, write_text
+from ingest.errors import InputError
+from pipeline.cli import CheckFailed
+from sim import fmm as model
+from sim.config import load_config
+from sim.mass import mass_properties
+
+DEFAULT_TABLE_DIR = Path("outputs/tables")
+DEFAULT_SWEEP_CSV = Path("outputs/tables/fmm_sweep.csv")
+DEFAULT_SWEEP_PNG = Path("outputs/figures/fmm_mode_diagram.png")
+
+
+@click.group(name="fmm")
+def fmm() -> None:
+    """First Mode Model: out-of-plane modes B0, B1, B2 [f / f_spin] of a spinning sail."""
+
+
+
+def _ratios_from_options(config, i2_i1, nsc, i1_ix, i3_i2, exact):
+    """(FmmParams, paper-form FmmParams or None, spin rate from config, source description)."""
+    explicit = [v is not None for v in (i2_i1, nsc, i1_ix)]
+    if config is not None:
+        if any(explicit) or i3_i2 is not None:
+            raise InputError("fmm: give either --config or --i2-i1/--nsc/--i1-ix, not both")
+        craft = load_config(config)
+        mp = mass_properties(craft)
+        paper = model.params_from_mass(mp)
+        params = model.params_from_mass(mp, exact=True) if exact else paper
+        return params, paper, craft.spin_rate_hz, str(config), mp
+    if not all(explicit):
+        raise InputError("fmm: give --config, or all three of --i2-i1, --nsc and --i1-ix")
+    if exact and i3_i2 is None:
+        raise InputError("fmm: --exact with explicit ratios needs --i3-i2 (I3/I2, exact flap inertia ratio)")
+    if i3_i2 is not None and not exact:
+        raise InputError("fmm: --i3-i2 is used only with --exact")
+    paper = model.FmmParams(i2_i1, nsc, i1_ix)
+    params = model.FmmParams(i2_i1, nsc, i1_ix, i3_i2) if exact else paper
+    return params, paper, None, "command line", None
+
+
+def _params_dict(p: model.FmmParams) -> dict:
+    return {"i2_over_i1": p.i2_over_i1, "nsc": p.nsc, "i1_over_ix": p.i1_over_ix,
+            "variant": p.variant, "flap_over_i2": p.flap_ratio}
+
+
+@fmm.command("modes")
+@click.option("--config", type=click.Path(path_type=Path), help="Spacecraft TOML (sim/configs/ikaros.toml); "
+              "the ratios come from its mass model and the spin rate from [spin].")
+@click.option("--i2-i1", type=float, help="I2/I1 (dimensionless), in (0, 1].")
+@click.option("--nsc", type=float, help="Nsc = Iz/Ix of the main body (dimensionless), in (0, 2].")
+@click.option("--i1-ix", type=float, help="I1/Ix: sail over main-body inertia (dimensionless), > 0.")
+@click.option("--spin-hz", type=float, help="Spin rate [Hz] for mode frequencies in Hz [default: the config's].")
+@click.option("--exact", is_flag=True, help="Exact hinged-line flap inertia I3 = sum m (r - ra)^2 instead of the "
+              "paper's I2^2/I1; reports the difference from the paper's form.")
+@click.option("--i3-i2", type=float, help="I3/I2 (dimensionless) for --exact with explicit ratios.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON: B0, B1, B2 [f/f_spin], f_hz [Hz], params.")
+def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None:
+    """B0, B1, B2 [f / f_spin] and, with a spin rate, in Hz. Unstable configurations say so."""
+    params, paper, config_spin, source, mp = _ratios_from_options(config, i2_i1, nsc, i1_ix, i3_i2, exact)
+    spin = spin_hz if spin_hz is not None else config_spin
+    m = model.modes(params)
+    f_hz = model.mode_frequencies_hz(m, spin) if spin is not None else None
+    out = {"B0": m.b0, "B1": m.b1, "B2": m.b2, "stable": m.stable,
+           "f_hz": list(f_hz) if f_hz else None,
+           "params": {**_params_dict(params), "spin_rate_hz": spin, "source": source}}
+    if exact:
+        pm = model.modes(paper)
+        out["paper_form"] = {"B0": pm.b0, "B1": pm.b1, "B2": pm.b2, "stable": pm.stable}
+        if m.stable and pm.stable:
+            out["exact_minus_paper"] = {k: a - b for k, a, b in zip(model.MODE_NAMES, m.as_tuple(), pm.as_tuple())}
+    if mp is not None:
+        out["params"]["inertia_kg_m2"] = {"Ix": mp.ix, "Iz": mp.iz, "I1": mp.i1, "I2": mp.i2, "I3": mp.i3,
+                                         "I": mp.i, "J": mp.j}
+        out["params"]["ra_m"] = mp.ra_m
+    if as_json:
+        click.echo(json.dumps(out, indent=2))
+        return
+    p = params
+    click.echo(f"FMM ({p.variant}): I2/I1 = {p.i2_over_i1:.6g}, Nsc = Iz/Ix = {p.nsc:.6g}, "
+               f"I1/Ix = {p.i1_over_ix:.6g}" + (f", I3/I2 = {p.flap_ratio:.6g}" if exact else ""))
+    if not m.stable:
+        click.echo("unstable: the characteristic cubic has complex roots (no B0, B1, B2)")
+        return
+    for i, name in enumerate(model.MODE_NAMES):
+        hz = f"  = {f_hz[i]:.6g} Hz at {spin:g} Hz spin" if f_hz else ""
+        line = f"{name} = {m.as_tuple()[i]:.6g} f_spin{hz}"
+        if exact and "exact_minus_paper" in out:
+            d = out["exact_minus_paper"][name]
+            ref = out["paper_form"][name]
+            line += f"   (paper form {ref:.6g}; exact - paper = {d:+.4g}, {100 * d / ref:+.3g} %)"
+        click.echo(line)
+
+
+def _table2_rows(fit: model.Table2Fit) -> list[dict]:
+    rows = []
+    for i, q in enumerate(fit.i2_over_i1):
+        for j, name in enumerate(model.MODE_NAMES):
+            rows.append({"i2_over_i1": q, "mode": name, "printed_over_fspin": fit.printed_text[i][j],
+                         "reproduced_over_fspin": fit.reproduced[i][j], "rel_err": fit.rel_err[i][j],
+                         "within_printed_digits": fit.within_printed_digits[i][j],
+                         "nsc": fit.nsc, "i1_over_ix": fit.i1_over_ix})
+    return rows
+
+
+def _table2_markdown(fit: model.Table2Fit) -> str:
+    lines = ["# Table 2 reproduced by the FMM", "",
+             "Paper (Mori et al.), Table 2, against the FMM (sim/model.py) with one pair of body-inertia",
+             f"ratios fitted to all twelve entries (least squares of relative errors): "
+             f"Nsc = Iz/Ix = {fit.nsc:.6g}, I1/Ix = {fit.i1_over_ix:.6g}.",
+             f"Worst relative error {fit.worst_rel_err:.3g}; every entry matches its printed digits: "
+             f"{'yes' if fit.all_within_printed_digits else 'NO'}. Frequencies in units of the spin rate (f / f_spin).",
+             "", "| I2/I1 | mode | printed | FMM | rel. error | matches printed digits |",
+             "|---|---|---|---|---|---|"]
+    for r in _table2_rows(fit):
+        lines.append(f"| {r['i2_over_i1']:g} | {r['mode']} | {r['printed_over_fspin']} | "
+                     f"{r['reproduced_over_fspin']:.5g} | {r['rel_err']:+.2e} | "
+                     f"{'yes' if r['within_printed_digits'] else 'NO'} |")
+    return "\n".join(lines) + "\n"
+
+
+def _csv_text(rows: list[dict]) -> str:
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+@fmm.command("table2")
+@click.option("--out-dir", type=click.Path(path_type=Path), default=DEFAULT_TABLE_DIR, show_default=True,
+              help="Folder for table2_fmm.csv and table2_fmm.md.")
+@click.option("--json", "as_json", is_flag=True, help="Print the fit and every entry as JSON.")
+def table2_cmd(out_dir, as_json) -> None:
+    """Fit one (Nsc, I1/Ix) pair to the paper's Table 2; exit 1 if an entry misses its printed digits."""
+    fit = model.fit_table2()
+    rows = _table2_rows(fit)
+    write_text(out_dir / "table2_fmm.csv", _csv_text(rows))
+    write_text(out_dir / "table2_fmm.md", _table2_markdown(fit))
+    if as_json:
+        click.echo(json.dumps({"nsc": fit.nsc, "i1_over_ix": fit.i1_over_ix, "worst_rel_err": fit.worst_rel_err,
+                               "all_within_printed_digits": fit.all_within_printed_digits, "entries": rows},
+                              indent=2))
+    else:
+        click.echo(f"fitted pair: Nsc = Iz/Ix = {fit.nsc:.6g}, I1/Ix = {fit.i1_over_ix:.6g}")
+        click.echo(f"{'I2/I1':>6} {'mode':>4} {'printed':>8} {'FMM':>10} {'rel.err':>10}  digits")
+        for r in rows:
+            click.echo(f"{r['i2_over_i1']:>6g} {r['mode']:>4} {r['printed_over_fspin']:>8} "
+                       f"{r['reproduced_over_fspin']:>10.5g} {r['rel_err']:>+10.2e}  "
+                       f"{'ok' if r['within_printed_digits'] else 'MISS'}")
+        click.echo(f"worst relative error {fit.worst_rel_err:.3g}; wrote {out_dir / 'table2_fmm.csv'}, "
+                   f"{out_dir / 'table2_fmm.md'}")
+    if not fit.all_within_printed_digits:
+        misses = [f"{r['mode']} at I2/I1 = {r['i2_over_i1']:g}" for r in rows if not r["within_printed_digits"]]
+        raise CheckFailed(f"Table 2 not reproduced to its printed digits: {', '.join(misses)}")
+
+
+def _body_ratios(config, nsc, i1_ix):
+    """(Nsc, I1/Ix, where they came from): config, explicit, or the Table 2 fit."""
+    if config is not None:
+        if nsc is not None or i1_ix is not None:
+            raise InputError("fmm: give either --config or --nsc/--i1-ix, not both")
+        p = model.params_from_mass(mass_properties(load_config(config)))
+        return p.nsc, p.i1_over_ix, str(config)
+    if (nsc is None) != (i1_ix is None):
+        raise InputError("fmm: give both --nsc and --i1-ix, or neither (then the Table 2 fit is used)")
+    if nsc is not None:
+        model.validate_params(0.5, nsc, i1_ix)
+        return nsc, i1_ix, "command line"
+    fit = model.fit_table2()
+    return fit.nsc, fit.i1_over_ix, "Table 2 fit"
+
+
+@fmm.command("sweep")
+@click.option("--config", type=click.Path(path_type=Path), help="Take Nsc and I1/Ix from this spacecraft TOML.")
+@click.option("--nsc", type=float, help="Nsc = Iz/Ix (dimensionless) [default: the Table 2 fit].")
+@click.option("--i1-ix", type=float, help="I1/Ix (dimensionless) [default: the Table 2 fit].")
+@click.option("--points", type=click.IntRange(3, 100000), default=197, show_default=True,
+              help="Number of I2/I1 values, evenly spaced strictly inside (0, 1).")
+@click.option("--spin-hz", type=float, help="Also give the modes in Hz at this spin rate [Hz].")
+@click.option("--csv", "csv_path", type=click.Path(path_type=Path), default=DEFAULT_SWEEP_CSV, show_default=True,
+              help="CSV to write.")
+@click.option("--png", "png_path", type=click.Path(path_type=Path), default=DEFAULT_SWEEP_PNG, show_default=True,
+              help="Mode diagram PNG to write.")
+def sweep_cmd(config, nsc, i1_ix, points, spin_hz, csv_path, png_path) -> None:
+    """B0, B1, B2 [f / f_spin] over I2/I1 in (0, 1): a CSV and a mode diagram."""
+    nsc, i1_ix, source = _body_ratios(config, nsc, i1_ix)
+    if spin_hz is not None and not (math.isfinite(spin_hz) and spin_hz > 0):
+        raise InputError(f"--spin-hz: must be > 0 Hz; got {spin_hz!r}")
+    qs = np.linspace(0.0, 1.0, points + 2)[1:-1]
+    rows = []
+    for q in qs:
+        m = model.modes(model.FmmParams(float(q), nsc, i1_ix))
+        row = {"i2_over_i1": float(q), "nsc": nsc, "i1_over_ix": i1_ix, "stable": m.stable,
+               "b0_over_fspin": m.b0, "b1_over_fspin": m.b1, "b2_over_fspin": m.b2}
+        if spin_hz is not None:
+            f = model.mode_frequencies_hz(m, spin_hz) or (None, None, None)
+            row.update({"b0_hz": f[0], "b1_hz": f[1], "b2_hz": f[2]})
+        rows.append(row)
+    text = _csv_text([{k: ("" if v is None else v) for k, v in r.items()} for r in rows])
+    write_text(csv_path, text)
+    _mode_diagram(rows, nsc, i1_ix, source, png_path)
+    n_unstable = sum(not r["stable"] for r in rows)
+    click.echo(f"Nsc = {nsc:.6g}, I1/Ix = {i1_ix:.6g} ({source}): {points} values of I2/I1, "
+               f"{n_unstable} unstable; wrote {csv_path}, {png_path}")
+
+
+def _mode_diagram(rows, nsc, i1_ix, source, png_path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    q = np.array([r["i2_over_i1"] for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
+    for key, label in (("b0_over_fspin", "B0 (nutation)"), ("b1_over_fspin", "B1"), ("b2_over_fspin", "B2")):
+        y = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+        ax.plot(q, y, label=label)
+    for qs, row in model.TABLE2_PRINTED:
+        ax.plot([float(qs)] * 3, [float(v) for v in row], "kx", ms=6)
+    ax.plot([], [], "kx", label="paper, Table 2")
+    ax.set_yscale("log")
+    ax.set_xlim(0.0, 1.0)
+    ax.set_xlabel("I2 / I1 (dimensionless)")
+    ax.set_ylabel("mode frequency / spin rate, f / f_spin (dimensionless)")
+    ax.set_title(f"FMM modes, Nsc = {nsc:.4g}, I1/Ix = {i1_ix:.4g} ({source})", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    with atomic_path(png_path) as tmp:
+        fig.savefig(tmp, format="png")
+    plt.close(fig)
+
+
+@fmm.command("invert")
+@click.option("--b0", type=float, help="Measured B0 peak [f / f_spin].")
+@click.option("--b0-sigma", type=float, help="1-sigma of --b0 [f / f_spin].")
+@click.option("--b1", type=float, help="Measured B1 peak [f / f_spin].")
+@click.option("--b1-sigma", type=float, help="1-sigma of --b1 [f / f_spin].")
+@click.option("--b2", type=float, help="Measured B2 peak [f / f_spin].")
+@click.option("--b2-sigma", type=float, help="1-sigma of --b2 [f / f_spin].")
+@click.option("--config", type=click.Path(path_type=Path), help="Fix Nsc and I1/Ix from this spacecraft TOML.")
+@click.option("--nsc", type=float, help="Fix Nsc = Iz/Ix (dimensionless).")
+@click.option("--i1-ix", type=float, help="Fix I1/Ix (dimensionless).")
+@click.option("--fit-body", is_flag=True, help="Fit Nsc and I1/Ix too (needs all three peaks).")
+@click.option("--max-sigma", type=float, default=3.0, show_default=True,
+              help="Refuse if the best FMM misses a peak by more than this many sigma.")
+@click.option("--json", "as_json", is_flag=True, help="Print the estimate as JSON.")
+def invert_cmd(b0, b0_sigma, b1, b1_sigma, b2, b2_sigma, config, nsc, i1_ix, fit_body, max_sigma, as_json) -> None:
+    """I2/I1 (and optionally Nsc, I1/Ix) from measured normalised peaks, with 1-sigma uncertainties.
+
+    Body ratios default to the Table 2 fit unless --config, --nsc/--i1-ix or --fit-body.
+    Exit 1 if the peaks cannot come from any FMM.
+    """
+    peaks = {}
+    for name, v, s in (("B0", b0, b0_sigma), ("B1", b1, b1_sigma), ("B2", b2, b2_sigma)):
+        if (v is None) != (s is None):
+            raise InputError(f"--{name.lower()}: give the peak and its --{name.lower()}-sigma together")
+        if v is not None:
+            peaks[name] = (v, s)
+    if not peaks:
+        raise InputError("fmm invert: give at least one peak, e.g. --b0 0.890 --b0-sigma 0.01")
+    if not (math.isfinite(max_sigma) and max_sigma > 0):
+        raise InputError(f"--max-sigma: must be > 0; got {max_sigma!r}")
+    if fit_body:
+        if config is not None or nsc is not None or i1_ix is not None:
+            raise InputError("fmm invert: --fit-body fits Nsc and I1/Ix; do not also fix them")
+        fixed_nsc = fixed_a = None
+        source = "fitted"
+    else:
+        fixed_nsc, fixed_a, source = _body_ratios(config, nsc, i1_ix)
+    try:
+        inv = model.invert(peaks, nsc=fixed_nsc, i1_over_ix=fixed_a, max_sigma=max_sigma)
+    except model.NoFmmFit as exc:
+        raise CheckFailed(str(exc)) from None
+    p = inv.params
+    out = {"i2_over_i1": p.i2_over_i1, "nsc": p.nsc, "i1_over_ix": p.i1_over_ix, "sigma": dict(inv.sigma),
+           "fitted": list(inv.fitted), "body_ratios_from": source, "measured": {k: list(v) for k, v in peaks.items()},
+           "predicted": dict(inv.predicted), "normalised_residuals": dict(inv.normalised_residuals),
+           "chi2": inv.chi2, "dof": inv.dof, "chi2_p_value": _chi2_p(inv.chi2, inv.dof),
+           "at_bound": list(inv.at_bound)}
+    if as_json:
+        click.echo(json.dumps(out, indent=2))
+        return
+    for k in ("i2_over_i1", "nsc", "i1_over_ix"):
+        label = {"i2_over_i1": "I2/I1", "nsc": "Nsc = Iz/Ix", "i1_over_ix": "I1/Ix"}[k]
+        if k in inv.sigma:
+            bound = " (at its bound)" if k in inv.at_bound else ""
+            click.echo(f"{label} = {out[k]:.6g} +- {inv.sigma[k]:.2g}{bound}")
+        else:
+            click.echo(f"{label} = {out[k]:.6g} (fixed, {source})")
+    for k, r in inv.normalised_residuals.items():
+        click.echo(f"{k}: measured {peaks[k][0]:.6g} +- {peaks[k][1]:.2g}, FMM {inv.predicted[k]:.6g} "
+                   f"({r:+.2f} sigma)")
+    pv = out["chi2_p_value"]
+    click.echo(f"chi2 = {inv.chi2:.3g} with {inv.dof} degree(s) of freedom"
+               + (f" (p = {pv:.3g})" if pv is not None else ""))
+
+
+def _chi2_p(chi2: float, dof: int) -> float | None:
+    """Probability of a chi2 this large or larger by chance; None without degrees of freedom."""
+    if dof <= 0:
+        return None
+    from scipy.stats import chi2 as chi2_dist
+
+    return float(chi2_dist.sf(chi2, dof))
