@@ -60,6 +60,7 @@ def main() -> None:
 # under that name. Listed here so that every stage shows in `spinsail --help`.
 _STAGES = [
     ("pipeline.cli.ingest_cmd", "ingest"),
+    ("pipeline.cli.fmm_cmd", "fmm"),
 ]
 for _module, _name in _STAGES:
     main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))
