@@ -18,7 +18,8 @@ hinged-line form takes ``Iflap = I3 = sum dm (r - ra)^2``. With ``f = Iflap / I2
 
 which for ``f = q`` is physics.md's cubic divided by ``I2 Ix``. Its three roots, as
 magnitudes in increasing order, are B0 < B1 < B2 (eq. 15) in units of the spin rate.
-Complex roots mean the configuration is unstable: no B0, B1, B2 are reported.
+Complex roots, or spin about the minor axis (J <= I), mean the configuration is
+unstable: no B0, B1, B2 are reported, only the reason (see :func:`modes`).
 
 All functions are pure (floats and arrays in, dataclasses out).
 """
@@ -111,9 +112,9 @@ def validate_params(q: float, nsc: float, a: float, flap: float | None = None) -
                          f"got {nsc!r}")
     if not (math.isfinite(a) and a > 0.0):
         raise InputError(f"FMM I1/Ix: must be > 0 (positive inertias); got {a!r}")
-    if flap is not None and not (math.isfinite(flap) and flap >= q * (1.0 - 1e-12)):
-        raise InputError(f"FMM I3/I2: the exact flap inertia satisfies I3 >= I2^2/I1 (Cauchy-Schwarz), "
-                         f"so I3/I2 >= I2/I1 = {q!r}; got {flap!r}")
+    if flap is not None and not (math.isfinite(flap) and q * (1.0 - 1e-12) <= flap <= 1.0):
+        raise InputError(f"FMM I3/I2: the exact flap inertia satisfies I2^2/I1 <= I3 <= I2 (Cauchy-Schwarz, "
+                         f"and r - ra <= r), so I3/I2 must be in [{q!r}, 1]; got {flap!r}")
 
 
 def cubic_coefficients(p: FmmParams) -> np.ndarray:
@@ -139,7 +140,7 @@ def cubic_roots(p: FmmParams) -> np.ndarray:
 
 @dataclass(frozen=True)
 class Modes:
-    """Normalised modes (multiples of the spin rate), or ``stable=False`` and no numbers."""
+    """Normalised modes (multiples of the spin rate), or ``stable=False``, a reason and no numbers."""
 
     params: FmmParams
     stable: bool
@@ -148,6 +149,7 @@ class Modes:
     b2: float | None
     # Signed real roots nu (positive: forward whirl in the body frame), same order.
     signed_roots: tuple[float, float, float] | None
+    reason: str = ""
 
     def as_tuple(self) -> tuple[float, float, float]:
         if not self.stable:
@@ -155,14 +157,32 @@ class Modes:
         return (self.b0, self.b1, self.b2)
 
 
-def modes(p: FmmParams) -> Modes:
-    """B0 < B1 < B2 [f / f_spin] of the FMM, eq. (15); unstable if the cubic has complex roots."""
-    c = cubic_coefficients(p)
+def real_roots(coefficients: np.ndarray) -> np.ndarray | None:
+    """The three real roots of a real cubic, sorted by magnitude; None if two are complex."""
+    c = np.asarray(coefficients, dtype=float)
     scale = float(np.max(np.abs(c))) ** 4
     if _discriminant(c) < -DISCRIMINANT_RTOL * scale:
-        return Modes(p, False, None, None, None, None)
-    r = np.real(cubic_roots(p))
-    r = r[np.argsort(np.abs(r))]
+        return None
+    r = np.real(np.roots(c))
+    return r[np.argsort(np.abs(r))]
+
+
+def modes(p: FmmParams) -> Modes:
+    """B0 < B1 < B2 [f / f_spin] of the FMM, eq. (15), or "unstable" with the reason.
+
+    Unstable: the cubic has complex roots, or the craft spins about its minor axis
+    (J <= I). For the latter the undamped FMM still has real roots (a dense search of
+    the physical parameter space finds no complex ones), but any energy dissipation,
+    which every real sail has, makes minor-axis spin unstable (the rigid-body energy-
+    sink result), so no modes are reported for it.
+    """
+    r = real_roots(cubic_coefficients(p))
+    if r is None:
+        return Modes(p, False, None, None, None, None,
+                     "the characteristic cubic has complex roots (growing oscillation)")
+    if not rigid_nutation_rate(p.nsc, p.i1_over_ix) > 0:
+        return Modes(p, False, None, None, None, tuple(float(v) for v in r),
+                     "spin about the minor axis (J <= I): unstable once any energy is dissipated")
     b = np.abs(r)
     return Modes(p, True, float(b[0]), float(b[1]), float(b[2]), tuple(float(v) for v in r))
 

@@ -76,7 +76,7 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
     spin = spin_hz if spin_hz is not None else config_spin
     m = model.modes(params)
     f_hz = model.mode_frequencies_hz(m, spin) if spin is not None else None
-    out = {"B0": m.b0, "B1": m.b1, "B2": m.b2, "stable": m.stable,
+    out = {"B0": m.b0, "B1": m.b1, "B2": m.b2, "stable": m.stable, "unstable_reason": m.reason or None,
            "f_hz": list(f_hz) if f_hz else None,
            "params": {**_params_dict(params), "spin_rate_hz": spin, "source": source}}
     if exact:
@@ -95,7 +95,7 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
     click.echo(f"FMM ({p.variant}): I2/I1 = {p.i2_over_i1:.6g}, Nsc = Iz/Ix = {p.nsc:.6g}, "
                f"I1/Ix = {p.i1_over_ix:.6g}" + (f", I3/I2 = {p.flap_ratio:.6g}" if exact else ""))
     if not m.stable:
-        click.echo("unstable: the characteristic cubic has complex roots (no B0, B1, B2)")
+        click.echo(f"unstable: {m.reason}; no B0, B1, B2")
         return
     for i, name in enumerate(model.MODE_NAMES):
         hz = f"  = {f_hz[i]:.6g} Hz at {spin:g} Hz spin" if f_hz else ""
@@ -120,7 +120,7 @@ def _table2_rows(fit: model.Table2Fit) -> list[dict]:
 
 def _table2_markdown(fit: model.Table2Fit) -> str:
     lines = ["# Table 2 reproduced by the FMM", "",
-             "Paper (Mori et al.), Table 2, against the FMM (sim/model.py) with one pair of body-inertia",
+             "Paper (Mori et al.), Table 2, against the FMM (sim/fmm.py) with one pair of body-inertia",
              f"ratios fitted to all twelve entries (least squares of relative errors): "
              f"Nsc = Iz/Ix = {fit.nsc:.6g}, I1/Ix = {fit.i1_over_ix:.6g}.",
              f"Worst relative error {fit.worst_rel_err:.3g}; every entry matches its printed digits: "
