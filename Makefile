@@ -25,10 +25,17 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 # ---- validate: raw files -> ingest -> ... -> outputs/ -------------------------
-validate: $(OUT)/telemetry/sample_gyro.parquet
+validate: $(OUT)/telemetry/sample_gyro.parquet $(OUT)/tables/table2_fmm.csv $(OUT)/figures/fmm_mode_diagram.png
 
 $(OUT)/telemetry/sample_gyro.parquet: data/sample/sample_gyro.csv data/sample/sample_gyro.mapping.toml $(STAMP)
 	$(SPINSAIL) ingest $< --mapping data/sample/sample_gyro.mapping.toml --out $@
+
+# FMM: the paper's Table 2 reproduced by one fitted (Nsc, I1/Ix) pair (exit 1 if not), and the mode diagram.
+$(OUT)/tables/table2_fmm.csv: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
+	$(SPINSAIL) fmm table2 --out-dir $(OUT)/tables
+
+$(OUT)/figures/fmm_mode_diagram.png: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
+	$(SPINSAIL) fmm sweep --csv $(OUT)/tables/fmm_sweep.csv --png $@
 
 # ---- benchmarks (never part of the tests) -------------------------------------
 bench-ingest: $(STAMP)
