@@ -1,0 +1,437 @@
+"""SURROGATE IKAROS-like gyro telemetry: a deterministic, seeded generator.
+
+No IKAROS flight telemetry is public. This module writes raw, downlink-like CSV
+files that stand in for it, and says "surrogate" in every file name, header line
+and metadata field. Nothing here is flight data.
+
+What is programmed (physics.md section 4; the paper's Figs. 7, 8a, 14 and Tables 3, 4):
+
+- ``surrogate_deployment``: 22 000 s around the second-stage deployment. The spin
+  drops from 0.0600 Hz (assumed: Fig. 7's z-rate axis runs 10-30 deg/s and the
+  spin is "higher before") to 0.0417 Hz with a 30 s time constant (the sail
+  "expands quickly"). Transverse rates start at the deployment: B0 at the flight
+  peak 0.0371 Hz (Table 3) and B1, B2 at the FMM normalised values 1.50 and 1.99
+  times 0.0417 Hz (Fig. 8a shows both).
+- ``surrogate_reorientation``: 22 000 s around a reorientation with thrusters 3
+  and 4 at spin 0.0247 Hz (the corrected Table 4 value). Six pulses, one per spin
+  period, are flagged in the ``thr`` channel (bit mask 0b1100 = thrusters 3 and 4).
+  The modes build up linearly over the pulse train and then decay: 0.0488 Hz and
+  0.0391 Hz (Table 4 flight peaks, first and second by height) and B0 = 0.884
+  times 0.0247 Hz (the "other peak" the paper names).
+
+Amplitudes and damping ratios are the project's choice (documented in
+:data:`DEPLOYMENT` and :data:`REORIENTATION`): Fig. 7 shows transverse rates of
+about 1 deg/s decaying over thousands of seconds, so B0 gets about 1 deg/s and a
+damping ratio giving a decay time of about 3000 s; the sail modes are weaker and
+decay faster, as in Fig. 8a where B1 and B2 sit one to two decades below B0.
+
+Each transverse mode is a circular whirl in the body frame,
+``wx + i wy = A exp(-zeta w_n tau) exp(i (s w_d tau + phase))`` with
+``w_d = 2 pi f`` (f is the programmed, observed, damped frequency),
+``w_n = w_d / sqrt(1 - zeta^2)`` and whirl sense s = +1 or -1 (assumed; the x-axis
+spectrum does not depend on it).
+
+Sensor and downlink effects: white noise, a slowly drifting bias (offset, linear
+drift and a slow sinusoid, per axis), quantisation to 0.001 deg/s, a few gaps
+(missing rows; one long gap outside the analysis windows), duplicated packets
+(repeated rows) and two corrupted rows (a saturation code) that ingest must
+quarantine.
+
+Run ``python -m sim.surrogate --out data/ikaros`` (``make data``) to regenerate the
+files byte for byte.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ingest.atomic import write_text
+
+SEED = 20100609  # fixed: the bundled files must regenerate byte for byte
+SAMPLE_PERIOD_S = 1.0  # Figs. 8 and 15 span 0 to 0.5 Hz, so the flight rates are at about 1 Hz
+DURATION_S = 22_000.0  # at least 20 000 s around each event (Fig. 7 spans about 20 000 s)
+QUANTUM_DEG_S = 0.001  # assumed gyro output resolution
+NOISE_DEG_S = 0.002  # assumed white noise, 1 sigma per sample
+SATURATION_CODE_DEG_S = 3276.7  # what a corrupted packet carries; far beyond any physical rate
+THRUSTERS_3_AND_4 = 0b1100  # thruster flag channel: bit k-1 set while thruster k fires
+
+
+@dataclass(frozen=True)
+class Mode:
+    """One damped whirl of the transverse rates."""
+
+    label: str
+    f_hz: float  # damped (observed) frequency
+    zeta: float  # damping ratio
+    amplitude_deg_s: float  # at the reference time (excitation end)
+    whirl: int  # +1 forward, -1 backward (assumed)
+    phase_rad: float
+
+
+@dataclass(frozen=True)
+class Bias:
+    """Slowly drifting gyro bias of one axis: offset + drift * t + slow sinusoid."""
+
+    offset_deg_s: float
+    drift_deg_s_per_s: float
+    wander_deg_s: float
+    wander_period_s: float
+    wander_phase_rad: float
+
+    def at(self, t: np.ndarray) -> np.ndarray:
+        return (
+            self.offset_deg_s
+            + self.drift_deg_s_per_s * t
+            + self.wander_deg_s * np.sin(2.0 * math.pi * t / self.wander_period_s + self.wander_phase_rad)
+        )
+
+
+@dataclass(frozen=True)
+class EventSpec:
+    """Everything programmed into one surrogate file. Times t are seconds since the file's first sample."""
+
+    name: str  # catalogue name of the event
+    kind: str  # deployment | reorientation
+    stem: str  # file name stem (always starts with "surrogate_")
+    start_utc: str  # UTC of the first sample (t = 0); illustrative dates
+    event_t_s: float  # event time (deployment start / first thruster pulse)
+    spin_before_hz: float
+    spin_after_hz: float
+    spin_time_constant_s: float  # of the spin change at the event
+    spin_drift_hz_per_s: float  # slow spin change after the event (assumed)
+    excitation_s: float  # modes build up linearly over this long from event_t_s
+    modes: tuple[Mode, ...]
+    pulses_t_s: tuple[float, ...] = ()  # thruster pulse starts
+    pulse_length_s: float = 0.0
+    long_gap: tuple[float, float] = (0.0, 0.0)  # [start, end) with no rows, outside the analysis window
+    short_gaps: tuple[tuple[float, float], ...] = ()  # [start, end) with no rows, inside the window
+    n_duplicates: int = 6
+    n_corrupted: int = 2
+    bias_deg_s: tuple[Bias, Bias, Bias] = field(default=())  # x, y, z
+    window_offset_s: float = 0.0  # catalogue window start, after the event
+    window_duration_s: float = 10_000.0
+
+    @property
+    def excitation_end_s(self) -> float:
+        return self.event_t_s + self.excitation_s
+
+
+def _biases(x: float, y: float, z: float) -> tuple[Bias, Bias, Bias]:
+    return (
+        Bias(x, 2.0e-8, 0.0004, 31_000.0, 0.3),
+        Bias(y, -1.5e-8, 0.0003, 27_000.0, 2.1),
+        Bias(z, 1.0e-8, 0.0002, 35_000.0, 4.0),
+    )
+
+
+_DEPLOY_SPIN_HZ = 0.0417  # Table 3
+DEPLOYMENT = EventSpec(
+    name="second_stage_deployment",
+    kind="deployment",
+    stem="surrogate_deployment",
+    start_utc="2010-06-09T06:00:00Z",
+    event_t_s=6000.0,
+    spin_before_hz=0.0600,
+    spin_after_hz=_DEPLOY_SPIN_HZ,
+    spin_time_constant_s=30.0,
+    spin_drift_hz_per_s=-2.0e-10,
+    excitation_s=0.0,
+    modes=(
+        # B0, nutation: flight first peak (Table 3); decay time 1/(zeta w_n) ~ 2900 s, Fig. 7.
+        Mode("B0", 0.0371, 0.0015, 1.20, +1, 0.4),
+        # B1, B2: FMM normalised 1.50 and 1.99 (Fig. 8a); weaker and faster-decaying (~1270 s, ~1280 s).
+        Mode("B1", 1.50 * _DEPLOY_SPIN_HZ, 0.0020, 0.15, -1, 1.7),
+        Mode("B2", 1.99 * _DEPLOY_SPIN_HZ, 0.0015, 0.12, +1, 5.1),
+    ),
+    long_gap=(3000.0, 3200.0),
+    short_gaps=((7620.0, 7624.0), (10_230.0, 10_239.0), (13_300.0, 13_315.0), (15_011.0, 15_012.0)),
+    bias_deg_s=_biases(0.0012, -0.0008, 0.0015),
+    window_offset_s=120.0,  # four spin time constants: the spin has settled
+    window_duration_s=10_000.0,
+)
+
+_REORIENT_SPIN_HZ = 0.0247  # Table 4, corrected (physics.md section 4)
+_PULSE_PERIOD_S = 1.0 / _REORIENT_SPIN_HZ  # one pulse per spin period, at the same spin phase
+REORIENTATION = EventSpec(
+    name="reorientation_thrusters_3_4",
+    kind="reorientation",
+    stem="surrogate_reorientation",
+    start_utc="2010-07-13T02:00:00Z",
+    event_t_s=6000.0,
+    spin_before_hz=_REORIENT_SPIN_HZ,
+    spin_after_hz=_REORIENT_SPIN_HZ,
+    spin_time_constant_s=30.0,
+    spin_drift_hz_per_s=1.0e-10,
+    excitation_s=5 * _PULSE_PERIOD_S + 3.0,
+    modes=(
+        # Flight first peak 0.0488 Hz (1.98, near B2) and second 0.0391 Hz (1.58), Table 4.
+        Mode("first_peak", 0.0488, 0.0020, 0.80, +1, 2.6),
+        Mode("second_peak", 0.0391, 0.0030, 0.70, -1, 0.9),
+        # B0: the "other peak" the paper names, at 0.884 times the spin rate.
+        Mode("B0", 0.884 * _REORIENT_SPIN_HZ, 0.0015, 0.06, +1, 4.4),
+    ),
+    pulses_t_s=tuple(6000.0 + k * _PULSE_PERIOD_S for k in range(6)),
+    pulse_length_s=3.0,
+    long_gap=(18_000.0, 18_150.0),
+    short_gaps=((8_700.0, 8_706.0), (11_800.0, 11_811.0), (14_420.0, 14_428.0)),
+    bias_deg_s=_biases(-0.0010, 0.0006, -0.0012),
+    window_offset_s=270.0,  # a minute after the last pulse ends (202 s + 3 s)
+    window_duration_s=10_000.0,
+)
+
+EVENTS = (DEPLOYMENT, REORIENTATION)
+
+
+# ---- pure functions of arrays -----------------------------------------------------------------
+
+
+def spin_rate_hz(t: np.ndarray, spec: EventSpec) -> np.ndarray:
+    """Programmed spin rate [Hz] at times t [s]: a first-order change at the event, then a slow drift."""
+    tau = t - spec.event_t_s
+    after = spec.spin_after_hz + spec.spin_drift_hz_per_s * np.maximum(tau, 0.0)
+    step = (spec.spin_before_hz - spec.spin_after_hz) * np.exp(-np.maximum(tau, 0.0) / spec.spin_time_constant_s)
+    return np.where(tau < 0.0, spec.spin_before_hz, after + step)
+
+
+def transverse_rates_deg_s(t: np.ndarray, spec: EventSpec) -> tuple[np.ndarray, np.ndarray]:
+    """Programmed (wx, wy) [deg/s]: the modes, built up linearly over the excitation, then damped."""
+    t_ref = spec.excitation_end_s
+    if spec.excitation_s > 0.0:
+        build_up = np.clip((t - spec.event_t_s) / spec.excitation_s, 0.0, 1.0)
+    else:
+        build_up = (t >= spec.event_t_s).astype(np.float64)
+    tau = t - t_ref
+    z = np.zeros(t.shape, dtype=np.complex128)
+    for m in spec.modes:
+        w_d = 2.0 * math.pi * m.f_hz
+        w_n = w_d / math.sqrt(1.0 - m.zeta**2)
+        envelope = m.amplitude_deg_s * np.exp(-m.zeta * w_n * np.maximum(tau, 0.0))
+        z += envelope * np.exp(1j * (m.whirl * w_d * tau + m.phase_rad))
+    z *= build_up
+    return z.real, z.imag
+
+
+def thruster_flag(t: np.ndarray, spec: EventSpec) -> np.ndarray:
+    """Thruster flag channel: THRUSTERS_3_AND_4 while a pulse fires, else 0."""
+    flag = np.zeros(t.shape, dtype=np.int64)
+    for t0 in spec.pulses_t_s:
+        flag[(t >= t0) & (t < t0 + spec.pulse_length_s)] = THRUSTERS_3_AND_4
+    return flag
+
+
+def true_rates_deg_s(t: np.ndarray, spec: EventSpec) -> np.ndarray:
+    """Programmed body rates (n, 3) [deg/s] before any sensor effect."""
+    wx, wy = transverse_rates_deg_s(t, spec)
+    wz = 360.0 * spin_rate_hz(t, spec)
+    return np.column_stack([wx, wy, wz])
+
+
+def measured_rates_deg_s(t: np.ndarray, spec: EventSpec, rng: np.random.Generator) -> np.ndarray:
+    """Gyro output (n, 3) [deg/s]: true rates + drifting bias + white noise, quantised."""
+    w = true_rates_deg_s(t, spec)
+    for axis, bias in enumerate(spec.bias_deg_s):
+        w[:, axis] += bias.at(t)
+    w += rng.normal(0.0, NOISE_DEG_S, size=w.shape)
+    return np.round(w / QUANTUM_DEG_S) * QUANTUM_DEG_S
+
+
+def downlink_rows(spec: EventSpec, rng: np.random.Generator) -> dict[str, np.ndarray]:
+    """Sample times t [s], rates [deg/s] and flags as the ground receives them.
+
+    Rows inside the gaps are missing; ``n_duplicates`` packets arrive twice (the copy
+    right after the original); ``n_corrupted`` rows carry the saturation code on one axis.
+    """
+    t = np.arange(0.0, DURATION_S, SAMPLE_PERIOD_S)
+    rates = measured_rates_deg_s(t, spec, rng)
+    flag = thruster_flag(t, spec)
+    keep = np.ones(t.size, dtype=bool)
+    for start, end in (spec.long_gap, *spec.short_gaps):
+        keep &= ~((t >= start) & (t < end))
+    idx = np.nonzero(keep)[0]
+    corrupted = np.sort(rng.choice(idx, size=spec.n_corrupted, replace=False))
+    rates[corrupted, rng.integers(0, 3, size=spec.n_corrupted)] = SATURATION_CODE_DEG_S
+    duplicated = np.sort(rng.choice(idx, size=spec.n_duplicates, replace=False))
+    repeat = np.ones(t.size, dtype=np.int64)
+    repeat[duplicated] = 2
+    repeat[~keep] = 0
+    return {
+        "t": np.repeat(t, repeat),
+        "rates_deg_s": np.repeat(rates, repeat, axis=0),
+        "thr": np.repeat(flag, repeat),
+        "duplicated_t": t[duplicated],
+        "corrupted_t": t[corrupted],
+    }
+
+
+# ---- text renderings (pure) -------------------------------------------------------------------
+
+
+def utc_strings(start_utc: str, t: np.ndarray) -> np.ndarray:
+    """ISO 8601 UTC time tags (millisecond precision, 'Z') for t [s] after start_utc."""
+    start = np.datetime64(start_utc.rstrip("Z"), "ms")
+    stamps = start + np.round(t * 1000.0).astype("timedelta64[ms]")
+    return np.char.add(np.datetime_as_string(stamps, unit="ms"), "Z")
+
+
+def utc_at(start_utc: str, t: float) -> str:
+    return str(utc_strings(start_utc, np.array([t]))[0])
+
+
+def render_csv(spec: EventSpec, rows: dict[str, np.ndarray]) -> str:
+    header = [
+        f"# SURROGATE telemetry ({spec.stem}): IKAROS-like gyro rates made by sim.surrogate, seed {SEED}.",
+        "# NOT flight data: no IKAROS flight telemetry is public. Truth: " + f"{spec.stem}.truth.json.",
+        "# columns: utc (ISO 8601 UTC), gyro_x/y/z (deg/s, body frame), thr (thruster flag bit mask, 1)",
+        "utc,gyro_x,gyro_y,gyro_z,thr",
+    ]
+    stamps = utc_strings(spec.start_utc, rows["t"])
+    w = rows["rates_deg_s"]
+    body = [
+        f"{s},{x:.3f},{y:.3f},{z:.3f},{f}"
+        for s, x, y, z, f in zip(stamps, w[:, 0], w[:, 1], w[:, 2], rows["thr"], strict=True)
+    ]
+    return "\n".join(header + body) + "\n"
+
+
+def render_mapping(spec: EventSpec) -> str:
+    return f"""# Mapping for {spec.stem}.csv: SURROGATE telemetry (sim.surrogate), not flight data.
+[file]
+format = "delimited"
+delimiter = ","
+header = true
+comment = "#"
+
+[columns]
+t = "utc"
+wx = "gyro_x"
+wy = "gyro_y"
+wz = "gyro_z"
+
+[time]
+format = "iso8601"
+epoch_utc = "{spec.start_utc}"   # t = 0 at the file's first sample
+
+[units]
+wx = "deg/s"
+wy = "deg/s"
+wz = "deg/s"
+
+[dataset]
+source = "surrogate"
+spacecraft = "IKAROS"
+max_rate_rad_s = 1.0   # the saturation code (3276.7 deg/s) is quarantined
+
+[extra.thruster_flag]
+column = "thr"
+unit = "1"
+"""
+
+
+def truth(spec: EventSpec, rows: dict[str, np.ndarray], seed: int = SEED) -> dict:
+    """What was programmed into the file, for tests and validation tables."""
+    spin_at_event = float(spin_rate_hz(np.array([spec.event_t_s + 10 * spec.spin_time_constant_s]), spec)[0])
+    return {
+        "source": "surrogate",
+        "note": "SURROGATE telemetry made by sim.surrogate; not IKAROS flight data",
+        "generator": "sim.surrogate",
+        "seed": seed,
+        "file": f"{spec.stem}.csv",
+        "mapping": f"{spec.stem}.mapping.toml",
+        "epoch_utc": spec.start_utc,
+        "sample_period_s": SAMPLE_PERIOD_S,
+        "duration_s": DURATION_S,
+        "event": {
+            "name": spec.name,
+            "kind": spec.kind,
+            "t_s": spec.event_t_s,
+            "utc": utc_at(spec.start_utc, spec.event_t_s),
+            "excitation_end_t_s": spec.excitation_end_s,
+            "window_start_s": spec.event_t_s + spec.window_offset_s,
+            "window_duration_s": spec.window_duration_s,
+        },
+        "spin": {
+            "before_hz": spec.spin_before_hz,
+            "after_hz": spec.spin_after_hz,
+            "time_constant_s": spec.spin_time_constant_s,
+            "drift_hz_per_s": spec.spin_drift_hz_per_s,
+            "settled_hz": spin_at_event,
+        },
+        "modes": [
+            {**asdict(m), "f_norm": m.f_hz / spec.spin_after_hz, "reference_t_s": spec.excitation_end_s}
+            for m in spec.modes
+        ],
+        "thruster_pulses_t_s": list(spec.pulses_t_s),
+        "thruster_pulse_length_s": spec.pulse_length_s,
+        "sensor": {
+            "quantum_deg_s": QUANTUM_DEG_S,
+            "noise_deg_s": NOISE_DEG_S,
+            "bias_deg_s": [asdict(b) for b in spec.bias_deg_s],
+        },
+        "gaps_t_s": [list(spec.long_gap)] + [list(g) for g in spec.short_gaps],
+        "duplicated_rows_t_s": rows["duplicated_t"].tolist(),
+        "corrupted_rows_t_s": rows["corrupted_t"].tolist(),
+        "corrupted_value_deg_s": SATURATION_CODE_DEG_S,
+    }
+
+
+def render_events(specs: tuple[EventSpec, ...] = EVENTS) -> str:
+    lines = [
+        "# Event catalogue for the bundled SURROGATE telemetry (sim.surrogate); not flight data.",
+        "# time: utc (ISO 8601) or t (s since the telemetry epoch); window: start offset from the",
+        "# event [s] and duration [s]; axis: the transverse rate whose spectrum the paper shows;",
+        "# telemetry: raw file, relative to this catalogue.",
+    ]
+    for s in specs:
+        lines += [
+            "",
+            "[[event]]",
+            f'name = "{s.name}"',
+            f'kind = "{s.kind}"',
+            f'utc = "{utc_at(s.start_utc, s.event_t_s)}"',
+            f"window_start_s = {s.window_offset_s!r}",
+            f"window_duration_s = {s.window_duration_s!r}",
+            'axis = "wx"',
+            f'telemetry = "{s.stem}.csv"',
+        ]
+    return "\n".join(lines) + "\n"
+
+
+# ---- thin writer ------------------------------------------------------------------------------
+
+
+def write_all(out_dir: Path, specs: tuple[EventSpec, ...] = EVENTS, seed: int = SEED) -> list[Path]:
+    """Write each spec's CSV, mapping and truth, and the event catalogue, into out_dir."""
+    written = []
+    for k, spec in enumerate(specs):
+        rng = np.random.default_rng([seed, k])
+        rows = downlink_rows(spec, rng)
+        for suffix, text in (
+            (".csv", render_csv(spec, rows)),
+            (".mapping.toml", render_mapping(spec)),
+            (".truth.json", json.dumps(truth(spec, rows, seed), indent=2, sort_keys=True) + "\n"),
+        ):
+            path = out_dir / f"{spec.stem}{suffix}"
+            write_text(path, text)
+            written.append(path)
+    path = out_dir / "events.toml"
+    write_text(path, render_events(specs))
+    written.append(path)
+    return written
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description="Write the SURROGATE IKAROS-like telemetry files.")
+    parser.add_argument("--out", type=Path, default=Path("data/ikaros"), help="output folder")
+    args = parser.parse_args(argv)
+    for path in write_all(args.out):
+        print(f"wrote {path} ({path.stat().st_size} bytes)")
+
+
+if __name__ == "__main__":
+    main()
