@@ -61,6 +61,10 @@ def main() -> None:
 _STAGES = [
     ("pipeline.cli.ingest_cmd", "ingest"),
     ("pipeline.cli.fmm_cmd", "fmm"),
+    ("pipeline.cli.events_cmd", "events"),
+    ("pipeline.cli.window_cmd", "window"),
+    ("pipeline.cli.spectrum_cmd", "spectrum"),
+    ("pipeline.cli.peaks_cmd", "peaks"),
 ]
 for _module, _name in _STAGES:
     main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))
