@@ -149,7 +149,8 @@ class Sail:
 
     def corner_azimuths_rad(self) -> tuple[float, ...]:
         """Azimuths of the four corners (tip masses) [rad]."""
-        return tuple(math.radians(self.corner_azimuth_deg + 90.0 * k) for k in range(4))
+        return tuple(math.radians(self.corner_azimuth_deg + 360.0 * k / TIP_MASS_COUNT)
+                     for k in range(TIP_MASS_COUNT))
 
 
 @dataclass(frozen=True)
