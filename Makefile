@@ -8,7 +8,7 @@ SPINSAIL := $(VENV)/bin/spinsail
 STAMP := $(VENV)/.installed-stamp
 OUT := outputs
 
-.PHONY: all venv test validate check data clean bench-ingest bench-plume
+.PHONY: all venv test validate check data clean bench-ingest bench-plume bench-spectrum
 
 all: test
 
@@ -25,10 +25,39 @@ test: $(STAMP)
 	$(PY) -m pytest
 
 # ---- validate: raw files -> ingest -> ... -> outputs/ -------------------------
-validate: $(OUT)/telemetry/sample_gyro.parquet $(OUT)/tables/table2_fmm.csv $(OUT)/figures/fmm_mode_diagram.png
+# Surrogate flight telemetry (data/ikaros, SURROGATE, not flight data): raw -> ingest -> events,
+# window -> spectrum -> peaks (+ matrix-pencil modes) for both events. Every file is listed so that
+# make keeps the intermediates and reruns only what is stale.
+SURROGATE_EVENTS := deployment reorientation
+EVENT_deployment := second_stage_deployment
+EVENT_reorientation := reorientation_thrusters_3_4
+SURROGATE_OUTPUTS := $(foreach e,$(SURROGATE_EVENTS),$(OUT)/telemetry/surrogate_$(e).parquet \
+	$(OUT)/tables/events_detected_surrogate_$(e).toml $(OUT)/windows/surrogate_$(e).parquet \
+	$(OUT)/spectra/surrogate_$(e).parquet $(OUT)/tables/peaks_surrogate_$(e).csv $(OUT)/tables/peaks_surrogate_$(e).json)
 
-$(OUT)/telemetry/sample_gyro.parquet: data/sample/sample_gyro.csv data/sample/sample_gyro.mapping.toml $(STAMP)
-	$(SPINSAIL) ingest $< --mapping data/sample/sample_gyro.mapping.toml --out $@
+validate: $(SURROGATE_OUTPUTS) $(OUT)/tables/table2_fmm.csv $(OUT)/figures/fmm_mode_diagram.png
+
+$(OUT)/telemetry/surrogate_%.parquet: data/ikaros/surrogate_%.csv data/ikaros/surrogate_%.mapping.toml $(STAMP)
+	$(SPINSAIL) ingest $< --mapping data/ikaros/surrogate_$*.mapping.toml --out $@
+
+$(OUT)/tables/events_detected_surrogate_%.toml: $(OUT)/telemetry/surrogate_%.parquet pipeline/events.py pipeline/cli/events_cmd.py
+	$(SPINSAIL) events detect $< --out $@
+
+$(OUT)/windows/surrogate_%.parquet: $(OUT)/telemetry/surrogate_%.parquet data/ikaros/events.toml pipeline/windows.py pipeline/cli/window_cmd.py
+	$(SPINSAIL) window $< --event $(EVENT_$*) --catalogue data/ikaros/events.toml --out $@
+
+$(OUT)/spectra/surrogate_%.parquet: $(OUT)/windows/surrogate_%.parquet pipeline/spectrum.py pipeline/cli/spectrum_cmd.py
+	$(SPINSAIL) spectrum $< --out $@
+
+$(OUT)/tables/peaks_surrogate_%.csv: $(OUT)/spectra/surrogate_%.parquet $(OUT)/windows/surrogate_%.parquet pipeline/peaks.py pipeline/modal.py pipeline/cli/peaks_cmd.py
+	$(SPINSAIL) peaks $< --modal $(OUT)/windows/surrogate_$*.parquet --out $@
+
+$(OUT)/tables/peaks_surrogate_%.json: $(OUT)/spectra/surrogate_%.parquet $(OUT)/windows/surrogate_%.parquet pipeline/peaks.py pipeline/modal.py pipeline/cli/peaks_cmd.py
+	$(SPINSAIL) peaks $< --modal $(OUT)/windows/surrogate_$*.parquet --out $@ > /dev/null
+
+# Regenerates the bundled surrogate files byte for byte (they are committed; validate does not rebuild them).
+data: $(STAMP)
+	$(PY) -m sim.surrogate --out data/ikaros
 
 # FMM: the paper's Table 2 reproduced by one fitted (Nsc, I1/Ix) pair (exit 1 if not), and the mode diagram.
 $(OUT)/tables/table2_fmm.csv: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
@@ -44,5 +73,8 @@ bench-ingest: $(STAMP)
 bench-plume: $(STAMP)
 	$(PY) benchmarks/bench_plume.py
 
+bench-spectrum: $(STAMP)
+	$(PY) benchmarks/bench_spectrum.py
+
 clean:
-	rm -rf $(OUT)/telemetry $(OUT)/figures bench
+	rm -rf $(OUT)/telemetry $(OUT)/windows $(OUT)/spectra $(OUT)/figures bench
