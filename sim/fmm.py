@@ -373,6 +373,8 @@ def invert(peaks: Mapping[str, tuple[float, float]], *, nsc: float | None = None
     """
     if not peaks:
         raise InputError("invert: give at least one measured peak (B0, B1 or B2)")
+    if not (math.isfinite(max_sigma) and max_sigma > 0):
+        raise InputError(f"invert: max_sigma: must be > 0; got {max_sigma!r}")
     names, values, sigmas = [], [], []
     for name, vs in peaks.items():
         if name not in MODE_NAMES:

@@ -310,3 +310,14 @@ def test_cli_invert_json_refusal_and_bad_input():
     assert _run(["fmm", "invert"]).exit_code == 2
     assert _run(["fmm", "invert", "--b0", "0.9"]).exit_code == 2
     assert _run(["fmm", "invert", "--b0", "0.9", "--b0-sigma", "0.01", "--fit-body"]).exit_code == 2
+
+
+def test_cli_invert_fit_body_with_one_ratio_fixed_recovers_the_other():
+    q, nsc, a = 0.6, 1.2, 8.0
+    m = fmm.modes(fmm.FmmParams(q, nsc, a)).as_tuple()
+    r = _run(["fmm", "invert", "--fit-body", "--nsc", repr(nsc), "--json",
+              "--b1", repr(m[1]), "--b1-sigma", "1e-6", "--b2", repr(m[2]), "--b2-sigma", "1e-6"])
+    assert r.exit_code == 0, r.output
+    out = json.loads(r.output)
+    assert out["fitted"] == ["i2_over_i1", "i1_over_ix"] and out["nsc"] == nsc
+    assert (out["i2_over_i1"], out["i1_over_ix"]) == pytest.approx((q, a), rel=1e-6)

@@ -258,7 +258,8 @@ def _mode_diagram(rows, nsc, i1_ix, source, png_path: Path) -> None:
 @click.option("--config", type=click.Path(path_type=Path), help="Fix Nsc and I1/Ix from this spacecraft TOML.")
 @click.option("--nsc", type=float, help="Fix Nsc = Iz/Ix (dimensionless).")
 @click.option("--i1-ix", type=float, help="Fix I1/Ix (dimensionless).")
-@click.option("--fit-body", is_flag=True, help="Fit Nsc and I1/Ix too (needs all three peaks).")
+@click.option("--fit-body", is_flag=True, help="Fit Nsc and I1/Ix too (needs all three peaks), or the one of "
+              "them not fixed by --nsc / --i1-ix (needs two).")
 @click.option("--max-sigma", type=float, default=3.0, show_default=True,
               help="Refuse if the best FMM misses a peak by more than this many sigma.")
 @click.option("--json", "as_json", is_flag=True, help="Print the estimate as JSON.")
@@ -279,10 +280,12 @@ def invert_cmd(b0, b0_sigma, b1, b1_sigma, b2, b2_sigma, config, nsc, i1_ix, fit
     if not (math.isfinite(max_sigma) and max_sigma > 0):
         raise InputError(f"--max-sigma: must be > 0; got {max_sigma!r}")
     if fit_body:
-        if config is not None or nsc is not None or i1_ix is not None:
-            raise InputError("fmm invert: --fit-body fits Nsc and I1/Ix; do not also fix them")
-        fixed_nsc = fixed_a = None
-        source = "fitted"
+        if config is not None:
+            raise InputError("fmm invert: --fit-body fits the body ratios; do not also give --config")
+        if nsc is not None and i1_ix is not None:
+            raise InputError("fmm invert: --fit-body with both --nsc and --i1-ix fixed leaves nothing to fit")
+        fixed_nsc, fixed_a = nsc, i1_ix  # one of them may stay fixed
+        source = "command line" if (nsc is not None or i1_ix is not None) else "fitted"
     else:
         fixed_nsc, fixed_a, source = _body_ratios(config, nsc, i1_ix)
     try:
