@@ -1,0 +1,142 @@
+"""`spinsail mpm`: run the Multi Particle Model and its physical checks."""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from dataclasses import asdict
+from pathlib import Path
+
+import click
+import numpy as np
+from tqdm import tqdm
+
+from ingest.canonical import read_telemetry
+from pipeline.cli import CheckFailed
+from sim.config import load_config
+from sim.mpm import checks
+from sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
+from sim.mpm.stage import RunDiverged, RunInterrupted, describe, prepare, run_to_files
+
+DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
+
+
+@click.group()
+def mpm() -> None:
+    """Multi Particle Model: mass-spring sail, rigid main body, Runge-Kutta-Gill (paper section 2.3)."""
+
+
+@mpm.command()
+@click.argument("config", type=click.Path(path_type=Path))
+@click.option("--scenario", "scenario_name", required=True,
+              help="Scenario name in the scenario file (rigid_check, deployment, free_oscillation).")
+@click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
+              show_default=True, help="Scenario TOML file.")
+@click.option("--out", type=click.Path(path_type=Path), required=True,
+              help="Canonical telemetry Parquet to write (t [s], wx, wy, wz [rad/s], body frame); "
+                   "sidecars RUN.diag.parquet and RUN.snapshots.npz go beside it.")
+@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
+@click.option("--duration-s", type=float, help="Override: simulated span [s].")
+@click.option("--stiffness-scale", type=float, help="Override: factor on membrane E h and tether EA [1].")
+@click.option("--sample-rate-hz", type=float, help="Override: telemetry sample rate [Hz].")
+@click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
+@click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
+@click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
+def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, sample_rate_hz,
+        resume, no_progress, as_json) -> None:
+    """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
+    sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
+                        duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
+    p = prepare(config, sc)
+    if not as_json:
+        for line in describe(p):
+            click.echo(line)
+    start_wall = time.perf_counter()
+    bar = tqdm(total=sc.duration_s, unit="sim s", disable=no_progress or as_json, dynamic_ncols=True,
+               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s sim [{elapsed}<{remaining}, {rate_fmt}]")
+    last = [0.0]
+
+    def on_sample(t: float) -> None:
+        bar.update(t - last[0])
+        last[0] = t
+
+    try:
+        run_to_files(p, out, resume=resume, on_sample=on_sample)
+    except RunInterrupted as exc:
+        bar.close()
+        click.echo(f"spinsail mpm: {exc}", err=True)
+        raise SystemExit(130) from None
+    except RunDiverged as exc:
+        bar.close()
+        raise CheckFailed(str(exc)) from None
+    bar.close()
+    wall = time.perf_counter() - start_wall
+    summary = {"out": str(out), "scenario": sc.name, "particles": p.model.n_particles, "dt_s": p.dt_s,
+               "simulated_s": sc.duration_s, "wall_s": wall}
+    if as_json:
+        click.echo(json.dumps(summary))
+    else:
+        click.echo(f"wrote {out} ({sc.duration_s:g} s simulated in {wall:.1f} s wall)")
+
+
+def _print(results: list[checks.CheckResult], as_json: bool) -> None:
+    if as_json:
+        click.echo(json.dumps([asdict(r) for r in results]))
+        return
+    width = max(len(r.name) for r in results)
+    click.echo(f"{'check':<{width}}  {'value':>10}  {'bar':>8}  result  detail")
+    for r in results:
+        click.echo(f"{r.name:<{width}}  {r.value:10.3g}  {r.bar:8.1g}  {'PASS' if r.passed else 'FAIL':6}  "
+                   f"{r.detail} [{r.unit}]")
+
+
+@mpm.command()
+@click.option("--config", type=click.Path(path_type=Path), default=DEFAULT_CONFIG, show_default=True,
+              help="Spacecraft TOML.")
+@click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
+              show_default=True, help="Scenario TOML file.")
+@click.option("--convergence", is_flag=True,
+              help="Also run the stiffness convergence sweep of free_oscillation (minutes).")
+@click.option("--scales", default="0.01,0.03,0.1", show_default=True,
+              help="Stiffness scales [1] of the convergence sweep, comma separated.")
+@click.option("--sweep-resolution", type=int, default=8, show_default=True,
+              help="Mesh resolution of the convergence sweep (radial lines per quarter).")
+@click.option("--run", "run_path", type=click.Path(path_type=Path),
+              help="A deployment run's telemetry: check its B0 against the FMM's.")
+@click.option("--refined", "refined_path", type=click.Path(path_type=Path),
+              help="The same deployment on a finer mesh: check B0 moves < 1 %.")
+@click.option("--settle-s", type=float, default=500.0, show_default=True,
+              help="Deployment spectra start this long after release [s].")
+@click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
+def check(config, scenarios_path, convergence, scales, sweep_resolution, run_path, refined_path, settle_s,
+          as_json) -> None:
+    """Run the MPM's physical checks and print them; exit 1 if any fails."""
+    craft = load_config(config)
+    geom = geometry_from_spacecraft(craft)
+    spin = craft.spin_rate_hz
+    results = [checks.check_kernel_agreement(geom, spin)]
+    results += checks.check_conservation(geom, spin)
+    results.append(checks.check_rigid_nutation(geom, load_scenario("rigid_check", scenarios_path), spin))
+    if convergence:
+        sc = with_overrides(load_scenario("free_oscillation", scenarios_path), resolution=sweep_resolution)
+        values = tuple(float(v) for v in scales.split(","))
+        results += checks.check_stiffness_convergence(checks.stiffness_sweep(geom, sc, spin, values))
+    if run_path is not None:
+        fmm = checks.fmm_of_config(craft)
+        b0 = {}
+        for label, path in (("default", run_path), ("refined", refined_path)):
+            if path is None:
+                continue
+            frame, _ = read_telemetry(path)
+            b0[label], f_spin = checks.deployment_b0(frame["t"].to_numpy(), frame["wx"].to_numpy(),
+                                                      frame["wz"].to_numpy(), fmm["paper"][0], settle_s)
+        res = checks.check_deployment(b0["default"], fmm["paper"][0])
+        results.append(checks.CheckResult(res.name, res.value, res.bar, res.unit, res.passed,
+                                          res.detail + f"; exact hinged-line FMM B0 {fmm['exact'][0]:.4f}"))
+        if "refined" in b0:
+            results.append(checks.check_refinement(b0["default"], b0["refined"]))
+    _print(results, as_json)
+    failed = [r.name for r in results if not r.passed]
+    if failed:
+        raise CheckFailed(", ".join(failed))

@@ -1,0 +1,184 @@
+"""The MPM's physical checks (``spinsail mpm check``): each returns :class:`CheckResult` records.
+
+- kernel agreement: numba and numpy give the same trajectory (1e-10);
+- conservation: without damping, angular momentum to 1e-6 relative, energy bounded;
+- rigid limit: with a stiff sail the body nutates at (J - I)/I times the spin (0.5 %);
+- stiffness convergence: B0, B1, B2 of the free oscillation do not move (1 %) when the
+  reduced in-plane stiffness is raised towards the physical value;
+- deployment: B0 of a deployment run within 2 % of the FMM's B0; mesh refinement moves
+  it by less than 1 %.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from sim.fmm import modes, params_from_mass
+from sim.mass import mass_properties
+from sim.mpm import forces, kernel
+from sim.mpm.analysis import band_peak, fmm_modes_of_mesh, relative_drift, rigid_nutation, sine_frequency
+from sim.mpm.mesh import SailGeometry, build_mesh
+from sim.mpm.run import integrate, steps_per_sample
+from sim.mpm.scenario import Scenario, build_model, initial_state
+
+KERNEL_AGREEMENT_TOL = 1e-10  # issue 5: max |y_numba - y_numpy| / max |y|
+ANGULAR_MOMENTUM_TOL = 1e-6  # issue 5: relative, without damping
+ENERGY_BOUND_TOL = 1e-3  # "bounded": RK-Gill is slightly dissipative; relative to the kinetic energy
+RIGID_NUTATION_TOL = 5e-3  # issue 5: 0.5 %
+CONVERGENCE_TOL = 1e-2  # B0, B1, B2 move < 1 % when stiffness is raised
+DEPLOYMENT_B0_TOL = 2e-2  # issue 5: within 2 % of the FMM's B0
+REFINEMENT_TOL = 1e-2  # issue 5: mesh refinement moves the peak < 1 %
+# Mode bands [multiples of the spin rate] for picking B0, B1, B2 in an MPM spectrum: each
+# FMM mode times (1 -+ this), narrower than the gaps between the modes of physics.md's Table 2 row.
+MODE_BAND = 0.15
+
+
+@dataclass(frozen=True)
+class CheckResult:
+    name: str
+    value: float
+    bar: float
+    unit: str
+    passed: bool
+    detail: str = ""
+
+
+def _small_scenario(**kw) -> Scenario:
+    base = dict(name="check", resolution=4, stiffness_scale=0.01, damping_ratio=0.0, safety_factor=0.8,
+                transverse_rate_rad_s=0.005, deflection_rad=0.01, compression_alpha=0.01)
+    base.update(kw)
+    return Scenario(**base)
+
+
+def check_kernel_agreement(geom: SailGeometry, spin_rate_hz: float, nsteps: int = 400) -> CheckResult:
+    """numba kernel vs numpy reference over ``nsteps`` RK-Gill steps of a small damped mesh."""
+    sc = _small_scenario(damping_ratio=0.05)
+    mesh = build_mesh(geom, sc.resolution)
+    model = build_model(mesh, sc)
+    y0, _ = initial_state(mesh, sc, spin_rate_hz)
+    dt = forces.stable_step(model, sc.safety_factor)
+    ext = np.random.default_rng(0).normal(0.0, 1e-4, (model.n_particles, 3))  # exercise the external hook
+    a = forces.advance(y0, dt, nsteps, model, ext, np.array([1e-3, 0, 0]), np.array([0, 1e-3, 0]))
+    b = kernel.advance(y0, dt, nsteps, model, ext, np.array([1e-3, 0, 0]), np.array([0, 1e-3, 0]))
+    err = float(np.max(np.abs(a - b)) / np.max(np.abs(a)))
+    return CheckResult("kernel_matches_numpy", err, KERNEL_AGREEMENT_TOL, "relative", err <= KERNEL_AGREEMENT_TOL,
+                       f"{nsteps} steps of {dt * 1e3:.3g} ms, {model.n_particles} particles")
+
+
+def conservation_run(geom: SailGeometry, spin_rate_hz: float, duration_s: float = 200.0,
+                     resolution: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(t, H (n, 3), E (n,)) of an undamped small mesh released with deflection and nutation."""
+    sc = _small_scenario(resolution=resolution)
+    mesh = build_mesh(geom, sc.resolution)
+    model = build_model(mesh, sc)
+    y0, _ = initial_state(mesh, sc, spin_rate_hz)
+    nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0)
+    ts, hs, es = [0.0], [forces.angular_momentum(y0, model)], [sum(forces.energy(y0, model))]
+    for t, y in integrate(model, y0, dt, nsps, int(duration_s)):
+        ts.append(t)
+        hs.append(forces.angular_momentum(y, model))
+        es.append(sum(forces.energy(y, model)))
+    return np.asarray(ts), np.asarray(hs), np.asarray(es)
+
+
+def check_conservation(geom: SailGeometry, spin_rate_hz: float, duration_s: float = 200.0) -> list[CheckResult]:
+    t, h, e = conservation_run(geom, spin_rate_hz, duration_s)
+    dh = relative_drift(h)
+    de = relative_drift(e)
+    return [CheckResult("angular_momentum_conserved", dh, ANGULAR_MOMENTUM_TOL, "relative",
+                        dh <= ANGULAR_MOMENTUM_TOL, f"undamped, {t[-1]:g} s"),
+            CheckResult("energy_bounded", de, ENERGY_BOUND_TOL, "relative", de <= ENERGY_BOUND_TOL,
+                        f"undamped, {t[-1]:g} s")]
+
+
+def _simulate(geom: SailGeometry, sc: Scenario, spin_rate_hz: float):
+    mesh = build_mesh(geom, sc.resolution, split_quadrants=sc.split_quadrants)
+    model = build_model(mesh, sc)
+    y0, _ = initial_state(mesh, sc, spin_rate_hz)
+    nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0 / sc.sample_rate_hz)
+    ts, ws = [], []
+    y = y0
+    for t, y in integrate(model, y0, dt, nsps, int(round(sc.duration_s * sc.sample_rate_hz))):
+        ts.append(t)
+        ws.append(y[-3:].copy())
+    return mesh, model, np.asarray(ts), np.asarray(ws), y
+
+
+def check_rigid_nutation(geom: SailGeometry, sc: Scenario, spin_rate_hz: float) -> CheckResult:
+    """Body-frame nutation of the stiff-sail scenario vs (J - I)/I times the measured spin."""
+    mesh, model, t, w, y = _simulate(geom, sc, spin_rate_hz)
+    keep = t >= 0.25 * t[-1]  # after the start-up stretch has damped
+    spin = float(np.mean(w[keep, 2]))
+    x = y[:3 * model.n_particles].reshape(-1, 3) - y[6 * model.n_particles:6 * model.n_particles + 3]
+    expected = rigid_nutation(mesh, x) * spin / (2 * math.pi)
+    f0, _ = band_peak(t[keep], w[keep, 0], 0.5 * expected, 1.5 * expected)
+    f = sine_frequency(t[keep], w[keep, 0], f0)
+    err = abs(f / expected - 1.0)
+    return CheckResult("rigid_limit_nutation_rate", err, RIGID_NUTATION_TOL, "relative", err <= RIGID_NUTATION_TOL,
+                       f"measured {f:.6g} Hz, (J - I)/I * spin = {expected:.6g} Hz")
+
+
+def mode_peaks(t: np.ndarray, wx: np.ndarray, spin_hz: float, fmm: tuple[float, float, float]
+               ) -> tuple[float, float, float]:
+    """B0, B1, B2 [multiples of the spin] measured as the highest wx peak near each FMM mode."""
+    out = []
+    for b in fmm:
+        f, _ = band_peak(t, wx, (1 - MODE_BAND) * b * spin_hz, (1 + MODE_BAND) * b * spin_hz)
+        out.append(f / spin_hz)
+    return tuple(out)
+
+
+def stiffness_sweep(geom: SailGeometry, sc: Scenario, spin_rate_hz: float, scales: tuple[float, ...]
+                    ) -> list[tuple[float, tuple[float, float, float]]]:
+    """(scale, (B0, B1, B2)) of the free-oscillation scenario at each in-plane stiffness scale."""
+    out = []
+    for s in scales:
+        mesh, model, t, w, _ = _simulate(geom, replace(sc, stiffness_scale=s), spin_rate_hz)
+        keep = t >= 0.1 * t[-1]
+        spin = float(np.mean(w[keep, 2])) / (2 * math.pi)
+        out.append((s, mode_peaks(t[keep], w[keep, 0], spin, fmm_modes_of_mesh(mesh))))
+    return out
+
+
+def check_stiffness_convergence(sweep: list[tuple[float, tuple[float, float, float]]]) -> list[CheckResult]:
+    """Largest relative move of each mode against the stiffest run of the sweep."""
+    ref_scale, ref = max(sweep, key=lambda r: r[0])
+    results = []
+    for k, name in enumerate(("B0", "B1", "B2")):
+        moves = [abs(b[k] / ref[k] - 1.0) for s, b in sweep]
+        worst = max(moves)
+        detail = ", ".join(f"scale {s:g}: {b[k]:.4f}" for s, b in sweep)
+        results.append(CheckResult(f"stiffness_convergence_{name}", worst, CONVERGENCE_TOL, "relative",
+                                   worst <= CONVERGENCE_TOL, detail))
+    return results
+
+
+def deployment_b0(t: np.ndarray, wx: np.ndarray, wz: np.ndarray, b0_fmm: float, settle_s: float
+                  ) -> tuple[float, float]:
+    """(B0 [multiples of the spin], spin [Hz]) of a deployment run after ``settle_s``."""
+    keep = t >= settle_s
+    spin = float(np.mean(wz[keep])) / (2 * math.pi)
+    f, _ = band_peak(t[keep], wx[keep], (1 - MODE_BAND) * b0_fmm * spin, (1 + MODE_BAND) * b0_fmm * spin)
+    return f / spin, spin
+
+
+def fmm_of_config(craft) -> dict[str, tuple[float, float, float]]:
+    """FMM modes of the config's own mass model: the paper's form and the exact hinged-line form."""
+    mp = mass_properties(craft)
+    return {"paper": modes(params_from_mass(mp)).as_tuple(),
+            "exact": modes(params_from_mass(mp, exact=True)).as_tuple()}
+
+
+def check_deployment(b0_mpm: float, b0_fmm: float) -> CheckResult:
+    err = abs(b0_mpm / b0_fmm - 1.0)
+    return CheckResult("deployment_b0_matches_fmm", err, DEPLOYMENT_B0_TOL, "relative", err <= DEPLOYMENT_B0_TOL,
+                       f"MPM B0 {b0_mpm:.4f}, FMM B0 {b0_fmm:.4f} (paper: MPM 0.878, FMM 0.884)")
+
+
+def check_refinement(b0_default: float, b0_refined: float) -> CheckResult:
+    err = abs(b0_refined / b0_default - 1.0)
+    return CheckResult("mesh_refinement_b0", err, REFINEMENT_TOL, "relative", err <= REFINEMENT_TOL,
+                       f"B0 {b0_default:.4f} -> {b0_refined:.4f}")

@@ -1,0 +1,254 @@
+"""The MPM sail mesh: particles, springs and tethers from plain geometric parameters.
+
+The square membrane (corners at ``half_diagonal_m`` from the spin axis, a
+circular hole of radius ``attachment_radius_m``) is meshed on a polar-square
+grid: ``4 * resolution`` radial lines from the hole to the square's edge, each
+cut into ``resolution`` equal segments. Radial lines are mesh lines (the FMM's
+hinged lines, physics.md section 1), the corners are nodes and the hole's edge
+is a circle. Each grid cell is split into two triangles; the springs are the
+triangles' edges.
+
+With ``split_quadrants`` the membrane is four quarter panels, each carrying
+one corner and its tip mass, with the seams between them (the radial lines to
+the edge midpoints) duplicated and not joined: the second-stage deployment
+needs panels that can be gathered into the first stage's cross independently.
+
+Masses are lumped: each triangle gives a third of its membrane mass to each
+vertex; patches (solar cells, steering devices) are sampled on a fine grid of
+points whose mass is shared bilinearly among the four nodes of the grid cell
+holding the point; tip masses sit on the corner nodes; each tether is a
+four-legged bridle (see ``build_mesh``) and half of each leg's mass goes to
+its membrane node, half to the main body.
+
+Spring constants (eq. 16's K) follow from virtual work on each triangle with
+a diagonal elasticity: the stress along a spring depends only on the strain
+along it, the element's volume is shared equally by its three edges, and the
+one modulus is fixed by matching the continuum's strain energy under an
+isotropic in-plane strain, E/(1 - nu) per unit of 2 V eps^2 / 2. That gives a
+triangle's contribution ``k_i = 2 E h A / (3 (1 - nu) L_i^2)`` to edge i.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+# Patches are sampled on this many points per side to lump their mass; fine
+# enough that the lumped first and second moments do not depend on it.
+PATCH_SAMPLES_PER_SIDE = 24
+
+
+@dataclass(frozen=True)
+class PatchGeometry:
+    """One rectangle of extra areal mass along a ray (all copies listed separately)."""
+
+    azimuth_rad: float
+    r_in_m: float
+    r_out_m: float
+    width_m: float
+    areal_density_kg_m2: float
+
+
+@dataclass(frozen=True)
+class SailGeometry:
+    """Plain geometric and mass parameters of the craft, as the MPM needs them (SI)."""
+
+    half_diagonal_m: float
+    corner_azimuth_rad: float
+    attachment_radius_m: float
+    membrane_areal_density_kg_m2: float
+    membrane_eh_n_m: float  # Young's modulus times thickness [N/m]
+    poisson_ratio: float
+    tip_mass_kg: float
+    patches: tuple[PatchGeometry, ...]
+    tether_count: int
+    tether_mass_kg: float
+    tether_axial_stiffness_n: float  # EA [N]
+    body_mass_kg: float
+    body_radius_m: float
+    body_height_m: float
+    body_ix_kg_m2: float
+    body_iz_kg_m2: float
+
+
+@dataclass(frozen=True)
+class Mesh:
+    """The particles, springs and tethers of one MPM model (reference, deployed configuration)."""
+
+    x0: np.ndarray  # (N, 3) particle positions [m], sail plane z = 0
+    mass: np.ndarray  # (N,) particle masses [kg]
+    triangles: np.ndarray  # (T, 3) particle indices
+    springs: np.ndarray  # (S, 2) particle indices
+    spring_l0: np.ndarray  # (S,) natural lengths [m]
+    spring_k: np.ndarray  # (S,) spring constants at full membrane stiffness [N/m]
+    quadrant: np.ndarray  # (N,) quarter panel 0..3 of each particle
+    arm_azimuth_rad: np.ndarray  # (4,) azimuth of each panel's corner (its arm in the cross)
+    ring: np.ndarray  # (N,) radial index, 0 at the hole's edge
+    corner_nodes: np.ndarray  # (4,) the tip-mass particles
+    tether_node: np.ndarray  # (n_legs,) membrane end of each tether leg
+    tether_attach_b: np.ndarray  # (n_legs, 3) body end of each leg, body frame [m]
+    tether_l0: np.ndarray  # (n_legs,) [m]
+    tether_k: np.ndarray  # (n_legs,) (EA / 2) / L0 [N/m]
+    body_mass_kg: float  # including the tethers' body halves
+    body_inertia_kg_m2: np.ndarray  # (3,) principal inertia (Ix, Iy, Iz) incl. tether halves
+    attachment_radius_m: float
+
+
+def square_edge_radius(theta: np.ndarray, half_diagonal: float, corner_azimuth: float) -> np.ndarray:
+    """Distance [m] from the centre to the square's edge along azimuth ``theta`` [rad]."""
+    # Angle from the nearest edge normal (normals lie half-way between corners).
+    d = np.mod(theta - corner_azimuth, math.pi / 2) - math.pi / 4
+    return half_diagonal / math.sqrt(2.0) / np.cos(d)
+
+
+def _grid_point(g: SailGeometry, s: np.ndarray, theta: np.ndarray) -> np.ndarray:
+    r_edge = square_edge_radius(theta, g.half_diagonal_m, g.corner_azimuth_rad)
+    r = g.attachment_radius_m + s * (r_edge - g.attachment_radius_m)
+    return np.stack([r * np.cos(theta), r * np.sin(theta), np.zeros_like(r)], axis=-1)
+
+
+def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = False) -> Mesh:
+    """Mesh the sail of ``g`` with ``4 * resolution`` radial lines and ``resolution`` rings of cells.
+
+    ``resolution`` must be even (>= 2) so that the edge midpoints, where the
+    quarter panels meet, are radial lines of the grid. The particle count is
+    ``(resolution + 1) * 4 * resolution`` (plus ``4 * (resolution + 1)`` seam
+    duplicates with ``split_quadrants``).
+    """
+    if resolution < 2 or resolution % 2:
+        raise ValueError(f"resolution must be an even integer >= 2; got {resolution}")
+    n = resolution
+    n_theta = 4 * n
+    n_ring = n + 1
+    half = n // 2
+    # Node keys: (ring i, global column j in [0, n_theta)) for a continuous membrane;
+    # split panels own their seam columns, so the key carries the panel as well.
+    ids: dict[tuple[int, int, int], int] = {}
+    s_list, th_list, quad_list, ring_list = [], [], [], []
+
+    def node(q: int, i: int, jl: int) -> int:
+        j = q * n - half + jl  # global column, may be negative or >= n_theta before wrapping
+        jw = j % n_theta
+        key = (q if split_quadrants else -1, i, jw)
+        if key not in ids:
+            ids[key] = len(s_list)
+            s_list.append(i / n)
+            th_list.append(g.corner_azimuth_rad + 2 * math.pi * j / n_theta)
+            quad_list.append(q)
+            ring_list.append(i)
+        return ids[key]
+
+    tris = []
+    for q in range(4):
+        for i in range(n):
+            for jl in range(n):
+                a, b = node(q, i, jl), node(q, i, jl + 1)
+                c, d = node(q, i + 1, jl), node(q, i + 1, jl + 1)
+                # Mirror the cell diagonal about the panel's centre line so each panel is symmetric.
+                if jl < half:
+                    tris += [(a, b, c), (b, d, c)]
+                else:
+                    tris += [(a, b, d), (a, d, c)]
+    s = np.asarray(s_list)
+    theta = np.asarray(th_list)
+    x0 = _grid_point(g, s, theta)
+    triangles = np.asarray(tris, dtype=np.int64)
+    n_p = len(x0)
+
+    # Membrane mass and spring constants by triangle.
+    p0, p1, p2 = x0[triangles[:, 0]], x0[triangles[:, 1]], x0[triangles[:, 2]]
+    area = 0.5 * np.linalg.norm(np.cross(p1 - p0, p2 - p0), axis=1)
+    mass = np.zeros(n_p)
+    for c in range(3):
+        np.add.at(mass, triangles[:, c], g.membrane_areal_density_kg_m2 * area / 3.0)
+    edges = np.concatenate([triangles[:, [0, 1]], triangles[:, [1, 2]], triangles[:, [2, 0]]])
+    edge_area = np.concatenate([area, area, area])
+    edges = np.sort(edges, axis=1)
+    springs, inverse = np.unique(edges, axis=0, return_inverse=True)
+    inverse = inverse.ravel()
+    l0 = np.linalg.norm(x0[springs[:, 1]] - x0[springs[:, 0]], axis=1)
+    k = np.zeros(len(springs))
+    np.add.at(k, inverse, 2.0 * g.membrane_eh_n_m * edge_area / (3.0 * (1.0 - g.poisson_ratio)))
+    k /= l0**2
+
+    # Patches: bilinear lumping of sample points on the (s, theta) grid.
+    for p in g.patches:
+        m = PATCH_SAMPLES_PER_SIDE
+        u = (np.arange(m) + 0.5) / m
+        along = p.r_in_m + u * (p.r_out_m - p.r_in_m)
+        across = (u - 0.5) * p.width_m
+        aa, cc = np.meshgrid(along, across, indexing="ij")
+        px = aa * math.cos(p.azimuth_rad) - cc * math.sin(p.azimuth_rad)
+        py = aa * math.sin(p.azimuth_rad) + cc * math.cos(p.azimuth_rad)
+        dm = p.areal_density_kg_m2 * p.width_m * (p.r_out_m - p.r_in_m) / px.size
+        _lump_points(g, n, px.ravel(), py.ravel(), dm, ids, split_quadrants, mass)
+
+    quadrant = np.asarray(quad_list, dtype=np.int64)
+    ring = np.asarray(ring_list, dtype=np.int64)
+    corner_nodes = np.asarray([node(q, n, half) for q in range(4)], dtype=np.int64)
+    mass[corner_nodes] += g.tip_mass_kg
+    arm = g.corner_azimuth_rad + np.arange(4) * math.pi / 2
+
+    # Tethers: evenly spaced from the corner azimuths. Each is a bridle of four legs, from
+    # the top and bottom edges of the body's rim to the two hole-edge nodes either side of
+    # its azimuth: both nodes are then held in 3-D, so a panel flaps about the tangential
+    # line through them (the FMM's hinge at ra) and cannot swing in-plane about one point.
+    inner = np.nonzero(ring == 0)[0]
+    spread = max(1, round(n / 8))  # columns either side: about +-11 degrees
+    t_node, t_att = [], []
+    for t in range(g.tether_count):
+        phi = g.corner_azimuth_rad + 2 * math.pi * t / g.tether_count
+        for side in (-1, 1):
+            target = phi + side * spread * 2 * math.pi / n_theta
+            dphi = np.abs(np.angle(np.exp(1j * (theta[inner] - target))))
+            node_id = int(inner[np.argmin(dphi)])
+            for z in (0.5 * g.body_height_m, -0.5 * g.body_height_m):
+                t_node.append(node_id)
+                t_att.append((g.body_radius_m * math.cos(phi), g.body_radius_m * math.sin(phi), z))
+    t_node_a = np.asarray(t_node, dtype=np.int64)
+    t_att_a = np.asarray(t_att, dtype=np.float64).reshape(-1, 3)
+    t_l0 = np.linalg.norm(x0[t_node_a] - t_att_a, axis=1) if len(t_node) else np.zeros(0)
+    # A leg carries a quarter of its tether's mass; the two legs to one node share its EA.
+    t_k = 0.5 * g.tether_axial_stiffness_n / t_l0 if len(t_node) else np.zeros(0)
+    leg_mass = 0.25 * g.tether_mass_kg
+    np.add.at(mass, t_node_a, 0.5 * leg_mass)
+    body_mass = g.body_mass_kg + 0.5 * leg_mass * t_node_a.size
+    half_t = 0.5 * leg_mass
+    ix = g.body_ix_kg_m2 + half_t * float(np.sum(t_att_a[:, 1] ** 2 + t_att_a[:, 2] ** 2))
+    iy = g.body_ix_kg_m2 + half_t * float(np.sum(t_att_a[:, 0] ** 2 + t_att_a[:, 2] ** 2))
+    iz = g.body_iz_kg_m2 + half_t * float(np.sum(t_att_a[:, 0] ** 2 + t_att_a[:, 1] ** 2))
+    return Mesh(x0=x0, mass=mass, triangles=triangles, springs=springs.astype(np.int64), spring_l0=l0,
+                spring_k=k, quadrant=quadrant, arm_azimuth_rad=arm, ring=ring, corner_nodes=corner_nodes,
+                tether_node=t_node_a, tether_attach_b=t_att_a, tether_l0=t_l0, tether_k=t_k,
+                body_mass_kg=body_mass, body_inertia_kg_m2=np.array([ix, iy, iz]),
+                attachment_radius_m=g.attachment_radius_m)
+
+
+def _lump_points(g: SailGeometry, n: int, px: np.ndarray, py: np.ndarray, dm: float,
+                 ids: dict, split: bool, mass: np.ndarray) -> None:
+    """Add mass ``dm`` at each point, shared bilinearly among its grid cell's four nodes."""
+    n_theta = 4 * n
+    half = n // 2
+    theta = np.arctan2(py, px)
+    r = np.hypot(px, py)
+    r_edge = square_edge_radius(theta, g.half_diagonal_m, g.corner_azimuth_rad)
+    s = np.clip((r - g.attachment_radius_m) / (r_edge - g.attachment_radius_m), 0.0, 1.0) * n
+    jf = np.mod(theta - g.corner_azimuth_rad, 2 * math.pi) / (2 * math.pi) * n_theta
+    for si, ji in zip(s, jf):
+        i0 = min(int(si), n - 1)
+        j0 = int(ji) % n_theta
+        fs, fj = si - i0, ji - int(ji)
+        # The panel owning column j0's cell: cells j0..j0+1 lie within one panel.
+        q = ((j0 + half) // n) % 4
+        jl0 = (j0 + half) % n
+        for di, wi in ((0, 1 - fs), (1, fs)):
+            for dj, wj in ((0, 1 - fj), (1, fj)):
+                key = _key(q, i0 + di, jl0 + dj, n, split)
+                mass[ids[key]] += dm * wi * wj
+
+
+def _key(q: int, i: int, jl: int, n: int, split: bool) -> tuple[int, int, int]:
+    """The node key of ``build_mesh`` for panel q's local column jl on ring i."""
+    return (q if split else -1, i, (q * n - n // 2 + jl) % (4 * n))

@@ -1,0 +1,73 @@
+"""Time stepping in chunks, with the samples and diagnostics a run records.
+
+:func:`integrate` is a generator: it advances the state one output sample at
+a time (many fixed Runge-Kutta-Gill steps per sample, in the compiled
+kernel) and yields ``(t, y)`` after each, so that the caller (the CLI's
+stage runner) owns progress bars, checkpoints and files. External forces (the
+thruster plume, issue 6) come from a callback ``external(t, y) -> (ext_f,
+ext_body_f, ext_body_torque_b)`` evaluated at the start of each sample
+interval and held over it (zero-order hold); choose a sample rate that
+resolves the forcing.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Callable, Iterator
+
+import numpy as np
+
+from sim.mpm import kernel
+from sim.mpm.forces import Model, angular_momentum, energy, unpack
+
+External = Callable[[float, np.ndarray], tuple]
+
+
+class NonFiniteState(RuntimeError):
+    """The state went non-finite (unstable step or a blow-up); ``t`` is the last good time [s]."""
+
+    def __init__(self, t: float):
+        super().__init__(f"the MPM state became non-finite after t = {t:.6g} s")
+        self.t = t
+
+
+def steps_per_sample(dt_max: float, sample_period: float) -> tuple[int, float]:
+    """(steps per sample, step [s]): the largest step <= ``dt_max`` that divides the sample period."""
+    n = max(1, math.ceil(sample_period / dt_max - 1e-12))
+    return n, sample_period / n
+
+
+def integrate(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample: int, n_samples: int,
+              t0: float = 0.0, external: External | None = None, parallel: bool = False
+              ) -> Iterator[tuple[float, np.ndarray]]:
+    """Yield ``(t, y)`` after each of ``n_samples`` intervals of ``nsteps_per_sample`` steps of ``dt``."""
+    y = np.array(y0, dtype=np.float64, copy=True)
+    t = t0
+    for i in range(1, n_samples + 1):
+        ext = external(t, y) if external is not None else (None, None, None)
+        y_new = kernel.advance(y, dt, nsteps_per_sample, model, *ext, parallel=parallel)
+        if not np.all(np.isfinite(y_new)):
+            raise NonFiniteState(t)
+        y = y_new
+        t = t0 + i * nsteps_per_sample * dt
+        yield t, y
+
+
+def diagnostics_row(t: float, y: np.ndarray, model: Model, corner_nodes: np.ndarray) -> dict[str, float]:
+    """One diagnostics record: angular momentum, energies, tip radius, body rates."""
+    h = angular_momentum(y, model)
+    kin, ela = energy(y, model)
+    x, _, r, _, _, w = unpack(y, model.n_particles)
+    tip = np.hypot(x[corner_nodes, 0] - r[0], x[corner_nodes, 1] - r[1])
+    return {"t": t, "hx": h[0], "hy": h[1], "hz": h[2], "h_norm": float(np.linalg.norm(h)),
+            "kinetic_j": kin, "elastic_j": ela, "energy_j": kin + ela,
+            "tip_radius_mean_m": float(tip.mean()), "tip_radius_min_m": float(tip.min()),
+            "tip_radius_max_m": float(tip.max()), "tip_height_max_m": float(np.abs(x[corner_nodes, 2] - r[2]).max()),
+            "wx": w[0], "wy": w[1], "wz": w[2]}
+
+
+DIAGNOSTICS_UNITS = {
+    "t": "s", "hx": "kg m^2/s", "hy": "kg m^2/s", "hz": "kg m^2/s", "h_norm": "kg m^2/s",
+    "kinetic_j": "J", "elastic_j": "J", "energy_j": "J", "tip_radius_mean_m": "m", "tip_radius_min_m": "m",
+    "tip_radius_max_m": "m", "tip_height_max_m": "m", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s",
+}

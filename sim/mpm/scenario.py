@@ -1,0 +1,236 @@
+"""MPM scenarios (TOML) and the model and initial state they build from the spacecraft config.
+
+A scenario file holds ``[scenario.NAME]`` tables; every key is SI with its unit
+as a suffix. See ``sim/configs/mpm_scenarios.toml`` for the three shipped ones
+(rigid check, second-stage deployment, free oscillation) and the meaning of
+each key.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+import tomllib
+from dataclasses import dataclass, fields, replace
+from pathlib import Path
+
+import numpy as np
+
+from ingest.errors import InputError
+from sim.mpm.forces import Model, make_model, pack
+from sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry, build_mesh
+
+DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "mpm_scenarios.toml"
+START_KINDS = ("flat", "gathered")
+
+
+@dataclass(frozen=True)
+class Scenario:
+    """One MPM run: mesh, material scaling, start state, span and output rates."""
+
+    name: str
+    description: str = ""
+    resolution: int = 16  # radial lines per quarter; (resolution + 1) * 4 * resolution particles
+    split_quadrants: bool = False
+    # In-plane stiffness factor on E h and the tethers' EA (physics.md section 2: legitimate
+    # only with the stiffness convergence check of `spinsail mpm check`).
+    stiffness_scale: float = 1.0
+    compression_alpha: float = 0.01  # eq. (16) alpha
+    damping_ratio: float = 0.0  # per spring: c = 2 zeta sqrt(k m_reduced)
+    safety_factor: float = 0.5  # dt = safety * 2 sqrt(2) / omega_max
+    duration_s: float = 100.0
+    sample_rate_hz: float = 1.0
+    diagnostics_interval_s: float = 10.0
+    snapshot_interval_s: float = 500.0
+    spin_rate_hz: float | None = None  # spin after the start transient; None: the config's
+    start: str = "flat"  # "flat" (deployed square) or "gathered" (first-stage cross)
+    gather_factor: float = 0.1  # gathered: distance from the arm's centre line scaled by this
+    transverse_rate_rad_s: float = 0.0  # initial body-frame wx: excites nutation
+    deflection_rad: float = 0.0  # initial first-mode slope phi: w = (r - ra) phi sin(theta)
+    stay_stiffness_n_m: float = 0.0  # > 0: stays from every particle to the spin axis (rigid sail)
+    stay_height_m: float = 5.0  # stays meet the spin axis at z = +-this
+
+
+def _check_value(name: str, value, default, where: str):
+    if isinstance(default, bool):
+        if not isinstance(value, bool):
+            raise InputError(f"{where}.{name}: expected true or false; got {value!r}")
+        return value
+    if isinstance(default, int) and not isinstance(default, bool):
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise InputError(f"{where}.{name}: expected an integer; got {value!r}")
+        return value
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise InputError(f"{where}.{name}: expected a string; got {value!r}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{where}.{name}: expected a finite number; got {value!r}")
+    return float(value)
+
+
+def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
+    """Validate one ``[scenario.NAME]`` table."""
+    known = {f.name: f for f in fields(Scenario)}
+    values = {}
+    for key, value in table.items():
+        if key not in known or key == "name":
+            raise InputError(f"{where}.{key}: unknown key; see sim/mpm/scenario.py Scenario for the keys")
+        default = known[key].default
+        values[key] = _check_value(key, value, 1.0 if default is None else default, where)
+    sc = Scenario(name=name, **values)
+    positive = ("stiffness_scale", "safety_factor", "duration_s", "sample_rate_hz", "diagnostics_interval_s",
+                "snapshot_interval_s", "gather_factor", "stay_height_m")
+    for key in positive:
+        if not getattr(sc, key) > 0:
+            raise InputError(f"{where}.{key}: must be > 0; got {getattr(sc, key)!r}")
+    if sc.resolution < 2 or sc.resolution % 2:
+        raise InputError(f"{where}.resolution: must be an even integer >= 2; got {sc.resolution}")
+    if sc.start not in START_KINDS:
+        raise InputError(f"{where}.start: must be one of {', '.join(START_KINDS)}; got {sc.start!r}")
+    if sc.start == "gathered" and not sc.split_quadrants:
+        raise InputError(f"{where}.split_quadrants: a gathered start needs split_quadrants = true")
+    if not 0 <= sc.compression_alpha <= 1:
+        raise InputError(f"{where}.compression_alpha: must be in [0, 1]; got {sc.compression_alpha}")
+    if sc.damping_ratio < 0 or sc.stay_stiffness_n_m < 0:
+        raise InputError(f"{where}: damping_ratio and stay_stiffness_n_m must be >= 0")
+    if sc.safety_factor > 1:
+        raise InputError(f"{where}.safety_factor: must be <= 1 (a fraction of the stability limit)")
+    if sc.spin_rate_hz is not None and not sc.spin_rate_hz > 0:
+        raise InputError(f"{where}.spin_rate_hz: must be > 0; got {sc.spin_rate_hz}")
+    if not 0 < sc.gather_factor <= 1:
+        raise InputError(f"{where}.gather_factor: must be in (0, 1]; got {sc.gather_factor}")
+    return sc
+
+
+def load_scenarios(path: str | os.PathLike = DEFAULT_SCENARIOS) -> dict[str, Scenario]:
+    """All scenarios of a scenario TOML file, by name."""
+    path = Path(path)
+    try:
+        with path.open("rb") as fh:
+            data = tomllib.load(fh)
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such scenario file; pass an existing TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    tables = data.get("scenario")
+    if not isinstance(tables, dict) or not tables:
+        raise InputError(f"{path}: no [scenario.NAME] tables; add at least one")
+    return {name: scenario_from_mapping(name, t, f"{path}: scenario.{name}") for name, t in tables.items()}
+
+
+def load_scenario(name: str, path: str | os.PathLike = DEFAULT_SCENARIOS) -> Scenario:
+    """One scenario by name; InputError listing the known names otherwise."""
+    scenarios = load_scenarios(path)
+    if name not in scenarios:
+        raise InputError(f"{path}: no scenario {name!r}; known: {', '.join(sorted(scenarios))}")
+    return scenarios[name]
+
+
+# ---- the spacecraft config as the MPM sees it ------------------------------------------
+
+
+def geometry_from_spacecraft(sc) -> SailGeometry:
+    """The MPM's plain parameters from a :class:`sim.config.Spacecraft`."""
+    body, sail, tether = sc.body, sc.sail, sc.tether
+    if body.ix_kg_m2 is not None:
+        ix, iz = body.ix_kg_m2, body.iz_kg_m2
+    else:  # uniform solid cylinder about its centre (the config's stated default)
+        ix = body.mass_kg * (3 * body.radius_m**2 + body.height_m**2) / 12.0
+        iz = body.mass_kg * body.radius_m**2 / 2.0
+    patches = tuple(
+        PatchGeometry(az, p.radial_span_m[0], p.radial_span_m[1], p.width_m, p.areal_density_kg_m2)
+        for p in sail.patches for az in p.azimuths_rad()
+    )
+    return SailGeometry(
+        half_diagonal_m=sail.half_diagonal_m, corner_azimuth_rad=math.radians(sail.corner_azimuth_deg),
+        attachment_radius_m=sail.attachment_radius_m, membrane_areal_density_kg_m2=sail.areal_density_kg_m2,
+        membrane_eh_n_m=sail.youngs_modulus_pa * sail.thickness_m, poisson_ratio=sail.poisson_ratio,
+        tip_mass_kg=sail.tip_mass_kg, patches=patches, tether_count=tether.count, tether_mass_kg=tether.mass_kg,
+        tether_axial_stiffness_n=tether.axial_stiffness_n, body_mass_kg=body.mass_kg, body_radius_m=body.radius_m,
+        body_height_m=body.height_m,
+        body_ix_kg_m2=ix, body_iz_kg_m2=iz)
+
+
+def build_model(mesh: Mesh, scenario: Scenario) -> Model:
+    """Springs, links and damping of ``scenario`` on ``mesh``."""
+    m = mesh.mass
+    si, sj = mesh.springs[:, 0], mesh.springs[:, 1]
+    k = mesh.spring_k * scenario.stiffness_scale
+    c = 2.0 * scenario.damping_ratio * np.sqrt(k * m[si] * m[sj] / (m[si] + m[sj]))
+    alpha = np.full(k.size, scenario.compression_alpha)
+    # Tethers: strings, no compression stiffness.
+    lp = [mesh.tether_node]
+    la = [mesh.tether_attach_b]
+    ll0 = [mesh.tether_l0]
+    lk = [mesh.tether_k * scenario.stiffness_scale]
+    lalpha = [np.zeros(mesh.tether_node.size)]
+    if scenario.stay_stiffness_n_m > 0:
+        for z in (scenario.stay_height_m, -scenario.stay_height_m):
+            att = np.tile([0.0, 0.0, z], (m.size, 1))
+            lp.append(np.arange(m.size))
+            la.append(att)
+            ll0.append(np.linalg.norm(mesh.x0 - att, axis=1))
+            lk.append(np.full(m.size, scenario.stay_stiffness_n_m))
+            lalpha.append(np.ones(m.size))  # stays push as well as pull: a rigid truss
+    lp_a = np.concatenate(lp)
+    lk_a = np.concatenate(lk)
+    lc = 2.0 * scenario.damping_ratio * np.sqrt(lk_a * m[lp_a])
+    return make_model(m, si, sj, mesh.spring_l0, k, c, alpha, lp_a, np.concatenate(la), np.concatenate(ll0),
+                      lk_a, lc, np.concatenate(lalpha), mesh.body_mass_kg, mesh.body_inertia_kg_m2)
+
+
+def gathered_positions(mesh: Mesh, gather_factor: float) -> np.ndarray:
+    """First-stage cross: each quarter panel squeezed towards the centre line of its arm.
+
+    A point at distance s along its panel's arm and d across it goes to
+    (s, gather_factor * d): a contraction, so no spring is stretched and the
+    folded membrane starts slack.
+    """
+    arm = mesh.arm_azimuth_rad[mesh.quadrant]
+    a = np.stack([np.cos(arm), np.sin(arm)], axis=1)
+    nrm = np.stack([-np.sin(arm), np.cos(arm)], axis=1)
+    xy = mesh.x0[:, :2]
+    s = np.einsum("ij,ij->i", xy, a)
+    d = np.einsum("ij,ij->i", xy, nrm)
+    out = mesh.x0.copy()
+    out[:, :2] = s[:, None] * a + gather_factor * d[:, None] * nrm
+    return out
+
+
+def spin_axis_inertia(x: np.ndarray, mesh: Mesh) -> float:
+    """J: the whole craft's moment of inertia about the spin axis [kg m^2] with particles at x."""
+    return float(mesh.body_inertia_kg_m2[2] + np.sum(mesh.mass * (x[:, 0] ** 2 + x[:, 1] ** 2)))
+
+
+def initial_state(mesh: Mesh, scenario: Scenario, spin_rate_hz: float) -> tuple[np.ndarray, float]:
+    """(state vector, initial spin rate [rad/s]) of the scenario's start.
+
+    The craft starts as a rigid body turning at (transverse_rate, 0, Omega0) in
+    the body frame, aligned with the inertial frame. For a gathered start
+    Omega0 is chosen so that, with angular momentum conserved, the spin after
+    deployment is ``spin_rate_hz``: Omega0 = Omega J_deployed / J_gathered.
+    """
+    omega = 2.0 * math.pi * spin_rate_hz
+    if scenario.start == "gathered":
+        x = gathered_positions(mesh, scenario.gather_factor)
+        omega0 = omega * spin_axis_inertia(mesh.x0, mesh) / spin_axis_inertia(x, mesh)
+    else:
+        x = mesh.x0.copy()
+        omega0 = omega
+        if scenario.deflection_rad:
+            r = np.hypot(x[:, 0], x[:, 1])
+            theta = np.arctan2(x[:, 1], x[:, 0])
+            x[:, 2] += (r - mesh.attachment_radius_m) * scenario.deflection_rad * np.sin(theta)
+    w = np.array([scenario.transverse_rate_rad_s, 0.0, omega0])
+    v = np.cross(w, x)
+    y = pack(x, v, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), w)
+    return y, omega0
+
+
+def with_overrides(scenario: Scenario, **changes) -> Scenario:
+    """A copy of the scenario with some fields changed (None values are ignored), validated again."""
+    new = replace(scenario, **{k: v for k, v in changes.items() if v is not None})
+    table = {f.name: getattr(new, f.name) for f in fields(Scenario)
+             if f.name != "name" and getattr(new, f.name) is not None}
+    return scenario_from_mapping(new.name, table, f"scenario {new.name} (with command-line overrides)")
