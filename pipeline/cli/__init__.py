@@ -65,6 +65,7 @@ _STAGES = [
     ("pipeline.cli.window_cmd", "window"),
     ("pipeline.cli.spectrum_cmd", "spectrum"),
     ("pipeline.cli.peaks_cmd", "peaks"),
+    ("pipeline.cli.mpm_cmd", "mpm"),
 ]
 for _module, _name in _STAGES:
     main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))
