@@ -66,6 +66,7 @@ _STAGES = [
     ("pipeline.cli.spectrum_cmd", "spectrum"),
     ("pipeline.cli.peaks_cmd", "peaks"),
     ("pipeline.cli.mpm_cmd", "mpm"),
+    ("pipeline.cli.match_cmd", "match"),
 ]
 for _module, _name in _STAGES:
     main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))
