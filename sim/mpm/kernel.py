@@ -24,7 +24,7 @@ from sim.mpm.forces import GILL_A21, GILL_A31, GILL_A32, GILL_A42, GILL_A43, GIL
 B1, B2, B3, B4 = GILL_B
 
 
-@nb.njit(cache=True, inline="always")
+@nb.njit(cache=True, inline="always", error_model="numpy")
 def _tension(ext, ldot, k, alpha, c):
     # eq. (16): full stiffness in tension, alpha times it in compression, damping either way.
     if ext >= 0.0:
@@ -32,7 +32,7 @@ def _tension(ext, ldot, k, alpha, c):
     return alpha * k * ext + c * ldot
 
 
-@nb.njit(parallel=True, cache=True)
+@nb.njit(parallel=True, cache=True, error_model="numpy")
 def _springs_gather(y, dy, n, inv_m, si, sj, l0, k, c, alpha, ptr, csr_s, csr_sign, ext_f, fs):
     """Spring forces, threads over springs then over particles (race-free gather)."""
     va = 3 * n
@@ -70,7 +70,7 @@ def _springs_gather(y, dy, n, inv_m, si, sj, l0, k, c, alpha, ptr, csr_s, csr_si
         dy[va + 3 * p + 2] = gz
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _springs_scatter(y, dy, n, si, sj, l0, k, c, alpha, ext_f):
     """Spring forces on one thread: each spring adds to both its ends (same order as numpy's add.at)."""
     va = 3 * n
@@ -103,7 +103,7 @@ def _springs_scatter(y, dy, n, si, sj, l0, k, c, alpha, ext_f):
         dy[va + 3 * b + 2] -= t * ez
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _links_body(y, dy, n, inv_m, lp, la, ll0, lk, lc, lalpha, body_mass, inertia, ext_fb, ext_tb, fl):
     """Links (serially, in order), particle accelerations from forces, and the rigid body."""
     o = 6 * n
@@ -203,7 +203,7 @@ def _links_body(y, dy, n, inv_m, lp, la, ll0, lk, lc, lalpha, body_mass, inertia
     dy[o + 12] = (tbz - (wx * iy * wy - wy * ix * wx)) / iz
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def _deriv(y, dy, n, inv_m, si, sj, l0, k, c, alpha, ptr, csr_s, csr_sign,
            lp, la, ll0, lk, lc, lalpha, body_mass, inertia, ext_f, ext_fb, ext_tb, fs, fl, gather):
     if gather:
@@ -251,7 +251,7 @@ def _advance(y, nsteps, dt, inv_m, si, sj, l0, k, c, alpha, ptr, csr_s, csr_sign
     return y
 
 
-_advance = nb.njit(cache=True)(_advance)
+_advance = nb.njit(cache=True, error_model="numpy")(_advance)
 
 
 def _ext(model: Model, ext_f, ext_body_f, ext_body_torque_b):

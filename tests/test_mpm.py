@@ -1,0 +1,283 @@
+"""MPM (issue 5): mesh, forces, integrator, kernel, scenarios, stage runner. Small meshes, short spans."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+from click.testing import CliRunner
+
+from ingest.canonical import read_telemetry
+from ingest.errors import InputError
+from pipeline.cli import main
+from sim.config import load_config
+from sim.mpm import checks, forces, kernel
+from sim.mpm.analysis import band_peak, rigid_nutation, sine_frequency
+from sim.mpm.forces import make_model, pack
+from sim.mpm.mesh import build_mesh
+from sim.mpm.run import integrate, steps_per_sample
+from sim.mpm.scenario import (Scenario, build_model, gathered_positions, geometry_from_spacecraft, initial_state,
+                              load_scenario, load_scenarios, spin_axis_inertia)
+from sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths
+
+CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
+
+
+@pytest.fixture(scope="module")
+def craft():
+    return load_config(CONFIG)
+
+
+@pytest.fixture(scope="module")
+def geom(craft):
+    return geometry_from_spacecraft(craft)
+
+
+def _polygon_area(mesh) -> float:
+    p = mesh.x0[mesh.triangles]
+    return float(0.5 * np.abs(np.cross(p[:, 1] - p[:, 0], p[:, 2] - p[:, 0])[:, 2]).sum())
+
+
+def test_lumped_mass_is_membrane_patches_tips_and_tether_halves(craft, geom):
+    for split in (False, True):
+        mesh = build_mesh(geom, 8, split_quadrants=split)
+        patches = sum(p.mass_kg * p.copies for p in craft.sail.patches)
+        tethers_on_sail = 0.5 * craft.tether.mass_kg * craft.tether.count
+        expected = (_polygon_area(mesh) * craft.sail.areal_density_kg_m2 + patches + 4 * craft.sail.tip_mass_kg
+                    + tethers_on_sail)
+        assert mesh.mass.sum() == pytest.approx(expected, rel=1e-12)
+        assert mesh.body_mass_kg == pytest.approx(craft.body.mass_kg + tethers_on_sail, rel=1e-12)
+
+
+def test_membrane_area_converges_to_square_minus_hole(craft, geom):
+    exact = 0.5 * craft.sail.diagonal_m**2 - math.pi * craft.sail.attachment_radius_m**2
+    err = [abs(_polygon_area(build_mesh(geom, n)) / exact - 1) for n in (8, 16)]
+    assert err[1] < err[0] < 2e-3
+
+
+def test_tip_masses_sit_at_the_corners(craft, geom):
+    mesh = build_mesh(geom, 8)
+    r = np.hypot(mesh.x0[mesh.corner_nodes, 0], mesh.x0[mesh.corner_nodes, 1])
+    np.testing.assert_allclose(r, craft.sail.half_diagonal_m, rtol=1e-12)
+    assert np.all(mesh.mass[mesh.corner_nodes] > craft.sail.tip_mass_kg)
+
+
+def test_default_deployment_mesh_has_at_least_1000_sail_particles(geom):
+    sc = load_scenario("deployment")
+    assert build_mesh(geom, sc.resolution, split_quadrants=sc.split_quadrants).x0.shape[0] >= 1000
+
+
+def test_springs_store_the_continuum_energy_of_an_isotropic_strain(craft, geom):
+    # Virtual work with diagonal elasticity: under eps in every in-plane direction the springs
+    # store the membrane's E h A eps^2 / (1 - nu).
+    mesh = build_mesh(geom, 8)
+    eps = 1e-4
+    stored = 0.5 * np.sum(mesh.spring_k * (eps * mesh.spring_l0) ** 2)
+    e_h = craft.sail.youngs_modulus_pa * craft.sail.thickness_m
+    assert stored == pytest.approx(e_h * _polygon_area(mesh) * eps**2 / (1 - craft.sail.poisson_ratio), rel=1e-12)
+
+
+def test_gathered_cross_leaves_every_spring_slack_and_lowers_spin_inertia(geom):
+    mesh = build_mesh(geom, 8, split_quadrants=True)
+    x = gathered_positions(mesh, 0.1)
+    length = np.linalg.norm(x[mesh.springs[:, 1]] - x[mesh.springs[:, 0]], axis=1)
+    assert np.all(length <= mesh.spring_l0 * (1 + 1e-12))
+    assert spin_axis_inertia(x, mesh) < 0.95 * spin_axis_inertia(mesh.x0, mesh)
+
+
+def _two_particle_model(k=40.0, c=0.0):
+    return make_model([0.1, 0.3], [0], [1], [1.0], [k], [c], [1.0], np.zeros(0, np.int64), np.zeros((0, 3)),
+                      np.zeros(0), np.zeros(0), np.zeros(0), np.zeros(0), 10.0, [1.0, 1.0, 1.0])
+
+
+def test_rk_gill_is_fourth_order_on_a_spring():
+    model = _two_particle_model()
+    x = np.array([[0.0, 0, 0], [1.05, 0, 0]])
+    y0 = pack(x, np.zeros((2, 3)), np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
+    m_red = 0.1 * 0.3 / 0.4
+    omega = math.sqrt(40.0 / m_red)
+    t_end = 1.0
+    errors = []
+    for n in (200, 400):
+        y = forces.advance(y0, t_end / n, n, model)
+        sep = y[3] - y[0] - 1.0
+        errors.append(abs(sep - 0.05 * math.cos(omega * t_end)))
+    assert 13.0 < errors[0] / errors[1] < 19.0  # 2^4 = 16
+
+
+def test_numba_kernel_matches_numpy_over_many_steps(geom, craft):
+    r = checks.check_kernel_agreement(geom, craft.spin_rate_hz, nsteps=400)
+    assert r.passed, r
+
+
+def test_angular_momentum_conserved_and_energy_bounded_without_damping(geom, craft):
+    t, h, e = checks.conservation_run(geom, craft.spin_rate_hz, duration_s=60.0)
+    dh = np.max(np.linalg.norm(h - h[0], axis=1)) / np.linalg.norm(h[0])
+    assert dh < checks.ANGULAR_MOMENTUM_TOL
+    assert np.max(np.abs(e - e[0])) / e[0] < checks.ENERGY_BOUND_TOL
+
+
+def test_damping_dissipates_energy_but_keeps_angular_momentum(geom, craft):
+    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01, damping_ratio=0.1, deflection_rad=0.02,
+                  transverse_rate_rad_s=0.005)
+    mesh = build_mesh(geom, 4)
+    model = build_model(mesh, sc)
+    y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
+    nsps, dt = steps_per_sample(forces.stable_step(model, 0.8), 1.0)
+    *_, (t, y) = integrate(model, y0, dt, nsps, 60)
+    h0, h1 = forces.angular_momentum(y0, model), forces.angular_momentum(y, model)
+    assert np.linalg.norm(h1 - h0) / np.linalg.norm(h0) < 1e-9
+    assert sum(forces.energy(y, model)) < sum(forces.energy(y0, model)) * (1 - 1e-4)
+
+
+def test_external_body_force_changes_linear_momentum_by_impulse(geom, craft):
+    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01)
+    mesh = build_mesh(geom, 4)
+    model = build_model(mesh, sc)
+    y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
+    n = model.n_particles
+    f_body = np.array([0.0, 0.0, 0.02])
+    f_part = np.zeros((n, 3))
+    f_part[:, 0] = 1e-4
+
+    def momentum(y):
+        v = y[3 * n:6 * n].reshape(n, 3)
+        return (mesh.mass[:, None] * v).sum(axis=0) + model.body_mass_kg * y[6 * n + 3:6 * n + 6]
+
+    nsps, dt = steps_per_sample(forces.stable_step(model, 0.8), 1.0)
+    *_, (t, y) = integrate(model, y0, dt, nsps, 10, external=lambda t, y: (f_part, f_body, None))
+    np.testing.assert_allclose(momentum(y) - momentum(y0), (f_body + f_part.sum(axis=0)) * t, atol=1e-12)
+
+
+def test_rigid_limit_nutation_rate(geom, craft):
+    sc = replace(load_scenario("rigid_check"), resolution=4, duration_s=300.0, stiffness_scale=0.03)
+    r = checks.check_rigid_nutation(geom, sc, craft.spin_rate_hz)
+    assert r.passed, r
+
+
+def test_spin_drops_with_angular_momentum_conserved_as_the_cross_spreads(geom, craft):
+    sc = replace(load_scenario("deployment"), resolution=4, duration_s=120.0)
+    mesh = build_mesh(geom, 4, split_quadrants=True)
+    model = build_model(mesh, sc)
+    y0, spin0 = initial_state(mesh, sc, craft.spin_rate_hz)
+    nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0)
+    ts, wz, tip = [], [], []
+    for t, y in integrate(model, y0, dt, nsps, 120):
+        ts.append(t)
+        wz.append(y[-1])
+        x = y[:3 * model.n_particles].reshape(-1, 3)
+        tip.append(np.hypot(x[mesh.corner_nodes, 0], x[mesh.corner_nodes, 1]).mean())
+    wz = np.asarray(wz)
+    assert wz[-60:].mean() < 0.97 * spin0  # the spin drops ...
+    h0, h1 = forces.angular_momentum(y0, model), forces.angular_momentum(y, model)
+    assert np.linalg.norm(h1 - h0) / np.linalg.norm(h0) < 1e-9
+    # ... to what the conserved H_z and the spread sail's inertia J give (in-plane stretch included)
+    x = y[:3 * model.n_particles].reshape(-1, 3)
+    assert wz[-60:].mean() == pytest.approx(h1[2] / spin_axis_inertia(x, mesh), rel=0.03)
+    # the panels spread: the corners stay out at the tips (no collapse), the sail is nearly flat
+    assert min(tip) > 0.95 * craft.sail.half_diagonal_m
+
+
+def test_band_peak_and_sine_fit_recover_a_tone():
+    t = np.arange(0.0, 800.0)
+    x = 0.01 * np.cos(2 * math.pi * 0.0371 * t + 0.4) + 0.002 * np.cos(2 * math.pi * 0.06 * t)
+    f, a = band_peak(t, x, 0.03, 0.045)
+    assert f == pytest.approx(0.0371, rel=1e-3)
+    assert sine_frequency(t, x - 0.002 * np.cos(2 * math.pi * 0.06 * t), f) == pytest.approx(0.0371, rel=1e-9)
+
+
+def test_rigid_nutation_closed_form_of_a_flat_axisymmetric_sail(geom):
+    mesh = build_mesh(geom, 8)
+    m, x = mesh.mass, mesh.x0
+    i1 = float(np.sum(m * (x[:, 0] ** 2 + x[:, 1] ** 2)))
+    ix, iz = mesh.body_inertia_kg_m2[0], mesh.body_inertia_kg_m2[2]
+    # (J - I) / I with J = Iz + I1, I = Ix + I1/2 (physics.md section 1)
+    assert rigid_nutation(mesh) == pytest.approx((iz + i1 - ix - i1 / 2) / (ix + i1 / 2), rel=1e-9)
+
+
+# ---- scenarios, stage runner and CLI --------------------------------------------------
+
+SMALL = """
+[scenario.tiny]
+resolution = 4
+stiffness_scale = 0.01
+damping_ratio = 0.02
+duration_s = 12.0
+sample_rate_hz = 1.0
+deflection_rad = 0.01
+transverse_rate_rad_s = 0.003
+diagnostics_interval_s = 2.0
+snapshot_interval_s = 4.0
+"""
+
+
+def test_shipped_scenarios_load():
+    assert {"rigid_check", "deployment", "free_oscillation"} <= set(load_scenarios())
+
+
+def test_scenario_file_rejects_unknown_key_and_bad_values(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text('[scenario.a]\nresolutoin = 4\n')
+    with pytest.raises(InputError, match="resolutoin"):
+        load_scenarios(p)
+    p.write_text('[scenario.a]\nresolution = 5\n')
+    with pytest.raises(InputError, match="even"):
+        load_scenarios(p)
+    p.write_text('[scenario.a]\nstart = "gathered"\n')
+    with pytest.raises(InputError, match="split_quadrants"):
+        load_scenarios(p)
+
+
+def test_interrupted_run_resumes_to_the_same_telemetry(tmp_path):
+    (tmp_path / "s.toml").write_text(SMALL)
+    sc = load_scenario("tiny", tmp_path / "s.toml")
+    p = prepare(CONFIG, sc)
+    whole = run_to_files(p, tmp_path / "whole.parquet")
+    out = tmp_path / "cut.parquet"
+
+    def stop(t):
+        if t >= 5.0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(RunInterrupted):
+        run_to_files(p, out, on_sample=stop)
+    assert sidecar_paths(out)["checkpoint"].is_file() and not out.exists()
+    run_to_files(p, out, resume=True)
+    a, meta = read_telemetry(whole)
+    b, _ = read_telemetry(out)
+    assert meta["source"] == "mpm" and meta["sample_period_s"] == pytest.approx(1.0)
+    assert len(a) == 12
+    np.testing.assert_array_equal(a.to_numpy(), b.to_numpy())
+    assert not sidecar_paths(out)["checkpoint"].exists()
+    snaps = np.load(sidecar_paths(out)["snapshots"])
+    assert snaps["x"].shape == (4, p.model.n_particles, 3)  # t = 0, 4, 8, 12
+
+
+def test_non_finite_state_stops_with_clear_message_and_keeps_diagnostics(tmp_path):
+    (tmp_path / "s.toml").write_text(SMALL)
+    p = prepare(CONFIG, load_scenario("tiny", tmp_path / "s.toml"))
+    p.dt_s *= 30.0  # far beyond the stability limit
+    with pytest.raises(RunDiverged, match="non-finite"):
+        run_to_files(p, tmp_path / "bad.parquet")
+    assert sidecar_paths(tmp_path / "bad.parquet")["diag"].is_file()
+    assert not (tmp_path / "bad.parquet").exists()
+
+
+def test_cli_mpm_run_writes_canonical_telemetry_and_prints_the_step(tmp_path):
+    (tmp_path / "s.toml").write_text(SMALL)
+    out = tmp_path / "run.parquet"
+    res = CliRunner().invoke(main, ["mpm", "run", str(CONFIG), "--scenario", "tiny", "--scenarios",
+                                    str(tmp_path / "s.toml"), "--out", str(out), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    assert "step: safety factor" in res.output and "stiffest spring-mass pair" in res.output
+    frame, meta = read_telemetry(out)
+    assert list(frame.columns[:4]) == ["t", "wx", "wy", "wz"] and meta["source"] == "mpm"
+
+
+def test_cli_mpm_run_bad_scenario_is_exit_2(tmp_path):
+    res = CliRunner().invoke(main, ["mpm", "run", str(CONFIG), "--scenario", "nope", "--out",
+                                    str(tmp_path / "x.parquet")])
+    assert res.exit_code == 2
