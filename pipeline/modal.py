@@ -23,10 +23,11 @@ import math
 
 import numpy as np
 import scipy.linalg
+from threadpoolctl import threadpool_limits
 
 from ingest.errors import InputError
 
-DEFAULT_MAX_SAMPLES = 2400  # samples entering the pencil after block averaging (SVD cost ~ N^3 / 27)
+DEFAULT_MAX_SAMPLES = 1500  # samples entering the pencil after block averaging (SVD cost grows as N^3)
 EXTRA_MODES = 6  # extra pencil order to soak up noise and trend residue; the strongest modes are reported
 NYQUIST_MARGIN = 0.8
 
@@ -45,11 +46,13 @@ def matrix_pencil(x: np.ndarray, dt: float, order: int, pencil: int | None = Non
     if not order < pencil < n - order:
         raise InputError(f"matrix pencil: {n} samples cannot carry {order} exponentials; give a longer window")
     hankel = np.lib.stride_tricks.sliding_window_view(x, pencil + 1)  # (n - L, L + 1), rows x[i : i + L + 1]
-    _, _, vh = scipy.linalg.svd(hankel, full_matrices=False, check_finite=False, lapack_driver="gesdd")
-    v = vh[:order].T  # conj of the signal-subspace basis; shift-invariant like the Vandermonde columns
-    z = scipy.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:]).astype(np.complex128)
-    vander = z[np.newaxis, :] ** np.arange(n)[:, np.newaxis]
-    c, *_ = np.linalg.lstsq(vander, x.astype(np.complex128), rcond=None)
+    # One BLAS thread: problems of this size gain nothing from threads and lose badly when cores are shared.
+    with threadpool_limits(limits=1, user_api="blas"):
+        _, _, vh = scipy.linalg.svd(hankel, full_matrices=False, check_finite=False, lapack_driver="gesdd")
+        v = vh[:order].T  # conj of the signal-subspace basis; shift-invariant like the Vandermonde columns
+        z = scipy.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:]).astype(np.complex128)
+        vander = z[np.newaxis, :] ** np.arange(n)[:, np.newaxis]
+        c, *_ = np.linalg.lstsq(vander, x.astype(np.complex128), rcond=None)
     return np.log(z) / dt, c
 
 

@@ -1,0 +1,298 @@
+"""Windows, spectra, peaks and the matrix pencil on synthetic signals with known modes, and bad input."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from ingest.canonical import make_metadata, write_telemetry
+from pipeline import modal, peaks, spectrum, windows
+from pipeline.cli import main
+from pipeline.products import read_spectrum, read_window
+
+DT = 1.0
+N = 8000
+T = N * DT
+TOL_HZ = 0.1 / T  # the bar: one tenth of the frequency resolution 1/T
+# (frequency [Hz], damping ratio, amplitude [rad/s]): well separated, decaying over thousands of seconds
+MODES = ((0.0371, 0.0015, 0.02), (0.0626, 0.0030, 0.003), (0.0830, 0.0020, 0.002))
+NOISE = 5.0e-5  # rad/s, 1 sigma per sample
+
+
+def damped_sum(t, modes, phases=None):
+    phases = phases if phases is not None else [0.7 * k for k in range(len(modes))]
+    x = np.zeros_like(t)
+    for (f, zeta, a), ph in zip(modes, phases, strict=True):
+        wd = 2 * math.pi * f
+        wn = wd / math.sqrt(1 - zeta**2)
+        x += a * np.exp(-zeta * wn * t) * np.cos(wd * t + ph)
+    return x
+
+
+def fft_peaks(x, dt=DT, taper="hann", pad=spectrum.DEFAULT_PAD, **kw):
+    f, spec, info = spectrum.amplitude_spectrum(x, dt, taper, pad)
+    kw.setdefault("f_min_hz", 5 * info.resolution_hz)
+    return peaks.find_spectral_peaks(f, np.abs(spec), info.bin_hz, info.resolution_hz, info.noise_spread_s,
+                                     phase=np.angle(spec), taper=taper, **kw), info
+
+
+def nearest(values, target):
+    return values[np.argmin(np.abs(values - target))]
+
+
+@pytest.fixture(scope="module")
+def noisy_modes():
+    t = np.arange(N) * DT
+    rng = np.random.default_rng(11)
+    return t, damped_sum(t, MODES) + rng.normal(0.0, NOISE, N)
+
+
+# ---- the bars on synthetic damped sinusoids ----------------------------------------------------
+
+
+def test_fft_peaks_of_damped_sinusoids_within_tenth_of_resolution(noisy_modes):
+    _, x = noisy_modes
+    found, info = fft_peaks(x)
+    assert found["rank"].size == len(MODES)
+    for f, _, _ in MODES:
+        assert abs(nearest(found["f_hz"], f) - f) < TOL_HZ
+
+
+def test_matrix_pencil_recovers_frequency_and_damping_of_damped_sinusoids(noisy_modes):
+    _, x = noisy_modes
+    est = modal.estimate_modes(x, DT, f_max_hz=0.1, n_modes=len(MODES))
+    for f, zeta, _ in MODES:
+        j = int(np.argmin(np.abs(est["f_hz"] - f)))
+        assert abs(est["f_hz"][j] - f) < TOL_HZ
+        assert abs(est["zeta"][j] - zeta) < 0.2 * zeta
+
+
+def test_matrix_pencil_is_exact_on_noise_free_exponentials():
+    t = np.arange(600) * 0.5
+    x = damped_sum(t, ((0.05, 0.01, 1.0), (0.13, 0.004, 0.3)))
+    s, c = modal.matrix_pencil(x, 0.5, order=4)
+    f, zeta = modal.modal_parameters(s)
+    pos = f > 0
+    order = np.argsort(f[pos])
+    np.testing.assert_allclose(f[pos][order], [0.05, 0.13], rtol=1e-9)
+    np.testing.assert_allclose(zeta[pos][order], [0.01, 0.004], rtol=1e-7)
+    # Each real cosine is a conjugate pair of residues of half its amplitude.
+    np.testing.assert_allclose(np.sort(2 * np.abs(c[f > 0])), [0.3, 1.0], rtol=1e-7)
+
+
+def test_block_averaging_keeps_mode_frequency_and_damping():
+    t = np.arange(9000) * DT
+    x = damped_sum(t, ((0.0488, 0.002, 1.0),))
+    est = modal.estimate_modes(x, DT, f_max_hz=0.06, n_modes=1)  # q = 6 samples per block
+    assert est["f_hz"][0] == pytest.approx(0.0488, rel=1e-7)
+    assert est["zeta"][0] == pytest.approx(0.002, rel=1e-5)
+    assert est["amplitude"][0] == pytest.approx(1.0, rel=1e-4)
+
+
+# ---- spectrum and peak-picking properties ------------------------------------------------------
+
+
+@pytest.mark.parametrize("taper", spectrum.TAPERS)
+@pytest.mark.parametrize("pad", [1, 2])
+def test_log_parabola_bias_on_pure_tones_within_stated_bound(taper, pad):
+    n = 4096
+    worst = 0.0
+    for offset in np.linspace(0.0, 1.0, 21):
+        f0 = (500.0 + offset) / n
+        x = np.cos(2 * math.pi * f0 * np.arange(n) + 0.3)
+        f, spec, info = spectrum.amplitude_spectrum(x, 1.0, taper, pad)
+        a = np.abs(spec)
+        k = int(np.argmax(a))
+        delta, _, _ = peaks.interpolate_peak(a, k)
+        worst = max(worst, abs(f[k] + delta * info.bin_hz - f0) / info.bin_hz)
+    assert worst <= peaks.INTERP_BIAS_BINS[taper]
+
+
+def test_steady_sinusoid_amplitude_is_its_peak_height():
+    n = 4096
+    f0 = 300.0 / n  # on a bin: no scalloping
+    x = 0.7 * np.sin(2 * math.pi * f0 * np.arange(n))
+    for taper in spectrum.TAPERS:
+        f, spec, _ = spectrum.amplitude_spectrum(x, 1.0, taper, pad=1)
+        assert np.abs(spec).max() == pytest.approx(0.7, rel=1e-9)
+        assert f[np.argmax(np.abs(spec))] == pytest.approx(f0)
+
+
+def test_welch_psd_integrates_to_the_variance_of_white_noise():
+    rng = np.random.default_rng(3)
+    x = rng.normal(0.0, 2.0e-3, 200_000)
+    f, psd, info = spectrum.welch_psd(x, 0.5, segment_s=2048 * 0.5)
+    assert info.quantity == "psd"
+    assert np.trapezoid(psd, f) == pytest.approx(np.var(x), rel=0.02)
+
+
+def test_frequency_uncertainty_is_a_calibrated_one_sigma():
+    # Over noise draws, the error divided by the stated f_unc has a spread near 1 (0.4-1.3:
+    # f_unc includes the interpolation-bias bound, which makes it mildly conservative).
+    rng = np.random.default_rng(7)
+    t = np.arange(N) * DT
+    z = []
+    for _ in range(120):
+        x = damped_sum(t, ((0.05, 0.001, 1.0e-3),), [rng.uniform(0, 2 * math.pi)]) + rng.normal(0, 3e-4, N)
+        found, _ = fft_peaks(x, max_peaks=1)
+        z.append((found["f_hz"][0] - 0.05) / found["f_unc_hz"][0])
+    assert 0.4 < np.std(z) < 1.3
+    assert abs(np.mean(z)) < 0.3
+
+
+def test_hann_side_lobes_of_a_strong_tone_are_not_peaks():
+    rng = np.random.default_rng(5)
+    t = np.arange(N) * DT
+    x = 0.05 * np.cos(2 * math.pi * 0.0417 * t) + rng.normal(0, 1e-6, N)
+    found, _ = fft_peaks(x, rel_prominence=1e-6)
+    assert found["rank"].size == 1
+    assert abs(found["f_hz"][0] - 0.0417) < TOL_HZ
+
+
+def test_peaks_ranked_by_height_not_frequency():
+    t = np.arange(N) * DT
+    x = damped_sum(t, ((0.0391, 0.003, 0.5), (0.0488, 0.002, 0.8), (0.0218, 0.0015, 0.06)))
+    found, _ = fft_peaks(x)
+    assert list(found["rank"]) == [1, 2, 3]
+    assert np.all(np.diff(found["amplitude"]) < 0)
+    assert abs(found["f_hz"][0] - 0.0488) < TOL_HZ  # the strongest first, as in Table 4
+
+
+# ---- windows -----------------------------------------------------------------------------------
+
+
+def test_short_gaps_are_filled_and_flagged_and_the_spin_estimated():
+    t = np.arange(0.0, 3000.0)
+    spin = 2 * math.pi * 0.0417
+    wz = spin + 1e-7 * (t - 1500.0)
+    keep = ~((t >= 1000) & (t < 1010))
+    w = windows.make_window(t[keep], np.sin(0.2 * t[keep]), np.cos(0.2 * t[keep]), wz[keep], 500.0, 2000.0, 1.0)
+    assert w.t.size == 2000 and np.all(np.diff(w.t) == 1.0)
+    assert w.interpolated.sum() == 10
+    assert np.all(w.interpolated[(w.t >= 1000) & (w.t < 1010)])
+    # The spin rate is the fitted wz at the window's centre.
+    assert w.spin.rate_hz == pytest.approx((spin + 1e-7 * (w.t_mid_s - 1500.0)) / (2 * math.pi), rel=1e-12)
+    assert w.spin.drift_hz_per_s == pytest.approx(1e-7 / (2 * math.pi), rel=1e-6)
+    assert abs(np.mean(w.rates["wz"])) < 1e-15  # the spin fit is the trend of wz
+
+
+def test_linear_drift_is_removed_from_transverse_rates():
+    t = np.arange(0.0, 4000.0)
+    x = 3e-3 + 2e-7 * t + 1e-3 * np.sin(2 * math.pi * 0.05 * t)
+    w = windows.make_window(t, x, x, np.full(t.size, 0.26), 0.0, 4000.0, 1.0)
+    # The oscillation projects onto a line by about A / (w T^2) ~ 4e-9 rad/s^2: 2 % of the drift.
+    assert w.trend["wx"][1] == pytest.approx(2e-7, rel=0.03)
+    assert abs(np.mean(w.rates["wx"])) < 1e-9
+
+
+# ---- bad input through the CLI: one line, exit code 2 -------------------------------------------
+
+
+def canonical(path, t, spin_hz=0.0417, seed=0):
+    rng = np.random.default_rng(seed)
+    frame = pd.DataFrame({
+        "t": t.astype(np.float64),
+        "wx": damped_sum(t, MODES[:1]) + rng.normal(0, NOISE, t.size),
+        "wy": rng.normal(0, NOISE, t.size),
+        "wz": 2 * math.pi * spin_hz + rng.normal(0, NOISE, t.size),
+    })
+    meta = make_metadata(frame, source="surrogate", spacecraft="IKAROS", epoch_utc="2010-06-09T00:00:00Z",
+                         raw_file="synthetic.csv")
+    write_telemetry(frame, meta, path)
+    return path
+
+
+def run(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def assert_bad_input(result, *words):
+    assert result.exit_code == 2, result.output
+    text = result.output + (result.stderr if hasattr(result, "stderr") else "")
+    assert "error:" in text
+    for w in words:
+        assert w in text, text
+
+
+@pytest.fixture()
+def telemetry(tmp_path):
+    return canonical(tmp_path / "tel.parquet", np.arange(0.0, 6000.0))
+
+
+def test_window_outside_the_data_is_refused(telemetry, tmp_path):
+    r = run("window", telemetry, "--start", 5000, "--duration", 3000, "--out", tmp_path / "w.parquet")
+    assert_bad_input(r, "outside the data")
+    assert not (tmp_path / "w.parquet").exists()
+
+
+def test_window_too_short_for_the_resolution_says_the_length_needed(telemetry, tmp_path):
+    assert run("window", telemetry, "--start", 0, "--duration", 1000, "--out", tmp_path / "w.parquet").exit_code == 0
+    r = run("spectrum", tmp_path / "w.parquet", "--resolution", 0.001, "--out", tmp_path / "s.parquet")
+    assert_bad_input(r, "needs at least 2000 s")
+    assert not (tmp_path / "s.parquet").exists()
+
+
+def test_too_much_missing_data_is_refused(tmp_path):
+    t = np.arange(0.0, 6000.0)
+    keep = np.ones(t.size, bool)
+    for start in range(100, 5900, 100):  # 20 s missing in every 100 s: 20 % of the window
+        keep[(t >= start) & (t < start + 20)] = False
+    tel = canonical(tmp_path / "holey.parquet", t[keep])
+    r = run("window", tel, "--start", 0, "--duration", 5000, "--out", tmp_path / "w.parquet")
+    assert_bad_input(r, "missing", "--max-missing")
+
+
+def test_gap_longer_than_the_limit_is_refused(tmp_path):
+    t = np.arange(0.0, 6000.0)
+    tel = canonical(tmp_path / "gap.parquet", t[(t < 2000) | (t >= 2100)])
+    r = run("window", tel, "--start", 1000, "--duration", 3000, "--out", tmp_path / "w.parquet")
+    assert_bad_input(r, "gap of 100 s", "--max-gap")
+    assert run("window", tel, "--start", 1000, "--duration", 3000, "--max-gap", 150, "--max-missing", 0.05,
+               "--out", tmp_path / "w.parquet").exit_code == 0
+
+
+def test_no_spin_to_normalise_by_is_refused(tmp_path):
+    tel = canonical(tmp_path / "still.parquet", np.arange(0.0, 6000.0), spin_hz=0.0)
+    assert run("window", tel, "--start", 0, "--duration", 5000, "--out", tmp_path / "w.parquet").exit_code == 0
+    r = run("spectrum", tmp_path / "w.parquet", "--out", tmp_path / "s.parquet")
+    assert_bad_input(r, "no spin to normalise by", "--spin-hz")
+    ok = run("spectrum", tmp_path / "w.parquet", "--spin-hz", 0.0417, "--out", tmp_path / "s.parquet")
+    assert ok.exit_code == 0, ok.output
+
+
+def test_unknown_event_and_non_window_input_are_bad_input(telemetry, tmp_path):
+    assert_bad_input(run("window", telemetry, "--event", "nope"), "no event named")
+    assert_bad_input(run("spectrum", telemetry), "not a window file")
+
+
+# ---- the CLI chain on a synthetic window -------------------------------------------------------
+
+
+def test_cli_chain_writes_declared_schemas_with_units(telemetry, tmp_path):
+    assert run("window", telemetry, "--start", 0, "--duration", 5000, "--out", tmp_path / "w.parquet").exit_code == 0
+    frame, wmeta = read_window(tmp_path / "w.parquet")
+    assert list(frame.columns) == ["t", "wx", "wy", "wz", "interpolated"]
+    assert wmeta["columns"]["wx"] == "rad/s" and wmeta["source"] == "surrogate"
+    assert wmeta["spin_rate_hz"] == pytest.approx(0.0417, rel=1e-5)
+    assert run("spectrum", tmp_path / "w.parquet", "--out", tmp_path / "s.parquet").exit_code == 0
+    spec, smeta = read_spectrum(tmp_path / "s.parquet")
+    assert list(spec.columns) == ["f_hz", "f_norm", "amp_wx", "phase_wx", "amp_wy", "phase_wy"]
+    np.testing.assert_allclose(spec["f_norm"], spec["f_hz"] / smeta["spin_rate_hz"])
+    r = run("peaks", tmp_path / "s.parquet", "--modal", tmp_path / "w.parquet", "--json", "--out", tmp_path / "p.csv")
+    assert r.exit_code == 0, r.output
+    doc = json.loads(r.output)
+    assert doc["units"]["f_hz"] == "Hz" and doc["units"]["amplitude"] == "rad/s"
+    top = doc["peaks"][0]
+    assert abs(top["f_hz"] - MODES[0][0]) < 0.1 / 5000.0
+    assert top["f_norm"] == pytest.approx(top["f_hz"] / doc["spin_rate_hz"])
+    assert top["mode_zeta"] == pytest.approx(MODES[0][1], rel=0.2)
+    csv = pd.read_csv(tmp_path / "p.csv", comment="#")
+    assert list(csv.columns[:6]) == list(peaks.PEAK_COLUMNS)
+    welch = run("spectrum", tmp_path / "w.parquet", "--method", "welch", "--out", tmp_path / "sw.parquet")
+    assert welch.exit_code == 0, welch.output
+    assert run("peaks", tmp_path / "sw.parquet").exit_code == 0
