@@ -8,7 +8,7 @@ SPINSAIL := $(VENV)/bin/spinsail
 STAMP := $(VENV)/.installed-stamp
 OUT := outputs
 
-.PHONY: all venv test validate check data clean bench-ingest bench-plume bench-spectrum
+.PHONY: all venv test validate check data clean bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
 
 all: test
 
@@ -75,6 +75,26 @@ bench-plume: $(STAMP)
 
 bench-spectrum: $(STAMP)
 	$(PY) benchmarks/bench_spectrum.py
+
+bench-mpm: $(STAMP)
+	$(PY) benchmarks/bench_mpm.py
+
+# ---- MPM (issue 5): long runs, never part of the tests ------------------------
+MPM_RUNS := $(OUT)/mpm
+# Physical checks, including the stiffness convergence sweep (a few minutes).
+mpm-check: $(STAMP)
+	$(SPINSAIL) mpm check --convergence
+
+$(MPM_RUNS)/deployment.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
+	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario deployment --out $@
+
+# The same deployment on a finer mesh (resolution 20: 1764 particles), for the refinement check.
+$(MPM_RUNS)/deployment_fine.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
+	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario deployment --resolution 20 --out $@
+
+# Deployment B0 against the FMM's and against the finer mesh.
+mpm-validate: $(MPM_RUNS)/deployment.parquet $(MPM_RUNS)/deployment_fine.parquet
+	$(SPINSAIL) mpm check --run $(MPM_RUNS)/deployment.parquet --refined $(MPM_RUNS)/deployment_fine.parquet
 
 clean:
 	rm -rf $(OUT)/telemetry $(OUT)/windows $(OUT)/spectra $(OUT)/figures bench
