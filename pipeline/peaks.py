@@ -56,9 +56,17 @@ def sidelobe_envelope(delta_bins: np.ndarray, taper: str) -> np.ndarray:
     return np.where(d < 3.0, 1.0, level)
 
 
+FLOOR_SAMPLE_BINS = 1 << 20  # the median is taken over at most about this many bins, evenly strided
+
+
 def noise_floor(values: np.ndarray) -> float:
-    """Median of the spectrum above DC: the level of the noise bins."""
-    return float(np.median(values[1:]))
+    """Median of the spectrum above DC: the level of the noise bins.
+
+    Long spectra are strided to about FLOOR_SAMPLE_BINS bins: a median of a million
+    noise bins is already known to 0.1 %, and neighbouring bins are correlated anyway.
+    """
+    stride = max(1, (values.size - 1) // FLOOR_SAMPLE_BINS)
+    return float(np.median(values[1::stride]))
 
 
 def interpolate_peak(values: np.ndarray, k: int) -> tuple[float, float, float]:
