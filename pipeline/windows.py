@@ -82,6 +82,10 @@ def to_uniform_grid(
     n = int(math.floor(duration_s / period_s + ON_GRID_TOLERANCE))
     if n < 8:
         raise InputError(f"window of {duration_s:g} s holds {n} samples at {period_s:g} s; give a longer window")
+    # The grid runs through the first sample at or after the start, so that samples sit on it.
+    first = int(np.searchsorted(t, start_s - ON_GRID_TOLERANCE * period_s))
+    if first < t.size and t[first] - start_s < period_s:
+        start_s = float(t[first])
     grid = start_s + period_s * np.arange(n)
     inside = (t >= grid[0] - period_s * 1.5 - max_gap_s) & (t <= grid[-1] + period_s * 1.5 + max_gap_s)
     ts = t[inside]
