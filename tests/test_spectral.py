@@ -181,6 +181,12 @@ def test_short_gaps_are_filled_and_flagged_and_the_spin_estimated():
     assert abs(np.mean(w.rates["wz"])) < 1e-15  # the spin fit is the trend of wz
 
 
+def test_off_grid_start_runs_the_grid_through_the_samples():
+    t = np.arange(0.0, 3000.0)
+    w = windows.make_window(t, np.sin(0.2 * t), np.cos(0.2 * t), np.full(t.size, 0.26), 500.4, 2000.0, 1.0)
+    assert w.t[0] == 501.0 and not w.interpolated.any()
+
+
 def test_linear_drift_is_removed_from_transverse_rates():
     t = np.arange(0.0, 4000.0)
     x = 3e-3 + 2e-7 * t + 1e-3 * np.sin(2 * math.pi * 0.05 * t)
