@@ -132,7 +132,7 @@ def estimate_spin(t: np.ndarray, wz: np.ndarray) -> SpinEstimate:
     residual = wz - (mean + slope * tc)
     rms = float(np.sqrt(np.mean(residual**2)))
     rate = abs(float(mean)) / (2.0 * math.pi)
-    present = rate >= MIN_SPIN_HZ and abs(mean) > SPIN_SNR * rms
+    present = bool(rate >= MIN_SPIN_HZ and abs(mean) > SPIN_SNR * rms)
     sign = int(np.sign(mean)) if present else 0
     return SpinEstimate(
         rate_hz=rate if present else math.nan,
