@@ -21,7 +21,7 @@ from sim.mass import mass_properties
 from sim.mpm import forces, kernel
 from sim.mpm.analysis import band_peak, fmm_modes_of_mesh, relative_drift, rigid_nutation, sine_frequency
 from sim.mpm.mesh import SailGeometry, build_mesh
-from sim.mpm.run import integrate, steps_per_sample
+from sim.mpm.run import integrate, integrate_sampled, steps_per_sample
 from sim.mpm.scenario import Scenario, build_model, initial_state
 
 KERNEL_AGREEMENT_TOL = 1e-10  # issue 5: max |y_numba - y_numpy| / max |y|
@@ -101,9 +101,9 @@ def _simulate(geom: SailGeometry, sc: Scenario, spin_rate_hz: float):
     nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0 / sc.sample_rate_hz)
     ts, ws = [], []
     y = y0
-    for t, y in integrate(model, y0, dt, nsps, int(round(sc.duration_s * sc.sample_rate_hz))):
+    for t, y, w_mean in integrate_sampled(model, y0, dt, nsps, int(round(sc.duration_s * sc.sample_rate_hz))):
         ts.append(t)
-        ws.append(y[-3:].copy())
+        ws.append(w_mean)
     return mesh, model, np.asarray(ts), np.asarray(ws), y
 
 

@@ -31,9 +31,17 @@ class NonFiniteState(RuntimeError):
         self.t = t
 
 
-def steps_per_sample(dt_max: float, sample_period: float) -> tuple[int, float]:
-    """(steps per sample, step [s]): the largest step <= ``dt_max`` that divides the sample period."""
-    n = max(1, math.ceil(sample_period / dt_max - 1e-12))
+# Body rates are averaged over each sample interval (trapezoid over this many sub-intervals),
+# as a rate-integrating gyro does: fast in-plane and tether modes then do not alias into the
+# 0 - 0.5 Hz band of a 1 Hz telemetry stream.
+RATE_AVERAGING_SUBSTEPS = 8
+
+
+def steps_per_sample(dt_max: float, sample_period: float,
+                     multiple: int = RATE_AVERAGING_SUBSTEPS) -> tuple[int, float]:
+    """(steps per sample, step [s]): the largest step <= ``dt_max`` dividing the sample period
+    into a multiple of ``multiple`` steps."""
+    n = max(1, math.ceil(sample_period / dt_max / multiple - 1e-12)) * multiple
     return n, sample_period / n
 
 
@@ -41,16 +49,29 @@ def integrate(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample: int, n
               t0: float = 0.0, external: External | None = None, parallel: bool = False
               ) -> Iterator[tuple[float, np.ndarray]]:
     """Yield ``(t, y)`` after each of ``n_samples`` intervals of ``nsteps_per_sample`` steps of ``dt``."""
+    for t, y, _ in integrate_sampled(model, y0, dt, nsteps_per_sample, n_samples, t0, external, parallel):
+        yield t, y
+
+
+def integrate_sampled(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample: int, n_samples: int,
+                      t0: float = 0.0, external: External | None = None, parallel: bool = False
+                      ) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
+    """As :func:`integrate`, also yielding the body rates averaged over each interval [rad/s]."""
     y = np.array(y0, dtype=np.float64, copy=True)
     t = t0
+    m = RATE_AVERAGING_SUBSTEPS if nsteps_per_sample % RATE_AVERAGING_SUBSTEPS == 0 else 1
+    sub = nsteps_per_sample // m
     for i in range(1, n_samples + 1):
         ext = external(t, y) if external is not None else (None, None, None)
-        y_new = kernel.advance(y, dt, nsteps_per_sample, model, *ext, parallel=parallel)
-        if not np.all(np.isfinite(y_new)):
-            raise NonFiniteState(t)
-        y = y_new
+        acc = 0.5 * y[-3:]
+        for j in range(m):
+            y_new = kernel.advance(y, dt, sub, model, *ext, parallel=parallel)
+            if not np.all(np.isfinite(y_new)):
+                raise NonFiniteState(t)
+            y = y_new
+            acc = acc + (0.5 if j == m - 1 else 1.0) * y[-3:]
         t = t0 + i * nsteps_per_sample * dt
-        yield t, y
+        yield t, y, acc / m
 
 
 def diagnostics_row(t: float, y: np.ndarray, model: Model, corner_nodes: np.ndarray) -> dict[str, float]:

@@ -31,7 +31,7 @@ from sim.config import Spacecraft, load_config
 from sim.mpm import forces
 from sim.mpm.forces import Model
 from sim.mpm.mesh import Mesh, build_mesh
-from sim.mpm.run import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate, steps_per_sample
+from sim.mpm.run import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate_sampled, steps_per_sample
 from sim.mpm.scenario import Scenario, build_model, geometry_from_spacecraft, initial_state
 
 CHECKPOINT_VERSION = 1
@@ -163,7 +163,8 @@ def _write_telemetry(out: Path, p: Prepared, rec: Records) -> None:
     frame = pd.DataFrame({"t": np.asarray(rec.t, dtype=np.float64), "wx": w[:, 0], "wy": w[:, 1], "wz": w[:, 2]})
     s = p.scenario
     notes = (f"MPM scenario {s.name!r}: {p.model.n_particles} particles, stiffness scale {s.stiffness_scale:g}, "
-             f"RK-Gill step {p.dt_s:.6g} s; t = 0 at release; body-frame rates")
+             f"RK-Gill step {p.dt_s:.6g} s; t = 0 at release; body-frame rates, each the mean over its "
+             f"sample interval (t - T, t]")
     meta = make_metadata(frame, source="mpm", spacecraft=p.craft.name, epoch_utc=None, notes=notes)
     write_telemetry(frame, meta, out)
 
@@ -201,11 +202,12 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
     done = int(round(t / sample))
     n = p.model.n_particles
     try:
-        for t, y_new in integrate(p.model, y, p.dt_s, p.steps_per_sample, p.n_samples - done, t0=t):
+        for t, y_new, w_mean in integrate_sampled(p.model, y, p.dt_s, p.steps_per_sample, p.n_samples - done,
+                                                  t0=t):
             y = y_new
             done += 1
             rec.t.append(t)
-            rec.w.append(y[-3:].copy())
+            rec.w.append(w_mean)
             if done % diag_every == 0:
                 rec.diag.append(diagnostics_row(t, y, p.model, p.mesh.corner_nodes))
             if done % snap_every == 0:
