@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-import math
+import signal
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -61,8 +61,15 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
         bar.update(t - last[0])
         last[0] = t
 
+    # Ctrl-C only raises a flag: the run stops after the current sample and writes a checkpoint.
+    stop = {"flag": False}
+
+    def on_sigint(signum, frame) -> None:
+        stop["flag"] = True
+
+    previous = signal.signal(signal.SIGINT, on_sigint)
     try:
-        run_to_files(p, out, resume=resume, on_sample=on_sample)
+        run_to_files(p, out, resume=resume, on_sample=on_sample, should_stop=lambda: stop["flag"])
     except RunInterrupted as exc:
         bar.close()
         click.echo(f"spinsail mpm: {exc}", err=True)
@@ -70,6 +77,8 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
     except RunDiverged as exc:
         bar.close()
         raise CheckFailed(str(exc)) from None
+    finally:
+        signal.signal(signal.SIGINT, previous)
     bar.close()
     wall = time.perf_counter() - start_wall
     summary = {"out": str(out), "scenario": sc.name, "particles": p.model.n_particles, "dt_s": p.dt_s,

@@ -187,8 +187,13 @@ class RunDiverged(Exception):
 
 
 def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
-                 on_sample: Callable[[float], None] | None = None) -> Path:
-    """Integrate ``p`` and write the telemetry and sidecars; raises RunInterrupted / RunDiverged."""
+                 on_sample: Callable[[float], None] | None = None,
+                 should_stop: Callable[[], bool] | None = None) -> Path:
+    """Integrate ``p`` and write the telemetry and sidecars; raises RunInterrupted / RunDiverged.
+
+    ``should_stop`` is polled after every sample (the CLI sets it from SIGINT, so that
+    Ctrl-C never lands inside the compiled kernel); a KeyboardInterrupt is handled the same.
+    """
     out = Path(out)
     paths = sidecar_paths(out)
     s = p.scenario
@@ -215,6 +220,8 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
                 rec.snap_x.append(y[:3 * n].reshape(-1, 3).astype(np.float32))
             if on_sample is not None:
                 on_sample(t)
+            if should_stop is not None and should_stop() and done < p.n_samples:
+                raise KeyboardInterrupt
     except KeyboardInterrupt:
         write_checkpoint(paths["checkpoint"], p, t, y, rec)
         _write_outputs(out, p, rec, "interrupted")
