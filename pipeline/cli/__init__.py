@@ -67,6 +67,8 @@ _STAGES = [
     ("pipeline.cli.peaks_cmd", "peaks"),
     ("pipeline.cli.mpm_cmd", "mpm"),
     ("pipeline.cli.match_cmd", "match"),
+    ("pipeline.cli.report_cmd", "figures"),
+    ("pipeline.cli.report_cmd", "report"),
 ]
 for _module, _name in _STAGES:
     main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))
