@@ -281,3 +281,27 @@ def test_cli_mpm_run_bad_scenario_is_exit_2(tmp_path):
     res = CliRunner().invoke(main, ["mpm", "run", str(CONFIG), "--scenario", "nope", "--out",
                                     str(tmp_path / "x.parquet")])
     assert res.exit_code == 2
+
+
+def test_step_bound_covers_the_stiffest_mode_of_the_mesh(geom):
+    # Highest angular frequency of the linearised sail (springs axial, body held fixed) must
+    # lie below the Gershgorin bound the step is taken from, and above the single-pair estimate's
+    # fraction 1/2 (else the bound would waste steps).
+    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01)
+    mesh = build_mesh(geom, 4)
+    model = build_model(mesh, sc)
+    n = model.n_particles
+    kmat = np.zeros((3 * n, 3 * n))
+    x = mesh.x0
+    for a, b, k in zip(model.spring_i, model.spring_j, model.spring_k):
+        e = (x[b] - x[a]) / np.linalg.norm(x[b] - x[a])
+        blk = k * np.outer(e, e)
+        for p, q, s in ((a, a, 1), (b, b, 1), (a, b, -1), (b, a, -1)):
+            kmat[3 * p:3 * p + 3, 3 * q:3 * q + 3] += s * blk
+    for p, att, k in zip(model.link_p, model.link_attach_b, model.link_k):
+        e = (att - x[p]) / np.linalg.norm(att - x[p])
+        kmat[3 * p:3 * p + 3, 3 * p:3 * p + 3] += k * np.outer(e, e)
+    minv = np.repeat(1.0 / np.sqrt(model.mass), 3)
+    omega_true = math.sqrt(np.linalg.eigvalsh(minv[:, None] * kmat * minv[None, :]).max())
+    pair, bound = forces.stability_omega(model)
+    assert 0.5 * pair < omega_true <= bound
