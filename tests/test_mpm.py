@@ -305,3 +305,11 @@ def test_step_bound_covers_the_stiffest_mode_of_the_mesh(geom):
     omega_true = math.sqrt(np.linalg.eigvalsh(minv[:, None] * kmat * minv[None, :]).max())
     pair, bound = forces.stability_omega(model)
     assert 0.5 * pair < omega_true <= bound
+
+
+def test_convergence_check_flags_a_mode_that_moves_with_stiffness():
+    sweep = [(0.01, (0.8826, 1.5156, 1.9660)), (1.0, (0.8848, 1.4567, 1.9793))]
+    res = {r.name: r for r in checks.check_stiffness_convergence(sweep)}
+    assert res["stiffness_convergence_B0"].passed and res["stiffness_convergence_B2"].passed
+    assert not res["stiffness_convergence_B1"].passed
+    assert res["stiffness_convergence_B1"].value == pytest.approx(1.5156 / 1.4567 - 1)

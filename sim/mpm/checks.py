@@ -45,6 +45,12 @@ class CheckResult:
     passed: bool
     detail: str = ""
 
+    def __post_init__(self) -> None:
+        # Plain Python numbers (numpy scalars do not serialise to JSON).
+        object.__setattr__(self, "value", float(self.value))
+        object.__setattr__(self, "bar", float(self.bar))
+        object.__setattr__(self, "passed", bool(self.passed))
+
 
 def _small_scenario(**kw) -> Scenario:
     base = dict(name="check", resolution=4, stiffness_scale=0.01, damping_ratio=0.0, safety_factor=0.8,
