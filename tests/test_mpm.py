@@ -14,7 +14,7 @@ from ingest.canonical import read_telemetry
 from ingest.errors import InputError
 from pipeline.cli import main
 from sim.config import load_config
-from sim.mpm import checks, forces, kernel
+from sim.mpm import checks, forces
 from sim.mpm.analysis import band_peak, rigid_nutation, sine_frequency
 from sim.mpm.forces import make_model, pack
 from sim.mpm.mesh import build_mesh

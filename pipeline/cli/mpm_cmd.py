@@ -9,7 +9,6 @@ from dataclasses import asdict
 from pathlib import Path
 
 import click
-import numpy as np
 from tqdm import tqdm
 
 from ingest.canonical import read_telemetry

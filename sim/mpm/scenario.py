@@ -18,7 +18,7 @@ import numpy as np
 
 from ingest.errors import InputError
 from sim.mpm.forces import Model, make_model, pack
-from sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry, build_mesh
+from sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
 
 DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "mpm_scenarios.toml"
 START_KINDS = ("flat", "gathered")
