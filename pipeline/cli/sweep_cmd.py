@@ -1,0 +1,190 @@
+"""`spinsail sweep`: parameter sweeps of MPM runs on dask.distributed (see :mod:`pipeline.sweep`).
+
+``spinsail sweep SWEEP.toml`` is ``spinsail sweep run SWEEP.toml``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import time
+from pathlib import Path
+
+import click
+from tqdm import tqdm
+
+from ingest.atomic import write_text
+from ingest.errors import InputError
+from pipeline import sweep as sw
+
+# Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
+# would otherwise oversubscribe the cores that the other workers are using.
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1"}
+
+
+class _SweepGroup(click.Group):
+    """A group whose first argument, if it is not a subcommand, is a sweep file for `run`."""
+
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        if args and args[0] not in self.commands and not args[0].startswith("-"):
+            args = ["run", *args]
+        return super().parse_args(ctx, args)
+
+
+@click.group(cls=_SweepGroup)
+def sweep() -> None:
+    """Parameter sweeps of MPM runs: `spinsail sweep SWEEP.toml`, `sweep status`, `sweep plot`."""
+
+
+def _load(sweep_file: Path, out: Path | None) -> tuple[sw.Sweep, Path]:
+    s = sw.load_sweep(sweep_file)
+    return s, (out if out is not None else s.out)
+
+
+def local_cluster(n_workers: int | None):
+    """A LocalCluster of one-thread worker processes; n_workers None: one per core."""
+    from dask.distributed import LocalCluster
+
+    n = n_workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+                        env=WORKER_ENV, silence_logs=40)
+
+
+def run_pending(client, runs: list[sw.RunSpec], out: Path, progress: bool = True) -> list[dict]:
+    """Submit each run to the cluster and collect the result rows as they finish."""
+    from dask.distributed import as_completed
+
+    # The key is the run id: a run is never submitted twice to the same scheduler.
+    futures = [client.submit(sw.execute_run, r, str(out), key=f"sweep-run-{r.run_id}", pure=False,
+                             retries=1) for r in runs]
+    rows = []
+    bar = tqdm(total=len(futures), unit="run", disable=not progress, dynamic_ncols=True)
+    for future in as_completed(futures):
+        try:
+            row = future.result()
+        except Exception as exc:  # the worker died twice running it: record, keep going
+            rid = future.key.removeprefix("sweep-run-")
+            row = {"run_id": rid, **next(r.params for r in runs if r.run_id == rid), "status": "failed",
+                   "error": f"{type(exc).__name__}: {exc}"}
+            write_text(sw.result_path(out, rid), json.dumps(row))
+        rows.append(row)
+        bar.set_postfix_str(f"failed {sum(r['status'] != 'done' for r in rows)}")
+        bar.update(1)
+    bar.close()
+    return rows
+
+
+@sweep.command("run")
+@click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
+@click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) "
+                                  "[default: a LocalCluster on this machine].")
+@click.option("--workers", type=int, help="LocalCluster worker processes (1 thread each) [default: one per core].")
+@click.option("--out", type=click.Path(path_type=Path), help="Output folder [default: the sweep file's sweep.out].")
+@click.option("--retry-failed", is_flag=True, help="Run again the runs whose recorded result is a failure.")
+@click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
+@click.option("--json", "as_json", is_flag=True, help="Print the counts as JSON.")
+def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json) -> None:
+    """Run every run of SWEEP.toml that has no result yet; write the dataset and the summary."""
+    s, out = _load(sweep_file, out)
+    if workers is not None and workers < 1:
+        raise InputError(f"--workers {workers}: give at least 1")
+    runs = sw.plan_runs(s)
+    todo = sw.pending_runs(runs, sw.read_results(out), retry_failed)
+    start = time.perf_counter()
+    if todo:
+        from dask.distributed import Client
+
+        if scheduler:
+            with Client(scheduler) as client:
+                run_pending(client, todo, out, progress=not (no_progress or as_json))
+        else:
+            with local_cluster(workers) as cluster, Client(cluster) as client:
+                run_pending(client, todo, out, progress=not (no_progress or as_json))
+    frame = sw.write_summary(s, out)
+    counts = {"sweep": s.name, "out": str(out), "runs": len(runs), "ran": len(todo),
+              "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),
+              "wall_s": time.perf_counter() - start}
+    if as_json:
+        click.echo(json.dumps(counts))
+    else:
+        click.echo(f"sweep {s.name}: {counts['runs']} runs, {counts['ran']} run now; done {counts['done']}, "
+                   f"failed {counts['failed']}; summary {out / 'summary.parquet'} ({counts['wall_s']:.1f} s wall)")
+
+
+@sweep.command()
+@click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), help="Output folder [default: the sweep file's sweep.out].")
+@click.option("--json", "as_json", is_flag=True, help="Print the status as JSON.")
+def status(sweep_file, out, as_json) -> None:
+    """How many runs of SWEEP.toml are done, failed (with the error) or still pending."""
+    s, out = _load(sweep_file, out)
+    runs = sw.plan_runs(s)
+    results = sw.read_results(out)
+    rows = []
+    for r in runs:
+        res = results.get(r.run_id)
+        rows.append({"run_id": r.run_id, **r.params, "status": res["status"] if res else "pending",
+                     "error": (res or {}).get("error", ""), "wall_s": (res or {}).get("wall_s")})
+    counts = {k: sum(row["status"] == k for row in rows) for k in ("done", "failed", "pending")}
+    if as_json:
+        click.echo(json.dumps({"sweep": s.name, "out": str(out), "runs": len(runs), **counts, "rows": rows}))
+        return
+    click.echo(f"sweep {s.name} ({out}): {len(runs)} runs: done {counts['done']}, failed {counts['failed']}, "
+               f"pending {counts['pending']}")
+    keys = [p.key for p in s.parameters]
+    for row in rows:
+        values = "  ".join(f"{k} = {row[k]:<10g}" for k in keys)
+        wall = f"{row['wall_s']:.1f} s wall" if row["wall_s"] is not None else ""
+        click.echo(f"  {row['run_id']}  {values}  {row['status']:<8} {wall}  {row['error']}")
+
+
+@sweep.command()
+@click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
+@click.option("--out", type=click.Path(path_type=Path), help="Sweep output folder [default: sweep.out].")
+@click.option("--figure", type=click.Path(path_type=Path),
+              help="PNG to write [default: outputs/figures/sweep_NAME.png].")
+def plot(sweep_file, out, figure) -> None:
+    """Measured B0, B1, B2 [f / spin] against each varied parameter, the FMM prediction as lines."""
+    s, out = _load(sweep_file, out)
+    frame = sw.write_summary(s, out)
+    if not (frame["status"] == "done").any():
+        raise InputError(f"{out}: no finished runs of sweep {s.name}; run `spinsail sweep {sweep_file}` first")
+    figure = figure or Path("outputs") / "figures" / f"sweep_{s.name}.png"
+    sweep_figure(frame, [p.key for p in s.parameters], s.name, figure)
+    click.echo(f"wrote {figure}")
+
+
+def sweep_figure(frame, keys: list[str], name: str, dest: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from ingest.atomic import atomic_path
+
+    done = frame[frame["status"] == "done"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4.2), squeeze=False)
+    colors = {"b0": "C0", "b1": "C1", "b2": "C2"}
+    for ax, key in zip(axes[0], keys):
+        others = [k for k in keys if k != key]
+        groups = done.groupby(others, dropna=False) if others else [((), done)]
+        for _, g in groups:
+            g = g.sort_values(key)
+            for m in sw.MODE_NAMES:
+                if f"fmm_{m}" in g and g[f"fmm_{m}"].notna().any():
+                    ax.plot(g[key], g[f"fmm_{m}"], "-", color=colors[m], lw=1.2, alpha=0.8)
+                if f"mpm_{m}" in g and g[f"mpm_{m}"].notna().any():
+                    ax.plot(g[key], g[f"mpm_{m}"], "o", color=colors[m], ms=5)
+        for m in sw.MODE_NAMES:
+            ax.plot([], [], "-o", color=colors[m], label=f"{m.upper()}: MPM peak (o), FMM (line)")
+        ax.set_xlabel(key)
+        ax.set_ylabel("peak frequency / spin rate [1]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    failed = int((frame["status"] != "done").sum())
+    fig.suptitle(f"sweep {name}: {len(done)} runs" + (f" ({failed} failed, not shown)" if failed else ""))
+    fig.tight_layout()
+    with atomic_path(dest) as tmp:
+        fig.savefig(tmp, format="png", dpi=120)
+    plt.close(fig)

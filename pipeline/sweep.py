@@ -1,0 +1,537 @@
+"""Parameter sweeps of MPM runs: plan the runs of a sweep file, run one, tabulate the results.
+
+A sweep file (TOML) names a base spacecraft config, the parameters to vary (dotted
+keys into that config's TOML, e.g. ``sail.attachment_radius_m`` = hole radius, which
+sets the tether length ``attachment_radius_m - body.radius_m``), the MPM scenario and
+its overrides, and the stages to run on each result::
+
+    [sweep]
+    name = "tether_length"                 # optional; default: the file's stem
+    config = "../../sim/configs/ikaros.toml"   # paths are relative to the sweep file
+    scenario = "free_oscillation"
+    scenarios = "../../sim/configs/mpm_scenarios.toml"   # optional
+    out = "../../outputs/sweeps/tether_length"           # optional; default: outputs/sweeps/NAME
+    stages = ["spectrum", "peaks", "fmm"]  # any of these; peaks needs spectrum
+    settle_s = 100.0                       # spectra start this long after release [s]
+    samples = 4                            # random draws (only with random parameters)
+    seed = 1                               # seed of the random draws
+
+    [mpm]                                  # optional: overrides of the scenario's fields
+    resolution = 6
+    duration_s = 600.0
+
+    [[parameter]]
+    key = "sail.attachment_radius_m"
+    values = [1.6, 1.8, 2.0]               # a grid list, or
+    # range = {start = 1.6, stop = 2.0, num = 3}    # evenly spaced, both ends included, or
+    # random = {low = 1.6, high = 2.0, log = false} # `samples` seeded uniform draws
+
+Runs are the Cartesian product of the grid parameters, crossed with ``samples``
+random draws of the random ones. Each run's id is a hash of its parameter values,
+the base config's bytes and the scenario, so the same sweep file always names the
+same runs and a changed scenario names new ones.
+
+Layout of the output folder::
+
+    runs/run_id=ID/part.parquet      telemetry t [s], wx, wy, wz [rad/s] + varied parameters
+    spectra/run_id=ID/part.parquet   amplitude spectrum of wx: f_hz [Hz], amp_wx [rad/s] + parameters
+    results/ID.json                  the run's summary row: written last, so it marks the run done
+    summary.parquet, summary.csv     every result row: parameters, status, error, peaks, FMM, deviations
+
+The planning functions here are pure; :func:`execute_run` is the stage runner of one
+run (it writes files) and is what a dask worker calls.
+"""
+
+from __future__ import annotations
+
+import copy
+import hashlib
+import itertools
+import json
+import math
+import os
+import shutil
+import time
+import tomllib
+import traceback
+from collections.abc import Mapping, Sequence
+from dataclasses import asdict, dataclass, fields
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from ingest.atomic import atomic_path, write_text
+from ingest.errors import InputError
+from sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
+
+STAGES = ("spectrum", "peaks", "fmm")
+MODE_NAMES = ("b0", "b1", "b2")
+# A measured mode is the highest peak within this fraction of the FMM mode (as sim.mpm.checks does).
+MODE_BAND = 0.15
+# Peaks below 5/T are the residue of detrending (as `spinsail peaks` defaults).
+F_MIN_BINS = 5.0
+# How many of the highest peaks the summary keeps as columns peak_N_f_hz.
+SUMMARY_PEAKS = 5
+DEFAULT_SETTLE_FRACTION = 0.1  # settle_s default: a tenth of the span (start-up transient)
+RUN_ID_LENGTH = 16  # hex digits of sha256: collisions are not a concern for thousands of runs
+SWEEP_KEYS = {"name", "config", "scenario", "scenarios", "out", "stages", "settle_s", "samples", "seed"}
+PARAMETER_KEYS = {"key", "values", "range", "random"}
+SUMMARY_UNITS = {
+    "run_id": "hash of parameters, base config and scenario", "status": "done | failed",
+    "error": "text", "wall_s": "s", "spin_rate_hz": "Hz",
+    **{f"peak_{k}_f_hz": "Hz" for k in range(1, SUMMARY_PEAKS + 1)},
+    **{f"peak_{k}_f_norm": "1 (f / spin rate)" for k in range(1, SUMMARY_PEAKS + 1)},
+    **{f"peak_{k}_amplitude": "rad/s" for k in range(1, SUMMARY_PEAKS + 1)},
+    **{f"fmm_{m}": "1 (f / spin rate)" for m in MODE_NAMES},
+    **{f"mpm_{m}": "1 (f / spin rate)" for m in MODE_NAMES},
+    **{f"dev_{m}": "1 (mpm / fmm - 1)" for m in MODE_NAMES},
+    "fmm_stable": "bool", "fmm_reason": "text",
+}
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One varied config key and how its values are chosen."""
+
+    key: str  # dotted path into the config TOML; integers index arrays of tables
+    kind: str  # "grid" | "random"
+    values: tuple[float, ...] = ()  # grid values
+    low: float = math.nan  # random: uniform in [low, high] (in log space when log)
+    high: float = math.nan
+    log: bool = False
+    integer: bool = False  # the base config holds an integer there
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A parsed, validated sweep file."""
+
+    name: str
+    source: str
+    config_path: Path
+    config: Mapping[str, Any]  # the parsed base config TOML
+    config_sha256: str
+    scenario: Scenario  # with the [mpm] overrides applied
+    parameters: tuple[Parameter, ...]
+    stages: tuple[str, ...]
+    settle_s: float
+    samples: int
+    seed: int
+    out: Path
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """Everything a worker needs to do one run (picklable, no open files)."""
+
+    run_id: str
+    params: dict[str, float]
+    config: dict[str, Any]  # the varied config mapping
+    config_source: str
+    scenario: Scenario
+    stages: tuple[str, ...]
+    settle_s: float
+
+
+# ---- parsing and validation -------------------------------------------------------------------
+
+def _lookup(mapping: Any, key: str, where: str) -> Any:
+    node = mapping
+    for part in key.split("."):
+        if isinstance(node, Mapping) and part in node:
+            node = node[part]
+        elif isinstance(node, list) and part.isdigit() and int(part) < len(node):
+            node = node[int(part)]
+        else:
+            raise InputError(f"{where}: key {key!r}: the config has no {part!r} there; "
+                             f"give a dotted key of the config TOML such as 'sail.tip_mass_kg'")
+    return node
+
+
+def _number(value: Any, where: str) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise InputError(f"{where}: expected a finite number; got {value!r}")
+    return float(value)
+
+
+def _parameter(t: Any, i: int, config: Mapping[str, Any], source: str) -> Parameter:
+    where = f"{source}: parameter[{i}]"
+    if not isinstance(t, Mapping):
+        raise InputError(f"{where}: expected a table [[parameter]] with key and values/range/random")
+    unknown = set(t) - PARAMETER_KEYS
+    if unknown:
+        raise InputError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(PARAMETER_KEYS)}")
+    key = t.get("key")
+    if not isinstance(key, str) or not key:
+        raise InputError(f"{where}.key: give the dotted config key to vary, e.g. 'sail.tip_mass_kg'")
+    where = f"{source}: parameter {key!r}"
+    base = _lookup(config, key, where)
+    if isinstance(base, bool) or not isinstance(base, (int, float)):
+        raise InputError(f"{where}: the config's value there is {base!r}; only numbers can be varied")
+    integer = isinstance(base, int)
+    given = [k for k in ("values", "range", "random") if k in t]
+    if len(given) != 1:
+        raise InputError(f"{where}: give exactly one of values, range, random; got {given or 'none'}")
+    kind = given[0]
+    if kind == "values":
+        vals = t["values"]
+        if not isinstance(vals, list) or not vals:
+            raise InputError(f"{where}.values: expected a non-empty list of numbers")
+        values = tuple(_number(v, f"{where}.values[{j}]") for j, v in enumerate(vals))
+    elif kind == "range":
+        r = t["range"]
+        if not isinstance(r, Mapping) or set(r) != {"start", "stop", "num"}:
+            raise InputError(f"{where}.range: expected {{start = A, stop = B, num = N}}")
+        num = r["num"]
+        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
+            raise InputError(f"{where}.range.num: expected an integer >= 1; got {num!r}")
+        start, stop = _number(r["start"], f"{where}.range.start"), _number(r["stop"], f"{where}.range.stop")
+        values = tuple(float(v) for v in np.linspace(start, stop, num))
+    else:
+        r = t["random"]
+        if not isinstance(r, Mapping) or not {"low", "high"} <= set(r) or set(r) - {"low", "high", "log"}:
+            raise InputError(f"{where}.random: expected {{low = A, high = B}} (optional log = true)")
+        low, high = _number(r["low"], f"{where}.random.low"), _number(r["high"], f"{where}.random.high")
+        log = r.get("log", False)
+        if not isinstance(log, bool):
+            raise InputError(f"{where}.random.log: expected true or false; got {log!r}")
+        if not low < high or (log and low <= 0):
+            raise InputError(f"{where}.random: need low < high (and low > 0 with log); got {low:g}, {high:g}")
+        if integer:
+            raise InputError(f"{where}: the config holds an integer there; random draws are for real values, "
+                             f"use values or range")
+        return Parameter(key, "random", (), low, high, log, False)
+    if integer:
+        if any(v != round(v) for v in values):
+            raise InputError(f"{where}: the config holds an integer there; give whole numbers")
+        values = tuple(float(round(v)) for v in values)
+    if len(set(values)) != len(values):
+        raise InputError(f"{where}: values repeat ({list(values)}); each run must be distinct")
+    return Parameter(key, "grid", values, integer=integer)
+
+
+def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapping[str, Any],
+                config_path: Path, config_sha256: str, scenario: Scenario) -> Sweep:
+    """Validate a parsed sweep file (the base config and scenario already read)."""
+    top_unknown = set(data) - {"sweep", "mpm", "parameter"}
+    if top_unknown:
+        raise InputError(f"{source}: unknown tables {sorted(top_unknown)}; allowed: [sweep], [mpm], [[parameter]]")
+    s = data["sweep"]
+    unknown = set(s) - SWEEP_KEYS
+    if unknown:
+        raise InputError(f"{source}: [sweep] unknown keys {sorted(unknown)}; allowed: {sorted(SWEEP_KEYS)}")
+    name = s.get("name", Path(source).stem)
+    if not isinstance(name, str) or not name or "/" in name:
+        raise InputError(f"{source}: sweep.name: expected a non-empty name without '/'; got {name!r}")
+    stages = s.get("stages", list(STAGES))
+    if not isinstance(stages, list) or any(st not in STAGES for st in stages):
+        raise InputError(f"{source}: sweep.stages: expected a list of {list(STAGES)}; got {stages!r}")
+    if "peaks" in stages and "spectrum" not in stages:
+        raise InputError(f"{source}: sweep.stages: peaks needs spectrum; add 'spectrum'")
+    settle = s.get("settle_s", DEFAULT_SETTLE_FRACTION * scenario.duration_s)
+    settle = _number(settle, f"{source}: sweep.settle_s")
+    if not 0 <= settle < scenario.duration_s:
+        raise InputError(f"{source}: sweep.settle_s = {settle:g} s: must be in [0, duration_s = "
+                         f"{scenario.duration_s:g} s)")
+    params_raw = data.get("parameter", [])
+    if not isinstance(params_raw, list) or not params_raw:
+        raise InputError(f"{source}: no [[parameter]] tables; give at least one parameter to vary")
+    params = tuple(_parameter(t, i, config, source) for i, t in enumerate(params_raw))
+    keys = [p.key for p in params]
+    if len(set(keys)) != len(keys):
+        raise InputError(f"{source}: parameter keys repeat ({keys}); vary each key once")
+    has_random = any(p.kind == "random" for p in params)
+    samples = s.get("samples", 0 if not has_random else None)
+    if has_random and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
+        raise InputError(f"{source}: sweep.samples: random parameters need samples = N (an integer >= 1)")
+    if not has_random and samples not in (0, None):
+        raise InputError(f"{source}: sweep.samples = {samples!r} but no parameter is random; drop it")
+    seed = s.get("seed", 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise InputError(f"{source}: sweep.seed: expected an integer >= 0; got {seed!r}")
+    out = s.get("out")
+    if out is not None and not isinstance(out, str):
+        raise InputError(f"{source}: sweep.out: expected a path string; got {out!r}")
+    out_path = folder / out if out else Path("outputs") / "sweeps" / name
+    return Sweep(name, source, config_path, config, config_sha256, scenario, params, tuple(stages), settle,
+                 int(samples or 0), seed, out_path)
+
+
+def load_sweep(path: str | os.PathLike) -> Sweep:
+    """Read a sweep file, its base config and its scenario; InputError naming the key on bad input."""
+    path = Path(path)
+    source = str(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such sweep file; pass an existing TOML file") from None
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    s = data.get("sweep")
+    if not isinstance(s, Mapping):
+        raise InputError(f"{path}: no [sweep] table; give sweep.config and sweep.scenario")
+    for key in ("config", "scenario"):
+        if not isinstance(s.get(key), str):
+            raise InputError(f"{path}: sweep.{key}: missing or not a string; name the base {key}")
+    folder = path.parent
+    config_path = folder / s["config"]
+    try:
+        config_bytes = config_path.read_bytes()
+    except FileNotFoundError:
+        raise InputError(f"{path}: sweep.config: no such file {config_path}; paths are relative to the "
+                         f"sweep file") from None
+    try:
+        config = tomllib.loads(config_bytes.decode("utf-8"))
+    except tomllib.TOMLDecodeError as exc:
+        raise InputError(f"{config_path}: not valid TOML ({exc}); fix the syntax") from None
+    scenarios = folder / s["scenarios"] if isinstance(s.get("scenarios"), str) else DEFAULT_SCENARIOS
+    scenario = load_scenario(s["scenario"], scenarios)
+    overrides = data.get("mpm", {})
+    if not isinstance(overrides, Mapping):
+        raise InputError(f"{path}: [mpm]: expected a table of scenario overrides")
+    allowed = {f.name for f in fields(Scenario)} - {"name", "description"}
+    bad = set(overrides) - allowed
+    if bad:
+        raise InputError(f"{path}: [mpm] unknown keys {sorted(bad)}; allowed: scenario fields {sorted(allowed)}")
+    scenario = with_overrides(scenario, **overrides)
+    return parse_sweep(data, source, folder, config, config_path, hashlib.sha256(config_bytes).hexdigest(),
+                       scenario)
+
+
+# ---- planning (pure) ---------------------------------------------------------------------------
+
+def parameter_points(params: Sequence[Parameter], samples: int, seed: int) -> list[dict[str, float]]:
+    """Every run's parameter values: grid product x ``samples`` seeded random draws."""
+    grid = [p for p in params if p.kind == "grid"]
+    rand = [p for p in params if p.kind == "random"]
+    draws: list[dict[str, float]] = [{}]
+    if rand:
+        rng = np.random.default_rng(seed)
+        u = rng.random((samples, len(rand)))
+        draws = []
+        for row in u:
+            d = {}
+            for p, x in zip(rand, row):
+                v = (math.exp(math.log(p.low) + x * (math.log(p.high) - math.log(p.low))) if p.log
+                     else p.low + x * (p.high - p.low))
+                d[p.key] = float(v)
+            draws.append(d)
+    points = []
+    for combo in itertools.product(*(p.values for p in grid)):
+        for d in draws:
+            point = {p.key: (int(v) if p.integer else float(v)) for p, v in zip(grid, combo)}
+            point.update(d)
+            points.append({p.key: point[p.key] for p in params})  # the file's order
+    return points
+
+
+def run_id(params: Mapping[str, float], config_sha256: str, scenario: Scenario) -> str:
+    """Deterministic id of a run: hash of its parameter values, the base config and the scenario."""
+    doc = {"params": {k: repr(float(v)) for k, v in sorted(params.items())}, "config": config_sha256,
+           "scenario": asdict(scenario)}
+    return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:RUN_ID_LENGTH]
+
+
+def varied_config(config: Mapping[str, Any], params: Mapping[str, float]) -> dict[str, Any]:
+    """A deep copy of the config mapping with each dotted key set to its value."""
+    new = copy.deepcopy(dict(config))
+    for key, value in params.items():
+        *head, last = key.split(".")
+        node = new
+        for part in head:
+            node = node[int(part)] if isinstance(node, list) else node[part]
+        if isinstance(node, list):
+            node[int(last)] = value
+        else:
+            node[last] = value
+    return new
+
+
+def plan_runs(sweep: Sweep) -> list[RunSpec]:
+    """The runs of a sweep, in a stable order."""
+    runs = []
+    for point in parameter_points(sweep.parameters, sweep.samples, sweep.seed):
+        rid = run_id(point, sweep.config_sha256, sweep.scenario)
+        label = ", ".join(f"{k} = {v:g}" for k, v in point.items())
+        runs.append(RunSpec(rid, point, varied_config(sweep.config, point),
+                            f"{sweep.config_path} with {label}", sweep.scenario, sweep.stages, sweep.settle_s))
+    ids = [r.run_id for r in runs]
+    if len(set(ids)) != len(ids):
+        raise InputError(f"{sweep.source}: two runs have the same parameters; make the values distinct")
+    return runs
+
+
+# ---- results on disk ---------------------------------------------------------------------------
+
+def result_path(out: Path, rid: str) -> Path:
+    return Path(out) / "results" / f"{rid}.json"
+
+
+def partition_path(out: Path, dataset: str, rid: str) -> Path:
+    return Path(out) / dataset / f"run_id={rid}" / "part.parquet"
+
+
+def read_results(out: Path) -> dict[str, dict]:
+    """Every recorded result row, by run id."""
+    folder = Path(out) / "results"
+    rows = {}
+    if folder.is_dir():
+        for p in sorted(folder.glob("*.json")):
+            rows[p.stem] = json.loads(p.read_text(encoding="utf-8"))
+    return rows
+
+
+def pending_runs(runs: Sequence[RunSpec], results: Mapping[str, dict], retry_failed: bool = False
+                 ) -> list[RunSpec]:
+    """The runs with no result yet (and failed ones too when ``retry_failed``)."""
+    return [r for r in runs if r.run_id not in results
+            or (retry_failed and results[r.run_id].get("status") != "done")]
+
+
+# ---- the numbers of one run (pure) ------------------------------------------------------------
+
+def measured_modes(f_norm: np.ndarray, amplitude: np.ndarray, fmm: Sequence[float]) -> list[float]:
+    """Each FMM mode's measured counterpart: the highest peak within MODE_BAND of it (nan if none)."""
+    out = []
+    for b in fmm:
+        near = np.abs(f_norm / b - 1.0) <= MODE_BAND
+        out.append(float(f_norm[near][np.argmax(amplitude[near])]) if near.any() else math.nan)
+    return out
+
+
+def spectral_summary(t: np.ndarray, wx: np.ndarray, wy: np.ndarray, wz: np.ndarray, settle_s: float,
+                     sample_period_s: float, with_peaks: bool
+                     ) -> tuple[pd.DataFrame, dict[str, float], dict[str, np.ndarray] | None]:
+    """Window after ``settle_s``, amplitude spectrum of wx, and its peaks: (spectrum, numbers, peaks)."""
+    from pipeline import peaks as pk
+    from pipeline import spectrum as sp
+    from pipeline import windows
+
+    n = int(np.count_nonzero(t >= settle_s - 1e-9 * sample_period_s))
+    w = windows.make_window(t, wx, wy, wz, start_s=float(t[t >= settle_s - 1e-9 * sample_period_s][0]),
+                            duration_s=n * sample_period_s, period_s=sample_period_s)
+    f, spec, info = sp.amplitude_spectrum(w.rates["wx"], sample_period_s)
+    spectrum = pd.DataFrame({"f_hz": f, "amp_wx": np.abs(spec)})
+    numbers = {"spin_rate_hz": float(w.spin.rate_hz)}
+    if not with_peaks:
+        return spectrum, numbers, None
+    found = pk.find_spectral_peaks(f, np.abs(spec), info.bin_hz, info.resolution_hz, info.noise_spread_s,
+                                   phase=np.angle(spec), taper=info.taper,
+                                   f_min_hz=F_MIN_BINS * info.resolution_hz)
+    found = {k: np.asarray(v) for k, v in found.items()}
+    found["f_norm"] = found["f_hz"] / w.spin.rate_hz
+    return spectrum, numbers, found
+
+
+# ---- one run (the stage runner a worker calls) ----------------------------------------------
+
+def _with_params(frame: pd.DataFrame, params: Mapping[str, float], units: dict[str, str]) -> pa.Table:
+    frame = frame.copy()
+    for k, v in params.items():
+        frame[k] = v
+    table = pa.Table.from_pandas(frame, preserve_index=False)
+    return table.replace_schema_metadata({b"spinsail": json.dumps({"units": units}).encode()})
+
+
+def _write_table(table: pa.Table, dest: Path) -> None:
+    with atomic_path(dest) as tmp:
+        pq.write_table(table, tmp)
+
+
+def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
+    """Do one run: MPM, then the stages; write its partitions and its result row; return the row.
+
+    Never raises for a failed run: the error goes into the row (status "failed").
+    """
+    import tomli_w
+
+    from ingest.canonical import read_telemetry
+    from sim.config import spacecraft_from_mapping
+    from sim.fmm import modes, params_from_mass
+    from sim.mass import mass_properties
+    from sim.mpm.stage import prepare, run_to_files
+
+    out = Path(out)
+    start = time.perf_counter()
+    row: dict[str, Any] = {"run_id": run.run_id, **run.params, "status": "failed", "error": "",
+                           "pid": os.getpid(), "started_unix_s": time.time()}
+    work = out / "work" / run.run_id
+    try:
+        craft = spacecraft_from_mapping(run.config, source=run.config_source)
+        if "fmm" in run.stages:
+            m = modes(params_from_mass(mass_properties(craft)))
+            row["fmm_stable"] = bool(m.stable)
+            row["fmm_reason"] = m.reason
+            for name, b in zip(MODE_NAMES, (m.b0, m.b1, m.b2)):
+                row[f"fmm_{name}"] = math.nan if b is None else float(b)
+        if work.exists():
+            shutil.rmtree(work)  # left by a run that was killed: start it afresh
+        work.mkdir(parents=True)
+        config_file = work / "config.toml"
+        config_file.write_text(tomli_w.dumps(run.config), encoding="utf-8")
+        telemetry = run_to_files(prepare(config_file, run.scenario), work / "run.parquet")
+        frame, _ = read_telemetry(telemetry)
+        units = {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s", **{k: "config unit (key suffix)"
+                                                                          for k in run.params}}
+        _write_table(_with_params(frame, run.params, units), partition_path(out, "runs", run.run_id))
+        if "spectrum" in run.stages:
+            spectrum, numbers, found = spectral_summary(
+                frame["t"].to_numpy(), frame["wx"].to_numpy(), frame["wy"].to_numpy(), frame["wz"].to_numpy(),
+                run.settle_s, 1.0 / run.scenario.sample_rate_hz, "peaks" in run.stages)
+            row.update(numbers)
+            _write_table(_with_params(spectrum, run.params, {"f_hz": "Hz", "amp_wx": "rad/s"}),
+                         partition_path(out, "spectra", run.run_id))
+            if found is not None:
+                for k in range(SUMMARY_PEAKS):
+                    has = k < found["f_hz"].size
+                    row[f"peak_{k + 1}_f_hz"] = float(found["f_hz"][k]) if has else math.nan
+                    row[f"peak_{k + 1}_f_norm"] = float(found["f_norm"][k]) if has else math.nan
+                    row[f"peak_{k + 1}_amplitude"] = float(found["amplitude"][k]) if has else math.nan
+                if "fmm" in run.stages and row["fmm_stable"]:
+                    fmm = [row[f"fmm_{n}"] for n in MODE_NAMES]
+                    for name, b_mpm, b_fmm in zip(MODE_NAMES, measured_modes(found["f_norm"], found["amplitude"],
+                                                                              fmm), fmm):
+                        row[f"mpm_{name}"] = b_mpm
+                        row[f"dev_{name}"] = b_mpm / b_fmm - 1.0
+        row["status"] = "done"
+        shutil.rmtree(work, ignore_errors=True)
+    except Exception as exc:  # a failed run is recorded, never allowed to stop the sweep
+        last = traceback.extract_tb(exc.__traceback__)[-1]
+        row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"
+    row["wall_s"] = time.perf_counter() - start
+    write_text(result_path(out, run.run_id), json.dumps(row, allow_nan=True, indent=1))
+    return row
+
+
+# ---- the summary table ---------------------------------------------------------------------------
+
+def summary_frame(rows: Sequence[Mapping[str, Any]], param_keys: Sequence[str]) -> pd.DataFrame:
+    """One row per run: run_id, parameters, status, error, then the numbers, in a fixed column order."""
+    numbers = [c for c in SUMMARY_UNITS if c not in ("run_id", "status", "error")]
+    columns = ["run_id", *param_keys, "status", "error", *numbers]
+    frame = pd.DataFrame([{c: r.get(c) for c in columns} for r in rows], columns=columns)
+    for c in numbers:
+        if c not in ("fmm_stable", "fmm_reason"):
+            frame[c] = pd.to_numeric(frame[c], errors="coerce").astype("float64")
+    frame["fmm_reason"] = frame["fmm_reason"].astype("string")
+    frame["fmm_stable"] = frame["fmm_stable"].astype("boolean")
+    for c in ("run_id", "status", "error"):
+        frame[c] = frame[c].astype("string")
+    return frame.sort_values(list(param_keys) + ["run_id"], kind="stable").reset_index(drop=True)
+
+
+def write_summary(sweep: Sweep, out: Path) -> pd.DataFrame:
+    """Write summary.parquet and summary.csv from every result row on disk of the sweep's runs."""
+    runs = {r.run_id for r in plan_runs(sweep)}
+    rows = [r for rid, r in read_results(out).items() if rid in runs]
+    frame = summary_frame(rows, [p.key for p in sweep.parameters])
+    units = {**SUMMARY_UNITS, **{p.key: "config unit (key suffix)" for p in sweep.parameters}}
+    table = pa.Table.from_pandas(frame, preserve_index=False).replace_schema_metadata(
+        {b"spinsail": json.dumps({"sweep": sweep.name, "units": units}).encode()})
+    _write_table(table, Path(out) / "summary.parquet")
+    write_text(Path(out) / "summary.csv", frame.to_csv(index=False))
+    return frame
