@@ -85,12 +85,16 @@ def sail_mesh(positions_m: np.ndarray, triangles: np.ndarray, title: str, snapsh
     labels = list(snapshots) or [f"snapshot {i}" for i in range(len(frames))]
     fig, axes = plt.subplots(1, len(frames), figsize=(4.2 * len(frames), 4.2), squeeze=False)
     zmax = max(float(np.abs(p[:, 2]).max()) for p in frames) or 1.0
+    # One scale for every snapshot, so that the sail's spreading is seen as it is.
+    half = 1.05 * max(float(np.abs(p[:, :2]).max()) for p in frames)
     for ax, p, label in zip(axes[0], frames, labels):
         tpc = ax.tripcolor(p[:, 0], p[:, 1], triangles, p[:, 2], cmap="coolwarm", vmin=-zmax, vmax=zmax,
                            shading="gouraud")
         ax.triplot(p[:, 0], p[:, 1], triangles, lw=0.15, color="k", alpha=0.4)
         ax.set_aspect("equal")
-        ax.set_xlabel("x [m]")
+        ax.set_xlim(-half, half)
+        ax.set_ylim(-half, half)
+        ax.set_xlabel("x [m] (inertial)")
         ax.set_ylabel("y [m]")
         ax.set_title(label, fontsize=9)
     fig.colorbar(tpc, ax=axes[0].tolist(), label="out-of-plane z [m]", shrink=0.8)

@@ -80,7 +80,7 @@ def mesh_cmd(snapshots, out, count) -> None:
         raise InputError(f"{snapshots}: no such snapshot file; spinsail mpm run writes one beside its output")
     try:
         data = np.load(snapshots)
-        t, x, tri = data["t_s"], data["positions_m"], data["triangles"]
+        t, x, tri = data["t"], data["x"], data["triangles"]  # s, m (inertial), node indices
     except (OSError, KeyError, ValueError) as exc:
         raise InputError(f"{snapshots}: not an MPM snapshot file ({exc})") from None
     pick = np.unique(np.linspace(0, len(t) - 1, min(count, len(t))).round().astype(int))
