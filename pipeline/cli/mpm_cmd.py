@@ -12,11 +12,16 @@ import click
 from tqdm import tqdm
 
 from ingest.canonical import read_telemetry
+from ingest.errors import InputError
 from pipeline.cli import CheckFailed
 from sim.config import load_config
 from sim.mpm import checks
+from sim.mpm.mesh import build_mesh
 from sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
+from sim.mpm.run import hold_interval
 from sim.mpm.stage import RunDiverged, RunInterrupted, describe, prepare, run_to_files
+from sim.mpm.thrusters import describe_firing, load_firing, make_external
+from sim.plume import PlumeParams, cylinder_panels, firing_summary
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
 
@@ -39,17 +44,24 @@ def mpm() -> None:
 @click.option("--duration-s", type=float, help="Override: simulated span [s].")
 @click.option("--stiffness-scale", type=float, help="Override: factor on membrane E h and tether EA [1].")
 @click.option("--sample-rate-hz", type=float, help="Override: telemetry sample rate [Hz].")
+@click.option("--no-plume", is_flag=True,
+              help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, sample_rate_hz,
-        resume, no_progress, as_json) -> None:
+        no_plume, resume, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
     p = prepare(config, sc)
+    firing = load_firing(scenario_name, scenarios_path)
+    hold = hold_interval(p.dt_s, p.steps_per_sample)
+    plume = firing.plume and not no_plume
+    external = (make_external(p.craft, p.mesh.triangles, p.model.n_particles, firing, hold, plume=plume)
+                if firing.pulses else None)
     if not as_json:
-        for line in describe(p):
+        for line in describe(p) + describe_firing(firing, p.craft, plume, hold):
             click.echo(line)
     start_wall = time.perf_counter()
     bar = tqdm(total=sc.duration_s, unit="sim s", disable=no_progress or as_json, dynamic_ncols=True,
@@ -68,7 +80,8 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
 
     previous = signal.signal(signal.SIGINT, on_sigint)
     try:
-        run_to_files(p, out, resume=resume, on_sample=on_sample, should_stop=lambda: stop["flag"])
+        run_to_files(p, out, resume=resume, on_sample=on_sample, should_stop=lambda: stop["flag"],
+                     external=external)
     except RunInterrupted as exc:
         bar.close()
         click.echo(f"spinsail mpm: {exc}", err=True)
@@ -148,3 +161,64 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
     failed = [r.name for r in results if not r.passed]
     if failed:
         raise CheckFailed(", ".join(failed))
+
+
+@mpm.command()
+@click.argument("config", type=click.Path(path_type=Path))
+@click.option("--thrusters", "thruster_ids", default="3,4", show_default=True,
+              help="Ids of the thrusters firing together, comma separated (reorientation: 1,2 or 3,4).")
+@click.option("--scenario", "scenario_name", default="reorientation", show_default=True,
+              help="Scenario whose sail mesh (resolution, quarter panels) is used, flat and undeformed.")
+@click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
+              show_default=True, help="Scenario TOML file.")
+@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
+@click.option("--no-plume", is_flag=True, help="Reaction only (plume rows zero).")
+@click.option("--json", "as_json", is_flag=True,
+              help="Print the summary as JSON: one record per source, force [N] and torque [N m].")
+def firing(config, thruster_ids, scenario_name, scenarios_path, resolution, no_plume, as_json) -> None:
+    """Force and torque of one firing about the centre of mass: reaction, plume on body, plume on sail.
+
+    Body frame, the sail flat and undeformed (the scenario's mesh); force [N], torque [N m].
+    """
+    craft = load_config(config)
+    try:
+        ids = [int(v) for v in thruster_ids.split(",") if v.strip()]
+    except ValueError:
+        raise InputError(f"--thrusters: expected comma-separated integer ids; got {thruster_ids!r}") from None
+    if not ids:
+        raise InputError("--thrusters: name at least one thruster id")
+    thrusters = [craft.thruster(i) for i in ids]
+    params = None if no_plume else _plume_params(craft)
+    sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution)
+    mesh = build_mesh(geometry_from_spacecraft(craft), sc.resolution, split_quadrants=sc.split_quadrants)
+    com = (mesh.mass[:, None] * mesh.x0).sum(axis=0) / (mesh.mass.sum() + mesh.body_mass_kg)
+    panels = cylinder_panels(craft.body.radius_m, craft.body.height_m)
+    frame = firing_summary(thrusters, mesh.x0, mesh.triangles, panels, com, params or _any_params(),
+                           body_radius_m=craft.body.radius_m, body_height_m=craft.body.height_m,
+                           plume=params is not None)
+    if as_json:
+        click.echo(json.dumps({"thrusters": ids, "plume": params is not None, "frame": "body",
+                               "units": {"force": "N", "torque": "N m"},
+                               "centre_of_mass_m": [float(v) for v in com],
+                               "rows": [{"source": k, **{c: float(v) for c, v in row.items()}}
+                                        for k, row in frame.iterrows()]}))
+        return
+    click.echo(f"firing of thrusters {','.join(map(str, ids))} ({', '.join(f'{t.thrust_n:g} N' for t in thrusters)}), "
+               f"plume {'off' if params is None else 'on'}; sail mesh {mesh.x0.shape[0]} particles, flat; "
+               f"about the centre of mass, body frame")
+    click.echo(f"{'source':<14} {'Fx [N]':>11} {'Fy [N]':>11} {'Fz [N]':>11} "
+               f"{'Tx [N m]':>11} {'Ty [N m]':>11} {'Tz [N m]':>11}")
+    for name, row in frame.iterrows():
+        click.echo(f"{name:<14} " + " ".join(f"{v:11.4g}" for v in row.to_numpy()))
+
+
+def _plume_params(craft) -> PlumeParams:
+    if craft.plume is None:
+        raise InputError(f"{craft.source}: plume: no [plume] table; add one or pass --no-plume")
+    return PlumeParams.from_mapping(craft.plume, source=str(craft.source))
+
+
+def _any_params() -> PlumeParams:
+    # firing_summary wants parameters even with plume=False; they are not used then.
+    return PlumeParams(molar_mass_kg_mol=0.1, heat_capacity_ratio=1.4, stagnation_temperature_k=300.0,
+                       wall_temperature_k=300.0)

@@ -5,9 +5,10 @@ a time (many fixed Runge-Kutta-Gill steps per sample, in the compiled
 kernel) and yields ``(t, y)`` after each, so that the caller (the CLI's
 stage runner) owns progress bars, checkpoints and files. External forces (the
 thruster plume, issue 6) come from a callback ``external(t, y) -> (ext_f,
-ext_body_f, ext_body_torque_b)`` evaluated at the start of each sample
-interval and held over it (zero-order hold); choose a sample rate that
-resolves the forcing.
+ext_body_f, ext_body_torque_b)`` evaluated at the start of each of the
+RATE_AVERAGING_SUBSTEPS sub-intervals of a sample (sample / 8 when the step
+count allows, else the whole sample) and held over it (zero-order hold); the
+callback can ask :func:`hold_interval` how long that is.
 """
 
 from __future__ import annotations
@@ -45,6 +46,12 @@ def steps_per_sample(dt_max: float, sample_period: float,
     return n, sample_period / n
 
 
+def hold_interval(dt: float, nsteps_per_sample: int) -> float:
+    """How long [s] :func:`integrate_sampled` holds each external-force evaluation."""
+    m = RATE_AVERAGING_SUBSTEPS if nsteps_per_sample % RATE_AVERAGING_SUBSTEPS == 0 else 1
+    return nsteps_per_sample // m * dt
+
+
 def integrate(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample: int, n_samples: int,
               t0: float = 0.0, external: External | None = None, parallel: bool = False
               ) -> Iterator[tuple[float, np.ndarray]]:
@@ -62,9 +69,11 @@ def integrate_sampled(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample
     m = RATE_AVERAGING_SUBSTEPS if nsteps_per_sample % RATE_AVERAGING_SUBSTEPS == 0 else 1
     sub = nsteps_per_sample // m
     for i in range(1, n_samples + 1):
-        ext = external(t, y) if external is not None else (None, None, None)
         acc = 0.5 * y[-3:]
         for j in range(m):
+            # External forces are held over each sub-interval (sample / m), not the whole sample.
+            t_sub = t0 + ((i - 1) * m + j) * sub * dt
+            ext = external(t_sub, y) if external is not None else (None, None, None)
             y_new = kernel.advance(y, dt, sub, model, *ext, parallel=parallel)
             if not np.all(np.isfinite(y_new)):
                 raise NonFiniteState(t)

@@ -188,11 +188,13 @@ class RunDiverged(Exception):
 
 def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
                  on_sample: Callable[[float], None] | None = None,
-                 should_stop: Callable[[], bool] | None = None) -> Path:
+                 should_stop: Callable[[], bool] | None = None,
+                 external: Callable | None = None) -> Path:
     """Integrate ``p`` and write the telemetry and sidecars; raises RunInterrupted / RunDiverged.
 
     ``should_stop`` is polled after every sample (the CLI sets it from SIGINT, so that
     Ctrl-C never lands inside the compiled kernel); a KeyboardInterrupt is handled the same.
+    ``external`` is the force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters, issue 6).
     """
     out = Path(out)
     paths = sidecar_paths(out)
@@ -208,7 +210,7 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
     n = p.model.n_particles
     try:
         for t, y_new, w_mean in integrate_sampled(p.model, y, p.dt_s, p.steps_per_sample, p.n_samples - done,
-                                                  t0=t):
+                                                  t0=t, external=external):
             y = y_new
             done += 1
             rec.t.append(t)
