@@ -1,0 +1,208 @@
+"""Parameter sweeps: planning, restart after a kill, failed runs, bad sweep files."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pandas as pd
+import pyarrow.dataset as ds
+import pytest
+from click.testing import CliRunner
+
+from pipeline import sweep as sw
+from pipeline.cli import main
+from sim.config import load_config, spacecraft_from_mapping
+from sim.fmm import modes, params_from_mass
+from sim.mass import mass_properties
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "sim" / "configs" / "ikaros.toml"
+SPINSAIL = Path(sys.executable).parent / "spinsail"
+
+# Ten runs: 5 hole radii x 2 tip masses. 0.5 m is inside the 0.8 m body, so those two runs fail.
+SMALL_SWEEP = f"""
+[sweep]
+name = "small"
+config = "{CONFIG}"
+scenario = "free_oscillation"
+out = "out"
+stages = ["spectrum", "peaks", "fmm"]
+settle_s = 5.0
+
+[mpm]
+resolution = 4      # 100 particles
+duration_s = 60.0   # about a second of wall time per run
+
+[[parameter]]
+key = "sail.attachment_radius_m"
+values = [0.5, 1.5, 1.7, 1.9, 2.1]
+
+[[parameter]]
+key = "sail.tip_mass_kg"
+values = [0.4, 0.6]
+"""
+
+
+def _write(tmp_path: Path, text: str, name: str = "sweep.toml") -> Path:
+    path = tmp_path / name
+    path.write_text(text, encoding="utf-8")
+    return path
+
+
+def _wait_for(predicate, timeout_s: float) -> None:
+    end = time.monotonic() + timeout_s
+    while not predicate():
+        if time.monotonic() > end:
+            raise AssertionError("timed out waiting for the sweep")
+        time.sleep(0.05)
+
+
+def _results(out: Path) -> dict[str, dict]:
+    return sw.read_results(out)
+
+
+def test_killed_sweep_resumes_with_every_run_done_exactly_once(tmp_path):
+    path = _write(tmp_path, SMALL_SWEEP)
+    out = tmp_path / "out"
+    runs = sw.plan_runs(sw.load_sweep(path))
+    assert len(runs) == 10
+    cmd = [str(SPINSAIL), "sweep", str(path), "--workers", "2", "--no-progress"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        done = lambda k: sum(r["status"] == "done" for r in _results(out).values()) >= k  # noqa: E731
+        _wait_for(lambda: done(1), 90)
+        # End one worker process mid-sweep: dask's nanny restarts it and the scheduler reruns its task.
+        victim = next(r["pid"] for r in _results(out).values() if r["status"] == "done")
+        os.kill(victim, signal.SIGKILL)
+        _wait_for(lambda: done(3), 60)
+    finally:
+        # Then kill the whole sweep (scheduler, nannies, workers) part way.
+        os.killpg(proc.pid, signal.SIGKILL)
+        proc.wait()
+    before = {rid: (sw.result_path(out, rid).read_bytes()) for rid in _results(out)}
+    assert 3 <= len(before) < len(runs), "the sweep must be killed part way"
+
+    result = CliRunner().invoke(main, ["sweep", str(path), "--workers", "2", "--no-progress", "--json"])
+    assert result.exit_code == 0, result.output
+    counts = json.loads(result.output.strip().splitlines()[-1])
+    assert counts["ran"] == len(runs) - len(before)  # only what had no result
+    assert (counts["done"], counts["failed"]) == (8, 2)
+
+    after = _results(out)
+    assert set(after) == {r.run_id for r in runs}
+    for rid, text in before.items():  # runs finished before the kill were not run again
+        assert sw.result_path(out, rid).read_bytes() == text
+    telemetry = ds.dataset(out / "runs", format="parquet", partitioning="hive").to_table().to_pandas()
+    partitions = sorted(p.parent.name for p in (out / "runs").glob("run_id=*/*.parquet"))
+    done_ids = sorted(f"run_id={rid}" for rid, r in after.items() if r["status"] == "done")
+    assert partitions == done_ids  # one file per finished run, none for failed ones
+    assert not telemetry.duplicated(["run_id", "t"]).any()
+    assert telemetry.groupby("run_id", observed=True).size().eq(60).all()  # 60 s at 1 Hz each
+    summary = pd.read_parquet(out / "summary.parquet")
+    assert summary["run_id"].is_unique and len(summary) == len(runs)
+    failed = summary[summary["status"] == "failed"]
+    assert (failed["sail.attachment_radius_m"] == 0.5).all() and len(failed) == 2
+    assert failed["error"].str.contains("sail.attachment_radius_m").all()
+
+
+def test_failed_run_records_its_error_and_writes_no_partition(tmp_path):
+    sweep = sw.load_sweep(_write(tmp_path, SMALL_SWEEP))
+    bad = next(r for r in sw.plan_runs(sweep) if r.params["sail.attachment_radius_m"] == 0.5)
+    row = sw.execute_run(bad, tmp_path / "out")
+    assert row["status"] == "failed"
+    assert "sail.attachment_radius_m: must be >= body.radius_m" in row["error"]
+    assert json.loads(sw.result_path(tmp_path / "out", bad.run_id).read_text())["error"] == row["error"]
+    assert not sw.partition_path(tmp_path / "out", "runs", bad.run_id).exists()
+
+
+def test_run_ids_are_a_function_of_the_parameters_and_the_scenario(tmp_path):
+    sweep = sw.load_sweep(_write(tmp_path, SMALL_SWEEP))
+    a, b = sw.plan_runs(sweep), sw.plan_runs(sw.load_sweep(tmp_path / "sweep.toml"))
+    assert [r.run_id for r in a] == [r.run_id for r in b]
+    assert len({r.run_id for r in a}) == len(a)
+    longer = sw.load_sweep(_write(tmp_path, SMALL_SWEEP.replace("duration_s = 60.0", "duration_s = 61.0"), "b.toml"))
+    assert not {r.run_id for r in a} & {r.run_id for r in sw.plan_runs(longer)}
+
+
+def test_grid_times_seeded_random_draws(tmp_path):
+    text = SMALL_SWEEP.replace('values = [0.4, 0.6]', 'random = {low = 0.3, high = 0.9, log = true}').replace(
+        "settle_s = 5.0", "settle_s = 5.0\nsamples = 3\nseed = 7")
+    s = sw.load_sweep(_write(tmp_path, text))
+    points = sw.parameter_points(s.parameters, s.samples, s.seed)
+    assert len(points) == 5 * 3
+    tips = [p["sail.tip_mass_kg"] for p in points]
+    assert all(0.3 <= v <= 0.9 for v in tips)
+    assert tips[:3] == tips[3:6]  # the same draws crossed with every grid value
+    assert sw.parameter_points(s.parameters, s.samples, s.seed) == points
+    assert sw.parameter_points(s.parameters, s.samples, s.seed + 1) != points
+
+
+def test_range_includes_both_ends(tmp_path):
+    text = SMALL_SWEEP.replace("values = [0.5, 1.5, 1.7, 1.9, 2.1]", "range = {start = 1.5, stop = 2.1, num = 4}")
+    s = sw.load_sweep(_write(tmp_path, text))
+    assert s.parameters[0].values == pytest.approx((1.5, 1.7, 1.9, 2.1))
+
+
+def test_longer_tethers_lower_i2_over_i1_and_raise_every_fmm_mode(tmp_path):
+    # sim/configs/ikaros.toml: a hinge line at the body rim would give I2/I1 = 0.92, the
+    # paper's 0.78 needs it further out. The sweep's varied configs must show that trend.
+    s = sw.load_sweep(_write(tmp_path, SMALL_SWEEP))
+    by_ra = {}
+    for r in sw.plan_runs(s):
+        if r.params["sail.tip_mass_kg"] == 0.4 and r.params["sail.attachment_radius_m"] > 0.8:
+            craft = spacecraft_from_mapping(r.config, r.config_source)
+            assert craft.sail.attachment_radius_m == r.params["sail.attachment_radius_m"]
+            mp = mass_properties(craft)
+            by_ra[craft.sail.attachment_radius_m] = (mp.i2 / mp.i1, modes(params_from_mass(mp)).as_tuple())
+    radii = sorted(by_ra)
+    ratios = [by_ra[ra][0] for ra in radii]
+    assert all(a > b for a, b in zip(ratios, ratios[1:]))
+    for k in range(3):
+        b = [by_ra[ra][1][k] for ra in radii]
+        assert all(x < y for x, y in zip(b, b[1:]))
+    assert s.config["sail"]["attachment_radius_m"] == load_config(CONFIG).sail.attachment_radius_m  # not edited
+
+
+def test_measured_mode_is_the_highest_peak_near_each_fmm_mode():
+    import numpy as np
+
+    f_norm = np.array([0.88, 0.90, 1.40, 3.0])
+    amp = np.array([1.0, 2.0, 5.0, 9.0])
+    got = sw.measured_modes(f_norm, amp, (0.89, 1.38, 1.9))
+    assert got[:2] == [0.90, 1.40] and math.isnan(got[2])
+
+
+BAD = {
+    "unknown sweep key": ("settle_s = 5.0", "settle_s = 5.0\nsettle = 3", "[sweep] unknown keys ['settle']"),
+    "key not in the config": ('key = "sail.tip_mass_kg"', 'key = "sail.tip_mas_kg"', "'sail.tip_mas_kg'"),
+    "non-number value": ("[0.4, 0.6]", '[0.4, "x"]', "sail.tip_mass_kg'.values[1]"),
+    "peaks without spectrum": ('["spectrum", "peaks", "fmm"]', '["peaks"]', "sweep.stages: peaks needs spectrum"),
+    "random without samples": ("values = [0.4, 0.6]", "random = {low = 0.3, high = 0.9}", "sweep.samples"),
+    "unknown scenario override": ("resolution = 4 ", "resolutoin = 4 ", "[mpm] unknown keys ['resolutoin']"),
+    "varying a string": ('key = "sail.tip_mass_kg"', 'key = "name"', "only numbers can be varied"),
+    "two ways of giving values": ("values = [0.4, 0.6]", "values = [0.4]\nrange = {start = 1, stop = 2, num = 2}",
+                                  "give exactly one of values, range, random"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_sweep_file_exits_2_naming_the_key(tmp_path, case):
+    old, new, message = BAD[case]
+    assert old in SMALL_SWEEP
+    path = _write(tmp_path, SMALL_SWEEP.replace(old, new, 1))
+    result = CliRunner().invoke(main, ["sweep", str(path), "--workers", "1"])
+    assert result.exit_code == 2, result.output
+    assert message in result.output
+    assert not (tmp_path / "out").exists()  # nothing ran, nothing written
+
+
+def test_missing_sweep_file_exits_2(tmp_path):
+    result = CliRunner().invoke(main, ["sweep", "status", str(tmp_path / "nope.toml")])
+    assert result.exit_code == 2 and "no such sweep file" in result.output
