@@ -96,5 +96,30 @@ $(MPM_RUNS)/deployment_fine.parquet: sim/configs/ikaros.toml sim/configs/mpm_sce
 mpm-validate: $(MPM_RUNS)/deployment.parquet $(MPM_RUNS)/deployment_fine.parquet
 	$(SPINSAIL) mpm check --run $(MPM_RUNS)/deployment.parquet --refined $(MPM_RUNS)/deployment_fine.parquet
 
+# Reorientation (issue 6): thrusters 3 and 4 fire a spin-locked pulse train (sim/configs/mpm_scenarios.toml),
+# with the plume and, for comparison, without it (reaction only); the wx peaks of the free motion after
+# the firing (400-3000 s) against the FMM's B1 and B2 (exit 1 beyond 3 %), plume on / plume off.
+.PHONY: mpm-reorientation
+REORIENT_WINDOW := --start 400 --duration 2600
+$(MPM_RUNS)/reorientation.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
+	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario reorientation --out $@
+
+$(MPM_RUNS)/reorientation_noplume.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
+	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario reorientation --no-plume --out $@
+
+$(OUT)/tables/peaks_mpm_reorientation.json: $(MPM_RUNS)/reorientation.parquet
+	$(SPINSAIL) window $< $(REORIENT_WINDOW) --out $(OUT)/windows/mpm_reorientation.parquet
+	$(SPINSAIL) spectrum $(OUT)/windows/mpm_reorientation.parquet --out $(OUT)/spectra/mpm_reorientation.parquet
+	$(SPINSAIL) peaks $(OUT)/spectra/mpm_reorientation.parquet --out $@ > /dev/null
+
+$(OUT)/tables/peaks_mpm_reorientation_noplume.json: $(MPM_RUNS)/reorientation_noplume.parquet
+	$(SPINSAIL) window $< $(REORIENT_WINDOW) --out $(OUT)/windows/mpm_reorientation_noplume.parquet
+	$(SPINSAIL) spectrum $(OUT)/windows/mpm_reorientation_noplume.parquet --out $(OUT)/spectra/mpm_reorientation_noplume.parquet
+	$(SPINSAIL) peaks $(OUT)/spectra/mpm_reorientation_noplume.parquet --out $@ > /dev/null
+
+mpm-reorientation: $(OUT)/tables/peaks_mpm_reorientation.json $(OUT)/tables/peaks_mpm_reorientation_noplume.json
+	$(SPINSAIL) mpm firing sim/configs/ikaros.toml --thrusters 3,4
+	$(SPINSAIL) mpm match-fmm $(OUT)/tables/peaks_mpm_reorientation.json --reference $(OUT)/tables/peaks_mpm_reorientation_noplume.json
+
 clean:
 	rm -rf $(OUT)/telemetry $(OUT)/windows $(OUT)/spectra $(OUT)/figures bench
