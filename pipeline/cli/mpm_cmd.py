@@ -15,7 +15,7 @@ from ingest.canonical import read_telemetry
 from ingest.errors import InputError
 from pipeline.cli import CheckFailed
 from sim.config import load_config
-from sim.mpm import checks
+from sim.mpm import checks, peakmatch
 from sim.mpm.mesh import build_mesh
 from sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
 from sim.mpm.run import hold_interval
@@ -222,3 +222,60 @@ def _any_params() -> PlumeParams:
     # firing_summary wants parameters even with plume=False; they are not used then.
     return PlumeParams(molar_mass_kg_mol=0.1, heat_capacity_ratio=1.4, stagnation_temperature_k=300.0,
                        wall_temperature_k=300.0)
+
+
+@mpm.command("match-fmm")
+@click.argument("peaks_path", type=click.Path(path_type=Path))
+@click.option("--reference", "reference_path", type=click.Path(path_type=Path),
+              help="Another run's peaks JSON (e.g. plume off): amplitude ratio per mode [1].")
+@click.option("--config", type=click.Path(path_type=Path), default=DEFAULT_CONFIG, show_default=True,
+              help="Spacecraft TOML whose FMM modes (paper form) are the targets.")
+@click.option("--modes", "mode_names", default="B1,B2", show_default=True,
+              help="FMM modes to look for, comma separated (B0, B1, B2).")
+@click.option("--tol", type=float, default=0.03, show_default=True,
+              help="Largest relative error of a peak against its mode [1]; exit 1 beyond it.")
+@click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
+def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> None:
+    """Peaks of PEAKS_PATH (a `spinsail peaks` JSON) near the FMM's modes [f / spin rate]; exit 1 if one misses."""
+    fmm = checks.fmm_of_config(load_config(config))
+    index = {"B0": 0, "B1": 1, "B2": 2}
+    names = [m.strip() for m in mode_names.split(",") if m.strip()]
+    bad = [m for m in names if m not in index]
+    if bad or not names:
+        raise InputError(f"--modes: expected names from B0, B1, B2; got {mode_names!r}")
+    modes = {m: fmm["paper"][index[m]] for m in names}
+    rows = peakmatch.compare_modes(modes, _peaks(peaks_path),
+                                   None if reference_path is None else _peaks(reference_path), tol)
+    for r in rows:
+        r["fmm_exact_f_norm"] = float(fmm["exact"][index[r["mode"]]])
+    if as_json:
+        click.echo(json.dumps(rows))
+    else:
+        click.echo(f"{'mode':<4} {'FMM':>7} {'exact':>7} {'peak':>7} {'error':>8} {'ampl [rad/s]':>13}"
+                   + (f" {'ref peak':>8} {'ref ampl':>10} {'ratio':>7}" if reference_path else ""))
+        for r in rows:
+            fmt = (lambda v, spec: "-" if v is None else format(v, spec))  # noqa: E731
+            line = (f"{r['mode']:<4} {r['fmm_f_norm']:7.4f} {r['fmm_exact_f_norm']:7.4f} {fmt(r['f_norm'], '7.4f'):>7} "
+                    f"{fmt(None if r['rel_error'] is None else 100 * r['rel_error'], '+7.2f'):>7}% "
+                    f"{fmt(r['amplitude'], '13.4g'):>13}")
+            if reference_path:
+                line += (f" {fmt(r['ref_f_norm'], '8.4f'):>8} {fmt(r['ref_amplitude'], '10.4g'):>10} "
+                         f"{fmt(r['amplitude_ratio'], '7.3f'):>7}")
+            click.echo(line)
+        click.echo("frequencies in units of the spin rate; FMM = paper form, exact = hinged-line form")
+    missed = [r["mode"] for r in rows if not r["passed"]]
+    if missed:
+        raise CheckFailed(f"no peak within {100 * tol:g} % of FMM {', '.join(missed)}")
+
+
+def _peaks(path: Path) -> list[dict]:
+    try:
+        data = json.loads(Path(path).read_text())
+    except FileNotFoundError:
+        raise InputError(f"{path}: no such peaks file; run `spinsail peaks ... --out {path}` first") from None
+    except json.JSONDecodeError as exc:
+        raise InputError(f"{path}: not JSON ({exc}); pass a file from `spinsail peaks --out X.json`") from None
+    peaks = data.get("peaks") if isinstance(data, dict) else None
+    if not isinstance(peaks, list) or any(not {"f_norm", "amplitude"} <= set(p) for p in peaks):
+        raise InputError(f"{path}: peaks: expected a list of records with f_norm and amplitude")
+    return peaks
