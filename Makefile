@@ -79,6 +79,17 @@ bench-spectrum: $(STAMP)
 bench-mpm: $(STAMP)
 	$(PY) benchmarks/bench_mpm.py
 
+# ---- sweeps (issue 8): MPM parameter sweeps on dask.distributed ---------------
+# sweep-example: six tether lengths, about 5 minutes on 2 idle cores; restartable (runs only
+# what has no result yet). bench-sweep: N runs on 1 worker and on 2, and the ratio.
+.PHONY: sweep-example bench-sweep
+sweep-example: $(STAMP)
+	$(SPINSAIL) sweep data/sweeps/tether_length.toml
+	$(SPINSAIL) sweep plot data/sweeps/tether_length.toml --figure $(OUT)/figures/sweep_tether_length.png
+
+bench-sweep: $(STAMP)
+	$(PY) benchmarks/bench_sweep.py
+
 # ---- MPM (issue 5): long runs, never part of the tests ------------------------
 MPM_RUNS := $(OUT)/mpm
 # Physical checks, including the stiffness convergence sweep (a few minutes).
