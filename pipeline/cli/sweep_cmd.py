@@ -43,11 +43,14 @@ def _load(sweep_file: Path, out: Path | None) -> tuple[sw.Sweep, Path]:
 
 
 def local_cluster(n_workers: int | None):
-    """A LocalCluster of one-thread worker processes; n_workers None: one per core."""
+    """A LocalCluster of one-thread worker processes; n_workers None: one per core.
+
+    The dashboard goes on a free port (":0"): a fixed one clashes with other clusters on the machine.
+    """
     from dask.distributed import LocalCluster
 
     n = n_workers or os.cpu_count() or 1
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=None,
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
                         env=WORKER_ENV, silence_logs=40)
 
 
