@@ -6,9 +6,27 @@ VENV := .venv
 PY := $(VENV)/bin/python
 SPINSAIL := $(VENV)/bin/spinsail
 STAMP := $(VENV)/.installed-stamp
+# PRESET=full (default): the validation as documented, into outputs/. PRESET=ci: a coarser
+# MPM mesh and shorter MPM spans, into outputs/ci/, so that CI finishes in minutes. Each preset
+# has its own golden tables in outputs/golden/<preset>/, which `make check` compares against.
+PRESET ?= full
+ifeq ($(PRESET),ci)
+OUT := outputs/ci
+MPM_OPTS_deployment := --resolution 8 --duration-s 2000
+MPM_WINDOW_deployment := --start 500 --duration 1500
+else ifeq ($(PRESET),full)
 OUT := outputs
+MPM_OPTS_deployment :=
+MPM_WINDOW_deployment := --start 500 --duration 3500
+else
+$(error PRESET=$(PRESET): use full or ci)
+endif
+GOLDEN := outputs/golden/$(PRESET)
+CONFIG := sim/configs/ikaros.toml
+SCENARIOS := sim/configs/mpm_scenarios.toml
+MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 
-.PHONY: all venv test validate check data clean bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
+.PHONY: all venv test validate tables check golden data clean bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
 
 all: test
 
@@ -35,7 +53,13 @@ SURROGATE_OUTPUTS := $(foreach e,$(SURROGATE_EVENTS),$(OUT)/telemetry/surrogate_
 	$(OUT)/tables/events_detected_surrogate_$(e).toml $(OUT)/windows/surrogate_$(e).parquet \
 	$(OUT)/spectra/surrogate_$(e).parquet $(OUT)/tables/peaks_surrogate_$(e).csv $(OUT)/tables/peaks_surrogate_$(e).json)
 
-validate: $(SURROGATE_OUTPUTS) $(OUT)/tables/table2_fmm.csv $(OUT)/figures/fmm_mode_diagram.png
+TABLES := $(OUT)/tables/table2_fmm.csv $(OUT)/tables/table3_deployment.csv $(OUT)/tables/table4_reorientation.csv
+FIGURES := $(OUT)/figures/fmm_mode_diagram.png $(OUT)/figures/rates_deployment.png \
+	$(OUT)/figures/rates_reorientation.png $(OUT)/figures/sail_mesh_deployment.png
+
+validate: $(SURROGATE_OUTPUTS) $(TABLES) $(FIGURES) $(OUT)/report.html
+
+tables: $(TABLES)
 
 $(OUT)/telemetry/surrogate_%.parquet: data/ikaros/surrogate_%.csv data/ikaros/surrogate_%.mapping.toml $(STAMP)
 	$(SPINSAIL) ingest $< --mapping data/ikaros/surrogate_$*.mapping.toml --out $@
@@ -66,6 +90,51 @@ $(OUT)/tables/table2_fmm.csv: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
 $(OUT)/figures/fmm_mode_diagram.png: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
 	$(SPINSAIL) fmm sweep --csv $(OUT)/tables/fmm_sweep.csv --png $@
 
+# MPM runs of the events, through the same window -> spectrum -> peaks stages as the telemetry.
+$(OUT)/mpm/deployment.parquet: $(MPM_SOURCES) $(STAMP)
+	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment $(MPM_OPTS_deployment) --out $@
+
+$(OUT)/windows/mpm_deployment.parquet: $(OUT)/mpm/deployment.parquet pipeline/windows.py pipeline/cli/window_cmd.py
+	$(SPINSAIL) window $< $(MPM_WINDOW_deployment) --out $@
+
+$(OUT)/spectra/mpm_%.parquet: $(OUT)/windows/mpm_%.parquet pipeline/spectrum.py pipeline/cli/spectrum_cmd.py
+	$(SPINSAIL) spectrum $< --out $@
+
+$(OUT)/tables/peaks_mpm_%.json: $(OUT)/spectra/mpm_%.parquet pipeline/peaks.py pipeline/cli/peaks_cmd.py
+	$(SPINSAIL) peaks $< --out $@ > /dev/null
+
+# Tables 3 and 4: telemetry peaks, MPM peaks and the config's FMM modes, beside the paper's values.
+MATCH_SOURCES := pipeline/match.py pipeline/tables.py pipeline/published.py pipeline/cli/match_cmd.py $(CONFIG)
+$(OUT)/tables/table3_deployment.csv: $(OUT)/tables/peaks_surrogate_deployment.json $(OUT)/tables/peaks_mpm_deployment.json $(MATCH_SOURCES)
+	$(SPINSAIL) match --event deployment --telemetry $< --mpm $(OUT)/tables/peaks_mpm_deployment.json --config $(CONFIG) --out-dir $(OUT)/tables
+
+$(OUT)/tables/table4_reorientation.csv: $(OUT)/tables/peaks_surrogate_reorientation.json $(MATCH_SOURCES)
+	$(SPINSAIL) match --event reorientation --telemetry $< --config $(CONFIG) --out-dir $(OUT)/tables
+
+# Figures (like Figs. 7, 8, 14, 15) and the report.
+FIGURE_SOURCES := pipeline/figures.py pipeline/cli/report_cmd.py $(CONFIG)
+$(OUT)/figures/rates_deployment.png: $(OUT)/telemetry/surrogate_deployment.parquet $(OUT)/mpm/deployment.parquet $(OUT)/spectra/surrogate_deployment.parquet $(OUT)/spectra/mpm_deployment.parquet $(FIGURE_SOURCES)
+	$(SPINSAIL) figures event --event deployment --telemetry $< --telemetry $(OUT)/mpm/deployment.parquet --spectrum $(OUT)/spectra/surrogate_deployment.parquet --spectrum $(OUT)/spectra/mpm_deployment.parquet --config $(CONFIG) --out-dir $(OUT)/figures
+
+$(OUT)/figures/rates_reorientation.png: $(OUT)/telemetry/surrogate_reorientation.parquet $(OUT)/spectra/surrogate_reorientation.parquet $(FIGURE_SOURCES)
+	$(SPINSAIL) figures event --event reorientation --telemetry $< --spectrum $(OUT)/spectra/surrogate_reorientation.parquet --config $(CONFIG) --out-dir $(OUT)/figures
+
+# The run writes its snapshots (RUN.snapshots.npz) beside RUN.parquet.
+$(OUT)/figures/sail_mesh_deployment.png: $(OUT)/mpm/deployment.parquet $(FIGURE_SOURCES)
+	$(SPINSAIL) figures mesh $(OUT)/mpm/deployment.snapshots.npz --out $@
+
+$(OUT)/report.html: $(TABLES) $(FIGURES) pipeline/report.py $(FIGURE_SOURCES)
+	$(SPINSAIL) report --tables $(OUT)/tables --figures $(OUT)/figures --config $(CONFIG) --note "Preset: $(PRESET) (MPM options: $(MPM_OPTS_deployment))." --out $@
+
+# The golden tables: `make check` regenerates the tables and compares them per column with
+# stated tolerances (pipeline/check.py); `make golden` accepts the current ones (review the diff!).
+check: $(TABLES)
+	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN)
+
+golden: $(TABLES)
+	mkdir -p $(GOLDEN)
+	cp $(TABLES) $(GOLDEN)/
+
 # ---- benchmarks (never part of the tests) -------------------------------------
 bench-ingest: $(STAMP)
 	$(PY) benchmarks/bench_ingest.py
@@ -95,9 +164,6 @@ MPM_RUNS := $(OUT)/mpm
 # Physical checks, including the stiffness convergence sweep (a few minutes).
 mpm-check: $(STAMP)
 	$(SPINSAIL) mpm check --convergence
-
-$(MPM_RUNS)/deployment.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
-	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario deployment --out $@
 
 # The same deployment on a finer mesh (resolution 20: 1764 particles), for the refinement check.
 $(MPM_RUNS)/deployment_fine.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
@@ -133,4 +199,4 @@ mpm-reorientation: $(OUT)/tables/peaks_mpm_reorientation.json $(OUT)/tables/peak
 	$(SPINSAIL) mpm match-fmm $(OUT)/tables/peaks_mpm_reorientation.json --reference $(OUT)/tables/peaks_mpm_reorientation_noplume.json
 
 clean:
-	rm -rf $(OUT)/telemetry $(OUT)/windows $(OUT)/spectra $(OUT)/figures bench
+	rm -rf $(OUT)/telemetry $(OUT)/windows $(OUT)/spectra $(OUT)/figures $(OUT)/tables $(OUT)/report.html bench

@@ -66,10 +66,16 @@ def compare_tables(golden: pd.DataFrame, new: pd.DataFrame, name: str) -> list[D
         diffs.append(Difference(name, "-", c, "absent", "column", "columns must match"))
     key = [k for k in KEY if k in golden.columns and k in new.columns]
 
+    def show(v) -> str:
+        # A CSV column with blanks reads as float: show rank 2.0 as 2, a blank as "-".
+        if isinstance(v, float):
+            return "-" if math.isnan(v) else (str(int(v)) if v.is_integer() else repr(v))
+        return str(v)
+
     def keyed(frame: pd.DataFrame) -> dict[str, pd.Series]:
         rows = {}
         for _, row in frame.iterrows():
-            label = ", ".join(f"{k}={row[k]}" for k in key) if key else str(len(rows))
+            label = ", ".join(f"{k}={show(row[k])}" for k in key) if key else str(len(rows))
             rows[label] = row
         return rows
 

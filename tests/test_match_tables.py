@@ -80,3 +80,24 @@ def test_check_reports_a_peak_that_changes_mode_as_missing_and_new_rows():
     relabelled = pd.read_csv(pd.io.common.StringIO(to_csv_text(_table4([0.0490, 0.0300]))))
     kinds = {d.new for d in compare_tables(golden, relabelled, "t4")}
     assert {"missing", "new row"} <= kinds
+
+
+def test_spinsail_check_exits_1_with_a_readable_diff_on_a_perturbed_table(tmp_path):
+    from click.testing import CliRunner
+
+    from pipeline.cli import main
+
+    golden, new = tmp_path / "golden", tmp_path / "new"
+    golden.mkdir()
+    new.mkdir()
+    (golden / "table4_reorientation.csv").write_text(to_csv_text(_table4([0.0490, 0.0390])))
+    (new / "table4_reorientation.csv").write_text(to_csv_text(_table4([0.0490, 0.0390])))
+    ok = CliRunner().invoke(main, ["check", "--tables", str(new), "--golden", str(golden)])
+    assert ok.exit_code == 0, ok.output
+    assert "all golden values reproduced" in ok.output
+    (new / "table4_reorientation.csv").write_text(to_csv_text(_table4([0.0490, 0.0393])))
+    bad = CliRunner().invoke(main, ["check", "--tables", str(new), "--golden", str(golden)])
+    assert bad.exit_code == 1
+    assert "table4_reorientation.csv [event=reorientation, source=surrogate, rank=2, mode=B1] f_hz" in bad.output
+    missing = CliRunner().invoke(main, ["check", "--tables", str(tmp_path / "none"), "--golden", str(golden)])
+    assert missing.exit_code == 2

@@ -69,6 +69,7 @@ _STAGES = [
     ("pipeline.cli.match_cmd", "match"),
     ("pipeline.cli.report_cmd", "figures"),
     ("pipeline.cli.report_cmd", "report"),
+    ("pipeline.cli.check_cmd", "check"),
     ("pipeline.cli.sweep_cmd", "sweep"),
 ]
 for _module, _name in _STAGES:
