@@ -256,7 +256,7 @@ def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapp
     out = s.get("out")
     if out is not None and not isinstance(out, str):
         raise InputError(f"{source}: sweep.out: expected a path string; got {out!r}")
-    out_path = folder / out if out else Path("outputs") / "sweeps" / name
+    out_path = Path(os.path.normpath(folder / out)) if out else Path("outputs") / "sweeps" / name
     return Sweep(name, source, config_path, config, config_sha256, scenario, params, tuple(stages), settle,
                  int(samples or 0), seed, out_path)
 

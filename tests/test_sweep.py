@@ -206,3 +206,18 @@ def test_bad_sweep_file_exits_2_naming_the_key(tmp_path, case):
 def test_missing_sweep_file_exits_2(tmp_path):
     result = CliRunner().invoke(main, ["sweep", "status", str(tmp_path / "nope.toml")])
     assert result.exit_code == 2 and "no such sweep file" in result.output
+
+
+def test_sweep_runs_on_an_existing_scheduler(tmp_path):
+    from dask.distributed import LocalCluster
+
+    text = SMALL_SWEEP.replace("values = [0.5, 1.5, 1.7, 1.9, 2.1]", "values = [1.6]")
+    path = _write(tmp_path, text)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster:
+        result = CliRunner().invoke(main, ["sweep", "run", str(path), "--scheduler", cluster.scheduler_address,
+                                           "--no-progress", "--json"])
+    assert result.exit_code == 0, result.output
+    counts = json.loads(result.output.strip().splitlines()[-1])
+    assert (counts["runs"], counts["done"], counts["failed"]) == (2, 2, 0)
+    status = CliRunner().invoke(main, ["sweep", "status", str(path), "--json"])
+    assert json.loads(status.output)["pending"] == 0
