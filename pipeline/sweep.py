@@ -63,10 +63,19 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+import tomli_w
 
 from ingest.atomic import atomic_path, write_text
+from ingest.canonical import read_telemetry
 from ingest.errors import InputError
+from pipeline import peaks as pk
+from pipeline import spectrum as sp
+from pipeline import windows
+from sim.config import spacecraft_from_mapping
+from sim.fmm import modes, params_from_mass
+from sim.mass import mass_properties
 from sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
+from sim.mpm.stage import prepare, run_to_files
 
 STAGES = ("spectrum", "peaks", "fmm")
 MODE_NAMES = ("b0", "b1", "b2")
@@ -407,10 +416,6 @@ def spectral_summary(t: np.ndarray, wx: np.ndarray, wy: np.ndarray, wz: np.ndarr
                      sample_period_s: float, with_peaks: bool
                      ) -> tuple[pd.DataFrame, dict[str, float], dict[str, np.ndarray] | None]:
     """Window after ``settle_s``, amplitude spectrum of wx, and its peaks: (spectrum, numbers, peaks)."""
-    from pipeline import peaks as pk
-    from pipeline import spectrum as sp
-    from pipeline import windows
-
     n = int(np.count_nonzero(t >= settle_s - 1e-9 * sample_period_s))
     w = windows.make_window(t, wx, wy, wz, start_s=float(t[t >= settle_s - 1e-9 * sample_period_s][0]),
                             duration_s=n * sample_period_s, period_s=sample_period_s)
@@ -447,14 +452,6 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
 
     Never raises for a failed run: the error goes into the row (status "failed").
     """
-    import tomli_w
-
-    from ingest.canonical import read_telemetry
-    from sim.config import spacecraft_from_mapping
-    from sim.fmm import modes, params_from_mass
-    from sim.mass import mass_properties
-    from sim.mpm.stage import prepare, run_to_files
-
     out = Path(out)
     start = time.perf_counter()
     row: dict[str, Any] = {"run_id": run.run_id, **run.params, "status": "failed", "error": "",

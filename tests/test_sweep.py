@@ -88,6 +88,8 @@ def test_killed_sweep_resumes_with_every_run_done_exactly_once(tmp_path):
         proc.wait()
     before = {rid: (sw.result_path(out, rid).read_bytes()) for rid in _results(out)}
     assert 3 <= len(before) < len(runs), "the sweep must be killed part way"
+    status = json.loads(CliRunner().invoke(main, ["sweep", "status", str(path), "--json"]).output)
+    assert status["pending"] == len(runs) - len(before) and status["done"] + status["failed"] == len(before)
 
     result = CliRunner().invoke(main, ["sweep", str(path), "--workers", "2", "--no-progress", "--json"])
     assert result.exit_code == 0, result.output
