@@ -41,8 +41,9 @@ values = [{radii}]
 """
 
 
-def timed_sweep(runs: list[sw.RunSpec], workers: int, folder: Path) -> float:
-    """Wall time [s] of all ``runs`` on a fresh, warmed LocalCluster of ``workers`` workers."""
+def timed_sweep(runs: list[sw.RunSpec], workers: int, folder: Path) -> tuple[float, float]:
+    """(wall time [s] of all ``runs``, mean CPU share of a core per run [1]) on a fresh, warmed
+    LocalCluster of ``workers`` workers."""
     with local_cluster(workers) as cluster, Client(cluster) as client:
         warm = [replace(runs[0], run_id=f"warm{k}", scenario=replace(runs[0].scenario, duration_s=20.0))
                 for k in range(workers)]
@@ -56,7 +57,7 @@ def timed_sweep(runs: list[sw.RunSpec], workers: int, folder: Path) -> float:
     failed = [r["error"] for r in rows if r["status"] != "done"]
     if failed:
         raise SystemExit(f"bench-sweep: {len(failed)} runs failed: {failed[0]}")
-    return wall
+    return wall, sum(r["cpu_s"] for r in rows) / sum(r["wall_s"] for r in rows)
 
 
 def main() -> None:
@@ -72,13 +73,17 @@ def main() -> None:
         runs = sw.plan_runs(sw.load_sweep(path))
         print(f"{len(runs)} runs: resolution {args.resolution}, {args.duration_s:g} s simulated each; "
               f"load average before: {os.getloadavg()[0]:.2f}")
-        one = timed_sweep(runs, 1, folder)
-        print(f"1 worker: {one:.1f} s")
-        two = timed_sweep(runs, 2, folder)
-        print(f"2 workers: {two:.1f} s; load average after: {os.getloadavg()[0]:.2f}")
+        one, share_one = timed_sweep(runs, 1, folder)
+        print(f"1 worker: {one:.1f} s; each run had {share_one:.2f} of a core")
+        two, share_two = timed_sweep(runs, 2, folder)
+        print(f"2 workers: {two:.1f} s; each run had {share_two:.2f} of a core; load average after: "
+              f"{os.getloadavg()[0]:.2f}")
     print(f"BENCH sweep_{len(runs)}_runs_1_worker {one:.2f} s")
     print(f"BENCH sweep_{len(runs)}_runs_2_workers {two:.2f} s")
     print(f"BENCH sweep_speedup_2_over_1 {one / two:.2f} x")
+    # A run's CPU time over its wall time: below 1 when other processes take the cores.
+    print(f"BENCH sweep_core_share_1_worker {share_one:.2f} 1")
+    print(f"BENCH sweep_core_share_2_workers {share_two:.2f} 1")
 
 
 if __name__ == "__main__":

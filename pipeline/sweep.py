@@ -91,7 +91,8 @@ SWEEP_KEYS = {"name", "config", "scenario", "scenarios", "out", "stages", "settl
 PARAMETER_KEYS = {"key", "values", "range", "random"}
 SUMMARY_UNITS = {
     "run_id": "hash of parameters, base config and scenario", "status": "done | failed",
-    "error": "text", "wall_s": "s", "spin_rate_hz": "Hz",
+    "error": "text", "wall_s": "s", "cpu_s": "s (worker process CPU time)",
+    "spin_rate_hz": "Hz",
     **{f"peak_{k}_f_hz": "Hz" for k in range(1, SUMMARY_PEAKS + 1)},
     **{f"peak_{k}_f_norm": "1 (f / spin rate)" for k in range(1, SUMMARY_PEAKS + 1)},
     **{f"peak_{k}_amplitude": "rad/s" for k in range(1, SUMMARY_PEAKS + 1)},
@@ -453,7 +454,7 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
     Never raises for a failed run: the error goes into the row (status "failed").
     """
     out = Path(out)
-    start = time.perf_counter()
+    start, cpu_start = time.perf_counter(), time.process_time()
     row: dict[str, Any] = {"run_id": run.run_id, **run.params, "status": "failed", "error": "",
                            "pid": os.getpid(), "started_unix_s": time.time()}
     work = out / "work" / run.run_id
@@ -500,6 +501,7 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
         last = traceback.extract_tb(exc.__traceback__)[-1]
         row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"
     row["wall_s"] = time.perf_counter() - start
+    row["cpu_s"] = time.process_time() - cpu_start  # cpu_s / wall_s: the share of a core the run got
     write_text(result_path(out, run.run_id), json.dumps(row, allow_nan=True, indent=1))
     return row
 
