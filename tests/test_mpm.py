@@ -85,7 +85,10 @@ def test_gathered_cross_leaves_every_spring_slack_and_lowers_spin_inertia(geom):
     x = gathered_positions(mesh, 0.1)
     length = np.linalg.norm(x[mesh.springs[:, 1]] - x[mesh.springs[:, 0]], axis=1)
     assert np.all(length <= mesh.spring_l0 * (1 + 1e-12))
-    assert spin_axis_inertia(x, mesh) < 0.95 * spin_axis_inertia(mesh.x0, mesh)
+    # the fold turns each line about its hinge on the hole's edge: the hinges stay put
+    hinge = mesh.ring == 0
+    np.testing.assert_allclose(x[hinge], mesh.x0[hinge], atol=1e-12)
+    assert spin_axis_inertia(x, mesh) < spin_axis_inertia(mesh.x0, mesh)
 
 
 def _two_particle_model(k=40.0, c=0.0):
@@ -171,14 +174,21 @@ def test_spin_drops_with_angular_momentum_conserved_as_the_cross_spreads(geom, c
         x = y[:3 * model.n_particles].reshape(-1, 3)
         tip.append(np.hypot(x[mesh.corner_nodes, 0], x[mesh.corner_nodes, 1]).mean())
     wz = np.asarray(wz)
-    assert wz[-60:].mean() < 0.97 * spin0  # the spin drops ...
+    assert wz[-60:].mean() < 0.995 * spin0  # the spin drops ...
     h0, h1 = forces.angular_momentum(y0, model), forces.angular_momentum(y, model)
     assert np.linalg.norm(h1 - h0) / np.linalg.norm(h0) < 1e-9
     # ... to what the conserved H_z and the spread sail's inertia J give (in-plane stretch included)
     x = y[:3 * model.n_particles].reshape(-1, 3)
     assert wz[-60:].mean() == pytest.approx(h1[2] / spin_axis_inertia(x, mesh), rel=0.03)
-    # the panels spread: the corners stay out at the tips (no collapse), the sail is nearly flat
+    # the panels spread from the cross to the square: the outer part of every quarter panel,
+    # gathered to a tenth of its 90 degree span, opens to most of it (a panel held at one
+    # tether stays a strip of about 10 deg); the corners stay out
     assert min(tip) > 0.95 * craft.sail.half_diagonal_m
+    r = np.hypot(x[:, 0], x[:, 1])
+    for q in range(4):
+        outer = (mesh.quadrant == q) & (r > 0.55 * craft.sail.half_diagonal_m)
+        span = np.ptp(np.unwrap(np.arctan2(x[outer, 1], x[outer, 0])))
+        assert math.degrees(span) > 60.0  # 74 deg on this coarse mesh at 120 s, 86 deg at resolution 8
 
 
 def test_band_peak_and_sine_fit_recover_a_tone():

@@ -186,20 +186,25 @@ def build_model(mesh: Mesh, scenario: Scenario) -> Model:
 
 
 def gathered_positions(mesh: Mesh, gather_factor: float) -> np.ndarray:
-    """First-stage cross: each quarter panel squeezed towards the centre line of its arm.
+    """First-stage cross: each quarter panel fan-folded towards the centre line of its arm.
 
-    A point at distance s along its panel's arm and d across it goes to
-    (s, gather_factor * d): a contraction, so no spring is stretched and the
-    folded membrane starts slack.
+    Every radial line of the mesh keeps its hinge (its point on the hole's edge, held
+    by the tethers) and its length, and is turned about the hinge towards the arm:
+    its azimuth offset from the arm is scaled by ``gather_factor``. Distances along a
+    line are kept and those across lines shrink, so no spring is stretched and the
+    folded membrane starts slack. Released, centrifugal force swings each line back
+    to radial about its hinge, which spreads the panel to the square.
     """
     arm = mesh.arm_azimuth_rad[mesh.quadrant]
-    a = np.stack([np.cos(arm), np.sin(arm)], axis=1)
-    nrm = np.stack([-np.sin(arm), np.cos(arm)], axis=1)
     xy = mesh.x0[:, :2]
-    s = np.einsum("ij,ij->i", xy, a)
-    d = np.einsum("ij,ij->i", xy, nrm)
+    theta = np.arctan2(xy[:, 1], xy[:, 0])
+    offset = np.angle(np.exp(1j * (theta - arm)))  # wrapped to (-pi, pi]
+    ra = mesh.attachment_radius_m
+    along = np.hypot(xy[:, 0], xy[:, 1]) - ra  # the mesh's lines are rays from the axis
+    phi = arm + gather_factor * offset
     out = mesh.x0.copy()
-    out[:, :2] = s[:, None] * a + gather_factor * d[:, None] * nrm
+    out[:, 0] = ra * np.cos(theta) + along * np.cos(phi)
+    out[:, 1] = ra * np.sin(theta) + along * np.sin(phi)
     return out
 
 
