@@ -30,9 +30,9 @@ def craft():
 
 @pytest.fixture(scope="module")
 def small():
-    """A coarse flat sail at the reorientation spin; 2 samples of 1 s."""
+    """A coarse flat sail at the reorientation spin; 2 s sampled at 16 Hz (forces held 1/128 s)."""
     sc = Scenario(name="t", resolution=4, split_quadrants=True, stiffness_scale=0.01, damping_ratio=0.02,
-                  safety_factor=0.8, duration_s=2.0, sample_rate_hz=1.0, spin_rate_hz=0.0247)
+                  safety_factor=0.8, duration_s=2.0, sample_rate_hz=16.0, spin_rate_hz=0.0247)
     return prepare(CONFIG, sc)
 
 
@@ -82,12 +82,13 @@ def test_firing_changes_linear_momentum_by_impulse_of_reaction_and_plume(small):
 
 def test_firing_changes_angular_momentum_by_angular_impulse_about_a_fixed_point(small):
     y0, y1, holds, hold = _fire(small, OFF_GRID)
-    # Forces are held over each interval while the craft turns under them: trapezoid in time.
+    # Forces are held over each interval while the craft moves under them: trapezoid in time
+    # (its error falls as hold^2: 3.5e-4 at 1/8 s, 2e-5 at 1/32 s, 1.2e-6 at 1/128 s).
     ang = sum(0.5 * hold * (_torque_about_origin(ya, small, ld) + _torque_about_origin(yb, small, ld))
               for _, ya, yb, ld in holds)
     dh = angular_momentum(y1, small.model) - angular_momentum(y0, small.model)
     assert np.linalg.norm(ang) > 0.1
-    assert np.linalg.norm(dh - ang) < 1e-4 * np.linalg.norm(ang)
+    assert np.linalg.norm(dh - ang) < 1e-5 * np.linalg.norm(ang)
 
 
 def test_plume_off_changes_momentum_by_the_reaction_alone(small):
@@ -167,8 +168,11 @@ def test_firing_cli_reaction_torque_of_pair_3_4_is_axial_thrust_times_rim_radius
     out = json.loads(res.output)
     rows = {r["source"]: r for r in out["rows"]}
     t3, t4 = craft.thruster(3), craft.thruster(4)
-    axial = -(t3.thrust_n * t3.direction[2] + t4.thrust_n * t4.direction[2])  # +Z push of the pair [N]
-    assert rows["reaction"]["torque_y_n_m"] == pytest.approx(axial * abs(t3.position_m[0]), rel=1e-6)
+    # Same nozzle: the tangential parts cancel; the pair pushes +Z at x = -0.8 m, arm about the centre of mass.
+    assert t3.position_m == t4.position_m
+    axial = -(t3.thrust_n * t3.direction[2] + t4.thrust_n * t4.direction[2])  # [N]
+    arm = out["centre_of_mass_m"][0] - t3.position_m[0]
+    assert rows["reaction"]["torque_y_n_m"] == pytest.approx(axial * arm, rel=1e-9)
     assert rows["plume_on_sail"]["torque_y_n_m"] != 0.0
     total = sum(rows[k]["torque_y_n_m"] for k in ("reaction", "plume_on_body", "plume_on_sail"))
     assert rows["total"]["torque_y_n_m"] == pytest.approx(total, rel=1e-12)
@@ -200,3 +204,22 @@ def test_bad_thruster_or_plume_config_is_rejected_with_exit_2(tmp_path, pattern,
 def test_firing_of_an_unknown_thruster_is_rejected_with_exit_2():
     res = CliRunner().invoke(main, ["mpm", "firing", str(CONFIG), "--thrusters", "3,7", "--resolution", "4"])
     assert res.exit_code == 2
+
+
+def test_mode_match_takes_the_highest_peak_near_each_mode_and_its_ratio_to_the_reference():
+    from sim.mpm.peakmatch import compare_modes
+    run = [{"f_norm": 1.52, "amplitude": 2.0}, {"f_norm": 1.49, "amplitude": 0.5}, {"f_norm": 2.5, "amplitude": 9.0}]
+    ref = [{"f_norm": 1.51, "amplitude": 1.0}]
+    rows = compare_modes({"B1": 1.5, "B2": 2.0}, run, ref, tol_rel=0.03)
+    b1, b2 = rows
+    assert b1["f_norm"] == 1.52 and b1["passed"] and b1["amplitude_ratio"] == pytest.approx(2.0)
+    assert b1["rel_error"] == pytest.approx(1.52 / 1.5 - 1)
+    assert b2["f_norm"] is None and not b2["passed"] and b2["amplitude_ratio"] is None
+
+
+def test_match_fmm_cli_exits_1_when_a_mode_has_no_peak(tmp_path):
+    path = tmp_path / "peaks.json"
+    path.write_text(json.dumps({"peaks": [{"f_norm": 0.88, "amplitude": 1e-3}]}))
+    res = CliRunner().invoke(main, ["mpm", "match-fmm", str(path), "--modes", "B0,B1"])
+    assert res.exit_code == 1
+    assert "B1" in res.output
