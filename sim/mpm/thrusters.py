@@ -103,11 +103,11 @@ def load_firing(name: str, path: str | os.PathLike) -> Firing:
     return firing_from_mapping(tables[name], f"{path}: firing.{name}")
 
 
-def check_firing(firing: Firing, craft) -> None:
+def check_firing(firing: Firing, craft, plume: bool | None = None) -> None:
     """InputError if a pulse train names a thruster the config lacks, or the plume has no [plume] table."""
     for i in firing.thruster_ids:
         craft.thruster(i)
-    if firing.pulses and firing.plume and craft.plume is None:
+    if firing.pulses and (firing.plume if plume is None else plume) and craft.plume is None:
         raise InputError(f"{craft.source}: plume: the config has no [plume] table; add one or switch the "
                          f"plume off (--no-plume)")
 
@@ -213,8 +213,8 @@ def make_external(craft, triangles: np.ndarray, n_particles: int, firing: Firing
     their on-fraction in it. ``plume`` overrides ``firing.plume``; ``record``, if
     given, is called with (t, y, loads) whenever a thruster fires (for bookkeeping).
     """
-    check_firing(firing, craft)
     use_plume = firing.plume if plume is None else plume
+    check_firing(firing, craft, use_plume)
     params = PlumeParams.from_mapping(craft.plume, source=str(craft.source)) if use_plume else None
     ids = firing.thruster_ids
     positions = np.array([craft.thruster(i).position_m for i in ids], dtype=float).reshape(-1, 3)
