@@ -22,6 +22,8 @@ else
 $(error PRESET=$(PRESET): use full or ci)
 endif
 GOLDEN := outputs/golden/$(PRESET)
+# A progress bar for people; plain lines in CI logs.
+MPM_PROGRESS := $(if $(CI),--no-progress,)
 CONFIG := sim/configs/ikaros.toml
 SCENARIOS := sim/configs/mpm_scenarios.toml
 MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
@@ -92,7 +94,7 @@ $(OUT)/figures/fmm_mode_diagram.png: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
 
 # MPM runs of the events, through the same window -> spectrum -> peaks stages as the telemetry.
 $(OUT)/mpm/deployment.parquet: $(MPM_SOURCES) $(STAMP)
-	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment $(MPM_OPTS_deployment) --out $@
+	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment $(MPM_OPTS_deployment) $(MPM_PROGRESS) --out $@
 
 $(OUT)/windows/mpm_deployment.parquet: $(OUT)/mpm/deployment.parquet pipeline/windows.py pipeline/cli/window_cmd.py
 	$(SPINSAIL) window $< $(MPM_WINDOW_deployment) --out $@
