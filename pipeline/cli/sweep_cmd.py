@@ -134,12 +134,20 @@ def status(sweep_file, out, as_json) -> None:
         click.echo(json.dumps({"sweep": s.name, "out": str(out), "runs": len(runs), **counts, "rows": rows}))
         return
     click.echo(f"sweep {s.name} ({out}): {len(runs)} runs: done {counts['done']}, failed {counts['failed']}, "
-               f"pending {counts['pending']}")
+               f"pending {counts['pending']}{_stale_note(s, out)}")
     keys = [p.key for p in s.parameters]
     for row in rows:
         values = "  ".join(f"{k} = {row[k]:<10g}" for k in keys)
         wall = f"{row['wall_s']:.1f} s wall" if row["wall_s"] is not None else ""
         click.echo(f"  {row['run_id']}  {values}  {row['status']:<8} {wall}  {row['error']}")
+
+
+def _stale_note(s: sw.Sweep, out: Path) -> str:
+    """A note on results in ``out`` that belong to no run of ``s`` (its config or scenario changed)."""
+    ids = {r.run_id for r in sw.plan_runs(s)}
+    stale = [rid for rid in sw.read_results(out) if rid not in ids]
+    return (f" ({len(stale)} results there are of an earlier base config or scenario: run ids hash both)"
+            if stale else "")
 
 
 @sweep.command()
@@ -152,7 +160,8 @@ def plot(sweep_file, out, figure) -> None:
     s, out = _load(sweep_file, out)
     frame = sw.write_summary(s, out)
     if not (frame["status"] == "done").any():
-        raise InputError(f"{out}: no finished runs of sweep {s.name}; run `spinsail sweep {sweep_file}` first")
+        raise InputError(f"{out}: no finished runs of sweep {s.name}{_stale_note(s, out)}; "
+                         f"run `spinsail sweep {sweep_file}` first")
     figure = figure or Path("outputs") / "figures" / f"sweep_{s.name}.png"
     sweep_figure(frame, [p.key for p in s.parameters], s.name, figure)
     click.echo(f"wrote {figure}")
