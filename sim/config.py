@@ -57,7 +57,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -65,6 +64,7 @@ from types import MappingProxyType
 from typing import Any
 
 from ingest.errors import InputError
+from ingest.tomlfile import read_toml
 
 PATCH_KINDS = ("solar_cell", "steering_device", "other")
 THRUSTER_IDS = (1, 2, 3, 4)
@@ -424,11 +424,5 @@ def spacecraft_from_mapping(data: Mapping[str, Any], source: str = "<memory>") -
 def load_config(path: str | os.PathLike) -> Spacecraft:
     """Read a spacecraft TOML file (once) into a frozen :class:`Spacecraft`."""
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such config file; pass an existing TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    data = read_toml(path, "config")
     return spacecraft_from_mapping(data, source=str(path))

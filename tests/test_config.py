@@ -139,7 +139,13 @@ def test_plume_table_is_kept_read_only_for_the_plume_model(ikaros_doc):
     assert craft.plume["gas"]["gamma"] == 1.3
     with pytest.raises(TypeError):
         craft.plume["gas"]["gamma"] = 1.4
-    assert load_config(IKAROS).plume is None
+    # IKAROS's own [plume] table is read-only too, and is what the plume model is built from
+    ikaros_plume = load_config(IKAROS).plume
+    with pytest.raises(TypeError):
+        ikaros_plume["sigma_normal"] = 0.5
+    from sim.plume import PlumeParams
+
+    assert 0.0 <= PlumeParams.from_mapping(ikaros_plume, source=str(IKAROS)).sigma_normal <= 1.0
 
 
 # ---- mass model: closed forms --------------------------------------------------

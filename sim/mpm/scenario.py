@@ -10,13 +10,13 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
 
 import numpy as np
 
 from ingest.errors import InputError
+from ingest.tomlfile import read_toml
 from sim.mpm.forces import Model, make_model, pack
 from sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
 
@@ -110,13 +110,7 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
 def load_scenarios(path: str | os.PathLike = DEFAULT_SCENARIOS) -> dict[str, Scenario]:
     """All scenarios of a scenario TOML file, by name."""
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such scenario file; pass an existing TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    data = read_toml(path, "scenario")
     tables = data.get("scenario")
     if not isinstance(tables, dict) or not tables:
         raise InputError(f"{path}: no [scenario.NAME] tables; add at least one")

@@ -38,7 +38,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -46,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from ingest.errors import InputError
+from ingest.tomlfile import read_toml
 from sim.mpm.forces import rotation_matrix, unpack
 from sim.plume import (PlumeParams, PulseTrain, body_plume_load, cylinder_panels, sail_particle_forces,
                        thruster_reaction)
@@ -90,13 +90,7 @@ def firing_from_mapping(table: Mapping, where: str) -> Firing:
 def load_firing(name: str, path: str | os.PathLike) -> Firing:
     """The ``[firing.NAME]`` table of a scenario file; an empty Firing if there is none."""
     path = Path(path)
-    try:
-        with path.open("rb") as fh:
-            data = tomllib.load(fh)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such scenario file; pass an existing TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    data = read_toml(path, "scenario")
     tables = data.get("firing", {})
     if name not in tables:
         return Firing()
