@@ -14,10 +14,14 @@ ifeq ($(PRESET),ci)
 OUT := outputs/ci
 MPM_OPTS_deployment := --resolution 8 --duration-s 2000
 MPM_WINDOW_deployment := --start 500 --duration 1500
+MPM_OPTS_reorientation := --resolution 8 --duration-s 2000
+MPM_WINDOW_reorientation := --start 400 --duration 1600
 else ifeq ($(PRESET),full)
 OUT := outputs
 MPM_OPTS_deployment :=
 MPM_WINDOW_deployment := --start 500 --duration 3500
+MPM_OPTS_reorientation :=
+MPM_WINDOW_reorientation := --start 400 --duration 2600
 else
 $(error PRESET=$(PRESET): use full or ci)
 endif
@@ -27,6 +31,9 @@ MPM_PROGRESS := $(if $(CI),--no-progress,)
 CONFIG := sim/configs/ikaros.toml
 SCENARIOS := sim/configs/mpm_scenarios.toml
 MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
+
+# Keep every intermediate file (windows, spectra): they are products a user may want to read.
+.SECONDARY:
 
 .PHONY: all venv test validate tables check golden data clean bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
 
@@ -96,8 +103,17 @@ $(OUT)/figures/fmm_mode_diagram.png: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
 $(OUT)/mpm/deployment.parquet: $(MPM_SOURCES) $(STAMP)
 	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment $(MPM_OPTS_deployment) $(MPM_PROGRESS) --out $@
 
-$(OUT)/windows/mpm_deployment.parquet: $(OUT)/mpm/deployment.parquet pipeline/windows.py pipeline/cli/window_cmd.py
-	$(SPINSAIL) window $< $(MPM_WINDOW_deployment) --out $@
+# Reorientation (issue 6): thrusters 3 and 4 fire a spin-locked pulse train (sim/configs/mpm_scenarios.toml),
+# with the plume and, for comparison, without it (reaction only).
+$(OUT)/mpm/reorientation.parquet: $(MPM_SOURCES) $(STAMP)
+	$(SPINSAIL) mpm run $(CONFIG) --scenario reorientation $(MPM_OPTS_reorientation) $(MPM_PROGRESS) --out $@
+
+$(OUT)/mpm/reorientation_noplume.parquet: $(MPM_SOURCES) $(STAMP)
+	$(SPINSAIL) mpm run $(CONFIG) --scenario reorientation --no-plume $(MPM_OPTS_reorientation) $(MPM_PROGRESS) --out $@
+
+MPM_WINDOW_reorientation_noplume = $(MPM_WINDOW_reorientation)
+$(OUT)/windows/mpm_%.parquet: $(OUT)/mpm/%.parquet pipeline/windows.py pipeline/cli/window_cmd.py
+	$(SPINSAIL) window $< $(MPM_WINDOW_$*) --out $@
 
 $(OUT)/spectra/mpm_%.parquet: $(OUT)/windows/mpm_%.parquet pipeline/spectrum.py pipeline/cli/spectrum_cmd.py
 	$(SPINSAIL) spectrum $< --out $@
@@ -110,16 +126,16 @@ MATCH_SOURCES := pipeline/match.py pipeline/tables.py pipeline/published.py pipe
 $(OUT)/tables/table3_deployment.csv: $(OUT)/tables/peaks_surrogate_deployment.json $(OUT)/tables/peaks_mpm_deployment.json $(MATCH_SOURCES)
 	$(SPINSAIL) match --event deployment --telemetry $< --mpm $(OUT)/tables/peaks_mpm_deployment.json --config $(CONFIG) --out-dir $(OUT)/tables
 
-$(OUT)/tables/table4_reorientation.csv: $(OUT)/tables/peaks_surrogate_reorientation.json $(MATCH_SOURCES)
-	$(SPINSAIL) match --event reorientation --telemetry $< --config $(CONFIG) --out-dir $(OUT)/tables
+$(OUT)/tables/table4_reorientation.csv: $(OUT)/tables/peaks_surrogate_reorientation.json $(OUT)/tables/peaks_mpm_reorientation.json $(MATCH_SOURCES)
+	$(SPINSAIL) match --event reorientation --telemetry $< --mpm $(OUT)/tables/peaks_mpm_reorientation.json --config $(CONFIG) --out-dir $(OUT)/tables
 
 # Figures (like Figs. 7, 8, 14, 15) and the report.
 FIGURE_SOURCES := pipeline/figures.py pipeline/cli/report_cmd.py $(CONFIG)
 $(OUT)/figures/rates_deployment.png: $(OUT)/telemetry/surrogate_deployment.parquet $(OUT)/mpm/deployment.parquet $(OUT)/spectra/surrogate_deployment.parquet $(OUT)/spectra/mpm_deployment.parquet $(FIGURE_SOURCES)
 	$(SPINSAIL) figures event --event deployment --telemetry $< --telemetry $(OUT)/mpm/deployment.parquet --spectrum $(OUT)/spectra/surrogate_deployment.parquet --spectrum $(OUT)/spectra/mpm_deployment.parquet --config $(CONFIG) --out-dir $(OUT)/figures
 
-$(OUT)/figures/rates_reorientation.png: $(OUT)/telemetry/surrogate_reorientation.parquet $(OUT)/spectra/surrogate_reorientation.parquet $(FIGURE_SOURCES)
-	$(SPINSAIL) figures event --event reorientation --telemetry $< --spectrum $(OUT)/spectra/surrogate_reorientation.parquet --config $(CONFIG) --out-dir $(OUT)/figures
+$(OUT)/figures/rates_reorientation.png: $(OUT)/telemetry/surrogate_reorientation.parquet $(OUT)/mpm/reorientation.parquet $(OUT)/spectra/surrogate_reorientation.parquet $(OUT)/spectra/mpm_reorientation.parquet $(FIGURE_SOURCES)
+	$(SPINSAIL) figures event --event reorientation --telemetry $< --telemetry $(OUT)/mpm/reorientation.parquet --spectrum $(OUT)/spectra/surrogate_reorientation.parquet --spectrum $(OUT)/spectra/mpm_reorientation.parquet --config $(CONFIG) --out-dir $(OUT)/figures
 
 # The run writes its snapshots (RUN.snapshots.npz) beside RUN.parquet.
 $(OUT)/figures/sail_mesh_deployment.png: $(OUT)/mpm/deployment.parquet $(FIGURE_SOURCES)
@@ -175,27 +191,9 @@ $(MPM_RUNS)/deployment_fine.parquet: sim/configs/ikaros.toml sim/configs/mpm_sce
 mpm-validate: $(MPM_RUNS)/deployment.parquet $(MPM_RUNS)/deployment_fine.parquet
 	$(SPINSAIL) mpm check --run $(MPM_RUNS)/deployment.parquet --refined $(MPM_RUNS)/deployment_fine.parquet
 
-# Reorientation (issue 6): thrusters 3 and 4 fire a spin-locked pulse train (sim/configs/mpm_scenarios.toml),
-# with the plume and, for comparison, without it (reaction only); the wx peaks of the free motion after
-# the firing (400-3000 s) against the FMM's B1 and B2 (exit 1 beyond 3 %), plume on / plume off.
+# The reorientation's wx peaks of the free motion after the firing against the FMM's B1 and B2
+# (exit 1 beyond 3 %), plume on / plume off, and the torques of one firing.
 .PHONY: mpm-reorientation
-REORIENT_WINDOW := --start 400 --duration 2600
-$(MPM_RUNS)/reorientation.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
-	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario reorientation --out $@
-
-$(MPM_RUNS)/reorientation_noplume.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
-	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario reorientation --no-plume --out $@
-
-$(OUT)/tables/peaks_mpm_reorientation.json: $(MPM_RUNS)/reorientation.parquet
-	$(SPINSAIL) window $< $(REORIENT_WINDOW) --out $(OUT)/windows/mpm_reorientation.parquet
-	$(SPINSAIL) spectrum $(OUT)/windows/mpm_reorientation.parquet --out $(OUT)/spectra/mpm_reorientation.parquet
-	$(SPINSAIL) peaks $(OUT)/spectra/mpm_reorientation.parquet --out $@ > /dev/null
-
-$(OUT)/tables/peaks_mpm_reorientation_noplume.json: $(MPM_RUNS)/reorientation_noplume.parquet
-	$(SPINSAIL) window $< $(REORIENT_WINDOW) --out $(OUT)/windows/mpm_reorientation_noplume.parquet
-	$(SPINSAIL) spectrum $(OUT)/windows/mpm_reorientation_noplume.parquet --out $(OUT)/spectra/mpm_reorientation_noplume.parquet
-	$(SPINSAIL) peaks $(OUT)/spectra/mpm_reorientation_noplume.parquet --out $@ > /dev/null
-
 mpm-reorientation: $(OUT)/tables/peaks_mpm_reorientation.json $(OUT)/tables/peaks_mpm_reorientation_noplume.json
 	$(SPINSAIL) mpm firing sim/configs/ikaros.toml --thrusters 3,4
 	$(SPINSAIL) mpm match-fmm $(OUT)/tables/peaks_mpm_reorientation.json --reference $(OUT)/tables/peaks_mpm_reorientation_noplume.json
