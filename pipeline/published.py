@@ -34,9 +34,10 @@ class PublishedEvent:
     peaks: tuple[PublishedPeak, ...]
     fmm: dict  # mode -> normalised value the paper quotes for this event
 
-    def peak(self, source: str, rank: int) -> PublishedPeak | None:
+    def peak(self, source: str, mode: str) -> PublishedPeak | None:
+        """The paper's peak of ``source`` ("flight" or "mpm") that it attributes to ``mode``."""
         for p in self.peaks:
-            if p.source == source and p.rank == rank:
+            if p.source == source and p.mode == mode:
                 return p
         return None
 

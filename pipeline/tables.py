@@ -3,8 +3,8 @@
 One row per peak of each source (the telemetry, surrogate or flight; the MPM run)
 and one per FMM mode: rank by height, frequency in Hz and normalised by the
 window's spin rate, the FMM mode it is matched to and its deviation from that
-mode, and the paper's published value for the same source and rank with our
-deviation from it.
+mode, and the paper's published peak of the same source attributed to the same
+mode, with our deviation from it.
 """
 
 from __future__ import annotations
@@ -52,7 +52,9 @@ def peak_rows(
     """Rows for the ``n_peaks`` highest peaks of one source (peaks table as `spinsail peaks` writes it)."""
     top = peaks.sort_values("rank").head(n_peaks).reset_index(drop=True)
     labels, dev = assign_modes(top["f_norm"].to_numpy(), modes, tolerance)
-    paper = [published.peak(PAPER_SOURCE.get(source, source), int(r)) for r in top["rank"]]
+    # Compared with the paper's peak of the same source attributed to the same mode: the
+    # ranks by height need not agree (Table 4: flight's first peak is B2, MPM's is B1).
+    paper = [published.peak(PAPER_SOURCE.get(source, source), m) for m in labels]
     paper_f = np.array([p.f_hz if p else np.nan for p in paper])
     paper_n = np.array([p.f_norm if p else np.nan for p in paper])
     return pd.DataFrame({

@@ -53,13 +53,17 @@ def _table4(f_hz):
     return pd.concat([rows, fmm_rows("reorientation", PAPER_MODES, spin, PAPER_MODES)], ignore_index=True)
 
 
-def test_table_rows_compare_with_the_paper_at_the_same_rank():
+def test_table_rows_compare_with_the_papers_peak_of_the_same_mode():
     table = _table4([0.0490, 0.0390, 0.0218])
     assert list(table.columns) == list(TABLE_COLUMNS)
     first = table.iloc[0]
     assert first["mode"] == "B2" and first["paper_f_hz"] == 0.0488
     np.testing.assert_allclose(first["dev_from_paper_pct"], 100 * (0.0490 - 0.0488) / 0.0488)
     assert len(table) == 2 + 3  # two peaks asked for, three FMM modes
+    # an MPM run whose highest peak is B2 is compared with the paper's MPM B2 (its second peak)
+    spin = REORIENTATION.spin_rate_hz
+    mpm = peak_rows("reorientation", "mpm", _peaks([0.0490, 0.0372], spin), spin, PAPER_MODES, REORIENTATION, 2)
+    assert list(mpm["mode"]) == ["B2", "B1"] and list(mpm["paper_f_hz"]) == [0.0469, 0.0371]
     md = to_markdown(table, "Table 4 (SURROGATE telemetry)")
     assert md.startswith("Table 4 (SURROGATE telemetry)") and "| f_hz [Hz] |" in md
 
