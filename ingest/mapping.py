@@ -132,6 +132,25 @@ class Mapping:
         return self._all_columns()
 
 
+def _identity(value: Any) -> Any:
+    return value
+
+
+# (TOML table, key, Mapping field, conversion) for keys that are copied as they are.
+_PLAIN_KEYS = (
+    ("file", "format", "format", _identity),
+    ("file", "header", "header", bool),
+    ("file", "comment", "comment", lambda v: v or None),
+    ("time", "format", "time_format", _identity),
+    ("time", "epoch_utc", "epoch_utc", _identity),
+    ("time", "scale_s", "counts_scale_s", float),
+    ("time", "offset_counts", "counts_offset", float),
+    ("dataset", "source", "source", _identity),
+    ("dataset", "spacecraft", "spacecraft", str),
+    ("dataset", "max_rate_rad_s", "max_rate_rad_s", float),
+)
+
+
 def _table(doc: dict, key: str, where: str) -> dict:
     value = doc.get(key, {})
     if not isinstance(value, dict):
@@ -156,27 +175,17 @@ def load_mapping(path: str | Path) -> Mapping:
     f = _table(doc, "file", where)
     t = _table(doc, "time", where)
     d = _table(doc, "dataset", where)
+    table_of = {"file": f, "time": t, "dataset": d}
     kwargs: dict[str, Any] = {"origin": where}
-    if "format" in f:
-        kwargs["format"] = f["format"]
+    for table, key, name, convert in _PLAIN_KEYS:
+        if key in table_of[table]:
+            kwargs[name] = convert(table_of[table][key])
     if "delimiter" in f:
         if f["delimiter"] not in DELIMITERS:
             raise InputError(f"{where}: [file] delimiter {f['delimiter']!r}; use ',', '\\t' or 'whitespace'")
         kwargs["delimiter"] = DELIMITERS[f["delimiter"]]
-    if "header" in f:
-        kwargs["header"] = bool(f["header"])
-    if "comment" in f:
-        kwargs["comment"] = f["comment"] or None
     if "columns" in doc:
         kwargs["columns"] = dict(_table(doc, "columns", where))
-    if "format" in t:
-        kwargs["time_format"] = t["format"]
-    if "epoch_utc" in t:
-        kwargs["epoch_utc"] = t["epoch_utc"]
-    if "scale_s" in t:
-        kwargs["counts_scale_s"] = float(t["scale_s"])
-    if "offset_counts" in t:
-        kwargs["counts_offset"] = float(t["offset_counts"])
     if "units" in doc:
         units = {c: "rad/s" for c in RATE_COLUMNS}
         units.update(_table(doc, "units", where))
@@ -184,12 +193,6 @@ def load_mapping(path: str | Path) -> Mapping:
     for key in ("scale", "offset"):
         if key in doc:
             kwargs[key] = {k: float(v) for k, v in _table(doc, key, where).items()}
-    if "source" in d:
-        kwargs["source"] = d["source"]
-    if "spacecraft" in d:
-        kwargs["spacecraft"] = str(d["spacecraft"])
-    if "max_rate_rad_s" in d:
-        kwargs["max_rate_rad_s"] = float(d["max_rate_rad_s"])
     extra = {}
     for name, spec in _table(doc, "extra", where).items():
         if not isinstance(spec, dict) or "column" not in spec:

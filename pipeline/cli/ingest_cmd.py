@@ -82,8 +82,7 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, ep
         changes["spacecraft"] = spacecraft
     if max_rate_rad_s is not None:
         changes["max_rate_rad_s"] = max_rate_rad_s
-    mapping = mapping.replace(**changes) if changes else mapping
-    mapping.validate()
+    mapping = mapping.replace(**changes)  # validates, also a bare default mapping
     if out is None:
         out = Path("outputs/telemetry") / (raw.name.split(".")[0] + ".parquet")
     result = ingest_file(raw, mapping, out)
