@@ -6,6 +6,10 @@ The spectrum step is what `spinsail spectrum` computes per axis with its default
 frequency, uncertainty). The reference is one numpy.fft.rfft of the same,
 unpadded, untapered array. Each is timed as the best of a few repeats. Target:
 ratio under 3. Prints BENCH lines at the end.
+
+A record padded x2 is transformed as two half-size FFTs, side by side on two threads
+when two CPUs are free (numba's loops use them too); the figure on one thread is
+printed as well, so that the gain of each part can be seen.
 """
 
 from __future__ import annotations
@@ -14,6 +18,7 @@ import argparse
 import math
 import time
 
+import numba
 import numpy as np
 
 from pipeline import peaks, spectrum
@@ -56,13 +61,20 @@ def main() -> None:
     t_rfft = best_of(lambda: np.fft.rfft(x), args.repeats)
     t_ours = best_of(lambda: spectrum_and_peaks(x, dt), args.repeats)
     t_unpadded = best_of(lambda: spectrum_and_peaks(x, dt, pad=1), args.repeats)
+    threads = spectrum._fft_workers()
+    spectrum.FFT_WORKERS, numba_threads = 1, numba.get_num_threads()
+    numba.set_num_threads(1)
+    t_one = best_of(lambda: spectrum_and_peaks(x, dt), args.repeats)
+    spectrum.FFT_WORKERS = None
+    numba.set_num_threads(numba_threads)
     print(f"window of {args.samples} samples: peaks at {', '.join(f'{v:.6f}' for v in found['f_hz'][:5])} Hz")
     print(f"numpy.fft.rfft: {t_rfft:.3f} s; spectrum + peaks: {t_ours:.3f} s (pad {spectrum.DEFAULT_PAD:g}), "
-          f"{t_unpadded:.3f} s (pad 1)")
+          f"{t_unpadded:.3f} s (pad 1); {threads} threads; on one thread {t_one:.3f} s (pad 2)")
     print(f"BENCH spectrum_peaks_seconds {t_ours:.4f} s")
     print(f"BENCH rfft_seconds {t_rfft:.4f} s")
     print(f"BENCH spectrum_peaks_over_rfft {t_ours / t_rfft:.3f} ratio")
     print(f"BENCH spectrum_peaks_unpadded_over_rfft {t_unpadded / t_rfft:.3f} ratio")
+    print(f"BENCH spectrum_peaks_one_thread_over_rfft {t_one / t_rfft:.3f} ratio")
 
 
 if __name__ == "__main__":

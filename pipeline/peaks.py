@@ -2,7 +2,7 @@
 
 Pure functions of arrays and floats.
 
-- Candidates are local maxima whose prominence (scipy.signal.find_peaks) exceeds
+- Candidates are local maxima whose prominence (as scipy.signal.find_peaks measures it) exceeds
   ``max(floor_factor * noise floor, rel_prominence * highest peak, min_prominence)``.
   The noise floor is the median of the spectrum: most bins hold noise only.
 - A candidate that sits below the taper's side-lobe envelope of a higher peak
@@ -99,6 +99,29 @@ def half_width_hz(f: np.ndarray, values: np.ndarray, k: int, height: float, powe
     return 0.5 * (sides[0] + sides[1])
 
 
+def peaks_above(values: np.ndarray, threshold: float) -> tuple[np.ndarray, np.ndarray]:
+    """(indices, prominences) of the local maxima of values at least ``threshold`` high and prominent.
+
+    The same as ``scipy.signal.find_peaks(values, height=threshold, prominence=threshold)``
+    (a test compares them), run on a shorter array: the bins at or above the threshold with
+    their neighbours, and each run of bins between them (all below the threshold) replaced
+    by its minimum. In a long spectrum that is a few thousand of 10^7 bins. No maximum or
+    plateau is cut, as each kept block is bounded by bins below the threshold; and a
+    prominence only needs, of such a run, its minimum, since nothing below the threshold
+    stops the walk to a higher point.
+    """
+    above = np.flatnonzero(values >= threshold)
+    if above.size == 0:
+        return np.zeros(0, dtype=np.int64), np.zeros(0)
+    near = np.unique(np.concatenate((above - 1, above, above + 1)))
+    near = near[(near >= 0) & (near < values.size)]
+    gaps = np.setdiff1d(np.concatenate(([0], near + 1)), near)  # where each run between blocks starts
+    starts = np.union1d(near, gaps[gaps < values.size])
+    short = np.minimum.reduceat(values, starts)
+    local, props = scipy.signal.find_peaks(short, height=threshold, prominence=threshold)
+    return starts[local], props["prominences"]
+
+
 def find_spectral_peaks(
     f: np.ndarray,
     values: np.ndarray,
@@ -121,6 +144,7 @@ def find_spectral_peaks(
     ``bin_hz`` is the bin spacing, ``resolution_hz`` 1/T of the record (or segment),
     ``noise_spread_s`` the taper's rms time spread (see ``spectrum.SpectrumInfo``);
     ``phase`` [rad, time origin at the record's first sample] refines it (see the module text).
+    ``f`` must be ascending.
 
     Returns arrays ``rank, f_hz, amplitude, prominence, f_unc_hz, half_width_hz`` sorted by
     height, highest first (rank 1). ``amplitude`` and ``prominence`` are in the unit of values.
@@ -131,16 +155,15 @@ def find_spectral_peaks(
         raise InputError(f"spectrum of {values.size} bins: need matching f and values, at least 8 bins")
     if max_peaks < 1:
         raise InputError(f"--max-peaks {max_peaks}: give at least 1")
-    band = (f >= f_min_hz) & (f <= f_max_hz)
-    if not band.any():
+    lo, hi = int(np.searchsorted(f, f_min_hz, side="left")), int(np.searchsorted(f, f_max_hz, side="right"))
+    if lo >= hi:
         raise InputError(f"band [{f_min_hz:g}, {f_max_hz:g}] Hz holds no bins of the spectrum [0, {f[-1]:g}] Hz")
     floor = noise_floor(values)
-    top = float(values[band].max())
+    top = float(values[lo:hi].max())
     threshold = max(floor_factor * floor, rel_prominence * top, min_prominence)
-    # Prominence never exceeds height, so the height test is a safe and fast pre-filter.
-    idx, props = scipy.signal.find_peaks(values, height=threshold, prominence=threshold)
-    keep = band[idx]
-    idx, prominence = idx[keep], props["prominences"][keep]
+    idx, prominence = peaks_above(values, threshold)
+    keep = (idx >= lo) & (idx < hi)
+    idx, prominence = idx[keep], prominence[keep]
     order = np.argsort(values[idx])[::-1]
     idx, prominence = idx[order], prominence[order]
 

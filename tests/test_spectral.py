@@ -8,7 +8,10 @@ import math
 import numpy as np
 import pandas as pd
 import pytest
+import scipy.signal
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from ingest.canonical import make_metadata, write_telemetry
 from pipeline import modal, peaks, spectrum, windows
@@ -111,6 +114,40 @@ def test_log_parabola_bias_on_pure_tones_within_stated_bound(taper, pad):
         delta, _, _ = peaks.interpolate_peak(a, k)
         worst = max(worst, abs(f[k] + delta * info.bin_hz - f0) / info.bin_hz)
     assert worst <= peaks.INTERP_BIAS_BINS[taper]
+
+
+@pytest.mark.parametrize("taper", spectrum.TAPERS)
+@pytest.mark.parametrize(("n", "pad", "workers"), [(4096, 1, None), (4096, 2, None), (1000, 3, None),
+                                                   (1009, 2, None), (1000, 1.5, None),
+                                                   (spectrum.SPLIT_MIN_SAMPLES, 2, 2),
+                                                   (spectrum.SPLIT_MIN_SAMPLES, 2, 1)])
+def test_spectrum_equals_the_time_domain_taper_to_rounding(taper, n, pad, workers, monkeypatch):
+    # 4096 x 1, 4096 x 2, 1000 x 3 take the frequency-domain stencil (the FFT length a multiple of n);
+    # 1009 (prime) and 1000 x 1.5 taper in time; a long record padded x2 is split into two half-size
+    # FFTs on two threads (or padded on one). All must equal scipy's window applied in time.
+    monkeypatch.setattr(spectrum, "FFT_WORKERS", workers)
+    rng = np.random.default_rng(n)
+    x = damped_sum(np.arange(n) * 0.5, MODES) + rng.normal(0.0, NOISE, n)
+    f, spec, info = spectrum.amplitude_spectrum(x, 0.5, taper, pad)
+    w = scipy.signal.get_window(taper, n, fftbins=True)
+    want = np.fft.rfft(w * x, info.n_fft) * (2.0 / w.sum())
+    want[0] *= 0.5
+    assert spec.shape == want.shape
+    assert np.abs(spec - want).max() <= 1e-13 * np.abs(want).max()
+    assert f[1] == pytest.approx(1.0 / (info.n_fft * 0.5))
+    assert info.noise_spread_s == pytest.approx(
+        0.5 * math.sqrt(np.sum(w**2 * (np.arange(n) - 0.5 * (n - 1)) ** 2) / np.sum(w**2)), rel=1e-9)
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.lists(st.integers(0, 6), min_size=3, max_size=60), st.integers(0, 6))
+def test_peaks_above_is_find_peaks_with_height_and_prominence(levels, threshold):
+    # Small integers make plateaus, ties and maxima at the ends common.
+    values = np.array(levels, dtype=np.float64)
+    idx, prominence = peaks.peaks_above(values, float(threshold))
+    want, props = scipy.signal.find_peaks(values, height=threshold, prominence=threshold)
+    np.testing.assert_array_equal(idx, want)
+    np.testing.assert_array_equal(prominence, props["prominences"])
 
 
 def test_steady_sinusoid_amplitude_is_its_peak_height():
