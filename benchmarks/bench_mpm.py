@@ -40,12 +40,12 @@ def kernel_rates(resolution: int, numpy_steps: int, numba_steps: int) -> dict[st
     y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
     dt = forces.stable_step(model, sc.safety_factor)
     n = model.n_particles
-    kernel.advance(y0, dt, 2, model)  # compile (cached on disk after the first run)
+    kernel.advance(y0, dt, 2, model, parallel=False)  # compile (cached on disk after the first run)
     kernel.advance(y0, dt, 2, model, parallel=True)
     return {
         "particles": n,
         "numpy": rate(lambda s: forces.advance(y0, dt, s, model), n, numpy_steps),
-        "numba": rate(lambda s: kernel.advance(y0, dt, s, model), n, numba_steps),
+        "numba": rate(lambda s: kernel.advance(y0, dt, s, model, parallel=False), n, numba_steps),
         "numba_parallel": rate(lambda s: kernel.advance(y0, dt, s, model, parallel=True), n, numba_steps),
     }
 

@@ -14,7 +14,7 @@ from ingest.canonical import read_telemetry
 from ingest.errors import InputError
 from pipeline.cli import main
 from sim.config import load_config
-from sim.mpm import checks, forces
+from sim.mpm import checks, forces, kernel
 from sim.mpm.analysis import band_peak, rigid_nutation, sine_frequency
 from sim.mpm.forces import make_model, pack
 from sim.mpm.mesh import build_mesh
@@ -114,6 +114,30 @@ def test_rk_gill_is_fourth_order_on_a_spring():
 def test_numba_kernel_matches_numpy_over_many_steps(geom, craft):
     r = checks.check_kernel_agreement(geom, craft.spin_rate_hz, nsteps=400)
     assert r.passed, r
+
+
+@pytest.mark.parametrize("resolution", [4, 8])
+def test_kernel_gives_the_same_bits_on_one_thread_or_two(geom, craft, resolution):
+    # The two parts of the particle split run side by side or one after the other; every sum is
+    # taken in the same order either way, so the states must be identical, not merely close.
+    sc = replace(load_scenario("free_oscillation"), resolution=resolution, damping_ratio=0.05)
+    mesh = build_mesh(geom, resolution)
+    model = build_model(mesh, sc)
+    y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
+    dt = forces.stable_step(model, sc.safety_factor)
+    lay = kernel.layout(model)
+    assert 0 < lay.part_ptr[1] < model.n_particles and lay.cross_ab.shape[0] > 0  # both parts and crossings
+    ext = np.random.default_rng(1).normal(0.0, 1e-4, (model.n_particles, 3))
+    a = kernel.advance(y0, dt, 300, model, ext, parallel=False)
+    b = kernel.advance(y0, dt, 300, model, ext, parallel=True)
+    assert np.array_equal(a, b)
+    ref = forces.advance(y0, dt, 300, model, ext)
+    assert np.max(np.abs(a - ref)) <= checks.KERNEL_AGREEMENT_TOL * np.max(np.abs(ref))
+
+
+def test_kernel_layout_round_trips_the_state(geom):
+    y = np.random.default_rng(2).normal(size=6 * 7 + 13)
+    assert np.array_equal(kernel.from_kernel(kernel.to_kernel(y, 7), 7), y)
 
 
 def test_angular_momentum_conserved_and_energy_bounded_without_damping(geom, craft):

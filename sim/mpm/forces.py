@@ -58,9 +58,6 @@ class Model:
     link_alpha: np.ndarray  # (L,) [1]
     body_mass_kg: float
     body_inertia_kg_m2: np.ndarray  # (3,) principal, body frame
-    csr_ptr: np.ndarray  # (N+1,) springs touching particle p: csr_spring[csr_ptr[p]:csr_ptr[p+1]]
-    csr_spring: np.ndarray  # (2S,) int64
-    csr_sign: np.ndarray  # (2S,) +1.0 if p is the spring's i end, -1.0 if its j end
 
     @property
     def n_particles(self) -> int:
@@ -71,28 +68,15 @@ class Model:
         return 6 * self.n_particles + 13
 
 
-def spring_csr(n: int, si: np.ndarray, sj: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Per-particle lists of the springs touching it (CSR), for a race-free parallel gather."""
-    ends = np.concatenate([si, sj])
-    springs = np.concatenate([np.arange(si.size), np.arange(sj.size)])
-    sign = np.concatenate([np.ones(si.size), -np.ones(sj.size)])
-    order = np.argsort(ends, kind="stable")
-    ptr = np.zeros(n + 1, dtype=np.int64)
-    np.add.at(ptr, ends + 1, 1)
-    return np.cumsum(ptr), springs[order].astype(np.int64), sign[order]
-
-
 def make_model(mass, spring_i, spring_j, spring_l0, spring_k, spring_c, spring_alpha,
                link_p, link_attach_b, link_l0, link_k, link_c, link_alpha,
                body_mass_kg: float, body_inertia_kg_m2) -> Model:
-    """A :class:`Model` with its CSR gather lists; arrays are copied as contiguous float64/int64."""
+    """A :class:`Model`; arrays are copied as contiguous float64/int64."""
     f = lambda a: np.ascontiguousarray(a, dtype=np.float64)  # noqa: E731
     i = lambda a: np.ascontiguousarray(a, dtype=np.int64)  # noqa: E731
-    mass = f(mass)
-    ptr, csr_s, csr_sign = spring_csr(mass.size, i(spring_i), i(spring_j))
-    return Model(mass, i(spring_i), i(spring_j), f(spring_l0), f(spring_k), f(spring_c), f(spring_alpha),
+    return Model(f(mass), i(spring_i), i(spring_j), f(spring_l0), f(spring_k), f(spring_c), f(spring_alpha),
                  i(link_p), f(link_attach_b).reshape(-1, 3), f(link_l0), f(link_k), f(link_c), f(link_alpha),
-                 float(body_mass_kg), f(body_inertia_kg_m2), ptr, csr_s, f(csr_sign))
+                 float(body_mass_kg), f(body_inertia_kg_m2))
 
 
 def unpack(y: np.ndarray, n: int):

@@ -53,7 +53,7 @@ def hold_interval(dt: float, nsteps_per_sample: int) -> float:
 
 
 def integrate(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample: int, n_samples: int,
-              t0: float = 0.0, external: External | None = None, parallel: bool = False
+              t0: float = 0.0, external: External | None = None, parallel: bool | None = None
               ) -> Iterator[tuple[float, np.ndarray]]:
     """Yield ``(t, y)`` after each of ``n_samples`` intervals of ``nsteps_per_sample`` steps of ``dt``."""
     for t, y, _ in integrate_sampled(model, y0, dt, nsteps_per_sample, n_samples, t0, external, parallel):
@@ -61,7 +61,7 @@ def integrate(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample: int, n
 
 
 def integrate_sampled(model: Model, y0: np.ndarray, dt: float, nsteps_per_sample: int, n_samples: int,
-                      t0: float = 0.0, external: External | None = None, parallel: bool = False
+                      t0: float = 0.0, external: External | None = None, parallel: bool | None = None
                       ) -> Iterator[tuple[float, np.ndarray, np.ndarray]]:
     """As :func:`integrate`, also yielding the body rates averaged over each interval [rad/s]."""
     y = np.array(y0, dtype=np.float64, copy=True)

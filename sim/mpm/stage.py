@@ -28,7 +28,7 @@ from ingest.atomic import atomic_path
 from ingest.canonical import make_metadata, write_telemetry
 from ingest.errors import InputError
 from sim.config import Spacecraft, load_config
-from sim.mpm import forces
+from sim.mpm import forces, kernel
 from sim.mpm.forces import Model
 from sim.mpm.mesh import Mesh, build_mesh
 from sim.mpm.run import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate_sampled, steps_per_sample
@@ -91,6 +91,8 @@ def describe(p: Prepared) -> list[str]:
         f"({p.steps_per_sample} steps per {1.0 / s.sample_rate_hz:g} s sample)",
         f"spin: start {p.spin0_rad_s / (2 * math.pi):.5g} Hz, target after start-up {p.spin_rate_hz:.5g} Hz; "
         f"span {s.duration_s:g} s",
+        f"kernel: {'two threads' if kernel.default_parallel(p.model) else 'one thread'} "
+        f"({kernel.N_PARTS}-part particle split; the same result either way)",
     ]
 
 
