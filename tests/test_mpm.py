@@ -290,6 +290,25 @@ def test_interrupted_run_resumes_to_the_same_telemetry(tmp_path):
     assert snaps["x"].shape == (4, p.model.n_particles, 3)  # t = 0, 4, 8, 12
 
 
+def test_resume_with_other_forcing_is_refused_and_the_forcing_is_recorded(tmp_path):
+    (tmp_path / "s.toml").write_text(SMALL)
+    p = prepare(CONFIG, load_scenario("tiny", tmp_path / "s.toml"))
+    out = tmp_path / "cut.parquet"
+
+    def stop(t):
+        if t >= 3.0:
+            raise KeyboardInterrupt
+
+    with pytest.raises(RunInterrupted):
+        run_to_files(p, out, on_sample=stop, forcing="plume on")
+    with pytest.raises(InputError, match="plume on"):
+        run_to_files(p, out, resume=True, forcing="plume off")
+    assert sidecar_paths(out)["checkpoint"].is_file()  # the refused resume leaves the checkpoint
+    run_to_files(p, out, resume=True, forcing="plume on")
+    _, meta = read_telemetry(out)
+    assert "forcing: plume on" in meta["notes"]
+
+
 def test_non_finite_state_stops_with_clear_message_and_keeps_diagnostics(tmp_path):
     (tmp_path / "s.toml").write_text(SMALL)
     p = prepare(CONFIG, load_scenario("tiny", tmp_path / "s.toml"))

@@ -60,6 +60,8 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
     plume = firing.plume and not no_plume
     external = (make_external(p.craft, p.mesh.triangles, p.model.n_particles, firing, hold, plume=plume)
                 if firing.pulses else None)
+    forcing = (f"thruster firing [firing.{scenario_name}], plume {'on' if plume else 'off'}" if firing.pulses
+               else "none")
     if not as_json:
         for line in describe(p) + describe_firing(firing, p.craft, plume, hold):
             click.echo(line)
@@ -81,7 +83,7 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
     previous = signal.signal(signal.SIGINT, on_sigint)
     try:
         run_to_files(p, out, resume=resume, on_sample=on_sample, should_stop=lambda: stop["flag"],
-                     external=external)
+                     external=external, forcing=forcing)
     except RunInterrupted as exc:
         bar.close()
         click.echo(f"spinsail mpm: {exc}", err=True)

@@ -121,16 +121,16 @@ def _new_records(p: Prepared) -> Records:
     return rec
 
 
-def write_checkpoint(path: Path, p: Prepared, t: float, y: np.ndarray, rec: Records) -> None:
+def write_checkpoint(path: Path, p: Prepared, t: float, y: np.ndarray, rec: Records, forcing: str = "none") -> None:
     meta = {"version": CHECKPOINT_VERSION, "scenario": asdict(p.scenario), "config_sha256": p.config_sha256,
-            "t": t, "dt": p.dt_s}
+            "t": t, "dt": p.dt_s, "forcing": forcing}
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
             np.savez(fh, meta=json.dumps(meta), y=y, t=np.asarray(rec.t), w=np.asarray(rec.w).reshape(-1, 3),
                      diag=json.dumps(rec.diag), snap_t=np.asarray(rec.snap_t), snap_x=np.asarray(rec.snap_x))
 
 
-def read_checkpoint(path: Path, p: Prepared) -> tuple[float, np.ndarray, Records]:
+def read_checkpoint(path: Path, p: Prepared, forcing: str = "none") -> tuple[float, np.ndarray, Records]:
     if not path.is_file():
         raise InputError(f"{path}: no checkpoint to resume from; run without --resume")
     with np.load(path) as z:
@@ -139,17 +139,21 @@ def read_checkpoint(path: Path, p: Prepared) -> tuple[float, np.ndarray, Records
             raise InputError(f"{path}: checkpoint version {meta.get('version')!r}; run without --resume")
         if meta["scenario"] != json.loads(json.dumps(asdict(p.scenario))) or meta["config_sha256"] != p.config_sha256:
             raise InputError(f"{path}: checkpoint is of another config or scenario; run without --resume")
+        if meta.get("forcing", "none") != forcing:
+            raise InputError(f"{path}: checkpoint was run with forcing {meta.get('forcing', 'none')!r}, this run "
+                             f"has {forcing!r} (e.g. --no-plume differs); resume with the same options or run "
+                             "without --resume")
         rec = Records(list(z["t"]), [row for row in z["w"]], json.loads(str(z["diag"])), list(z["snap_t"]),
                       [x for x in z["snap_x"]])
         return float(meta["t"]), np.array(z["y"]), rec
 
 
-def _write_outputs(out: Path, p: Prepared, rec: Records, status: str) -> None:
+def _write_outputs(out: Path, p: Prepared, rec: Records, status: str, forcing: str) -> None:
     paths = sidecar_paths(out)
     diag = pd.DataFrame(rec.diag)
     table = pa.Table.from_pandas(diag, preserve_index=False)
     meta = {"source": "mpm", "scenario": p.scenario.name, "status": status, "units": DIAGNOSTICS_UNITS,
-            "config_sha256": p.config_sha256, "dt_s": p.dt_s}
+            "config_sha256": p.config_sha256, "dt_s": p.dt_s, "forcing": forcing}
     table = table.replace_schema_metadata({b"spinsail": json.dumps(meta).encode()})
     with atomic_path(paths["diag"]) as tmp:
         pq.write_table(table, tmp)
@@ -160,13 +164,13 @@ def _write_outputs(out: Path, p: Prepared, rec: Records, status: str) -> None:
                                 quadrant=p.mesh.quadrant)
 
 
-def _write_telemetry(out: Path, p: Prepared, rec: Records) -> None:
+def _write_telemetry(out: Path, p: Prepared, rec: Records, forcing: str) -> None:
     w = np.asarray(rec.w).reshape(-1, 3)
     frame = pd.DataFrame({"t": np.asarray(rec.t, dtype=np.float64), "wx": w[:, 0], "wy": w[:, 1], "wz": w[:, 2]})
     s = p.scenario
     notes = (f"MPM scenario {s.name!r}: {p.model.n_particles} particles, stiffness scale {s.stiffness_scale:g}, "
              f"RK-Gill step {p.dt_s:.6g} s; t = 0 at release; body-frame rates, each the mean over its "
-             f"sample interval (t - T, t]")
+             f"sample interval (t - T, t]; forcing: {forcing}")
     meta = make_metadata(frame, source="mpm", spacecraft=p.craft.name, epoch_utc=None, notes=notes)
     write_telemetry(frame, meta, out)
 
@@ -191,12 +195,14 @@ class RunDiverged(Exception):
 def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
                  on_sample: Callable[[float], None] | None = None,
                  should_stop: Callable[[], bool] | None = None,
-                 external: Callable | None = None) -> Path:
+                 external: Callable | None = None, forcing: str = "none") -> Path:
     """Integrate ``p`` and write the telemetry and sidecars; raises RunInterrupted / RunDiverged.
 
     ``should_stop`` is polled after every sample (the CLI sets it from SIGINT, so that
     Ctrl-C never lands inside the compiled kernel); a KeyboardInterrupt is handled the same.
-    ``external`` is the force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters, issue 6).
+    ``external`` is the force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters, issue 6);
+    ``forcing`` says in words what it applies (e.g. plume on or off). It goes into the telemetry
+    notes, the diagnostics and the checkpoint, and a resume with other forcing is refused.
     """
     out = Path(out)
     paths = sidecar_paths(out)
@@ -205,7 +211,7 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
     diag_every = max(1, int(round(s.diagnostics_interval_s / sample)))
     snap_every = max(1, int(round(s.snapshot_interval_s / sample)))
     if resume:
-        t, y, rec = read_checkpoint(paths["checkpoint"], p)
+        t, y, rec = read_checkpoint(paths["checkpoint"], p, forcing)
     else:
         t, y, rec = 0.0, p.y0, _new_records(p)
     done = int(round(t / sample))
@@ -227,13 +233,13 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
             if should_stop is not None and should_stop() and done < p.n_samples:
                 raise KeyboardInterrupt
     except KeyboardInterrupt:
-        write_checkpoint(paths["checkpoint"], p, t, y, rec)
-        _write_outputs(out, p, rec, "interrupted")
+        write_checkpoint(paths["checkpoint"], p, t, y, rec, forcing)
+        _write_outputs(out, p, rec, "interrupted", forcing)
         raise RunInterrupted(t, paths["checkpoint"]) from None
     except NonFiniteState as exc:
-        _write_outputs(out, p, rec, "non-finite")
+        _write_outputs(out, p, rec, "non-finite", forcing)
         raise RunDiverged(exc.t, paths["diag"]) from None
-    _write_outputs(out, p, rec, "complete")
-    _write_telemetry(out, p, rec)
+    _write_outputs(out, p, rec, "complete", forcing)
+    _write_telemetry(out, p, rec, forcing)
     paths["checkpoint"].unlink(missing_ok=True)
     return out
