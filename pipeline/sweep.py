@@ -51,10 +51,12 @@ import json
 import math
 import os
 import shutil
+import socket
 import time
 import tomllib
 import traceback
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass, fields
 from pathlib import Path
 from typing import Any
@@ -376,6 +378,55 @@ def plan_runs(sweep: Sweep) -> list[RunSpec]:
 
 
 # ---- results on disk ---------------------------------------------------------------------------
+
+LOCK_NAME = "sweep.lock"
+
+
+def _holder_alive(pid: int, host: str) -> bool:
+    """Whether the process that wrote a lock may still run (another host's cannot be checked: assume so)."""
+    if host != socket.gethostname():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
+@contextmanager
+def folder_lock(out: Path) -> Iterator[Path]:
+    """Hold ``out/sweep.lock`` while a sweep writes to ``out``: a second sweep on the same folder is refused.
+
+    The lock holds the writer's pid and host. A lock whose process has ended on this host
+    (a killed sweep) is stale and is taken over.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    lock = out / LOCK_NAME
+    for _ in range(2):
+        try:
+            fd = os.open(lock, os.O_CREAT | os.O_EXCL | os.O_WRONLY, 0o644)
+            break
+        except FileExistsError:
+            try:
+                pid_text, host = lock.read_text(encoding="utf-8").split()[:2]
+                pid = int(pid_text)
+            except (OSError, ValueError):
+                pid, host = -1, "?"
+            if pid > 0 and _holder_alive(pid, host):
+                raise InputError(f"{out}: another sweep (pid {pid} on {host}) is writing to this folder; wait for "
+                                 f"it to finish, give another --out, or remove {lock} if that process is gone")
+            lock.unlink(missing_ok=True)  # stale: its sweep was killed
+    else:
+        raise InputError(f"{lock}: could not take the sweep lock; another sweep started at the same moment?")
+    with os.fdopen(fd, "w", encoding="utf-8") as fh:
+        fh.write(f"{os.getpid()} {socket.gethostname()}\n")
+    try:
+        yield lock
+    finally:
+        lock.unlink(missing_ok=True)
+
 
 def result_path(out: Path, rid: str) -> Path:
     return Path(out) / "results" / f"{rid}.json"

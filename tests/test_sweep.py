@@ -6,6 +6,7 @@ import json
 import math
 import os
 import signal
+import socket
 import subprocess
 import sys
 import time
@@ -223,3 +224,25 @@ def test_sweep_runs_on_an_existing_scheduler(tmp_path):
     assert (counts["runs"], counts["done"], counts["failed"]) == (2, 2, 0)
     status = CliRunner().invoke(main, ["sweep", "status", str(path), "--json"])
     assert json.loads(status.output)["pending"] == 0
+
+
+def test_second_sweep_on_a_folder_in_use_is_refused(tmp_path):
+    path = _write(tmp_path, SMALL_SWEEP)
+    out = tmp_path / "out"
+    with sw.folder_lock(out) as lock:  # this process holds the folder, as a running sweep would
+        result = CliRunner().invoke(main, ["sweep", "run", str(path), "--workers", "1", "--no-progress"])
+        assert result.exit_code == 2, result.output
+        assert f"pid {os.getpid()}" in result.output and "another sweep" in result.output
+        assert lock.is_file() and not (out / "summary.parquet").exists()
+    assert not lock.exists()
+
+
+def test_lock_of_a_killed_sweep_is_taken_over(tmp_path):
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    out = tmp_path / "out"
+    out.mkdir()
+    (out / sw.LOCK_NAME).write_text(f"{dead.pid} {socket.gethostname()}\n", encoding="utf-8")
+    with sw.folder_lock(out) as lock:
+        assert lock.read_text(encoding="utf-8").split()[0] == str(os.getpid())
+    assert not lock.exists()

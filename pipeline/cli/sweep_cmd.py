@@ -93,18 +93,19 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: give at least 1")
     runs = sw.plan_runs(s)
-    todo = sw.pending_runs(runs, sw.read_results(out), retry_failed)
-    start = time.perf_counter()
-    if todo:
-        from dask.distributed import Client
+    with sw.folder_lock(out):
+        todo = sw.pending_runs(runs, sw.read_results(out), retry_failed)
+        start = time.perf_counter()
+        if todo:
+            from dask.distributed import Client
 
-        if scheduler:
-            with Client(scheduler) as client:
-                run_pending(client, todo, out, progress=not (no_progress or as_json))
-        else:
-            with local_cluster(workers) as cluster, Client(cluster) as client:
-                run_pending(client, todo, out, progress=not (no_progress or as_json))
-    frame = sw.write_summary(s, out)
+            if scheduler:
+                with Client(scheduler) as client:
+                    run_pending(client, todo, out, progress=not (no_progress or as_json))
+            else:
+                with local_cluster(workers) as cluster, Client(cluster) as client:
+                    run_pending(client, todo, out, progress=not (no_progress or as_json))
+        frame = sw.write_summary(s, out)
     counts = {"sweep": s.name, "out": str(out), "runs": len(runs), "ran": len(todo),
               "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),
               "wall_s": time.perf_counter() - start}
