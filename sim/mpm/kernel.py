@@ -267,7 +267,12 @@ def _rk_update(stage, i0, i1, y, z_out, k, rate, dt):
 @nb.njit(cache=True, error_model="numpy")
 def _rk_particles(stage, p0, p1, z, force, inv_m, y, z_out, k, dt):
     """As _rk_update for particles p0..p1, whose rates are the velocity (positions) and force / mass
-    (velocities; ``force`` holds the forces at the velocity entries)."""
+    (velocities; ``force`` holds the forces at the velocity entries).
+
+    The four loops differ only in the stage's formula and stay written out: a helper called per
+    entry made this 30x slower (numba keeps the arrays' reference counting in the hot loop), and
+    forming the rates in a pass of their own before _rk_update cost 9 % of a step at 1088 particles.
+    """
     if stage == 0:
         for p in range(p0, p1):
             w = inv_m[p]
