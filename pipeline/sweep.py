@@ -70,6 +70,7 @@ import tomli_w
 from ingest.atomic import atomic_path, write_text
 from ingest.canonical import read_telemetry
 from ingest.errors import InputError
+from ingest.tomlfile import read_toml
 from pipeline import peaks as pk
 from pipeline import spectrum as sp
 from pipeline import windows
@@ -277,12 +278,7 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     """Read a sweep file, its base config and its scenario; InputError naming the key on bad input."""
     path = Path(path)
     source = str(path)
-    try:
-        data = tomllib.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such sweep file; pass an existing TOML file") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    data = read_toml(path, "sweep")
     s = data.get("sweep")
     if not isinstance(s, Mapping):
         raise InputError(f"{path}: no [sweep] table; give sweep.config and sweep.scenario")
