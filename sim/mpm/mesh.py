@@ -140,6 +140,20 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
             ring_list.append(i)
         return ids[key]
 
+    # Number the nodes ring by ring (within each panel when split), each ring in column order:
+    # the springs along a ring, across rings and on the cells' diagonals then join particles a
+    # fixed index offset apart, which the kernel evaluates as vectorized bands (kernel.py).
+    # A node keeps the panel and column of the first panel that reaches it, as when created
+    # while triangulating.
+    for q in range(4) if split_quadrants else ():
+        for i in range(n_ring):
+            for jl in range(n + 1):
+                node(q, i, jl)
+    for i in range(n_ring) if not split_quadrants else ():
+        for jw in range(n_theta):
+            q = next(q for q in range(4) if (jw - q * n + half) % n_theta <= n)
+            node(q, i, (jw - q * n + half) % n_theta)
+
     tris = []
     for q in range(4):
         for i in range(n):
