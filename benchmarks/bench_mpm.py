@@ -34,14 +34,18 @@ def rate(fn, n_particles: int, steps: int) -> float:
 
 def kernel_rates(resolution: int, numpy_steps: int, numba_steps: int) -> dict[str, float]:
     craft = load_config(CONFIG)
+    # The deployment scenario's model (quarter panels) at this resolution, started flat.
     sc = replace(load_scenario("free_oscillation"), resolution=resolution)
-    mesh = build_mesh(geometry_from_spacecraft(craft), resolution)
+    mesh = build_mesh(geometry_from_spacecraft(craft), resolution, split_quadrants=sc.split_quadrants)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
     dt = forces.stable_step(model, sc.safety_factor)
     n = model.n_particles
     kernel.advance(y0, dt, 2, model, parallel=False)  # compile (cached on disk after the first run)
     kernel.advance(y0, dt, 2, model, parallel=True)
+    lay = kernel.layout(model)
+    print(f"resolution {resolution}: {model.spring_i.size} springs, {lay.band_springs} of them in "
+          f"{lay.band_offset.size} bands ({lay.band_slots} slots); {model.link_p.size} tether legs")
     return {
         "particles": n,
         "numpy": rate(lambda s: forces.advance(y0, dt, s, model), n, numpy_steps),

@@ -127,12 +127,44 @@ def test_kernel_gives_the_same_bits_on_one_thread_or_two(geom, craft, resolution
     dt = forces.stable_step(model, sc.safety_factor)
     lay = kernel.layout(model)
     assert 0 < lay.part_ptr[1] < model.n_particles and lay.cross_ab.shape[0] > 0  # both parts and crossings
+    # Band slots on both sides of the split, so the slots below part 1 are evaluated by both parts.
+    assert np.all(lay.band_lo < lay.part_ptr[1]) and np.all(lay.band_hi > lay.part_ptr[1])
     ext = np.random.default_rng(1).normal(0.0, 1e-4, (model.n_particles, 3))
     a = kernel.advance(y0, dt, 300, model, ext, parallel=False)
     b = kernel.advance(y0, dt, 300, model, ext, parallel=True)
     assert np.array_equal(a, b)
     ref = forces.advance(y0, dt, 300, model, ext)
     assert np.max(np.abs(a - ref)) <= checks.KERNEL_AGREEMENT_TOL * np.max(np.abs(ref))
+
+
+@pytest.mark.parametrize("split", [False, True])
+def test_mesh_numbering_puts_the_springs_in_bands_of_fixed_index_offset(geom, split):
+    # Ring by ring numbering: along a ring (offset 1), across rings (the ring's length) and the two
+    # diagonals; only the wrap of a continuous ring is left to the kernel's one-by-one loop.
+    mesh = build_mesh(geom, 8, split_quadrants=split)
+    lay = kernel.layout(build_model(mesh, load_scenario("free_oscillation")))
+    ring = 9 if split else 32
+    assert sorted(lay.band_offset.tolist()) == [1, ring - 1, ring, ring + 1]
+    n_springs = mesh.springs.shape[0]
+    assert lay.band_springs == n_springs if split else n_springs - lay.band_springs <= 2 * 9
+    assert lay.band_springs + lay.inner_ab.shape[0] + lay.cross_ab.shape[0] // 2 == n_springs
+
+
+def test_empty_band_slot_between_coincident_particles_gives_no_force():
+    # Slot 1 of the offset-1 band has no spring, and its two particles sit on the same point: the
+    # slot must give exactly nothing (not 0 / 0), as in the numpy reference.
+    x = np.array([[0.0, 0, 0], [1.0, 0, 0], [1.0, 0, 0], [2.0, 0.1, 0], [3.0, 0, 0.1]])
+    none = np.zeros(0)
+    model = make_model(np.full(5, 0.1), [0, 2, 3], [1, 3, 4], [0.9, 1.1, 1.0], [50.0, 50.0, 50.0],
+                       [0.1, 0.1, 0.1], [0.5, 0.5, 0.5], np.zeros(0, dtype=np.int64), np.zeros((0, 3)),
+                       none, none, none, none, 10.0, np.array([1.0, 1.0, 2.0]))
+    lay = kernel.layout(model)
+    assert lay.band_offset.tolist() == [1] and lay.band_slots == 4 and lay.band_springs == 3
+    y0 = pack(x, np.zeros((5, 3)), np.zeros(3), np.zeros(3), np.array([1.0, 0, 0, 0]), np.zeros(3))
+    a = kernel.advance(y0, 1e-3, 50, model)
+    b = forces.advance(y0, 1e-3, 50, model)
+    assert np.all(np.isfinite(a))
+    assert np.max(np.abs(a - b)) <= 1e-13
 
 
 def test_kernel_layout_round_trips_the_state(geom):

@@ -1,22 +1,38 @@
 """The compiled MPM kernel: the forces of :mod:`sim.mpm.forces`, in numba nopython mode.
 
-Inside :func:`advance` the particles' state is kept interleaved per particle,
-``u[6p : 6p+3]`` position and ``u[6p+3 : 6p+6]`` velocity (the body's 13 entries
-follow, as in ``y``), so that a spring reads its two ends from two places
-rather than four; ``y`` is converted on the way in and out.
+Inside :func:`advance` the state is kept component by component ("structure
+of arrays"): ``u[c n : (c + 1) n]`` is component c of every particle (x, y, z,
+then vx, vy, vz), the body's 13 entries follow as in ``y``. Loops over
+particles then read consecutive memory and numba vectorizes them (4 doubles at
+a time); ``y`` is converted on the way in and out.
 
-The particles are split into two parts (index ranges) with about the same
-number of springs. Each Runge-Kutta-Gill stage runs the parts side by side,
-one thread each when ``parallel``: a part evaluates the springs with both ends
-in it (adding to both), the springs that cross to the other part (adding only
-to its own end; a crossing spring is evaluated by both parts, in mirrored
-order, which gives exactly opposite forces), its tethers, and then the stage's
-update of its own particles. No two threads write the same memory, and the
-next stage's state goes to another buffer, so a part never reads a
-neighbour's entry that is being overwritten. The body (13 entries, from the
-parts' tether forces summed in part order) is then done on one thread. The
-partition does not depend on the mode or the thread count, so serial and
-parallel runs agree bit for bit (a test checks it).
+Springs whose ends are a fixed index offset apart form a *band*: the spring of
+slot p joins particles p and p + offset. The mesh numbers its particles ring
+by ring within each panel, so nearly every spring lies in one of four bands
+(along the ring, across rings, the two diagonals). A band is evaluated by one
+loop over consecutive slots, vectorized: a slot with no spring has zero
+stiffness and damping and a unit ``pad`` added to its length, so it gives
+exactly zero force without a branch. The force of slot p is stored per band;
+particle p then collects ``T[p] - T[p - offset]`` from each band. The few
+springs that fit no band ("irregular": seams, the wrap of a continuous ring)
+and the tethers are summed one by one, as before.
+
+The particles are split into two parts (index ranges). Each Runge-Kutta-Gill
+stage runs the parts side by side, one thread each when ``parallel``: a part
+evaluates the band slots its particles need (the slots just below its first
+particle are evaluated by both parts, each into its own buffer), its
+irregular springs (those crossing to the other part are evaluated by both, in
+mirrored order, which gives exactly opposite forces), its tethers, and then
+the stage's update of its own particles. No two threads write the same
+memory, and the next stage's state goes to another buffer. The body (13
+entries, from the parts' tether forces summed in part order) is then done on
+one thread. The partition does not depend on the mode or the thread count, so
+serial and parallel runs agree bit for bit (a test checks it).
+
+Hot loops index with unsigned integers: with signed ones numba adds its
+negative-index wrap to every access, and the loops do not vectorize (4-5x
+slower). They also call nothing: numba keeps the arrays' reference counting
+in a loop that calls a helper with array arguments.
 
 :func:`advance` runs many steps in one call so that Python is not entered per step.
 """
@@ -34,20 +50,29 @@ from sim.mpm.forces import GILL_A21, GILL_A31, GILL_A32, GILL_A42, GILL_A43, GIL
 
 B1, B2, B3, B4 = GILL_B
 N_PARTS = 2
-# From this many particles on, advance() uses two threads by default: below it a stage is shorter
-# than handing work to a second thread costs (make bench-mpm measures both).
-PARALLEL_MIN_PARTICLES = 300
+# From this many particles on, advance() uses two threads by default. Measured on the 2-vCPU
+# machine (make bench-mpm prints both): at 1156 particles one and two threads are within 10 %
+# (the vectorized loops are bound by the core's divider and cache bandwidth, which the two
+# vCPUs appear to share), at 2500 two threads are 1.4x faster.
+PARALLEL_MIN_PARTICLES = 2000
+# An offset becomes a band when its springs fill at least this fraction of the band's slot span:
+# a vectorized slot costs about a fifth of a spring summed one by one (make bench-mpm).
+BAND_MIN_FILL = 0.25
 
 
 @dataclass(frozen=True)
 class Layout:
-    """The model's springs and tethers sorted by part, parameters packed per row (l0, k, alpha k, c)."""
+    """The model's springs sorted into bands and irregular springs by part, tethers by part."""
 
     part_ptr: np.ndarray  # (N_PARTS + 1,) particle ranges
-    inner_ptr: np.ndarray  # (N_PARTS + 1,) rows of inner_ab: springs with both ends in the part
+    band_offset: np.ndarray  # (B,) int64: slot p of band b joins particles p and p + band_offset[b]
+    band_lo: np.ndarray  # (B,) first slot with a spring
+    band_hi: np.ndarray  # (B,) one past the last
+    band_prm: np.ndarray  # (B, 5, N) per slot: l0 [m], k, alpha k [N/m], c [N s/m], pad [m] (1: no spring)
+    inner_ptr: np.ndarray  # (N_PARTS + 1,) rows of inner_ab: irregular springs with both ends in the part
     inner_ab: np.ndarray  # (S_in, 2) int64
-    inner_prm: np.ndarray  # (S_in, 4)
-    cross_ptr: np.ndarray  # (N_PARTS + 1,) rows of cross_ab: springs with one end in the part
+    inner_prm: np.ndarray  # (S_in, 4): l0, k, alpha k, c
+    cross_ptr: np.ndarray  # (N_PARTS + 1,) rows of cross_ab: irregular springs with one end in the part
     cross_ab: np.ndarray  # (S_cr, 2) int64: (own end, other end)
     cross_prm: np.ndarray  # (S_cr, 4)
     link_ptr: np.ndarray  # (N_PARTS + 1,) rows of the link arrays: tethers of the part's particles
@@ -55,6 +80,16 @@ class Layout:
     link_attach_b: np.ndarray  # (L, 3) [m], body frame
     link_prm: np.ndarray  # (L, 4)
     inv_m: np.ndarray  # (N,) [1/kg]
+
+    @property
+    def band_springs(self) -> int:
+        """How many springs the bands hold."""
+        return int(np.count_nonzero(self.band_prm[:, 4, :] == 0.0))
+
+    @property
+    def band_slots(self) -> int:
+        """How many slots the bands evaluate per stage (springs and empty slots)."""
+        return int(np.sum(self.band_hi - self.band_lo))
 
 
 _LAYOUTS: dict[int, Layout] = {}  # by id(model); an entry leaves with its model
@@ -64,6 +99,31 @@ def _packed(l0, k, alpha, c) -> np.ndarray:
     return np.ascontiguousarray(np.stack([l0, k, alpha * k, c], axis=1), dtype=np.float64)
 
 
+def _bands(n: int, lo_end: np.ndarray, offset: np.ndarray, prm: np.ndarray):
+    """(offsets, lo, hi, per-slot parameters, mask of the springs placed in a band)."""
+    placed = np.zeros(offset.size, dtype=bool)
+    chosen, lo, hi, slots = [], [], [], []
+    values, counts = np.unique(offset[offset > 0], return_counts=True)
+    for off in values[np.argsort(-counts, kind="stable")]:
+        rows = np.flatnonzero((offset == off) & ~placed)
+        slot, first = np.unique(lo_end[rows], return_index=True)  # a second spring on a slot stays irregular
+        rows = rows[first]
+        if rows.size == 0 or rows.size < BAND_MIN_FILL * (slot[-1] + 1 - slot[0]):
+            continue
+        band = np.zeros((5, n))
+        band[4] = 1.0
+        band[:4, slot] = prm[rows].T
+        band[4, slot] = 0.0
+        placed[rows] = True
+        chosen.append(int(off))
+        lo.append(int(slot[0]))
+        hi.append(int(slot[-1]) + 1)
+        slots.append(band)
+    prm_b = np.ascontiguousarray(np.stack(slots)) if slots else np.zeros((0, 5, n))
+    as_i = lambda a: np.asarray(a, dtype=np.int64)  # noqa: E731
+    return as_i(chosen), as_i(lo), as_i(hi), prm_b, placed
+
+
 def layout(model: Model) -> Layout:
     """The kernel's view of ``model`` (computed once per model)."""
     cached = _LAYOUTS.get(id(model))
@@ -71,12 +131,15 @@ def layout(model: Model) -> Layout:
         return cached
     n = model.n_particles
     si, sj = model.spring_i, model.spring_j
+    prm = _packed(model.spring_l0, model.spring_k, model.spring_alpha, model.spring_c)
+    band_offset, band_lo, band_hi, band_prm, placed = _bands(n, np.minimum(si, sj), np.abs(sj - si), prm)
     # Split where half of the spring ends lie below: the parts then carry about equal work.
     ends = np.bincount(np.concatenate([si, sj]), minlength=n).cumsum() if n else np.zeros(0, dtype=np.int64)
     split = int(np.searchsorted(ends, 0.5 * ends[-1])) + 1 if n else 0
     part_ptr = np.array([0, min(split, n), n], dtype=np.int64)
-    part_i, part_j = (si >= part_ptr[1]).astype(np.int64), (sj >= part_ptr[1]).astype(np.int64)
-    prm = _packed(model.spring_l0, model.spring_k, model.spring_alpha, model.spring_c)
+    rest = np.flatnonzero(~placed)
+    ri, rj, rprm = si[rest], sj[rest], prm[rest]
+    part_i, part_j = (ri >= part_ptr[1]).astype(np.int64), (rj >= part_ptr[1]).astype(np.int64)
     inner_rows, cross_rows, cross_ab, inner_ptr, cross_ptr = [], [], [], [0], [0]
     for t in range(N_PARTS):
         inner = np.flatnonzero((part_i == t) & (part_j == t))
@@ -84,7 +147,7 @@ def layout(model: Model) -> Layout:
         own_j = np.flatnonzero((part_j == t) & (part_i != t))
         inner_rows.append(inner)
         cross_rows.append(np.concatenate([own_i, own_j]))
-        cross_ab.append(np.concatenate([np.stack([si[own_i], sj[own_i]], 1), np.stack([sj[own_j], si[own_j]], 1)]))
+        cross_ab.append(np.concatenate([np.stack([ri[own_i], rj[own_i]], 1), np.stack([rj[own_j], ri[own_j]], 1)]))
         inner_ptr.append(inner_ptr[-1] + inner.size)
         cross_ptr.append(cross_ptr[-1] + own_i.size + own_j.size)
     inner_rows, cross_rows = np.concatenate(inner_rows), np.concatenate(cross_rows)
@@ -93,12 +156,16 @@ def layout(model: Model) -> Layout:
     link_ptr = np.concatenate([[0], np.cumsum(np.bincount(link_part, minlength=N_PARTS))])
     out = Layout(
         part_ptr=part_ptr,
+        band_offset=band_offset,
+        band_lo=band_lo,
+        band_hi=band_hi,
+        band_prm=band_prm,
         inner_ptr=np.asarray(inner_ptr, dtype=np.int64),
-        inner_ab=np.ascontiguousarray(np.stack([si[inner_rows], sj[inner_rows]], 1), dtype=np.int64).reshape(-1, 2),
-        inner_prm=np.ascontiguousarray(prm[inner_rows]).reshape(-1, 4),
+        inner_ab=np.ascontiguousarray(np.stack([ri[inner_rows], rj[inner_rows]], 1), dtype=np.int64).reshape(-1, 2),
+        inner_prm=np.ascontiguousarray(rprm[inner_rows]).reshape(-1, 4),
         cross_ptr=np.asarray(cross_ptr, dtype=np.int64),
         cross_ab=np.ascontiguousarray(np.concatenate(cross_ab), dtype=np.int64).reshape(-1, 2),
-        cross_prm=np.ascontiguousarray(prm[cross_rows]).reshape(-1, 4),
+        cross_prm=np.ascontiguousarray(rprm[cross_rows]).reshape(-1, 4),
         link_ptr=link_ptr.astype(np.int64),
         link_p=np.ascontiguousarray(model.link_p[link_rows], dtype=np.int64),
         link_attach_b=np.ascontiguousarray(model.link_attach_b[link_rows]).reshape(-1, 3),
@@ -111,17 +178,17 @@ def layout(model: Model) -> Layout:
 
 
 def to_kernel(y: np.ndarray, n: int) -> np.ndarray:
-    """The state vector in the kernel's interleaved layout (a new array)."""
+    """The state vector in the kernel's layout, component by component (a new array)."""
     u = np.empty(6 * n + 13)
-    u[: 6 * n] = np.hstack([y[: 3 * n].reshape(n, 3), y[3 * n : 6 * n].reshape(n, 3)]).ravel()
-    u[6 * n :] = y[6 * n :]
+    u[: 3 * n] = y[: 3 * n].reshape(n, 3).T.ravel()
+    u[3 * n: 6 * n] = y[3 * n: 6 * n].reshape(n, 3).T.ravel()
+    u[6 * n:] = y[6 * n:]
     return u
 
 
 def from_kernel(u: np.ndarray, n: int) -> np.ndarray:
     """The state vector ``y`` (forces.py layout) from the kernel's layout (a new array)."""
-    pv = u[: 6 * n].reshape(n, 6)
-    return np.concatenate([pv[:, :3].ravel(), pv[:, 3:].ravel(), u[6 * n :]])
+    return np.concatenate([u[: 3 * n].reshape(3, n).T.ravel(), u[3 * n: 6 * n].reshape(3, n).T.ravel(), u[6 * n:]])
 
 
 @nb.njit(cache=True, inline="always", error_model="numpy")
@@ -131,50 +198,108 @@ def _tension(ext, ldot, prm, row):
     return k * ext + prm[row, 3] * ldot
 
 
-@nb.njit(cache=True, inline="always", error_model="numpy")
-def _spring(z, a, b, prm, row):
-    """Force on end a of the spring a-b [N] (ends as offsets 6 p into the kernel layout)."""
-    dx = z[b] - z[a]
-    dy = z[b + 1] - z[a + 1]
-    dz = z[b + 2] - z[a + 2]
-    length = math.sqrt(dx * dx + dy * dy + dz * dz)
-    inv = 1.0 / length
-    ex = dx * inv
-    ey = dy * inv
-    ez = dz * inv
-    ldot = ex * (z[b + 3] - z[a + 3]) + ey * (z[b + 4] - z[a + 4]) + ez * (z[b + 5] - z[a + 5])
-    t = _tension(length - prm[row, 0], ldot, prm, row)
-    return t * ex, t * ey, t * ez
+@nb.njit(cache=True, error_model="numpy")
+def _band_forces(t, z, n, p0, p1, band_offset, band_lo, band_hi, band_prm, base, tb):
+    """Force on the lower end of every band slot part t's particles p0..p1 need, into tb[t] [N]."""
+    xs = z[0:n]
+    ys = z[n:2 * n]
+    zs = z[2 * n:3 * n]
+    us = z[3 * n:4 * n]
+    vs = z[4 * n:5 * n]
+    ws = z[5 * n:6 * n]
+    for b in range(band_offset.size):
+        off = band_offset[b]
+        l0 = band_prm[b, 0]
+        kt = band_prm[b, 1]
+        kc = band_prm[b, 2]
+        cc = band_prm[b, 3]
+        pad = band_prm[b, 4]
+        tx = tb[t, b, 0]
+        ty = tb[t, b, 1]
+        tz = tb[t, b, 2]
+        for s in range(max(band_lo[b], p0 - off), min(band_hi[b], p1)):
+            p = nb.uint64(s)
+            q = nb.uint64(s + off)
+            r = nb.uint64(s + base)
+            dx = xs[q] - xs[p]
+            dy = ys[q] - ys[p]
+            dz = zs[q] - zs[p]
+            length = math.sqrt(dx * dx + dy * dy + dz * dz)
+            inv = 1.0 / (length + pad[p])
+            ex = dx * inv
+            ey = dy * inv
+            ez = dz * inv
+            ldot = ex * (us[q] - us[p]) + ey * (vs[q] - vs[p]) + ez * (ws[q] - ws[p])
+            ext = length - l0[p]
+            k_tension = kt[p]
+            k_compression = kc[p]  # both loaded, then selected: a load under a branch stops vectorizing
+            f = (k_tension if ext >= 0.0 else k_compression) * ext + cc[p] * ldot
+            tx[r] = f * ex
+            ty[r] = f * ey
+            tz[r] = f * ez
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _part_forces(t, z, d, n, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm,
-                 link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, body_part):
-    """The forces [N] on part t's particles into d (at their velocity entries); its tethers' force and
-    torque on the body into body_part[t]."""
-    p0 = lay_part[t]
-    p1 = lay_part[t + 1]
-    for p in range(p0, p1):
-        d[6 * p + 3] = ext_f[3 * p]
-        d[6 * p + 4] = ext_f[3 * p + 1]
-        d[6 * p + 5] = ext_f[3 * p + 2]
+def _collect(t, n, p0, p1, band_offset, base, tb, ext_f, force):
+    """force [N] of particles p0..p1 = external force + what each band's slots give them."""
+    for c in range(3):
+        fc = force[c * n:(c + 1) * n]
+        ec = ext_f[c]
+        for s in range(p0, p1):
+            fc[nb.uint64(s)] = ec[nb.uint64(s)]
+    for b in range(band_offset.size):
+        off = band_offset[b]
+        for c in range(3):
+            fc = force[c * n:(c + 1) * n]
+            tc = tb[t, b, c]
+            for s in range(p0, p1):
+                fc[nb.uint64(s)] += tc[nb.uint64(s + base)] - tc[nb.uint64(s + base - off)]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm):
+    """The springs outside the bands, one by one: part t's inner springs and its ends of crossing ones."""
     for s in range(inner_ptr[t], inner_ptr[t + 1]):
-        a = 6 * inner_ab[s, 0]
-        b = 6 * inner_ab[s, 1]
-        fx, fy, fz = _spring(z, a, b, inner_prm, s)
-        d[a + 3] += fx
-        d[a + 4] += fy
-        d[a + 5] += fz
-        d[b + 3] -= fx
-        d[b + 4] -= fy
-        d[b + 5] -= fz
+        a = inner_ab[s, 0]
+        b = inner_ab[s, 1]
+        dx = z[b] - z[a]
+        dy = z[n + b] - z[n + a]
+        dz = z[2 * n + b] - z[2 * n + a]
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / length
+        ex = dx * inv
+        ey = dy * inv
+        ez = dz * inv
+        ldot = ex * (z[3 * n + b] - z[3 * n + a]) + ey * (z[4 * n + b] - z[4 * n + a]) + ez * (z[5 * n + b] - z[5 * n + a])
+        f = _tension(length - inner_prm[s, 0], ldot, inner_prm, s)
+        force[a] += f * ex
+        force[n + a] += f * ey
+        force[2 * n + a] += f * ez
+        force[b] -= f * ex
+        force[n + b] -= f * ey
+        force[2 * n + b] -= f * ez
     for s in range(cross_ptr[t], cross_ptr[t + 1]):
-        a = 6 * cross_ab[s, 0]
-        fx, fy, fz = _spring(z, a, 6 * cross_ab[s, 1], cross_prm, s)
-        d[a + 3] += fx
-        d[a + 4] += fy
-        d[a + 5] += fz
-    # Tethers: particle p to a point fixed in the body; the body's rotation matrix from its quaternion.
+        a = cross_ab[s, 0]
+        b = cross_ab[s, 1]
+        dx = z[b] - z[a]
+        dy = z[n + b] - z[n + a]
+        dz = z[2 * n + b] - z[2 * n + a]
+        length = math.sqrt(dx * dx + dy * dy + dz * dz)
+        inv = 1.0 / length
+        ex = dx * inv
+        ey = dy * inv
+        ez = dz * inv
+        ldot = ex * (z[3 * n + b] - z[3 * n + a]) + ey * (z[4 * n + b] - z[4 * n + a]) + ez * (z[5 * n + b] - z[5 * n + a])
+        f = _tension(length - cross_prm[s, 0], ldot, cross_prm, s)
+        force[a] += f * ex
+        force[n + a] += f * ey
+        force[2 * n + a] += f * ez
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part):
+    """Part t's tethers: particle p to a point fixed in the body. Their force and torque on the body
+    into body_part[t]; the body's rotation matrix from its quaternion."""
     o = 6 * n
     qw, qx, qy, qz = z[o + 6], z[o + 7], z[o + 8], z[o + 9]
     qn = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
@@ -201,29 +326,30 @@ def _part_forces(t, z, d, n, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr
     tby = 0.0
     tbz = 0.0
     for m in range(link_ptr[t], link_ptr[t + 1]):
-        a = 6 * link_p[m]
+        a = link_p[m]
         ax, ay, az = link_attach[m, 0], link_attach[m, 1], link_attach[m, 2]
         # omega x a (body frame), then both rotated to inertial.
         ux = wy * az - wz * ay
         uy = wz * ax - wx * az
         uz = wx * ay - wy * ax
         dx = rx + c00 * ax + c01 * ay + c02 * az - z[a]
-        dyy = ry + c10 * ax + c11 * ay + c12 * az - z[a + 1]
-        dz = rz + c20 * ax + c21 * ay + c22 * az - z[a + 2]
+        dyy = ry + c10 * ax + c11 * ay + c12 * az - z[n + a]
+        dz = rz + c20 * ax + c21 * ay + c22 * az - z[2 * n + a]
         length = math.sqrt(dx * dx + dyy * dyy + dz * dz)
-        ex = dx / length
-        ey = dyy / length
-        ez = dz / length
-        ldot = (ex * (vbx + c00 * ux + c01 * uy + c02 * uz - z[a + 3])
-                + ey * (vby + c10 * ux + c11 * uy + c12 * uz - z[a + 4])
-                + ez * (vbz + c20 * ux + c21 * uy + c22 * uz - z[a + 5]))
+        inv = 1.0 / length
+        ex = dx * inv
+        ey = dyy * inv
+        ez = dz * inv
+        ldot = (ex * (vbx + c00 * ux + c01 * uy + c02 * uz - z[3 * n + a])
+                + ey * (vby + c10 * ux + c11 * uy + c12 * uz - z[4 * n + a])
+                + ez * (vbz + c20 * ux + c21 * uy + c22 * uz - z[5 * n + a]))
         tension = _tension(length - link_prm[m, 0], ldot, link_prm, m)
         flx = tension * ex
         fly = tension * ey
         flz = tension * ez
-        d[a + 3] += flx
-        d[a + 4] += fly
-        d[a + 5] += flz
+        force[a] += flx
+        force[n + a] += fly
+        force[2 * n + a] += flz
         fbx -= flx
         fby -= fly
         fbz -= flz
@@ -243,79 +369,71 @@ def _part_forces(t, z, d, n, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _rk_update(stage, i0, i1, y, z_out, k, rate, dt):
-    """Runge-Kutta-Gill for entries i0..i1 at rates dy/dt ``rate``: keep stage ``stage``'s increment and
-    form the next stage's state (or, after the last stage, the new y). One loop per stage: the loops
-    are the hot path, so they call nothing."""
+def _rk_update(stage, i0, i1, y, z_out, k, rate, rate_shift, dt):
+    """Runge-Kutta-Gill for entries i0..i1 at rates dy/dt ``rate[i + rate_shift]``: keep stage
+    ``stage``'s increment and form the next stage's state (or, after the last stage, the new y)."""
+    k0 = k[0]
+    k1 = k[1]
+    k2 = k[2]
     if stage == 0:
-        for i in range(i0, i1):
-            k[0, i] = dt * rate[i]
-            z_out[i] = y[i] + GILL_A21 * k[0, i]
+        for s in range(i0, i1):
+            i = nb.uint64(s)
+            a = dt * rate[nb.uint64(s + rate_shift)]
+            k0[i] = a
+            z_out[i] = y[i] + GILL_A21 * a
     elif stage == 1:
-        for i in range(i0, i1):
-            k[1, i] = dt * rate[i]
-            z_out[i] = y[i] + GILL_A31 * k[0, i] + GILL_A32 * k[1, i]
+        for s in range(i0, i1):
+            i = nb.uint64(s)
+            a = dt * rate[nb.uint64(s + rate_shift)]
+            k1[i] = a
+            z_out[i] = y[i] + GILL_A31 * k0[i] + GILL_A32 * a
     elif stage == 2:
-        for i in range(i0, i1):
-            k[2, i] = dt * rate[i]
-            z_out[i] = y[i] + GILL_A42 * k[1, i] + GILL_A43 * k[2, i]
+        for s in range(i0, i1):
+            i = nb.uint64(s)
+            a = dt * rate[nb.uint64(s + rate_shift)]
+            k2[i] = a
+            z_out[i] = y[i] + GILL_A42 * k1[i] + GILL_A43 * a
     else:
-        for i in range(i0, i1):
-            y[i] = y[i] + B1 * k[0, i] + B2 * k[1, i] + B3 * k[2, i] + B4 * (dt * rate[i])
+        for s in range(i0, i1):
+            i = nb.uint64(s)
+            y[i] = y[i] + B1 * k0[i] + B2 * k1[i] + B3 * k2[i] + B4 * (dt * rate[nb.uint64(s + rate_shift)])
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _rk_particles(stage, p0, p1, z, force, inv_m, y, z_out, k, dt):
-    """As _rk_update for particles p0..p1, whose rates are the velocity (positions) and force / mass
-    (velocities; ``force`` holds the forces at the velocity entries).
-
-    The four loops differ only in the stage's formula and stay written out: a helper called per
-    entry made this 30x slower (numba keeps the arrays' reference counting in the hot loop), and
-    forming the rates in a pass of their own before _rk_update cost 9 % of a step at 1088 particles.
-    """
-    if stage == 0:
-        for p in range(p0, p1):
-            w = inv_m[p]
-            for c in range(6):
-                i = 6 * p + c
-                k[0, i] = dt * (z[i + 3] if c < 3 else force[i] * w)
-                z_out[i] = y[i] + GILL_A21 * k[0, i]
-    elif stage == 1:
-        for p in range(p0, p1):
-            w = inv_m[p]
-            for c in range(6):
-                i = 6 * p + c
-                k[1, i] = dt * (z[i + 3] if c < 3 else force[i] * w)
-                z_out[i] = y[i] + GILL_A31 * k[0, i] + GILL_A32 * k[1, i]
-    elif stage == 2:
-        for p in range(p0, p1):
-            w = inv_m[p]
-            for c in range(6):
-                i = 6 * p + c
-                k[2, i] = dt * (z[i + 3] if c < 3 else force[i] * w)
-                z_out[i] = y[i] + GILL_A42 * k[1, i] + GILL_A43 * k[2, i]
-    else:
-        for p in range(p0, p1):
-            w = inv_m[p]
-            for c in range(6):
-                i = 6 * p + c
-                y[i] = y[i] + B1 * k[0, i] + B2 * k[1, i] + B3 * k[2, i] + B4 * (dt * (z[i + 3] if c < 3 else force[i] * w))
+def _rk_particles(stage, n, p0, p1, z, force, inv_m, y, z_out, k, dt):
+    """As _rk_update for particles p0..p1, whose rates are the velocities (positions) and force / mass
+    (velocities; ``force`` becomes the acceleration)."""
+    for c in range(3):
+        fc = force[c * n:(c + 1) * n]
+        for s in range(p0, p1):
+            fc[nb.uint64(s)] *= inv_m[nb.uint64(s)]
+    for c in range(3):
+        _rk_update(stage, c * n + p0, c * n + p1, y, z_out, k, z, 3 * n, dt)
+    for c in range(3, 6):
+        _rk_update(stage, c * n + p0, c * n + p1, y, z_out, k, force, -3 * n, dt)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _part_stage(t, stage, z, z_out, y, k, d, dt, n, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr,
-                cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, body_part):
-    _part_forces(t, z, d, n, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm,
-                 link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, body_part)
-    _rk_particles(stage, lay_part[t], lay_part[t + 1], z, d, inv_m, y, z_out, k, dt)
+def _part_stage(t, stage, z, z_out, y, k, force, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base,
+                tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach,
+                link_prm, inv_m, ext_f, body_part):
+    p0 = part_ptr[t]
+    p1 = part_ptr[t + 1]
+    _band_forces(t, z, n, p0, p1, band_offset, band_lo, band_hi, band_prm, base, tb)
+    _collect(t, n, p0, p1, band_offset, base, tb, ext_f, force)
+    _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm)
+    _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part)
+    _rk_particles(stage, n, p0, p1, z, force, inv_m, y, z_out, k, dt)
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
-def _parts_parallel(stage, z, z_out, y, k, d, dt, n, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr,
-                    cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, body_part):
-    for t in nb.prange(lay_part.size - 1):
-        _part_stage(t, stage, z, z_out, y, k, d, dt, n, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr,
-                    cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, body_part)
+def _parts_parallel(stage, z, z_out, y, k, force, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base,
+                    tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p,
+                    link_attach, link_prm, inv_m, ext_f, body_part):
+    for t in nb.prange(part_ptr.size - 1):
+        _part_stage(t, stage, z, z_out, y, k, force, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm,
+                    base, tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p,
+                    link_attach, link_prm, inv_m, ext_f, body_part)
 
 
 @nb.njit(cache=True, error_model="numpy")
@@ -348,19 +466,27 @@ def _body(stage, z, z_out, y, k, d, dt, n, body_mass, inertia, ext_fb, ext_tb, b
     d[o + 10] = (tbx - (wy * iz * wz - wz * iy * wy)) / ix
     d[o + 11] = (tby - (wz * ix * wx - wx * iz * wz)) / iy
     d[o + 12] = (tbz - (wx * iy * wy - wy * ix * wx)) / iz
-    _rk_update(stage, o, o + 13, y, z_out, k, d, dt)
+    _rk_update(stage, o, o + 13, y, z_out, k, d, 0, dt)
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _advance(u, nsteps, dt, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm,
-             link_ptr, link_p, link_attach, link_prm, inv_m, body_mass, inertia, ext_f, ext_fb, ext_tb, parallel):
+def _advance(u, nsteps, dt, part_ptr, band_offset, band_lo, band_hi, band_prm, inner_ptr, inner_ab, inner_prm,
+             cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m, body_mass, inertia,
+             ext_f, ext_fb, ext_tb, parallel):
     n = inv_m.size
     size = u.size
+    n_parts = part_ptr.size - 1
     k = np.empty((3, size))
     d = np.empty(size)
+    force = np.empty(3 * n)
+    # Band slot forces, per part; entries [0, base) stay zero so that slot p - offset is always an index.
+    base = 0
+    for b in range(band_offset.size):
+        base = max(base, band_offset[b])
+    tb = np.zeros((n_parts, band_offset.size, 3, n + base))
     za = np.empty(size)
     zb = np.empty(size)
-    body_part = np.zeros((lay_part.size - 1, 6))
+    body_part = np.zeros((n_parts, 6))
     o = 6 * n
     for _ in range(nsteps):
         for stage in range(4):
@@ -368,14 +494,14 @@ def _advance(u, nsteps, dt, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr,
             z = u if stage == 0 else (zb if stage == 2 else za)
             z_out = zb if stage == 1 else za
             if parallel:
-                _parts_parallel(stage, z, z_out, u, k, d, dt, n, lay_part, inner_ptr, inner_ab, inner_prm,
-                                cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m,
-                                ext_f, body_part)
+                _parts_parallel(stage, z, z_out, u, k, force, dt, n, part_ptr, band_offset, band_lo, band_hi,
+                                band_prm, base, tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm,
+                                link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, body_part)
             else:
-                for t in range(lay_part.size - 1):
-                    _part_stage(t, stage, z, z_out, u, k, d, dt, n, lay_part, inner_ptr, inner_ab, inner_prm,
-                                cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m,
-                                ext_f, body_part)
+                for t in range(n_parts):
+                    _part_stage(t, stage, z, z_out, u, k, force, dt, n, part_ptr, band_offset, band_lo, band_hi,
+                                band_prm, base, tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm,
+                                link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, body_part)
             _body(stage, z, z_out, u, k, d, dt, n, body_mass, inertia, ext_fb, ext_tb, body_part)
         qn = 1.0 / math.sqrt(u[o + 6] ** 2 + u[o + 7] ** 2 + u[o + 8] ** 2 + u[o + 9] ** 2)
         for i in range(4):
@@ -385,7 +511,8 @@ def _advance(u, nsteps, dt, lay_part, inner_ptr, inner_ab, inner_prm, cross_ptr,
 
 def _ext(model: Model, ext_f, ext_body_f, ext_body_torque_b):
     n = model.n_particles
-    ef = np.zeros(3 * n) if ext_f is None else np.ascontiguousarray(ext_f, dtype=np.float64).reshape(3 * n)
+    ef = (np.zeros((3, n)) if ext_f is None
+          else np.ascontiguousarray(np.reshape(np.asarray(ext_f, dtype=np.float64), (n, 3)).T))
     eb = np.zeros(3) if ext_body_f is None else np.ascontiguousarray(ext_body_f, dtype=np.float64)
     et = np.zeros(3) if ext_body_torque_b is None else np.ascontiguousarray(ext_body_torque_b, dtype=np.float64)
     return ef, eb, et
@@ -400,15 +527,18 @@ def advance(y: np.ndarray, dt: float, nsteps: int, model: Model, ext_f=None, ext
             ext_body_torque_b=None, *, parallel: bool | None = None) -> np.ndarray:
     """``nsteps`` Runge-Kutta-Gill steps of ``dt`` [s] (compiled); returns the new state (a new array).
 
-    ``parallel`` runs the two parts on two threads (None: :func:`default_parallel`); the
-    result is the same bit for bit either way.
+    ``ext_f`` is the force on each particle (N, 3) [N], ``ext_body_f`` the force on the body (3,)
+    [N, inertial], ``ext_body_torque_b`` the torque on it (3,) [N m, body frame]. ``parallel`` runs
+    the two parts on two threads (None: :func:`default_parallel`); the result is the same bit for
+    bit either way.
     """
     lay = layout(model)
     n = model.n_particles
     if parallel is None:
         parallel = default_parallel(model)
     u = _advance(to_kernel(np.asarray(y, dtype=np.float64), n), int(nsteps), float(dt), lay.part_ptr,
-                 lay.inner_ptr, lay.inner_ab, lay.inner_prm, lay.cross_ptr, lay.cross_ab, lay.cross_prm,
-                 lay.link_ptr, lay.link_p, lay.link_attach_b, lay.link_prm, lay.inv_m, model.body_mass_kg,
-                 model.body_inertia_kg_m2, *_ext(model, ext_f, ext_body_f, ext_body_torque_b), bool(parallel))
+                 lay.band_offset, lay.band_lo, lay.band_hi, lay.band_prm, lay.inner_ptr, lay.inner_ab, lay.inner_prm,
+                 lay.cross_ptr, lay.cross_ab, lay.cross_prm, lay.link_ptr, lay.link_p, lay.link_attach_b,
+                 lay.link_prm, lay.inv_m, model.body_mass_kg, model.body_inertia_kg_m2,
+                 *_ext(model, ext_f, ext_body_f, ext_body_torque_b), bool(parallel))
     return from_kernel(u, n)
