@@ -13,6 +13,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+import numpy as np
+
 from sim.config import load_config
 from sim.mpm import forces, kernel
 from sim.mpm.mesh import build_mesh
@@ -22,21 +24,27 @@ from sim.mpm.stage import describe, prepare, run_to_files
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
 
 
-def rate(fn, n_particles: int, steps: int) -> float:
-    """Particle-steps per second of ``fn(steps)`` (best of three)."""
-    best = float("inf")
-    for _ in range(3):
-        t0 = time.perf_counter()
-        fn(steps)
-        best = min(best, time.perf_counter() - t0)
-    return n_particles * steps / best
+ROUNDS = 5
 
 
-def kernel_rates(resolution: int, numpy_steps: int, numba_steps: int) -> dict[str, float]:
+def _seconds(fn, steps: int) -> float:
+    t0 = time.perf_counter()
+    fn(steps)
+    return time.perf_counter() - t0
+
+
+def kernel_rates(resolution: int, numpy_steps: int, numba_steps: int, split: bool = True) -> dict[str, float]:
+    """Particle-steps per second of numpy, numba on one thread and on two, best of ROUNDS rounds,
+    and the median over rounds of numba's best / numpy within the round.
+
+    Each round runs all three back to back: this VM's speed drifts by tens of per cent over
+    minutes, and a ratio is only fair between runs made under the same conditions.
+    """
     craft = load_config(CONFIG)
-    # The deployment scenario's model (quarter panels) at this resolution, started flat.
-    sc = replace(load_scenario("free_oscillation"), resolution=resolution)
-    mesh = build_mesh(geometry_from_spacecraft(craft), resolution, split_quadrants=sc.split_quadrants)
+    # The deployment scenario's model (quarter panels; split=False: one continuous sheet) at
+    # this resolution, started flat.
+    sc = replace(load_scenario("free_oscillation"), resolution=resolution, split_quadrants=split)
+    mesh = build_mesh(geometry_from_spacecraft(craft), resolution, split_quadrants=split)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
     dt = forces.stable_step(model, sc.safety_factor)
@@ -46,43 +54,51 @@ def kernel_rates(resolution: int, numpy_steps: int, numba_steps: int) -> dict[st
     lay = kernel.layout(model)
     print(f"resolution {resolution}: {model.spring_i.size} springs, {lay.band_springs} of them in "
           f"{lay.band_offset.size} bands ({lay.band_slots} slots); {model.link_p.size} tether legs")
-    return {
-        "particles": n,
-        "numpy": rate(lambda s: forces.advance(y0, dt, s, model), n, numpy_steps),
-        "numba": rate(lambda s: kernel.advance(y0, dt, s, model, parallel=False), n, numba_steps),
-        "numba_parallel": rate(lambda s: kernel.advance(y0, dt, s, model, parallel=True), n, numba_steps),
+    runs = {
+        "numpy": (lambda s: forces.advance(y0, dt, s, model), numpy_steps),
+        "numba": (lambda s: kernel.advance(y0, dt, s, model, parallel=False), numba_steps),
+        "numba_parallel": (lambda s: kernel.advance(y0, dt, s, model, parallel=True), numba_steps),
     }
+    rates: dict[str, list[float]] = {k: [] for k in runs}
+    for _ in range(ROUNDS):
+        for name, (fn, steps) in runs.items():
+            rates[name].append(n * steps / _seconds(fn, steps))
+    ratios = [max(a, b) / c for a, b, c in zip(rates["numba"], rates["numba_parallel"], rates["numpy"])]
+    return {"particles": n, **{k: max(v) for k, v in rates.items()}, "median_ratio": float(np.median(ratios))}
 
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--skip-full-run", action="store_true", help="only the kernel rates")
     args = parser.parse_args()
-    for res in (4, 16):
-        r = kernel_rates(res, numpy_steps=200 if res > 4 else 1000, numba_steps=2000 if res > 4 else 20000)
+    bench: list[str] = []  # printed last, one line per figure
+    for res, split, tag in ((4, True, "small"), (16, True, "default"), (16, False, "continuous")):
+        r = kernel_rates(res, numpy_steps=200 if res > 4 else 1000, numba_steps=2000 if res > 4 else 20000,
+                         split=split)
         best = max(r["numba"], r["numba_parallel"])
-        print(f"resolution {res}: {r['particles']} particles; particle-steps/s numpy {r['numpy']:.3g}, "
-              f"numba serial {r['numba']:.3g}, numba parallel {r['numba_parallel']:.3g}; "
-              f"best numba / numpy = {best / r['numpy']:.1f}x")
-        tag = "default" if res == 16 else "small"
-        print(f"BENCH mpm_numpy_particle_steps_per_s_{tag} {r['numpy']:.4g} particle-steps/s")
-        print(f"BENCH mpm_numba_particle_steps_per_s_{tag} {r['numba']:.4g} particle-steps/s")
-        print(f"BENCH mpm_numba_parallel_particle_steps_per_s_{tag} {r['numba_parallel']:.4g} particle-steps/s")
-        print(f"BENCH mpm_numba_over_numpy_{tag} {best / r['numpy']:.2f} x")
-    if args.skip_full_run:
-        return
-    sc = load_scenario("deployment")
-    p = prepare(CONFIG, sc)
-    for line in describe(p):
-        print(line)
-    with tempfile.TemporaryDirectory() as tmp:
-        t0 = time.perf_counter()
-        run_to_files(p, Path(tmp) / "deployment.parquet")
-        wall = time.perf_counter() - t0
-    print(f"deployment run: {p.model.n_particles} particles, {sc.duration_s:g} s simulated, {wall:.0f} s wall "
-          f"(target < 900 s on 2 cores)")
-    print(f"BENCH mpm_deployment_wall {wall:.1f} s")
-    print(f"BENCH mpm_deployment_particles {p.model.n_particles} particles")
+        print(f"resolution {res} ({'quarter panels' if split else 'one sheet'}): {r['particles']} particles; "
+              f"particle-steps/s numpy {r['numpy']:.3g}, numba serial {r['numba']:.3g}, "
+              f"numba parallel {r['numba_parallel']:.3g}; best numba / numpy = {best / r['numpy']:.1f}x "
+              f"(median of the rounds' ratios {r['median_ratio']:.1f}x)")
+        bench += [f"BENCH mpm_numpy_particle_steps_per_s_{tag} {r['numpy']:.4g} particle-steps/s",
+                  f"BENCH mpm_numba_particle_steps_per_s_{tag} {r['numba']:.4g} particle-steps/s",
+                  f"BENCH mpm_numba_parallel_particle_steps_per_s_{tag} {r['numba_parallel']:.4g} particle-steps/s",
+                  f"BENCH mpm_numba_over_numpy_{tag} {best / r['numpy']:.2f} x",
+                  f"BENCH mpm_numba_over_numpy_median_{tag} {r['median_ratio']:.2f} x"]
+    if not args.skip_full_run:
+        sc = load_scenario("deployment")
+        p = prepare(CONFIG, sc)
+        for line in describe(p):
+            print(line)
+        with tempfile.TemporaryDirectory() as tmp:
+            t0 = time.perf_counter()
+            run_to_files(p, Path(tmp) / "deployment.parquet")
+            wall = time.perf_counter() - t0
+        print(f"deployment run: {p.model.n_particles} particles, {sc.duration_s:g} s simulated, {wall:.0f} s wall "
+              f"(target < 900 s on 2 cores)")
+        bench += [f"BENCH mpm_deployment_wall {wall:.1f} s",
+                  f"BENCH mpm_deployment_particles {p.model.n_particles} particles"]
+    print("\n".join(bench))
 
 
 if __name__ == "__main__":
