@@ -184,8 +184,8 @@ mpm-check: $(STAMP)
 	$(SPINSAIL) mpm check --convergence
 
 # The same deployment on a finer mesh (resolution 20: 1764 particles), for the refinement check.
-$(MPM_RUNS)/deployment_fine.parquet: sim/configs/ikaros.toml sim/configs/mpm_scenarios.toml $(STAMP)
-	$(SPINSAIL) mpm run sim/configs/ikaros.toml --scenario deployment --resolution 20 --out $@
+$(MPM_RUNS)/deployment_fine.parquet: $(MPM_SOURCES) $(STAMP)
+	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment --resolution 20 $(MPM_PROGRESS) --out $@
 
 # Deployment B0 against the FMM's and against the finer mesh.
 mpm-validate: $(MPM_RUNS)/deployment.parquet $(MPM_RUNS)/deployment_fine.parquet
