@@ -256,44 +256,41 @@ def _collect(t, n, p0, p1, band_offset, base, tb, ext_f, force):
                 fc[nb.uint64(s)] += tc[nb.uint64(s + base)] - tc[nb.uint64(s + base - off)]
 
 
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _spring(z, n, a, b, prm, row):
+    """Force [N] on end a of the spring a-b, parameters prm[row] (l0, k, alpha k, c)."""
+    dx = z[b] - z[a]
+    dy = z[n + b] - z[n + a]
+    dz = z[2 * n + b] - z[2 * n + a]
+    length = math.sqrt(dx * dx + dy * dy + dz * dz)
+    inv = 1.0 / length
+    ex = dx * inv
+    ey = dy * inv
+    ez = dz * inv
+    ldot = ex * (z[3 * n + b] - z[3 * n + a]) + ey * (z[4 * n + b] - z[4 * n + a]) + ez * (z[5 * n + b] - z[5 * n + a])
+    f = _tension(length - prm[row, 0], ldot, prm, row)
+    return f * ex, f * ey, f * ez
+
+
 @nb.njit(cache=True, error_model="numpy")
 def _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm):
     """The springs outside the bands, one by one: part t's inner springs and its ends of crossing ones."""
     for s in range(inner_ptr[t], inner_ptr[t + 1]):
         a = inner_ab[s, 0]
         b = inner_ab[s, 1]
-        dx = z[b] - z[a]
-        dy = z[n + b] - z[n + a]
-        dz = z[2 * n + b] - z[2 * n + a]
-        length = math.sqrt(dx * dx + dy * dy + dz * dz)
-        inv = 1.0 / length
-        ex = dx * inv
-        ey = dy * inv
-        ez = dz * inv
-        ldot = ex * (z[3 * n + b] - z[3 * n + a]) + ey * (z[4 * n + b] - z[4 * n + a]) + ez * (z[5 * n + b] - z[5 * n + a])
-        f = _tension(length - inner_prm[s, 0], ldot, inner_prm, s)
-        force[a] += f * ex
-        force[n + a] += f * ey
-        force[2 * n + a] += f * ez
-        force[b] -= f * ex
-        force[n + b] -= f * ey
-        force[2 * n + b] -= f * ez
+        fx, fy, fz = _spring(z, n, a, b, inner_prm, s)
+        force[a] += fx
+        force[n + a] += fy
+        force[2 * n + a] += fz
+        force[b] -= fx
+        force[n + b] -= fy
+        force[2 * n + b] -= fz
     for s in range(cross_ptr[t], cross_ptr[t + 1]):
         a = cross_ab[s, 0]
-        b = cross_ab[s, 1]
-        dx = z[b] - z[a]
-        dy = z[n + b] - z[n + a]
-        dz = z[2 * n + b] - z[2 * n + a]
-        length = math.sqrt(dx * dx + dy * dy + dz * dz)
-        inv = 1.0 / length
-        ex = dx * inv
-        ey = dy * inv
-        ez = dz * inv
-        ldot = ex * (z[3 * n + b] - z[3 * n + a]) + ey * (z[4 * n + b] - z[4 * n + a]) + ez * (z[5 * n + b] - z[5 * n + a])
-        f = _tension(length - cross_prm[s, 0], ldot, cross_prm, s)
-        force[a] += f * ex
-        force[n + a] += f * ey
-        force[2 * n + a] += f * ez
+        fx, fy, fz = _spring(z, n, a, cross_ab[s, 1], cross_prm, s)
+        force[a] += fx
+        force[n + a] += fy
+        force[2 * n + a] += fz
 
 
 @nb.njit(cache=True, error_model="numpy")
