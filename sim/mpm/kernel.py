@@ -51,9 +51,9 @@ from sim.mpm.forces import GILL_A21, GILL_A31, GILL_A32, GILL_A42, GILL_A43, GIL
 B1, B2, B3, B4 = GILL_B
 N_PARTS = 2
 # From this many particles on, advance() uses two threads by default. Measured on the 2-vCPU
-# machine (make bench-mpm prints both): at 1156 particles one and two threads are within 10 %
-# (the vectorized loops are bound by the core's divider and cache bandwidth, which the two
-# vCPUs appear to share), at 2500 two threads are 1.4x faster.
+# machine (make bench-mpm prints both): at 1156 particles two threads were 8 % slower to 16 %
+# faster, run to run (the vectorized loops are bound by the core's divider and cache
+# bandwidth, which the two vCPUs appear to share); at 2500 they are 1.4x faster.
 PARALLEL_MIN_PARTICLES = 2000
 # An offset becomes a band when its springs fill at least this fraction of the band's slot span:
 # a vectorized slot costs about a fifth of a spring summed one by one (make bench-mpm).
