@@ -14,8 +14,8 @@ loop over consecutive slots, vectorized: a slot with no spring has zero
 stiffness and damping and a unit ``pad`` added to its length, so it gives
 exactly zero force without a branch. The force of slot p is stored per band;
 particle p then collects ``T[p] - T[p - offset]`` from each band. The few
-springs that fit no band ("irregular": seams, the wrap of a continuous ring)
-and the tethers are summed one by one, as before.
+springs that fit no band ("irregular": the wrap of a continuous ring, or any
+spring of a model not numbered as a grid) and the tethers are summed one by one.
 
 The particles are split into two parts (index ranges). Each Runge-Kutta-Gill
 stage runs the parts side by side, one thread each when ``parallel``: a part
@@ -56,7 +56,8 @@ N_PARTS = 2
 # bandwidth, which the two vCPUs appear to share); at 2500 they are 1.4x faster.
 PARALLEL_MIN_PARTICLES = 2000
 # An offset becomes a band when its springs fill at least this fraction of the band's slot span:
-# a vectorized slot costs about a fifth of a spring summed one by one (make bench-mpm).
+# a vectorized slot costs about a fifth of a spring summed one by one (measured: about 1.6 ns
+# against 7 ns).
 BAND_MIN_FILL = 0.25
 
 
