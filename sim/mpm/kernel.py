@@ -369,7 +369,9 @@ def _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_p
 @nb.njit(cache=True, error_model="numpy")
 def _rk_update(stage, i0, i1, y, z_out, k, rate, rate_shift, dt):
     """Runge-Kutta-Gill for entries i0..i1 at rates dy/dt ``rate[i + rate_shift]``: keep stage
-    ``stage``'s increment and form the next stage's state (or, after the last stage, the new y)."""
+    ``stage``'s increment and form the next stage's state (or, after the last stage, the new y).
+    The four loops differ only in the stage's formula and stay written out, one per stage: a hot
+    loop that calls a helper with array arguments is many times slower in numba."""
     k0 = k[0]
     k1 = k[1]
     k2 = k[2]
