@@ -90,7 +90,7 @@ $(OUT)/tables/peaks_surrogate_%.json: $(OUT)/spectra/surrogate_%.parquet $(OUT)/
 
 # Regenerates the bundled surrogate files byte for byte (they are committed; validate does not rebuild them).
 data: $(STAMP)
-	$(PY) -m sim.surrogate --out data/ikaros
+	$(PY) -m spinsail.sim.surrogate --out data/ikaros
 
 # FMM: the paper's Table 2 reproduced by one fitted (Nsc, I1/Ix) pair (exit 1 if not), and the mode diagram.
 $(OUT)/tables/table2_fmm.csv: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)

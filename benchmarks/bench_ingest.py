@@ -19,7 +19,7 @@ import pyarrow.csv as pacsv
 
 CHILD_INGEST = """
 import json, resource, sys, time
-from ingest import Mapping, ingest_file
+from spinsail.ingest import Mapping, ingest_file
 t0 = time.perf_counter()
 r = ingest_file(sys.argv[1], Mapping(), sys.argv[2])
 dt = time.perf_counter() - t0

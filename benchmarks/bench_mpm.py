@@ -15,11 +15,11 @@ from pathlib import Path
 
 import numpy as np
 
-from sim.config import load_config
-from sim.mpm import forces, kernel
-from sim.mpm.mesh import build_mesh
-from sim.mpm.scenario import build_model, geometry_from_spacecraft, initial_state, load_scenario
-from sim.mpm.stage import describe, prepare, run_to_files
+from spinsail.sim.config import load_config
+from spinsail.sim.mpm import forces, kernel
+from spinsail.sim.mpm.mesh import build_mesh
+from spinsail.sim.mpm.scenario import build_model, geometry_from_spacecraft, initial_state, load_scenario
+from spinsail.sim.mpm.stage import describe, prepare, run_to_files
 
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
 

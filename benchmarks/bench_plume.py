@@ -13,7 +13,7 @@ import time
 
 import numpy as np
 
-from sim.plume import PlumeParams, sail_particle_forces
+from spinsail.sim.plume import PlumeParams, sail_particle_forces
 
 
 def square_sail(half_diagonal_m: float, hole_m: float, n: int) -> tuple[np.ndarray, np.ndarray]:

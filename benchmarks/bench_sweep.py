@@ -17,8 +17,8 @@ from pathlib import Path
 
 from dask.distributed import Client, wait
 
-from pipeline import sweep as sw
-from pipeline.cli.sweep_cmd import local_cluster
+from spinsail.pipeline import sweep as sw
+from spinsail.pipeline.cli.sweep_cmd import local_cluster
 
 REPO = Path(__file__).resolve().parents[1]
 

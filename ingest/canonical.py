@@ -25,8 +25,8 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ingest.atomic import atomic_path
-from ingest.errors import InputError
+from spinsail.core.atomic import atomic_path
+from spinsail.core.errors import InputError
 
 SCHEMA_VERSION = 1
 METADATA_KEY = b"spinsail"

@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from ingest.errors import InputError
-from ingest.mapping import RATE_COLUMNS, Mapping
-from ingest.readers import RawTable
+from spinsail.core.errors import InputError
+from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
+from spinsail.ingest.readers import RawTable
 
 QUARANTINE_COLUMNS = ("raw_row", "reason", "raw_text")
 

@@ -15,8 +15,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from ingest.canonical import SOURCES
-from ingest.errors import InputError
+from spinsail.ingest.canonical import SOURCES
+from spinsail.core.errors import InputError
 
 RATE_COLUMNS = ("wx", "wy", "wz")
 FORMATS = ("delimited", "ccsds", "parquet", "arrow")

@@ -24,8 +24,8 @@ import pyarrow.csv as pacsv
 import pyarrow.feather as feather
 import pyarrow.parquet as pq
 
-from ingest.errors import InputError
-from ingest.mapping import Mapping
+from spinsail.core.errors import InputError
+from spinsail.ingest.mapping import Mapping
 
 
 @dataclass

@@ -10,12 +10,12 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ingest.atomic import atomic_path
-from ingest.canonical import make_metadata, write_telemetry
-from ingest.clean import clean
-from ingest.errors import InputError
-from ingest.mapping import Mapping
-from ingest.readers import read_raw
+from spinsail.core.atomic import atomic_path
+from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.ingest.clean import clean
+from spinsail.core.errors import InputError
+from spinsail.ingest.mapping import Mapping
+from spinsail.ingest.readers import read_raw
 
 
 @dataclass(frozen=True)

@@ -32,7 +32,7 @@ from datetime import datetime, timezone
 import numpy as np
 import scipy.signal
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 KINDS = ("deployment", "reorientation", "other")
 AXES = ("wx", "wy")

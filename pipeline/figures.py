@@ -15,7 +15,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from ingest.atomic import atomic_path  # noqa: E402
+from spinsail.core.atomic import atomic_path  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
 MODE_COLOURS = {"B0": "tab:red", "B1": "tab:green", "B2": "tab:purple"}

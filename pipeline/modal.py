@@ -25,7 +25,7 @@ import numpy as np
 import scipy.linalg
 from threadpoolctl import threadpool_limits
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 DEFAULT_MAX_SAMPLES = 1500  # samples entering the pencil after block averaging (SVD cost grows as N^3)
 EXTRA_MODES = 6  # extra pencil order to soak up noise and trend residue; the strongest modes are reported

@@ -32,7 +32,7 @@ import math
 import numpy as np
 import scipy.signal
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 DEFAULT_FLOOR_FACTOR = 10.0  # noise peaks exceed 10 x the median amplitude with probability ~exp(-139)
 DEFAULT_REL_PROMINENCE = 1.0e-3  # peaks below 0.1 % of the highest one are not reported

@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-from sim.fmm import MODE_NAMES, TABLE2_PRINTED
+from spinsail.sim.fmm import MODE_NAMES, TABLE2_PRINTED
 
 # Table 2's row for IKAROS (I2/I1 = 0.78), the FMM values the paper quotes beside Tables 3 and 4.
 TABLE2_IKAROS = {name: float(v) for name, v in zip(MODE_NAMES, dict(TABLE2_PRINTED)["0.78"])}

@@ -18,7 +18,7 @@ import numpy as np
 import scipy.fft
 import scipy.signal
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 # Every taper offered is a cosine sum, w[n] = sum_j (-1)^j a_j cos(2 pi j n / N) (periodic, DFT-even;
 # the coefficients are scipy.signal.get_window's), so it can be applied in the frequency domain.

@@ -67,18 +67,18 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 import tomli_w
 
-from ingest.atomic import atomic_path, write_text
-from ingest.canonical import read_telemetry
-from ingest.errors import InputError
-from ingest.tomlfile import read_toml
-from pipeline import peaks as pk
-from pipeline import spectrum as sp
-from pipeline import windows
-from sim.config import spacecraft_from_mapping
-from sim.fmm import modes, params_from_mass
-from sim.mass import mass_properties
-from sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
-from sim.mpm.stage import prepare, run_to_files
+from spinsail.core.atomic import atomic_path, write_text
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import read_toml
+from spinsail.pipeline import peaks as pk
+from spinsail.pipeline import spectrum as sp
+from spinsail.pipeline import windows
+from spinsail.sim.config import spacecraft_from_mapping
+from spinsail.sim.fmm import modes, params_from_mass
+from spinsail.sim.mass import mass_properties
+from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
+from spinsail.sim.mpm.stage import prepare, run_to_files
 
 STAGES = ("spectrum", "peaks", "fmm")
 MODE_NAMES = ("b0", "b1", "b2")

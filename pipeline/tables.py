@@ -15,9 +15,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from ingest.atomic import write_text
-from pipeline.match import DEFAULT_TOLERANCE, assign_modes
-from pipeline.published import PublishedEvent
+from spinsail.core.atomic import write_text
+from spinsail.pipeline.match import DEFAULT_TOLERANCE, assign_modes
+from spinsail.pipeline.published import PublishedEvent
 
 TABLE_COLUMNS = {
     "event": "",

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 DEFAULT_MAX_GAP_S = 30.0  # about one nutation period at the deployment spin rate (1/0.0371 Hz = 27 s)
 DEFAULT_MAX_MISSING = 0.05  # at most 5 % of a window filled by interpolation

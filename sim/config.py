@@ -50,7 +50,7 @@ Schema (all tables required unless said otherwise)::
                                          # schema belongs to the plume model; until that
                                          # lands it is kept as an immutable raw mapping.
 
-Bad input raises :class:`ingest.errors.InputError` naming the file and the key.
+Bad input raises :class:`spinsail.core.errors.InputError` naming the file and the key.
 """
 
 from __future__ import annotations
@@ -63,8 +63,8 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from ingest.errors import InputError
-from ingest.tomlfile import read_toml
+from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import read_toml
 
 PATCH_KINDS = ("solar_cell", "steering_device", "other")
 THRUSTER_IDS = (1, 2, 3, 4)

@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 MODE_NAMES = ("B0", "B1", "B2")
 

@@ -29,8 +29,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from ingest.errors import InputError
-from sim.config import Spacecraft
+from spinsail.core.errors import InputError
+from spinsail.sim.config import Spacecraft
 
 # Quadrature resolution (numerical, not physical): Gauss-Legendre points per panel
 # and panels per direction. The membrane integrand is smooth on each panel, so the

@@ -80,7 +80,7 @@ import numpy as np
 import pandas as pd
 from scipy import integrate
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 # CODATA 2018 exact SI values.
 BOLTZMANN_J_K = 1.380649e-23

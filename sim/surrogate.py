@@ -37,7 +37,7 @@ drift and a slow sinusoid, per axis), quantisation to 0.001 deg/s, a few gaps
 (repeated rows) and two corrupted rows (a saturation code) that ingest must
 quarantine.
 
-Run ``python -m sim.surrogate --out data/ikaros`` (``make data``) to regenerate the
+Run ``python -m spinsail.sim.surrogate --out data/ikaros`` (``make data``) to regenerate the
 files byte for byte.
 """
 
@@ -51,7 +51,7 @@ from pathlib import Path
 
 import numpy as np
 
-from ingest.atomic import write_text
+from spinsail.core.atomic import write_text
 
 SEED = 20100609  # fixed: the bundled files must regenerate byte for byte
 SAMPLE_PERIOD_S = 1.0  # Figs. 8 and 15 span 0 to 0.5 Hz, so the flight rates are at about 1 Hz

@@ -12,10 +12,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from ingest.errors import InputError
-from sim import fmm
-from sim.config import load_config, spacecraft_from_mapping
-from sim.mass import mass_properties, polar_region_nodes, sail_moments
+from spinsail.core.errors import InputError
+from spinsail.sim import fmm
+from spinsail.sim.config import load_config, spacecraft_from_mapping
+from spinsail.sim.mass import mass_properties, polar_region_nodes, sail_moments
 
 IKAROS = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
 
@@ -143,7 +143,7 @@ def test_plume_table_is_kept_read_only_for_the_plume_model(ikaros_doc):
     ikaros_plume = load_config(IKAROS).plume
     with pytest.raises(TypeError):
         ikaros_plume["sigma_normal"] = 0.5
-    from sim.plume import PlumeParams
+    from spinsail.sim.plume import PlumeParams
 
     assert 0.0 <= PlumeParams.from_mapping(ikaros_plume, source=str(IKAROS)).sigma_normal <= 1.0
 

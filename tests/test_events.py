@@ -12,10 +12,10 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from ingest.canonical import make_metadata, read_telemetry, write_telemetry
-from ingest.errors import InputError
-from pipeline import events as ev
-from pipeline.cli import main
+from spinsail.ingest.canonical import make_metadata, read_telemetry, write_telemetry
+from spinsail.core.errors import InputError
+from spinsail.pipeline import events as ev
+from spinsail.pipeline.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ikaros"
 NAMES = ("deployment", "reorientation")

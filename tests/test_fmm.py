@@ -15,11 +15,11 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ingest.errors import InputError
-from pipeline.cli import fmm_cmd, main
-from sim import fmm
-from sim.config import load_config
-from sim.mass import mass_properties
+from spinsail.core.errors import InputError
+from spinsail.pipeline.cli import fmm_cmd, main
+from spinsail.sim import fmm
+from spinsail.sim.config import load_config
+from spinsail.sim.mass import mass_properties
 
 IKAROS = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
 # A few configurations spread over the physical range, IKAROS-like one included.

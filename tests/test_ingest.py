@@ -16,10 +16,10 @@ from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from ingest import InputError, Mapping, ingest_file, load_mapping, quarantine_path, read_telemetry
-from ingest.atomic import atomic_path
-from ingest.canonical import make_metadata, write_telemetry
-from pipeline.cli import main
+from spinsail.ingest import InputError, Mapping, ingest_file, load_mapping, quarantine_path, read_telemetry
+from spinsail.core.atomic import atomic_path
+from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.pipeline.cli import main
 
 DEG = math.pi / 180.0
 

@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from pipeline.check import compare_tables
-from pipeline.match import UNMATCHED, assign_modes
-from pipeline.published import DEPLOYMENT, REORIENTATION
-from pipeline.tables import TABLE_COLUMNS, fmm_rows, peak_rows, to_csv_text, to_markdown
+from spinsail.pipeline.check import compare_tables
+from spinsail.pipeline.match import UNMATCHED, assign_modes
+from spinsail.pipeline.published import DEPLOYMENT, REORIENTATION
+from spinsail.pipeline.tables import TABLE_COLUMNS, fmm_rows, peak_rows, to_csv_text, to_markdown
 
 PAPER_MODES = {"B0": 0.884, "B1": 1.50, "B2": 1.99}
 
@@ -89,7 +89,7 @@ def test_check_reports_a_peak_that_changes_mode_as_missing_and_new_rows():
 def test_spinsail_check_exits_1_with_a_readable_diff_on_a_perturbed_table(tmp_path):
     from click.testing import CliRunner
 
-    from pipeline.cli import main
+    from spinsail.pipeline.cli import main
 
     golden, new = tmp_path / "golden", tmp_path / "new"
     golden.mkdir()

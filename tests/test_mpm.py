@@ -10,18 +10,18 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from ingest.canonical import read_telemetry
-from ingest.errors import InputError
-from pipeline.cli import main
-from sim.config import load_config
-from sim.mpm import checks, forces, kernel
-from sim.mpm.analysis import band_peak, rigid_nutation, sine_frequency
-from sim.mpm.forces import make_model, pack
-from sim.mpm.mesh import build_mesh
-from sim.mpm.run import integrate, steps_per_sample
-from sim.mpm.scenario import (Scenario, build_model, gathered_positions, geometry_from_spacecraft, initial_state,
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.errors import InputError
+from spinsail.pipeline.cli import main
+from spinsail.sim.config import load_config
+from spinsail.sim.mpm import checks, forces, kernel
+from spinsail.sim.mpm.analysis import band_peak, rigid_nutation, sine_frequency
+from spinsail.sim.mpm.forces import make_model, pack
+from spinsail.sim.mpm.mesh import build_mesh
+from spinsail.sim.mpm.run import integrate, steps_per_sample
+from spinsail.sim.mpm.scenario import (Scenario, build_model, gathered_positions, geometry_from_spacecraft, initial_state,
                               load_scenario, load_scenarios, spin_axis_inertia)
-from sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths
+from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths
 
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
 

@@ -11,14 +11,14 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from pipeline.cli import main
-from sim.config import load_config
-from sim.mpm.forces import angular_momentum, rotation_matrix, unpack
-from sim.mpm.run import hold_interval, integrate_sampled
-from sim.mpm.scenario import Scenario
-from sim.mpm.stage import prepare
-from sim.mpm.thrusters import Firing, firing_loads, load_firing, make_external, on_fraction, thruster_weights
-from sim.plume import PlumeParams, PulseTrain, cylinder_panels, firing_thrusters
+from spinsail.pipeline.cli import main
+from spinsail.sim.config import load_config
+from spinsail.sim.mpm.forces import angular_momentum, rotation_matrix, unpack
+from spinsail.sim.mpm.run import hold_interval, integrate_sampled
+from spinsail.sim.mpm.scenario import Scenario
+from spinsail.sim.mpm.stage import prepare
+from spinsail.sim.mpm.thrusters import Firing, firing_loads, load_firing, make_external, on_fraction, thruster_weights
+from spinsail.sim.plume import PlumeParams, PulseTrain, cylinder_panels, firing_thrusters
 
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
 
@@ -148,7 +148,7 @@ def test_loads_turn_and_move_with_the_body(small, craft):
 
 
 def test_reorientation_scenario_pulses_are_phase_locked_to_the_spin():
-    from sim.mpm.scenario import DEFAULT_SCENARIOS, load_scenario
+    from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, load_scenario
     sc = load_scenario("reorientation")
     firing = load_firing("reorientation", DEFAULT_SCENARIOS)
     assert firing.thruster_ids == (3, 4)
@@ -207,7 +207,7 @@ def test_firing_of_an_unknown_thruster_is_rejected_with_exit_2():
 
 
 def test_mode_match_takes_the_highest_peak_near_each_mode_and_its_ratio_to_the_reference():
-    from sim.mpm.peakmatch import compare_modes
+    from spinsail.sim.mpm.peakmatch import compare_modes
     run = [{"f_norm": 1.52, "amplitude": 2.0}, {"f_norm": 1.49, "amplitude": 0.5}, {"f_norm": 2.5, "amplitude": 9.0}]
     ref = [{"f_norm": 1.51, "amplitude": 1.0}]
     rows = compare_modes({"B1": 1.5, "B2": 2.0}, run, ref, tol_rel=0.03)

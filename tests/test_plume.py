@@ -15,9 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy import integrate
 
-from ingest.errors import InputError
-from sim import plume
-from sim.plume import PlumeParams, PulseTrain
+from spinsail.core.errors import InputError
+from spinsail.sim import plume
+from spinsail.sim.plume import PlumeParams, PulseTrain
 
 # HFC-134a cold gas, as in the IKAROS [plume] table.
 HFC134A = dict(molar_mass_kg_mol=0.10203, heat_capacity_ratio=1.11,

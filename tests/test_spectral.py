@@ -13,10 +13,10 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from ingest.canonical import make_metadata, write_telemetry
-from pipeline import modal, peaks, spectrum, windows
-from pipeline.cli import main
-from pipeline.products import read_spectrum, read_window
+from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.pipeline import modal, peaks, spectrum, windows
+from spinsail.pipeline.cli import main
+from spinsail.pipeline.products import read_spectrum, read_window
 
 DT = 1.0
 N = 8000

@@ -12,10 +12,10 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from ingest.canonical import read_telemetry
-from pipeline.cli import main
-from pipeline.products import read_window
-from sim import surrogate
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.pipeline.cli import main
+from spinsail.pipeline.products import read_window
+from spinsail.sim import surrogate
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ikaros"
 SPECS = {"deployment": surrogate.DEPLOYMENT, "reorientation": surrogate.REORIENTATION}

@@ -17,11 +17,11 @@ import pyarrow.dataset as ds
 import pytest
 from click.testing import CliRunner
 
-from pipeline import sweep as sw
-from pipeline.cli import main
-from sim.config import load_config, spacecraft_from_mapping
-from sim.fmm import modes, params_from_mass
-from sim.mass import mass_properties
+from spinsail.pipeline import sweep as sw
+from spinsail.pipeline.cli import main
+from spinsail.sim.config import load_config, spacecraft_from_mapping
+from spinsail.sim.fmm import modes, params_from_mass
+from spinsail.sim.mass import mass_properties
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "sim" / "configs" / "ikaros.toml"

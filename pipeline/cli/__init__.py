@@ -11,7 +11,7 @@ from importlib.metadata import PackageNotFoundError, version
 
 import click
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 try:
     __version__ = version("spinsail")
@@ -59,18 +59,18 @@ def main() -> None:
 # (module, command name) for each stage; a module defines a click command or group
 # under that name. Listed here so that every stage shows in `spinsail --help`.
 _STAGES = [
-    ("pipeline.cli.ingest_cmd", "ingest"),
-    ("pipeline.cli.fmm_cmd", "fmm"),
-    ("pipeline.cli.events_cmd", "events"),
-    ("pipeline.cli.window_cmd", "window"),
-    ("pipeline.cli.spectrum_cmd", "spectrum"),
-    ("pipeline.cli.peaks_cmd", "peaks"),
-    ("pipeline.cli.mpm_cmd", "mpm"),
-    ("pipeline.cli.match_cmd", "match"),
-    ("pipeline.cli.report_cmd", "figures"),
-    ("pipeline.cli.report_cmd", "report"),
-    ("pipeline.cli.check_cmd", "check"),
-    ("pipeline.cli.sweep_cmd", "sweep"),
+    ("spinsail.pipeline.cli.ingest_cmd", "ingest"),
+    ("spinsail.pipeline.cli.fmm_cmd", "fmm"),
+    ("spinsail.pipeline.cli.events_cmd", "events"),
+    ("spinsail.pipeline.cli.window_cmd", "window"),
+    ("spinsail.pipeline.cli.spectrum_cmd", "spectrum"),
+    ("spinsail.pipeline.cli.peaks_cmd", "peaks"),
+    ("spinsail.pipeline.cli.mpm_cmd", "mpm"),
+    ("spinsail.pipeline.cli.match_cmd", "match"),
+    ("spinsail.pipeline.cli.report_cmd", "figures"),
+    ("spinsail.pipeline.cli.report_cmd", "report"),
+    ("spinsail.pipeline.cli.check_cmd", "check"),
+    ("spinsail.pipeline.cli.sweep_cmd", "sweep"),
 ]
 for _module, _name in _STAGES:
     main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))

@@ -8,9 +8,9 @@ from pathlib import Path
 import click
 import pandas as pd
 
-from ingest.errors import InputError
-from pipeline.check import TOLERANCES, compare_tables
-from pipeline.cli import CheckFailed
+from spinsail.core.errors import InputError
+from spinsail.pipeline.check import TOLERANCES, compare_tables
+from spinsail.pipeline.cli import CheckFailed
 
 GOLDEN_TABLES = ("table2_fmm.csv", "table3_deployment.csv", "table4_reorientation.csv")
 

@@ -7,11 +7,11 @@ from pathlib import Path
 
 import click
 
-from ingest.atomic import write_text
-from ingest.canonical import read_telemetry
-from ingest.errors import InputError
-from pipeline import events as ev
-from pipeline.products import json_safe
+from spinsail.core.atomic import write_text
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.errors import InputError
+from spinsail.pipeline import events as ev
+from spinsail.pipeline.products import json_safe
 
 
 @click.group()

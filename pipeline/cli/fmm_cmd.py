@@ -14,12 +14,12 @@ from pathlib import Path
 import click
 import numpy as np
 
-from ingest.atomic import atomic_path, write_text
-from ingest.errors import InputError
-from pipeline.cli import CheckFailed
-from sim import fmm as model
-from sim.config import load_config
-from sim.mass import mass_properties
+from spinsail.core.atomic import atomic_path, write_text
+from spinsail.core.errors import InputError
+from spinsail.pipeline.cli import CheckFailed
+from spinsail.sim import fmm as model
+from spinsail.sim.config import load_config
+from spinsail.sim.mass import mass_properties
 
 DEFAULT_TABLE_DIR = Path("outputs/tables")
 DEFAULT_SWEEP_CSV = Path("outputs/tables/fmm_sweep.csv")

@@ -7,9 +7,9 @@ from pathlib import Path
 
 import click
 
-from ingest.errors import InputError
-from ingest.mapping import DELIMITERS, FORMATS, RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping
-from ingest.run import ingest_file
+from spinsail.core.errors import InputError
+from spinsail.ingest.mapping import DELIMITERS, FORMATS, RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping
+from spinsail.ingest.run import ingest_file
 
 
 def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:

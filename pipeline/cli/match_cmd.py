@@ -8,14 +8,14 @@ from pathlib import Path
 import click
 import pandas as pd
 
-from ingest.errors import InputError
-from pipeline.match import DEFAULT_TOLERANCE
-from pipeline.published import EVENTS, TABLE2_IKAROS
-from pipeline.tables import fmm_rows, peak_rows, write_table
-from sim.config import load_config
-from sim.fmm import modes as fmm_modes
-from sim.fmm import params_from_mass
-from sim.mass import mass_properties
+from spinsail.core.errors import InputError
+from spinsail.pipeline.match import DEFAULT_TOLERANCE
+from spinsail.pipeline.published import EVENTS, TABLE2_IKAROS
+from spinsail.pipeline.tables import fmm_rows, peak_rows, write_table
+from spinsail.sim.config import load_config
+from spinsail.sim.fmm import modes as fmm_modes
+from spinsail.sim.fmm import params_from_mass
+from spinsail.sim.mass import mass_properties
 
 # event -> (file stem, the paper's table, caption)
 TABLES = {

@@ -11,17 +11,17 @@ from pathlib import Path
 import click
 from tqdm import tqdm
 
-from ingest.canonical import read_telemetry
-from ingest.errors import InputError
-from pipeline.cli import CheckFailed
-from sim.config import load_config
-from sim.mpm import checks, peakmatch
-from sim.mpm.mesh import build_mesh
-from sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
-from sim.mpm.run import hold_interval
-from sim.mpm.stage import RunDiverged, RunInterrupted, describe, prepare, run_to_files
-from sim.mpm.thrusters import describe_firing, load_firing, make_external
-from sim.plume import PlumeParams, cylinder_panels, firing_summary
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.errors import InputError
+from spinsail.pipeline.cli import CheckFailed
+from spinsail.sim.config import load_config
+from spinsail.sim.mpm import checks, peakmatch
+from spinsail.sim.mpm.mesh import build_mesh
+from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
+from spinsail.sim.mpm.run import hold_interval
+from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, describe, prepare, run_to_files
+from spinsail.sim.mpm.thrusters import describe_firing, load_firing, make_external
+from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
 

@@ -11,11 +11,11 @@ import click
 import numpy as np
 import pandas as pd
 
-from ingest.atomic import write_text
-from ingest.errors import InputError
-from pipeline import modal
-from pipeline import peaks as pk
-from pipeline.products import json_safe, read_spectrum, read_window
+from spinsail.core.atomic import write_text
+from spinsail.core.errors import InputError
+from spinsail.pipeline import modal
+from spinsail.pipeline import peaks as pk
+from spinsail.pipeline.products import json_safe, read_spectrum, read_window
 
 DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
 MODE_COLUMNS = ("mode_f_hz", "mode_f_norm", "mode_zeta")

@@ -9,15 +9,15 @@ import click
 import numpy as np
 import pandas as pd
 
-from ingest.atomic import write_text
-from ingest.canonical import read_telemetry
-from ingest.errors import InputError
-from pipeline import figures as fig
-from pipeline import report as rep
-from pipeline.cli.match_cmd import TABLES, config_modes
-from pipeline.products import read_spectrum
-from sim.config import load_config
-from sim.mass import mass_properties
+from spinsail.core.atomic import write_text
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.errors import InputError
+from spinsail.pipeline import figures as fig
+from spinsail.pipeline import report as rep
+from spinsail.pipeline.cli.match_cmd import TABLES, config_modes
+from spinsail.pipeline.products import read_spectrum
+from spinsail.sim.config import load_config
+from spinsail.sim.mass import mass_properties
 
 SOURCE_LABEL = {"surrogate": "SURROGATE telemetry (not flight data)", "flight": "flight telemetry",
                 "mpm": "MPM simulation"}

@@ -12,9 +12,9 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from ingest.errors import InputError
-from pipeline import spectrum as sp
-from pipeline.products import SPECTRUM_COLUMNS, json_safe, read_window, write_product
+from spinsail.core.errors import InputError
+from spinsail.pipeline import spectrum as sp
+from spinsail.pipeline.products import SPECTRUM_COLUMNS, json_safe, read_window, write_product
 
 AXES = ("wx", "wy")
 

@@ -13,9 +13,9 @@ from pathlib import Path
 import click
 from tqdm import tqdm
 
-from ingest.atomic import write_text
-from ingest.errors import InputError
-from pipeline import sweep as sw
+from spinsail.core.atomic import write_text
+from spinsail.core.errors import InputError
+from spinsail.pipeline import sweep as sw
 
 # Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
 # would otherwise oversubscribe the cores that the other workers are using.
@@ -174,7 +174,7 @@ def sweep_figure(frame, keys: list[str], name: str, dest: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from ingest.atomic import atomic_path
+    from spinsail.core.atomic import atomic_path
 
     done = frame[frame["status"] == "done"]
     fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4.2), squeeze=False)

@@ -10,11 +10,11 @@ from pathlib import Path
 import click
 import pandas as pd
 
-from ingest.canonical import read_telemetry
-from ingest.errors import InputError
-from pipeline import events as ev
-from pipeline import windows
-from pipeline.products import WINDOW_COLUMNS, json_safe, write_product
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.errors import InputError
+from spinsail.pipeline import events as ev
+from spinsail.pipeline import windows
+from spinsail.pipeline.products import WINDOW_COLUMNS, json_safe, write_product
 
 DEFAULT_CATALOGUE = Path("data/ikaros/events.toml")
 

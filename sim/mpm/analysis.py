@@ -8,10 +8,10 @@ import numpy as np
 
 from scipy.optimize import least_squares
 
-from pipeline.peaks import interpolate_peak
-from pipeline.spectrum import amplitude_spectrum
-from sim.fmm import FmmParams, modes
-from sim.mpm.mesh import Mesh
+from spinsail.pipeline.peaks import interpolate_peak
+from spinsail.pipeline.spectrum import amplitude_spectrum
+from spinsail.sim.fmm import FmmParams, modes
+from spinsail.sim.mpm.mesh import Mesh
 
 # Zero-padding factor of the peak search: the peak is then refined by a parabola through
 # the three highest log-magnitude bins, far finer than the 1/T bin width for one clean line.

@@ -16,13 +16,13 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from sim.fmm import modes, params_from_mass
-from sim.mass import mass_properties
-from sim.mpm import forces, kernel
-from sim.mpm.analysis import band_peak, fmm_modes_of_mesh, relative_drift, rigid_nutation, sine_frequency
-from sim.mpm.mesh import SailGeometry, build_mesh
-from sim.mpm.run import integrate, integrate_sampled, steps_per_sample
-from sim.mpm.scenario import Scenario, build_model, initial_state
+from spinsail.sim.fmm import modes, params_from_mass
+from spinsail.sim.mass import mass_properties
+from spinsail.sim.mpm import forces, kernel
+from spinsail.sim.mpm.analysis import band_peak, fmm_modes_of_mesh, relative_drift, rigid_nutation, sine_frequency
+from spinsail.sim.mpm.mesh import SailGeometry, build_mesh
+from spinsail.sim.mpm.run import integrate, integrate_sampled, steps_per_sample
+from spinsail.sim.mpm.scenario import Scenario, build_model, initial_state
 
 KERNEL_AGREEMENT_TOL = 1e-10  # issue 5: max |y_numba - y_numpy| / max |y|
 ANGULAR_MOMENTUM_TOL = 1e-6  # issue 5: relative, without damping

@@ -18,8 +18,8 @@ from collections.abc import Callable, Iterator
 
 import numpy as np
 
-from sim.mpm import kernel
-from sim.mpm.forces import Model, angular_momentum, energy, unpack
+from spinsail.sim.mpm import kernel
+from spinsail.sim.mpm.forces import Model, angular_momentum, energy, unpack
 
 External = Callable[[float, np.ndarray], tuple]
 

@@ -15,10 +15,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ingest.errors import InputError
-from ingest.tomlfile import read_toml
-from sim.mpm.forces import Model, make_model, pack
-from sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
+from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import read_toml
+from spinsail.sim.mpm.forces import Model, make_model, pack
+from spinsail.sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
 
 DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "mpm_scenarios.toml"
 START_KINDS = ("flat", "gathered")

@@ -24,15 +24,15 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from ingest.atomic import atomic_path
-from ingest.canonical import make_metadata, write_telemetry
-from ingest.errors import InputError
-from sim.config import Spacecraft, load_config
-from sim.mpm import forces, kernel
-from sim.mpm.forces import Model
-from sim.mpm.mesh import Mesh, build_mesh
-from sim.mpm.run import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate_sampled, steps_per_sample
-from sim.mpm.scenario import Scenario, build_model, geometry_from_spacecraft, initial_state
+from spinsail.core.atomic import atomic_path
+from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.errors import InputError
+from spinsail.sim.config import Spacecraft, load_config
+from spinsail.sim.mpm import forces, kernel
+from spinsail.sim.mpm.forces import Model
+from spinsail.sim.mpm.mesh import Mesh, build_mesh
+from spinsail.sim.mpm.run import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate_sampled, steps_per_sample
+from spinsail.sim.mpm.scenario import Scenario, build_model, geometry_from_spacecraft, initial_state
 
 CHECKPOINT_VERSION = 1
 

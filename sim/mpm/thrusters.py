@@ -44,10 +44,10 @@ from pathlib import Path
 
 import numpy as np
 
-from ingest.errors import InputError
-from ingest.tomlfile import read_toml
-from sim.mpm.forces import rotation_matrix, unpack
-from sim.plume import (PlumeParams, PulseTrain, body_plume_load, cylinder_panels, sail_particle_forces,
+from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import read_toml
+from spinsail.sim.mpm.forces import rotation_matrix, unpack
+from spinsail.sim.plume import (PlumeParams, PulseTrain, body_plume_load, cylinder_panels, sail_particle_forces,
                        thruster_reaction)
 
 Panels = tuple[np.ndarray, np.ndarray, np.ndarray]

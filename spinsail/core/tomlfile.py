@@ -7,7 +7,7 @@ import tomllib
 from pathlib import Path
 from typing import Any
 
-from ingest.errors import InputError
+from spinsail.core.errors import InputError
 
 
 def read_toml(path: str | os.PathLike, kind: str) -> dict[str, Any]:

@@ -1,0 +1,2 @@
+"""spinsail: flight-data analysis and validation for spinning solar sails.
+"""
