@@ -7,25 +7,19 @@ PY := $(VENV)/bin/python
 SPINSAIL := $(VENV)/bin/spinsail
 STAMP := $(VENV)/.installed-stamp
 # PRESET=full (default): the validation as documented, into outputs/. PRESET=ci: a coarser
-# MPM mesh and shorter MPM spans, into outputs/ci/, so that CI finishes in minutes. Each preset
-# has its own golden tables in outputs/golden/<preset>/, which `make check` compares against.
+# MPM mesh and shorter MPM spans, into outputs/ci/, so that CI finishes in minutes. The presets
+# are the campaign's ([preset.*] in data/ikaros/campaign.toml); each has its own golden tables in
+# outputs/golden/<preset>/, which `make check` compares against.
 PRESET ?= full
 ifeq ($(PRESET),ci)
 OUT := outputs/ci
-MPM_OPTS_deployment := --resolution 8 --duration-s 2000
-MPM_WINDOW_deployment := --start 500 --duration 1500
-MPM_OPTS_reorientation := --resolution 8 --duration-s 2000
-MPM_WINDOW_reorientation := --start 400 --duration 1600
 else ifeq ($(PRESET),full)
 OUT := outputs
-MPM_OPTS_deployment :=
-MPM_WINDOW_deployment := --start 500 --duration 3500
-MPM_OPTS_reorientation :=
-MPM_WINDOW_reorientation := --start 400 --duration 2600
 else
 $(error PRESET=$(PRESET): use full or ci)
 endif
 GOLDEN := outputs/golden/$(PRESET)
+CAMPAIGN := data/ikaros/campaign.toml
 # A progress bar for people; plain lines in CI logs.
 MPM_PROGRESS := $(if $(CI),--no-progress,)
 CONFIG := sim/configs/ikaros.toml
@@ -51,105 +45,27 @@ venv: $(STAMP)
 test: $(STAMP)
 	$(PY) -m pytest
 
-# ---- validate: raw files -> ingest -> ... -> outputs/ -------------------------
-# Surrogate flight telemetry (data/ikaros, SURROGATE, not flight data): raw -> ingest -> events,
-# window -> spectrum -> peaks (+ matrix-pencil modes) for both events. Every file is listed so that
-# make keeps the intermediates and reruns only what is stale.
-SURROGATE_EVENTS := deployment reorientation
-EVENT_deployment := second_stage_deployment
-EVENT_reorientation := reorientation_thrusters_3_4
-SURROGATE_OUTPUTS := $(foreach e,$(SURROGATE_EVENTS),$(OUT)/telemetry/surrogate_$(e).parquet \
-	$(OUT)/tables/events_detected_surrogate_$(e).toml $(OUT)/windows/surrogate_$(e).parquet \
-	$(OUT)/spectra/surrogate_$(e).parquet $(OUT)/tables/peaks_surrogate_$(e).csv $(OUT)/tables/peaks_surrogate_$(e).json)
-
+# ---- validate: the bundled IKAROS campaign, raw files -> outputs/ -------------------------
+# spinsail validate runs every stage of every event (ingest, events, window, spectrum, peaks,
+# MPM runs, match, tables, figures, report) and reruns only what is stale: each product has a
+# stamp of its inputs, parameters and code beside it. Telemetry: SURROGATE, not flight data.
 TABLES := $(OUT)/tables/table2_fmm.csv $(OUT)/tables/table3_deployment.csv $(OUT)/tables/table4_reorientation.csv
-FIGURES := $(OUT)/figures/fmm_mode_diagram.png $(OUT)/figures/rates_deployment.png \
-	$(OUT)/figures/rates_reorientation.png $(OUT)/figures/sail_mesh_deployment.png
 
-validate: $(SURROGATE_OUTPUTS) $(TABLES) $(FIGURES) $(OUT)/report.html
+validate: $(STAMP)
+	$(SPINSAIL) validate $(CAMPAIGN) --preset $(PRESET) --out $(OUT) $(MPM_PROGRESS)
 
-tables: $(TABLES)
-
-$(OUT)/telemetry/surrogate_%.parquet: data/ikaros/surrogate_%.csv data/ikaros/surrogate_%.mapping.toml $(STAMP)
-	$(SPINSAIL) ingest $< --mapping data/ikaros/surrogate_$*.mapping.toml --out $@
-
-$(OUT)/tables/events_detected_surrogate_%.toml: $(OUT)/telemetry/surrogate_%.parquet pipeline/events.py pipeline/cli/events_cmd.py
-	$(SPINSAIL) events detect $< --out $@
-
-$(OUT)/windows/surrogate_%.parquet: $(OUT)/telemetry/surrogate_%.parquet data/ikaros/events.toml pipeline/windows.py pipeline/cli/window_cmd.py
-	$(SPINSAIL) window $< --event $(EVENT_$*) --catalogue data/ikaros/events.toml --out $@
-
-$(OUT)/spectra/surrogate_%.parquet: $(OUT)/windows/surrogate_%.parquet pipeline/spectrum.py pipeline/cli/spectrum_cmd.py
-	$(SPINSAIL) spectrum $< --out $@
-
-$(OUT)/tables/peaks_surrogate_%.csv: $(OUT)/spectra/surrogate_%.parquet $(OUT)/windows/surrogate_%.parquet pipeline/peaks.py pipeline/modal.py pipeline/cli/peaks_cmd.py
-	$(SPINSAIL) peaks $< --modal $(OUT)/windows/surrogate_$*.parquet --out $@
-
-$(OUT)/tables/peaks_surrogate_%.json: $(OUT)/spectra/surrogate_%.parquet $(OUT)/windows/surrogate_%.parquet pipeline/peaks.py pipeline/modal.py pipeline/cli/peaks_cmd.py
-	$(SPINSAIL) peaks $< --modal $(OUT)/windows/surrogate_$*.parquet --out $@ > /dev/null
+tables: validate
 
 # Regenerates the bundled surrogate files byte for byte (they are committed; validate does not rebuild them).
 data: $(STAMP)
 	$(PY) -m spinsail.sim.surrogate --out data/ikaros
 
-# FMM: the paper's Table 2 reproduced by one fitted (Nsc, I1/Ix) pair (exit 1 if not), and the mode diagram.
-$(OUT)/tables/table2_fmm.csv: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
-	$(SPINSAIL) fmm table2 --out-dir $(OUT)/tables
-
-$(OUT)/figures/fmm_mode_diagram.png: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
-	$(SPINSAIL) fmm sweep --csv $(OUT)/tables/fmm_sweep.csv --png $@
-
-# MPM runs of the events, through the same window -> spectrum -> peaks stages as the telemetry.
-$(OUT)/mpm/deployment.parquet: $(MPM_SOURCES) $(STAMP)
-	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment $(MPM_OPTS_deployment) $(MPM_PROGRESS) --out $@
-
-# Reorientation (issue 6): thrusters 3 and 4 fire a spin-locked pulse train (sim/configs/mpm_scenarios.toml),
-# with the plume and, for comparison, without it (reaction only).
-$(OUT)/mpm/reorientation.parquet: $(MPM_SOURCES) $(STAMP)
-	$(SPINSAIL) mpm run $(CONFIG) --scenario reorientation $(MPM_OPTS_reorientation) $(MPM_PROGRESS) --out $@
-
-$(OUT)/mpm/reorientation_noplume.parquet: $(MPM_SOURCES) $(STAMP)
-	$(SPINSAIL) mpm run $(CONFIG) --scenario reorientation --no-plume $(MPM_OPTS_reorientation) $(MPM_PROGRESS) --out $@
-
-MPM_WINDOW_reorientation_noplume = $(MPM_WINDOW_reorientation)
-$(OUT)/windows/mpm_%.parquet: $(OUT)/mpm/%.parquet pipeline/windows.py pipeline/cli/window_cmd.py
-	$(SPINSAIL) window $< $(MPM_WINDOW_$*) --out $@
-
-$(OUT)/spectra/mpm_%.parquet: $(OUT)/windows/mpm_%.parquet pipeline/spectrum.py pipeline/cli/spectrum_cmd.py
-	$(SPINSAIL) spectrum $< --out $@
-
-$(OUT)/tables/peaks_mpm_%.json: $(OUT)/spectra/mpm_%.parquet pipeline/peaks.py pipeline/cli/peaks_cmd.py
-	$(SPINSAIL) peaks $< --out $@ > /dev/null
-
-# Tables 3 and 4: telemetry peaks, MPM peaks and the config's FMM modes, beside the paper's values.
-MATCH_SOURCES := pipeline/match.py pipeline/tables.py pipeline/published.py pipeline/cli/match_cmd.py $(CONFIG)
-$(OUT)/tables/table3_deployment.csv: $(OUT)/tables/peaks_surrogate_deployment.json $(OUT)/tables/peaks_mpm_deployment.json $(MATCH_SOURCES)
-	$(SPINSAIL) match --event deployment --telemetry $< --mpm $(OUT)/tables/peaks_mpm_deployment.json --config $(CONFIG) --out-dir $(OUT)/tables
-
-$(OUT)/tables/table4_reorientation.csv: $(OUT)/tables/peaks_surrogate_reorientation.json $(OUT)/tables/peaks_mpm_reorientation.json $(MATCH_SOURCES)
-	$(SPINSAIL) match --event reorientation --telemetry $< --mpm $(OUT)/tables/peaks_mpm_reorientation.json --config $(CONFIG) --out-dir $(OUT)/tables
-
-# Figures (like Figs. 7, 8, 14, 15) and the report.
-FIGURE_SOURCES := pipeline/figures.py pipeline/cli/report_cmd.py $(CONFIG)
-$(OUT)/figures/rates_deployment.png: $(OUT)/telemetry/surrogate_deployment.parquet $(OUT)/mpm/deployment.parquet $(OUT)/spectra/surrogate_deployment.parquet $(OUT)/spectra/mpm_deployment.parquet $(FIGURE_SOURCES)
-	$(SPINSAIL) figures event --event deployment --telemetry $< --telemetry $(OUT)/mpm/deployment.parquet --spectrum $(OUT)/spectra/surrogate_deployment.parquet --spectrum $(OUT)/spectra/mpm_deployment.parquet --config $(CONFIG) --out-dir $(OUT)/figures
-
-$(OUT)/figures/rates_reorientation.png: $(OUT)/telemetry/surrogate_reorientation.parquet $(OUT)/mpm/reorientation.parquet $(OUT)/spectra/surrogate_reorientation.parquet $(OUT)/spectra/mpm_reorientation.parquet $(FIGURE_SOURCES)
-	$(SPINSAIL) figures event --event reorientation --telemetry $< --telemetry $(OUT)/mpm/reorientation.parquet --spectrum $(OUT)/spectra/surrogate_reorientation.parquet --spectrum $(OUT)/spectra/mpm_reorientation.parquet --config $(CONFIG) --out-dir $(OUT)/figures
-
-# The run writes its snapshots (RUN.snapshots.npz) beside RUN.parquet.
-$(OUT)/figures/sail_mesh_deployment.png: $(OUT)/mpm/deployment.parquet $(FIGURE_SOURCES)
-	$(SPINSAIL) figures mesh $(OUT)/mpm/deployment.snapshots.npz --out $@
-
-$(OUT)/report.html: $(TABLES) $(FIGURES) pipeline/report.py $(FIGURE_SOURCES)
-	$(SPINSAIL) report --tables $(OUT)/tables --figures $(OUT)/figures --config $(CONFIG) --note "Preset: $(PRESET) (MPM options: $(MPM_OPTS_deployment))." --out $@
-
 # The golden tables: `make check` regenerates the tables and compares them per column with
 # stated tolerances (pipeline/check.py); `make golden` accepts the current ones (review the diff!).
-check: $(TABLES)
+check: validate
 	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN)
 
-golden: $(TABLES)
+golden: validate
 	mkdir -p $(GOLDEN)
 	cp $(TABLES) $(GOLDEN)/
 
@@ -188,14 +104,27 @@ $(MPM_RUNS)/deployment_fine.parquet: $(MPM_SOURCES) $(STAMP)
 	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment --resolution 20 $(MPM_PROGRESS) --out $@
 
 # Deployment B0 against the FMM's and against the finer mesh.
-mpm-validate: $(MPM_RUNS)/deployment.parquet $(MPM_RUNS)/deployment_fine.parquet
+mpm-validate: validate $(MPM_RUNS)/deployment_fine.parquet
 	$(SPINSAIL) mpm check --run $(MPM_RUNS)/deployment.parquet --refined $(MPM_RUNS)/deployment_fine.parquet
 
 # The reorientation's wx peaks of the free motion after the firing against the FMM's B1 and B2
 # (exit 1 beyond 3 %), plume on / plume off, and the torques of one firing.
+# The reorientation with the plume off (reaction only), through the same stages, against the
+# campaign's plume-on run; the reorientation's wx peaks of the free motion after the firing
+# against the FMM's B1 and B2 (exit 1 beyond 3 %), and the torques of one firing.
+MPM_CI_OPTS := $(if $(filter ci,$(PRESET)),--resolution 8 --duration-s 2000,)
+MPM_CI_WINDOW := $(if $(filter ci,$(PRESET)),--start 400 --duration 1600,--start 400 --duration 2600)
+$(OUT)/mpm/reorientation_noplume.parquet: $(MPM_SOURCES) $(STAMP)
+	$(SPINSAIL) mpm run $(CONFIG) --scenario reorientation --no-plume $(MPM_CI_OPTS) $(MPM_PROGRESS) --out $@
+
+$(OUT)/tables/peaks_mpm_reorientation_noplume.json: $(OUT)/mpm/reorientation_noplume.parquet
+	$(SPINSAIL) window $< $(MPM_CI_WINDOW) --out $(OUT)/windows/mpm_reorientation_noplume.parquet
+	$(SPINSAIL) spectrum $(OUT)/windows/mpm_reorientation_noplume.parquet --out $(OUT)/spectra/mpm_reorientation_noplume.parquet
+	$(SPINSAIL) peaks $(OUT)/spectra/mpm_reorientation_noplume.parquet --out $@ > /dev/null
+
 .PHONY: mpm-reorientation
-mpm-reorientation: $(OUT)/tables/peaks_mpm_reorientation.json $(OUT)/tables/peaks_mpm_reorientation_noplume.json
-	$(SPINSAIL) mpm firing sim/configs/ikaros.toml --thrusters 3,4
+mpm-reorientation: validate $(OUT)/tables/peaks_mpm_reorientation_noplume.json
+	$(SPINSAIL) mpm firing $(CONFIG) --thrusters 3,4
 	$(SPINSAIL) mpm match-fmm $(OUT)/tables/peaks_mpm_reorientation.json --reference $(OUT)/tables/peaks_mpm_reorientation_noplume.json
 
 clean:

@@ -6,7 +6,8 @@ This module is the only code that knows the schema. A canonical file holds
   increasing) and ``wx``, ``wy``, ``wz`` (float64, rad/s, body frame), plus any
   extra channels under their own names with their units recorded;
 - file metadata under the key ``spinsail``: a JSON object with the fields of
-  :data:`METADATA_FIELDS`.
+  :data:`METADATA_FIELDS` (``columns``: the unit of every column, also on each Arrow
+  field as its ``unit``), written by :func:`spinsail.core.products.write_parquet`.
 
 Writers build the metadata with :func:`make_metadata` and call
 :func:`write_telemetry`; readers call :func:`read_telemetry`.
@@ -14,7 +15,6 @@ Writers build the metadata with :func:`make_metadata` and call
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -23,15 +23,15 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pyarrow as pa
-import pyarrow.parquet as pq
 
-from spinsail.core.atomic import atomic_path
+from spinsail.core import products
 from spinsail.core.errors import InputError
+from spinsail.core.products import write_parquet
+from spinsail.core.schemas import TELEMETRY_UNITS
 
-SCHEMA_VERSION = 1
-METADATA_KEY = b"spinsail"
+SCHEMA_VERSION = 2  # 2: column units under "columns" and on each field
 REQUIRED_COLUMNS = ("t", "wx", "wy", "wz")
-REQUIRED_UNITS = {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s"}
+REQUIRED_UNITS = TELEMETRY_UNITS
 SOURCES = ("flight", "surrogate", "mpm")
 # A spacing larger than this multiple of the nominal sample period is a gap.
 DEFAULT_GAP_FACTOR = 1.5
@@ -41,7 +41,7 @@ METADATA_FIELDS = (
     "source",
     "spacecraft",
     "epoch_utc",
-    "units",
+    "columns",
     "sample_period_s",
     "gap_factor",
     "gaps",
@@ -91,7 +91,7 @@ def make_metadata(
         "source": source,
         "spacecraft": spacecraft,
         "epoch_utc": epoch_utc,
-        "units": {c: all_units.get(c, "1") for c in frame.columns},
+        "columns": {c: all_units.get(c, "1") for c in frame.columns},
         "sample_period_s": period,
         "gap_factor": gap_factor,
         "gaps": gaps,
@@ -126,8 +126,8 @@ def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
     if meta["source"] not in SOURCES:
         raise InputError(f"{where}: metadata source {meta['source']!r} is not one of {', '.join(SOURCES)}")
     for c, unit in REQUIRED_UNITS.items():
-        if meta["units"].get(c) != unit:
-            raise InputError(f"{where}: column {c!r} must be in {unit}, metadata says {meta['units'].get(c)!r}")
+        if meta["columns"].get(c) != unit:
+            raise InputError(f"{where}: column {c!r} must be in {unit}, metadata says {meta['columns'].get(c)!r}")
     if meta["rows_kept"] != len(frame):
         raise InputError(f"{where}: metadata rows_kept={meta['rows_kept']} but the file has {len(frame)} rows")
     if meta["rows_kept"] + meta["rows_quarantined"] + meta["duplicates_dropped"] != meta["rows_read"]:
@@ -139,32 +139,18 @@ def write_telemetry(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.Pa
     path = Path(path)
     frame = frame.reset_index(drop=True)
     _check(frame, meta, str(path))
-    table = pa.Table.from_pandas(frame, preserve_index=False)
-    # Only our own metadata: pandas' block would add nothing a reader needs.
-    table = table.replace_schema_metadata({METADATA_KEY: json.dumps(meta, sort_keys=True).encode()})
-    with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
-    return path
+    columns = {c: (pa.float64(), meta["columns"].get(c, "1")) for c in frame.columns}
+    return write_parquet(frame, meta, path, columns)
 
 
 def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
     """The ``spinsail`` metadata of a canonical file, without reading its data."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such telemetry file; run spinsail ingest first")
-    try:
-        schema = pq.read_schema(path)
-    except (pa.ArrowInvalid, OSError) as exc:
-        raise InputError(f"{path}: not a Parquet file ({exc}); give a file written by spinsail ingest") from None
-    raw = (schema.metadata or {}).get(METADATA_KEY)
-    if raw is None:
-        raise InputError(f"{path}: no 'spinsail' metadata; this is not a canonical telemetry file (run spinsail ingest)")
-    return json.loads(raw)
+    return products.read_metadata(path, "telemetry", "give a file written by spinsail ingest")
 
 
 def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Read a canonical telemetry file: (frame, metadata). Rejects a file that breaks the contract."""
     meta = read_metadata(path)
-    frame = pq.read_table(path).to_pandas()
+    frame = products.read_table(path, "telemetry", "re-run spinsail ingest")
     _check(frame, meta, str(path))
     return frame, meta

@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numpy as np
 import pandas as pd
 
 # column -> ("abs", tolerance in the column's unit) or ("rel", fraction)

@@ -25,7 +25,9 @@ flag if present, else by the energy onset, else by the spin step.
 from __future__ import annotations
 
 import math
+import os
 import tomllib
+from pathlib import Path
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
@@ -135,6 +137,18 @@ def parse_catalogue(text: str, where: str) -> list[Event]:
             raise InputError(f"{at}: window_duration_s must be positive")
         events.append(Event(name, kind, t, e.get("utc"), start, duration, axis, e.get("telemetry")))
     return events
+
+
+def load_catalogue(path: str | os.PathLike) -> list[Event]:
+    """Events of a catalogue TOML file."""
+    path = Path(path)
+    if not path.is_file():
+        raise InputError(f"{path}: no such event catalogue; give an existing TOML file (see data/ikaros/events.toml)")
+    try:
+        text = path.read_text(encoding="utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); save it as UTF-8") from None
+    return parse_catalogue(text, str(path))
 
 
 def find_event(events: list[Event], name: str, where: str) -> Event:

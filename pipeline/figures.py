@@ -1,11 +1,13 @@
 """Figures like the paper's Figs. 7, 8, 14 and 15, the mode diagram and the sail mesh.
 
-Each function takes arrays and returns a matplotlib Figure; `save` writes it
-atomically as PNG. Nothing here reads a file.
+The plotting functions take arrays and return a matplotlib Figure; `save` writes it
+atomically as PNG. `event_figures` and `mesh_figure` read products (telemetry, spectra,
+MPM snapshots) and save the figures of one event.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -16,6 +18,9 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from spinsail.core.atomic import atomic_path  # noqa: E402
+from spinsail.core.errors import InputError  # noqa: E402
+from spinsail.ingest.canonical import read_telemetry  # noqa: E402
+from spinsail.pipeline.stages import read_spectrum  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
 MODE_COLOURS = {"B0": "tab:red", "B1": "tab:green", "B2": "tab:purple"}
@@ -100,3 +105,103 @@ def sail_mesh(positions_m: np.ndarray, triangles: np.ndarray, title: str, snapsh
     fig.colorbar(tpc, ax=axes[0].tolist(), label="out-of-plane z [m]", shrink=0.8)
     fig.suptitle(title)
     return fig
+
+
+def mode_diagram(rows: Sequence[Mapping], nsc: float, i1_over_ix: float, source: str,
+                 printed: Sequence[tuple[str, Sequence[str]]] = ()):
+    """FMM modes B0, B1, B2 [f / f_spin] against I2/I1 (rows of a mode sweep), published values as crosses.
+
+    printed: (I2/I1, (B0, B1, B2)) as printed in a publication (e.g. the paper's Table 2).
+    """
+    q = np.array([r["i2_over_i1"] for r in rows])
+    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
+    for key, label in (("b0_over_fspin", "B0 (nutation)"), ("b1_over_fspin", "B1"), ("b2_over_fspin", "B2")):
+        y = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
+        ax.plot(q, y, label=label)
+    for qs, row in printed:
+        ax.plot([float(qs)] * 3, [float(v) for v in row], "kx", ms=6)
+    if printed:
+        ax.plot([], [], "kx", label="published (Table 2)")
+    ax.set_yscale("log")
+    ax.set_xlim(0.0, 1.0)
+    ax.set_xlabel("I2 / I1 (dimensionless)")
+    ax.set_ylabel("mode frequency / spin rate, f / f_spin (dimensionless)")
+    ax.set_title(f"FMM modes, Nsc = {nsc:.4g}, I1/Ix = {i1_over_ix:.4g} ({source})", fontsize=10)
+    ax.grid(True, which="both", alpha=0.3)
+    ax.legend()
+    fig.tight_layout()
+    return fig
+
+
+def sweep_modes(frame, keys: Sequence[str], name: str, mode_names: Sequence[str] = ("b0", "b1", "b2")):
+    """A sweep's measured MPM modes (points) and FMM modes (lines) [f / f_spin] against each varied key."""
+    done = frame[frame["status"] == "done"]
+    fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4.2), squeeze=False)
+    colors = {"b0": "C0", "b1": "C1", "b2": "C2"}
+    for ax, key in zip(axes[0], keys):
+        others = [k for k in keys if k != key]
+        groups = done.groupby(others, dropna=False) if others else [((), done)]
+        for _, g in groups:
+            g = g.sort_values(key)
+            for m in mode_names:
+                if f"fmm_{m}" in g and g[f"fmm_{m}"].notna().any():
+                    ax.plot(g[key], g[f"fmm_{m}"], "-", color=colors[m], lw=1.2, alpha=0.8)
+                if f"mpm_{m}" in g and g[f"mpm_{m}"].notna().any():
+                    ax.plot(g[key], g[f"mpm_{m}"], "o", color=colors[m], ms=5)
+        for m in mode_names:
+            ax.plot([], [], "-o", color=colors[m], label=f"{m.upper()}: MPM peak (o), FMM (line)")
+        ax.set_xlabel(key)
+        ax.set_ylabel("peak frequency / spin rate [1]")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    failed = int((frame["status"] != "done").sum())
+    fig.suptitle(f"sweep {name}: {len(done)} runs" + (f" ({failed} failed, not shown)" if failed else ""))
+    fig.tight_layout()
+    return fig
+
+
+SOURCE_LABEL = {"surrogate": "SURROGATE telemetry (not flight data)", "flight": "flight telemetry",
+                "mpm": "MPM simulation"}
+
+
+def source_label(meta: dict) -> str:
+    return SOURCE_LABEL.get(meta.get("source"), str(meta.get("source")))
+
+
+def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequence[Path], modes: dict[str, float],
+                  rates_png: Path, spectra_png: Path, event_t_s: float | None = None,
+                  f_max_hz: float = 0.5) -> tuple[Path, Path]:
+    """Body rates through an event and the wx spectra with the model's modes marked (two PNGs)."""
+    series = []
+    for path in telemetry:
+        frame, meta = read_telemetry(path)
+        series.append((source_label(meta), frame["t"].to_numpy(), frame["wx"].to_numpy(), frame["wy"].to_numpy(),
+                       frame["wz"].to_numpy()))
+    save(body_rates(series, title, event_t_s), rates_png)
+    spec_series, spin = [], None
+    for path in spectrum_files:
+        frame, meta = read_spectrum(path)
+        if "amp_wx" not in frame:
+            raise InputError(f"{path}: no amp_wx column; make an amplitude spectrum with spinsail spectrum")
+        spin = spin or meta.get("spin_rate_hz")
+        spec_series.append((f"{source_label(meta)}, spin {meta.get('spin_rate_hz', math.nan):.4f} Hz",
+                            frame["f_hz"].to_numpy(), frame["amp_wx"].to_numpy()))
+    if spin is None:
+        raise InputError(f"{spectrum_files[0]}: no spin_rate_hz in its metadata; rerun spinsail spectrum")
+    save(spectra(spec_series, {n: b * spin for n, b in modes.items()}, title, f_max_hz), spectra_png)
+    return rates_png, spectra_png
+
+
+def mesh_figure(snapshots: Path, dest: Path, title: str, count: int = 4) -> Path:
+    """The sail mesh at a few instants of an MPM run (its snapshots file)."""
+    if not Path(snapshots).is_file():
+        raise InputError(f"{snapshots}: no such snapshot file; spinsail mpm run writes one beside its output")
+    try:
+        data = np.load(snapshots)
+        t, x, tri = data["t"], data["x"], data["triangles"]  # s, m (inertial), node indices
+    except (OSError, KeyError, ValueError) as exc:
+        raise InputError(f"{snapshots}: not an MPM snapshot file ({exc})") from None
+    pick = np.unique(np.linspace(0, len(t) - 1, min(count, len(t))).round().astype(int))
+    # Plot in the body's spin plane: remove each snapshot's mean offset along z.
+    frames = x[pick] - x[pick].mean(axis=1, keepdims=True) * np.array([0.0, 0.0, 1.0])
+    return save(sail_mesh(frames, tri, title, [f"t = {t[i]:.0f} s" for i in pick]), dest)

@@ -1,42 +1,189 @@
-"""Assign spectral peaks to the FMM modes B0, B1, B2 (pure functions)."""
+"""Assign spectral peaks to model modes (B0, B1, B2), and build an event's comparison table.
+
+:func:`assign_modes` is the one rule that says which peak belongs to which mode; every
+stage that needs it (tables, sweeps, MPM checks) calls it with its strategy and tolerance.
+"""
 
 from __future__ import annotations
 
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
 
 import numpy as np
+import pandas as pd
 
 UNMATCHED = "unmatched"
+STRATEGIES = ("nearest", "highest")
 # A peak further than this from every mode (relative to the mode) is left unmatched.
-# The paper itself attributes flight's 1.58 to B1 = 1.50 (5.3 % off, Table 4), so
+# The paper itself attributes flight's 1.58 to B1 = 1.50 (5.3 % off, its Table 4), so
 # the default must admit that; 8 % still separates B1 and B2 (1.50 vs 1.99).
 DEFAULT_TOLERANCE = 0.08
+DEFAULT_STRATEGY = "nearest"
 
 
-def assign_modes(
-    f_norm: np.ndarray, modes: Mapping[str, float], tolerance: float = DEFAULT_TOLERANCE
-) -> tuple[np.ndarray, np.ndarray]:
-    """Nearest mode of each normalised peak frequency, within a relative tolerance.
+@dataclass(frozen=True)
+class ModeAssignment:
+    """Which peak belongs to which mode.
+
+    Attributes
+    ----------
+    labels : per peak, the mode it is assigned to, or ``"unmatched"``.
+    deviation_pct : per peak, 100 (f - B) / B from its mode [%] (NaN where unmatched).
+    chosen : per mode, the index of the peak that stands for it, or None; by the strategy
+        among the peaks labelled with that mode: ``nearest`` the closest to the mode,
+        ``highest`` the one of largest amplitude.
+    """
+
+    labels: np.ndarray
+    deviation_pct: np.ndarray
+    chosen: dict[str, int | None]
+
+    def mode_f_norm(self, f_norm: np.ndarray) -> dict[str, float]:
+        """Per mode, the chosen peak's normalised frequency (NaN where none)."""
+        f = np.asarray(f_norm, dtype=np.float64)
+        return {m: (float(f[i]) if i is not None else float("nan")) for m, i in self.chosen.items()}
+
+
+def assign_modes(f_norm: np.ndarray, modes: Mapping[str, float], *, amplitude: np.ndarray | None = None,
+                 strategy: str = DEFAULT_STRATEGY, tolerance: float = DEFAULT_TOLERANCE) -> ModeAssignment:
+    """Assign each peak to the nearest mode within a relative tolerance, and choose one peak per mode.
 
     Parameters
     ----------
-    f_norm : peak frequencies as multiples of the spin rate.
-    modes : mode name -> normalised mode frequency (e.g. {"B0": 0.884, ...}).
-    tolerance : largest accepted |f - B| / B.
+    f_norm : peak frequencies as multiples of the spin rate [1], shape (n,).
+    modes : mode name -> normalised mode frequency [1] (e.g. {"B0": 0.884, ...}).
+    amplitude : peak heights (any unit), shape (n,); required by ``strategy="highest"``.
+    strategy : ``"nearest"`` or ``"highest"``: which labelled peak stands for its mode.
+    tolerance : largest accepted |f - B| / B [1].
 
     Returns
     -------
-    labels : object array of mode names, or "unmatched".
-    deviation_pct : 100 (f - B) / B for the nearest mode (NaN where unmatched).
+    ModeAssignment
     """
+    if strategy not in STRATEGIES:
+        raise ValueError(f"strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
+    if strategy == "highest" and amplitude is None:
+        raise ValueError("strategy 'highest' needs the peaks' amplitudes")
+    if not 0 < tolerance < 1:
+        raise ValueError(f"tolerance {tolerance!r}: a fraction between 0 and 1")
     f = np.asarray(f_norm, dtype=np.float64)
-    if not modes:
-        return np.full(f.shape, UNMATCHED, dtype=object), np.full(f.shape, np.nan)
     names = list(modes)
+    if not names or not f.size:
+        return ModeAssignment(np.full(f.shape, UNMATCHED, dtype=object), np.full(f.shape, np.nan),
+                              {m: None for m in names})
     b = np.array([modes[n] for n in names], dtype=np.float64)
     rel = (f[:, None] - b[None, :]) / b[None, :]
-    nearest = np.argmin(np.abs(rel), axis=1) if f.size else np.zeros(0, dtype=int)
-    dev = rel[np.arange(f.size), nearest] if f.size else np.zeros(0)
+    nearest = np.argmin(np.abs(rel), axis=1)
+    dev = rel[np.arange(f.size), nearest]
     ok = np.abs(dev) <= tolerance
     labels = np.where(ok, np.array(names, dtype=object)[nearest], UNMATCHED).astype(object)
-    return labels, np.where(ok, 100.0 * dev, np.nan)
+    score = -np.abs(dev) if strategy == "nearest" else np.asarray(amplitude, dtype=np.float64)
+    chosen: dict[str, int | None] = {}
+    for name in names:
+        idx = np.nonzero(labels == name)[0]
+        chosen[name] = int(idx[np.argmax(score[idx])]) if idx.size else None
+    return ModeAssignment(labels, np.where(ok, 100.0 * dev, np.nan), chosen)
+
+
+# ---- the comparison table of one event --------------------------------------------------------
+
+@dataclass(frozen=True)
+class Reference:
+    """A published value to compare with: a source's peak attributed to a mode, or a model's mode."""
+
+    source: str  # "flight", "mpm" or "fmm" (the published source; surrogate telemetry compares with flight)
+    mode: str
+    f_norm: float  # f / spin rate [1]
+    f_hz: float | None = None  # [Hz]; None: f_norm times the event's spin rate
+    rank: int | None = None  # by peak height in the publication, 1 = highest
+    citation: str = ""
+
+
+# Telemetry of source "surrogate" stands in for flight data: it is compared with published flight values.
+REFERENCE_SOURCE = {"flight": "flight", "surrogate": "flight", "mpm": "mpm", "fmm": "fmm"}
+
+
+def _reference(refs: Sequence[Reference], source: str, mode: str) -> Reference | None:
+    want = REFERENCE_SOURCE.get(source, source)
+    return next((r for r in refs if r.source == want and r.mode == mode), None)
+
+
+def peak_rows(event: str, source: str, peaks: pd.DataFrame, spin_rate_hz: float, modes: Mapping[str, float],
+              references: Sequence[Reference], n_peaks: int, *, strategy: str = DEFAULT_STRATEGY,
+              tolerance: float = DEFAULT_TOLERANCE) -> pd.DataFrame:
+    """Rows for the ``n_peaks`` highest peaks of one source (a peaks table as the peaks stage writes it)."""
+    top = peaks.sort_values("rank").head(n_peaks).reset_index(drop=True)
+    a = assign_modes(top["f_norm"].to_numpy(), modes, amplitude=top["amplitude"].to_numpy(),
+                     strategy=strategy, tolerance=tolerance)
+    # Compared with the published peak of the same source attributed to the same mode: ranks by
+    # height need not agree between sources.
+    ref = [_reference(references, source, m) for m in a.labels]
+    ref_n = np.array([r.f_norm if r else np.nan for r in ref])
+    ref_f = np.array([(r.f_hz if r.f_hz is not None else r.f_norm * spin_rate_hz) if r else np.nan for r in ref])
+    return pd.DataFrame({
+        "event": event,
+        "source": source,
+        "rank": top["rank"].astype("Int64"),
+        "f_hz": top["f_hz"].to_numpy(),
+        "f_norm": top["f_norm"].to_numpy(),
+        "f_unc_hz": top["f_unc_hz"].to_numpy(),
+        "amplitude": top["amplitude"].to_numpy(),
+        "spin_rate_hz": spin_rate_hz,
+        "mode": a.labels,
+        "mode_f_norm": [modes.get(m, np.nan) for m in a.labels],
+        "dev_from_mode_pct": a.deviation_pct,
+        "paper_f_hz": ref_f,
+        "paper_f_norm": ref_n,
+        "dev_from_paper_pct": 100.0 * (top["f_hz"].to_numpy() - ref_f) / ref_f,
+    })
+
+
+def model_rows(event: str, modes: Mapping[str, float], spin_rate_hz: float,
+               references: Sequence[Reference], source: str = "fmm") -> pd.DataFrame:
+    """One row per model mode at the event's spin rate, beside the published value of that mode."""
+    names = list(modes)
+    f = np.array([modes[n] for n in names])
+    ref = [_reference(references, source, n) for n in names]
+    ref_n = np.array([r.f_norm if r else np.nan for r in ref])
+    return pd.DataFrame({
+        "event": event,
+        "source": source,
+        "rank": pd.array([pd.NA] * len(names), dtype="Int64"),
+        "f_hz": f * spin_rate_hz,
+        "f_norm": f,
+        "f_unc_hz": np.nan,
+        "amplitude": np.nan,
+        "spin_rate_hz": spin_rate_hz,
+        "mode": names,
+        "mode_f_norm": f,
+        "dev_from_mode_pct": 0.0,
+        "paper_f_hz": ref_n * spin_rate_hz,
+        "paper_f_norm": ref_n,
+        "dev_from_paper_pct": 100.0 * (f - ref_n) / ref_n,
+    })
+
+
+@dataclass(frozen=True)
+class PeakSource:
+    """One source's peaks for an event table: its name, peaks table and spin rate [Hz]."""
+
+    source: str
+    peaks: pd.DataFrame
+    spin_rate_hz: float
+
+
+def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, float],
+                references: Sequence[Reference] = (), *, n_peaks: int = 3, strategy: str = DEFAULT_STRATEGY,
+                tolerance: float = DEFAULT_TOLERANCE) -> pd.DataFrame:
+    """The comparison table of one event: each source's highest peaks, then the model's modes.
+
+    The model rows are evaluated at the first source's spin rate (the telemetry's).
+    """
+    if n_peaks < 1:
+        raise ValueError(f"n_peaks {n_peaks}: at least 1")
+    if not sources:
+        raise ValueError("an event table needs at least one source of peaks")
+    parts = [peak_rows(event, s.source, s.peaks, s.spin_rate_hz, modes, references, n_peaks,
+                       strategy=strategy, tolerance=tolerance) for s in sources]
+    parts.append(model_rows(event, modes, sources[0].spin_rate_hz, references))
+    return pd.concat(parts, ignore_index=True)

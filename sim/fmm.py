@@ -34,6 +34,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from spinsail.core.errors import InputError
+from spinsail.sim.mass import mass_properties
 
 MODE_NAMES = ("B0", "B1", "B2")
 
@@ -467,3 +468,19 @@ def _start_grid(free: list[str]) -> np.ndarray:
 def params_from_mass(mp, *, exact: bool = False) -> FmmParams:
     """FMM parameters of a :class:`sim.mass.MassProperties`; ``exact``: hinged-line flap inertia I3."""
     return FmmParams.from_inertia(mp.ix, mp.iz, mp.i1, mp.i2, ra_m=mp.ra_m, i3=mp.i3 if exact else None)
+
+
+def craft_modes(craft, *, exact: bool = False) -> Modes:
+    """FMM modes of a spacecraft config (:class:`spinsail.sim.config.Spacecraft`) from its mass model.
+
+    The one way the project turns a craft into B0, B1, B2; ``exact`` uses the hinged-line
+    flap inertia I3 instead of the paper's I2^2 / I1.
+    """
+    return modes(params_from_mass(mass_properties(craft), exact=exact))
+
+
+def mode_dict(m: Modes, where: str) -> dict[str, float]:
+    """{"B0": ..., "B1": ..., "B2": ...} [f / f_spin] of stable modes; an unstable craft is bad input."""
+    if not m.stable:
+        raise InputError(f"{where}: the FMM of this craft is unstable ({m.reason}); no modes to match against")
+    return dict(zip(MODE_NAMES, m.as_tuple(), strict=True))

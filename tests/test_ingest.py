@@ -50,7 +50,7 @@ def test_comma_csv_with_header_in_deg_per_s(tmp_path):
     np.testing.assert_array_equal(frame["t"], [0.0, 1.0, 2.0])
     np.testing.assert_allclose(frame["wx"], np.array([1.0, -1.0, 0.0]) * DEG, rtol=0, atol=0)
     np.testing.assert_allclose(frame["wz"], 15.0 * DEG)
-    assert meta["units"] == {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s"}
+    assert meta["columns"] == {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s"}
     assert meta["rows_read"] == 3 and meta["rows_kept"] == 3 and meta["rows_quarantined"] == 0
 
 
@@ -156,7 +156,7 @@ def test_toml_mapping_with_comment_lines_and_extra_channel(tmp_path):
     frame, meta = read_telemetry(tmp_path / "o.parquet")
     assert list(frame.columns) == ["t", "wx", "wy", "wz", "thruster_flag"]
     np.testing.assert_array_equal(frame["thruster_flag"], [0.0, 1.0])
-    assert meta["source"] == "surrogate" and meta["units"]["thruster_flag"] == "1"
+    assert meta["source"] == "surrogate" and meta["columns"]["thruster_flag"] == "1"
     assert result.rows_read == 2  # comment lines are not records
 
 

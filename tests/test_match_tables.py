@@ -2,42 +2,67 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
+import pytest
 
+from spinsail.pipeline.campaign import load_campaign
 from spinsail.pipeline.check import compare_tables
-from spinsail.pipeline.match import UNMATCHED, assign_modes
-from spinsail.pipeline.published import DEPLOYMENT, REORIENTATION
-from spinsail.pipeline.tables import TABLE_COLUMNS, fmm_rows, peak_rows, to_csv_text, to_markdown
+from spinsail.pipeline.match import UNMATCHED, assign_modes, model_rows, peak_rows
+from spinsail.pipeline.tables import TABLE_COLUMNS, to_csv_text, to_markdown
 
 PAPER_MODES = {"B0": 0.884, "B1": 1.50, "B2": 1.99}
+IKAROS = load_campaign(Path(__file__).resolve().parents[1] / "data" / "ikaros" / "campaign.toml")
+DEPLOYMENT, REORIENTATION = IKAROS.event("deployment"), IKAROS.event("reorientation")
+SPIN_HZ = {"deployment": 0.0417, "reorientation": 0.0247}  # the paper's spin rates (Table 4's corrected)
+
+
+def _published_peaks(event):
+    return [r for r in event.references if r.source != "fmm"]
 
 
 def test_published_table4_normalisation_is_the_corrected_one():
-    # physics.md section 4: the printed 0.198 etc. are a factor of ten off; f / f_spin must hold.
+    # The paper prints 0.198 etc., a factor of ten off; f / f_spin must hold for the campaign's values.
     for event in (DEPLOYMENT, REORIENTATION):
-        for p in event.peaks:
-            assert abs(p.f_hz / event.spin_rate_hz - p.f_norm) < 0.006, p
+        for r in _published_peaks(event):
+            assert abs(r.f_hz / SPIN_HZ[event.name] - r.f_norm) < 0.006, r
 
 
 def test_paper_flight_and_mpm_peaks_match_the_modes_the_paper_names():
     for event in (DEPLOYMENT, REORIENTATION):
-        f = np.array([p.f_norm for p in event.peaks])
-        labels, dev = assign_modes(f, PAPER_MODES)
-        assert list(labels) == [p.mode for p in event.peaks]
-        assert np.all(np.abs(dev) < 5.5)  # flight 1.58 vs B1 1.50 is the widest, 5.3 %
+        refs = _published_peaks(event)
+        a = assign_modes(np.array([r.f_norm for r in refs]), PAPER_MODES)
+        assert list(a.labels) == [r.mode for r in refs]
+        assert np.all(np.abs(a.deviation_pct) < 5.5)  # flight 1.58 vs B1 1.50 is the widest, 5.3 %
 
 
 def test_peak_far_from_every_mode_is_unmatched():
-    labels, dev = assign_modes(np.array([0.5, 1.2, 3.0]), PAPER_MODES, tolerance=0.05)
-    assert list(labels) == [UNMATCHED] * 3
-    assert np.isnan(dev).all()
+    a = assign_modes(np.array([0.5, 1.2, 3.0]), PAPER_MODES, tolerance=0.05)
+    assert list(a.labels) == [UNMATCHED] * 3
+    assert np.isnan(a.deviation_pct).all()
+    assert a.chosen == {"B0": None, "B1": None, "B2": None}
 
 
 def test_nearest_mode_wins_and_deviation_is_signed():
-    labels, dev = assign_modes(np.array([0.878, 1.58]), PAPER_MODES, tolerance=0.06)
-    assert list(labels) == ["B0", "B1"]
-    np.testing.assert_allclose(dev, [100 * (0.878 - 0.884) / 0.884, 100 * (1.58 - 1.5) / 1.5])
+    a = assign_modes(np.array([0.878, 1.58]), PAPER_MODES, tolerance=0.06)
+    assert list(a.labels) == ["B0", "B1"]
+    np.testing.assert_allclose(a.deviation_pct, [100 * (0.878 - 0.884) / 0.884, 100 * (1.58 - 1.5) / 1.5])
+
+
+def test_strategy_picks_the_closest_or_the_highest_of_the_peaks_of_one_mode():
+    # Two peaks near B1: a weak one right on it and a strong one 3 % away.
+    f = np.array([1.50, 1.545, 0.88])
+    amp = np.array([1e-5, 1e-3, 5e-4])
+    nearest = assign_modes(f, PAPER_MODES, amplitude=amp, strategy="nearest")
+    highest = assign_modes(f, PAPER_MODES, amplitude=amp, strategy="highest")
+    assert list(nearest.labels) == list(highest.labels) == ["B1", "B1", "B0"]
+    assert nearest.chosen == {"B0": 2, "B1": 0, "B2": None}
+    assert highest.chosen == {"B0": 2, "B1": 1, "B2": None}
+    assert highest.mode_f_norm(f)["B1"] == 1.545
+    with pytest.raises(ValueError, match="amplitude"):
+        assign_modes(f, PAPER_MODES, strategy="highest")
 
 
 def _peaks(f_hz, spin):
@@ -48,9 +73,11 @@ def _peaks(f_hz, spin):
 
 
 def _table4(f_hz):
-    spin = REORIENTATION.spin_rate_hz
-    rows = peak_rows("reorientation", "surrogate", _peaks(f_hz, spin), spin, PAPER_MODES, REORIENTATION, 2)
-    return pd.concat([rows, fmm_rows("reorientation", PAPER_MODES, spin, PAPER_MODES)], ignore_index=True)
+    spin = SPIN_HZ["reorientation"]
+    rows = peak_rows("reorientation", "surrogate", _peaks(f_hz, spin), spin, PAPER_MODES,
+                     REORIENTATION.references, 2)
+    return pd.concat([rows, model_rows("reorientation", PAPER_MODES, spin, REORIENTATION.references)],
+                     ignore_index=True)
 
 
 def test_table_rows_compare_with_the_papers_peak_of_the_same_mode():
@@ -61,8 +88,9 @@ def test_table_rows_compare_with_the_papers_peak_of_the_same_mode():
     np.testing.assert_allclose(first["dev_from_paper_pct"], 100 * (0.0490 - 0.0488) / 0.0488)
     assert len(table) == 2 + 3  # two peaks asked for, three FMM modes
     # an MPM run whose highest peak is B2 is compared with the paper's MPM B2 (its second peak)
-    spin = REORIENTATION.spin_rate_hz
-    mpm = peak_rows("reorientation", "mpm", _peaks([0.0490, 0.0372], spin), spin, PAPER_MODES, REORIENTATION, 2)
+    spin = SPIN_HZ["reorientation"]
+    mpm = peak_rows("reorientation", "mpm", _peaks([0.0490, 0.0372], spin), spin, PAPER_MODES,
+                    REORIENTATION.references, 2)
     assert list(mpm["mode"]) == ["B2", "B1"] and list(mpm["paper_f_hz"]) == [0.0469, 0.0371]
     md = to_markdown(table, "Table 4 (SURROGATE telemetry)")
     assert md.startswith("Table 4 (SURROGATE telemetry)") and "| f_hz [Hz] |" in md

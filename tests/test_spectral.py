@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.pipeline import modal, peaks, spectrum, windows
 from spinsail.pipeline.cli import main
-from spinsail.pipeline.products import read_spectrum, read_window
+from spinsail.pipeline.stages import read_spectrum, read_window
 
 DT = 1.0
 N = 8000
@@ -329,7 +329,7 @@ def test_cli_chain_writes_declared_schemas_with_units(telemetry, tmp_path):
     r = run("peaks", tmp_path / "s.parquet", "--modal", tmp_path / "w.parquet", "--json", "--out", tmp_path / "p.csv")
     assert r.exit_code == 0, r.output
     doc = json.loads(r.output)
-    assert doc["units"]["f_hz"] == "Hz" and doc["units"]["amplitude"] == "rad/s"
+    assert doc["columns"]["f_hz"] == "Hz" and doc["columns"]["amplitude"] == "rad/s"
     top = doc["peaks"][0]
     assert abs(top["f_hz"] - MODES[0][0]) < 0.1 / 5000.0
     assert top["f_norm"] == pytest.approx(top["f_hz"] / doc["spin_rate_hz"])

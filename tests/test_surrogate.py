@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline.cli import main
-from spinsail.pipeline.products import read_window
+from spinsail.pipeline.stages import read_window
 from spinsail.sim import surrogate
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ikaros"

@@ -71,6 +71,7 @@ _STAGES = [
     ("spinsail.pipeline.cli.report_cmd", "report"),
     ("spinsail.pipeline.cli.check_cmd", "check"),
     ("spinsail.pipeline.cli.sweep_cmd", "sweep"),
+    ("spinsail.pipeline.cli.validate_cmd", "validate"),
 ]
 for _module, _name in _STAGES:
     main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))

@@ -11,7 +11,7 @@ from spinsail.core.atomic import write_text
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
-from spinsail.pipeline.products import json_safe
+from spinsail.core.products import json_safe
 
 
 @click.group()
@@ -24,9 +24,7 @@ def events() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the catalogue as JSON.")
 def list_events(catalogue: Path, as_json: bool) -> None:
     """Print the events of CATALOGUE (TOML) [default: data/ikaros/events.toml]."""
-    if not catalogue.is_file():
-        raise InputError(f"{catalogue}: no such event catalogue")
-    items = ev.parse_catalogue(catalogue.read_text(encoding="utf-8"), str(catalogue))
+    items = ev.load_catalogue(catalogue)
     if as_json:
         click.echo(json.dumps([e.__dict__ for e in items], indent=2))
         return

@@ -5,17 +5,14 @@ Normalised frequencies are multiples of the spin rate (f / f_spin, dimensionless
 
 from __future__ import annotations
 
-import csv
-import io
 import json
 import math
 from pathlib import Path
 
 import click
-import numpy as np
 
-from spinsail.core.atomic import atomic_path, write_text
 from spinsail.core.errors import InputError
+from spinsail.pipeline import figures, fmmtables
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.sim import fmm as model
 from spinsail.sim.config import load_config
@@ -107,42 +104,6 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
         click.echo(line)
 
 
-def _table2_rows(fit: model.Table2Fit) -> list[dict]:
-    rows = []
-    for i, q in enumerate(fit.i2_over_i1):
-        for j, name in enumerate(model.MODE_NAMES):
-            rows.append({"i2_over_i1": q, "mode": name, "printed_over_fspin": fit.printed_text[i][j],
-                         "reproduced_over_fspin": fit.reproduced[i][j], "rel_err": fit.rel_err[i][j],
-                         "within_printed_digits": fit.within_printed_digits[i][j],
-                         "nsc": fit.nsc, "i1_over_ix": fit.i1_over_ix})
-    return rows
-
-
-def _table2_markdown(fit: model.Table2Fit) -> str:
-    lines = ["# Table 2 reproduced by the FMM", "",
-             "Paper (Mori et al.), Table 2, against the FMM (sim/fmm.py) with one pair of body-inertia",
-             f"ratios fitted to all twelve entries (least squares of relative errors): "
-             f"Nsc = Iz/Ix = {fit.nsc:.6g}, I1/Ix = {fit.i1_over_ix:.6g}.",
-             f"Worst relative error {fit.worst_rel_err:.3g}; every entry matches its printed digits: "
-             f"{'yes' if fit.all_within_printed_digits else 'NO'}. Frequencies in units of the spin rate (f / f_spin).",
-             "", "| I2/I1 | mode | printed | FMM | rel. error | matches printed digits |",
-             "|---|---|---|---|---|---|"]
-    for r in _table2_rows(fit):
-        lines.append(f"| {r['i2_over_i1']:g} | {r['mode']} | {r['printed_over_fspin']} | "
-                     f"{r['reproduced_over_fspin']:.5g} | {r['rel_err']:+.2e} | "
-                     f"{'yes' if r['within_printed_digits'] else 'NO'} |")
-    return "\n".join(lines) + "\n"
-
-
-def _csv_text(rows: list[dict]) -> str:
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
-
-
 @fmm.command("table2")
 @click.option("--out-dir", type=click.Path(path_type=Path), default=DEFAULT_TABLE_DIR, show_default=True,
               help="Folder for table2_fmm.csv and table2_fmm.md.")
@@ -150,9 +111,8 @@ def _csv_text(rows: list[dict]) -> str:
 def table2_cmd(out_dir, as_json) -> None:
     """Fit one (Nsc, I1/Ix) pair to the paper's Table 2; exit 1 if an entry misses its printed digits."""
     fit = model.fit_table2()
-    rows = _table2_rows(fit)
-    write_text(out_dir / "table2_fmm.csv", _csv_text(rows))
-    write_text(out_dir / "table2_fmm.md", _table2_markdown(fit))
+    rows = fmmtables.table2_rows(fit)
+    fmmtables.write_table2(fit, out_dir)
     if as_json:
         click.echo(json.dumps({"nsc": fit.nsc, "i1_over_ix": fit.i1_over_ix, "worst_rel_err": fit.worst_rel_err,
                                "all_within_printed_digits": fit.all_within_printed_digits, "entries": rows},
@@ -203,49 +163,12 @@ def sweep_cmd(config, nsc, i1_ix, points, spin_hz, csv_path, png_path) -> None:
     nsc, i1_ix, source = _body_ratios(config, nsc, i1_ix)
     if spin_hz is not None and not (math.isfinite(spin_hz) and spin_hz > 0):
         raise InputError(f"--spin-hz: must be > 0 Hz; got {spin_hz!r}")
-    qs = np.linspace(0.0, 1.0, points + 2)[1:-1]
-    rows = []
-    for q in qs:
-        m = model.modes(model.FmmParams(float(q), nsc, i1_ix))
-        row = {"i2_over_i1": float(q), "nsc": nsc, "i1_over_ix": i1_ix, "stable": m.stable,
-               "b0_over_fspin": m.b0, "b1_over_fspin": m.b1, "b2_over_fspin": m.b2}
-        if spin_hz is not None:
-            f = model.mode_frequencies_hz(m, spin_hz) or (None, None, None)
-            row.update({"b0_hz": f[0], "b1_hz": f[1], "b2_hz": f[2]})
-        rows.append(row)
-    text = _csv_text([{k: ("" if v is None else v) for k, v in r.items()} for r in rows])
-    write_text(csv_path, text)
-    _mode_diagram(rows, nsc, i1_ix, source, png_path)
+    rows = fmmtables.mode_sweep(nsc, i1_ix, points, spin_hz)
+    fmmtables.write_mode_sweep(rows, csv_path)
+    figures.save(figures.mode_diagram(rows, nsc, i1_ix, source, model.TABLE2_PRINTED), png_path, dpi=120)
     n_unstable = sum(not r["stable"] for r in rows)
     click.echo(f"Nsc = {nsc:.6g}, I1/Ix = {i1_ix:.6g} ({source}): {points} values of I2/I1, "
                f"{n_unstable} unstable; wrote {csv_path}, {png_path}")
-
-
-def _mode_diagram(rows, nsc, i1_ix, source, png_path: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    q = np.array([r["i2_over_i1"] for r in rows])
-    fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
-    for key, label in (("b0_over_fspin", "B0 (nutation)"), ("b1_over_fspin", "B1"), ("b2_over_fspin", "B2")):
-        y = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
-        ax.plot(q, y, label=label)
-    for qs, row in model.TABLE2_PRINTED:
-        ax.plot([float(qs)] * 3, [float(v) for v in row], "kx", ms=6)
-    ax.plot([], [], "kx", label="paper, Table 2")
-    ax.set_yscale("log")
-    ax.set_xlim(0.0, 1.0)
-    ax.set_xlabel("I2 / I1 (dimensionless)")
-    ax.set_ylabel("mode frequency / spin rate, f / f_spin (dimensionless)")
-    ax.set_title(f"FMM modes, Nsc = {nsc:.4g}, I1/Ix = {i1_ix:.4g} ({source})", fontsize=10)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend()
-    fig.tight_layout()
-    with atomic_path(png_path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
 
 
 @fmm.command("invert")

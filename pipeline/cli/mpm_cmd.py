@@ -18,9 +18,7 @@ from spinsail.sim.config import load_config
 from spinsail.sim.mpm import checks, peakmatch
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
-from spinsail.sim.mpm.run import hold_interval
-from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, describe, prepare, run_to_files
-from spinsail.sim.mpm.thrusters import describe_firing, load_firing, make_external
+from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare_forced, run_to_files
 from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
@@ -54,16 +52,10 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
-    p = prepare(config, sc)
-    firing = load_firing(scenario_name, scenarios_path)
-    hold = hold_interval(p.dt_s, p.steps_per_sample)
-    plume = firing.plume and not no_plume
-    external = (make_external(p.craft, p.mesh.triangles, p.model.n_particles, firing, hold, plume=plume)
-                if firing.pulses else None)
-    forcing = (f"thruster firing [firing.{scenario_name}], plume {'on' if plume else 'off'}" if firing.pulses
-               else "none")
+    forced = prepare_forced(config, sc, scenarios_path, plume=not no_plume)
+    p = forced.prepared
     if not as_json:
-        for line in describe(p) + describe_firing(firing, p.craft, plume, hold):
+        for line in forced.header:
             click.echo(line)
     start_wall = time.perf_counter()
     bar = tqdm(total=sc.duration_s, unit="sim s", disable=no_progress or as_json, dynamic_ncols=True,
@@ -83,7 +75,7 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
     previous = signal.signal(signal.SIGINT, on_sigint)
     try:
         run_to_files(p, out, resume=resume, on_sample=on_sample, should_stop=lambda: stop["flag"],
-                     external=external, forcing=forcing)
+                     external=forced.external, forcing=forced.forcing)
     except RunInterrupted as exc:
         bar.close()
         click.echo(f"spinsail mpm: {exc}", err=True)

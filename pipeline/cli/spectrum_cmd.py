@@ -3,32 +3,12 @@
 from __future__ import annotations
 
 import json
-import math
-from dataclasses import asdict
 from pathlib import Path
 
 import click
-import numpy as np
-import pandas as pd
-import pyarrow as pa
 
-from spinsail.core.errors import InputError
 from spinsail.pipeline import spectrum as sp
-from spinsail.pipeline.products import SPECTRUM_COLUMNS, json_safe, read_window, write_product
-
-AXES = ("wx", "wy")
-
-
-def spectrum_columns(method: str) -> dict:
-    cols = dict(SPECTRUM_COLUMNS)
-    for axis in AXES:
-        if method == "fft":
-            cols[f"amp_{axis}"] = (pa.float64(), "rad/s")  # amplitude spectrum: a steady sinusoid's amplitude
-            cols[f"phase_{axis}"] = (pa.float64(), "rad")  # time origin at the window's first sample
-        else:
-            cols[f"psd_{axis}"] = (pa.float64(), "(rad/s)^2/Hz")
-    return cols
-
+from spinsail.pipeline import stages
 
 @click.command()
 @click.argument("window_file", metavar="WINDOW", type=click.Path(path_type=Path))
@@ -48,57 +28,14 @@ def spectrum_columns(method: str) -> dict:
 @click.option("--json", "as_json", is_flag=True, help="Print the spectrum's metadata as JSON.")
 def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spin_hz, as_json) -> None:
     """Spectrum of wx and wy in WINDOW (a file from spinsail window): frequency in Hz and in units of the spin rate."""
-    frame, wmeta = read_window(window_file)
-    if spin_hz is not None:
-        if not spin_hz > 0:
-            raise InputError(f"--spin-hz {spin_hz:g}: give a positive spin rate in Hz")
-        spin, spin_from = float(spin_hz), "option --spin-hz"
-    else:
-        spin, spin_from = wmeta.get("spin_rate_hz"), "window (mean wz)"
-        if spin is None or not math.isfinite(spin) or spin <= 0:
-            residual = (wmeta.get("spin") or {}).get("residual_rad_s")
-            raise InputError(
-                f"{window_file}: no spin to normalise by (the window's mean wz is indistinguishable from zero, "
-                f"residual {residual:.3g} rad/s); give the spin rate with --spin-hz [Hz]"
-            )
-    dt = float(wmeta["sample_period_s"])
-    duration = float(wmeta["duration_s"])
-    if method == "fft":
-        sp.check_resolution(duration, resolution_hz, taper, f"window {window_file}")
-        data: dict[str, np.ndarray] = {}
-        for axis in AXES:
-            f, spec, info = sp.amplitude_spectrum(frame[axis].to_numpy(), dt, taper, pad)
-            data[f"amp_{axis}"] = np.abs(spec)
-            data[f"phase_{axis}"] = np.angle(spec)
-    else:
-        seg = segment_s if segment_s is not None else sp.DEFAULT_WELCH_SEGMENT_FRACTION * duration
-        sp.check_resolution(seg, resolution_hz, taper, f"Welch segment of window {window_file}")
-        data = {}
-        for axis in AXES:
-            f, psd, info = sp.welch_psd(frame[axis].to_numpy(), dt, seg, taper)
-            data[f"psd_{axis}"] = psd
-    table = pd.DataFrame({"f_hz": f, "f_norm": f / spin, **data})
     out = out or Path("outputs/spectra") / Path(window_file).name
-    meta = json_safe({
-        "product": "spectrum",
-        "source": wmeta["source"],
-        "spacecraft": wmeta.get("spacecraft"),
-        "notes": wmeta.get("notes"),
-        "window_file": str(window_file),
-        "window": {k: wmeta.get(k) for k in ("telemetry", "raw_file", "event", "start_s", "duration_s",
-                                               "n_samples", "interpolated", "n_interpolated")},
-        "axis": wmeta.get("axis", "wx"),
-        "spin_rate_hz": spin,
-        "spin_from": spin_from,
-        "pad": pad if method == "fft" else None,
-        **asdict(info),
-        "units": {"spin_rate_hz": "Hz", "resolution_hz": "Hz", "bin_hz": "Hz", "duration_s": "s",
-                  "segment_s": "s", "noise_spread_s": "s"},
-    })
-    write_product(table, meta, out, spectrum_columns(method))
+    params = stages.SpectrumParams(method, taper, pad, segment_s, resolution_hz, spin_hz)
+    table, meta = stages.take_spectrum(window_file, out, params)
+    f, spin = table["f_hz"].to_numpy(), meta["spin_rate_hz"]
     if as_json:
         click.echo(json.dumps(meta, indent=2, sort_keys=True))
         return
-    label = " [SURROGATE]" if wmeta["source"] == "surrogate" else ""
-    click.echo(f"spectrum{label} ({method}, {taper}): {table.shape[0]} bins of {info.bin_hz:.4g} Hz up to {f[-1]:.4g} Hz, "
-               f"resolution 1/T = {info.resolution_hz:.4g} Hz, spin {spin:.6g} Hz from {spin_from}\n  -> {out}")
+    label = " [SURROGATE]" if meta["source"] == "surrogate" else ""
+    click.echo(f"spectrum{label} ({method}, {taper}): {table.shape[0]} bins of {meta['bin_hz']:.4g} Hz up to "
+               f"{f[-1]:.4g} Hz, resolution 1/T = {meta['resolution_hz']:.4g} Hz, spin {spin:.6g} Hz from "
+               f"{meta['spin_from']}\n  -> {out}")

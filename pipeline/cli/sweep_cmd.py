@@ -15,6 +15,7 @@ from tqdm import tqdm
 
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
+from spinsail.pipeline import figures
 from spinsail.pipeline import sweep as sw
 
 # Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
@@ -164,40 +165,5 @@ def plot(sweep_file, out, figure) -> None:
         raise InputError(f"{out}: no finished runs of sweep {s.name}{_stale_note(s, out)}; "
                          f"run `spinsail sweep {sweep_file}` first")
     figure = figure or Path("outputs") / "figures" / f"sweep_{s.name}.png"
-    sweep_figure(frame, [p.key for p in s.parameters], s.name, figure)
+    figures.save(figures.sweep_modes(frame, [p.key for p in s.parameters], s.name, sw.MODE_NAMES), figure, dpi=120)
     click.echo(f"wrote {figure}")
-
-
-def sweep_figure(frame, keys: list[str], name: str, dest: Path) -> None:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from spinsail.core.atomic import atomic_path
-
-    done = frame[frame["status"] == "done"]
-    fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4.2), squeeze=False)
-    colors = {"b0": "C0", "b1": "C1", "b2": "C2"}
-    for ax, key in zip(axes[0], keys):
-        others = [k for k in keys if k != key]
-        groups = done.groupby(others, dropna=False) if others else [((), done)]
-        for _, g in groups:
-            g = g.sort_values(key)
-            for m in sw.MODE_NAMES:
-                if f"fmm_{m}" in g and g[f"fmm_{m}"].notna().any():
-                    ax.plot(g[key], g[f"fmm_{m}"], "-", color=colors[m], lw=1.2, alpha=0.8)
-                if f"mpm_{m}" in g and g[f"mpm_{m}"].notna().any():
-                    ax.plot(g[key], g[f"mpm_{m}"], "o", color=colors[m], ms=5)
-        for m in sw.MODE_NAMES:
-            ax.plot([], [], "-o", color=colors[m], label=f"{m.upper()}: MPM peak (o), FMM (line)")
-        ax.set_xlabel(key)
-        ax.set_ylabel("peak frequency / spin rate [1]")
-        ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    failed = int((frame["status"] != "done").sum())
-    fig.suptitle(f"sweep {name}: {len(done)} runs" + (f" ({failed} failed, not shown)" if failed else ""))
-    fig.tight_layout()
-    with atomic_path(dest) as tmp:
-        fig.savefig(tmp, format="png", dpi=120)
-    plt.close(fig)

@@ -3,18 +3,13 @@
 from __future__ import annotations
 
 import json
-import math
-from dataclasses import asdict
 from pathlib import Path
 
 import click
-import pandas as pd
 
-from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
-from spinsail.pipeline import windows
-from spinsail.pipeline.products import WINDOW_COLUMNS, json_safe, write_product
+from spinsail.pipeline import stages, windows
 
 DEFAULT_CATALOGUE = Path("data/ikaros/events.toml")
 
@@ -43,73 +38,21 @@ def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max
     Short gaps are filled by linear interpolation and flagged; the spin rate (mean
     wz [Hz]) and its drift [Hz/s] are estimated; the trend is removed from wx, wy, wz.
     """
-    frame, meta = read_telemetry(telemetry)
-    period = float(meta["sample_period_s"])
-    if not math.isfinite(period) or period <= 0:
-        raise InputError(f"{telemetry}: no sample period in its metadata; re-run spinsail ingest")
-    event_meta = None
-    axis = "wx"
+    event = None
     if event_name:
-        events = ev.parse_catalogue(_read_text(catalogue), str(catalogue))
-        event = ev.find_event(events, event_name, str(catalogue))
-        raw = meta.get("raw_file")
-        if event.telemetry and raw and Path(event.telemetry).name != Path(raw).name:
-            raise InputError(f"{catalogue}: event {event.name!r} belongs to {event.telemetry}, but {telemetry} "
-                             f"was ingested from {raw}; give the matching telemetry")
-        t_event = event.time_s(meta.get("epoch_utc"))
-        if start_s is None:
-            start_s = t_event + event.window_start_s
-        if duration_s is None:
-            duration_s = event.window_duration_s
-        axis = event.axis
-        event_meta = {"name": event.name, "kind": event.kind, "t_s": t_event, "utc": event.utc,
-                      "catalogue": str(catalogue)}
-    if start_s is None or duration_s is None:
+        event = ev.find_event(ev.load_catalogue(catalogue), event_name, str(catalogue))
+    elif start_s is None or duration_s is None:
         raise InputError("give --event NAME (from the catalogue) or both --start and --duration [s]")
-    t = frame["t"].to_numpy()
-    w = windows.make_window(t, frame["wx"].to_numpy(), frame["wy"].to_numpy(), frame["wz"].to_numpy(),
-                            start_s, duration_s, period, max_gap_s, max_missing, detrend_degree)
     out = out or Path("outputs/windows") / f"{event_name or f'window_{start_s:g}s'}.parquet"
-    table = pd.DataFrame({"t": w.t, **w.rates, "interpolated": w.interpolated})
-    wmeta = json_safe({
-        "product": "window",
-        "source": meta["source"],
-        "spacecraft": meta["spacecraft"],
-        "notes": "SURROGATE telemetry, not flight data" if meta["source"] == "surrogate" else meta.get("notes"),
-        "telemetry": str(telemetry),
-        "raw_file": meta.get("raw_file"),
-        "epoch_utc": meta.get("epoch_utc"),
-        "event": event_meta,
-        "axis": axis,
-        "start_s": float(w.t[0]),
-        "duration_s": float(w.t.size * period),
-        "sample_period_s": period,
-        "n_samples": int(w.t.size),
-        "n_interpolated": int(w.interpolated.sum()),
-        "interpolated": bool(w.interpolated.any()),
-        "gaps_filled_s": w.gaps_filled,
-        "max_gap_s": max_gap_s,
-        "max_missing": max_missing,
-        "spin": asdict(w.spin),
-        "spin_rate_hz": w.spin.rate_hz,
-        "detrend_degree": detrend_degree,
-        "trend": w.trend,
-        "trend_t_mid_s": w.t_mid_s,
-        "units": {"spin_rate_hz": "Hz", "spin.drift_hz_per_s": "Hz/s", "start_s": "s", "duration_s": "s",
-                  "trend": "rad/s per s^k (powers of t - trend_t_mid_s)"},
-    })
-    write_product(table, wmeta, out, WINDOW_COLUMNS)
+    _, wmeta, w = stages.cut_window(telemetry, out, event=event, start_s=start_s, duration_s=duration_s,
+                                    max_gap_s=max_gap_s, max_missing=max_missing, detrend_degree=detrend_degree,
+                                    catalogue=str(catalogue) if event else None)
+    period = wmeta["sample_period_s"]
     if as_json:
         click.echo(json.dumps(wmeta, indent=2, sort_keys=True))
         return
     spin = (f"spin {w.spin.rate_hz:.6g} Hz ± {w.spin.rate_unc_hz:.2g} Hz, drift {w.spin.drift_hz_per_s:.3g} Hz/s"
             if w.spin.present else "no spin (mean wz indistinguishable from zero)")
-    label = " [SURROGATE]" if meta["source"] == "surrogate" else ""
+    label = " [SURROGATE]" if wmeta["source"] == "surrogate" else ""
     click.echo(f"window{label} [{w.t[0]:g}, {w.t[0] + w.t.size * period:g}) s: {w.t.size} samples at {period:g} s, "
                f"{int(w.interpolated.sum())} filled across {len(w.gaps_filled)} gap(s); {spin}\n  -> {out}")
-
-
-def _read_text(path: Path) -> str:
-    if not Path(path).is_file():
-        raise InputError(f"{path}: no such event catalogue; give --catalogue or --start/--duration")
-    return Path(path).read_text(encoding="utf-8")

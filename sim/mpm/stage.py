@@ -243,3 +243,33 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
     _write_telemetry(out, p, rec, forcing)
     paths["checkpoint"].unlink(missing_ok=True)
     return out
+
+
+@dataclass
+class ForcedRun:
+    """A prepared run with its thruster forcing: what `spinsail mpm run` and a campaign integrate."""
+
+    prepared: Prepared
+    external: Callable | None  # the force callback of the scenario's firing, or None
+    forcing: str  # in words, recorded with the run
+    header: list[str]  # what the run is, for people (mesh, step, span, firing)
+
+
+def prepare_forced(config_path: str | Path, scenario: Scenario, scenarios_path: str | Path,
+                   *, plume: bool = True) -> ForcedRun:
+    """Prepare ``scenario`` for the craft in ``config_path`` with its ``[firing.NAME]`` (if any).
+
+    ``plume`` False applies the firing's reaction only (no plume on sail or body).
+    """
+    from spinsail.sim.mpm.run import hold_interval
+    from spinsail.sim.mpm.thrusters import describe_firing, load_firing, make_external
+
+    p = prepare(config_path, scenario)
+    firing = load_firing(scenario.name, scenarios_path)
+    hold = hold_interval(p.dt_s, p.steps_per_sample)
+    with_plume = firing.plume and plume
+    external = (make_external(p.craft, p.mesh.triangles, p.model.n_particles, firing, hold, plume=with_plume)
+                if firing.pulses else None)
+    forcing = (f"thruster firing [firing.{scenario.name}], plume {'on' if with_plume else 'off'}"
+               if firing.pulses else "none")
+    return ForcedRun(p, external, forcing, describe(p) + describe_firing(firing, p.craft, with_plume, hold))

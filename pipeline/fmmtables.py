@@ -1,0 +1,81 @@
+"""FMM products: the reproduction of a published mode table (the paper's Table 2) and mode sweeps.
+
+Both are CSV (for machines, every float written exactly) and, for the table, Markdown.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+
+from spinsail.core.atomic import write_text
+from spinsail.sim import fmm as model
+
+
+def table2_rows(fit: model.Table2Fit) -> list[dict]:
+    """One row per (I2/I1, mode) of a Table 2 fit: printed [f/f_spin], reproduced, relative error."""
+    rows = []
+    for i, q in enumerate(fit.i2_over_i1):
+        for j, name in enumerate(model.MODE_NAMES):
+            rows.append({"i2_over_i1": q, "mode": name, "printed_over_fspin": fit.printed_text[i][j],
+                         "reproduced_over_fspin": fit.reproduced[i][j], "rel_err": fit.rel_err[i][j],
+                         "within_printed_digits": fit.within_printed_digits[i][j],
+                         "nsc": fit.nsc, "i1_over_ix": fit.i1_over_ix})
+    return rows
+
+
+def table2_markdown(fit: model.Table2Fit, citation: str = "the paper") -> str:
+    lines = ["# Table 2 reproduced by the FMM", "",
+             f"{citation}, Table 2, against the FMM with one pair of body-inertia",
+             f"ratios fitted to all twelve entries (least squares of relative errors): "
+             f"Nsc = Iz/Ix = {fit.nsc:.6g}, I1/Ix = {fit.i1_over_ix:.6g}.",
+             f"Worst relative error {fit.worst_rel_err:.3g}; every entry matches its printed digits: "
+             f"{'yes' if fit.all_within_printed_digits else 'NO'}. Frequencies in units of the spin rate (f / f_spin).",
+             "", "| I2/I1 | mode | printed | FMM | rel. error | matches printed digits |",
+             "|---|---|---|---|---|---|"]
+    for r in table2_rows(fit):
+        lines.append(f"| {r['i2_over_i1']:g} | {r['mode']} | {r['printed_over_fspin']} | "
+                     f"{r['reproduced_over_fspin']:.5g} | {r['rel_err']:+.2e} | "
+                     f"{'yes' if r['within_printed_digits'] else 'NO'} |")
+    return "\n".join(lines) + "\n"
+
+
+def csv_text(rows: Sequence[dict]) -> str:
+    """Rows as CSV, floats written with repr (exact round trip)."""
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
+    w.writeheader()
+    for r in rows:
+        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
+    return buf.getvalue()
+
+
+def write_table2(fit: model.Table2Fit, out_dir: Path, citation: str = "the paper") -> tuple[Path, Path]:
+    """Write ``table2_fmm.csv`` and ``table2_fmm.md`` into ``out_dir``."""
+    csv_path, md_path = Path(out_dir) / "table2_fmm.csv", Path(out_dir) / "table2_fmm.md"
+    write_text(csv_path, csv_text(table2_rows(fit)))
+    write_text(md_path, table2_markdown(fit, citation))
+    return csv_path, md_path
+
+
+def mode_sweep(nsc: float, i1_over_ix: float, points: int, spin_hz: float | None = None) -> list[dict]:
+    """B0, B1, B2 [f / f_spin] (and [Hz] at ``spin_hz``) at ``points`` values of I2/I1 inside (0, 1)."""
+    rows = []
+    for q in np.linspace(0.0, 1.0, points + 2)[1:-1]:
+        m = model.modes(model.FmmParams(float(q), nsc, i1_over_ix))
+        row = {"i2_over_i1": float(q), "nsc": nsc, "i1_over_ix": i1_over_ix, "stable": m.stable,
+               "b0_over_fspin": m.b0, "b1_over_fspin": m.b1, "b2_over_fspin": m.b2}
+        if spin_hz is not None:
+            f = model.mode_frequencies_hz(m, spin_hz) or (None, None, None)
+            row.update({"b0_hz": f[0], "b1_hz": f[1], "b2_hz": f[2]})
+        rows.append(row)
+    return rows
+
+
+def write_mode_sweep(rows: Sequence[dict], csv_path: Path) -> Path:
+    write_text(csv_path, csv_text([{k: ("" if v is None else v) for k, v in r.items()} for r in rows]))
+    return Path(csv_path)

@@ -1,0 +1,380 @@
+"""The analysis stages as library functions: window -> spectrum -> peaks.
+
+Each stage has an in-memory form (``*_product``: frames and metadata in, a frame and
+its metadata out) and a file form (``cut_window``, ``take_spectrum``,
+``pick_peaks``: paths in, the product written, the same result returned). The CLI,
+the campaign runner and the sweep workers all call these, so a window, a spectrum or
+a peaks table means the same thing wherever it is made.
+
+Products and their readers:
+
+- window (Parquet, :data:`spinsail.core.schemas.WINDOW_COLUMNS`): :func:`read_window`;
+- spectrum (Parquet, :func:`spinsail.core.schemas.spectrum_columns`): :func:`read_spectrum`;
+- peaks (JSON, or CSV for people; columns :data:`spinsail.core.schemas.PEAK_COLUMNS`):
+  :func:`write_peaks`, :func:`read_peaks`.
+"""
+
+from __future__ import annotations
+
+import io
+import json
+import math
+import os
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from spinsail.core.atomic import write_text
+from spinsail.core.errors import InputError
+from spinsail.core.products import json_safe, read_product, write_parquet
+from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.pipeline import modal, windows
+from spinsail.pipeline import peaks as pk
+from spinsail.pipeline import spectrum as sp
+from spinsail.pipeline.events import Event
+
+DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
+
+
+# ---- window ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class WindowParams:
+    """How a window is cut: span [s since the telemetry epoch] and gap handling."""
+
+    start_s: float
+    duration_s: float
+    max_gap_s: float = windows.DEFAULT_MAX_GAP_S
+    max_missing: float = windows.DEFAULT_MAX_MISSING
+    detrend_degree: int = windows.DEFAULT_DETREND_DEGREE
+
+
+def event_span(event: Event, meta: dict[str, Any]) -> tuple[float, float, dict[str, Any]]:
+    """(start [s], duration [s], event metadata) of ``event``'s window in telemetry with ``meta``."""
+    t_event = event.time_s(meta.get("epoch_utc"))
+    return t_event + event.window_start_s, event.window_duration_s, {
+        "name": event.name, "kind": event.kind, "t_s": t_event, "utc": event.utc}
+
+
+def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowParams, *, axis: str = "wx",
+                   event: dict[str, Any] | None = None, telemetry: str | None = None
+                   ) -> tuple[pd.DataFrame, dict[str, Any], windows.Window]:
+    """Cut a window from canonical telemetry (frame, metadata): (window frame, its metadata, the window).
+
+    Short gaps are filled by linear interpolation and flagged; the spin rate (mean wz [Hz])
+    and its drift [Hz/s] are estimated; the trend is removed from wx, wy, wz.
+    """
+    period = float(meta["sample_period_s"]) if meta.get("sample_period_s") is not None else math.nan
+    if not math.isfinite(period) or period <= 0:
+        raise InputError(f"{telemetry or 'telemetry'}: no sample period in its metadata; re-run spinsail ingest")
+    w = windows.make_window(frame["t"].to_numpy(), frame["wx"].to_numpy(), frame["wy"].to_numpy(),
+                            frame["wz"].to_numpy(), params.start_s, params.duration_s, period, params.max_gap_s,
+                            params.max_missing, params.detrend_degree)
+    table = pd.DataFrame({"t": w.t, **w.rates, "interpolated": w.interpolated})
+    wmeta = json_safe({
+        "product": "window",
+        "source": meta["source"],
+        "spacecraft": meta.get("spacecraft"),
+        "notes": "SURROGATE telemetry, not flight data" if meta["source"] == "surrogate" else meta.get("notes"),
+        "telemetry": telemetry,
+        "raw_file": meta.get("raw_file"),
+        "epoch_utc": meta.get("epoch_utc"),
+        "event": event,
+        "axis": axis,
+        "start_s": float(w.t[0]),
+        "duration_s": float(w.t.size * period),
+        "sample_period_s": period,
+        "n_samples": int(w.t.size),
+        "n_interpolated": int(w.interpolated.sum()),
+        "interpolated": bool(w.interpolated.any()),
+        "gaps_filled_s": w.gaps_filled,
+        "max_gap_s": params.max_gap_s,
+        "max_missing": params.max_missing,
+        "spin": asdict(w.spin),
+        "spin_rate_hz": w.spin.rate_hz,
+        "detrend_degree": params.detrend_degree,
+        "trend": w.trend,
+        "trend_t_mid_s": w.t_mid_s,
+        "units": {"spin_rate_hz": "Hz", "spin.drift_hz_per_s": "Hz/s", "start_s": "s", "duration_s": "s",
+                  "trend": "rad/s per s^k (powers of t - trend_t_mid_s)"},
+    })
+    return table, wmeta, w
+
+
+def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: Event | None = None,
+               start_s: float | None = None, duration_s: float | None = None,
+               max_gap_s: float = windows.DEFAULT_MAX_GAP_S, max_missing: float = windows.DEFAULT_MAX_MISSING,
+               detrend_degree: int = windows.DEFAULT_DETREND_DEGREE, catalogue: str | None = None
+               ) -> tuple[pd.DataFrame, dict[str, Any], windows.Window]:
+    """Cut a window from a canonical telemetry file and write it to ``out`` (Parquet).
+
+    Parameters
+    ----------
+    telemetry : canonical telemetry file (t [s], rates [rad/s]).
+    out : window file to write.
+    event : the event whose time and window are used; ``start_s`` / ``duration_s`` [s] override them.
+    start_s, duration_s : window span [s since the telemetry epoch], when there is no event.
+    catalogue : where the event came from, recorded in the metadata.
+    """
+    frame, meta = read_telemetry(telemetry)
+    event_meta, axis = None, "wx"
+    if event is not None:
+        raw = meta.get("raw_file")
+        if event.telemetry and raw and Path(event.telemetry).name != Path(raw).name:
+            raise InputError(f"{catalogue or 'campaign'}: event {event.name!r} belongs to {event.telemetry}, but "
+                             f"{telemetry} was ingested from {raw}; give the matching telemetry")
+        ev_start, ev_duration, event_meta = event_span(event, meta)
+        event_meta["catalogue"] = catalogue
+        start_s = ev_start if start_s is None else start_s
+        duration_s = ev_duration if duration_s is None else duration_s
+        axis = event.axis
+    if start_s is None or duration_s is None:
+        raise InputError("give an event (from the catalogue) or both the window start and duration [s]")
+    params = WindowParams(start_s, duration_s, max_gap_s, max_missing, detrend_degree)
+    table, wmeta, w = window_product(frame, meta, params, axis=axis, event=event_meta, telemetry=str(telemetry))
+    write_parquet(table, wmeta, out, WINDOW_COLUMNS)
+    return table, wmeta, w
+
+
+def read_window(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """A window file: (frame, metadata)."""
+    return read_product(path, "window", "make one with spinsail window")
+
+
+# ---- spectrum --------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class SpectrumParams:
+    """How a spectrum is taken: ``fft`` (amplitude [rad/s]) or ``welch`` (PSD [(rad/s)^2/Hz])."""
+
+    method: str = "fft"
+    taper: str = "hann"
+    pad: float = sp.DEFAULT_PAD  # zero padding factor [1]
+    segment_s: float | None = None  # Welch segment [s]; default a quarter of the window
+    resolution_hz: float | None = None  # required resolution [Hz]; a shorter record is refused
+    spin_hz: float | None = None  # spin rate [Hz] to normalise by instead of the window's estimate
+
+
+def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: SpectrumParams = SpectrumParams(),
+                     *, window_file: str | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Spectrum of wx and wy of a window (frame, metadata): (spectrum frame, its metadata)."""
+    where = f"window {window_file}" if window_file else "window"
+    if params.spin_hz is not None:
+        if not (math.isfinite(params.spin_hz) and params.spin_hz > 0):
+            raise InputError(f"--spin-hz {params.spin_hz:g}: give a positive spin rate in Hz")
+        spin, spin_from = float(params.spin_hz), "option --spin-hz"
+    else:
+        spin, spin_from = wmeta.get("spin_rate_hz"), "window (mean wz)"
+        if spin is None or not math.isfinite(spin) or spin <= 0:
+            residual = (wmeta.get("spin") or {}).get("residual_rad_s") or math.nan
+            raise InputError(
+                f"{window_file or 'window'}: no spin to normalise by (the window's mean wz is indistinguishable "
+                f"from zero, residual {residual:.3g} rad/s); give the spin rate with --spin-hz [Hz]")
+    dt = float(wmeta["sample_period_s"])
+    duration = float(wmeta["duration_s"])
+    data: dict[str, np.ndarray] = {}
+    if params.method == "fft":
+        sp.check_resolution(duration, params.resolution_hz, params.taper, where)
+        for axis in SPECTRUM_AXES:
+            f, spec, info = sp.amplitude_spectrum(frame[axis].to_numpy(), dt, params.taper, params.pad)
+            data[f"amp_{axis}"] = np.abs(spec)
+            data[f"phase_{axis}"] = np.angle(spec)
+    else:
+        seg = params.segment_s if params.segment_s is not None else sp.DEFAULT_WELCH_SEGMENT_FRACTION * duration
+        sp.check_resolution(seg, params.resolution_hz, params.taper, f"Welch segment of {where}")
+        for axis in SPECTRUM_AXES:
+            f, psd, info = sp.welch_psd(frame[axis].to_numpy(), dt, seg, params.taper)
+            data[f"psd_{axis}"] = psd
+    table = pd.DataFrame({"f_hz": f, "f_norm": f / spin, **data})
+    meta = json_safe({
+        "product": "spectrum",
+        "source": wmeta["source"],
+        "spacecraft": wmeta.get("spacecraft"),
+        "notes": wmeta.get("notes"),
+        "window_file": window_file,
+        "window": {k: wmeta.get(k) for k in ("telemetry", "raw_file", "event", "start_s", "duration_s",
+                                               "n_samples", "interpolated", "n_interpolated")},
+        "axis": wmeta.get("axis", "wx"),
+        "spin_rate_hz": spin,
+        "spin_from": spin_from,
+        "pad": params.pad if params.method == "fft" else None,
+        **asdict(info),
+        "units": {"spin_rate_hz": "Hz", "resolution_hz": "Hz", "bin_hz": "Hz", "duration_s": "s",
+                  "segment_s": "s", "noise_spread_s": "s"},
+    })
+    return table, meta
+
+
+def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
+                  params: SpectrumParams = SpectrumParams()) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Spectrum of a window file, written to ``out`` (Parquet): (spectrum frame, metadata)."""
+    frame, wmeta = read_window(window_file)
+    table, meta = spectrum_product(frame, wmeta, params, window_file=str(window_file))
+    write_parquet(table, meta, out, spectrum_columns(params.method))
+    return table, meta
+
+
+def read_spectrum(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """A spectrum file: (frame, metadata)."""
+    return read_product(path, "spectrum", "make one with spinsail spectrum")
+
+
+# ---- peaks -----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class PeakParams:
+    """How peaks are picked (see :func:`spinsail.pipeline.peaks.find_spectral_peaks`)."""
+
+    axis: str | None = None  # wx or wy; default the event's axis, else wx
+    f_min_hz: float | None = None  # default DEFAULT_F_MIN_BINS / T
+    f_max_hz: float | None = None  # default Nyquist
+    floor_factor: float = pk.DEFAULT_FLOOR_FACTOR
+    rel_prominence: float = pk.DEFAULT_REL_PROMINENCE
+    min_prominence: float = 0.0
+    max_peaks: int = pk.DEFAULT_MAX_PEAKS
+    modal_f_max_hz: float | None = None  # matrix pencil band; default 1.25 x the highest peak
+
+
+def peak_table(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams = PeakParams()) -> pd.DataFrame:
+    """Peaks of one axis of a spectrum (frame, metadata): rank, f_hz, f_norm, amplitude, prominence, f_unc_hz."""
+    axis = params.axis or smeta.get("axis") or "wx"
+    power = smeta["quantity"] == "psd"
+    column = f"{'psd' if power else 'amp'}_{axis}"
+    if column not in spectrum.columns:
+        raise InputError(f"axis {axis!r}: the spectrum has no column {column}; choose wx or wy")
+    phase = spectrum[f"phase_{axis}"].to_numpy() if f"phase_{axis}" in spectrum.columns else None
+    resolution = float(smeta["resolution_hz"])
+    result = pk.find_spectral_peaks(
+        spectrum["f_hz"].to_numpy(), spectrum[column].to_numpy(), float(smeta["bin_hz"]), resolution,
+        float(smeta["noise_spread_s"]), phase=phase, taper=smeta["taper"], power=power,
+        f_min_hz=DEFAULT_F_MIN_BINS * resolution if params.f_min_hz is None else params.f_min_hz,
+        f_max_hz=math.inf if params.f_max_hz is None else params.f_max_hz,
+        floor_factor=params.floor_factor, rel_prominence=params.rel_prominence,
+        min_prominence=params.min_prominence, max_peaks=params.max_peaks,
+    )
+    table = pd.DataFrame(result)
+    table.insert(2, "f_norm", table["f_hz"] / float(smeta["spin_rate_hz"]))
+    return table
+
+
+def modal_estimates(window: pd.DataFrame, wmeta: dict[str, Any], smeta: dict[str, Any], table: pd.DataFrame,
+                    axis: str, f_max_hz: float | None, window_file: str = "window") -> dict[str, np.ndarray]:
+    """Matrix-pencil modes of the window a spectrum was taken from, as many as there are FFT peaks."""
+    recorded = smeta.get("window") or {}
+    for key in ("start_s", "duration_s", "raw_file"):
+        if recorded.get(key) != wmeta.get(key):
+            raise InputError(f"{window_file}: not the window the spectrum was taken from ({key} "
+                             f"{wmeta.get(key)!r} vs {recorded.get(key)!r}); give --modal {smeta.get('window_file')}")
+    if table.empty:
+        raise InputError("no FFT peaks to put modes beside; lower --floor-factor or --rel-prominence")
+    if f_max_hz is None:
+        f_max_hz = min(1.25 * float(table["f_hz"].max()), 0.45 / float(wmeta["sample_period_s"]))
+    return modal.estimate_modes(window[axis].to_numpy(), float(wmeta["sample_period_s"]), f_max_hz, len(table))
+
+
+def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams = PeakParams(), *,
+                  window: tuple[pd.DataFrame, dict[str, Any]] | None = None, spectrum_file: str | None = None,
+                  window_file: str | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Peaks of a spectrum, with matrix-pencil modes beside them when its ``window`` is given.
+
+    Returns (peaks table, peaks document): the document is what :func:`write_peaks` writes
+    (``peaks`` records, ``columns`` units, spin rate, source, axis, event, modes).
+    """
+    axis = params.axis or smeta.get("axis") or "wx"
+    table = peak_table(spectrum, smeta, PeakParams(**{**asdict(params), "axis": axis}))
+    modes = None
+    if window is not None:
+        modes = modal_estimates(window[0], window[1], smeta, table, axis, params.modal_f_max_hz,
+                                window_file or "window")
+        matched = modal.match_modes(table["f_hz"].to_numpy(),
+                                    np.maximum(3.0 * table["f_unc_hz"].to_numpy(), float(smeta["resolution_hz"])),
+                                    modes)
+        table["mode_f_hz"] = matched["mode_f_hz"]
+        table["mode_f_norm"] = matched["mode_f_hz"] / float(smeta["spin_rate_hz"])
+        table["mode_zeta"] = matched["mode_zeta"]
+    units = peak_units(smeta["quantity"], modes is not None)
+    columns = list(units)
+    doc = json_safe({
+        "product": "peaks",
+        "source": smeta["source"],
+        "notes": smeta.get("notes"),
+        "spectrum_file": spectrum_file,
+        "axis": axis,
+        "method": smeta["method"],
+        "spin_rate_hz": smeta["spin_rate_hz"],
+        "resolution_hz": smeta["resolution_hz"],
+        "event": (smeta.get("window") or {}).get("event"),
+        "columns": units,
+        "peaks": table[columns].to_dict(orient="records"),
+        "modes": None if modes is None else pd.DataFrame(modes).to_dict(orient="records"),
+    })
+    return table[columns], doc
+
+
+def pick_peaks(spectrum_file: str | os.PathLike, out: str | os.PathLike | None = None,
+               params: PeakParams = PeakParams(), *, modal_window: str | os.PathLike | None = None
+               ) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Peaks of a spectrum file (with modes when ``modal_window`` is given), written to ``out`` if given."""
+    spectrum, smeta = read_spectrum(spectrum_file)
+    window = read_window(modal_window) if modal_window is not None else None
+    table, doc = peaks_product(spectrum, smeta, params, window=window, spectrum_file=str(spectrum_file),
+                               window_file=None if modal_window is None else str(modal_window))
+    if out is not None:
+        write_peaks(table, doc, out)
+    return table, doc
+
+
+def write_peaks(table: pd.DataFrame, doc: dict[str, Any], out: str | os.PathLike) -> Path:
+    """Write a peaks product: JSON (the machine form, read by :func:`read_peaks`) or CSV by the suffix."""
+    out = Path(out)
+    if out.suffix == ".json":
+        write_text(out, json.dumps(doc, indent=2, sort_keys=True) + "\n")
+    else:
+        buf = io.StringIO()
+        label = "SURROGATE telemetry, not flight data; " if doc["source"] == "surrogate" else ""
+        buf.write(f"# spinsail peaks of {doc['axis']} ({label}source {doc['source']}), "
+                  f"spin {doc['spin_rate_hz']:.6g} Hz\n")
+        buf.write("# units: " + ", ".join(f"{k} [{v}]" for k, v in doc["columns"].items()) + "\n")
+        table.to_csv(buf, index=False, float_format="%.9g")
+        write_text(out, buf.getvalue())
+    return out
+
+
+def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """A peaks JSON as :func:`write_peaks` writes it: (peaks frame, document). Strict about its shape."""
+    path = Path(path)
+    hint = f"make it with spinsail peaks SPECTRUM --out {path.name}"
+    if not path.is_file():
+        raise InputError(f"{path}: no such peaks file; {hint}")
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise InputError(f"{path}: not JSON ({exc}); give the .json written by spinsail peaks") from None
+    if not isinstance(doc, dict) or doc.get("product") != "peaks":
+        found = doc.get("product") if isinstance(doc, dict) else type(doc).__name__
+        raise InputError(f"{path}: not a peaks file (product {found!r}); give spinsail peaks' JSON")
+    if not isinstance(doc.get("peaks"), list):
+        raise InputError(f"{path}: no 'peaks' list; rerun spinsail peaks")
+    spin = doc.get("spin_rate_hz")
+    if not isinstance(spin, (int, float)) or isinstance(spin, bool) or not (math.isfinite(spin) and spin > 0):
+        raise InputError(f"{path}: spin_rate_hz {spin!r} is not a positive number of Hz; rerun spinsail peaks "
+                         "on a spectrum with a spin estimate")
+    for i, rec in enumerate(doc["peaks"]):
+        if not isinstance(rec, dict):
+            raise InputError(f"{path}: peaks[{i}] is not an object; rerun spinsail peaks")
+        for c in PEAK_COLUMNS:
+            v = rec.get(c)
+            if c not in rec:
+                raise InputError(f"{path}: peaks[{i}] lacks field {c!r}; rerun spinsail peaks")
+            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
+                raise InputError(f"{path}: peaks[{i}].{c} = {v!r} is not a number; rerun spinsail peaks")
+    frame = pd.DataFrame(doc["peaks"]) if doc["peaks"] else pd.DataFrame(
+        {c: pd.Series(dtype=float) for c in PEAK_COLUMNS})
+    for c in PEAK_COLUMNS:
+        if c != "rank":
+            frame[c] = frame[c].astype(float)
+    return frame, doc
