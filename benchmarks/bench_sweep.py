@@ -18,7 +18,7 @@ from pathlib import Path
 from dask.distributed import Client, wait
 
 from spinsail.pipeline import sweep as sw
-from spinsail.pipeline.cli.sweep_cmd import local_cluster
+from spinsail.pipeline.sweep import local_cluster
 
 REPO = Path(__file__).resolve().parents[1]
 

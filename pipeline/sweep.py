@@ -63,20 +63,18 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import pyarrow as pa
-import pyarrow.parquet as pq
 import tomli_w
+from tqdm import tqdm
 
-from spinsail.core.atomic import atomic_path, write_text
+from spinsail.core.atomic import write_text
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.core.tomlfile import read_toml
-from spinsail.pipeline import peaks as pk
-from spinsail.pipeline import spectrum as sp
-from spinsail.pipeline import windows
+from spinsail.core.products import write_parquet
+from spinsail.pipeline import stages
+from spinsail.pipeline.match import assign_modes
 from spinsail.sim.config import spacecraft_from_mapping
-from spinsail.sim.fmm import modes, params_from_mass
-from spinsail.sim.mass import mass_properties
+from spinsail.sim.fmm import craft_modes
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
 from spinsail.sim.mpm.stage import prepare, run_to_files
 
@@ -452,47 +450,42 @@ def pending_runs(runs: Sequence[RunSpec], results: Mapping[str, dict], retry_fai
 # ---- the numbers of one run (pure) ------------------------------------------------------------
 
 def measured_modes(f_norm: np.ndarray, amplitude: np.ndarray, fmm: Sequence[float]) -> list[float]:
-    """Each FMM mode's measured counterpart: the highest peak within MODE_BAND of it (nan if none)."""
-    out = []
-    for b in fmm:
-        near = np.abs(f_norm / b - 1.0) <= MODE_BAND
-        out.append(float(f_norm[near][np.argmax(amplitude[near])]) if near.any() else math.nan)
-    return out
+    """Each FMM mode's measured counterpart: the highest peak assigned to it within MODE_BAND (nan if none)."""
+    a = assign_modes(np.asarray(f_norm), dict(zip(MODE_NAMES, fmm, strict=True)), amplitude=np.asarray(amplitude),
+                     strategy="highest", tolerance=MODE_BAND)
+    return list(a.mode_f_norm(f_norm).values())
 
 
-def spectral_summary(t: np.ndarray, wx: np.ndarray, wy: np.ndarray, wz: np.ndarray, settle_s: float,
-                     sample_period_s: float, with_peaks: bool
-                     ) -> tuple[pd.DataFrame, dict[str, float], dict[str, np.ndarray] | None]:
-    """Window after ``settle_s``, amplitude spectrum of wx, and its peaks: (spectrum, numbers, peaks)."""
-    n = int(np.count_nonzero(t >= settle_s - 1e-9 * sample_period_s))
-    w = windows.make_window(t, wx, wy, wz, start_s=float(t[t >= settle_s - 1e-9 * sample_period_s][0]),
-                            duration_s=n * sample_period_s, period_s=sample_period_s)
-    f, spec, info = sp.amplitude_spectrum(w.rates["wx"], sample_period_s)
-    spectrum = pd.DataFrame({"f_hz": f, "amp_wx": np.abs(spec)})
-    numbers = {"spin_rate_hz": float(w.spin.rate_hz)}
+def spectral_summary(frame: pd.DataFrame, meta: Mapping[str, Any], settle_s: float, with_peaks: bool
+                     ) -> tuple[pd.DataFrame, dict[str, float], pd.DataFrame | None]:
+    """A run's telemetry through the pipeline's stages: window after ``settle_s``, spectrum, peaks.
+
+    Returns (spectrum frame, numbers, peaks table or None).
+    """
+    t = frame["t"].to_numpy()
+    dt = float(meta["sample_period_s"])
+    after = t >= settle_s - 1e-9 * dt
+    params = stages.WindowParams(start_s=float(t[after][0]), duration_s=int(np.count_nonzero(after)) * dt)
+    window, wmeta, _ = stages.window_product(frame, dict(meta), params)
+    spectrum, smeta = stages.spectrum_product(window, wmeta)
+    numbers = {"spin_rate_hz": float(wmeta["spin_rate_hz"])}
     if not with_peaks:
         return spectrum, numbers, None
-    found = pk.find_spectral_peaks(f, np.abs(spec), info.bin_hz, info.resolution_hz, info.noise_spread_s,
-                                   phase=np.angle(spec), taper=info.taper,
-                                   f_min_hz=F_MIN_BINS * info.resolution_hz)
-    found = {k: np.asarray(v) for k, v in found.items()}
-    found["f_norm"] = found["f_hz"] / w.spin.rate_hz
+    found, _ = stages.peaks_product(spectrum, smeta)
     return spectrum, numbers, found
 
 
 # ---- one run (the stage runner a worker calls) ----------------------------------------------
 
-def _with_params(frame: pd.DataFrame, params: Mapping[str, float], units: dict[str, str]) -> pa.Table:
+def _write_table(frame: pd.DataFrame, params: Mapping[str, float], units: Mapping[str, str], dest: Path,
+                 meta: Mapping[str, Any] | None = None) -> None:
+    """Write ``frame`` with the run's parameters as constant columns (one hive partition)."""
     frame = frame.copy()
     for k, v in params.items():
         frame[k] = v
-    table = pa.Table.from_pandas(frame, preserve_index=False)
-    return table.replace_schema_metadata({b"spinsail": json.dumps({"units": units}).encode()})
-
-
-def _write_table(table: pa.Table, dest: Path) -> None:
-    with atomic_path(dest) as tmp:
-        pq.write_table(table, tmp)
+    columns = {**{c: (None, units.get(c, "1")) for c in frame.columns if c not in params},
+               **{k: (None, "config unit (key suffix)") for k in params}}
+    write_parquet(frame, dict(meta or {}), dest, columns, compression="snappy")
 
 
 def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
@@ -508,7 +501,7 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
     try:
         craft = spacecraft_from_mapping(run.config, source=run.config_source)
         if "fmm" in run.stages:
-            m = modes(params_from_mass(mass_properties(craft)))
+            m = craft_modes(craft)
             row["fmm_stable"] = bool(m.stable)
             row["fmm_reason"] = m.reason
             for name, b in zip(MODE_NAMES, (m.b0, m.b1, m.b2)):
@@ -519,27 +512,25 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
         config_file = work / "config.toml"
         config_file.write_text(tomli_w.dumps(run.config), encoding="utf-8")
         telemetry = run_to_files(prepare(config_file, run.scenario), work / "run.parquet")
-        frame, _ = read_telemetry(telemetry)
-        units = {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s", **{k: "config unit (key suffix)"
-                                                                          for k in run.params}}
-        _write_table(_with_params(frame, run.params, units), partition_path(out, "runs", run.run_id))
+        frame, meta = read_telemetry(telemetry)
+        _write_table(frame, run.params, meta["columns"], partition_path(out, "runs", run.run_id))
         if "spectrum" in run.stages:
-            spectrum, numbers, found = spectral_summary(
-                frame["t"].to_numpy(), frame["wx"].to_numpy(), frame["wy"].to_numpy(), frame["wz"].to_numpy(),
-                run.settle_s, 1.0 / run.scenario.sample_rate_hz, "peaks" in run.stages)
+            spectrum, numbers, found = spectral_summary(frame, meta, run.settle_s, "peaks" in run.stages)
             row.update(numbers)
-            _write_table(_with_params(spectrum, run.params, {"f_hz": "Hz", "amp_wx": "rad/s"}),
+            spectrum = spectrum[["f_hz", "amp_wx"]]
+            _write_table(spectrum, run.params, {"f_hz": "Hz", "amp_wx": "rad/s"},
                          partition_path(out, "spectra", run.run_id))
             if found is not None:
                 for k in range(SUMMARY_PEAKS):
-                    has = k < found["f_hz"].size
-                    row[f"peak_{k + 1}_f_hz"] = float(found["f_hz"][k]) if has else math.nan
-                    row[f"peak_{k + 1}_f_norm"] = float(found["f_norm"][k]) if has else math.nan
-                    row[f"peak_{k + 1}_amplitude"] = float(found["amplitude"][k]) if has else math.nan
+                    has = k < len(found)
+                    row[f"peak_{k + 1}_f_hz"] = float(found["f_hz"].iloc[k]) if has else math.nan
+                    row[f"peak_{k + 1}_f_norm"] = float(found["f_norm"].iloc[k]) if has else math.nan
+                    row[f"peak_{k + 1}_amplitude"] = float(found["amplitude"].iloc[k]) if has else math.nan
                 if "fmm" in run.stages and row["fmm_stable"]:
                     fmm = [row[f"fmm_{n}"] for n in MODE_NAMES]
-                    for name, b_mpm, b_fmm in zip(MODE_NAMES, measured_modes(found["f_norm"], found["amplitude"],
-                                                                              fmm), fmm):
+                    for name, b_mpm, b_fmm in zip(MODE_NAMES, measured_modes(found["f_norm"].to_numpy(),
+                                                                              found["amplitude"].to_numpy(), fmm),
+                                                  fmm):
                         row[f"mpm_{name}"] = b_mpm
                         row[f"dev_{name}"] = b_mpm / b_fmm - 1.0
         row["status"] = "done"
@@ -551,6 +542,50 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
     row["cpu_s"] = time.process_time() - cpu_start  # cpu_s / wall_s: the share of a core the run got
     write_text(result_path(out, run.run_id), json.dumps(row, allow_nan=True, indent=1))
     return row
+
+
+# ---- running on dask ------------------------------------------------------------------------
+
+# Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
+# would otherwise oversubscribe the cores that the other workers are using.
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1"}
+
+
+def local_cluster(n_workers: int | None):
+    """A LocalCluster of one-thread worker processes; n_workers None: one per core.
+
+    The dashboard goes on a free port (":0"): a fixed one clashes with other clusters on the machine.
+    """
+    from dask.distributed import LocalCluster
+
+    n = n_workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                        env=WORKER_ENV, silence_logs=40)
+
+
+def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True) -> list[dict]:
+    """Submit each run to the cluster and collect the result rows as they finish."""
+    from dask.distributed import as_completed
+
+    # The key is the run id: a run is never submitted twice to the same scheduler.
+    futures = [client.submit(execute_run, r, str(out), key=f"sweep-run-{r.run_id}", pure=False,
+                             retries=1) for r in runs]
+    rows = []
+    bar = tqdm(total=len(futures), unit="run", disable=not progress, dynamic_ncols=True)
+    for future in as_completed(futures):
+        try:
+            row = future.result()
+        except Exception as exc:  # the worker died twice running it: record, keep going
+            rid = future.key.removeprefix("sweep-run-")
+            row = {"run_id": rid, **next(r.params for r in runs if r.run_id == rid), "status": "failed",
+                   "error": f"{type(exc).__name__}: {exc}"}
+            write_text(result_path(out, rid), json.dumps(row))
+        rows.append(row)
+        bar.set_postfix_str(f"failed {sum(r['status'] != 'done' for r in rows)}")
+        bar.update(1)
+    bar.close()
+    return rows
 
 
 # ---- the summary table ---------------------------------------------------------------------------
@@ -576,8 +611,7 @@ def write_summary(sweep: Sweep, out: Path) -> pd.DataFrame:
     rows = [r for rid, r in read_results(out).items() if rid in runs]
     frame = summary_frame(rows, [p.key for p in sweep.parameters])
     units = {**SUMMARY_UNITS, **{p.key: "config unit (key suffix)" for p in sweep.parameters}}
-    table = pa.Table.from_pandas(frame, preserve_index=False).replace_schema_metadata(
-        {b"spinsail": json.dumps({"sweep": sweep.name, "units": units}).encode()})
-    _write_table(table, Path(out) / "summary.parquet")
+    write_parquet(frame, {"product": "sweep summary", "sweep": sweep.name}, Path(out) / "summary.parquet",
+                  {c: (None, units.get(c, "1")) for c in frame.columns}, compression="snappy")
     write_text(Path(out) / "summary.csv", frame.to_csv(index=False))
     return frame

@@ -14,8 +14,9 @@ from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline.cli import main
 from spinsail.sim.config import load_config
-from spinsail.sim.mpm import checks, forces, kernel
-from spinsail.sim.mpm.analysis import band_peak, rigid_nutation, sine_frequency
+from spinsail.pipeline import mpm_checks as checks
+from spinsail.sim.mpm import forces, kernel
+from spinsail.pipeline.mpm_analysis import band_peak, rigid_nutation, sine_frequency
 from spinsail.sim.mpm.forces import make_model, pack
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.run import integrate, steps_per_sample

@@ -207,7 +207,7 @@ def test_firing_of_an_unknown_thruster_is_rejected_with_exit_2():
 
 
 def test_mode_match_takes_the_highest_peak_near_each_mode_and_its_ratio_to_the_reference():
-    from spinsail.sim.mpm.peakmatch import compare_modes
+    from spinsail.pipeline.mpm_analysis import compare_modes
     run = [{"f_norm": 1.52, "amplitude": 2.0}, {"f_norm": 1.49, "amplitude": 0.5}, {"f_norm": 2.5, "amplitude": 9.0}]
     ref = [{"f_norm": 1.51, "amplitude": 1.0}]
     rows = compare_modes({"B1": 1.5, "B2": 2.0}, run, ref, tol_rel=0.03)
@@ -219,7 +219,9 @@ def test_mode_match_takes_the_highest_peak_near_each_mode_and_its_ratio_to_the_r
 
 def test_match_fmm_cli_exits_1_when_a_mode_has_no_peak(tmp_path):
     path = tmp_path / "peaks.json"
-    path.write_text(json.dumps({"peaks": [{"f_norm": 0.88, "amplitude": 1e-3}]}))
+    peak = {"rank": 1, "f_hz": 0.88 * 0.0417, "f_norm": 0.88, "amplitude": 1e-3, "prominence": 1e-3,
+            "f_unc_hz": 1e-5}
+    path.write_text(json.dumps({"product": "peaks", "spin_rate_hz": 0.0417, "peaks": [peak]}))
     res = CliRunner().invoke(main, ["mpm", "match-fmm", str(path), "--modes", "B0,B1"])
     assert res.exit_code == 1
     assert "B1" in res.output

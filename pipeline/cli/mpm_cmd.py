@@ -15,7 +15,8 @@ from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.sim.config import load_config
-from spinsail.sim.mpm import checks, peakmatch
+from spinsail.pipeline import mpm_analysis, stages
+from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare_forced, run_to_files
@@ -238,7 +239,7 @@ def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> N
     if bad or not names:
         raise InputError(f"--modes: expected names from B0, B1, B2; got {mode_names!r}")
     modes = {m: fmm["paper"][index[m]] for m in names}
-    rows = peakmatch.compare_modes(modes, _peaks(peaks_path),
+    rows = mpm_analysis.compare_modes(modes, _peaks(peaks_path),
                                    None if reference_path is None else _peaks(reference_path), tol)
     for r in rows:
         r["fmm_exact_f_norm"] = float(fmm["exact"][index[r["mode"]]])
@@ -263,13 +264,4 @@ def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> N
 
 
 def _peaks(path: Path) -> list[dict]:
-    try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such peaks file; run `spinsail peaks ... --out {path}` first") from None
-    except json.JSONDecodeError as exc:
-        raise InputError(f"{path}: not JSON ({exc}); pass a file from `spinsail peaks --out X.json`") from None
-    peaks = data.get("peaks") if isinstance(data, dict) else None
-    if not isinstance(peaks, list) or any(not {"f_norm", "amplitude"} <= set(p) for p in peaks):
-        raise InputError(f"{path}: peaks: expected a list of records with f_norm and amplitude")
-    return peaks
+    return stages.read_peaks(path)[0].to_dict(orient="records")

@@ -6,23 +6,14 @@
 from __future__ import annotations
 
 import json
-import os
 import time
 from pathlib import Path
 
 import click
-from tqdm import tqdm
 
-from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
 from spinsail.pipeline import figures
 from spinsail.pipeline import sweep as sw
-
-# Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
-# would otherwise oversubscribe the cores that the other workers are using.
-WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-              "MKL_NUM_THREADS": "1"}
-
 
 class _SweepGroup(click.Group):
     """A group whose first argument, if it is not a subcommand, is a sweep file for `run`."""
@@ -41,42 +32,6 @@ def sweep() -> None:
 def _load(sweep_file: Path, out: Path | None) -> tuple[sw.Sweep, Path]:
     s = sw.load_sweep(sweep_file)
     return s, (out if out is not None else s.out)
-
-
-def local_cluster(n_workers: int | None):
-    """A LocalCluster of one-thread worker processes; n_workers None: one per core.
-
-    The dashboard goes on a free port (":0"): a fixed one clashes with other clusters on the machine.
-    """
-    from dask.distributed import LocalCluster
-
-    n = n_workers or os.cpu_count() or 1
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                        env=WORKER_ENV, silence_logs=40)
-
-
-def run_pending(client, runs: list[sw.RunSpec], out: Path, progress: bool = True) -> list[dict]:
-    """Submit each run to the cluster and collect the result rows as they finish."""
-    from dask.distributed import as_completed
-
-    # The key is the run id: a run is never submitted twice to the same scheduler.
-    futures = [client.submit(sw.execute_run, r, str(out), key=f"sweep-run-{r.run_id}", pure=False,
-                             retries=1) for r in runs]
-    rows = []
-    bar = tqdm(total=len(futures), unit="run", disable=not progress, dynamic_ncols=True)
-    for future in as_completed(futures):
-        try:
-            row = future.result()
-        except Exception as exc:  # the worker died twice running it: record, keep going
-            rid = future.key.removeprefix("sweep-run-")
-            row = {"run_id": rid, **next(r.params for r in runs if r.run_id == rid), "status": "failed",
-                   "error": f"{type(exc).__name__}: {exc}"}
-            write_text(sw.result_path(out, rid), json.dumps(row))
-        rows.append(row)
-        bar.set_postfix_str(f"failed {sum(r['status'] != 'done' for r in rows)}")
-        bar.update(1)
-    bar.close()
-    return rows
 
 
 @sweep.command("run")
@@ -102,10 +57,10 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
 
             if scheduler:
                 with Client(scheduler) as client:
-                    run_pending(client, todo, out, progress=not (no_progress or as_json))
+                    sw.run_pending(client, todo, out, progress=not (no_progress or as_json))
             else:
-                with local_cluster(workers) as cluster, Client(cluster) as client:
-                    run_pending(client, todo, out, progress=not (no_progress or as_json))
+                with sw.local_cluster(workers) as cluster, Client(cluster) as client:
+                    sw.run_pending(client, todo, out, progress=not (no_progress or as_json))
         frame = sw.write_summary(s, out)
     counts = {"sweep": s.name, "out": str(out), "runs": len(runs), "ran": len(todo),
               "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),

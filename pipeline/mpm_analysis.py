@@ -1,4 +1,4 @@
-"""Pure functions the MPM checks use: mesh mass moments, FMM modes of a mesh, spectral peaks."""
+"""Pure functions the MPM checks use: mesh mass moments, FMM modes of a mesh, spectral peaks and modes."""
 
 from __future__ import annotations
 
@@ -8,7 +8,8 @@ import numpy as np
 
 from scipy.optimize import least_squares
 
-from spinsail.pipeline.peaks import interpolate_peak
+from spinsail.pipeline.match import assign_modes
+from spinsail.pipeline.peaks import find_spectral_peaks, interpolate_peak
 from spinsail.pipeline.spectrum import amplitude_spectrum
 from spinsail.sim.fmm import FmmParams, modes
 from spinsail.sim.mpm.mesh import Mesh
@@ -65,6 +66,70 @@ def band_peak(t: np.ndarray, x: np.ndarray, f_lo: float, f_hi: float) -> tuple[f
     k = int(sel[np.argmax(amp[sel])])
     delta, height, _ = interpolate_peak(amp, k)
     return float(f[k] + delta * (f[1] - f[0])), height
+
+
+def mode_peaks_of(t: np.ndarray, x: np.ndarray, spin_hz: float, modes: dict[str, float], tolerance: float
+                  ) -> tuple[float, ...]:
+    """Each mode's measured counterpart [f / f_spin] in the spectrum of x: the highest peak assigned to it.
+
+    The spectrum is the pipeline's (Hann, zero padded PEAK_PAD times, mean removed); its peaks are
+    assigned by :func:`spinsail.pipeline.match.assign_modes` (strategy "highest"). NaN where a mode
+    has no peak within ``tolerance``.
+    """
+    t = np.asarray(t, dtype=float)
+    x = np.asarray(x, dtype=float) - np.mean(x)
+    dt = float(np.median(np.diff(t)))
+    f, spec, info = amplitude_spectrum(x, dt, taper="hann", pad=PEAK_PAD)
+    found = find_spectral_peaks(f, np.abs(spec), info.bin_hz, info.resolution_hz, info.noise_spread_s,
+                                taper="hann", f_min_hz=2.0 * info.resolution_hz, floor_factor=3.0,
+                                rel_prominence=1e-4, max_peaks=50)
+    f_norm = found["f_hz"] / spin_hz
+    a = assign_modes(f_norm, modes, amplitude=found["amplitude"], strategy="highest", tolerance=tolerance)
+    return tuple(a.mode_f_norm(f_norm).values())
+
+
+def compare_modes(modes: dict[str, float], peaks: list[dict], reference: list[dict] | None = None,
+                  tol_rel: float = 0.03, search_rel: float = 0.06) -> list[dict]:
+    """One row per mode: a run's peak for it, its relative error, and against a reference run.
+
+    Parameters
+    ----------
+    modes : mode name -> f_norm [1] (e.g. the FMM's B1, B2).
+    peaks : the run's peak records (``f_norm`` [1], ``amplitude`` [rad/s]) as the peaks stage writes them.
+    reference : another run's peak records (e.g. plume off), or None.
+    tol_rel : a mode passes if its peak is within this relative error [1].
+    search_rel : the assignment tolerance: peaks further than this from every mode are not assigned [1].
+
+    Returns
+    -------
+    rows with mode, fmm_f_norm, f_norm, rel_error, amplitude, passed and, with a reference,
+    ref_f_norm, ref_amplitude, amplitude_ratio (run / reference) and f_shift_rel (run / reference - 1).
+    """
+    def pick(records: list[dict]) -> dict[str, dict | None]:
+        f = np.array([r["f_norm"] for r in records], dtype=float)
+        amp = np.array([r["amplitude"] for r in records], dtype=float)
+        a = assign_modes(f, modes, amplitude=amp, strategy="highest", tolerance=search_rel)
+        return {m: (records[i] if i is not None else None) for m, i in a.chosen.items()}
+
+    run = pick(peaks)
+    ref = pick(reference) if reference is not None else {}
+    rows = []
+    for name, f in modes.items():
+        p = run[name]
+        row = {"mode": name, "fmm_f_norm": float(f), "f_norm": None, "rel_error": None, "amplitude": None,
+               "passed": False}
+        if p is not None:
+            err = p["f_norm"] / f - 1.0
+            row.update(f_norm=float(p["f_norm"]), rel_error=float(err), amplitude=float(p["amplitude"]),
+                       passed=bool(abs(err) <= tol_rel))
+        if reference is not None:
+            r = ref[name]
+            row.update(ref_f_norm=None if r is None else float(r["f_norm"]),
+                       ref_amplitude=None if r is None else float(r["amplitude"]),
+                       amplitude_ratio=None if (r is None or p is None) else float(p["amplitude"] / r["amplitude"]),
+                       f_shift_rel=None if (r is None or p is None) else float(p["f_norm"] / r["f_norm"] - 1.0))
+        rows.append(row)
+    return rows
 
 
 def sine_frequency(t: np.ndarray, x: np.ndarray, f_guess: float) -> float:

@@ -16,10 +16,10 @@ from dataclasses import dataclass, replace
 
 import numpy as np
 
-from spinsail.sim.fmm import modes, params_from_mass
-from spinsail.sim.mass import mass_properties
+from spinsail.pipeline.mpm_analysis import (band_peak, fmm_modes_of_mesh, mode_peaks_of, relative_drift, rigid_nutation,
+                                            sine_frequency)
+from spinsail.sim.fmm import craft_modes
 from spinsail.sim.mpm import forces, kernel
-from spinsail.sim.mpm.analysis import band_peak, fmm_modes_of_mesh, relative_drift, rigid_nutation, sine_frequency
 from spinsail.sim.mpm.mesh import SailGeometry, build_mesh
 from spinsail.sim.mpm.run import integrate, integrate_sampled, steps_per_sample
 from spinsail.sim.mpm.scenario import Scenario, build_model, initial_state
@@ -129,12 +129,8 @@ def check_rigid_nutation(geom: SailGeometry, sc: Scenario, spin_rate_hz: float) 
 
 def mode_peaks(t: np.ndarray, wx: np.ndarray, spin_hz: float, fmm: tuple[float, float, float]
                ) -> tuple[float, float, float]:
-    """B0, B1, B2 [multiples of the spin] measured as the highest wx peak near each FMM mode."""
-    out = []
-    for b in fmm:
-        f, _ = band_peak(t, wx, (1 - MODE_BAND) * b * spin_hz, (1 + MODE_BAND) * b * spin_hz)
-        out.append(f / spin_hz)
-    return tuple(out)
+    """B0, B1, B2 [multiples of the spin] measured as the highest wx peak assigned to each FMM mode."""
+    return mode_peaks_of(t, wx, spin_hz, dict(zip(("B0", "B1", "B2"), fmm, strict=True)), MODE_BAND)
 
 
 def stiffness_sweep(geom: SailGeometry, sc: Scenario, spin_rate_hz: float, scales: tuple[float, ...]
@@ -167,15 +163,12 @@ def deployment_b0(t: np.ndarray, wx: np.ndarray, wz: np.ndarray, b0_fmm: float, 
     """(B0 [multiples of the spin], spin [Hz]) of a deployment run after ``settle_s``."""
     keep = t >= settle_s
     spin = float(np.mean(wz[keep])) / (2 * math.pi)
-    f, _ = band_peak(t[keep], wx[keep], (1 - MODE_BAND) * b0_fmm * spin, (1 + MODE_BAND) * b0_fmm * spin)
-    return f / spin, spin
+    return mode_peaks_of(t[keep], wx[keep], spin, {"B0": b0_fmm}, MODE_BAND)[0], spin
 
 
 def fmm_of_config(craft) -> dict[str, tuple[float, float, float]]:
     """FMM modes of the config's own mass model: the paper's form and the exact hinged-line form."""
-    mp = mass_properties(craft)
-    return {"paper": modes(params_from_mass(mp)).as_tuple(),
-            "exact": modes(params_from_mass(mp, exact=True)).as_tuple()}
+    return {"paper": craft_modes(craft).as_tuple(), "exact": craft_modes(craft, exact=True).as_tuple()}
 
 
 def check_deployment(b0_mpm: float, b0_fmm: float) -> CheckResult:
