@@ -118,7 +118,7 @@ class Runner:
             raise InputError(f"{missing[0]}: input of the {kind} stage is missing")
         return {"version": STAMP_VERSION, "kind": kind, "code": code_hash(kind),
                 "params": json.loads(json.dumps(params, sort_keys=True, default=str)),
-                "inputs": {Path(p).name: file_hash(Path(p)) for p in inputs}}
+                "inputs": [[Path(p).name, file_hash(Path(p))] for p in inputs]}  # in order: names may repeat
 
     def step(self, kind: str, label: str, products: Sequence[Path], inputs: Sequence[Path],
              params: dict[str, Any], make: Callable[[], None]) -> bool:

@@ -116,6 +116,8 @@ class EventSpec:
     bias_deg_s: tuple[Bias, Bias, Bias] = field(default=())  # x, y, z
     window_offset_s: float = 0.0  # catalogue window start, after the event
     window_duration_s: float = 10_000.0
+    spacecraft: str = "IKAROS"  # the craft the rates stand in for (recorded in the mapping and the header)
+    duration_s: float = DURATION_S  # span of the file [s]
 
     @property
     def excitation_end_s(self) -> float:
@@ -247,7 +249,7 @@ def downlink_rows(spec: EventSpec, rng: np.random.Generator) -> dict[str, np.nda
     Rows inside the gaps are missing; ``n_duplicates`` packets arrive twice (the copy
     right after the original); ``n_corrupted`` rows carry the saturation code on one axis.
     """
-    t = np.arange(0.0, DURATION_S, SAMPLE_PERIOD_S)
+    t = np.arange(0.0, spec.duration_s, SAMPLE_PERIOD_S)
     rates = measured_rates_deg_s(t, spec, rng)
     flag = thruster_flag(t, spec)
     keep = np.ones(t.size, dtype=bool)
@@ -285,8 +287,8 @@ def utc_at(start_utc: str, t: float) -> str:
 
 def render_csv(spec: EventSpec, rows: dict[str, np.ndarray]) -> str:
     header = [
-        f"# SURROGATE telemetry ({spec.stem}): IKAROS-like gyro rates made by sim.surrogate, seed {SEED}.",
-        "# NOT flight data: no IKAROS flight telemetry is public. Truth: " + f"{spec.stem}.truth.json.",
+        f"# SURROGATE telemetry ({spec.stem}): {spec.spacecraft}-like gyro rates made by sim.surrogate, seed {SEED}.",
+        f"# NOT flight data: no {spec.spacecraft} flight telemetry is public. Truth: " + f"{spec.stem}.truth.json.",
         "# columns: utc (ISO 8601 UTC), gyro_x/y/z (deg/s, body frame), thr (thruster flag bit mask, 1)",
         "utc,gyro_x,gyro_y,gyro_z,thr",
     ]
@@ -324,7 +326,7 @@ wz = "deg/s"
 
 [dataset]
 source = "surrogate"
-spacecraft = "IKAROS"
+spacecraft = "{spec.spacecraft}"
 max_rate_rad_s = 1.0   # the saturation code (3276.7 deg/s) is quarantined
 
 [extra.thruster_flag]
@@ -338,14 +340,14 @@ def truth(spec: EventSpec, rows: dict[str, np.ndarray], seed: int = SEED) -> dic
     spin_at_event = float(spin_rate_hz(np.array([spec.event_t_s + 10 * spec.spin_time_constant_s]), spec)[0])
     return {
         "source": "surrogate",
-        "note": "SURROGATE telemetry made by sim.surrogate; not IKAROS flight data",
+        "note": f"SURROGATE telemetry made by sim.surrogate; not {spec.spacecraft} flight data",
         "generator": "sim.surrogate",
         "seed": seed,
         "file": f"{spec.stem}.csv",
         "mapping": f"{spec.stem}.mapping.toml",
         "epoch_utc": spec.start_utc,
         "sample_period_s": SAMPLE_PERIOD_S,
-        "duration_s": DURATION_S,
+        "duration_s": spec.duration_s,
         "event": {
             "name": spec.name,
             "kind": spec.kind,

@@ -1,2 +1,60 @@
 """spinsail: flight-data analysis and validation for spinning solar sails.
+
+The Python API, the same functions the ``spinsail`` command calls::
+
+    import spinsail
+    frame, meta = spinsail.read_telemetry("outputs/telemetry/surrogate_deployment.parquet")
+    window, wmeta, _ = spinsail.cut_window("outputs/telemetry/surrogate_deployment.parquet",
+                                           "w.parquet", start_s=6120.0, duration_s=10000.0)
+    spectrum, smeta = spinsail.take_spectrum("w.parquet", "s.parquet")
+    peaks, doc = spinsail.pick_peaks("s.parquet")
+    modes = spinsail.mode_dict(spinsail.craft_modes(spinsail.load_config("sim/configs/ikaros.toml")), "ikaros")
+    print(spinsail.assign_modes(peaks["f_norm"], modes).labels)
+    result = spinsail.run_campaign("data/ikaros/campaign.toml", "outputs/ci", preset="ci")
+
+Names are imported when first used, so ``import spinsail`` stays cheap.
 """
+
+from __future__ import annotations
+
+import importlib
+
+# public name -> module that defines it
+_API = {
+    "InputError": "spinsail.core.errors",
+    "read_telemetry": "spinsail.ingest.canonical",
+    "ingest_file": "spinsail.ingest.run",
+    "load_mapping": "spinsail.ingest.mapping",
+    "cut_window": "spinsail.pipeline.stages",
+    "take_spectrum": "spinsail.pipeline.stages",
+    "pick_peaks": "spinsail.pipeline.stages",
+    "window_product": "spinsail.pipeline.stages",
+    "spectrum_product": "spinsail.pipeline.stages",
+    "peaks_product": "spinsail.pipeline.stages",
+    "read_window": "spinsail.pipeline.stages",
+    "read_spectrum": "spinsail.pipeline.stages",
+    "read_peaks": "spinsail.pipeline.stages",
+    "WindowParams": "spinsail.pipeline.stages",
+    "SpectrumParams": "spinsail.pipeline.stages",
+    "PeakParams": "spinsail.pipeline.stages",
+    "assign_modes": "spinsail.pipeline.match",
+    "event_table": "spinsail.pipeline.match",
+    "load_config": "spinsail.sim.config",
+    "craft_modes": "spinsail.sim.fmm",
+    "mode_dict": "spinsail.sim.fmm",
+    "load_campaign": "spinsail.pipeline.campaign",
+    "run_campaign": "spinsail.pipeline.validate",
+}
+__all__ = sorted(_API)
+
+
+def __getattr__(name: str):
+    if name in _API:
+        value = getattr(importlib.import_module(_API[name]), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'spinsail' has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(_API))

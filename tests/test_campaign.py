@@ -1,0 +1,263 @@
+"""A campaign of a craft that is not IKAROS, end to end through `spinsail validate`.
+
+KESTREL (tests/data/kestrel/kestrel.toml) is a made-up small sail. Its telemetry is made
+here by the surrogate generator with KESTREL's own FMM modes programmed in, so the
+validation must recover them; its tables and report must carry its own event names and
+nothing of IKAROS. The same campaign then shows that a stage reruns only when what it
+depends on changed, and that bad campaign files exit 2 with one line naming the key.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from spinsail.pipeline.cli import main
+from spinsail.pipeline.validate import run_campaign
+from spinsail.sim import fmm, surrogate
+from spinsail.sim.config import load_config
+
+HERE = Path(__file__).resolve().parent / "data" / "kestrel"
+SPIN_HZ = 0.08  # KESTREL's spin after the sail unfurls [Hz]
+UNFURL_T_S = 3000.0
+TRIM_T_S = 4000.0
+
+SCENARIOS = """
+[scenario.kestrel_free]
+description = "KESTREL's deployed sail, released with a small nutation and first-mode deflection"
+resolution = 4
+split_quadrants = true
+stiffness_scale = 0.01
+damping_ratio = 0.02
+safety_factor = 0.8
+duration_s = 400.0
+sample_rate_hz = 1.0
+transverse_rate_rad_s = 0.003
+deflection_rad = 0.01
+diagnostics_interval_s = 10.0
+snapshot_interval_s = 200.0
+"""
+
+CAMPAIGN = """
+[campaign]
+name = "KESTREL"
+craft = "kestrel.toml"
+scenarios = "scenarios.toml"
+citation = "KESTREL test notes"
+
+[matching]
+strategy = "nearest"
+tolerance = 0.08
+n_peaks = 3
+
+[telemetry.unfurl]
+raw = "surrogate_kestrel_unfurl.csv"
+mapping = "surrogate_kestrel_unfurl.mapping.toml"
+
+[telemetry.trim]
+raw = "surrogate_kestrel_trim.csv"
+mapping = "surrogate_kestrel_trim.mapping.toml"
+
+[[event]]
+name = "sail_unfurl"
+kind = "deployment"
+title = "After the sail unfurls"
+telemetry = "unfurl"
+time = 3000.0
+window_start_s = 100.0
+window_duration_s = 6000.0
+
+[event.mpm]
+scenario = "kestrel_free"
+window_start_s = 100.0
+window_duration_s = 300.0
+
+[[event.reference]]
+source = "fmm"
+mode = "B0"
+f_norm = 0.73
+
+[[event]]
+name = "attitude_trim"
+kind = "reorientation"
+title = "After the attitude trim"
+telemetry = "trim"
+time = "detect"
+window_start_s = 150.0
+window_duration_s = 6000.0
+
+[preset.tiny]
+description = "the campaign as written"
+"""
+
+
+def _kestrel_modes() -> dict[str, float]:
+    return fmm.mode_dict(fmm.craft_modes(load_config(HERE / "kestrel.toml")), "kestrel")
+
+
+def _spec(name: str, kind: str, stem: str, event_t_s: float, spin_before_hz: float, pulses=()) -> surrogate.EventSpec:
+    b = _kestrel_modes()
+    return surrogate.EventSpec(
+        name=name, kind=kind, stem=stem, start_utc="2031-03-01T00:00:00Z", event_t_s=event_t_s,
+        spin_before_hz=spin_before_hz, spin_after_hz=SPIN_HZ, spin_time_constant_s=20.0, spin_drift_hz_per_s=0.0,
+        excitation_s=30.0 if pulses else 0.0,
+        modes=(surrogate.Mode("B0", b["B0"] * SPIN_HZ, 0.002, 0.8, +1, 0.3),
+               surrogate.Mode("B1", b["B1"] * SPIN_HZ, 0.002, 0.2, -1, 1.1),
+               surrogate.Mode("B2", b["B2"] * SPIN_HZ, 0.002, 0.15, +1, 2.0)),
+        pulses_t_s=tuple(pulses), pulse_length_s=2.0 if pulses else 0.0,
+        short_gaps=((event_t_s + 900.0, event_t_s + 905.0),),
+        bias_deg_s=surrogate._biases(0.001, -0.0005, 0.0008), window_offset_s=100.0, window_duration_s=6000.0,
+        spacecraft="KESTREL", duration_s=11_000.0)
+
+
+def _make_campaign(folder: Path) -> Path:
+    folder.mkdir(parents=True, exist_ok=True)
+    shutil.copy(HERE / "kestrel.toml", folder / "kestrel.toml")
+    (folder / "scenarios.toml").write_text(SCENARIOS, encoding="utf-8")
+    specs = (_spec("sail_unfurl", "deployment", "surrogate_kestrel_unfurl", UNFURL_T_S, 0.11),
+             _spec("attitude_trim", "reorientation", "surrogate_kestrel_trim", TRIM_T_S, SPIN_HZ,
+                   pulses=[TRIM_T_S + k / SPIN_HZ for k in range(3)]))
+    surrogate.write_all(folder, specs, seed=31)
+    path = folder / "campaign.toml"
+    path.write_text(CAMPAIGN, encoding="utf-8")
+    return path
+
+
+@pytest.fixture(scope="module")
+def kestrel(tmp_path_factory):
+    """The KESTREL campaign, run once through the CLI at its small preset: (campaign path, out folder, output)."""
+    folder = tmp_path_factory.mktemp("kestrel")
+    campaign = _make_campaign(folder)
+    out = folder / "out"
+    res = CliRunner().invoke(main, ["validate", str(campaign), "--preset", "tiny", "--out", str(out),
+                                    "--no-progress"])
+    assert res.exit_code == 0, res.output
+    return campaign, out, res.output
+
+
+def test_kestrel_campaign_recovers_its_programmed_fmm_modes(kestrel):
+    _, out, _ = kestrel
+    modes = _kestrel_modes()
+    for event in ("sail_unfurl", "attitude_trim"):
+        table = pd.read_csv(out / "tables" / f"{event}.csv")
+        assert set(table["event"]) == {event}
+        tel = table[table["source"] == "surrogate"]
+        assert sorted(tel["mode"]) == ["B0", "B1", "B2"], tel
+        for _, row in tel.iterrows():
+            # programmed at the FMM's own frequencies: recovered well inside the bin (1/6000 s / 0.08 Hz)
+            assert abs(row["f_norm"] - modes[row["mode"]]) < 0.002, row
+            assert abs(row["spin_rate_hz"] - SPIN_HZ) < 1e-4
+        fmm_rows = table[table["source"] == "fmm"].set_index("mode")
+        np.testing.assert_allclose(fmm_rows.loc[list(modes), "f_norm"], list(modes.values()), rtol=1e-9)  # CSV keeps 10 digits
+
+
+def test_kestrel_mpm_run_goes_through_the_same_stages(kestrel):
+    _, out, _ = kestrel
+    table = pd.read_csv(out / "tables" / "sail_unfurl.csv")
+    mpm = table[table["source"] == "mpm"]
+    assert len(mpm) == 3 and mpm["f_hz"].gt(0).all()
+    assert "B0" in set(mpm["mode"])  # the run's nutation, a few per cent from KESTREL's FMM at this coarse mesh
+    assert (out / "figures" / "sail_mesh_sail_unfurl.png").stat().st_size > 0
+    # the published value the campaign gives sits beside the FMM row; no MPM run for the trim
+    b0 = table[(table["source"] == "fmm") & (table["mode"] == "B0")].iloc[0]
+    assert b0["paper_f_norm"] == 0.73
+    assert not (pd.read_csv(out / "tables" / "attitude_trim.csv")["source"] == "mpm").any()
+
+
+def test_kestrel_outputs_carry_its_own_names_and_no_ikaros_numbers(kestrel):
+    _, out, _ = kestrel
+    texts = [(out / "report.html").read_text(encoding="utf-8")]
+    texts += [p.read_text(encoding="utf-8") for p in (out / "tables").glob("*.csv")]
+    texts += [p.read_text(encoding="utf-8") for p in (out / "tables").glob("*.md")]
+    for text in texts:
+        assert "IKAROS" not in text and "ikaros" not in text
+    for event in ("sail_unfurl", "attitude_trim"):
+        # the only published value in the tables is the one this campaign gives (no IKAROS paper values)
+        paper = pd.read_csv(out / "tables" / f"{event}.csv")["paper_f_norm"].dropna()
+        assert set(paper) <= {0.73}
+    report = texts[0]
+    assert "After the sail unfurls" in report and "After the attitude trim" in report
+    assert not (out / "tables" / "table2_fmm.csv").exists()  # no published FMM table in this campaign
+
+
+def test_a_second_run_does_nothing_and_a_new_window_reruns_only_its_event(kestrel, tmp_path):
+    campaign, out, _ = kestrel
+    again = run_campaign(campaign, out, preset="tiny")
+    assert again.runner.ran == []
+    # Work on a copy, so that the other tests keep the products of the campaign as written.
+    work = tmp_path / "copy"
+    shutil.copytree(campaign.parent, work, symlinks=False,
+                    ignore=shutil.ignore_patterns("out"))
+    shutil.copytree(out, work / "out")
+    text = (work / "campaign.toml").read_text(encoding="utf-8")
+    changed = text.replace("window_start_s = 150.0\nwindow_duration_s = 6000.0",
+                           "window_start_s = 150.0\nwindow_duration_s = 5000.0")
+    assert changed != text
+    (work / "campaign.toml").write_text(changed, encoding="utf-8")
+    result = run_campaign(work / "campaign.toml", work / "out", preset="tiny")
+    assert result.runner.ran == ["window attitude_trim", "spectrum attitude_trim (telemetry)",
+                                 "peaks attitude_trim (telemetry)", "table attitude_trim", "figures attitude_trim",
+                                 "report"]
+    assert len(result.runner.records) == len(again.runner.records)
+
+
+def test_a_deleted_product_is_made_again_and_nothing_else_moves(kestrel):
+    campaign, out, _ = kestrel
+    spectrum = out / "spectra" / "surrogate_sail_unfurl.parquet"
+    before = spectrum.read_bytes()
+    spectrum.unlink()
+    result = run_campaign(campaign, out, preset="tiny")
+    assert result.runner.ran == ["spectrum sail_unfurl (telemetry)"]
+    assert spectrum.read_bytes() == before  # the same bytes again, so what reads it is still up to date
+
+
+def _edit(campaign: Path, tmp_path: Path, old: str, new: str) -> Path:
+    folder = tmp_path / "bad"
+    shutil.copytree(campaign.parent, folder, ignore=shutil.ignore_patterns("out"))
+    text = (folder / "campaign.toml").read_text(encoding="utf-8")
+    assert old in text, old
+    (folder / "campaign.toml").write_text(text.replace(old, new, 1), encoding="utf-8")
+    return folder / "campaign.toml"
+
+
+BAD = {
+    "unknown key": ("n_peaks = 3", "n_peaks = 3\ntolerence = 0.1", r"unknown key 'tolerence' \(did you mean 'tolerance'\?\)"),
+    "missing file": ('raw = "surrogate_kestrel_trim.csv"', 'raw = "surrogate_kestrel_trm.csv"',
+                     r"telemetry\.trim\.raw: .*surrogate_kestrel_trm\.csv is not a file"),
+    "neither time nor detect": ('time = "detect"\n', "",
+                                r"event 'attitude_trim': missing key 'time'"),
+    "window beyond the data": ("window_duration_s = 6000.0\n\n[event.mpm]", "window_duration_s = 9000.0\n\n[event.mpm]",
+                               r"event 'sail_unfurl': window \[3100, 12100\) s is not inside telemetry 'unfurl'"),
+    "override the scenario does not have": ("window_duration_s = 300.0", "window_duration_s = 300.0\n"
+                                            "overrides = { resolutoin = 6 }",
+                                            r"sail_unfurl'\.mpm\.overrides: unknown key 'resolutoin' "
+                                            r"\(did you mean 'resolution'\?\)"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD))
+def test_bad_campaign_file_exits_2_with_one_line_naming_the_key(kestrel, tmp_path, case):
+    campaign, _, _ = kestrel
+    old, new, message = BAD[case]
+    bad = _edit(campaign, tmp_path, old, new)
+    res = CliRunner().invoke(main, ["validate", str(bad), "--out", str(tmp_path / "out"), "--no-progress"])
+    assert res.exit_code == 2, res.output
+    errors = [line for line in res.output.splitlines() if line.startswith("spinsail: error:")]
+    assert len(errors) == 1 and re.search(message, errors[0]), res.output
+    assert "Traceback" not in res.output
+
+
+def test_campaign_progress_names_every_stage(kestrel):
+    _, _, output = kestrel
+    for stage in ("ingest unfurl", "events detect trim", "window sail_unfurl", "MPM run sail_unfurl",
+                  "table attitude_trim", "report"):
+        assert stage in output
+    assert re.search(r"KESTREL: \d+ stage\(s\) ran, 0 up to date", output)
+    assert math.isfinite(float(re.search(r"done in ([0-9.]+) s", output).group(1)))

@@ -1,0 +1,101 @@
+"""The import contract: layers a newcomer can see, kept by a test.
+
+Bottom to top: ``spinsail.core`` (errors, atomic files, TOML, product schemas) ->
+``spinsail.ingest`` -> ``spinsail.sim`` (may read and write canonical telemetry) ->
+``spinsail.pipeline`` (the analysis stages, the campaign runner) -> ``spinsail.pipeline.cli``.
+A module may import its own layer and the layers below it, never one above. Nothing
+imports the bare folder names (``sim``, ``pipeline``, ``ingest``): installed, the
+packages exist only under ``spinsail``.
+"""
+
+from __future__ import annotations
+
+import ast
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+# folder in the repository -> the installed package it is
+PACKAGES = {"spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spinsail.sim",
+            "pipeline": "spinsail.pipeline"}
+LAYERS = ["spinsail.core", "spinsail.ingest", "spinsail.sim", "spinsail.pipeline", "spinsail.pipeline.cli"]
+BARE = {"ingest", "sim", "pipeline"}
+
+
+def _module_name(path: Path) -> str:
+    rel = path.relative_to(ROOT)
+    parts = list(rel.with_suffix("").parts)
+    parts[0] = PACKAGES[parts[0]]
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def _layer(module: str) -> int | None:
+    """Index of the layer a module belongs to (the longest matching prefix); None: the top-level API."""
+    best = None
+    for i, prefix in enumerate(LAYERS):
+        if module == prefix or module.startswith(prefix + "."):
+            best = i
+    return best
+
+
+def _imports(path: Path) -> list[tuple[int, str]]:
+    """(line, absolute module name) of every import in a file, function-level ones included."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    found = []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found += [(node.lineno, a.name) for a in node.names]
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            found.append((node.lineno, node.module))
+            found += [(node.lineno, f"{node.module}.{a.name}") for a in node.names]
+    return found
+
+
+def _sources(*folders: str) -> list[Path]:
+    return sorted(p for f in folders for p in (ROOT / f).rglob("*.py") if "__pycache__" not in p.parts)
+
+
+def _violations(path: Path, module: str) -> list[str]:
+    own = _layer(module)
+    out, lines = [], set()
+    for line, name in _imports(path):
+        if not name.startswith("spinsail.") or line in lines:
+            continue
+        target = _layer(name)
+        if own is not None and target is not None and target > own:
+            lines.add(line)
+            out.append(f"{path.name}:{line}: {module} ({LAYERS[own]}) imports {name} "
+                       f"({LAYERS[target]}), a layer above it")
+    return out
+
+
+def test_no_module_imports_a_layer_above_its_own():
+    bad = []
+    for path in _sources("spinsail", "ingest", "sim", "pipeline"):
+        bad += _violations(path, _module_name(path))
+    assert bad == [], "\n".join(bad)
+
+
+def test_nothing_imports_the_bare_folder_names():
+    bad = []
+    for path in _sources("spinsail", "ingest", "sim", "pipeline", "tests", "benchmarks"):
+        for line, name in _imports(path):
+            if name.split(".")[0] in BARE:
+                bad.append(f"{path.relative_to(ROOT)}:{line}: imports {name}; use spinsail.{name}")
+    assert bad == [], "\n".join(bad)
+
+
+@pytest.mark.parametrize("code, module, expected", [
+    ("from spinsail.pipeline.peaks import x\n", "spinsail.sim.mpm.analysis", 1),
+    ("import spinsail.pipeline.cli\n", "spinsail.pipeline.stages", 1),
+    ("def f():\n    from spinsail.sim import fmm\n", "spinsail.ingest.readers", 1),
+    ("from spinsail.core.errors import InputError\n", "spinsail.ingest.readers", 0),
+    ("from spinsail.sim.fmm import modes\n", "spinsail.pipeline.cli.fmm_cmd", 0),
+])
+def test_the_contract_catches_a_wrong_way_import(tmp_path, code, module, expected):
+    path = tmp_path / "probe.py"
+    path.write_text(code, encoding="utf-8")
+    assert len(_violations(path, module)) == expected
