@@ -1,7 +1,7 @@
 """MPM speed: particle-steps per second of the numba kernel and the numpy reference, and the
 wall time of the full second-stage deployment run at the default resolution.
 
-Targets (issue 5): numba at least 30x numpy; the deployment run (>= 1000 sail particles,
+Targets: numba at least 30x numpy; the deployment run (>= 1000 sail particles,
 4000 s simulated) under 15 minutes on a 2-core machine.
 """
 

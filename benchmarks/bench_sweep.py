@@ -1,6 +1,6 @@
 """Sweep throughput: wall time of N MPM runs on a LocalCluster of 1 worker and of 2, and the ratio.
 
-Target (issue 8): at least 1.7x on 2 cores. Each cluster is started and warmed up (one tiny
+Target: at least 1.7x on 2 cores. Each cluster is started and warmed up (one tiny
 run per worker, which loads numba's cached kernel) before the clock starts, so the times are
 of the runs, not of process start-up. The ratio is only meaningful on an otherwise idle
 machine: other work on the cores shows up directly in the 2-worker time.

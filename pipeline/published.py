@@ -1,9 +1,9 @@
-"""The reference paper's published values (physics.md section 4), for comparison only.
+"""The reference paper's published values (docs/model.md section 4), for comparison only.
 
 Mori et al., "Attitude Control Dynamics of Spinning Solar Sail IKAROS Considering
 Thruster Plume", Tables 2-4. Table 4's normalised values are printed a factor of ten
 too small together with the spin rate ("0.247Hz"); the corrected values are kept
-here, as physics.md section 4 derives them (0.0488 / 0.0247 = 1.98 and so on).
+here, as docs/model.md section 4 derives them (0.0488 / 0.0247 = 1.98 and so on).
 "First" and "second" peak are ranked by height, not by frequency.
 """
 
@@ -56,7 +56,7 @@ DEPLOYMENT = PublishedEvent(
 REORIENTATION = PublishedEvent(
     name="reorientation",
     table="Table 4",
-    spin_rate_hz=0.0247,  # printed "0.247Hz": a factor of ten off (physics.md section 4)
+    spin_rate_hz=0.0247,  # printed "0.247Hz": a factor of ten off (docs/model.md section 4)
     peaks=(
         PublishedPeak("flight", 1, 0.0488, 1.98, "B2"),
         PublishedPeak("flight", 2, 0.0391, 1.58, "B1"),

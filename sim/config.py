@@ -46,9 +46,10 @@ Schema (all tables required unless said otherwise)::
                                          # reaction force on the craft is -thrust_n * direction
     thrust_n                             # > 0
 
-    [plume]                              # optional: thruster plume gas parameters. Its
-                                         # schema belongs to the plume model; until that
-                                         # lands it is kept as an immutable raw mapping.
+    [plume]                              # optional: thruster plume gas parameters, kept
+                                         # here as an immutable raw mapping; the plume
+                                         # model owns and checks its schema
+                                         # (spinsail.sim.plume.PlumeParams.from_mapping).
 
 Bad input raises :class:`spinsail.core.errors.InputError` naming the file and the key.
 """
@@ -188,7 +189,7 @@ class Spacecraft:
     tether: Tether
     spin_rate_hz: float
     thrusters: tuple[Thruster, ...]
-    # Raw [plume] table (read-only) until the plume model defines its schema.
+    # Raw [plume] table (read-only); spinsail.sim.plume.PlumeParams.from_mapping reads and checks it.
     plume: Mapping[str, Any] | None = None
     source: str = "<memory>"
 

@@ -1,6 +1,6 @@
 """First Mode Model (FMM): the three out-of-plane modes B0, B1, B2 (paper section 2.2).
 
-Restored equations (physics.md section 1), linearised about steady spin Omega about Z,
+Restored equations (docs/model.md section 1), linearised about steady spin Omega about Z,
 state ``x = (wx, wy, phi, psi, phi', psi')`` (eq. 9):
 
     Iflap phi'' + I2 (Omega^2 phi + wx' + Omega wy) = 0                (1)
@@ -16,7 +16,7 @@ hinged-line form takes ``Iflap = I3 = sum dm (r - ra)^2``. With ``f = Iflap / I2
 
     (1 - f nu^2) ((1 + a/2) nu - (Nsc - 1 + a/2)) + (a q / 2) (nu - 1)^2 (nu + 1) = 0,
 
-which for ``f = q`` is physics.md's cubic divided by ``I2 Ix``. Its three roots, as
+which for ``f = q`` is the cubic of docs/model.md section 1 divided by ``I2 Ix``. Its three roots, as
 magnitudes in increasing order, are B0 < B1 < B2 (eq. 15) in units of the spin rate.
 Complex roots, or spin about the minor axis (J <= I), mean the configuration is
 unstable: no B0, B1, B2 are reported, only the reason (see :func:`modes`).

@@ -1,7 +1,7 @@
 """Mass model: the inertias the FMM needs, from the one spacecraft description.
 
 Paper section 2.2, eqs. (5)-(6), written as sums over mass elements dm at radius r
-from the spin axis (physics.md section 1):
+from the spin axis (docs/model.md section 1):
 
 - ``I1 = sum dm r^2``            (the sail's moment of inertia about Z),
 - ``I2 = sum dm r (r - ra)``     (coupling of the first flap mode to the body),
@@ -252,7 +252,8 @@ def mass_properties(craft: Spacecraft) -> MassProperties:
     else:
         body_ix, body_iz = cylinder_inertia(b.mass_kg, b.radius_m, b.height_m)
     tether = craft.tether
-    # Tethers assumed along the corner directions (one per quarter, ending at the hole).
+    # Tethers: tether.count uniform radial rods from the body's rim to the hole, evenly spaced in
+    # azimuth from a corner (the IKAROS config has 8 per quarter panel).
     t_xx, t_yy, t_xy, t_zz = radial_rods_inertia(
         tether.count, tether.mass_kg, b.radius_m, ra, math.radians(craft.sail.corner_azimuth_deg))
 

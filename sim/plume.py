@@ -1,6 +1,6 @@
 """Thruster plume: source flow, free-molecule impingement, reaction, pulse schedule.
 
-Paper section 3.2, Figs. 10-13 (physics.md section 3). Pure functions of numpy
+Paper section 3.2, Figs. 10-13 (docs/model.md section 3). Pure functions of numpy
 arrays and floats, SI units throughout, body frame. Nothing here reads a file;
 the ``[plume]`` table of the spacecraft TOML arrives as a mapping
 (:meth:`PlumeParams.from_mapping`).

@@ -4,7 +4,7 @@ No IKAROS flight telemetry is public. This module writes raw, downlink-like CSV
 files that stand in for it, and says "surrogate" in every file name, header line
 and metadata field. Nothing here is flight data.
 
-What is programmed (physics.md section 4; the paper's Figs. 7, 8a, 14 and Tables 3, 4):
+What is programmed (docs/model.md section 4; the paper's Figs. 7, 8a, 14 and Tables 3, 4):
 
 - ``surrogate_deployment``: 22 000 s around the second-stage deployment. The spin
   drops from 0.0600 Hz (assumed: Fig. 7's z-rate axis runs 10-30 deg/s and the
@@ -156,7 +156,7 @@ DEPLOYMENT = EventSpec(
     window_duration_s=10_000.0,
 )
 
-_REORIENT_SPIN_HZ = 0.0247  # Table 4, corrected (physics.md section 4)
+_REORIENT_SPIN_HZ = 0.0247  # Table 4, corrected (docs/model.md section 4)
 _PULSE_PERIOD_S = 1.0 / _REORIENT_SPIN_HZ  # one pulse per spin period, at the same spin phase
 REORIENTATION = EventSpec(
     name="reorientation_thrusters_3_4",

@@ -14,7 +14,7 @@ PAPER_MODES = {"B0": 0.884, "B1": 1.50, "B2": 1.99}
 
 
 def test_published_table4_normalisation_is_the_corrected_one():
-    # physics.md section 4: the printed 0.198 etc. are a factor of ten off; f / f_spin must hold.
+    # docs/model.md section 4: the printed 0.198 etc. are a factor of ten off; f / f_spin must hold.
     for event in (DEPLOYMENT, REORIENTATION):
         for p in event.peaks:
             assert abs(p.f_hz / event.spin_rate_hz - p.f_norm) < 0.006, p

@@ -1,4 +1,4 @@
-"""MPM (issue 5): mesh, forces, integrator, kernel, scenarios, stage runner. Small meshes, short spans."""
+"""MPM: mesh, forces, integrator, kernel, scenarios, stage runner. Small meshes, short spans."""
 
 from __future__ import annotations
 
@@ -260,7 +260,7 @@ def test_rigid_nutation_closed_form_of_a_flat_axisymmetric_sail(geom):
     m, x = mesh.mass, mesh.x0
     i1 = float(np.sum(m * (x[:, 0] ** 2 + x[:, 1] ** 2)))
     ix, iz = mesh.body_inertia_kg_m2[0], mesh.body_inertia_kg_m2[2]
-    # (J - I) / I with J = Iz + I1, I = Ix + I1/2 (physics.md section 1)
+    # (J - I) / I with J = Iz + I1, I = Ix + I1/2 (docs/model.md section 1)
     assert rigid_nutation(mesh) == pytest.approx((iz + i1 - ix - i1 / 2) / (ix + i1 / 2), rel=1e-9)
 
 

@@ -1,4 +1,4 @@
-"""Thrusters and plume in the MPM (issue 6): momentum bookkeeping, pulse timing, frames, bad configs."""
+"""Thrusters and plume in the MPM: momentum bookkeeping, pulse timing, frames, bad configs."""
 
 from __future__ import annotations
 

@@ -67,7 +67,7 @@ def test_every_file_and_its_metadata_says_surrogate(chain):
 
 
 def test_programmed_frequencies_are_the_papers_flight_peaks_and_fmm_modes():
-    # physics.md section 4: Table 3, Table 4 (corrected by a factor of ten), Fig. 8a's B1 and B2.
+    # docs/model.md section 4: Table 3, Table 4 (corrected by a factor of ten), Fig. 8a's B1 and B2.
     dep, reo = truth("deployment"), truth("reorientation")
     assert dep["spin"]["after_hz"] == 0.0417 and reo["spin"]["after_hz"] == 0.0247
     assert dep["spin"]["before_hz"] > dep["spin"]["after_hz"]  # the spin drops at deployment

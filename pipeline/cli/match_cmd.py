@@ -104,7 +104,7 @@ def match(event, telemetry_peaks, mpm_peaks, config, exact, n_peaks, tolerance, 
         f"FMM of {config} (I2/I1 = {params['i2_over_i1']:.4g}, Nsc = {params['nsc']:.4g}, "
         f"I1/Ix = {params['i1_over_ix']:.4g}{', exact hinged-line form' if exact else ''}). "
         f"Peaks ranked by height; matched to the nearest mode within {100 * tolerance:g} %. "
-        f"paper_* columns: the published peak of the same source and mode (Table 4 normalisation corrected, physics.md section 4)."
+        f"paper_* columns: the published peak of the same source and mode (Table 4 normalisation corrected, docs/model.md section 4)."
     )
     csv_path, md_path = write_table(table, out_dir / stem, caption)
     if as_json:

@@ -24,15 +24,15 @@ from spinsail.sim.mpm.mesh import SailGeometry, build_mesh
 from spinsail.sim.mpm.run import integrate, integrate_sampled, steps_per_sample
 from spinsail.sim.mpm.scenario import Scenario, build_model, initial_state
 
-KERNEL_AGREEMENT_TOL = 1e-10  # issue 5: max |y_numba - y_numpy| / max |y|
-ANGULAR_MOMENTUM_TOL = 1e-6  # issue 5: relative, without damping
+KERNEL_AGREEMENT_TOL = 1e-10  # max |y_numba - y_numpy| / max |y|
+ANGULAR_MOMENTUM_TOL = 1e-6  # relative, without damping
 ENERGY_BOUND_TOL = 1e-3  # "bounded": RK-Gill is slightly dissipative; relative to the kinetic energy
-RIGID_NUTATION_TOL = 5e-3  # issue 5: 0.5 %
+RIGID_NUTATION_TOL = 5e-3  # 0.5 %
 CONVERGENCE_TOL = 1e-2  # B0, B1, B2 move < 1 % when stiffness is raised
-DEPLOYMENT_B0_TOL = 2e-2  # issue 5: within 2 % of the FMM's B0
-REFINEMENT_TOL = 1e-2  # issue 5: mesh refinement moves the peak < 1 %
+DEPLOYMENT_B0_TOL = 2e-2  # within 2 % of the FMM's B0
+REFINEMENT_TOL = 1e-2  # mesh refinement moves the peak < 1 %
 # Mode bands [multiples of the spin rate] for picking B0, B1, B2 in an MPM spectrum: each
-# FMM mode times (1 -+ this), narrower than the gaps between the modes of physics.md's Table 2 row.
+# FMM mode times (1 -+ this), narrower than the gaps between the modes of Table 2's I2/I1 = 0.78 row.
 MODE_BAND = 0.15
 
 

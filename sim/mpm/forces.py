@@ -13,8 +13,8 @@ Forces: membrane springs between particles (eq. 16: tension K (L - L0),
 compression alpha K (L - L0), plus damping c dL/dt along the spring) and
 "links" between a particle and a point fixed in the main body (the tethers,
 and in the rigid-check scenario the stays that stiffen the sail out of
-plane), with the same law. External forces (the thruster plume, issue 6)
-enter as arrays: a force per particle (N, 3) [N], a force on the body (3,)
+plane), with the same law. External forces (the thrusters and their
+plume, :mod:`sim.mpm.thrusters`) enter as arrays: a force per particle (N, 3) [N], a force on the body (3,)
 [N, inertial] and a torque on the body (3,) [N m, body frame].
 
 :mod:`sim.mpm.kernel` is the compiled version of exactly these functions.

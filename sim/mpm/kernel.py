@@ -30,8 +30,8 @@ one thread. The partition does not depend on the mode or the thread count, so
 serial and parallel runs agree bit for bit (a test checks it).
 
 Hot loops index with unsigned integers: with signed ones numba adds its
-negative-index wrap to every access, and the loops do not vectorize (4-5x
-slower). They also call nothing: numba keeps the arrays' reference counting
+negative-index wrap to every access, and the loops do not vectorize. They
+also call nothing: numba keeps the arrays' reference counting
 in a loop that calls a helper with array arguments.
 
 :func:`advance` runs many steps in one call so that Python is not entered per step.
@@ -50,14 +50,13 @@ from spinsail.sim.mpm.forces import GILL_A21, GILL_A31, GILL_A32, GILL_A42, GILL
 
 B1, B2, B3, B4 = GILL_B
 N_PARTS = 2
-# From this many particles on, advance() uses two threads by default. Measured on the 2-vCPU
-# machine (make bench-mpm prints both): at 1156 particles two threads were 8 % slower to 16 %
-# faster, run to run (the vectorized loops are bound by the core's divider and cache
-# bandwidth, which the two vCPUs appear to share); at 2500 they are 1.4x faster.
+# From this many particles on, advance() uses two threads by default: below it the second
+# thread gains little, because the vectorized loops are bound by memory and the divider rather
+# than by instruction count (the measurements behind the threshold: docs/performance.md).
 PARALLEL_MIN_PARTICLES = 2000
 # An offset becomes a band when its springs fill at least this fraction of the band's slot span:
-# a vectorized slot costs about a fifth of a spring summed one by one (measured: about 1.6 ns
-# against 7 ns).
+# a vectorized slot costs a small fraction of a spring gathered by index and summed one by one,
+# so a band pays for its empty slots down to this fill (docs/decisions.md).
 BAND_MIN_FILL = 0.25
 
 

@@ -4,7 +4,7 @@ The square membrane (corners at ``half_diagonal_m`` from the spin axis, a
 circular hole of radius ``attachment_radius_m``) is meshed on a polar-square
 grid: ``4 * resolution`` radial lines from the hole to the square's edge, each
 cut into ``resolution`` equal segments. Radial lines are mesh lines (the FMM's
-hinged lines, physics.md section 1), the corners are nodes and the hole's edge
+hinged lines, docs/model.md section 1), the corners are nodes and the hole's edge
 is a circle. Each grid cell is split into two triangles; the springs are the
 triangles' edges.
 

@@ -2,7 +2,7 @@
 
 Pure functions of the peak records the ``spinsail peaks`` stage writes
 (``f_norm`` [f / spin rate], ``amplitude`` [rad/s], ...). Used for the
-reorientation run (issue 6): its wx peaks near B1 and B2, and how the plume
+reorientation run: its wx peaks near B1 and B2, and how the plume
 changes their amplitudes (plume on / plume off).
 """
 

@@ -4,7 +4,7 @@
 a time (many fixed Runge-Kutta-Gill steps per sample, in the compiled
 kernel) and yields ``(t, y)`` after each, so that the caller (the CLI's
 stage runner) owns progress bars, checkpoints and files. External forces (the
-thruster plume, issue 6) come from a callback ``external(t, y) -> (ext_f,
+thrusters and their plume) come from a callback ``external(t, y) -> (ext_f,
 ext_body_f, ext_body_torque_b)`` evaluated at the start of each of the
 RATE_AVERAGING_SUBSTEPS sub-intervals of a sample (sample / 8 when the step
 count allows, else the whole sample) and held over it (zero-order hold); the

@@ -32,7 +32,7 @@ class Scenario:
     description: str = ""
     resolution: int = 16  # radial lines per quarter; (resolution + 1) * 4 * resolution particles
     split_quadrants: bool = False
-    # In-plane stiffness factor on E h and the tethers' EA (physics.md section 2: legitimate
+    # In-plane stiffness factor on E h and the tethers' EA (docs/model.md section 2: legitimate
     # only with the stiffness convergence check of `spinsail mpm check`).
     stiffness_scale: float = 1.0
     # Factor on the tethers' EA alone; None: the same as stiffness_scale.

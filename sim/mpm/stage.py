@@ -200,7 +200,7 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
 
     ``should_stop`` is polled after every sample (the CLI sets it from SIGINT, so that
     Ctrl-C never lands inside the compiled kernel); a KeyboardInterrupt is handled the same.
-    ``external`` is the force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters, issue 6);
+    ``external`` is the force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters);
     ``forcing`` says in words what it applies (e.g. plume on or off). It goes into the telemetry
     notes, the diagnostics and the checkpoint, and a resume with other forcing is refused.
     """

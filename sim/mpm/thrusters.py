@@ -1,6 +1,6 @@
 """Thrusters and their plume as external forces on the MPM (paper section 3.2, Figs. 10-13).
 
-While a thruster fires, three loads act on the craft (physics.md section 3):
+While a thruster fires, three loads act on the craft (docs/model.md section 3):
 
 - the **reaction** ``-thrust * direction`` on the main body, applied at the
   nozzle (body-frame position and direction from the config, so it turns with
