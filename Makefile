@@ -35,7 +35,7 @@ MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 # Keep every intermediate file (windows, spectra): they are products a user may want to read.
 .SECONDARY:
 
-.PHONY: all venv test validate tables check golden data clean bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
+.PHONY: all venv test validate tables check golden data clean bench bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
 
 all: test
 
@@ -103,7 +103,7 @@ $(OUT)/figures/fmm_mode_diagram.png: sim/fmm.py pipeline/cli/fmm_cmd.py $(STAMP)
 $(OUT)/mpm/deployment.parquet: $(MPM_SOURCES) $(STAMP)
 	$(SPINSAIL) mpm run $(CONFIG) --scenario deployment $(MPM_OPTS_deployment) $(MPM_PROGRESS) --out $@
 
-# Reorientation (issue 6): thrusters 3 and 4 fire a spin-locked pulse train (sim/configs/mpm_scenarios.toml),
+# Reorientation: thrusters 3 and 4 fire a spin-locked pulse train (sim/configs/mpm_scenarios.toml),
 # with the plume and, for comparison, without it (reaction only).
 $(OUT)/mpm/reorientation.parquet: $(MPM_SOURCES) $(STAMP)
 	$(SPINSAIL) mpm run $(CONFIG) --scenario reorientation $(MPM_OPTS_reorientation) $(MPM_PROGRESS) --out $@
@@ -154,20 +154,27 @@ golden: $(TABLES)
 	cp $(TABLES) $(GOLDEN)/
 
 # ---- benchmarks (never part of the tests) -------------------------------------
+# Each bench's output goes through benchmarks/record.py, which appends its BENCH lines with the
+# date, the commit and the machine to docs/performance.md: timings are data, kept with their
+# conditions. `make bench` runs them all (the MPM and sweep benches take many minutes).
+RECORD = set -o pipefail; $(PY) -u benchmarks/$(subst -,_,$@).py | $(PY) benchmarks/record.py --bench $@
+
+bench: bench-ingest bench-plume bench-spectrum bench-mpm bench-sweep
+
 bench-ingest: $(STAMP)
-	$(PY) benchmarks/bench_ingest.py
+	$(RECORD)
 
 bench-plume: $(STAMP)
-	$(PY) benchmarks/bench_plume.py
+	$(RECORD)
 
 bench-spectrum: $(STAMP)
-	$(PY) benchmarks/bench_spectrum.py
+	$(RECORD)
 
 bench-mpm: $(STAMP)
-	$(PY) benchmarks/bench_mpm.py
+	$(RECORD)
 
-# ---- sweeps (issue 8): MPM parameter sweeps on dask.distributed ---------------
-# sweep-example: six tether lengths, about 5 minutes on 2 idle cores; restartable (runs only
+# ---- sweeps: MPM parameter sweeps on dask.distributed -------------------------
+# sweep-example: six tether lengths, a few minutes on two cores; restartable (runs only
 # what has no result yet). bench-sweep: N runs on 1 worker and on 2, and the ratio.
 .PHONY: sweep-example bench-sweep
 sweep-example: $(STAMP)
@@ -175,9 +182,9 @@ sweep-example: $(STAMP)
 	$(SPINSAIL) sweep plot data/sweeps/tether_length.toml --figure $(OUT)/figures/sweep_tether_length.png
 
 bench-sweep: $(STAMP)
-	$(PY) benchmarks/bench_sweep.py
+	$(RECORD)
 
-# ---- MPM (issue 5): long runs, never part of the tests ------------------------
+# ---- MPM: long runs, never part of the tests ----------------------------------
 MPM_RUNS := $(OUT)/mpm
 # Physical checks, including the stiffness convergence sweep (a few minutes).
 mpm-check: $(STAMP)
