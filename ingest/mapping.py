@@ -1,6 +1,6 @@
 """How a raw telemetry file maps onto the canonical columns.
 
-A mapping is read from a small TOML file (see README, "Ingest") and may be
+A mapping is read from a small TOML file (docs/ingest-mapping.md) and may be
 overridden field by field from the command line. It says what the file is
 (delimited text, CCSDS packets, Parquet/Arrow), which raw column is which
 canonical quantity, how time is encoded and which unit each rate is in.
@@ -163,7 +163,7 @@ def load_mapping(path: str | Path) -> Mapping:
     path = Path(path)
     where = str(path)
     if not path.is_file():
-        raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (see README, Ingest)")
+        raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (docs/ingest-mapping.md)")
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:

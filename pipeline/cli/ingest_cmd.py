@@ -25,7 +25,7 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.command()
 @click.argument("raw", type=click.Path(path_type=Path))
 @click.option("--mapping", "mapping_path", type=click.Path(path_type=Path),
-              help="TOML mapping of the raw file onto t, wx, wy, wz (see README). Options below override it.")
+              help="TOML mapping of the raw file onto t, wx, wy, wz (docs/ingest-mapping.md). Options below override it.")
 @click.option("--out", type=click.Path(path_type=Path),
               help="Canonical Parquet to write [default: outputs/telemetry/<raw name>.parquet]. "
                    "Rejected rows go beside it in <name>.quarantine.parquet.")
