@@ -159,7 +159,24 @@ def _table(doc: dict, key: str, where: str) -> dict:
 
 
 def load_mapping(path: str | Path) -> Mapping:
-    """Read and validate a mapping TOML file."""
+    """Read and validate a mapping TOML file (format: docs/ingest-mapping.md).
+
+    Parameters
+    ----------
+    path : str or Path
+        The mapping file.
+
+    Returns
+    -------
+    Mapping
+        The validated mapping; command-line options may override fields afterwards.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the table or key when the file is missing, is not TOML, has an
+        unknown table or a bad value.
+    """
     path = Path(path)
     where = str(path)
     if not path.is_file():

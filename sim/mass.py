@@ -235,10 +235,25 @@ class MassProperties:
 
 
 def mass_properties(craft: Spacecraft) -> MassProperties:
-    """I1, I2, I3, ra, Ix, Iz of ``craft`` (see the module docstring for what counts where).
+    """The inertias the FMM needs, from the one spacecraft description.
 
-    Raises InputError if the sail's in-plane inertia is not axisymmetric (Ixx != Iyy or
-    Ixy != 0), which the FMM assumes: e.g. a patch with fewer than 3 copies.
+    Parameters
+    ----------
+    craft : Spacecraft
+        As read by :func:`spinsail.sim.config.load_config`.
+
+    Returns
+    -------
+    MassProperties
+        I1, I2, I3 [kg m^2] of the sail (membrane, patches, tip masses), the hinge radius ra [m],
+        Ix, Iz [kg m^2] of the FMM's main body (cylinder plus tethers), and the parts. What
+        counts where: the module docstring and docs/model.md section 1.
+
+    Raises
+    ------
+    InputError
+        If the sail's in-plane inertia is not axisymmetric (Ixx != Iyy or Ixy != 0), which the
+        FMM assumes: e.g. a patch with fewer than 3 copies.
     """
     ra = craft.sail.attachment_radius_m
     membrane = sail_moments(*membrane_nodes(craft), ra)

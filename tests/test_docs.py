@@ -90,6 +90,18 @@ def test_every_docs_reference_resolves(path: Path):
     assert not missing, f"{_rel(path)} refers to {missing}, which do not exist"
 
 
+def test_model_section_references_name_existing_sections():
+    """Code cites the model as "docs/model.md section N"; section N must be a heading there."""
+    headings = set(re.findall(r"^## (\d+)\. ", (DOCS / "model.md").read_text(encoding="utf-8"), re.M))
+    cited = {}
+    for path in doc_files() + code_files():
+        for n in re.findall(r"docs/model\.md,? section (\d+)", path.read_text(encoding="utf-8", errors="replace")):
+            cited.setdefault(n, []).append(_rel(path))
+    assert cited, "nothing cites docs/model.md by section"
+    missing = {n: files for n, files in cited.items() if n not in headings}
+    assert not missing, f"docs/model.md has no section(s) {sorted(missing)}, cited by {missing}"
+
+
 def _stage_table_commands(text: str) -> list[str]:
     """The `spinsail ...` command of every row of the README's stage table."""
     lines = text.splitlines()

@@ -196,13 +196,42 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
                  on_sample: Callable[[float], None] | None = None,
                  should_stop: Callable[[], bool] | None = None,
                  external: Callable | None = None, forcing: str = "none") -> Path:
-    """Integrate ``p`` and write the telemetry and sidecars; raises RunInterrupted / RunDiverged.
+    """Integrate a prepared scenario and write its telemetry and sidecar files.
 
-    ``should_stop`` is polled after every sample (the CLI sets it from SIGINT, so that
-    Ctrl-C never lands inside the compiled kernel); a KeyboardInterrupt is handled the same.
-    ``external`` is the force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters);
-    ``forcing`` says in words what it applies (e.g. plume on or off). It goes into the telemetry
-    notes, the diagnostics and the checkpoint, and a resume with other forcing is refused.
+    Parameters
+    ----------
+    p : Prepared
+        The scenario, its model, initial state, step [s] and sample count (:func:`prepare`).
+    out : Path
+        Canonical telemetry to write (``source = "mpm"``; t [s], wx, wy, wz [rad/s], body
+        frame, each the mean over its sample interval). ``RUN.diag.parquet`` and
+        ``RUN.snapshots.npz`` go beside it (docs/data-products.md).
+    resume : bool
+        Continue from ``RUN.checkpoint.npz`` instead of t = 0; refused for another config,
+        scenario or forcing.
+    on_sample : callable, optional
+        Called with the simulated time t [s] after every sample (progress bars).
+    should_stop : callable, optional
+        Polled after every sample; True stops the run with a checkpoint. The CLI sets it from
+        SIGINT, so that Ctrl-C never lands inside the compiled kernel; a KeyboardInterrupt is
+        handled the same way.
+    external : callable, optional
+        The force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters and plume).
+    forcing : str
+        What ``external`` applies, in words (e.g. plume on or off); recorded in the telemetry
+        notes, the diagnostics and the checkpoint.
+
+    Returns
+    -------
+    Path
+        ``out``.
+
+    Raises
+    ------
+    RunInterrupted
+        Stopped by ``should_stop`` or Ctrl-C; the checkpoint and the diagnostics so far are written.
+    RunDiverged
+        The state became non-finite; the diagnostics so far are written.
     """
     out = Path(out)
     paths = sidecar_paths(out)
