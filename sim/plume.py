@@ -103,17 +103,28 @@ _KEYS = (
 class PlumeParams:
     """Gas and plume parameters shared by every thruster (the ``[plume]`` table).
 
-    Attributes (SI):
-        molar_mass_kg_mol: molar mass of the exhaust gas [kg/mol].
-        heat_capacity_ratio: gamma = cp/cv of the exhaust gas [-], > 1.
-        stagnation_temperature_k: T0 of the gas in the chamber [K].
-        wall_temperature_k: T_w of the struck surfaces, for diffuse re-emission [K].
-        profile: ``"cosine_power"`` or ``"simons"``.
-        cosine_exponent: n of the cos^n profile [-] (cosine_power only).
-        simons_limit_angle_rad: theta_max of the Simons profile [rad] (simons only).
-        sigma_normal: normal momentum accommodation coefficient [-], 0 specular .. 1 diffuse.
-        sigma_tangential: tangential momentum accommodation coefficient [-], 0 .. 1.
-        gas: name of the gas, for the record.
+    Attributes
+    ----------
+    molar_mass_kg_mol : float
+        Molar mass of the exhaust gas [kg/mol].
+    heat_capacity_ratio : float
+        gamma = cp/cv of the exhaust gas [-], > 1.
+    stagnation_temperature_k : float
+        T0 of the gas in the chamber [K].
+    wall_temperature_k : float
+        T_w of the struck surfaces, for diffuse re-emission [K].
+    profile : str
+        ``"cosine_power"`` or ``"simons"``.
+    cosine_exponent : float
+        n of the cos^n profile [-] (cosine_power only).
+    simons_limit_angle_rad : float
+        theta_max of the Simons profile [rad] (simons only).
+    sigma_normal : float
+        Normal momentum accommodation coefficient [-], 0 specular .. 1 diffuse.
+    sigma_tangential : float
+        Tangential momentum accommodation coefficient [-], 0 .. 1.
+    gas : str
+        Name of the gas, for the record.
     """
 
     molar_mass_kg_mol: float
@@ -285,9 +296,17 @@ def _profile_moments(p: PlumeParams) -> tuple[float, float]:
 def angular_profile(cos_theta: np.ndarray, params: PlumeParams) -> np.ndarray:
     """Normalised angular profile f(theta) [1/sr], integral over the sphere = 1.
 
-    Args:
-        cos_theta: cosine of the angle from the plume axis, any shape.
-        params: the plume parameters (profile kind and shape).
+    Parameters
+    ----------
+    cos_theta : ndarray
+        Cosine of the angle from the plume axis [-], any shape.
+    params : PlumeParams
+        The plume parameters (profile kind and shape).
+
+    Returns
+    -------
+    ndarray
+        f(theta) [1/sr], the shape of ``cos_theta``.
     """
     theta = np.arccos(np.clip(np.asarray(cos_theta, dtype=float), -1.0, 1.0))
     return params._norm_per_sr * _profile_unnormalised(params, theta)
@@ -302,17 +321,26 @@ def source_flow(points_m: np.ndarray, nozzle_m: np.ndarray, axis: np.ndarray,
                 thrust_n: float, params: PlumeParams) -> tuple[np.ndarray, np.ndarray]:
     """Plume density and flow direction at points (source-flow method, Fig. 11).
 
-    Args:
-        points_m: (N, 3) field points [m].
-        nozzle_m: (3,) nozzle exit position [m].
-        axis: (3,) unit plume axis (the exhaust direction) [-].
-        thrust_n: thrust of the thruster [N].
-        params: plume parameters.
+    Parameters
+    ----------
+    points_m : ndarray, shape (N, 3)
+        Field points [m].
+    nozzle_m : ndarray, shape (3,)
+        Nozzle exit position [m].
+    axis : ndarray, shape (3,)
+        Unit plume axis (the exhaust direction) [-].
+    thrust_n : float
+        Thrust of the thruster [N].
+    params : PlumeParams
+        Plume parameters.
 
-    Returns:
-        density: (N,) rho = mdot f(theta) / (u_lim r^2) [kg/m^3]; 0 where r < MIN_RANGE_M.
-        direction: (N, 3) unit vectors from the nozzle to the points (the gas
-        velocity is u_lim times this) [-]; 0 where r < MIN_RANGE_M.
+    Returns
+    -------
+    density : ndarray, shape (N,)
+        rho = mdot f(theta) / (u_lim r^2) [kg/m^3]; 0 where r < MIN_RANGE_M.
+    direction : ndarray, shape (N, 3)
+        Unit vectors from the nozzle to the points (the gas velocity is u_lim times
+        this) [-]; 0 where r < MIN_RANGE_M.
     """
     d = np.asarray(points_m, dtype=float) - np.asarray(nozzle_m, dtype=float)
     r = np.linalg.norm(d, axis=-1)
@@ -339,11 +367,19 @@ def shadowed_by_cylinder(points_m: np.ndarray, nozzle_m: np.ndarray, radius_m: f
     strictly inside the segment. A nozzle on the surface looking outward is not
     shadowed by its own mounting face.
 
-    Args:
-        points_m: (N, 3) points [m]; nozzle_m: (3,) nozzle [m];
-        radius_m, height_m: cylinder radius and height [m].
-    Returns:
-        (N,) bool.
+    Parameters
+    ----------
+    points_m : ndarray, shape (N, 3)
+        Points [m].
+    nozzle_m : ndarray, shape (3,)
+        Nozzle [m].
+    radius_m, height_m : float
+        Cylinder radius and height [m].
+
+    Returns
+    -------
+    ndarray of bool, shape (N,)
+        True where the segment from the nozzle to the point passes through the cylinder.
     """
     p0 = np.asarray(nozzle_m, dtype=float)
     d = np.asarray(points_m, dtype=float) - p0
@@ -378,23 +414,32 @@ def impingement_forces(centres_m: np.ndarray, normals: np.ndarray, areas_m2: np.
                        shadow: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Free-molecule plume force on flat elements, split into normal and shear (Fig. 12).
 
-    Args:
-        centres_m: (N, 3) element centres where the plume is evaluated [m].
-        normals: (N, 3) unit normals [-]; an element is struck only on the face its
-            normal points out of, i.e. when the normal faces the nozzle.
-        areas_m2: (N,) element areas [m^2].
-        nozzle_m, axis, thrust_n: the firing thruster (position [m], unit plume
-            axis, thrust [N]).
-        params: plume parameters (profile, u_lim, sigma_normal, sigma_tangential, T_w).
-        two_sided: if True, an element is struck on whichever face sees the nozzle
-            (a thin membrane); its normal is flipped towards the nozzle first.
-        shadow: optional (N,) bool; True elements are hidden from the nozzle and
-            get nothing (see :func:`shadowed_by_cylinder`).
+    Parameters
+    ----------
+    centres_m : ndarray, shape (N, 3)
+        Element centres where the plume is evaluated [m].
+    normals : ndarray, shape (N, 3)
+        Unit normals [-]; an element is struck only on the face its normal points out
+        of, i.e. when the normal faces the nozzle.
+    areas_m2 : ndarray, shape (N,)
+        Element areas [m^2].
+    nozzle_m, axis, thrust_n : ndarray (3,), ndarray (3,), float
+        The firing thruster: position [m], unit plume axis [-], thrust [N].
+    params : PlumeParams
+        Plume parameters (profile, u_lim, sigma_normal, sigma_tangential, T_w).
+    two_sided : bool
+        If True, an element is struck on whichever face sees the nozzle (a thin
+        membrane); its normal is flipped towards the nozzle first.
+    shadow : ndarray of bool, shape (N,), optional
+        True elements are hidden from the nozzle and get nothing (see
+        :func:`shadowed_by_cylinder`).
 
-    Returns:
-        normal_force_n: (N, 3) -p A n [N], along the element normal.
-        shear_force_n: (N, 3) tau A [N], in the element plane, along the
-            tangential part of the incoming ray.
+    Returns
+    -------
+    normal_force_n : ndarray, shape (N, 3)
+        -p A n [N], along the element normal.
+    shear_force_n : ndarray, shape (N, 3)
+        tau A [N], in the element plane, along the tangential part of the incoming ray.
         Both are zero for elements facing away from the nozzle or shadowed.
     """
     centres = np.asarray(centres_m, dtype=float)
@@ -430,12 +475,21 @@ def triangle_elements(positions_m: np.ndarray, triangles: np.ndarray
                       ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Centres, unit normals and areas of mesh triangles.
 
-    Args:
-        positions_m: (P, 3) particle positions [m].
-        triangles: (M, 3) integer particle indices; the normal follows the
-            right-hand rule (v1 - v0) x (v2 - v0).
-    Returns:
-        centres_m (M, 3) centroids [m], normals (M, 3) unit [-], areas_m2 (M,) [m^2].
+    Parameters
+    ----------
+    positions_m : ndarray, shape (P, 3)
+        Particle positions [m].
+    triangles : ndarray of int, shape (M, 3)
+        Particle indices; the normal follows the right-hand rule (v1 - v0) x (v2 - v0).
+
+    Returns
+    -------
+    centres_m : ndarray, shape (M, 3)
+        Centroids [m].
+    normals : ndarray, shape (M, 3)
+        Unit normals [-].
+    areas_m2 : ndarray, shape (M,)
+        Areas [m^2].
     """
     x = np.asarray(positions_m, dtype=float)
     tri = np.asarray(triangles)
@@ -453,11 +507,19 @@ def distribute_to_particles(triangles: np.ndarray, element_forces_n: np.ndarray,
     A third at each vertex has the same sum and, because the force was evaluated
     at the centroid, the same moment about any point as the triangle's force.
 
-    Args:
-        triangles: (M, 3) particle indices; element_forces_n: (M, 3) [N];
-        n_particles: P.
-    Returns:
-        (P, 3) force on each particle [N].
+    Parameters
+    ----------
+    triangles : ndarray of int, shape (M, 3)
+        Particle indices.
+    element_forces_n : ndarray, shape (M, 3)
+        Force on each triangle [N].
+    n_particles : int
+        P, the number of particles.
+
+    Returns
+    -------
+    ndarray, shape (P, 3)
+        Force on each particle [N].
     """
     tri = np.asarray(triangles).ravel()
     third = np.repeat(np.asarray(element_forces_n, dtype=float) / 3.0, 3, axis=0)
@@ -496,8 +558,14 @@ def cylinder_panels(radius_m: float, height_m: float, n_azimuth: int = 36,
     annular sectors with normals +Z and -Z, centred at the sector's centroid
     radius. The areas sum to 2 pi R H + 2 pi R^2 exactly.
 
-    Returns:
-        centres_m (K, 3) [m], normals (K, 3) unit outward [-], areas_m2 (K,) [m^2].
+    Returns
+    -------
+    centres_m : ndarray, shape (K, 3)
+        Panel centres [m].
+    normals : ndarray, shape (K, 3)
+        Unit outward normals [-].
+    areas_m2 : ndarray, shape (K,)
+        Areas [m^2].
     """
     if n_azimuth < 3 or n_axial < 1 or n_radial < 1:
         raise InputError(f"cylinder_panels: need n_azimuth >= 3, n_axial >= 1, n_radial >= 1; "
@@ -559,9 +627,23 @@ def thruster_reaction(positions_m: np.ndarray, directions: np.ndarray, thrusts_n
     Each thruster pushes the craft with -thrust * direction (direction = unit
     plume axis), applied at its nozzle.
 
-    Args:
-        positions_m: (K, 3) nozzles [m]; directions: (K, 3) unit plume axes;
-        thrusts_n: (K,) [N]; about_m: (3,) reference point, e.g. the centre of mass [m].
+    Parameters
+    ----------
+    positions_m : ndarray, shape (K, 3)
+        Nozzles [m].
+    directions : ndarray, shape (K, 3)
+        Unit plume axes [-].
+    thrusts_n : ndarray, shape (K,)
+        Thrusts [N].
+    about_m : ndarray, shape (3,)
+        Reference point, e.g. the centre of mass [m].
+
+    Returns
+    -------
+    force_n : ndarray, shape (3,)
+        Total reaction force [N].
+    torque_n_m : ndarray, shape (3,)
+        Its torque about ``about_m`` [N m].
     """
     d = np.asarray(directions, dtype=float).reshape(-1, 3)
     f = -np.asarray(thrusts_n, dtype=float).reshape(-1)[:, None] * d
@@ -579,22 +661,31 @@ def firing_summary(thrusters: Sequence[Any], sail_positions_m: np.ndarray,
                    plume: bool = True) -> pd.DataFrame:
     """Force and torque about the centre of mass of one firing, by source.
 
-    Args:
-        thrusters: the firing thrusters, objects with ``position_m``, ``direction``
-            (unit plume axis) and ``thrust_n`` (e.g. :class:`sim.config.Thruster`).
-        sail_positions_m, sail_triangles: the sail mesh (P, 3) [m] and (M, 3).
-        body_panels: (centres [m], outward normals, areas [m^2]) of the main body
-            (:func:`cylinder_panels`).
-        centre_of_mass_m: (3,) [m].
-        params: plume parameters.
-        body_radius_m, body_height_m: if given, sail triangles behind the body
-            are shadowed.
-        plume: False to switch the plume off (rows kept, zero).
+    Parameters
+    ----------
+    thrusters : sequence
+        The firing thrusters, objects with ``position_m`` [m], ``direction`` (unit plume
+        axis) and ``thrust_n`` [N] (e.g. :class:`sim.config.Thruster`).
+    sail_positions_m, sail_triangles : ndarray (P, 3), ndarray of int (M, 3)
+        The sail mesh: particle positions [m] and triangles.
+    body_panels : tuple of ndarray
+        (centres [m], outward normals, areas [m^2]) of the main body
+        (:func:`cylinder_panels`).
+    centre_of_mass_m : ndarray, shape (3,)
+        Point the torques are taken about [m].
+    params : PlumeParams
+        Plume parameters.
+    body_radius_m, body_height_m : float, optional
+        If given, sail triangles behind the body are shadowed [m].
+    plume : bool
+        False to switch the plume off (rows kept, zero).
 
-    Returns:
-        DataFrame indexed by source (``reaction``, ``plume_on_body``,
-        ``plume_on_sail``, ``total``) with columns :data:`SUMMARY_COLUMNS`
-        (force [N], torque about the centre of mass [N m], body frame).
+    Returns
+    -------
+    DataFrame
+        Indexed by source (``reaction``, ``plume_on_body``, ``plume_on_sail``, ``total``)
+        with columns :data:`SUMMARY_COLUMNS` (force [N], torque about the centre of mass
+        [N m], body frame).
     """
     com = np.asarray(centre_of_mass_m, dtype=float)
     rows = {k: np.zeros(6) for k in ("reaction", "plume_on_body", "plume_on_sail")}

@@ -36,7 +36,7 @@ CODE_SUFFIXES = {".py", ".toml", ".cfg", ".sh"}
 CODE_NAMES = {"Makefile", "run"}  # run: .ci/run
 
 MD_LINK = re.compile(r"\[[^\]]*\]\(([^)\s]+)\)")
-DOCS_REF = re.compile(r"(?<![\w./-])docs/[\w./-]*\w")
+DOCS_REF = re.compile(r"(?<![\w./-])docs/[\w./-]*\.[A-Za-z0-9]+\b")  # a file under docs/, with its suffix
 
 
 def _walk(root: Path):

@@ -26,13 +26,23 @@ def compare_modes(modes: Mapping[str, float], peaks: Sequence[Mapping],
                   search_rel: float = SEARCH_REL) -> list[dict]:
     """One row per mode: the run's peak, its relative error, and against a reference run.
 
-    Args:
-        modes: mode name -> f_norm [1] (e.g. the FMM's B1, B2).
-        peaks: the run's peak records (``f_norm`` [1], ``amplitude`` [rad/s]).
-        reference: another run's peak records (e.g. plume off), or None.
-        tol_rel: a mode passes if its peak is within this relative error [1].
-    Returns:
-        rows with mode, fmm_f_norm, f_norm, rel_error, amplitude, passed and, with a
+    Parameters
+    ----------
+    modes : mapping of str to float
+        Mode name -> f_norm [1] (e.g. the FMM's B1, B2).
+    peaks : sequence of mapping
+        The run's peak records (``f_norm`` [1], ``amplitude`` [rad/s]).
+    reference : sequence of mapping, optional
+        Another run's peak records (e.g. plume off).
+    tol_rel : float
+        A mode passes if its peak is within this relative error [1].
+    search_rel : float
+        A mode's peak is the highest within this relative distance of it [1].
+
+    Returns
+    -------
+    list of dict
+        Rows with mode, fmm_f_norm, f_norm, rel_error, amplitude, passed and, with a
         reference, ref_f_norm, ref_amplitude, amplitude_ratio (run / reference) and
         f_shift_rel (run / reference - 1).
     """

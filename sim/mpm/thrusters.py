@@ -166,14 +166,32 @@ def firing_loads(y: np.ndarray, n_particles: int, triangles: np.ndarray, positio
                  panels: Panels, body_radius_m: float, body_height_m: float) -> Loads:
     """Loads of thrusters firing with ``thrusts_n`` [N] on the MPM state ``y``.
 
-    Args:
-        y: MPM state (:mod:`sim.mpm.forces` layout).
-        n_particles: N; triangles: (M, 3) sail triangles (particle indices).
-        positions_b: (K, 3) nozzles, body frame [m]; directions_b: (K, 3) unit plume axes, body frame.
-        thrusts_n: (K,) thrust of each (already weighted by its on-fraction) [N].
-        params: plume parameters, or None for no plume (reaction only).
-        panels: the body's surface panels in the body frame (centres [m], outward normals, areas [m^2]).
-        body_radius_m, body_height_m: the main body cylinder, for shadowing the sail [m].
+    Parameters
+    ----------
+    y : ndarray
+        MPM state (:mod:`sim.mpm.forces` layout).
+    n_particles : int
+        N, the number of sail particles.
+    triangles : ndarray of int, shape (M, 3)
+        Sail triangles (particle indices).
+    positions_b : ndarray, shape (K, 3)
+        Nozzles, body frame [m].
+    directions_b : ndarray, shape (K, 3)
+        Unit plume axes, body frame [-].
+    thrusts_n : ndarray, shape (K,)
+        Thrust of each, already weighted by its on-fraction [N].
+    params : PlumeParams or None
+        Plume parameters, or None for no plume (reaction only).
+    panels : Panels
+        The body's surface panels in the body frame (centres [m], outward normals, areas [m^2]).
+    body_radius_m, body_height_m : float
+        The main body cylinder, for shadowing the sail [m].
+
+    Returns
+    -------
+    Loads
+        Force on each sail particle [N, inertial], reaction and plume force on the body
+        [N, inertial] and their torques [N m, body frame].
     """
     x, _, r, _, q, _ = unpack(y, n_particles)
     c_bi = rotation_matrix(q)
