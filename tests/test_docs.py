@@ -66,21 +66,39 @@ def test_docs_folder_has_the_pages_the_readme_promises():
         assert (DOCS / name).is_file(), f"docs/{name} is missing"
 
 
+def heading_anchors(markdown: str) -> set[str]:
+    """The anchors GitHub gives a page's headings: lower case, punctuation dropped, spaces to hyphens."""
+    anchors = set()
+    for title in re.findall(r"^#{1,6} +(.+?) *#*$", re.sub(r"```.*?```", "", markdown, flags=re.S), re.M):
+        anchors.add(re.sub(r"[^\w\- ]", "", title.strip().lower()).replace(" ", "-"))
+    return anchors
+
+
+def test_heading_anchors_follow_github():
+    assert heading_anchors("# A title\n## 4. The paper's misprints\n### `make bench`, all\n") == {
+        "a-title", "4-the-papers-misprints", "make-bench-all"}
+
+
 @pytest.mark.parametrize("doc", doc_files(), ids=lambda p: _rel(p))
 def test_every_relative_link_resolves(doc: Path):
     broken = []
     for target in MD_LINK.findall(doc.read_text(encoding="utf-8")):
-        if re.match(r"^[a-z][a-z0-9+.-]*:", target) or target.startswith("#"):
-            continue  # a URL or an anchor on the same page
-        path = (doc.parent / target.split("#", 1)[0]).resolve()
+        if re.match(r"^[a-z][a-z0-9+.-]*:", target):
+            continue  # a URL
+        file_part, _, anchor = target.partition("#")
+        path = (doc.parent / file_part).resolve() if file_part else doc.resolve()
         try:
             rel = _rel(path)
         except ValueError:
             broken.append(f"{target} (outside the repository)")
             continue
-        if rel not in PENDING and not path.exists():
+        if rel in PENDING:
+            continue
+        if not path.exists():
             broken.append(target)
-    assert not broken, f"{_rel(doc)}: links to files that do not exist: {broken}"
+        elif anchor and path.suffix == ".md" and anchor not in heading_anchors(path.read_text(encoding="utf-8")):
+            broken.append(f"{target} (no such heading)")
+    assert not broken, f"{_rel(doc)}: links to files or headings that do not exist: {broken}"
 
 
 @pytest.mark.parametrize("path", doc_files() + code_files(), ids=lambda p: _rel(p))
