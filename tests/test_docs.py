@@ -108,6 +108,15 @@ def test_every_docs_reference_resolves(path: Path):
     assert not missing, f"{_rel(path)} refers to {missing}, which do not exist"
 
 
+@pytest.mark.parametrize("doc", doc_files(), ids=lambda p: _rel(p))
+def test_source_paths_named_in_the_docs_exist(doc: Path):
+    """A `sim/mpm/kernel.py` in the prose must still be there (outputs/ are made by a run, not checked)."""
+    named = re.findall(r"`((?:ingest|sim|pipeline|spinsail|tests|benchmarks|data)/[^`\s]*)`",
+                       doc.read_text(encoding="utf-8"))
+    missing = sorted({n for n in named if not any(c in n for c in "*{}<>") and not (ROOT / n).exists()})
+    assert not missing, f"{_rel(doc)} names files that do not exist: {missing}"
+
+
 def test_model_section_references_name_existing_sections():
     """Code cites the model as "docs/model.md section N"; section N must be a heading there."""
     headings = set(re.findall(r"^## (\d+)\. ", (DOCS / "model.md").read_text(encoding="utf-8"), re.M))
