@@ -1,6 +1,6 @@
 """How a raw telemetry file maps onto the canonical columns.
 
-A mapping is read from a small TOML file (see README, "Ingest") and may be
+A mapping is read from a small TOML file (docs/ingest-mapping.md) and may be
 overridden field by field from the command line. It says what the file is
 (delimited text, CCSDS packets, Parquet/Arrow), which raw column is which
 canonical quantity, how time is encoded and which unit each rate is in.
@@ -159,11 +159,28 @@ def _table(doc: dict, key: str, where: str) -> dict:
 
 
 def load_mapping(path: str | Path) -> Mapping:
-    """Read and validate a mapping TOML file."""
+    """Read and validate a mapping TOML file (format: docs/ingest-mapping.md).
+
+    Parameters
+    ----------
+    path : str or Path
+        The mapping file.
+
+    Returns
+    -------
+    Mapping
+        The validated mapping; command-line options may override fields afterwards.
+
+    Raises
+    ------
+    InputError
+        Naming the file and the table or key when the file is missing, is not TOML, has an
+        unknown table or a bad value.
+    """
     path = Path(path)
     where = str(path)
     if not path.is_file():
-        raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (see README, Ingest)")
+        raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (docs/ingest-mapping.md)")
     try:
         doc = tomllib.loads(path.read_text(encoding="utf-8"))
     except tomllib.TOMLDecodeError as exc:
