@@ -24,12 +24,8 @@ ROOT = Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 
-# Files and commands that other branches bring; each entry goes when its branch is merged.
-# The lead's campaign work brings docs/campaigns.md and the `spinsail validate` command.
-PENDING_FROM_LEAD = {"docs/campaigns.md", "validate"}
-# Other engineers' branches bring these pages, which the README already links.
-PENDING_FROM_OTHER_BRANCHES = {"docs/ingest-formats.md", "docs/errors.md", "docs/mpm-continuous-membrane.md"}
-PENDING = PENDING_FROM_LEAD | PENDING_FROM_OTHER_BRANCHES
+# Pages other branches bring, which the README already links; each entry goes when its branch is merged.
+PENDING = {"docs/ingest-formats.md", "docs/errors.md", "docs/mpm-continuous-membrane.md"}
 
 SKIP_DIRS = {".git", ".venv", "outputs", "bench", "__pycache__", ".pytest_cache", ".hypothesis", "build"}
 CODE_SUFFIXES = {".py", ".toml", ".cfg", ".sh"}
