@@ -29,7 +29,7 @@ MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 # Keep every intermediate file (windows, spectra): they are products a user may want to read.
 .SECONDARY:
 
-.PHONY: all venv test validate tables check golden data clean bench bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
+.PHONY: all venv test validate tables check golden data clean bench bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
 
 all: test
 
@@ -49,8 +49,6 @@ test: $(STAMP)
 # spinsail validate runs every stage of every event (ingest, events, window, spectrum, peaks,
 # MPM runs, match, tables, figures, report) and reruns only what is stale: each product has a
 # stamp of its inputs, parameters and code beside it. Telemetry: SURROGATE, not flight data.
-TABLES := $(OUT)/tables/table2_fmm.csv $(OUT)/tables/table3_deployment.csv $(OUT)/tables/table4_reorientation.csv
-
 validate: $(STAMP)
 	$(SPINSAIL) validate $(CAMPAIGN) --preset $(PRESET) --out $(OUT) $(MPM_PROGRESS)
 
@@ -60,14 +58,15 @@ tables: validate
 data: $(STAMP)
 	$(PY) -m spinsail.sim.surrogate --out data/ikaros
 
-# The golden tables: `make check` regenerates the tables and compares them per column with
-# stated tolerances (pipeline/check.py); `make golden` accepts the current ones (review the diff!).
+# The golden tables: `make check` regenerates the tables and compares them row by (event, source,
+# mode) within the tolerances of $(GOLDEN)/tolerances.csv (three sigma of the MPM ensemble, the
+# telemetry's f_unc_hz); `make golden` accepts the current ones and derives those tolerances
+# (review the diff!).
 check: validate
 	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN)
 
 golden: validate
-	mkdir -p $(GOLDEN)
-	cp $(TABLES) $(GOLDEN)/
+	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --accept
 
 # ---- benchmarks (never part of the tests) -------------------------------------
 # Each bench's output goes through benchmarks/record.py, which appends its BENCH lines with the
@@ -75,7 +74,7 @@ golden: validate
 # conditions. `make bench` runs them all (the MPM and sweep benches take many minutes).
 RECORD = set -o pipefail; $(PY) -u benchmarks/$(subst -,_,$@).py | $(PY) benchmarks/record.py --bench $@
 
-bench: bench-ingest bench-plume bench-spectrum bench-mpm bench-sweep
+bench: bench-ingest bench-plume bench-spectrum bench-mpm bench-sweep bench-ensemble
 
 bench-ingest: $(STAMP)
 	$(RECORD)
@@ -88,6 +87,11 @@ bench-spectrum: $(STAMP)
 
 bench-mpm: $(STAMP)
 	$(RECORD)
+
+# The full preset's MPM ensemble of the reorientation on 2 workers against one run (an hour on
+# two idle cores); BENCH_ENSEMBLE_OPTS="--preset ci" for a quick one.
+bench-ensemble: $(STAMP)
+	set -o pipefail; $(PY) -u benchmarks/bench_ensemble.py $(BENCH_ENSEMBLE_OPTS) | $(PY) benchmarks/record.py --bench $@
 
 # ---- sweeps: MPM parameter sweeps on dask.distributed -------------------------
 # sweep-example: six tether lengths, a few minutes on two cores; restartable (runs only

@@ -23,6 +23,7 @@ from spinsail.core.tomlfile import read_toml
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import match as mt
 from spinsail.pipeline import windows
+from spinsail.pipeline.ensemble import EnsembleSpec
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
 
 DETECT = "detect"
@@ -48,6 +49,7 @@ class MpmSpec:
     window_duration_s: float
     overrides: dict[str, Any] = field(default_factory=dict)
     plume: bool = True
+    ensemble: EnsembleSpec = EnsembleSpec()  # members and their perturbations (member 0: as written)
 
 
 @dataclass(frozen=True)
@@ -169,15 +171,16 @@ CAMPAIGN_KEYS = {"name", "craft", "scenarios", "citation"}
 TELEMETRY_KEYS = {"raw", "mapping", "canonical"}
 EVENT_KEYS = {"name", "kind", "telemetry", "time", "window_start_s", "window_duration_s", "axis", "table", "title",
               "max_gap_s", "max_missing", "modal", "mpm", "reference"}
-MPM_KEYS = {"scenario", "window_start_s", "window_duration_s", "overrides", "plume"}
+MPM_KEYS = {"scenario", "window_start_s", "window_duration_s", "overrides", "plume", "members",
+            "perturbation_rate_rad_s", "perturbation_deflection_rad", "seed"}
 REFERENCE_KEYS = {"source", "mode", "f_norm", "f_hz", "rank", "citation"}
 MATCHING_KEYS = {"strategy", "tolerance", "n_peaks"}
 FMM_TABLE_KEYS = {"citation", "rows"}
 FMM_ROW_KEYS = {"i2_over_i1", "b0", "b1", "b2"}
 PRESET_KEYS = {"description", "mpm", "event"}
-PRESET_MPM_KEYS = {"overrides"}
+PRESET_MPM_KEYS = {"overrides", "members"}
 PRESET_EVENT_KEYS = {"mpm"}
-PRESET_EVENT_MPM_KEYS = {"window_start_s", "window_duration_s", "overrides"}
+PRESET_EVENT_MPM_KEYS = {"window_start_s", "window_duration_s", "overrides", "members"}
 TOP_KEYS = {"campaign", "matching", "telemetry", "event", "fmm_table", "preset"}
 REFERENCE_SOURCES = ("flight", "mpm", "fmm")
 MODE_NAMES = ("B0", "B1", "B2")
@@ -289,10 +292,19 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
             if scen not in (scenario_doc.get("scenario") or {}):
                 known = ", ".join(scenario_doc.get("scenario") or {}) or "none"
                 raise InputError(f"{at}.mpm.scenario: {scen!r} is not a scenario of {scenarios} (known: {known})")
+            ensemble = EnsembleSpec(
+                _integer(mp.get("members", 1), f"{at}.mpm.members"),
+                _number(mp.get("perturbation_rate_rad_s", 0.0), f"{at}.mpm.perturbation_rate_rad_s", minimum=0.0),
+                _number(mp.get("perturbation_deflection_rad", 0.0), f"{at}.mpm.perturbation_deflection_rad",
+                        minimum=0.0, maximum=0.1),
+                _integer(mp.get("seed", 0), f"{at}.mpm.seed", minimum=0))
+            if ensemble.members > 1 and not (ensemble.rate_rad_s or ensemble.deflection_rad):
+                raise InputError(f"{at}.mpm: members = {ensemble.members} but no perturbation; give "
+                                 "perturbation_rate_rad_s and/or perturbation_deflection_rad (1 sigma)")
             mpm = MpmSpec(scen, _number(mp["window_start_s"], f"{at}.mpm.window_start_s", minimum=0.0),
                           _number(mp["window_duration_s"], f"{at}.mpm.window_duration_s", positive=True),
                           _overrides(mp.get("overrides", {}), f"{at}.mpm.overrides", override_keys),
-                          _flag(mp.get("plume", True), f"{at}.mpm.plume"))
+                          _flag(mp.get("plume", True), f"{at}.mpm.plume"), ensemble)
         refs = e.get("reference", [])
         if not isinstance(refs, list):
             raise InputError(f"{at}.reference: must be an array of tables ([[event.reference]])")
@@ -345,8 +357,9 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
 
 def _apply_preset(c: Campaign, p: Any, where: str, override_keys: set[str]) -> Campaign:
     p = _table(p, where, PRESET_KEYS)
-    common = _overrides(_table(p.get("mpm", {}), f"{where}.mpm", PRESET_MPM_KEYS).get("overrides", {}),
-                        f"{where}.mpm.overrides", override_keys)
+    pmpm = _table(p.get("mpm", {}), f"{where}.mpm", PRESET_MPM_KEYS)
+    common = _overrides(pmpm.get("overrides", {}), f"{where}.mpm.overrides", override_keys)
+    common_members = _integer(pmpm["members"], f"{where}.mpm.members") if "members" in pmpm else None
     per_event = _table(p.get("event", {}), f"{where}.event", {e.name for e in c.events})
     events = []
     for e in c.events:
@@ -358,8 +371,14 @@ def _apply_preset(c: Campaign, p: Any, where: str, override_keys: set[str]) -> C
         at = f"{where}.event.{e.name}"
         pe = _table(per_event.get(e.name, {}), at, PRESET_EVENT_KEYS)
         pm = _table(pe.get("mpm", {}), f"{at}.mpm", PRESET_EVENT_MPM_KEYS)
+        members = pm.get("members", common_members)
+        ensemble = e.mpm.ensemble if members is None else replace(
+            e.mpm.ensemble, members=_integer(members, f"{at}.mpm.members"))
+        if ensemble.members > 1 and not (ensemble.rate_rad_s or ensemble.deflection_rad):
+            raise InputError(f"{at}.mpm.members: {ensemble.members} members but the event's MPM run states no "
+                             "perturbation")
         mpm = replace(
-            e.mpm,
+            e.mpm, ensemble=ensemble,
             window_start_s=_number(pm.get("window_start_s", e.mpm.window_start_s), f"{at}.mpm.window_start_s",
                                    minimum=0.0),
             window_duration_s=_number(pm.get("window_duration_s", e.mpm.window_duration_s),

@@ -1,34 +1,62 @@
-"""Compare regenerated validation tables with the committed golden tables.
+"""Compare regenerated validation tables with the committed golden tables, as physics, not bits.
 
-Per-column tolerances, stated here once: text columns and ranks must match
-exactly; numbers within the tolerance below (absolute in the column's unit, or
-relative). Rows are matched by (event, source, rank, mode), so a peak that
-changes its mode or rank shows as a missing and an extra row.
+Rows are matched by what they mean, (event, source, mode) (and, where one source has several
+peaks of one mode or several unmatched ones, their order in frequency), never by rank: two
+peaks of nearly equal height may swap ranks while the physics is the same. A number may move
+within the tolerance written beside the golden tables in ``tolerances.csv`` (one row per
+event, source, mode and column, with its basis): for an MPM row, three standard deviations
+of that mode's frequency (and amplitude) across the event's MPM ensemble; for a telemetry
+row, its stated 1-sigma frequency uncertainty ``f_unc_hz``. Columns without a row there
+use :data:`DEFAULT_TOLERANCES`. Text columns must match exactly.
+
+:func:`derive_tolerances` writes that file from a run's tables and ensemble tables
+(``spinsail check --derive``, ``make golden``).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterable
 from dataclasses import dataclass
+from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
-# column -> ("abs", tolerance in the column's unit) or ("rel", fraction)
-TOLERANCES: dict[str, tuple[str, float]] = {
-    "f_hz": ("abs", 2e-6),  # Hz: a fraction of a bin of the longest window
-    "f_norm": ("abs", 5e-5),
-    "f_unc_hz": ("rel", 0.05),
-    "amplitude": ("rel", 0.02),
-    "spin_rate_hz": ("abs", 1e-7),
-    "mode_f_norm": ("abs", 1e-6),
+# column -> ("abs", tolerance in the column's unit) or ("rel", fraction), when tolerances.csv has no row
+DEFAULT_TOLERANCES: dict[str, tuple[str, float]] = {
+    "f_hz": ("rel", 1e-4),
+    "f_norm": ("rel", 1e-4),
+    "f_unc_hz": ("rel", 0.5),  # an uncertainty is itself known to tens of per cent
+    "amplitude": ("rel", 0.05),
+    "spin_rate_hz": ("rel", 1e-4),
+    "mode_f_norm": ("abs", 1e-9),
     "dev_from_mode_pct": ("abs", 0.01),
     "paper_f_hz": ("abs", 0.0),
     "paper_f_norm": ("abs", 0.0),
     "dev_from_paper_pct": ("abs", 0.01),
-    "f_fit": ("abs", 1e-6),
-    "value": ("abs", 1e-9),
+    # Table 2 (the FMM's reproduction of the published table): deterministic, closed form
+    "reproduced_over_fspin": ("rel", 1e-9),
+    "rel_err": ("abs", 1e-9),
+    "nsc": ("rel", 1e-6),
+    "i1_over_ix": ("rel", 1e-6),
+    "i2_over_i1": ("abs", 0.0),
+    # ensemble tables
+    "f_norm_mean": ("rel", 1e-3),
+    "f_norm_std": ("rel", 1.0),
+    "f_hz_mean": ("rel", 1e-3),
+    "f_hz_std": ("rel", 1.0),
+    "amplitude_mean": ("rel", 0.5),
+    "amplitude_std": ("rel", 1.0),
+    "f_norm_nominal": ("rel", 1e-3),
 }
-KEY = ["event", "source", "rank", "mode"]
+# Columns that say which row this is, in the order they key it; rank is not among them.
+KEYS = ("event", "source", "mode", "i2_over_i1")
+# Columns never compared: a peak's rank by height (near-equal peaks swap) and counts that say how
+# many members found a mode (compared through the ensemble statistics instead).
+IGNORED = {"rank"}
+SIGMAS = 3.0  # a tolerance is this many standard deviations
+TOLERANCE_COLUMNS = ["table", "event", "source", "mode", "column", "kind", "tolerance", "basis"]
 
 
 @dataclass(frozen=True)
@@ -54,45 +82,124 @@ def _within(kind: str, tol: float, a: float, b: float) -> bool:
     return abs(a - b) <= tol * max(abs(a), abs(b))
 
 
-def compare_tables(golden: pd.DataFrame, new: pd.DataFrame, name: str) -> list[Difference]:
-    """Every difference beyond tolerance between two tables of the same kind."""
+def _show(v) -> str:
+    if isinstance(v, float):
+        return "-" if math.isnan(v) else (str(int(v)) if v.is_integer() else repr(v))
+    return str(v)
+
+
+def _keyed(frame: pd.DataFrame) -> dict[tuple, pd.Series]:
+    """Rows by (key columns..., occurrence): occurrence orders rows of one key by frequency."""
+    keys = [k for k in KEYS if k in frame.columns]
+    order = [c for c in ("f_norm", "f_hz", "reproduced_over_fspin", "f_norm_mean") if c in frame.columns]
+    rows: dict[tuple, pd.Series] = {}
+    frame = frame.sort_values(keys + order[:1], kind="stable", na_position="last") if keys else frame
+    counts: dict[tuple, int] = {}
+    for _, row in frame.iterrows():
+        base = tuple(_show(row[k]) for k in keys)
+        counts[base] = counts.get(base, 0) + 1
+        rows[base + (counts[base],)] = row
+    return rows
+
+
+def _label(frame_keys: list[str], key: tuple) -> str:
+    parts = [f"{k}={v}" for k, v in zip(frame_keys, key[:-1], strict=True)]
+    return ", ".join(parts + ([f"#{key[-1]}"] if key[-1] > 1 else []))
+
+
+def load_tolerances(path: Path) -> dict[tuple[str, str, str, str, str], tuple[str, float]]:
+    """(table, event, source, mode, column) -> (kind, tolerance) from a tolerances.csv; empty if absent."""
+    if not Path(path).is_file():
+        return {}
+    frame = pd.read_csv(path, comment="#", dtype={"mode": str, "source": str, "event": str})
+    return {(r.table, r.event, r.source, r.mode, r.column): (r.kind, float(r.tolerance))
+            for r in frame.itertuples(index=False)}
+
+
+def compare_tables(golden: pd.DataFrame, new: pd.DataFrame, name: str,
+                   tolerances: dict[tuple[str, str, str, str, str], tuple[str, float]] | None = None
+                   ) -> list[Difference]:
+    """Every difference beyond tolerance between two tables of the same kind (``name``: the file name)."""
+    tolerances = tolerances or {}
     diffs: list[Difference] = []
-    missing_cols = [c for c in golden.columns if c not in new.columns]
-    extra_cols = [c for c in new.columns if c not in golden.columns]
-    for c in missing_cols:
+    for c in golden.columns.difference(new.columns):
         diffs.append(Difference(name, "-", c, "column", "absent", "columns must match"))
-    for c in extra_cols:
+    for c in new.columns.difference(golden.columns):
         diffs.append(Difference(name, "-", c, "absent", "column", "columns must match"))
-    key = [k for k in KEY if k in golden.columns and k in new.columns]
-
-    def show(v) -> str:
-        # A CSV column with blanks reads as float: show rank 2.0 as 2, a blank as "-".
-        if isinstance(v, float):
-            return "-" if math.isnan(v) else (str(int(v)) if v.is_integer() else repr(v))
-        return str(v)
-
-    def keyed(frame: pd.DataFrame) -> dict[str, pd.Series]:
-        rows = {}
-        for _, row in frame.iterrows():
-            label = ", ".join(f"{k}={show(row[k])}" for k in key) if key else str(len(rows))
-            rows[label] = row
-        return rows
-
-    g, n = keyed(golden), keyed(new)
-    for label in g.keys() - n.keys():
-        diffs.append(Difference(name, label, "*", "row", "missing", "every golden row must be reproduced"))
-    for label in n.keys() - g.keys():
-        diffs.append(Difference(name, label, "*", "absent", "new row", "no row may appear"))
-    for label in sorted(g.keys() & n.keys()):
+    keys = [k for k in KEYS if k in golden.columns and k in new.columns]
+    g, n = _keyed(golden[[c for c in golden.columns if c in new.columns]]), _keyed(new)
+    for key in sorted(g.keys() - n.keys()):
+        diffs.append(Difference(name, _label(keys, key), "*", "row", "missing", "every golden row must be reproduced"))
+    for key in sorted(n.keys() - g.keys()):
+        diffs.append(Difference(name, _label(keys, key), "*", "absent", "new row", "no row may appear"))
+    for key in sorted(g.keys() & n.keys()):
+        gr, nr = g[key], n[key]
+        ident = {k: _show(gr[k]) for k in keys}
         for col in golden.columns:
-            if col not in new.columns:
+            if col not in new.columns or col in keys or col in IGNORED:
                 continue
-            a, b = g[label][col], n[label][col]
-            if col in TOLERANCES:
-                kind, tol = TOLERANCES[col]
-                fa, fb = float(a) if not pd.isna(a) else math.nan, float(b) if not pd.isna(b) else math.nan
+            a, b = gr[col], nr[col]
+            rule = tolerances.get((name, ident.get("event", ""), ident.get("source", ""), ident.get("mode", ""), col))
+            rule = rule or DEFAULT_TOLERANCES.get(col)
+            if rule is not None:
+                kind, tol = rule
+                fa = float(a) if not pd.isna(a) else math.nan
+                fb = float(b) if not pd.isna(b) else math.nan
                 if not _within(kind, tol, fa, fb):
-                    diffs.append(Difference(name, label, col, a, b, f"{kind} tolerance {tol:g}"))
+                    diffs.append(Difference(name, _label(keys, key), col, a, b, f"{kind} tolerance {tol:g}"))
             elif not ((pd.isna(a) and pd.isna(b)) or str(a) == str(b)):
-                diffs.append(Difference(name, label, col, a, b, "must match exactly"))
+                diffs.append(Difference(name, _label(keys, key), col, a, b, "must match exactly"))
     return diffs
+
+
+def derive_tolerances(tables: Iterable[Path], ensembles: dict[str, pd.DataFrame]) -> pd.DataFrame:
+    """Tolerances for the frequency and amplitude columns of each event table's rows.
+
+    Parameters
+    ----------
+    tables : comparison tables (CSV) of a run.
+    ensembles : event -> its ensemble table (:func:`spinsail.pipeline.ensemble.ensemble_stats`).
+
+    An MPM row's frequency may move by SIGMAS standard deviations of its mode across the
+    ensemble (relative, on f_hz and f_norm; the relative deviation columns follow), its
+    amplitude by SIGMAS relative standard deviations; a telemetry row's frequency by its own
+    f_unc_hz. Rows whose spread is unknown (one member, no peak) keep the defaults.
+    """
+    rows = []
+    for path in tables:
+        frame = pd.read_csv(path, comment="#")
+        if not {"event", "source", "mode", "f_norm"} <= set(frame.columns):
+            continue
+        for _, r in frame.iterrows():
+            event, source, mode = str(r["event"]), str(r["source"]), str(r["mode"])
+            rel_f = rel_a = None
+            basis = ""
+            if source == "mpm" and event in ensembles:
+                ens = ensembles[event].set_index("mode")
+                if mode in ens.index and ens.loc[mode, "n"] > 1 and np.isfinite(ens.loc[mode, "f_norm_std"]):
+                    e = ens.loc[mode]
+                    rel_f = SIGMAS * float(e["f_norm_std"]) / float(e["f_norm_mean"])
+                    rel_a = SIGMAS * float(e["amplitude_std"]) / float(e["amplitude_mean"])
+                    basis = f"{SIGMAS:g} sigma of the {int(e['n'])}-member MPM ensemble"
+            elif source in ("flight", "surrogate") and np.isfinite(r.get("f_unc_hz", np.nan)):
+                rel_f = float(r["f_unc_hz"]) / float(r["f_hz"])
+                basis = "the peak's 1-sigma f_unc_hz"
+            if rel_f is None:
+                continue
+            rel_f = max(rel_f, DEFAULT_TOLERANCES["f_norm"][1])
+            cols = [("f_hz", "rel", rel_f), ("f_norm", "rel", rel_f)]
+            if np.isfinite(r["mode_f_norm"]):
+                # dev_from_mode_pct = 100 (f / B - 1): moves by 100 rel_f f / B
+                cols.append(("dev_from_mode_pct", "abs", 100.0 * rel_f * float(r["f_norm"]) / float(r["mode_f_norm"])))
+            if np.isfinite(r.get("paper_f_hz", np.nan)):
+                cols.append(("dev_from_paper_pct", "abs", 100.0 * rel_f * float(r["f_hz"]) / float(r["paper_f_hz"])))
+            if rel_a is not None and np.isfinite(rel_a):
+                cols.append(("amplitude", "rel", max(rel_a, DEFAULT_TOLERANCES["amplitude"][1])))
+            for col, kind, tol in cols:
+                rows.append({"table": Path(path).name, "event": event, "source": source, "mode": mode,
+                             "column": col, "kind": kind, "tolerance": tol, "basis": basis})
+    frame = pd.DataFrame(rows, columns=TOLERANCE_COLUMNS)
+    # one row per key: the loosest of several peaks of one mode
+    return (frame.sort_values("tolerance").drop_duplicates(["table", "event", "source", "mode", "column"],
+                                                           keep="last")
+            .sort_values(["table", "event", "source", "mode", "column"]).reset_index(drop=True))

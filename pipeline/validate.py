@@ -28,6 +28,7 @@ from typing import Any
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
+from spinsail.pipeline import ensemble as ens
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import figures as fig
 from spinsail.pipeline import fmmtables
@@ -147,6 +148,45 @@ class Runner:
         self.report(f"[{n}] {label}: done in {wall:.1f} s -> {products[0]}")
         return True
 
+    def batch(self, kind: str, items: Sequence[tuple[str, Sequence[Path], Sequence[Path], dict[str, Any]]],
+              make: Callable[[list[int]], None]) -> list[int]:
+        """Like :meth:`step` for several products made together: ``make`` gets the indices of the stale ones.
+
+        ``items`` are (label, products, inputs, params); returns the indices that ran.
+        """
+        keys, stale = [], []
+        for i, (label, products, inputs, params) in enumerate(items):
+            key = self.key(kind, inputs, params)
+            keys.append(key)
+            stamp = stamp_path(Path(products[0]))
+            current = None
+            if stamp.is_file():
+                try:
+                    current = json.loads(stamp.read_text(encoding="utf-8"))
+                except (json.JSONDecodeError, UnicodeDecodeError):
+                    current = None
+            if self.force or current != key or not all(Path(p).exists() for p in products):
+                stale.append(i)
+                stamp.unlink(missing_ok=True)
+        for i, (label, products, _, _) in enumerate(items):
+            if i not in stale:
+                self.records.append(StageRecord(kind, label, Path(products[0]), False))
+                self.report(f"[{len(self.records)}] {label}: up to date")
+        if not stale:
+            return []
+        self.report(f"[{len(self.records) + 1}..{len(self.records) + len(stale)}] "
+                    + ", ".join(items[i][0] for i in stale) + " ...")
+        start = time.perf_counter()
+        make(stale)
+        wall = time.perf_counter() - start
+        for i in stale:
+            label, products, _, _ = items[i]
+            write_text(stamp_path(Path(products[0])), json.dumps(keys[i], indent=1, sort_keys=True) + "\n")
+            self.records.append(StageRecord(kind, label, Path(products[0]), True, wall))
+            self.report(f"[{len(self.records)}] {label}: done -> {products[0]}")
+        self.report(f"    {len(stale)} run(s) in {wall:.1f} s")
+        return stale
+
     @property
     def ran(self) -> list[str]:
         return [r.label for r in self.records if r.ran]
@@ -163,6 +203,7 @@ class EventProducts:
     mpm_window: Path | None = None
     mpm_spectrum: Path | None = None
     mpm_peaks: Path | None = None
+    ensemble: Path | None = None  # each mode's spread across the MPM ensemble
     table: Path | None = None
     figures: list[Path] = field(default_factory=list)
 
@@ -200,7 +241,8 @@ def _mpm_progress(total_s: float, enabled: bool):
 
 def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, *, preset: str | None = None,
                  report: Callable[[str], None] = lambda line: None, progress: bool = False,
-                 force: bool = False, notes: Sequence[str] = ()) -> ValidationResult:
+                 force: bool = False, notes: Sequence[str] = (), workers: int | None = None,
+                 scheduler: str | None = None) -> ValidationResult:
     """Run every stage of a campaign into ``out``; returns what was made and what ran.
 
     Parameters
@@ -210,6 +252,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     report : called with one line per stage (what runs, what is up to date).
     progress : show a progress bar for MPM runs.
     force : run every stage even when its stamp says it is up to date.
+    workers, scheduler : where MPM ensemble members run (see :func:`spinsail.pipeline.ensemble.run_members`).
     """
     c = campaign if isinstance(campaign, Campaign) else load_campaign(campaign, preset)
     out = Path(out)
@@ -237,7 +280,8 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
 
     products: list[EventProducts] = []
     for e in c.events:
-        products.append(_event(c, e, out, r, telemetry[e.telemetry], detected[e.telemetry], modes, progress))
+        products.append(_event(c, e, out, r, telemetry[e.telemetry], detected[e.telemetry], modes, progress,
+                               workers, scheduler))
 
     fmm_table = None
     fmm_printed = c.fmm_table
@@ -293,7 +337,7 @@ def _event_time(c: Campaign, e: EventSpec, detected: list[ev.Event]) -> ev.Event
 
 
 def _event(c: Campaign, e: EventSpec, out: Path, r: Runner, telemetry: Path, detected: list[ev.Event],
-           modes: dict[str, float], progress: bool) -> EventProducts:
+           modes: dict[str, float], progress: bool, workers: int | None, scheduler: str | None) -> EventProducts:
     frame, meta = read_telemetry(telemetry)
     p = event_products(c, e, out, telemetry)
     event = _event_time(c, e, detected)
@@ -312,18 +356,7 @@ def _event(c: Campaign, e: EventSpec, out: Path, r: Runner, telemetry: Path, det
     _spectrum_and_peaks(r, e.name, "telemetry", p.window, p.spectrum, p.peaks, modal=e.modal)
 
     if e.mpm is not None:
-        scenario = scenario_of(c, e)
-        side = sidecar_paths(p.mpm)
-        r.step("mpm", f"MPM run {e.name} ({scenario.name}, resolution {scenario.resolution}, "
-                      f"{scenario.duration_s:g} s)",
-               [p.mpm, side["snapshots"], side["diag"]], [c.craft, c.scenarios],
-               {"scenario": scenario.name, "overrides": e.mpm.overrides, "plume": e.mpm.plume},
-               lambda: _run_mpm(c, scenario, e.mpm.plume, p.mpm, progress, r.report))
-        mw = {"start_s": e.mpm.window_start_s, "duration_s": e.mpm.window_duration_s}
-        r.step("window", f"window {e.name} (MPM)", [p.mpm_window], [p.mpm], mw,
-               lambda: stages.cut_window(p.mpm, p.mpm_window, start_s=e.mpm.window_start_s,
-                                         duration_s=e.mpm.window_duration_s))
-        _spectrum_and_peaks(r, e.name, "MPM", p.mpm_window, p.mpm_spectrum, p.mpm_peaks, modal=False)
+        p.ensemble = _mpm_ensemble(c, e, out, r, p, modes, progress, workers, scheduler)
 
     match_inputs = [p.peaks] + ([p.mpm_peaks] if p.mpm_peaks else []) + [c.craft]
     r.step("match", f"table {e.table}", [p.table, p.table.with_suffix(".md")], match_inputs,
@@ -343,6 +376,59 @@ def _event(c: Campaign, e: EventSpec, out: Path, r: Runner, telemetry: Path, det
         r.step("figures", f"figure sail mesh {e.name}", [mesh], [snapshots], {"title": e.title},
                lambda: fig.mesh_figure(snapshots, mesh, f"MPM sail: {e.title}"))
     return p
+
+
+def _mpm_ensemble(c: Campaign, e: EventSpec, out: Path, r: Runner, p: EventProducts, modes: dict[str, float],
+                  progress: bool, workers: int | None, scheduler: str | None) -> Path:
+    """The event's MPM runs (member 0 as written, the others perturbed), their windows, spectra, peaks,
+    and the table of each mode's spread across them; returns that table's path."""
+    base = scenario_of(c, e)
+    spec = e.mpm.ensemble
+    scenarios = [ens.member_scenario(base, spec, k) for k in range(spec.members)]
+    runs = [ens.member_path(p.mpm, k) for k in range(spec.members)]
+    items = []
+    for k, (sc, run) in enumerate(zip(scenarios, runs, strict=True)):
+        side = sidecar_paths(run)
+        label = (f"MPM run {e.name} ({sc.name}, resolution {sc.resolution}, {sc.duration_s:g} s"
+                 + (f", member {k})" if k else ")"))
+        items.append((label, [run, side["snapshots"], side["diag"]], [c.craft, c.scenarios],
+                      {"scenario": sc.name, "overrides": e.mpm.overrides, "plume": e.mpm.plume,
+                       "perturbation": [sc.perturbation_seed, sc.perturbation_rate_rad_s,
+                                        sc.perturbation_deflection_rad]}))
+
+    def make(stale: list[int]) -> None:
+        if stale == [0] and spec.members == 1:
+            _run_mpm(c, scenarios[0], e.mpm.plume, runs[0], progress, r.report)
+            return
+        jobs = [(str(c.craft), scenarios[i], str(c.scenarios), e.mpm.plume, str(runs[i])) for i in stale]
+        ens.run_members(jobs, workers=workers, scheduler=scheduler, report=r.report)
+
+    r.batch("mpm", items, make)
+    member_peaks = []
+    for k, run in enumerate(runs):
+        stem = f"mpm_{e.name}" + (f".member{k:02d}" if k else "")
+        window = p.mpm_window if k == 0 else out / "windows" / f"{stem}.parquet"
+        spectrum = p.mpm_spectrum if k == 0 else out / "spectra" / f"{stem}.parquet"
+        peaks = p.mpm_peaks if k == 0 else out / "tables" / f"peaks_{stem}.json"
+        what = "MPM" + (f" member {k}" if k else "")
+        mw = {"start_s": e.mpm.window_start_s, "duration_s": e.mpm.window_duration_s}
+        r.step("window", f"window {e.name} ({what})", [window], [run], mw,
+               lambda run=run, window=window: stages.cut_window(run, window, start_s=e.mpm.window_start_s,
+                                                                duration_s=e.mpm.window_duration_s))
+        _spectrum_and_peaks(r, e.name, what, window, spectrum, peaks, modal=False)
+        member_peaks.append(peaks)
+    table = out / "tables" / f"ensemble_{e.name}.csv"
+
+    def stats() -> None:
+        read = [stages.read_peaks(path) for path in member_peaks]
+        frame = ens.ensemble_stats(e.name, [f for f, _ in read], [float(d["spin_rate_hz"]) for _, d in read],
+                                   modes, c.matching.tolerance)
+        ens.write_ensemble(frame, table, spec)
+
+    r.step("match", f"ensemble {e.name} ({spec.members} member(s))", [table], member_peaks,
+           {"tolerance": c.matching.tolerance, "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad,
+                                                         spec.seed]}, stats)
+    return table
 
 
 def _spectrum_and_peaks(r: Runner, event: str, what: str, window: Path, spectrum: Path, peaks: Path,
@@ -425,6 +511,7 @@ def event_products(c: Campaign, e: EventSpec, out: Path, telemetry: Path) -> Eve
         p.mpm_window = out / "windows" / f"mpm_{e.name}.parquet"
         p.mpm_spectrum = out / "spectra" / f"mpm_{e.name}.parquet"
         p.mpm_peaks = out / "tables" / f"peaks_mpm_{e.name}.json"
+        p.ensemble = out / "tables" / f"ensemble_{e.name}.csv"
         p.figures.append(out / "figures" / f"sail_mesh_{e.name}.png")
     return p
 

@@ -78,6 +78,10 @@ window_duration_s = 6000.0
 scenario = "kestrel_free"
 window_start_s = 100.0
 window_duration_s = 300.0
+members = 3
+perturbation_rate_rad_s = 3.0e-4
+perturbation_deflection_rad = 1.0e-3
+seed = 5
 
 [[event.reference]]
 source = "fmm"
@@ -171,6 +175,21 @@ def test_kestrel_mpm_run_goes_through_the_same_stages(kestrel):
     assert not (pd.read_csv(out / "tables" / "attitude_trim.csv")["source"] == "mpm").any()
 
 
+def test_kestrel_mpm_ensemble_gives_each_mode_a_spread(kestrel):
+    _, out, _ = kestrel
+    ens = pd.read_csv(out / "tables" / "ensemble_sail_unfurl.csv", comment="#").set_index("mode")
+    assert set(ens["members"]) == {3}
+    b0 = ens.loc["B0"]
+    assert b0["n"] == 3 and b0["f_norm_std"] > 0  # perturbed starts move the nutation a little
+    assert abs(b0["f_norm_mean"] - b0["f_norm_nominal"]) < 3 * b0["f_norm_std"]
+    # member 0 is the run the comparison table shows
+    table = pd.read_csv(out / "tables" / "sail_unfurl.csv")
+    row = table[(table["source"] == "mpm") & (table["mode"] == "B0")].iloc[0]
+    assert row["f_norm"] == pytest.approx(b0["f_norm_nominal"], rel=1e-9)
+    for k in (1, 2):
+        assert (out / "mpm" / f"sail_unfurl.member{k:02d}.parquet").is_file()
+
+
 def test_kestrel_outputs_carry_its_own_names_and_no_ikaros_numbers(kestrel):
     _, out, _ = kestrel
     texts = [(out / "report.html").read_text(encoding="utf-8")]
@@ -256,7 +275,7 @@ def test_bad_campaign_file_exits_2_with_one_line_naming_the_key(kestrel, tmp_pat
 
 def test_campaign_progress_names_every_stage(kestrel):
     _, _, output = kestrel
-    for stage in ("ingest unfurl", "events detect trim", "window sail_unfurl", "MPM run sail_unfurl",
+    for stage in ("ingest unfurl", "events detect trim", "window sail_unfurl", "MPM run sail_unfurl", "member 2",
                   "table attitude_trim", "report"):
         assert stage in output
     assert re.search(r"KESTREL: \d+ stage\(s\) ran, 0 up to date", output)

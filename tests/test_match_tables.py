@@ -104,7 +104,7 @@ def test_check_passes_on_identical_tables_and_fails_on_a_moved_peak():
     diffs = compare_tables(golden, moved, "t4")
     cols = {d.column for d in diffs}
     assert "f_hz" in cols and "f_norm" in cols
-    assert any("rank=2" in str(d) for d in diffs)
+    assert any("source=surrogate, mode=B1" in str(d) for d in diffs)
 
 
 def test_check_reports_a_peak_that_changes_mode_as_missing_and_new_rows():
@@ -130,6 +130,53 @@ def test_spinsail_check_exits_1_with_a_readable_diff_on_a_perturbed_table(tmp_pa
     (new / "table4_reorientation.csv").write_text(to_csv_text(_table4([0.0490, 0.0393])))
     bad = CliRunner().invoke(main, ["check", "--tables", str(new), "--golden", str(golden)])
     assert bad.exit_code == 1
-    assert "table4_reorientation.csv [event=reorientation, source=surrogate, rank=2, mode=B1] f_hz" in bad.output
+    assert "table4_reorientation.csv [event=reorientation, source=surrogate, mode=B1] f_hz" in bad.output
     missing = CliRunner().invoke(main, ["check", "--tables", str(tmp_path / "none"), "--golden", str(golden)])
     assert missing.exit_code == 2
+
+
+def _mpm_table(b1_f_hz: float, b2_f_hz: float, amps=(2.0e-3, 1.999e-3)) -> pd.DataFrame:
+    """A reorientation table whose MPM rows are two near-equal peaks (B2 higher, B1 a hair lower)."""
+    spin = SPIN_HZ["reorientation"]
+    peaks = pd.DataFrame({"f_hz": [b2_f_hz, b1_f_hz], "f_norm": np.array([b2_f_hz, b1_f_hz]) / spin,
+                          "amplitude": list(amps), "prominence": 1e-4, "f_unc_hz": 6e-6})
+    peaks = peaks.sort_values("amplitude", ascending=False, ignore_index=True)
+    peaks.insert(0, "rank", [1, 2])
+    rows = peak_rows("reorientation", "mpm", peaks, spin, PAPER_MODES, REORIENTATION.references, 2)
+    frame = pd.concat([rows, model_rows("reorientation", PAPER_MODES, spin, REORIENTATION.references)],
+                      ignore_index=True)
+    return pd.read_csv(pd.io.common.StringIO(to_csv_text(frame)))
+
+
+def _ensemble(sigma_b1_norm: float, sigma_b2_norm: float) -> pd.DataFrame:
+    return pd.DataFrame({"event": "reorientation", "mode": ["B1", "B2"], "n": 8, "members": 8,
+                         "f_norm_mean": [1.50, 1.97], "f_norm_std": [sigma_b1_norm, sigma_b2_norm],
+                         "f_hz_mean": np.nan, "f_hz_std": np.nan, "amplitude_mean": [2e-3, 2e-3],
+                         "amplitude_std": [1e-3, 2e-4], "f_norm_nominal": [1.50, 1.97]})
+
+
+def test_golden_check_passes_rounding_and_rank_swaps_and_fails_a_five_sigma_shift(tmp_path):
+    from spinsail.pipeline.check import derive_tolerances
+
+    spin = SPIN_HZ["reorientation"]
+    b1, b2 = 1.50 * spin, 1.97 * spin
+    golden = _mpm_table(b1, b2)
+    path = tmp_path / "table4_reorientation.csv"
+    golden.to_csv(path, index=False)
+    sigma_b1 = 0.009  # the spread three summation orders gave the reorientation's MPM B1
+    tol = derive_tolerances([path], {"reorientation": _ensemble(sigma_b1, 0.001)})
+    rules = {(r.table, r.event, r.source, r.mode, r.column): (r.kind, r.tolerance) for r in tol.itertuples()}
+    assert rules[("table4_reorientation.csv", "reorientation", "mpm", "B1", "f_norm")][1] == pytest.approx(
+        3 * sigma_b1 / 1.50)
+    # rounding-level change of both frequencies, and the near-equal peaks swap ranks: passes
+    swapped = _mpm_table(b1 * (1 + 1e-12), b2 * (1 - 1e-12), amps=(1.999e-3, 2.0e-3))
+    assert list(swapped.loc[swapped["source"] == "mpm", "mode"]) == ["B1", "B2"]  # B1 is now rank 1
+    assert compare_tables(golden, swapped, path.name, rules) == []
+    # B1 moved by one sigma of its ensemble: still the same physics
+    assert compare_tables(golden, _mpm_table(b1 * (1 + sigma_b1 / 1.50), b2), path.name, rules) == []
+    # B1 moved by five sigma: fails, naming the row by its mode
+    moved = compare_tables(golden, _mpm_table(b1 * (1 + 5 * sigma_b1 / 1.50), b2), path.name, rules)
+    assert {d.column for d in moved} >= {"f_hz", "f_norm"}
+    assert all("source=mpm, mode=B1" in str(d) for d in moved)
+    # without the ensemble's tolerances the same one-sigma move is far beyond the defaults
+    assert compare_tables(golden, _mpm_table(b1 * (1 + sigma_b1 / 1.50), b2), path.name, {})

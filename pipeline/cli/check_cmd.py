@@ -3,55 +3,89 @@
 from __future__ import annotations
 
 import json
+import shutil
 from pathlib import Path
 
 import click
 import pandas as pd
 
+from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
-from spinsail.pipeline.check import TOLERANCES, compare_tables
+from spinsail.pipeline.check import DEFAULT_TOLERANCES, compare_tables, derive_tolerances, load_tolerances
 from spinsail.pipeline.cli import CheckFailed
 
-GOLDEN_TABLES = ("table2_fmm.csv", "table3_deployment.csv", "table4_reorientation.csv")
+TOLERANCES_FILE = "tolerances.csv"
 
 
 def _read(path: Path) -> pd.DataFrame:
     try:
         return pd.read_csv(path, comment="#")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot be read as a CSV table ({exc})") from None
+
+
+def _table_files(folder: Path) -> list[Path]:
+    """The tables a golden set holds: comparison tables, Table 2, ensemble tables (not peaks or sweeps)."""
+    keep = []
+    for p in sorted(folder.glob("*.csv")):
+        if p.name == TOLERANCES_FILE or p.name.startswith(("peaks_", "fmm_sweep")):
+            continue
+        keep.append(p)
+    return keep
 
 
 @click.command()
 @click.option("--tables", "tables_dir", type=click.Path(path_type=Path), required=True,
               help="Folder of freshly generated tables (e.g. outputs/ci/tables).")
 @click.option("--golden", "golden_dir", type=click.Path(path_type=Path), required=True,
-              help="Folder of committed golden tables (e.g. outputs/golden/ci).")
+              help="Folder of committed golden tables (e.g. outputs/golden/ci), with tolerances.csv.")
+@click.option("--accept", is_flag=True,
+              help="Make TABLES the golden tables: copy them into GOLDEN and derive tolerances.csv from their "
+                   "ensemble spread (review the diff before committing).")
 @click.option("--json", "as_json", is_flag=True, help="Print the differences as JSON.")
-def check(tables_dir, golden_dir, as_json) -> None:
-    """Compare the tables in TABLES with the golden ones, column by column within stated tolerances.
+def check(tables_dir, golden_dir, accept, as_json) -> None:
+    """Compare the tables in TABLES with the golden ones, row by (event, source, mode), within tolerances.
 
-    Exit 0 when every golden value is reproduced, 1 with a readable list of what moved.
-    Tolerances: text columns and ranks exactly; numbers as in pipeline/check.py.
+    Exit 0 when every golden value is reproduced, 1 with a readable list of what moved. The tolerances
+    are in GOLDEN/tolerances.csv (three sigma of the MPM ensemble, the telemetry's f_unc_hz) and, for
+    other columns, pipeline/check.py.
     """
+    if accept:
+        tables = _table_files(tables_dir)
+        if not tables:
+            raise InputError(f"{tables_dir}: holds no tables; run spinsail validate first")
+        golden_dir.mkdir(parents=True, exist_ok=True)
+        for p in tables:
+            shutil.copyfile(p, golden_dir / p.name)
+        ensembles = {str(f["event"].iloc[0]): f for f in (_read(p) for p in tables if p.name.startswith("ensemble_"))
+                     if len(f)}
+        tol = derive_tolerances([golden_dir / p.name for p in tables], ensembles)
+        write_text(golden_dir / TOLERANCES_FILE, tol.to_csv(index=False, float_format="%.6g", lineterminator="\n"))
+        click.echo(f"copied {len(tables)} table(s) into {golden_dir}; {len(tol)} tolerance(s) in "
+                   f"{golden_dir / TOLERANCES_FILE}")
+        return
     if not golden_dir.is_dir():
         raise InputError(f"{golden_dir}: no golden tables; create them with make golden PRESET=...")
-    goldens = sorted(p for p in golden_dir.glob("*.csv"))
+    goldens = _table_files(golden_dir)
     if not goldens:
         raise InputError(f"{golden_dir}: holds no .csv tables; create them with make golden PRESET=...")
+    tolerances = load_tolerances(golden_dir / TOLERANCES_FILE)
     diffs = []
     for golden in goldens:
         new = tables_dir / golden.name
         if not new.is_file():
-            raise InputError(f"{new}: missing; regenerate the tables (make tables PRESET=...) before checking")
-        diffs += compare_tables(_read(golden), _read(new), golden.name)
+            raise InputError(f"{new}: missing; regenerate the tables (make validate PRESET=...) before checking")
+        diffs += compare_tables(_read(golden), _read(new), golden.name, tolerances)
     if as_json:
         click.echo(json.dumps([d.__dict__ for d in diffs], indent=2, default=str))
     else:
-        click.echo(f"compared {len(goldens)} table(s) in {tables_dir} with {golden_dir}")
+        click.echo(f"compared {len(goldens)} table(s) in {tables_dir} with {golden_dir} "
+                   f"({len(tolerances)} tolerances from {TOLERANCES_FILE})")
         for d in diffs:
             click.echo(f"  {d}")
     if diffs:
-        raise CheckFailed(f"{len(diffs)} value(s) moved beyond tolerance (tolerances: "
-                          + ", ".join(f"{k} {v[0]} {v[1]:g}" for k, v in TOLERANCES.items()) + ")")
+        raise CheckFailed(f"{len(diffs)} value(s) moved beyond tolerance; the tolerances are in "
+                          f"{golden_dir / TOLERANCES_FILE} and, for other columns, "
+                          + ", ".join(f"{k} {v[0]} {v[1]:g}" for k, v in DEFAULT_TOLERANCES.items()
+                                      if k in ("f_norm", "amplitude", "f_unc_hz")))
     click.echo("all golden values reproduced")

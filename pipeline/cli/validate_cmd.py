@@ -18,9 +18,13 @@ from spinsail.pipeline.validate import run_campaign
               help="Output folder: telemetry/, windows/, spectra/, mpm/, tables/, figures/, report.html.")
 @click.option("--force", is_flag=True, help="Run every stage, even those that are up to date.")
 @click.option("--no-progress", is_flag=True, help="No progress bar for MPM runs (plain lines, for logs).")
+@click.option("--workers", type=click.IntRange(min=1),
+              help="Worker processes for MPM ensemble members (one thread each) [default: one per core].")
+@click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) for the MPM ensemble "
+                                  "members, instead of workers on this machine.")
 @click.option("--note", "notes", multiple=True, help="Extra provenance line for the report.")
 @click.option("--json", "as_json", is_flag=True, help="Print what ran and the products as JSON at the end.")
-def validate(campaign, preset, out, force, no_progress, notes, as_json) -> None:
+def validate(campaign, preset, out, force, no_progress, workers, scheduler, notes, as_json) -> None:
     """Run CAMPAIGN (a campaign TOML, see docs/campaigns.md): ingest -> events -> window -> spectrum ->
     peaks -> MPM runs -> match -> tables -> figures -> report.
 
@@ -28,7 +32,7 @@ def validate(campaign, preset, out, force, no_progress, notes, as_json) -> None:
     """
     progress = not no_progress and not as_json and not os.environ.get("CI")
     result = run_campaign(campaign, out, preset=preset, report=(lambda line: None) if as_json else click.echo,
-                          progress=progress, force=force, notes=notes)
+                          progress=progress, force=force, notes=notes, workers=workers, scheduler=scheduler)
     ran = result.runner.ran
     if as_json:
         click.echo(json.dumps({"campaign": result.campaign.name, "preset": result.campaign.preset or None,

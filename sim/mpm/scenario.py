@@ -49,6 +49,12 @@ class Scenario:
     gather_factor: float = 0.1  # gathered: distance from the arm's centre line scaled by this
     transverse_rate_rad_s: float = 0.0  # initial body-frame wx: excites nutation
     deflection_rad: float = 0.0  # initial first-mode slope phi: w = (r - ra) phi sin(theta)
+    # An ensemble member's small physical perturbation of the start (none when the seed is negative):
+    # a transverse rate added to wx and wy, and a first-mode deflection (slope) at a random azimuth,
+    # each drawn from a normal distribution of this standard deviation.
+    perturbation_seed: int = -1
+    perturbation_rate_rad_s: float = 0.0
+    perturbation_deflection_rad: float = 0.0
     stay_stiffness_n_m: float = 0.0  # > 0: stays from every particle to the spin axis (rigid sail)
     stay_height_m: float = 5.0  # stays meet the spin axis at z = +-this
 
@@ -94,6 +100,9 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
         raise InputError(f"{where}.split_quadrants: a gathered start needs split_quadrants = true")
     if not 0 <= sc.compression_alpha <= 1:
         raise InputError(f"{where}.compression_alpha: must be in [0, 1]; got {sc.compression_alpha}")
+    if sc.perturbation_rate_rad_s < 0 or sc.perturbation_deflection_rad < 0:
+        raise InputError(f"{where}: perturbation_rate_rad_s and perturbation_deflection_rad are standard "
+                         "deviations, >= 0")
     if sc.damping_ratio < 0 or sc.stay_stiffness_n_m < 0:
         raise InputError(f"{where}: damping_ratio and stay_stiffness_n_m must be >= 0")
     if sc.safety_factor > 1:
@@ -227,6 +236,14 @@ def initial_state(mesh: Mesh, scenario: Scenario, spin_rate_hz: float) -> tuple[
             theta = np.arctan2(x[:, 1], x[:, 0])
             x[:, 2] += (r - mesh.attachment_radius_m) * scenario.deflection_rad * np.sin(theta)
     w = np.array([scenario.transverse_rate_rad_s, 0.0, omega0])
+    if scenario.perturbation_seed >= 0:
+        rng = np.random.default_rng([scenario.perturbation_seed, 0x5A11])
+        dw = rng.normal(0.0, scenario.perturbation_rate_rad_s, size=2)
+        slope, azimuth = rng.normal(0.0, scenario.perturbation_deflection_rad), rng.uniform(0.0, 2.0 * math.pi)
+        w[:2] += dw
+        r = np.hypot(x[:, 0], x[:, 1])
+        theta = np.arctan2(x[:, 1], x[:, 0])
+        x[:, 2] += np.maximum(r - mesh.attachment_radius_m, 0.0) * slope * np.sin(theta - azimuth)
     v = np.cross(w, x)
     y = pack(x, v, np.zeros(3), np.zeros(3), np.array([1.0, 0.0, 0.0, 0.0]), w)
     return y, omega0
