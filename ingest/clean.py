@@ -13,6 +13,7 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core.errors import InputError
+from spinsail.ingest import timescales
 from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
 from spinsail.ingest.readers import RawTable
 
@@ -32,15 +33,20 @@ class Cleaned:
 
 
 def format_utc(ns: int) -> str:
-    """ISO 8601 UTC with nanoseconds trimmed of trailing zeros (but whole seconds kept)."""
-    stamp = pd.Timestamp(ns, unit="ns", tz="UTC")
-    text = stamp.strftime("%Y-%m-%dT%H:%M:%S")
-    frac = f"{stamp.microsecond * 1000 + stamp.nanosecond:09d}".rstrip("0")
-    return f"{text}.{frac}Z" if frac else f"{text}Z"
+    """ISO 8601 UTC of POSIX nanoseconds, nanoseconds trimmed of trailing zeros (whole seconds kept)."""
+    return timescales.format_posix_utc(ns)
+
+
+def parse_epoch(text: str, where: str) -> tuple[int, str]:
+    """(tai_ns, normalised ISO text) of an epoch; naive strings are UTC, 23:59:60 is valid on leap days."""
+    try:
+        return timescales.parse_utc_epoch(str(text))
+    except ValueError:
+        raise InputError(f"{where}: epoch {text!r} is not an ISO 8601 UTC time (e.g. 2010-06-09T00:00:00Z)") from None
 
 
 def parse_utc(text: str, where: str) -> int:
-    """Nanoseconds since 1970 of an ISO 8601 UTC string (naive strings are taken as UTC)."""
+    """Nanoseconds since 1970 (POSIX, no leap seconds) of an ISO 8601 UTC string (naive strings are UTC)."""
     try:
         stamp = pd.Timestamp(text)
     except (ValueError, TypeError):
@@ -50,35 +56,44 @@ def parse_utc(text: str, where: str) -> int:
 
 
 def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndarray, str | None]:
-    """Seconds since the epoch for every record (NaN where the time did not parse), and the epoch."""
+    """Seconds since the epoch for every record (NaN where the time did not parse), and the epoch.
+
+    ISO 8601 UTC tags count leap seconds: t is elapsed SI seconds (see ``ingest.timescales``).
+    """
+    epoch_where = f"{mapping.origin}: [time] epoch_utc"
+    if mapping.time_format == "index":
+        # Every data record is one sample slot, rejected or not: t = start + k * period.
+        t = mapping.start_s + np.arange(len(raw), dtype=np.float64) * mapping.sample_period_s
+        epoch = parse_epoch(mapping.epoch_utc, epoch_where)[1] if mapping.epoch_utc is not None else None
+        return t, epoch
     col = raw.fields["t"]
     if mapping.time_format == "iso8601":
         if col.dtype == object:
-            # pandas picks the resolution from the strings: fix it at nanoseconds.
-            stamps = pd.to_datetime(pd.Series(col), utc=True, format="ISO8601", errors="coerce").dt.as_unit("ns")
-            ns = np.asarray(stamps.array.asi8, dtype=np.int64)
-            bad = stamps.isna().to_numpy() & (reason == None)  # noqa: E711
+            tai, valid, label = timescales.utc_texts_to_tai_ns(col)
+            bad = ~valid & (reason == None)  # noqa: E711
             for i in np.nonzero(bad)[0]:
                 reason[i] = f"time tag {col[i]!r} is not ISO 8601 UTC" if col[i] is not None else "field t is empty"
-            valid = ~stamps.isna().to_numpy()
         else:
-            ns = col.astype("datetime64[ns]").astype(np.int64)
-            valid = reason == None  # noqa: E711
+            tai = timescales.posix_to_tai_ns(col.astype("datetime64[ns]").astype(np.int64))
+            valid = np.ones(len(raw), dtype=bool)
+            label = None
         valid &= reason == None  # noqa: E711
         if mapping.epoch_utc is not None:
-            epoch_ns = parse_utc(mapping.epoch_utc, f"{mapping.origin}: [time] epoch_utc")
+            epoch_tai, epoch = parse_epoch(mapping.epoch_utc, epoch_where)
         elif valid.any():
-            epoch_ns = int(ns[valid].min())
+            first = int(np.flatnonzero(valid)[np.argmin(tai[valid])])
+            epoch_tai = int(tai[first])
+            epoch = label[first] if label is not None else format_utc(int(col[first].astype("datetime64[ns]").astype(np.int64)))
         else:
             return np.full(len(raw), np.nan), None
-        t = np.where(valid, (ns - epoch_ns) / 1e9, np.nan)
-        return t, format_utc(epoch_ns)
+        t = np.where(valid, (tai - epoch_tai) / 1e9, np.nan)
+        return t, epoch
     values = col * mapping.scale.get("t", 1.0) + mapping.offset.get("t", 0.0)
     if mapping.time_format == "counts":
         values = (values - mapping.counts_offset) * mapping.counts_scale_s
     epoch = None
     if mapping.epoch_utc is not None:
-        epoch = format_utc(parse_utc(mapping.epoch_utc, f"{mapping.origin}: [time] epoch_utc"))
+        epoch = parse_epoch(mapping.epoch_utc, epoch_where)[1]
     return np.asarray(values, dtype=np.float64), epoch
 
 
@@ -139,10 +154,7 @@ def clean(raw: RawTable, mapping: Mapping, where: str) -> Cleaned:
         {
             "raw_row": raw.raw_row[rejected],
             "reason": pd.array(reason[rejected].tolist(), dtype="string"),
-            "raw_text": pd.array(
-                raw.raw_text[rejected].tolist() if raw.raw_text is not None else [None] * rejected.size,
-                dtype="string",
-            ),
+            "raw_text": pd.array(raw.texts(rejected), dtype="string"),
             **{name: v[rejected] for name, v in columns.items()},
         }
     )

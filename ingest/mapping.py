@@ -19,8 +19,8 @@ from spinsail.ingest.canonical import SOURCES
 from spinsail.core.errors import InputError
 
 RATE_COLUMNS = ("wx", "wy", "wz")
-FORMATS = ("delimited", "ccsds", "parquet", "arrow")
-TIME_FORMATS = ("iso8601", "seconds", "counts")
+FORMATS = ("delimited", "ccsds", "parquet", "arrow", "ccsds-aem")
+TIME_FORMATS = ("iso8601", "seconds", "counts", "index")
 DELIMITERS = {",": ",", "comma": ",", "\t": "\t", "tab": "\t", "whitespace": None, "space": None}
 # Conversion factors to rad/s.
 RATE_UNITS = {
@@ -63,6 +63,9 @@ class Mapping:
     epoch_utc: str | None = None
     counts_scale_s: float = 1.0
     counts_offset: float = 0.0
+    # time_format "index": t = start_s + (data row index) * sample_period_s.
+    sample_period_s: float | None = None
+    start_s: float = 0.0
     units: dict[str, str] = field(default_factory=lambda: {c: "rad/s" for c in RATE_COLUMNS})
     # Raw value * scale + offset gives the value in `units` (integer counts in packets).
     scale: dict[str, float] = field(default_factory=dict)
@@ -86,7 +89,8 @@ class Mapping:
         where = self.origin
         if self.format not in FORMATS:
             raise InputError(f"{where}: [file] format {self.format!r} is not one of {', '.join(FORMATS)}")
-        missing = [c for c in ("t", *RATE_COLUMNS) if c not in self.columns]
+        needed = RATE_COLUMNS if self.time_format == "index" or self.format == "ccsds-aem" else ("t", *RATE_COLUMNS)
+        missing = [c for c in needed if c not in self.columns]
         if missing:
             raise InputError(
                 f"{where}: [columns] has no {', '.join(missing)}; name the raw column for each of t, wx, wy, wz"
@@ -99,6 +103,13 @@ class Mapping:
                 raise InputError(
                     f"{where}: unknown unit {unit!r} for {name}; use one of {', '.join(RATE_UNITS)}"
                 )
+        if self.time_format == "index":
+            p = self.sample_period_s
+            if p is None or not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):
+                raise InputError(f"{where}: time format index needs a positive, finite sample period "
+                                 "([time] period_s or --sample-period-s, in s)")
+            if not (isinstance(self.start_s, (int, float)) and math.isfinite(self.start_s)):
+                raise InputError(f"{where}: [time] start_s must be a finite number of seconds")
         if not (self.counts_scale_s > 0 and math.isfinite(self.counts_scale_s)):
             raise InputError(f"{where}: [time] scale_s must be a positive number of seconds per count")
         if not (self.max_rate_rad_s > 0):
@@ -124,6 +135,8 @@ class Mapping:
 
     def _all_columns(self) -> dict[str, str | int]:
         cols = dict(self.columns)
+        if self.time_format == "index":
+            cols.pop("t", None)  # time comes from the row index, not from a column
         cols.update({name: ch.column for name, ch in self.extra.items()})
         return cols
 
@@ -145,6 +158,8 @@ _PLAIN_KEYS = (
     ("time", "epoch_utc", "epoch_utc", _identity),
     ("time", "scale_s", "counts_scale_s", float),
     ("time", "offset_counts", "counts_offset", float),
+    ("time", "period_s", "sample_period_s", float),
+    ("time", "start_s", "start_s", float),
     ("dataset", "source", "source", _identity),
     ("dataset", "spacecraft", "spacecraft", str),
     ("dataset", "max_rate_rad_s", "max_rate_rad_s", float),

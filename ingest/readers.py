@@ -1,19 +1,29 @@
-"""Readers: raw files (delimited text, CCSDS packets, Parquet/Arrow) to a RawTable.
+"""Readers: raw files (delimited text, CCSDS packets, CCSDS AEM, Parquet/Arrow) to a RawTable.
 
 A reader does not judge values: it returns every data record of the file with
 its raw row number, the mapped fields as numbers (NaN where a field did not
 parse) or, for ISO time tags, as strings, and for each record the reason it
 could not be parsed (None when it could). Cleaning happens in `ingest.clean`.
 
-Raw row numbers: 1-based physical line numbers for delimited text, 0-based
-packet indices for CCSDS, 0-based row indices for Parquet/Arrow.
+Raw row numbers: 1-based physical line numbers for delimited text and AEM KVN
+(whatever blank, comment or header lines come before), 1-based attitude-state
+numbers for AEM XML, 0-based packet indices for CCSDS, 0-based row indices for
+Parquet/Arrow. Every record's raw text can be had (`RawTable.texts`): the line
+as it stands in a text file, the packet's bytes in hex, a Parquet row as JSON.
+
+Text files are checked before they are parsed (`scan_text`): UTF-8 with or
+without a byte-order mark, no NUL bytes, no line longer than MAX_LINE_BYTES.
 """
 
 from __future__ import annotations
 
+import codecs
 import csv
+import hashlib
 import io
+import json
 import logging
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -27,6 +37,19 @@ import pyarrow.parquet as pq
 from spinsail.core.errors import InputError
 from spinsail.ingest.mapping import Mapping
 
+# The longest line a text reader accepts [bytes]: a gyro record is some tens of bytes, so a
+# longer line is not telemetry (a binary file, a file with no line breaks) and is refused
+# before it is held in memory.
+MAX_LINE_BYTES = 1 << 16
+_SCAN_BLOCK = 1 << 22
+_BOMS = (
+    (codecs.BOM_UTF32_LE, "UTF-32 (little-endian)"),
+    (codecs.BOM_UTF32_BE, "UTF-32 (big-endian)"),
+    (codecs.BOM_UTF16_LE, "UTF-16 (little-endian)"),
+    (codecs.BOM_UTF16_BE, "UTF-16 (big-endian)"),
+)
+TEXT_ENCODING = "utf-8-sig"  # UTF-8; a leading byte-order mark is dropped
+
 
 @dataclass
 class RawTable:
@@ -35,10 +58,23 @@ class RawTable:
     raw_row: np.ndarray  # int64, one per record
     fields: dict[str, np.ndarray]  # canonical name -> float64 (NaN if unparsed) or object (ISO strings)
     reason: np.ndarray  # object: None, or why the record did not parse
-    raw_text: np.ndarray | None = None  # object: the record as it stood in the file, where known
+    raw_text: np.ndarray | None = None  # object: the record as it stood in the file, when held
+    text_of: Callable[[np.ndarray], list[str]] | None = None  # raw text of records by index, when not held
+    sha256: str | None = None  # of the whole file, when the reader read it all
+    epoch_utc: str | None = None  # set by readers whose format carries its own time scale (AEM)
+    metadata: dict | None = None  # format metadata for the canonical file (AEM segments)
 
     def __len__(self) -> int:
         return int(self.raw_row.size)
+
+    def texts(self, idx: np.ndarray) -> list[str | None]:
+        """The raw text of the records at positions ``idx``."""
+        idx = np.asarray(idx, dtype=np.int64)
+        if self.raw_text is not None:
+            return self.raw_text[idx].tolist()
+        if self.text_of is not None and idx.size:
+            return self.text_of(idx)
+        return [None] * idx.size
 
 
 def read_raw(path: Path, mapping: Mapping) -> RawTable:
@@ -47,7 +83,92 @@ def read_raw(path: Path, mapping: Mapping) -> RawTable:
         return read_delimited(path, mapping)
     if mapping.format == "ccsds":
         return read_ccsds(path, mapping)
+    if mapping.format == "ccsds-aem":
+        from spinsail.ingest.aem import read_aem
+
+        return read_aem(path, mapping)
     return read_columnar(path, mapping)
+
+
+# ---- text files: encoding, NUL bytes, line length ------------------------------------
+
+
+def _line_of(newlines_before: int, block: bytes, at: int) -> int:
+    return newlines_before + block.count(b"\n", 0, at) + 1
+
+
+def scan_text(path: Path, what: str = "text") -> str:
+    """Check that ``path`` is UTF-8 text a reader can take, streaming; return its SHA-256.
+
+    Refused, naming the encoding, line or offset: a UTF-16 or UTF-32 byte-order mark,
+    NUL bytes (UTF-16 without a mark, binary data, a sparse file: found in the first
+    block, without reading on), bytes that are not UTF-8, and a line longer than
+    MAX_LINE_BYTES. Memory stays at one block whatever the file's size.
+    """
+    digest = hashlib.sha256()
+    decoder = codecs.getincrementaldecoder("utf-8")("strict")
+    newlines = 0  # line breaks before the current block
+    line_start = 0  # file offset of the current line's first byte
+    offset = 0  # file offset of the current block
+    with path.open("rb") as fh:
+        while True:
+            block = fh.read(_SCAN_BLOCK)
+            if not block:
+                break
+            if offset == 0:
+                for bom, name in _BOMS:
+                    if block.startswith(bom):
+                        raise InputError(f"{path}: the file is {name} text; spinsail reads UTF-8 "
+                                         f"(with or without a byte-order mark): convert it, e.g. iconv -f {name.split()[0]} -t UTF-8")
+            nul = block.find(b"\0")
+            if nul >= 0:
+                if offset == 0 and nul < 2 and block[:64].count(b"\0") >= 16:
+                    odd = block[1:64:2].count(b"\0") > block[0:64:2].count(b"\0")
+                    kind = "UTF-16 (little-endian)" if odd else "UTF-16 (big-endian)"
+                    raise InputError(f"{path}: looks like {kind} text without a byte-order mark (NUL bytes); "
+                                     "spinsail reads UTF-8: convert the file")
+                raise InputError(f"{path}: NUL byte at offset {offset + nul} (line "
+                                 f"{_line_of(newlines, block, nul)}): binary data, not {what}; "
+                                 "check the file and its [file] format")
+            try:
+                decoder.decode(block, final=False)
+            except UnicodeDecodeError as exc:
+                line = _line_of(newlines, block, exc.start)
+                raise InputError(f"{path}: byte 0x{block[exc.start]:02x} on line {line} is not UTF-8 (the file may be "
+                                 "Latin-1 or Windows-1252); save it as UTF-8") from None
+            breaks = np.flatnonzero(np.frombuffer(block, dtype=np.uint8) == 10)
+            if breaks.size:
+                starts = np.r_[line_start, offset + breaks[:-1] + 1]
+                lengths = offset + breaks - starts
+                longest = int(np.argmax(lengths))
+                if lengths[longest] > MAX_LINE_BYTES:
+                    raise InputError(f"{path}: line {newlines + longest + 1} is {int(lengths[longest])} bytes long, "
+                                     f"more than the {MAX_LINE_BYTES} a {what} record may have; is it the right file?")
+                line_start = offset + int(breaks[-1]) + 1
+            newlines += int(breaks.size)
+            offset += len(block)
+            if offset - line_start > MAX_LINE_BYTES:
+                raise InputError(f"{path}: line {newlines + 1} is more than {MAX_LINE_BYTES} bytes long "
+                                 f"(no line break); is it the right file?")
+            digest.update(block)
+    try:
+        decoder.decode(b"", final=True)
+    except UnicodeDecodeError:
+        raise InputError(f"{path}: the file ends inside a UTF-8 character (truncated?); save it as UTF-8") from None
+    return digest.hexdigest()
+
+
+def lines_at(path: Path, numbers: np.ndarray) -> list[str]:
+    """The text of the 1-based lines ``numbers`` (any order), reading the file once."""
+    wanted = {int(n) for n in numbers}
+    found: dict[int, str] = {}
+    with path.open("r", encoding=TEXT_ENCODING, newline="") as fh:
+        for number, line in enumerate(fh, start=1):
+            if number in wanted:
+                found[number] = line.rstrip("\r\n")
+                if len(found) == len(wanted):
+                    break
+    return [found.get(int(n)) for n in numbers]
 
 
 # ---- delimited text ---------------------------------------------------------------
@@ -62,7 +183,7 @@ def _split(line: str, delimiter: str | None) -> list[str]:
 def _leading_lines(path: Path, comment: str | None) -> tuple[int, str | None, int]:
     """(comment lines before the first record or header, that first line, its 1-based line number)."""
     skipped = 0
-    with path.open("r", encoding="utf-8", errors="replace", newline="") as fh:
+    with path.open("r", encoding=TEXT_ENCODING, newline="") as fh:
         for number, line in enumerate(fh, start=1):
             stripped = line.strip()
             if not stripped or (comment and stripped.startswith(comment)):
@@ -78,7 +199,7 @@ def _resolve_columns(path: Path, mapping: Mapping, first_line: str) -> tuple[lis
     wanted = mapping.all_columns()
     if mapping.header:
         names = [c.strip() for c in cells]
-        if wanted["t"] not in names:
+        if "t" in wanted and wanted["t"] not in names:
             raise InputError(
                 f"{path}: no time column {wanted['t']!r} in the header ({', '.join(names)}); "
                 "name it with --col t=NAME or [columns] t in the mapping"
@@ -100,20 +221,23 @@ def _resolve_columns(path: Path, mapping: Mapping, first_line: str) -> tuple[lis
 
 
 def read_delimited(path: Path, mapping: Mapping) -> RawTable:
+    sha256 = scan_text(path, "telemetry")
     skipped, first_line, first_number = _leading_lines(path, mapping.comment)
     if first_line is None:
         raise InputError(f"{path}: the file is empty (no header, no data rows); give a file with telemetry rows")
     names, index = _resolve_columns(path, mapping, first_line)
+    table = None
     if mapping.delimiter is not None:
-        fast = _read_delimited_arrow(path, mapping, names, index, skipped)
-        if fast is not None:
-            return fast
-    return _read_delimited_lines(path, mapping, index, len(names))
+        table = _read_delimited_arrow(path, mapping, names, index, skipped)
+    if table is None:
+        table = _read_delimited_lines(path, mapping, index, len(names))
+    table.sha256 = sha256
+    return table
 
 
 def _numeric_names(mapping: Mapping) -> list[str]:
     names = list(mapping.all_columns())
-    if mapping.time_format == "iso8601":
+    if mapping.time_format == "iso8601" and "t" in names:
         names.remove("t")
     return names
 
@@ -122,15 +246,13 @@ def _read_delimited_arrow(
     path: Path, mapping: Mapping, names: list[str], index: dict[str, int], skipped: int
 ) -> RawTable | None:
     """pyarrow's multithreaded parser for a clean file; None when anything needs row-level care."""
-    invalid: list[object] = []
-
     def on_invalid(row: object) -> str:
-        invalid.append(row)
-        return "skip"
+        return "error"  # any odd row: stop here, the row-level parser takes the file
 
     raw_names = {canon: names[i] for canon, i in index.items()}
     types = {raw_names[c]: pa.float64() for c in _numeric_names(mapping)}
     if mapping.time_format == "iso8601":
+        # 23:59:60 does not convert: a file with a leap second takes the row-level path.
         types[raw_names["t"]] = pa.timestamp("ns", tz="UTC")
     try:
         table = pacsv.read_csv(
@@ -140,7 +262,10 @@ def _read_delimited_arrow(
                 column_names=names,
                 block_size=1 << 24,
             ),
-            parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter, invalid_row_handler=on_invalid),
+            # Blank lines are kept (as null rows) so that no line goes uncounted: they send
+            # the file to the row-level parser, which numbers lines exactly.
+            parse_options=pacsv.ParseOptions(delimiter=mapping.delimiter, invalid_row_handler=on_invalid,
+                                             ignore_empty_lines=False),
             convert_options=pacsv.ConvertOptions(
                 include_columns=sorted(set(raw_names.values()), key=names.index),
                 column_types=types,
@@ -150,7 +275,7 @@ def _read_delimited_arrow(
         )
     except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
         return None
-    if invalid or any(table.column(n).null_count for n in table.column_names):
+    if any(table.column(n).null_count for n in table.column_names):
         return None
     # Every physical line after the header is a record: numbering is direct.
     first = skipped + (2 if mapping.header else 1)
@@ -163,10 +288,12 @@ def _read_delimited_arrow(
             fields[canon] = ns.astype("datetime64[ns]")
         else:
             fields[canon] = col.to_numpy()
+    raw_row = np.arange(first, first + n, dtype=np.int64)
     return RawTable(
-        raw_row=np.arange(first, first + n, dtype=np.int64),
+        raw_row=raw_row,
         fields=fields,
         reason=np.full(n, None, dtype=object),
+        text_of=lambda idx: lines_at(path, raw_row[idx]),
     )
 
 
@@ -180,7 +307,7 @@ def _read_delimited_lines(path: Path, mapping: Mapping, index: dict[str, int], n
     values: dict[str, list[float]] = {c: [] for c in numeric}
     times: list[str | None] = []
     header_pending = mapping.header
-    with path.open("r", encoding="utf-8", errors="replace", newline="") as fh:
+    with path.open("r", encoding=TEXT_ENCODING, newline="") as fh:
         for number, line in enumerate(fh, start=1):
             text = line.rstrip("\r\n")
             stripped = text.strip()
@@ -270,6 +397,8 @@ def read_ccsds(path: Path, mapping: Mapping) -> RawTable:
         raw_row=np.arange(n, dtype=np.int64),
         fields=fields,
         reason=np.full(n, None, dtype=object),
+        text_of=lambda idx: [raw[i].tobytes().hex() for i in idx],
+        sha256=hashlib.sha256(data).hexdigest(),
     )
 
 
@@ -313,4 +442,10 @@ def read_columnar(path: Path, mapping: Mapping) -> RawTable:
         values = np.where(nulls, np.nan, values)
         reason[nulls & (reason == None)] = f"field {canon} is null"  # noqa: E711
         fields[canon] = values
-    return RawTable(raw_row=np.arange(n, dtype=np.int64), fields=fields, reason=reason)
+    raw_names = list(dict.fromkeys(wanted.values()))
+
+    def text_of(idx: np.ndarray) -> list[str]:
+        rows = table.select(raw_names).take(pa.array(idx, type=pa.int64())).to_pylist()
+        return [json.dumps(r, default=str, allow_nan=True) for r in rows]
+
+    return RawTable(raw_row=np.arange(n, dtype=np.int64), fields=fields, reason=reason, text_of=text_of)

@@ -10,11 +10,11 @@ from pathlib import Path
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from spinsail.core.atomic import atomic_path
+from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.clean import clean
 from spinsail.core.errors import InputError
-from spinsail.ingest.mapping import Mapping
+from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
 from spinsail.ingest.readers import read_raw
 
 
@@ -46,38 +46,66 @@ def sha256_of(path: Path) -> str:
 def _write_quarantine(frame, meta: dict, path: Path) -> None:
     table = pa.Table.from_pandas(frame, preserve_index=False)
     table = table.replace_schema_metadata({b"spinsail": json.dumps(meta, sort_keys=True).encode()})
-    with atomic_path(path) as tmp:
-        pq.write_table(table, tmp, compression="zstd")
+    pq.write_table(table, path, compression="zstd")
+
+
+def _format_mapping(mapping: Mapping) -> Mapping:
+    """The mapping a format with its own conventions implies (AEM: epochs in the message, rates in deg/s)."""
+    if mapping.format == "ccsds-aem":
+        return mapping.replace(time_format="seconds", units={c: "deg/s" for c in RATE_COLUMNS},
+                               scale={}, offset={}, extra={})
+    return mapping
 
 
 def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> IngestResult:
-    """Ingest one raw file. Writes `out` and its quarantine file; raises InputError on bad input."""
+    """Ingest one raw file. Writes `out` and its quarantine file; raises InputError on bad input.
+
+    The two files are one unit: both are written to temporaries and renamed only when both
+    were written, so a failed ingest leaves no new file and any earlier pair as it was.
+    An `out` (or its quarantine) that is the raw file itself, by path, symlink or hard
+    link, is refused before anything is read.
+    """
     raw_path = Path(raw_path)
     out = Path(out)
+    if raw_path.is_dir():
+        raise InputError(f"{raw_path}: is a folder, not a telemetry file; give the path of the raw file")
     if not raw_path.is_file():
         raise InputError(f"{raw_path}: no such file; check the path to the raw telemetry")
+    qpath = quarantine_path(out)
+    refuse_overwrite_of_inputs([out, qpath], raw_path)
+    for dest in (out, qpath):
+        if dest.is_dir():
+            raise InputError(f"--out {dest}: is a folder; give the path of a .parquet file to write")
     if raw_path.stat().st_size == 0:
         raise InputError(f"{raw_path}: the file is empty; give a file with telemetry rows")
     raw = read_raw(raw_path, mapping)
     if len(raw) == 0:
         raise InputError(f"{raw_path}: no data rows after the header; give a file with telemetry rows")
+    mapping = _format_mapping(mapping)
+    if raw.epoch_utc is not None:
+        mapping = mapping.replace(epoch_utc=raw.epoch_utc)
     result = clean(raw, mapping, str(raw_path))
-    qpath = quarantine_path(out)
+    if result.frame.empty:
+        first = result.quarantine["reason"].iloc[0]
+        raise InputError(
+            f"{raw_path}: all {len(result.quarantine)} rows were rejected (first: row "
+            f"{int(result.quarantine['raw_row'].iloc[0])}: {first}); nothing was written (no quarantine "
+            "either): check the mapping"
+        )
     units = {name: mapping.extra[name].unit for name in mapping.extra}
     qmeta = {
         "schema_version": 1,
         "raw_file": raw_path.name,
-        "columns": {"raw_row": "raw row number (1-based line for text, 0-based index otherwise)",
-                    "reason": "why the row was rejected", "raw_text": "the row as it stood, where known"},
+        "columns": {"raw_row": "raw row number (1-based line for text and AEM KVN, 1-based attitude state "
+                               "for AEM XML, 0-based index for packets and Parquet/Arrow)",
+                    "reason": "why the row was rejected",
+                    "raw_text": "the row as it stood (text line; packet bytes in hex; Parquet row as JSON)"},
         "units": {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s", **units},
     }
-    _write_quarantine(result.quarantine, qmeta, qpath)
-    if result.frame.empty:
-        first = result.quarantine["reason"].iloc[0]
-        raise InputError(
-            f"{raw_path}: all {len(result.quarantine)} rows were rejected (row "
-            f"{int(result.quarantine['raw_row'].iloc[0])}: {first}); see {qpath} and check the mapping"
-        )
+    notes = ["SURROGATE telemetry, not flight data"] if mapping.source == "surrogate" else []
+    if mapping.time_format == "index":
+        notes.append(f"time from the sample index: t = {mapping.start_s:g} s + row x {mapping.sample_period_s:g} s "
+                     "over data rows; gaps cannot be detected in such a file")
     meta = make_metadata(
         result.frame,
         source=mapping.source,
@@ -85,13 +113,20 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
         epoch_utc=result.epoch_utc,
         units=units,
         raw_file=raw_path.name,
-        raw_sha256=sha256_of(raw_path),
+        raw_sha256=raw.sha256 or sha256_of(raw_path),
         rows_read=result.rows_read,
         rows_quarantined=len(result.quarantine),
         duplicates_dropped=result.duplicates_dropped,
-        notes="SURROGATE telemetry, not flight data" if mapping.source == "surrogate" else None,
+        notes="; ".join(notes) or None,
     )
-    write_telemetry(result.frame, meta, out)
+    if mapping.time_format == "index":
+        meta["time_source"] = {"format": "index", "period_s": mapping.sample_period_s, "start_s": mapping.start_s,
+                               "gaps_detectable": False}
+    if raw.metadata:
+        meta.update(raw.metadata)
+    with atomic_paths(out, qpath) as (tmp_out, tmp_q):
+        write_telemetry(result.frame, meta, tmp_out)
+        _write_quarantine(result.quarantine, qmeta, tmp_q)
     return IngestResult(
         out=out,
         quarantine=qpath,

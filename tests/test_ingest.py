@@ -373,9 +373,10 @@ def test_mapping_naming_absent_columns_exits_2(tmp_path):
 def test_all_rows_bad_exits_2_and_writes_no_output(tmp_path):
     raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,a,0,0\n1,b,0,0\n")
     out = tmp_path / "o.parquet"
-    _one_line_error(run_cli("ingest", raw, "--out", out), "all 2 rows were rejected", "quarantine")
-    assert not out.exists()
-    assert len(pd.read_parquet(quarantine_path(out))) == 2
+    _one_line_error(run_cli("ingest", raw, "--out", out), "all 2 rows were rejected", "row 2", "not a number")
+    # A failed ingest writes nothing under a final name, the quarantine included.
+    assert not out.exists() and not quarantine_path(out).exists()
+    assert list(tmp_path.iterdir()) == [raw]
 
 
 def test_bad_mapping_toml_exits_2(tmp_path):
