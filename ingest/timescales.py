@@ -28,7 +28,7 @@ _LEAP_TAG = re.compile(r"^\s*(\d{4}-\d{2}-\d{2})[T ]23:59:60(\.\d+)?(Z|[+-]00:?0
 
 
 @contextlib.contextmanager
-def _astropy_offline() -> Iterator[None]:
+def offline_astropy() -> Iterator[None]:
     """astropy.time with no download of IERS or leap-second tables and ERFA warnings as errors."""
     from astropy.utils import iers
     from erfa import ErfaWarning
@@ -47,7 +47,7 @@ def tai_minus_utc_ns(posix_ns: np.ndarray) -> np.ndarray:
         return np.zeros(0, dtype=np.int64)
     days = np.floor_divide(posix_ns, NS_PER_DAY)
     unique, inverse = np.unique(days, return_inverse=True)
-    with _astropy_offline(), warnings.catch_warnings():
+    with offline_astropy(), warnings.catch_warnings():
         # Days before 1960 or past the leap-second table are "dubious" to ERFA: their
         # offset is its best value, not an error.
         warnings.simplefilter("ignore")
@@ -76,7 +76,7 @@ def leap_second_tai_ns(text: str) -> tuple[int, str] | None:
         return None
     day, frac = match.group(1), match.group(2) or ""
     try:
-        with _astropy_offline():
+        with offline_astropy():
             instant = Time(f"{day}T23:59:60{frac}", format="isot", scale="utc")
             midnight = Time(day, format="iso", scale="utc") + 1  # one day later, astropy's own day count
             before_s = (midnight - instant).to_value("s")

@@ -35,7 +35,12 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--col", "cols", multiple=True, metavar="NAME=RAW",
               help="Map a canonical column (t, wx, wy, wz) to a raw column name, or a 0-based index with --no-header.")
 @click.option("--time-format", type=click.Choice(TIME_FORMATS),
-              help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts.")
+              help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts; "
+                   "index: no time column, t = start + row x --sample-period-s.")
+@click.option("--sample-period-s", type=float,
+              help="Seconds between samples [s] (with --time-format index).")
+@click.option("--start-s", type=float,
+              help="t of the first data row [s since the epoch] (with --time-format index) [default: 0].")
 @click.option("--epoch-utc", help="ISO 8601 UTC instant of t = 0 s (for ISO time the default is the first sample).")
 @click.option("--counts-scale-s", type=float, help="Seconds per spacecraft clock count (with --time-format counts).")
 @click.option("--rate-unit", type=click.Choice(list(RATE_UNITS)), help="Unit of all three raw rate columns.")
@@ -44,8 +49,8 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--spacecraft", help="Spacecraft name recorded in the metadata.")
 @click.option("--max-rate-rad-s", type=float, help="Rates beyond this magnitude [rad/s] are quarantined.")
 @click.option("--json", "as_json", is_flag=True, help="Print the row counts and output paths as JSON.")
-def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, epoch_utc, counts_scale_s,
-           rate_unit, units, source, spacecraft, max_rate_rad_s, as_json) -> None:
+def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sample_period_s, start_s, epoch_utc,
+           counts_scale_s, rate_unit, units, source, spacecraft, max_rate_rad_s, as_json) -> None:
     """Ingest RAW telemetry into the canonical Parquet (t [s], wx, wy, wz [rad/s]).
 
     Rows that cannot be used are not dropped silently: each goes to the
@@ -66,6 +71,10 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, ep
         changes["columns"] = columns
     if time_format:
         changes["time_format"] = time_format
+    if sample_period_s is not None:
+        changes["sample_period_s"] = sample_period_s
+    if start_s is not None:
+        changes["start_s"] = start_s
     if epoch_utc:
         changes["epoch_utc"] = epoch_utc
     if counts_scale_s is not None:
