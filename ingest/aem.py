@@ -83,7 +83,7 @@ class Segment:
 
 def read_aem(path: Path, mapping: Mapping) -> RawTable:
     """Every attitude state of every segment of an AEM (KVN or XML), rates in deg/s, t from the epochs."""
-    sha256 = scan_text(path, "AEM")
+    sha256 = scan_text(path, "AEM").sha256
     text = path.read_text(encoding=TEXT_ENCODING)
     if text.lstrip().startswith("<"):
         version, segments = _read_xml(path, text)
@@ -91,8 +91,6 @@ def read_aem(path: Path, mapping: Mapping) -> RawTable:
         version, segments = _read_kvn(path, text)
     if not segments:
         raise InputError(f"{path}: the AEM has no segment (no META_START); give a message with attitude data")
-    for seg in segments:
-        _check_segment(path, version, seg)
     tai_parts = [_epochs_tai_ns(path, seg) for seg in segments]
     tai = np.concatenate(tai_parts)
     if tai.size == 0:
@@ -173,6 +171,7 @@ def _read_kvn(path: Path, text: str) -> tuple[str, list[Segment]]:
                 missing = [k for k in META_REQUIRED[version] if k not in seg.meta]
                 if missing:
                     raise InputError(f"{path}: {seg.where}: metadata lacks {', '.join(missing)}")
+                _check_segment(path, version, seg)
                 state = "between"
                 continue
             key, value = _key_value(at, stripped, META_KEYS[version], f"{seg.where} metadata (AEM {version})")
@@ -252,8 +251,16 @@ def _is_number(text: str) -> bool:
 
 def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
     """An XML AEM through ccsds-ndm (schema-checked), into the same segments as the KVN reader."""
+    from xml.etree import ElementTree
+
     from ccsds_ndm.ndm_io import NdmIo
 
+    try:  # well-formedness first: the schema binding below tolerates some broken XML
+        ElementTree.fromstring(text)
+    except ElementTree.ParseError as exc:
+        line, column = exc.position
+        raise InputError(f"{path}: line {line}, column {column}: not well-formed XML ({str(exc).split(':')[0]}); "
+                         "fix the message") from None
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")  # xsdata warns per value it cannot convert: each is checked below
         try:
@@ -275,6 +282,7 @@ def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
             value = getattr(xseg.metadata, key.lower(), None)
             if value is not None:
                 seg.meta[key] = str(getattr(value, "value", value))
+        _check_segment(path, version, seg)
         kind = seg.meta.get("ATTITUDE_TYPE", "").upper()
         state_no = sum(len(s.epochs) for s in segments)
         for k, state in enumerate(xseg.data.attitude_state, start=1):

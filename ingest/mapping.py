@@ -200,7 +200,9 @@ def load_mapping(path: str | Path) -> Mapping:
             raise InputError(f"{where}: [file] delimiter {f['delimiter']!r}; use ',', '\\t' or 'whitespace'")
         kwargs["delimiter"] = DELIMITERS[f["delimiter"]]
     if "columns" in doc:
-        kwargs["columns"] = dict(_table(doc, "columns", where))
+        # t defaults to a column named "t", as in the default mapping; with time format index
+        # (possibly set on the command line) no time column is read at all.
+        kwargs["columns"] = {"t": "t", **_table(doc, "columns", where)}
     if "units" in doc:
         units = {c: "rad/s" for c in RATE_COLUMNS}
         units.update(_table(doc, "units", where))

@@ -41,7 +41,7 @@ from spinsail.ingest.mapping import Mapping
 # longer line is not telemetry (a binary file, a file with no line breaks) and is refused
 # before it is held in memory.
 MAX_LINE_BYTES = 1 << 16
-_SCAN_BLOCK = 1 << 22
+_SCAN_BLOCK = 1 << 20
 _BOMS = (
     (codecs.BOM_UTF32_LE, "UTF-32 (little-endian)"),
     (codecs.BOM_UTF32_BE, "UTF-32 (big-endian)"),
@@ -97,8 +97,14 @@ def _line_of(newlines_before: int, block: bytes, at: int) -> int:
     return newlines_before + block.count(b"\n", 0, at) + 1
 
 
-def scan_text(path: Path, what: str = "text") -> str:
-    """Check that ``path`` is UTF-8 text a reader can take, streaming; return its SHA-256.
+@dataclass(frozen=True)
+class TextScan:
+    sha256: str
+    blank_lines: int  # lines that are empty (or a lone carriage return)
+
+
+def scan_text(path: Path, what: str = "text") -> TextScan:
+    """Check that ``path`` is UTF-8 text a reader can take, streaming; return its SHA-256 and blank lines.
 
     Refused, naming the encoding, line or offset: a UTF-16 or UTF-32 byte-order mark,
     NUL bytes (UTF-16 without a mark, binary data, a sparse file: found in the first
@@ -108,6 +114,7 @@ def scan_text(path: Path, what: str = "text") -> str:
     digest = hashlib.sha256()
     decoder = codecs.getincrementaldecoder("utf-8")("strict")
     newlines = 0  # line breaks before the current block
+    blank = 0
     line_start = 0  # file offset of the current line's first byte
     offset = 0  # file offset of the current block
     with path.open("rb") as fh:
@@ -144,6 +151,8 @@ def scan_text(path: Path, what: str = "text") -> str:
                 if lengths[longest] > MAX_LINE_BYTES:
                     raise InputError(f"{path}: line {newlines + longest + 1} is {int(lengths[longest])} bytes long, "
                                      f"more than the {MAX_LINE_BYTES} a {what} record may have; is it the right file?")
+                crlf = np.frombuffer(block, dtype=np.uint8)[np.maximum(breaks - 1, 0)] == 13
+                blank += int(np.count_nonzero((lengths == 0) | ((lengths == 1) & crlf & (breaks > 0))))
                 line_start = offset + int(breaks[-1]) + 1
             newlines += int(breaks.size)
             offset += len(block)
@@ -155,7 +164,7 @@ def scan_text(path: Path, what: str = "text") -> str:
         decoder.decode(b"", final=True)
     except UnicodeDecodeError:
         raise InputError(f"{path}: the file ends inside a UTF-8 character (truncated?); save it as UTF-8") from None
-    return digest.hexdigest()
+    return TextScan(digest.hexdigest(), blank)
 
 
 def lines_at(path: Path, numbers: np.ndarray) -> list[str]:
@@ -221,17 +230,19 @@ def _resolve_columns(path: Path, mapping: Mapping, first_line: str) -> tuple[lis
 
 
 def read_delimited(path: Path, mapping: Mapping) -> RawTable:
-    sha256 = scan_text(path, "telemetry")
+    scan = scan_text(path, "telemetry")
     skipped, first_line, first_number = _leading_lines(path, mapping.comment)
     if first_line is None:
         raise InputError(f"{path}: the file is empty (no header, no data rows); give a file with telemetry rows")
     names, index = _resolve_columns(path, mapping, first_line)
     table = None
-    if mapping.delimiter is not None:
+    # Blank lines after the leading ones send the file to the row-level parser, which numbers
+    # lines exactly and holds only real records (Arrow would hold a null row per blank line).
+    if mapping.delimiter is not None and scan.blank_lines <= skipped:
         table = _read_delimited_arrow(path, mapping, names, index, skipped)
     if table is None:
         table = _read_delimited_lines(path, mapping, index, len(names))
-    table.sha256 = sha256
+    table.sha256 = scan.sha256
     return table
 
 

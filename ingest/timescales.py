@@ -78,11 +78,12 @@ def leap_second_tai_ns(text: str) -> tuple[int, str] | None:
     try:
         with offline_astropy():
             instant = Time(f"{day}T23:59:60{frac}", format="isot", scale="utc")
-            midnight = Time(day, format="iso", scale="utc") + 1  # one day later, astropy's own day count
+            next_day = (pd.Timestamp(day) + pd.Timedelta(days=1)).strftime("%Y-%m-%d")
+            midnight = Time(next_day, format="iso", scale="utc")
             before_s = (midnight - instant).to_value("s")
     except (ValueError, Warning):
         return None
-    midnight_posix = int(pd.Timestamp(day, tz="UTC").value) + NS_PER_DAY
+    midnight_posix = int(pd.Timestamp(next_day, tz="UTC").value)
     tai_ns = int(posix_to_tai_ns(np.array([midnight_posix]))[0]) - int(round(before_s * NS_PER_S))
     frac_text = frac.rstrip("0").rstrip(".")
     return tai_ns, f"{day}T23:59:60{frac_text}Z"
