@@ -1,0 +1,112 @@
+"""spinsail's Parquet products read back by DuckDB and polars: the same numbers and the same units."""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from pathlib import Path
+
+import duckdb
+import numpy as np
+import pandas as pd
+import polars as pl
+import pytest
+from click.testing import CliRunner
+
+from spinsail.ingest import read_telemetry
+from spinsail.pipeline import sweep
+from spinsail.pipeline.cli import main
+from spinsail.pipeline.products import read_spectrum, read_window
+
+
+def run_cli(*args):
+    r = CliRunner().invoke(main, [str(a) for a in args])
+    assert r.exit_code == 0, r.output
+    return r
+
+
+@pytest.fixture(scope="module")
+def products(tmp_path_factory) -> dict[str, Path]:
+    """Canonical telemetry, a window and a spectrum made by the CLI from a programmed signal."""
+    folder = tmp_path_factory.mktemp("products")
+    t = np.arange(2400) * 0.5
+    wx = 0.01 * np.sin(2 * np.pi * 0.11 * t)
+    wy = 0.004 * np.cos(2 * np.pi * 0.11 * t)
+    raw = folder / "g.csv"
+    raw.write_text("t,wx,wy,wz\n" + "".join(f"{a!r},{b!r},{c!r},0.26\n" for a, b, c in zip(t.tolist(), wx.tolist(), wy.tolist())))
+    run_cli("ingest", raw, "--out", folder / "tel.parquet")
+    run_cli("window", folder / "tel.parquet", "--start", 100, "--duration", 1000, "--out", folder / "win.parquet")
+    run_cli("spectrum", folder / "win.parquet", "--out", folder / "spec.parquet")
+    return {"telemetry": folder / "tel.parquet", "window": folder / "win.parquet", "spectrum": folder / "spec.parquet"}
+
+
+def _duckdb_frame(path: Path) -> pd.DataFrame:
+    return duckdb.sql(f"SELECT * FROM read_parquet('{path}')").df()
+
+
+def _duckdb_meta(path: Path) -> dict:
+    rows = duckdb.sql(f"SELECT key, value FROM parquet_kv_metadata('{path}')").fetchall()
+    return json.loads({bytes(k): bytes(v) for k, v in rows}[b"spinsail"])
+
+
+def _polars_meta(path: Path) -> dict:
+    return json.loads(pl.read_parquet_metadata(path)["spinsail"])
+
+
+def _assert_same(expected: pd.DataFrame, got: pd.DataFrame) -> None:
+    assert list(got.columns) == list(expected.columns)
+    for c in expected.columns:
+        np.testing.assert_array_equal(np.asarray(got[c]), expected[c].to_numpy())
+
+
+def test_canonical_telemetry_reads_the_same_in_duckdb_and_polars(products):
+    frame, meta = read_telemetry(products["telemetry"])
+    _assert_same(frame, _duckdb_frame(products["telemetry"]))
+    _assert_same(frame, pl.read_parquet(products["telemetry"]).to_pandas())
+    for other in (_duckdb_meta(products["telemetry"]), _polars_meta(products["telemetry"])):
+        assert other["units"] == meta["units"] == {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s"}
+        assert other["rows_kept"] == len(frame)
+
+
+@pytest.mark.parametrize("product, reader", [("window", read_window), ("spectrum", read_spectrum)])
+def test_window_and_spectrum_read_the_same_in_duckdb_and_polars(products, product, reader):
+    frame, meta = reader(products[product])
+    _assert_same(frame, _duckdb_frame(products[product]))
+    _assert_same(frame, pl.read_parquet(products[product]).to_pandas())
+    for other in (_duckdb_meta(products[product]), _polars_meta(products[product])):
+        assert other["columns"] == meta["columns"]
+        assert other["product"] == product
+    if product == "spectrum":
+        assert meta["columns"]["f_hz"] == "Hz" and meta["columns"]["amp_wx"] == "rad/s"
+        # The same peak found through SQL as through spinsail: the programmed 0.11 Hz.
+        top = duckdb.sql(f"SELECT f_hz FROM read_parquet('{products[product]}') ORDER BY amp_wx DESC LIMIT 1").fetchall()[0]
+        assert top[0] == frame["f_hz"].to_numpy()[np.argmax(frame["amp_wx"].to_numpy())]
+        assert abs(top[0] - 0.11) < meta["resolution_hz"]
+
+
+def test_sweep_hive_partitions_read_the_same_in_duckdb_and_polars(tmp_path):
+    # Two runs laid out as `spinsail sweep` lays them, by the sweep module's own writer.
+    runs = {}
+    for k, radius in enumerate((1.6, 2.0)):
+        rid = hashlib.sha256(f"run{k}".encode()).hexdigest()[: sweep.RUN_ID_LENGTH]
+        t = np.arange(50) * 0.1
+        frame = pd.DataFrame({"t": t, "wx": np.sin(t + k), "wy": np.cos(t), "wz": np.full(50, 0.2 + k)})
+        units = {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s", "sail.attachment_radius_m": "m"}
+        sweep._write_table(sweep._with_params(frame, {"sail.attachment_radius_m": radius}, units),
+                           sweep.partition_path(tmp_path, "runs", rid))
+        runs[rid] = frame.assign(**{"sail.attachment_radius_m": radius})
+    pattern = f"{tmp_path}/runs/*/part.parquet"
+    # run_id is a hex hash: declared a string, or a reader might take an all-digit one for a number.
+    got_duck = duckdb.sql(f"SELECT * FROM read_parquet('{pattern}', hive_partitioning = true, "
+                          "hive_types = {'run_id': VARCHAR}) ORDER BY run_id, t").df()
+    got_polars = pl.read_parquet(pattern, hive_partitioning=True, hive_schema={"run_id": pl.String}).to_pandas()
+    got_polars = got_polars.sort_values(["run_id", "t"], kind="stable").reset_index(drop=True)
+    expected = pd.concat([f.assign(run_id=rid) for rid, f in sorted(runs.items())], ignore_index=True)
+    for got in (got_duck, got_polars):
+        assert set(got.columns) == set(expected.columns)
+        for c in expected.columns:
+            np.testing.assert_array_equal(np.asarray(got[c]), expected[c].to_numpy())
+    for rid in runs:
+        part = sweep.partition_path(tmp_path, "runs", rid)
+        assert _duckdb_meta(part)["units"] == _polars_meta(part)["units"]
+        assert _polars_meta(part)["units"]["wx"] == "rad/s"
