@@ -17,6 +17,7 @@ from typing import Any
 
 from spinsail.ingest.canonical import SOURCES
 from spinsail.core.errors import InputError
+from spinsail.ingest import timescales
 
 RATE_COLUMNS = ("wx", "wy", "wz")
 FORMATS = ("delimited", "ccsds", "parquet", "arrow", "ccsds-aem")
@@ -103,6 +104,13 @@ class Mapping:
                 raise InputError(
                     f"{where}: unknown unit {unit!r} for {name}; use one of {', '.join(RATE_UNITS)}"
                 )
+        if self.epoch_utc is not None:
+            # Checked here, before any reader starts: a bad epoch is refused before work begins.
+            try:
+                timescales.parse_utc_epoch(str(self.epoch_utc))
+            except ValueError:
+                raise InputError(f"{where}: epoch_utc {self.epoch_utc!r} is not an ISO 8601 UTC time "
+                                 "(e.g. 2010-06-09T00:00:00Z)") from None
         if self.time_format == "index":
             p = self.sample_period_s
             if p is None or not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):

@@ -202,6 +202,11 @@ def _leading_lines(path: Path, comment: str | None) -> tuple[int, str | None, in
     return skipped, None, 0
 
 
+def _shown(names: list[str]) -> str:
+    """Header names for a one-line message: any name with control or separator characters escaped."""
+    return ", ".join(n if n.isprintable() else repr(n)[1:-1] for n in names)
+
+
 def _resolve_columns(path: Path, mapping: Mapping, first_line: str) -> tuple[list[str], dict[str, int]]:
     """Header names (or generated ones) and canonical name -> field index."""
     cells = _split(first_line, mapping.delimiter)
@@ -210,14 +215,14 @@ def _resolve_columns(path: Path, mapping: Mapping, first_line: str) -> tuple[lis
         names = [c.strip() for c in cells]
         if "t" in wanted and wanted["t"] not in names:
             raise InputError(
-                f"{path}: no time column {wanted['t']!r} in the header ({', '.join(names)}); "
+                f"{path}: no time column {wanted['t']!r} in the header ({_shown(names)}); "
                 "name it with --col t=NAME or [columns] t in the mapping"
             )
         absent = [f"{canon}->{raw!r}" for canon, raw in wanted.items() if raw not in names]
         if absent:
             raise InputError(
                 f"{path}: mapping names column(s) absent from the header: {', '.join(absent)}; "
-                f"the header has {', '.join(names)}"
+                f"the header has {_shown(names)}"
             )
         return names, {canon: names.index(raw) for canon, raw in wanted.items()}
     names = [f"f{i}" for i in range(len(cells))]

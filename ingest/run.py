@@ -62,8 +62,8 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
 
     The two files are one unit: both are written to temporaries and renamed only when both
     were written, so a failed ingest leaves no new file and any earlier pair as it was.
-    An `out` (or its quarantine) that is the raw file itself, by path, symlink or hard
-    link, is refused before anything is read.
+    An `out` (or its quarantine) that is the raw file or the mapping file, by path,
+    symlink or hard link, is refused before anything is read.
     """
     raw_path = Path(raw_path)
     out = Path(out)
@@ -72,7 +72,8 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     if not raw_path.is_file():
         raise InputError(f"{raw_path}: no such file; check the path to the raw telemetry")
     qpath = quarantine_path(out)
-    refuse_overwrite_of_inputs([out, qpath], raw_path)
+    mapping_file = Path(mapping.origin)
+    refuse_overwrite_of_inputs([out, qpath], raw_path, *([mapping_file] if mapping_file.is_file() else []))
     for dest in (out, qpath):
         if dest.is_dir():
             raise InputError(f"--out {dest}: is a folder; give the path of a .parquet file to write")

@@ -235,6 +235,37 @@ def test_aem_v1_rates_in_tai_give_the_utc_epoch(tmp_path):
     np.testing.assert_allclose(frame["wz"], 15.0 * DEG, rtol=1e-15)
 
 
+def _xml_v1(rates: list[float], rate_frame: str = "REF_FRAME_B") -> str:
+    x, y, z = rates
+    return f"""<?xml version="1.0" encoding="UTF-8"?>
+<aem id="CCSDS_AEM_VERS" version="1.0">
+<header><CREATION_DATE>2026-12-15T00:00:00</CREATION_DATE><ORIGINATOR>SPINSAIL-TESTS</ORIGINATOR></header>
+<body><segment><metadata>
+<OBJECT_NAME>TESTSAIL</OBJECT_NAME><OBJECT_ID>2010-020D</OBJECT_ID><REF_FRAME_A>EME2000</REF_FRAME_A>
+<REF_FRAME_B>SC_BODY_2</REF_FRAME_B><ATTITUDE_DIR>A2B</ATTITUDE_DIR><TIME_SYSTEM>UTC</TIME_SYSTEM>
+<START_TIME>2010-06-09T00:00:00</START_TIME><STOP_TIME>2010-06-09T00:00:00</STOP_TIME>
+<ATTITUDE_TYPE>QUATERNION/RATE</ATTITUDE_TYPE><QUATERNION_TYPE>LAST</QUATERNION_TYPE>
+<RATE_FRAME>{rate_frame}</RATE_FRAME></metadata>
+<data><attitudeState><quaternionEulerRate><EPOCH>2010-06-09T00:00:00</EPOCH>
+<quaternion><Q1>0</Q1><Q2>0</Q2><Q3>0</Q3><QC>1</QC></quaternion>
+<rotationRates><rotation1 rate="Y_RATE" units="deg/s">{y!r}</rotation1><rotation2 rate="X_RATE">{x!r}</rotation2>
+<rotation3 rate="Z_RATE">{z!r}</rotation3></rotationRates></quaternionEulerRate></attitudeState></data>
+</segment></body></aem>
+"""
+
+
+def test_aem_v1_xml_rates_by_their_axis_names(tmp_path):
+    (tmp_path / "v1.xml").write_text(_xml_v1([0.25, -1.5, 14.75]))
+    ingest_file(tmp_path / "v1.xml", Mapping(format="ccsds-aem"), tmp_path / "o.parquet")
+    frame, meta = read_telemetry(tmp_path / "o.parquet")
+    np.testing.assert_allclose(frame[["wx", "wy", "wz"]].to_numpy()[0], np.array([0.25, -1.5, 14.75]) * DEG,
+                               rtol=1e-15)
+    assert meta["aem"]["version"] == "1.0" and meta["aem"]["segments"][0]["rate_frame"] == "REF_FRAME_B"
+    (tmp_path / "a.xml").write_text(_xml_v1([0.25, -1.5, 14.75], rate_frame="REF_FRAME_A"))
+    one_line_error(run_cli("ingest", tmp_path / "a.xml", "--format", "ccsds-aem", "--out", tmp_path / "a.parquet"),
+                   "segment 1", "'EME2000'", "not a spacecraft body frame")
+
+
 def test_aem_utc_epochs_across_a_leap_second_count_it(tmp_path):
     t = np.array([0.0, 1.0])
     text = _kvn_v2([{"t": t, "rates": np.ones((2, 3))}])
@@ -440,6 +471,20 @@ def test_packet_rejects_carry_the_packet_bytes(tmp_path):
     assert q["raw_text"].iloc[0] == blob[2 * 16:3 * 16].hex()
 
 
+def test_parquet_rejects_carry_the_row_as_json(tmp_path):
+    import json
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    pq.write_table(pa.table({"time": [0.0, 1.0, 2.0], "x": [0.1, 99.0, 0.1], "y": [0.0] * 3, "z": [0.2] * 3}),
+                   tmp_path / "in.parquet")
+    mapping = Mapping(format="parquet", columns={"t": "time", "wx": "x", "wy": "y", "wz": "z"})
+    q = pd.read_parquet(ingest_file(tmp_path / "in.parquet", mapping, tmp_path / "o.parquet").quarantine)
+    assert q["raw_row"].tolist() == [1]
+    assert json.loads(q["raw_text"].iloc[0]) == {"time": 1.0, "x": 99.0, "y": 0.0, "z": 0.2}
+
+
 # ---- never destroy the input; the pair as one unit ----------------------------------------------------
 
 
@@ -459,6 +504,14 @@ def test_an_output_that_is_the_input_is_refused(tmp_path, how, monkeypatch):
         out = Path("..") / tmp_path.name / "same.csv"
     one_line_error(run_cli("ingest", raw, "--out", out), "is the input file", "choose another output")
     assert raw.read_bytes() == before
+
+
+def test_an_output_that_is_the_mapping_file_is_refused(tmp_path):
+    raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,0,0,0.1\n")
+    mapping = write(tmp_path / "m.toml", "[dataset]\nsource = \"flight\"\n")
+    before = mapping.read_bytes()
+    one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", mapping), "is the input file", "m.toml")
+    assert mapping.read_bytes() == before
 
 
 def test_a_quarantine_path_that_is_the_input_is_refused(tmp_path):
