@@ -29,6 +29,7 @@ from __future__ import annotations
 import math
 import re
 import warnings
+from collections.abc import Iterable
 from dataclasses import dataclass, field
 from datetime import date, timedelta
 from pathlib import Path
@@ -84,11 +85,13 @@ class Segment:
 def read_aem(path: Path, mapping: Mapping) -> RawTable:
     """Every attitude state of every segment of an AEM (KVN or XML), rates in deg/s, t from the epochs."""
     sha256 = scan_text(path, "AEM").sha256
-    text = path.read_text(encoding=TEXT_ENCODING)
-    if text.lstrip().startswith("<"):
-        version, segments = _read_xml(path, text)
+    with path.open("r", encoding=TEXT_ENCODING) as fh:
+        head = fh.read(4096)
+    if head.lstrip().startswith("<"):
+        version, segments = _read_xml(path, path.read_text(encoding=TEXT_ENCODING))
     else:
-        version, segments = _read_kvn(path, text)
+        with path.open("r", encoding=TEXT_ENCODING) as fh:  # streamed: memory follows the data lines
+            version, segments = _read_kvn(path, fh)
     if not segments:
         raise InputError(f"{path}: the AEM has no segment (no META_START); give a message with attitude data")
     tai_parts = [_epochs_tai_ns(path, seg) for seg in segments]
@@ -126,9 +129,8 @@ def read_aem(path: Path, mapping: Mapping) -> RawTable:
 # ---- KVN ---------------------------------------------------------------------------------------
 
 
-def _read_kvn(path: Path, text: str) -> tuple[str, list[Segment]]:
+def _read_kvn(path: Path, lines: Iterable[str]) -> tuple[str, list[Segment]]:
     """The strict KVN reader: header, then META_START..META_STOP DATA_START..DATA_STOP per segment."""
-    lines = text.splitlines()
     version = None
     header: dict[str, str] = {}
     segments: list[Segment] = []

@@ -289,7 +289,7 @@ def _read_delimited_arrow(
                 strings_can_be_null=True,
             ),
         )
-    except (pa.ArrowInvalid, pa.ArrowNotImplementedError):
+    except pa.ArrowException:  # anything Arrow cannot take: the row-level parser judges each line
         return None
     if any(table.column(n).null_count for n in table.column_names):
         return None
@@ -375,11 +375,20 @@ def _read_delimited_lines(path: Path, mapping: Mapping, index: dict[str, int], n
 # ---- CCSDS space packets -------------------------------------------------------------
 
 
+def _import_ccsdspy():
+    """ccsdspy, imported with its INFO line on import silenced (stderr carries our one line only)."""
+    previous = logging.root.manager.disable
+    logging.disable(logging.INFO)
+    try:
+        import ccsdspy
+    finally:
+        logging.disable(previous)
+    logging.getLogger("ccsdspy").setLevel(logging.WARNING)
+    return ccsdspy
+
+
 def read_ccsds(path: Path, mapping: Mapping) -> RawTable:
     """Fixed-length CCSDS packets, decoded by ccsdspy from the mapping's packet definition."""
-    logging.getLogger("ccsdspy").setLevel(logging.WARNING)
-    import ccsdspy  # imported here: it logs on import and only this reader needs it
-
     data = path.read_bytes()
     if not data:
         raise InputError(f"{path}: the file is empty; give a file of CCSDS packets")
@@ -402,6 +411,7 @@ def read_ccsds(path: Path, mapping: Mapping) -> RawTable:
             f"{path}: packet {int(wrong[0])} declares {int(declared[wrong[0]])} bytes but the definition gives "
             f"{packet_bytes}; the file holds variable-length packets or the definition is wrong"
         )
+    ccsdspy = _import_ccsdspy()
     definition = ccsdspy.FixedLength(
         [ccsdspy.PacketField(name=f.name, data_type=f.data_type, bit_length=f.bit_length, byte_order=f.byte_order)
          for f in mapping.ccsds_fields]
@@ -425,8 +435,10 @@ def read_columnar(path: Path, mapping: Mapping) -> RawTable:
     """Parquet or Arrow IPC (Feather v2) with columns named by the mapping."""
     try:
         table = pq.read_table(path) if mapping.format == "parquet" else feather.read_table(path)
-    except (pa.ArrowInvalid, OSError) as exc:
-        raise InputError(f"{path}: cannot be read as {mapping.format} ({exc}); check [file] format") from None
+        table.column_names  # noqa: B018 - names that are not UTF-8 fail here, not later
+    except (pa.ArrowException, OSError, UnicodeDecodeError) as exc:
+        detail = " ".join(str(exc).split())[:200]
+        raise InputError(f"{path}: cannot be read as {mapping.format} ({detail}); check [file] format") from None
     if table.num_rows == 0:
         raise InputError(f"{path}: the file has no rows; give a file with telemetry rows")
     wanted = mapping.all_columns()

@@ -2,8 +2,11 @@
 
 from __future__ import annotations
 
+import errno
 import hashlib
 import json
+import os
+import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -57,6 +60,25 @@ def _format_mapping(mapping: Mapping) -> Mapping:
     return mapping
 
 
+def _check_input(raw_path: Path) -> None:
+    """Refuse a raw path that is not a readable regular file, saying what it is instead."""
+    try:
+        st = os.stat(raw_path)
+    except FileNotFoundError:
+        if raw_path.is_symlink():
+            raise InputError(f"{raw_path}: a symlink to nothing (dangling); give the raw telemetry file") from None
+        raise InputError(f"{raw_path}: no such file; check the path to the raw telemetry") from None
+    except OSError as exc:
+        if exc.errno == errno.ELOOP:
+            raise InputError(f"{raw_path}: a loop of symlinks; give the raw telemetry file itself") from None
+        raise InputError(f"{raw_path}: cannot be opened ({exc.strerror}); check the path") from None
+    if stat.S_ISDIR(st.st_mode):
+        raise InputError(f"{raw_path}: is a folder, not a telemetry file; give the path of the raw file")
+    if not stat.S_ISREG(st.st_mode):
+        raise InputError(f"{raw_path}: is not a regular file (a device, pipe or socket); "
+                         "give a telemetry file on disk")
+
+
 def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> IngestResult:
     """Ingest one raw file. Writes `out` and its quarantine file; raises InputError on bad input.
 
@@ -67,10 +89,7 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     """
     raw_path = Path(raw_path)
     out = Path(out)
-    if raw_path.is_dir():
-        raise InputError(f"{raw_path}: is a folder, not a telemetry file; give the path of the raw file")
-    if not raw_path.is_file():
-        raise InputError(f"{raw_path}: no such file; check the path to the raw telemetry")
+    _check_input(raw_path)
     qpath = quarantine_path(out)
     mapping_file = Path(mapping.origin)
     refuse_overwrite_of_inputs([out, qpath], raw_path, *([mapping_file] if mapping_file.is_file() else []))
@@ -79,7 +98,10 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
             raise InputError(f"--out {dest}: is a folder; give the path of a .parquet file to write")
     if raw_path.stat().st_size == 0:
         raise InputError(f"{raw_path}: the file is empty; give a file with telemetry rows")
-    raw = read_raw(raw_path, mapping)
+    try:
+        raw = read_raw(raw_path, mapping)
+    except OSError as exc:  # unreadable after the checks above: permissions, I/O error
+        raise InputError(f"{raw_path}: cannot be read ({exc.strerror or exc}); check the file") from None
     if len(raw) == 0:
         raise InputError(f"{raw_path}: no data rows after the header; give a file with telemetry rows")
     mapping = _format_mapping(mapping)
@@ -125,9 +147,13 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
                                "gaps_detectable": False}
     if raw.metadata:
         meta.update(raw.metadata)
-    with atomic_paths(out, qpath) as (tmp_out, tmp_q):
-        write_telemetry(result.frame, meta, tmp_out)
-        _write_quarantine(result.quarantine, qmeta, tmp_q)
+    try:
+        with atomic_paths(out, qpath) as (tmp_out, tmp_q):
+            write_telemetry(result.frame, meta, tmp_out)
+            _write_quarantine(result.quarantine, qmeta, tmp_q)
+    except OSError as exc:
+        raise InputError(f"--out {out}: cannot be written ({exc.strerror or exc}); nothing was written, "
+                         "choose a writable folder with space") from None
     return IngestResult(
         out=out,
         quarantine=qpath,

@@ -514,6 +514,25 @@ def test_an_output_that_is_the_mapping_file_is_refused(tmp_path):
     assert mapping.read_bytes() == before
 
 
+@pytest.mark.parametrize("make, needle", [
+    (lambda p: p.mkdir(), "is a folder"),
+    (lambda p: p.symlink_to(p), "a loop of symlinks"),
+    (lambda p: p.symlink_to(p.with_name("gone")), "dangling"),
+    (lambda p: os.mkfifo(p), "not a regular file"),
+])
+def test_raw_paths_that_are_not_files_say_what_they_are(tmp_path, make, needle):
+    raw = tmp_path / "raw.csv"
+    make(raw)
+    one_line_error(run_cli("ingest", raw, "--out", tmp_path / "o.parquet"), "raw.csv", needle)
+
+
+def test_an_output_folder_that_cannot_be_made_exits_2(tmp_path):
+    raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,0,0,0.1\n")
+    (tmp_path / "file").write_text("x")
+    one_line_error(run_cli("ingest", raw, "--out", tmp_path / "file" / "o.parquet"), "cannot be written")
+    one_line_error(run_cli("ingest", raw, "--out", tmp_path), "is a folder")
+
+
 def test_a_quarantine_path_that_is_the_input_is_refused(tmp_path):
     raw = write(tmp_path / "x.quarantine.parquet", "t,wx,wy,wz\n0,0,0,0.1\n")
     before = raw.read_bytes()
@@ -548,7 +567,7 @@ def test_a_failed_reingest_leaves_the_previous_pair_intact(tmp_path, monkeypatch
         raise OSError("disk full")
 
     monkeypatch.setattr(ingest_run, "_write_quarantine", broken)
-    with pytest.raises(OSError):
+    with pytest.raises(InputError, match="cannot be written .disk full.; nothing was written"):
         ingest_file(other, Mapping(), out)
     assert (out.read_bytes(), quarantine_path(out).read_bytes()) == pair
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "good.csv", "o.parquet",
