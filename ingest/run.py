@@ -55,8 +55,8 @@ def _write_quarantine(frame, meta: dict, path: Path) -> None:
 def _format_mapping(mapping: Mapping) -> Mapping:
     """The mapping a format with its own conventions implies (AEM: epochs in the message, rates in deg/s)."""
     if mapping.format == "ccsds-aem":
-        return mapping.replace(time_format="seconds", units={c: "deg/s" for c in RATE_COLUMNS},
-                               scale={}, offset={}, extra={})
+        return mapping.replace(time_format="seconds", sample_period_s=None, start_s=0.0,
+                               units={c: "deg/s" for c in RATE_COLUMNS}, scale={}, offset={}, extra={})
     return mapping
 
 

@@ -123,10 +123,22 @@ def test_index_time_from_the_mapping_with_start_and_epoch_counts_every_data_row(
     assert q["t"].tolist() == [10.5]
 
 
-def test_index_time_without_a_period_exits_2(tmp_path):
+@pytest.mark.parametrize("options, needle", [
+    ([], "needs a positive, finite sample period"),
+    (["--sample-period-s", "nan"], "needs a positive, finite sample period"),
+    (["--sample-period-s", "-1"], "needs a positive, finite sample period"),
+    (["--sample-period-s", "1", "--start-s", "inf"], "start_s must be a finite number"),
+])
+def test_index_time_without_a_good_period_exits_2(tmp_path, options, needle):
     raw = write(tmp_path / "g.csv", "a,b,c\n1,2,3\n")
     one_line_error(run_cli("ingest", raw, "--time-format", "index", "--col", "wx=a", "--col", "wy=b",
-                           "--col", "wz=c", "--out", tmp_path / "o.parquet"), "sample period", "--sample-period-s")
+                           "--col", "wz=c", *options, "--out", tmp_path / "o.parquet"), needle)
+
+
+def test_a_sample_period_without_index_time_exits_2(tmp_path):
+    raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,0,0,0.1\n")
+    one_line_error(run_cli("ingest", raw, "--sample-period-s", "0.5", "--out", tmp_path / "o.parquet"),
+                   "apply to time format index only")
 
 
 # ---- CCSDS AEM -------------------------------------------------------------------------------------
