@@ -224,6 +224,11 @@ def _resolve_columns(path: Path, mapping: Mapping, first_line: str) -> tuple[lis
                 f"{path}: mapping names column(s) absent from the header: {', '.join(absent)}; "
                 f"the header has {_shown(names)}"
             )
+        twice = sorted({raw for raw in wanted.values() if names.count(raw) > 1})
+        if twice:
+            raise InputError(f"{path}: the header names column(s) {', '.join(map(repr, twice))} more than once, "
+                             "so which one is meant is unknown; rename them in the file or map by index "
+                             "with header = false")
         return names, {canon: names.index(raw) for canon, raw in wanted.items()}
     names = [f"f{i}" for i in range(len(cells))]
     absent = [f"{canon}->{raw}" for canon, raw in wanted.items() if not 0 <= raw < len(cells)]
@@ -392,6 +397,13 @@ def read_ccsds(path: Path, mapping: Mapping) -> RawTable:
     data = path.read_bytes()
     if not data:
         raise InputError(f"{path}: the file is empty; give a file of CCSDS packets")
+    for f in mapping.ccsds_fields:
+        if f.data_type == "float" and f.bit_length not in (32, 64):
+            raise InputError(f"{path}: ccsds field {f.name!r} is a {f.bit_length}-bit float; packets are decoded "
+                             "as IEEE 754 single (32) or double (64) only: fix [[ccsds.fields]]")
+        if f.data_type in ("int", "uint") and f.bit_length > 64:
+            raise InputError(f"{path}: ccsds field {f.name!r} has {f.bit_length} bits; integers of at most 64 "
+                             "bits are decoded: fix [[ccsds.fields]]")
     user_bits = sum(f.bit_length for f in mapping.ccsds_fields)
     if user_bits % 8:
         raise InputError(f"{path}: the packet definition has {user_bits} bits, not whole bytes; fix [[ccsds.fields]]")

@@ -55,6 +55,16 @@ def _write_quarantine(frame, meta: dict, path: Path) -> None:
 def _format_mapping(mapping: Mapping) -> Mapping:
     """The mapping a format with its own conventions implies (AEM: epochs in the message, rates in deg/s)."""
     if mapping.format == "ccsds-aem":
+        default = Mapping()
+        given = [name for name, value in (("[units]/--unit", mapping.units != default.units),
+                                          ("[scale]", bool(mapping.scale)), ("[offset]", bool(mapping.offset)),
+                                          ("[extra]", bool(mapping.extra)),
+                                          ("[time] format", mapping.time_format != default.time_format),
+                                          ("epoch_utc", mapping.epoch_utc is not None),
+                                          ("[time] period_s", mapping.sample_period_s is not None)) if value]
+        if given:
+            raise InputError(f"{mapping.origin}: {', '.join(given)} do(es) not apply to format ccsds-aem: the "
+                             "message gives its epochs, time system and deg/s rates; drop them")
         return mapping.replace(time_format="seconds", sample_period_s=None, start_s=0.0,
                                units={c: "deg/s" for c in RATE_COLUMNS}, scale={}, offset={}, extra={})
     return mapping
@@ -98,13 +108,13 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
             raise InputError(f"--out {dest}: is a folder; give the path of a .parquet file to write")
     if raw_path.stat().st_size == 0:
         raise InputError(f"{raw_path}: the file is empty; give a file with telemetry rows")
+    mapping = _format_mapping(mapping)
     try:
         raw = read_raw(raw_path, mapping)
     except OSError as exc:  # unreadable after the checks above: permissions, I/O error
         raise InputError(f"{raw_path}: cannot be read ({exc.strerror or exc}); check the file") from None
     if len(raw) == 0:
         raise InputError(f"{raw_path}: no data rows after the header; give a file with telemetry rows")
-    mapping = _format_mapping(mapping)
     if raw.epoch_utc is not None:
         mapping = mapping.replace(epoch_utc=raw.epoch_utc)
     result = clean(raw, mapping, str(raw_path))

@@ -278,6 +278,15 @@ def test_aem_v1_xml_rates_by_their_axis_names(tmp_path):
                    "segment 1", "'EME2000'", "not a spacecraft body frame")
 
 
+def test_aem_refuses_mapping_keys_the_message_defines(tmp_path):
+    t, rates = _states(3)
+    (tmp_path / "a.aem").write_text(_kvn_v2([{"t": t, "rates": rates}]))
+    one_line_error(run_cli("ingest", tmp_path / "a.aem", "--format", "ccsds-aem", "--rate-unit", "rad/s",
+                           "--unit", "wz=rpm", "--out", tmp_path / "o.parquet"), "[units]/--unit", "ccsds-aem")
+    one_line_error(run_cli("ingest", tmp_path / "a.aem", "--format", "ccsds-aem", "--epoch-utc",
+                           "2010-06-09T00:00:00Z", "--out", tmp_path / "o.parquet"), "epoch_utc", "ccsds-aem")
+
+
 def test_aem_utc_epochs_across_a_leap_second_count_it(tmp_path):
     t = np.array([0.0, 1.0])
     text = _kvn_v2([{"t": t, "rates": np.ones((2, 3))}])
@@ -495,6 +504,28 @@ def test_parquet_rejects_carry_the_row_as_json(tmp_path):
     q = pd.read_parquet(ingest_file(tmp_path / "in.parquet", mapping, tmp_path / "o.parquet").quarantine)
     assert q["raw_row"].tolist() == [1]
     assert json.loads(q["raw_text"].iloc[0]) == {"time": 1.0, "x": 99.0, "y": 0.0, "z": 0.2}
+
+
+def test_a_mapped_column_named_twice_in_the_header_is_refused(tmp_path):
+    raw = write(tmp_path / "g.csv", "t,wx,wx,wy,wz\n0,0.1,0.2,0,0.1\n")
+    one_line_error(run_cli("ingest", raw, "--out", tmp_path / "o.parquet"), "'wx' more than once")
+
+
+def test_an_unknown_canonical_name_in_col_is_refused(tmp_path):
+    raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,0.1,0,0.1\n")
+    one_line_error(run_cli("ingest", raw, "--col", "foo=wx", "--out", tmp_path / "o.parquet"),
+                   "--col foo=wx", "not a canonical column")
+
+
+def test_a_16_bit_float_packet_field_is_refused(tmp_path):
+    from spinsail.ingest.mapping import CcsdsField
+
+    (tmp_path / "p.bin").write_bytes(bytes(6 + 8))
+    mapping = Mapping(format="ccsds", columns={"t": "c", "wx": "x", "wy": "y", "wz": "z"},
+                      ccsds_fields=(CcsdsField("c", "uint", 16), CcsdsField("x", "float", 16),
+                                    CcsdsField("y", "int", 16), CcsdsField("z", "int", 16)))
+    with pytest.raises(InputError, match="'x' is a 16-bit float"):
+        ingest_file(tmp_path / "p.bin", mapping, tmp_path / "o.parquet")
 
 
 # ---- never destroy the input; the pair as one unit ----------------------------------------------------

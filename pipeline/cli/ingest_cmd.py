@@ -67,6 +67,9 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sa
     if cols:
         columns = dict(mapping.columns)
         for name, value in _pairs(cols, "--col").items():
+            if name not in ("t", *RATE_COLUMNS):
+                raise InputError(f"--col {name}={value}: {name!r} is not a canonical column; map t, wx, wy or wz "
+                                 "(extra channels go in the mapping's [extra] tables)")
             columns[name] = int(value) if value.isdigit() else value
         changes["columns"] = columns
     if time_format:
