@@ -45,16 +45,6 @@ def parse_epoch(text: str, where: str) -> tuple[int, str]:
         raise InputError(f"{where}: epoch {text!r} is not an ISO 8601 UTC time (e.g. 2010-06-09T00:00:00Z)") from None
 
 
-def parse_utc(text: str, where: str) -> int:
-    """Nanoseconds since 1970 (POSIX, no leap seconds) of an ISO 8601 UTC string (naive strings are UTC)."""
-    try:
-        stamp = pd.Timestamp(text)
-    except (ValueError, TypeError):
-        raise InputError(f"{where}: epoch {text!r} is not an ISO 8601 time (e.g. 2010-06-09T00:00:00Z)") from None
-    stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
-    return int(stamp.value)
-
-
 def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndarray, str | None]:
     """Seconds since the epoch for every record (NaN where the time did not parse), and the epoch.
 
@@ -74,7 +64,8 @@ def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndar
             for i in np.nonzero(bad)[0]:
                 reason[i] = f"time tag {col[i]!r} is not ISO 8601 UTC" if col[i] is not None else "field t is empty"
         else:
-            tai = timescales.posix_to_tai_ns(col.astype("datetime64[ns]").astype(np.int64))
+            posix = col.astype("datetime64[ns]").astype(np.int64)
+            tai = timescales.posix_to_tai_ns(posix)
             valid = np.ones(len(raw), dtype=bool)
             label = None
         valid &= reason == None  # noqa: E711
@@ -83,7 +74,7 @@ def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndar
         elif valid.any():
             first = int(np.flatnonzero(valid)[np.argmin(tai[valid])])
             epoch_tai = int(tai[first])
-            epoch = label[first] if label is not None else format_utc(int(col[first].astype("datetime64[ns]").astype(np.int64)))
+            epoch = label[first] if label is not None else format_utc(int(posix[first]))
         else:
             return np.full(len(raw), np.nan), None
         t = np.where(valid, (tai - epoch_tai) / 1e9, np.nan)

@@ -120,7 +120,7 @@ class Mapping:
                 raise InputError(f"{where}: [time] start_s must be a finite number of seconds")
         elif self.sample_period_s is not None or self.start_s != 0.0:
             raise InputError(f"{where}: a sample period and start_s ([time] period_s, start_s, --sample-period-s, "
-                             "--start-s) apply to time format index only; set it or drop them")
+                             "--start-s) apply to time format index only; use --time-format index or drop them")
         if not (self.counts_scale_s > 0 and math.isfinite(self.counts_scale_s)):
             raise InputError(f"{where}: [time] scale_s must be a positive number of seconds per count")
         if not (self.max_rate_rad_s > 0):

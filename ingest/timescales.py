@@ -29,11 +29,16 @@ _LEAP_TAG = re.compile(r"^\s*(\d{4}-\d{2}-\d{2})[T ]23:59:60(\.\d+)?(Z|[+-]00:?0
 
 @contextlib.contextmanager
 def offline_astropy() -> Iterator[None]:
-    """astropy.time with no download of IERS or leap-second tables and ERFA warnings as errors."""
+    """astropy.time with no download of IERS or leap-second tables, ERFA warnings as errors.
+
+    Other warnings (an old bundled leap-second table, say) are silenced: stderr carries
+    spinsail's own one line only.
+    """
     from astropy.utils import iers
     from erfa import ErfaWarning
 
     with iers.conf.set_temp("auto_download", False), warnings.catch_warnings():
+        warnings.simplefilter("ignore")
         warnings.simplefilter("error", ErfaWarning)
         yield
 
@@ -97,7 +102,7 @@ def format_posix_utc(ns: int) -> str:
     return f"{text}.{frac}Z" if frac else f"{text}Z"
 
 
-def utc_texts_to_tai_ns(texts: Sequence[str | None]) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
+def utc_texts_to_tai_ns(texts: Sequence[str | None]) -> tuple[np.ndarray, np.ndarray, "_Labels"]:
     """ISO 8601 UTC tags to (tai_ns, valid, label).
 
     Naive tags are taken as UTC and offsets are applied. A tag that is not ISO 8601,
