@@ -26,7 +26,6 @@ elapsed SI seconds since the earliest epoch of the message (``ingest.timescales`
 
 from __future__ import annotations
 
-import math
 import re
 import warnings
 from collections.abc import Iterable
@@ -233,9 +232,9 @@ def _data_line(path: Path, version: str, seg: Segment, number: int, line: str) -
     except ValueError:
         bad = next(c for c in cells[1:] if not _is_number(c))
         raise InputError(f"{at}: {bad!r} is not a number") from None
-    start = RATE_START.get(kind)
+    start = RATE_START[kind]  # the segment was checked at its META_STOP: its type has rates
     seg.epochs.append(cells[0])
-    seg.rates_deg_s.append(tuple(values[start:start + 3]) if start is not None else (math.nan,) * 3)
+    seg.rates_deg_s.append(tuple(values[start:start + 3]))
     seg.rows.append(number)
     seg.texts.append(line.rstrip("\r\n"))
 
@@ -258,7 +257,7 @@ def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
     from ccsds_ndm.ndm_io import NdmIo
 
     try:  # well-formedness first: the schema binding below tolerates some broken XML
-        ElementTree.fromstring(text)
+        root = ElementTree.fromstring(text)
     except ElementTree.ParseError as exc:
         line, column = exc.position
         raise InputError(f"{path}: line {line}, column {column}: not well-formed XML ({str(exc).split(':')[0]}); "
@@ -277,6 +276,8 @@ def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
     version = str(message.version)
     if version not in VERSIONS:
         raise InputError(f"{path}: AEM version {version!r} is not one of {', '.join(VERSIONS)}")
+    # The raw text of a state is its element as it stands in the message (white space collapsed).
+    raw_states = [" ".join(ElementTree.tostring(e, encoding="unicode").split()) for e in root.iter("attitudeState")]
     segments = []
     for i, xseg in enumerate(message.body.segment, start=1):
         seg = Segment(number=i, where=f"segment {i}")
@@ -293,16 +294,13 @@ def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
             seg.epochs.append(epoch)
             seg.rates_deg_s.append(rates)
             seg.rows.append(state_no + k)
-            seg.texts.append(" ".join([epoch, *(repr(r) for r in rates)]))
+            seg.texts.append(raw_states[state_no + k - 1] if state_no + k - 1 < len(raw_states) else None)
         segments.append(seg)
     return version, segments
 
 
 def _xml_state(where: str, version: str, kind: str, state) -> tuple[str, tuple[float, float, float]]:
-    """(epoch, rates [deg/s]) of one XML attitude state; NaN rates for types that carry none."""
-    if kind not in RATE_START:
-        block = next((v for v in vars(state).values() if v is not None), None)
-        return str(getattr(block, "epoch", "")), (math.nan,) * 3
+    """(epoch, rates [deg/s]) of one XML attitude state of a segment type with rates."""
     if version == "2.0":
         block = state.quaternion_ang_vel if kind == "QUATERNION/ANGVEL" else state.euler_angle_ang_vel
         if block is None:

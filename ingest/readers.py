@@ -9,7 +9,8 @@ Raw row numbers: 1-based physical line numbers for delimited text and AEM KVN
 (whatever blank, comment or header lines come before), 1-based attitude-state
 numbers for AEM XML, 0-based packet indices for CCSDS, 0-based row indices for
 Parquet/Arrow. Every record's raw text can be had (`RawTable.texts`): the line
-as it stands in a text file, the packet's bytes in hex, a Parquet row as JSON.
+as it stands in a text file, an AEM XML state's element, the packet's bytes in
+hex, a Parquet row as JSON.
 
 Text files are checked before they are parsed (`scan_text`): UTF-8 with or
 without a byte-order mark, no NUL bytes, no line longer than MAX_LINE_BYTES.

@@ -230,6 +230,22 @@ def test_aem_xml_gives_the_same_rates_as_kvn(tmp_path):
     assert meta["aem"]["segments"][0]["ref_frame_b"] == "SC_BODY_1"
 
 
+def test_aem_rejects_carry_their_line_or_element(tmp_path):
+    t, rates = _states(6)
+    rates[2, 0] = 900.0  # deg/s: beyond the 10 rad/s limit
+    (tmp_path / "a.aem").write_text(_kvn_v2([{"t": t, "rates": rates}]))
+    (tmp_path / "a.xml").write_text(_xml_v2(t, rates))
+    q_kvn = pd.read_parquet(ingest_file(tmp_path / "a.aem", Mapping(format="ccsds-aem"),
+                                        tmp_path / "k.parquet").quarantine)
+    q_xml = pd.read_parquet(ingest_file(tmp_path / "a.xml", Mapping(format="ccsds-aem"),
+                                        tmp_path / "x.parquet").quarantine)
+    lines = (tmp_path / "a.aem").read_text().splitlines()
+    assert q_kvn["raw_text"].iloc[0] == lines[q_kvn["raw_row"].iloc[0] - 1] and "900.0" in q_kvn["raw_text"].iloc[0]
+    assert q_xml["raw_row"].tolist() == [3]
+    text = q_xml["raw_text"].iloc[0]
+    assert text.startswith("<attitudeState>") and "<ANGVEL_X units=\"deg/s\">900.0</ANGVEL_X>" in text
+
+
 def test_aem_v1_rates_in_tai_give_the_utc_epoch(tmp_path):
     # 2010: TAI - UTC = 34 s, so TAI 00:00:34 is UTC midnight.
     lines = ["CCSDS_AEM_VERS = 1.0", "CREATION_DATE = 2026-12-15T00:00:00", "ORIGINATOR = SPINSAIL-TESTS",
