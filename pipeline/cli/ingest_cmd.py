@@ -107,13 +107,16 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sa
         "duplicates_dropped": result.duplicates_dropped,
         "sample_period_s": result.metadata["sample_period_s"],
         "gaps": len(result.metadata["gaps"]),
+        "gaps_detectable": result.metadata.get("time_source", {}).get("gaps_detectable", True),
     }
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
+        gaps = (f"{summary['gaps']} gap(s)" if summary["gaps_detectable"]
+                else "gaps not detectable (time from the row index)")
         click.echo(
             f"{raw}: {result.rows_read} rows read, {result.rows_kept} kept, "
             f"{result.rows_quarantined} quarantined, {result.duplicates_dropped} exact duplicates dropped; "
-            f"period {summary['sample_period_s']:.6g} s, {summary['gaps']} gap(s)\n"
+            f"period {summary['sample_period_s']:.6g} s, {gaps}\n"
             f"  -> {result.out}\n  -> {result.quarantine}"
         )
