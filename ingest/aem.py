@@ -256,6 +256,12 @@ def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
 
     from ccsds_ndm.ndm_io import NdmIo
 
+    # An AEM has no document type: a DOCTYPE could declare entities that expand or read other files.
+    doctype = re.search(r"<!(DOCTYPE|ENTITY)", text, re.IGNORECASE)
+    if doctype:
+        line = text.count("\n", 0, doctype.start()) + 1
+        raise InputError(f"{path}: line {line}: <!{doctype.group(1).upper()} declaration; an AEM XML message has "
+                         "none and spinsail does not expand entities: remove it")
     try:  # well-formedness first: the schema binding below tolerates some broken XML
         root = ElementTree.fromstring(text)
     except ElementTree.ParseError as exc:

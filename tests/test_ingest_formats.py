@@ -359,6 +359,8 @@ def test_malformed_kvn_exits_2_naming_the_line_or_segment(tmp_path, mangle, need
     (lambda s: s.replace("<ANGVEL_Y>", "<ANGVEL_Y>z", 2), ["segment 1, attitude state 1", "is not a number"]),
     (lambda s: s.replace("</segment>", ""), ["line 14, column 2", "not well-formed XML (mismatched tag)"]),
     (lambda s: s.replace("SC_BODY_1</ANGVEL_FRAME>", "EME2000</ANGVEL_FRAME>"), ["segment 1", "not a spacecraft body"]),
+    (lambda s: s.replace("<aem ", '<!DOCTYPE aem [<!ENTITY x SYSTEM "file:///etc/hostname">]>\n<aem ')
+     .replace("TESTSAIL", "&x;"), ["line 2", "<!DOCTYPE declaration"]),
 ])
 def test_malformed_xml_exits_2_on_one_line(tmp_path, mangle, needles):
     t, rates = _states(3)
