@@ -380,24 +380,45 @@ def _calendar(epoch: str) -> str:
 
 
 def _epochs_tai_ns(path: Path, seg: Segment) -> np.ndarray:
-    """Each state's epoch on the TAI-like nanosecond count of ``ingest.timescales``."""
+    """Each state's epoch on the TAI-like nanosecond count of ``ingest.timescales``.
+
+    Every epoch must lie within the segment's START_TIME..STOP_TIME, as the standard
+    requires; USEABLE_START_TIME/USEABLE_STOP_TIME are recorded, and states outside
+    them are kept.
+    """
     system = seg.meta["TIME_SYSTEM"].upper()
-    texts = []
-    for k, epoch in enumerate(seg.epochs):
-        try:
-            texts.append(_calendar(epoch).removesuffix("Z"))
-        except ValueError:
-            raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {epoch!r} is not a CCSDS time "
-                             "(YYYY-MM-DDThh:mm:ss or YYYY-DDDThh:mm:ss)") from None
-    if system == "UTC":
-        tai, valid, _ = timescales.utc_texts_to_tai_ns(texts)
-    else:
-        tai, valid = _scale_texts_to_tai_ns(texts, system)
+    bounds = []
+    for key in ("START_TIME", "STOP_TIME"):
+        tai, valid = _to_tai([seg.meta[key]], system)
+        if not valid[0]:
+            raise InputError(f"{path}: {seg.where}: {key} {seg.meta[key]!r} is not a valid {system} time "
+                             "(YYYY-MM-DDThh:mm:ss or YYYY-DDDThh:mm:ss)")
+        bounds.append(int(tai[0]))
+    tai, valid = _to_tai(seg.epochs, system)
     if not valid.all():
         k = int(np.argmin(valid))
         raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {seg.epochs[k]!r} is not a valid "
                          f"{system} time (YYYY-MM-DDThh:mm:ss or YYYY-DDDThh:mm:ss)")
+    outside = np.flatnonzero((tai < bounds[0]) | (tai > bounds[1]))
+    if outside.size:
+        k = int(outside[0])
+        raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {seg.epochs[k]!r} lies outside the "
+                         f"segment's START_TIME..STOP_TIME ({seg.meta['START_TIME']} .. {seg.meta['STOP_TIME']})")
     return tai
+
+
+def _to_tai(epochs: list[str], system: str) -> tuple[np.ndarray, np.ndarray]:
+    """CCSDS epochs (calendar or day-of-year) in ``system`` to (tai_ns, valid)."""
+    texts = []
+    for epoch in epochs:
+        try:
+            texts.append(_calendar(epoch).removesuffix("Z"))
+        except ValueError:
+            texts.append(None)
+    if system == "UTC":
+        tai, valid, _ = timescales.utc_texts_to_tai_ns(texts)
+        return tai, valid
+    return _scale_texts_to_tai_ns(texts, system)
 
 
 def _scale_texts_to_tai_ns(texts: list[str], system: str) -> tuple[np.ndarray, np.ndarray]:

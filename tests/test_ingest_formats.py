@@ -344,8 +344,12 @@ def _good_kvn() -> str:
     (lambda s: s[: s.index("DATA_STOP")], ["segment 1", "ends before its DATA_STOP"]),
     (lambda s: s.replace("TIME_SYSTEM", "TIME_SISTEM"), ["line 11", "unknown keyword TIME_SISTEM"]),
     (lambda s: s.replace("CCSDS_AEM_VERS = 2.0", "CCSDS_AEM_VERS = 3.0"), ["line 1", "'3.0'"]),
-    (lambda s: s.replace("2010-06-09T00:00:01.500000", "2010-06-09T25:00:01"), ["segment 1", "row 22", "not a valid"]),
+    (lambda s: s.replace("2010-06-09T00:00:01.500000 ", "2010-06-09T25:00:01 "), ["segment 1", "row 22", "not a valid"]),
     (lambda s: s.replace("OBJECT_ID = 2010-020D\n", ""), ["segment 1", "lacks OBJECT_ID"]),
+    (lambda s: s.replace("STOP_TIME = 2010-06-09T00:00:01.500000", "STOP_TIME = 2010-06-09T00:00:01"),
+     ["segment 1", "row 22", "outside the segment's START_TIME..STOP_TIME"]),
+    (lambda s: s.replace("START_TIME = 2010-06-09T00:00:00.000000", "START_TIME = soon"),
+     ["segment 1", "START_TIME 'soon' is not a valid UTC time"]),
 ])
 def test_malformed_kvn_exits_2_naming_the_line_or_segment(tmp_path, mangle, needles):
     raw = tmp_path / "m.aem"
