@@ -246,14 +246,18 @@ def test_aem_rejects_carry_their_line_or_element(tmp_path):
     assert text.startswith("<attitudeState>") and "<ANGVEL_X units=\"deg/s\">900.0</ANGVEL_X>" in text
 
 
-def test_aem_v1_rates_in_tai_give_the_utc_epoch(tmp_path):
-    # 2010: TAI - UTC = 34 s, so TAI 00:00:34 is UTC midnight.
+@pytest.mark.parametrize("system, first", [
+    # 2010: TAI - UTC = 34 s, so TAI 00:00:34 is UTC midnight; TT = TAI + 32.184 s; GPS = TAI - 19 s.
+    ("TAI", "00:00:34"), ("TT", "00:01:06.184"), ("GPS", "00:00:15"),
+])
+def test_aem_v1_rates_in_tai_tt_gps_give_the_utc_epoch(tmp_path, system, first):
+    second = str(pd.Timestamp(f"2010-06-09T{first}") + pd.Timedelta(seconds=1.5)).split(" ")[1]
     lines = ["CCSDS_AEM_VERS = 1.0", "CREATION_DATE = 2026-12-15T00:00:00", "ORIGINATOR = SPINSAIL-TESTS",
              "META_START", "OBJECT_NAME = TESTSAIL", "OBJECT_ID = 2010-020D", "REF_FRAME_A = EME2000",
-             "REF_FRAME_B = SC_BODY_1", "ATTITUDE_DIR = A2B", "TIME_SYSTEM = TAI",
-             "START_TIME = 2010-160T00:00:34", "STOP_TIME = 2010-160T00:00:36", "ATTITUDE_TYPE = QUATERNION/RATE",
+             "REF_FRAME_B = SC_BODY_1", "ATTITUDE_DIR = A2B", f"TIME_SYSTEM = {system}",
+             f"START_TIME = 2010-160T{first}", "STOP_TIME = 2010-160T00:02:00", "ATTITUDE_TYPE = QUATERNION/RATE",
              "QUATERNION_TYPE = LAST", "RATE_FRAME = REF_FRAME_B", "META_STOP", "DATA_START",
-             "2010-160T00:00:34 0 0 0 1 1.0 2.0 15.0", "2010-160T00:00:35.5 0 0 0 1 1.0 2.0 15.0", "DATA_STOP"]
+             f"2010-160T{first} 0 0 0 1 1.0 2.0 15.0", f"2010-160T{second} 0 0 0 1 1.0 2.0 15.0", "DATA_STOP"]
     raw = tmp_path / "v1.aem"
     raw.write_text("\n".join(lines) + "\n")
     ingest_file(raw, Mapping(format="ccsds-aem"), tmp_path / "o.parquet")
