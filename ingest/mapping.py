@@ -17,10 +17,11 @@ from typing import Any
 
 from spinsail.ingest.canonical import SOURCES
 from spinsail.core.errors import InputError
+from spinsail.ingest import timescales
 
 RATE_COLUMNS = ("wx", "wy", "wz")
-FORMATS = ("delimited", "ccsds", "parquet", "arrow")
-TIME_FORMATS = ("iso8601", "seconds", "counts")
+FORMATS = ("delimited", "ccsds", "parquet", "arrow", "ccsds-aem")
+TIME_FORMATS = ("iso8601", "seconds", "counts", "index")
 DELIMITERS = {",": ",", "comma": ",", "\t": "\t", "tab": "\t", "whitespace": None, "space": None}
 # Conversion factors to rad/s.
 RATE_UNITS = {
@@ -63,6 +64,9 @@ class Mapping:
     epoch_utc: str | None = None
     counts_scale_s: float = 1.0
     counts_offset: float = 0.0
+    # time_format "index": t = start_s + (data row index) * sample_period_s.
+    sample_period_s: float | None = None
+    start_s: float = 0.0
     units: dict[str, str] = field(default_factory=lambda: {c: "rad/s" for c in RATE_COLUMNS})
     # Raw value * scale + offset gives the value in `units` (integer counts in packets).
     scale: dict[str, float] = field(default_factory=dict)
@@ -86,7 +90,8 @@ class Mapping:
         where = self.origin
         if self.format not in FORMATS:
             raise InputError(f"{where}: [file] format {self.format!r} is not one of {', '.join(FORMATS)}")
-        missing = [c for c in ("t", *RATE_COLUMNS) if c not in self.columns]
+        needed = RATE_COLUMNS if self.time_format == "index" or self.format == "ccsds-aem" else ("t", *RATE_COLUMNS)
+        missing = [c for c in needed if c not in self.columns]
         if missing:
             raise InputError(
                 f"{where}: [columns] has no {', '.join(missing)}; name the raw column for each of t, wx, wy, wz"
@@ -99,6 +104,23 @@ class Mapping:
                 raise InputError(
                     f"{where}: unknown unit {unit!r} for {name}; use one of {', '.join(RATE_UNITS)}"
                 )
+        if self.epoch_utc is not None:
+            # Checked here, before any reader starts: a bad epoch is refused before work begins.
+            try:
+                timescales.parse_utc_epoch(str(self.epoch_utc))
+            except ValueError:
+                raise InputError(f"{where}: epoch_utc {self.epoch_utc!r} is not an ISO 8601 UTC time "
+                                 "(e.g. 2010-06-09T00:00:00Z)") from None
+        if self.time_format == "index":
+            p = self.sample_period_s
+            if p is None or not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):
+                raise InputError(f"{where}: time format index needs a positive, finite sample period "
+                                 "([time] period_s or --sample-period-s, in s)")
+            if not (isinstance(self.start_s, (int, float)) and math.isfinite(self.start_s)):
+                raise InputError(f"{where}: [time] start_s must be a finite number of seconds")
+        elif self.sample_period_s is not None or self.start_s != 0.0:
+            raise InputError(f"{where}: a sample period and start_s ([time] period_s, start_s, --sample-period-s, "
+                             "--start-s) apply to time format index only; use --time-format index or drop them")
         if not (self.counts_scale_s > 0 and math.isfinite(self.counts_scale_s)):
             raise InputError(f"{where}: [time] scale_s must be a positive number of seconds per count")
         if not (self.max_rate_rad_s > 0):
@@ -124,6 +146,8 @@ class Mapping:
 
     def _all_columns(self) -> dict[str, str | int]:
         cols = dict(self.columns)
+        if self.time_format == "index":
+            cols.pop("t", None)  # time comes from the row index, not from a column
         cols.update({name: ch.column for name, ch in self.extra.items()})
         return cols
 
@@ -145,6 +169,8 @@ _PLAIN_KEYS = (
     ("time", "epoch_utc", "epoch_utc", _identity),
     ("time", "scale_s", "counts_scale_s", float),
     ("time", "offset_counts", "counts_offset", float),
+    ("time", "period_s", "sample_period_s", float),
+    ("time", "start_s", "start_s", float),
     ("dataset", "source", "source", _identity),
     ("dataset", "spacecraft", "spacecraft", str),
     ("dataset", "max_rate_rad_s", "max_rate_rad_s", float),
@@ -202,7 +228,9 @@ def load_mapping(path: str | Path) -> Mapping:
             raise InputError(f"{where}: [file] delimiter {f['delimiter']!r}; use ',', '\\t' or 'whitespace'")
         kwargs["delimiter"] = DELIMITERS[f["delimiter"]]
     if "columns" in doc:
-        kwargs["columns"] = dict(_table(doc, "columns", where))
+        # t defaults to a column named "t", as in the default mapping; with time format index
+        # (possibly set on the command line) no time column is read at all.
+        kwargs["columns"] = {"t": "t", **_table(doc, "columns", where)}
     if "units" in doc:
         units = {c: "rad/s" for c in RATE_COLUMNS}
         units.update(_table(doc, "units", where))

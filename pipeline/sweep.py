@@ -484,7 +484,7 @@ def _write_table(frame: pd.DataFrame, params: Mapping[str, float], units: Mappin
     for k, v in params.items():
         frame[k] = v
     columns = {**{c: (None, units.get(c, "1")) for c in frame.columns if c not in params},
-               **{k: (None, "config unit (key suffix)") for k in params}}
+               **{k: (None, units.get(k, "config unit (key suffix)")) for k in params}}
     write_parquet(frame, dict(meta or {}), dest, columns, compression="snappy")
 
 

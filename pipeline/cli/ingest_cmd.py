@@ -35,7 +35,12 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--col", "cols", multiple=True, metavar="NAME=RAW",
               help="Map a canonical column (t, wx, wy, wz) to a raw column name, or a 0-based index with --no-header.")
 @click.option("--time-format", type=click.Choice(TIME_FORMATS),
-              help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts.")
+              help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts; "
+                   "index: no time column, t = start + row x --sample-period-s.")
+@click.option("--sample-period-s", type=float,
+              help="Seconds between samples [s] (with --time-format index).")
+@click.option("--start-s", type=float,
+              help="t of the first data row [s since the epoch] (with --time-format index) [default: 0].")
 @click.option("--epoch-utc", help="ISO 8601 UTC instant of t = 0 s (for ISO time the default is the first sample).")
 @click.option("--counts-scale-s", type=float, help="Seconds per spacecraft clock count (with --time-format counts).")
 @click.option("--rate-unit", type=click.Choice(list(RATE_UNITS)), help="Unit of all three raw rate columns.")
@@ -44,8 +49,8 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--spacecraft", help="Spacecraft name recorded in the metadata.")
 @click.option("--max-rate-rad-s", type=float, help="Rates beyond this magnitude [rad/s] are quarantined.")
 @click.option("--json", "as_json", is_flag=True, help="Print the row counts and output paths as JSON.")
-def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, epoch_utc, counts_scale_s,
-           rate_unit, units, source, spacecraft, max_rate_rad_s, as_json) -> None:
+def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sample_period_s, start_s, epoch_utc,
+           counts_scale_s, rate_unit, units, source, spacecraft, max_rate_rad_s, as_json) -> None:
     """Ingest RAW telemetry into the canonical Parquet (t [s], wx, wy, wz [rad/s]).
 
     Rows that cannot be used are not dropped silently: each goes to the
@@ -62,10 +67,17 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, ep
     if cols:
         columns = dict(mapping.columns)
         for name, value in _pairs(cols, "--col").items():
+            if name not in ("t", *RATE_COLUMNS):
+                raise InputError(f"--col {name}={value}: {name!r} is not a canonical column; map t, wx, wy or wz "
+                                 "(extra channels go in the mapping's [extra] tables)")
             columns[name] = int(value) if value.isdigit() else value
         changes["columns"] = columns
     if time_format:
         changes["time_format"] = time_format
+    if sample_period_s is not None:
+        changes["sample_period_s"] = sample_period_s
+    if start_s is not None:
+        changes["start_s"] = start_s
     if epoch_utc:
         changes["epoch_utc"] = epoch_utc
     if counts_scale_s is not None:
@@ -95,13 +107,16 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, ep
         "duplicates_dropped": result.duplicates_dropped,
         "sample_period_s": result.metadata["sample_period_s"],
         "gaps": len(result.metadata["gaps"]),
+        "gaps_detectable": result.metadata.get("time_source", {}).get("gaps_detectable", True),
     }
     if as_json:
         click.echo(json.dumps(summary, indent=2))
     else:
+        gaps = (f"{summary['gaps']} gap(s)" if summary["gaps_detectable"]
+                else "gaps not detectable (time from the row index)")
         click.echo(
             f"{raw}: {result.rows_read} rows read, {result.rows_kept} kept, "
             f"{result.rows_quarantined} quarantined, {result.duplicates_dropped} exact duplicates dropped; "
-            f"period {summary['sample_period_s']:.6g} s, {summary['gaps']} gap(s)\n"
+            f"period {summary['sample_period_s']:.6g} s, {gaps}\n"
             f"  -> {result.out}\n  -> {result.quarantine}"
         )
