@@ -25,7 +25,7 @@ README = ROOT / "README.md"
 DOCS = ROOT / "docs"
 
 # Pages other branches bring, which the README already links; each entry goes when its branch is merged.
-PENDING = {"docs/ingest-formats.md", "docs/errors.md", "docs/mpm-continuous-membrane.md"}
+PENDING = {"docs/errors.md", "docs/mpm-continuous-membrane.md"}
 
 SKIP_DIRS = {".git", ".venv", "outputs", "bench", "__pycache__", ".pytest_cache", ".hypothesis", "build"}
 CODE_SUFFIXES = {".py", ".toml", ".cfg", ".sh"}
