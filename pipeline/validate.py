@@ -121,61 +121,40 @@ class Runner:
                 "params": json.loads(json.dumps(params, sort_keys=True, default=str)),
                 "inputs": [[Path(p).name, file_hash(Path(p))] for p in inputs]}  # in order: names may repeat
 
+    def _fresh(self, key: dict[str, Any], products: Sequence[Path]) -> bool:
+        """Whether ``products`` exist and their stamp holds ``key`` (always False with ``force``)."""
+        stamp = stamp_path(Path(products[0]))
+        try:
+            current = json.loads(stamp.read_text(encoding="utf-8")) if stamp.is_file() else None
+        except (json.JSONDecodeError, UnicodeDecodeError):
+            current = None
+        return not self.force and current == key and all(Path(p).exists() for p in products)
+
     def step(self, kind: str, label: str, products: Sequence[Path], inputs: Sequence[Path],
              params: dict[str, Any], make: Callable[[], None]) -> bool:
         """Make ``products`` with ``make`` unless their stamp matches; returns True if it ran."""
-        key = self.key(kind, inputs, params)
-        stamp = stamp_path(Path(products[0]))
-        current = None
-        if stamp.is_file():
-            try:
-                current = json.loads(stamp.read_text(encoding="utf-8"))
-            except (json.JSONDecodeError, UnicodeDecodeError):
-                current = None
-        fresh = current == key and all(Path(p).exists() for p in products)
-        n = len(self.records) + 1
-        if fresh and not self.force:
-            self.records.append(StageRecord(kind, label, Path(products[0]), False))
-            self.report(f"[{n}] {label}: up to date")
-            return False
-        self.report(f"[{n}] {label} ...")
-        start = time.perf_counter()
-        stamp.unlink(missing_ok=True)  # a product made again is stale until it is complete
-        make()
-        wall = time.perf_counter() - start
-        write_text(stamp, json.dumps(key, indent=1, sort_keys=True) + "\n")
-        self.records.append(StageRecord(kind, label, Path(products[0]), True, wall))
-        self.report(f"[{n}] {label}: done in {wall:.1f} s -> {products[0]}")
-        return True
+        return bool(self.batch(kind, [(label, products, inputs, params)], lambda stale: make()))
 
     def batch(self, kind: str, items: Sequence[tuple[str, Sequence[Path], Sequence[Path], dict[str, Any]]],
               make: Callable[[list[int]], None]) -> list[int]:
-        """Like :meth:`step` for several products made together: ``make`` gets the indices of the stale ones.
+        """Make several products together: ``make`` gets the indices of the stale ones; returns them.
 
-        ``items`` are (label, products, inputs, params); returns the indices that ran.
+        ``items`` are (label, products, inputs, params). A product made again is stale (its stamp
+        removed) until it is complete; the stamp is written after it.
         """
-        keys, stale = [], []
-        for i, (label, products, inputs, params) in enumerate(items):
-            key = self.key(kind, inputs, params)
-            keys.append(key)
-            stamp = stamp_path(Path(products[0]))
-            current = None
-            if stamp.is_file():
-                try:
-                    current = json.loads(stamp.read_text(encoding="utf-8"))
-                except (json.JSONDecodeError, UnicodeDecodeError):
-                    current = None
-            if self.force or current != key or not all(Path(p).exists() for p in products):
-                stale.append(i)
-                stamp.unlink(missing_ok=True)
+        keys = [self.key(kind, inputs, params) for _, _, inputs, params in items]
+        stale = [i for i, (key, item) in enumerate(zip(keys, items, strict=True)) if not self._fresh(key, item[1])]
         for i, (label, products, _, _) in enumerate(items):
             if i not in stale:
                 self.records.append(StageRecord(kind, label, Path(products[0]), False))
                 self.report(f"[{len(self.records)}] {label}: up to date")
         if not stale:
             return []
-        self.report(f"[{len(self.records) + 1}..{len(self.records) + len(stale)}] "
-                    + ", ".join(items[i][0] for i in stale) + " ...")
+        for i in stale:
+            stamp_path(Path(items[i][1][0])).unlink(missing_ok=True)
+        first = len(self.records) + 1
+        span = f"[{first}]" if len(stale) == 1 else f"[{first}..{first + len(stale) - 1}]"
+        self.report(f"{span} " + ", ".join(items[i][0] for i in stale) + " ...")
         start = time.perf_counter()
         make(stale)
         wall = time.perf_counter() - start
@@ -183,8 +162,7 @@ class Runner:
             label, products, _, _ = items[i]
             write_text(stamp_path(Path(products[0])), json.dumps(keys[i], indent=1, sort_keys=True) + "\n")
             self.records.append(StageRecord(kind, label, Path(products[0]), True, wall))
-            self.report(f"[{len(self.records)}] {label}: done -> {products[0]}")
-        self.report(f"    {len(stale)} run(s) in {wall:.1f} s")
+            self.report(f"[{len(self.records)}] {label}: done in {wall:.1f} s -> {products[0]}")
         return stale
 
     @property
