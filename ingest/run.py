@@ -4,19 +4,17 @@ from __future__ import annotations
 
 import errno
 import hashlib
-import json
 import os
 import stat
 from dataclasses import dataclass
 from pathlib import Path
 
-import pyarrow as pa
-import pyarrow.parquet as pq
 
 from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.clean import clean
 from spinsail.core.errors import InputError
+from spinsail.core.products import write_parquet
 from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
 from spinsail.ingest.readers import read_raw
 
@@ -46,10 +44,9 @@ def sha256_of(path: Path) -> str:
     return digest.hexdigest()
 
 
-def _write_quarantine(frame, meta: dict, path: Path) -> None:
-    table = pa.Table.from_pandas(frame, preserve_index=False)
-    table = table.replace_schema_metadata({b"spinsail": json.dumps(meta, sort_keys=True).encode()})
-    pq.write_table(table, path, compression="zstd")
+def _write_quarantine(frame, meta: dict, path: Path, units: dict[str, str]) -> None:
+    columns = {c: (None, units.get(c, "1")) for c in frame.columns}
+    write_parquet(frame, meta, path, columns)
 
 
 def _format_mapping(mapping: Mapping) -> Mapping:
@@ -127,14 +124,16 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
         )
     units = {name: mapping.extra[name].unit for name in mapping.extra}
     qmeta = {
-        "schema_version": 1,
+        "product": "quarantine",
+        "schema_version": 2,
         "raw_file": raw_path.name,
-        "columns": {"raw_row": "raw row number (1-based line for text and AEM KVN, 1-based attitude state "
-                               "for AEM XML, 0-based index for packets and Parquet/Arrow)",
-                    "reason": "why the row was rejected",
-                    "raw_text": "the row as it stood (text line; packet bytes in hex; Parquet row as JSON)"},
-        "units": {"t": "s", "wx": "rad/s", "wy": "rad/s", "wz": "rad/s", **units},
+        "descriptions": {"raw_row": "raw row number (1-based line for text and AEM KVN, 1-based attitude state "
+                                    "for AEM XML, 0-based index for packets and Parquet/Arrow)",
+                         "reason": "why the row was rejected",
+                         "raw_text": "the row as it stood (text line; packet bytes in hex; Parquet row as JSON)"},
     }
+    qunits = {"raw_row": "1", "reason": "text", "raw_text": "text", "t": "s", "wx": "rad/s", "wy": "rad/s",
+              "wz": "rad/s", **units}
     notes = ["SURROGATE telemetry, not flight data"] if mapping.source == "surrogate" else []
     if mapping.time_format == "index":
         notes.append(f"time from the sample index: t = {mapping.start_s:g} s + row x {mapping.sample_period_s:g} s "
@@ -160,7 +159,7 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     try:
         with atomic_paths(out, qpath) as (tmp_out, tmp_q):
             write_telemetry(result.frame, meta, tmp_out)
-            _write_quarantine(result.quarantine, qmeta, tmp_q)
+            _write_quarantine(result.quarantine, qmeta, tmp_q, qunits)
     except OSError as exc:
         raise InputError(f"--out {out}: cannot be written ({exc.strerror or exc}); nothing was written, "
                          "choose a writable folder with space") from None
