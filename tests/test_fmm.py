@@ -248,7 +248,7 @@ def test_cli_modes_unstable_and_bad_input():
     r = _run(["fmm", "modes", "--i2-i1", "0.5", "--nsc", "0.2", "--i1-ix", "0.1", "--json"])
     assert r.exit_code == 0 and json.loads(r.output)["stable"] is False and json.loads(r.output)["B0"] is None
     r = _run(["fmm", "modes", "--i2-i1", "1.2", "--nsc", "1.0", "--i1-ix", "1.0"])
-    assert r.exit_code == 2 and "I2/I1" in r.output
+    assert r.exit_code == 2 and "--i2-i1" in r.output
     r = _run(["fmm", "modes", "--i2-i1", "0.5"])
     assert r.exit_code == 2
     r = _run(["fmm", "modes", "--i2-i1", "x", "--nsc", "1", "--i1-ix", "1"])

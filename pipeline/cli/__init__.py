@@ -1,13 +1,23 @@
 """The ``spinsail`` command: a click group with one subcommand per stage.
 
 Each stage's commands live in their own module in this package and are
-registered below. Exit codes: 0 success, 1 a failed check, 2 bad input or usage.
+registered below. The group is the one error boundary of the CLI: every
+failure leaves through :class:`_Group.invoke` as one line on stderr and one of
+the exit codes in :data:`EXIT_CODES` (docs/errors.md says more).
 """
 
 from __future__ import annotations
 
+import atexit
+import datetime
+import errno
 import importlib
+import os
+import sys
+import tempfile
+import traceback
 from importlib.metadata import PackageNotFoundError, version
+from pathlib import Path
 
 import click
 
@@ -18,42 +28,212 @@ try:
 except PackageNotFoundError:  # running from a source tree that is not installed
     __version__ = "0+unknown"
 
+EXIT_OK = 0
+EXIT_CHECK_FAILED = 1
+EXIT_BAD_INPUT = 2
+EXIT_INTERNAL = 3
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, as shells report a Ctrl-C
+EXIT_CODES = {
+    EXIT_OK: "success",
+    EXIT_CHECK_FAILED: "a check ran and failed (spinsail check, fmm table2, mpm check, a sweep with failed runs)",
+    EXIT_BAD_INPUT: "bad input or usage: a file, row, key or option, named on stderr",
+    EXIT_INTERNAL: "internal error (a bug): the traceback is in the log file named on stderr",
+    EXIT_INTERRUPTED: "interrupted (Ctrl-C); no output was written under its final name",
+}
+# Where the traceback of an internal error goes: this folder, else the system's temporary folder.
+LOG_DIR_ENV = "SPINSAIL_LOG_DIR"
+
 
 class BadInput(click.ClickException):
     """Bad input: one line on stderr, exit code 2."""
 
-    exit_code = 2
+    exit_code = EXIT_BAD_INPUT
 
     def show(self, file=None) -> None:
-        click.echo(f"spinsail: error: {self.format_message()}", err=True)
+        click.echo(f"spinsail: error: {_one_line(self.format_message())}", err=True)
 
 
 class CheckFailed(click.ClickException):
     """A check that ran and failed: exit code 1."""
 
-    exit_code = 1
+    exit_code = EXIT_CHECK_FAILED
 
     def show(self, file=None) -> None:
-        click.echo(f"spinsail: check failed: {self.format_message()}", err=True)
+        click.echo(f"spinsail: check failed: {_one_line(self.format_message())}", err=True)
+
+
+class Interrupted(click.ClickException):
+    """Ctrl-C: exit code 130."""
+
+    exit_code = EXIT_INTERRUPTED
+
+    def show(self, file=None) -> None:
+        click.echo(f"spinsail: {self.format_message()}", err=True)
+
+
+class InternalError(click.ClickException):
+    """An error the code did not expect (a bug): exit code 3, the traceback in a log file."""
+
+    exit_code = EXIT_INTERNAL
+
+    def show(self, file=None) -> None:
+        click.echo(f"spinsail: internal error: {_one_line(self.format_message())}", err=True)
+
+
+def _one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def _os_error_message(exc: OSError) -> str:
+    """One line for an OSError: the path, what went wrong, what to do."""
+    path = exc.filename if exc.filename is not None else "a file"
+    if exc.filename2 is not None:
+        path = f"{path} -> {exc.filename2}"
+    what = exc.strerror or str(exc)
+    hints = {
+        errno.EACCES: "check the permissions of the file and its folder, or choose another path",
+        errno.EPERM: "check the permissions of the file and its folder, or choose another path",
+        errno.EROFS: "the file system is read-only; choose a path on a writable one",
+        errno.EISDIR: "that is a folder; give a file name",
+        errno.ENOTDIR: "a part of the path is a file, not a folder; fix the path",
+        errno.ENOENT: "check the path",
+        errno.ENOSPC: "the disk is full; free space or choose another place",
+        errno.ELOOP: "the path is a symbolic-link loop; fix the link",
+    }
+    return f"{path}: {what}; {hints.get(exc.errno, 'check the path and try again')}"
+
+
+def _unicode_message(exc: UnicodeDecodeError) -> str:
+    return (f"input is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at offset {exc.start}); "
+            "save the file as UTF-8")
+
+
+def write_crash_log(exc: BaseException, argv: list[str]) -> Path | None:
+    """Write the traceback of ``exc`` to a new log file; its path, or None if none could be written."""
+    folder = Path(os.environ.get(LOG_DIR_ENV) or tempfile.gettempdir())
+    stamp = datetime.datetime.now(datetime.timezone.utc).strftime("%Y%m%dT%H%M%SZ")
+    text = (f"spinsail {__version__} internal error\ncommand: spinsail {' '.join(argv)}\n\n"
+            + "".join(traceback.format_exception(exc)))
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=f"spinsail-crash-{stamp}-", suffix=".log", dir=folder)
+        with os.fdopen(fd, "w", encoding="utf-8") as fh:
+            fh.write(text)
+    except OSError:
+        return None
+    return Path(name)
 
 
 class _Group(click.Group):
+    """The top-level group: turns every exception into its exit code and one stderr line."""
+
+    def main(self, args=None, prog_name=None, complete_var=None, standalone_mode=True, **extra):
+        """click's main, but a usage error is one line (not usage + hint + error) and Ctrl-C exits 130."""
+        try:
+            rv = super().main(args, prog_name, complete_var, standalone_mode=False, **extra)
+        except click.UsageError as exc:
+            if not standalone_mode:
+                raise
+            where = exc.ctx.command_path if exc.ctx is not None else "spinsail"
+            click.echo(f"spinsail: error: {where}: {_one_line(exc.format_message())} "
+                       f"(see {where} --help)", err=True)
+            sys.exit(EXIT_BAD_INPUT)
+        except click.ClickException as exc:
+            if not standalone_mode:
+                raise
+            exc.show()
+            sys.exit(exc.exit_code)
+        except (click.exceptions.Abort, KeyboardInterrupt, EOFError):
+            if not standalone_mode:
+                raise
+            click.echo("spinsail: interrupted (Ctrl-C); nothing was written under a final name", err=True)
+            sys.exit(EXIT_INTERRUPTED)
+        if not standalone_mode:
+            return rv
+        sys.exit(rv if isinstance(rv, int) else EXIT_OK)
+
     def invoke(self, ctx: click.Context):
+        debug = bool(ctx.params.get("debug"))
         try:
             return super().invoke(ctx)
+        except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
+            raise
+        except KeyboardInterrupt:
+            if debug:
+                traceback.print_exc()
+            raise Interrupted("interrupted (Ctrl-C); nothing was written under a final name") from None
         except InputError as exc:
+            if debug:
+                traceback.print_exc()
             raise BadInput(str(exc)) from None
+        except UnicodeDecodeError as exc:
+            if debug:
+                traceback.print_exc()
+            raise BadInput(_unicode_message(exc)) from None
+        except OSError as exc:
+            if exc.errno == errno.EPIPE:  # the reader of stdout went away (| head): not an error
+                raise
+            if debug:
+                traceback.print_exc()
+            raise BadInput(_os_error_message(exc)) from None
+        except MemoryError:
+            if debug:
+                traceback.print_exc()
+            raise BadInput("out of memory; use a smaller input, span or mesh (see docs/errors.md, limits)") from None
+        except Exception as exc:
+            if debug:
+                traceback.print_exc()
+            log = write_crash_log(exc, sys.argv[1:])
+            where = f"traceback in {log}" if log else "no log could be written; rerun with --debug"
+            raise InternalError(f"{type(exc).__name__}: {exc} ({where}; rerun with --debug to print it; "
+                                "please report it)") from None
 
 
-@click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
+def _exit_codes_help() -> str:
+    return "\b\nExit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EXIT_CODES.items())
+
+
+@click.group(name="spinsail", cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, epilog=_exit_codes_help())
 @click.version_option(__version__, prog_name="spinsail")
-def main() -> None:
+@click.option("--debug", is_flag=True, help="On an error, print the Python traceback as well.")
+def main(debug: bool) -> None:
     """spinsail: flight-data analysis and validation for spinning solar sails.
 
     Stages meet only through files: ingest raw telemetry to canonical Parquet,
     cut event windows, take spectra, pick peaks, match them to the First Mode
     Model (FMM) modes B0, B1, B2 and to Multi Particle Model (MPM) runs.
     """
+
+
+def entry() -> None:
+    """The console script: run :data:`main`, then leave without tearing down native thread pools.
+
+    pyarrow's CPU pool (and numba's and dask's threads) can still be winding down when a
+    command fails early; the C++ runtime's static destructors would then destroy a live
+    ``std::thread`` and abort the process ("terminate called without an active exception",
+    exit 134). So after the command, the Python exit handlers run and stdout/stderr are
+    flushed, and the process ends with ``os._exit``, which skips those destructors.
+    """
+    try:
+        main.main(prog_name="spinsail")
+    except SystemExit as exc:
+        code = exc.code
+    else:  # pragma: no cover - click's standalone mode always exits
+        code = EXIT_OK
+    if code is None:
+        code = EXIT_OK
+    elif not isinstance(code, int):
+        click.echo(str(code), err=True)
+        code = EXIT_CHECK_FAILED
+    try:
+        atexit._run_exitfuncs()
+    finally:
+        for stream in (sys.stdout, sys.stderr):
+            try:
+                stream.flush()
+            except (OSError, ValueError):
+                pass
+        os._exit(code)
 
 
 # (module, command name) for each stage; a module defines a click command or group

@@ -20,6 +20,7 @@ from spinsail.pipeline.cli import CheckFailed
 from spinsail.sim import fmm as model
 from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
+from spinsail.pipeline.cli import params as P
 
 DEFAULT_TABLE_DIR = Path("outputs/tables")
 DEFAULT_SWEEP_CSV = Path("outputs/tables/fmm_sweep.csv")
@@ -62,13 +63,13 @@ def _params_dict(p: model.FmmParams) -> dict:
 @fmm.command("modes")
 @click.option("--config", type=click.Path(path_type=Path), help="Spacecraft TOML (sim/configs/ikaros.toml); "
               "the ratios come from its mass model and the spin rate from [spin].")
-@click.option("--i2-i1", type=float, help="I2/I1 (dimensionless), in (0, 1].")
-@click.option("--nsc", type=float, help="Nsc = Iz/Ix of the main body (dimensionless), in (0, 2].")
-@click.option("--i1-ix", type=float, help="I1/Ix: sail over main-body inertia (dimensionless), > 0.")
-@click.option("--spin-hz", type=float, help="Spin rate [Hz] for mode frequencies in Hz [default: the config's].")
+@click.option("--i2-i1", type=P.FiniteFloat(0.0, 1.0, min_open=True), help="I2/I1 (dimensionless), in (0, 1].")
+@click.option("--nsc", type=P.NSC, help="Nsc = Iz/Ix of the main body (dimensionless), in (0, 2].")
+@click.option("--i1-ix", type=P.INERTIA_RATIO, help="I1/Ix: sail over main-body inertia (dimensionless), > 0.")
+@click.option("--spin-hz", type=P.POSITIVE, help="Spin rate [Hz] for mode frequencies in Hz [default: the config's].")
 @click.option("--exact", is_flag=True, help="Exact hinged-line flap inertia I3 = sum m (r - ra)^2 instead of the "
               "paper's I2^2/I1; reports the difference from the paper's form.")
-@click.option("--i3-i2", type=float, help="I3/I2 (dimensionless) for --exact with explicit ratios.")
+@click.option("--i3-i2", type=P.FiniteFloat(0.0, 1.0, min_open=True), help="I3/I2 (dimensionless) for --exact with explicit ratios.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: B0, B1, B2 [f/f_spin], f_hz [Hz], params.")
 def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None:
     """B0, B1, B2 [f / f_spin] and, with a spin rate, in Hz. Unstable configurations say so."""
@@ -189,11 +190,11 @@ def _body_ratios(config, nsc, i1_ix):
 
 @fmm.command("sweep")
 @click.option("--config", type=click.Path(path_type=Path), help="Take Nsc and I1/Ix from this spacecraft TOML.")
-@click.option("--nsc", type=float, help="Nsc = Iz/Ix (dimensionless) [default: the Table 2 fit].")
-@click.option("--i1-ix", type=float, help="I1/Ix (dimensionless) [default: the Table 2 fit].")
+@click.option("--nsc", type=P.NSC, help="Nsc = Iz/Ix (dimensionless) [default: the Table 2 fit].")
+@click.option("--i1-ix", type=P.INERTIA_RATIO, help="I1/Ix (dimensionless) [default: the Table 2 fit].")
 @click.option("--points", type=click.IntRange(3, 100000), default=197, show_default=True,
               help="Number of I2/I1 values, evenly spaced strictly inside (0, 1).")
-@click.option("--spin-hz", type=float, help="Also give the modes in Hz at this spin rate [Hz].")
+@click.option("--spin-hz", type=P.POSITIVE, help="Also give the modes in Hz at this spin rate [Hz].")
 @click.option("--csv", "csv_path", type=click.Path(path_type=Path), default=DEFAULT_SWEEP_CSV, show_default=True,
               help="CSV to write.")
 @click.option("--png", "png_path", type=click.Path(path_type=Path), default=DEFAULT_SWEEP_PNG, show_default=True,
@@ -249,18 +250,18 @@ def _mode_diagram(rows, nsc, i1_ix, source, png_path: Path) -> None:
 
 
 @fmm.command("invert")
-@click.option("--b0", type=float, help="Measured B0 peak [f / f_spin].")
-@click.option("--b0-sigma", type=float, help="1-sigma of --b0 [f / f_spin].")
-@click.option("--b1", type=float, help="Measured B1 peak [f / f_spin].")
-@click.option("--b1-sigma", type=float, help="1-sigma of --b1 [f / f_spin].")
-@click.option("--b2", type=float, help="Measured B2 peak [f / f_spin].")
-@click.option("--b2-sigma", type=float, help="1-sigma of --b2 [f / f_spin].")
+@click.option("--b0", type=P.POSITIVE, help="Measured B0 peak [f / f_spin].")
+@click.option("--b0-sigma", type=P.POSITIVE, help="1-sigma of --b0 [f / f_spin].")
+@click.option("--b1", type=P.POSITIVE, help="Measured B1 peak [f / f_spin].")
+@click.option("--b1-sigma", type=P.POSITIVE, help="1-sigma of --b1 [f / f_spin].")
+@click.option("--b2", type=P.POSITIVE, help="Measured B2 peak [f / f_spin].")
+@click.option("--b2-sigma", type=P.POSITIVE, help="1-sigma of --b2 [f / f_spin].")
 @click.option("--config", type=click.Path(path_type=Path), help="Fix Nsc and I1/Ix from this spacecraft TOML.")
-@click.option("--nsc", type=float, help="Fix Nsc = Iz/Ix (dimensionless).")
-@click.option("--i1-ix", type=float, help="Fix I1/Ix (dimensionless).")
+@click.option("--nsc", type=P.NSC, help="Fix Nsc = Iz/Ix (dimensionless).")
+@click.option("--i1-ix", type=P.INERTIA_RATIO, help="Fix I1/Ix (dimensionless).")
 @click.option("--fit-body", is_flag=True, help="Fit Nsc and I1/Ix too (needs all three peaks), or the one of "
               "them not fixed by --nsc / --i1-ix (needs two).")
-@click.option("--max-sigma", type=float, default=3.0, show_default=True,
+@click.option("--max-sigma", type=P.POSITIVE, default=3.0, show_default=True,
               help="Refuse if the best FMM misses a peak by more than this many sigma.")
 @click.option("--json", "as_json", is_flag=True, help="Print the estimate as JSON.")
 def invert_cmd(b0, b0_sigma, b1, b1_sigma, b2, b2_sigma, config, nsc, i1_ix, fit_body, max_sigma, as_json) -> None:

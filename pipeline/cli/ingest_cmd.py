@@ -10,6 +10,7 @@ import click
 from spinsail.core.errors import InputError
 from spinsail.ingest.mapping import DELIMITERS, FORMATS, RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping
 from spinsail.ingest.run import ingest_file
+from spinsail.pipeline.cli import params as P
 
 
 def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
@@ -37,12 +38,12 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--time-format", type=click.Choice(TIME_FORMATS),
               help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts.")
 @click.option("--epoch-utc", help="ISO 8601 UTC instant of t = 0 s (for ISO time the default is the first sample).")
-@click.option("--counts-scale-s", type=float, help="Seconds per spacecraft clock count (with --time-format counts).")
+@click.option("--counts-scale-s", type=P.POSITIVE, help="Seconds per spacecraft clock count (with --time-format counts).")
 @click.option("--rate-unit", type=click.Choice(list(RATE_UNITS)), help="Unit of all three raw rate columns.")
 @click.option("--unit", "units", multiple=True, metavar="NAME=UNIT", help="Unit of one rate column, e.g. wz=rpm.")
 @click.option("--source", type=click.Choice(["flight", "surrogate", "mpm"]), help="Where the data come from.")
 @click.option("--spacecraft", help="Spacecraft name recorded in the metadata.")
-@click.option("--max-rate-rad-s", type=float, help="Rates beyond this magnitude [rad/s] are quarantined.")
+@click.option("--max-rate-rad-s", type=P.POSITIVE, help="Rates beyond this magnitude [rad/s] are quarantined.")
 @click.option("--json", "as_json", is_flag=True, help="Print the row counts and output paths as JSON.")
 def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, epoch_utc, counts_scale_s,
            rate_unit, units, source, spacecraft, max_rate_rad_s, as_json) -> None:

@@ -16,6 +16,7 @@ from spinsail.sim.config import load_config
 from spinsail.sim.fmm import modes as fmm_modes
 from spinsail.sim.fmm import params_from_mass
 from spinsail.sim.mass import mass_properties
+from spinsail.pipeline.cli import params as P
 
 # event -> (file stem, the paper's table, caption)
 TABLES = {
@@ -68,8 +69,8 @@ def config_modes(config: Path, exact: bool) -> tuple[dict[str, float], dict]:
 @click.option("--config", type=click.Path(path_type=Path), default=Path("sim/configs/ikaros.toml"),
               show_default=True, help="Spacecraft config whose FMM modes the peaks are matched against.")
 @click.option("--exact", is_flag=True, help="Use the exact hinged-line FMM (flap inertia I3) instead of the paper's.")
-@click.option("--n-peaks", type=int, default=3, show_default=True, help="Highest peaks per source in the table.")
-@click.option("--tolerance", type=float, default=DEFAULT_TOLERANCE, show_default=True,
+@click.option("--n-peaks", type=P.count(1), default=3, show_default=True, help="Highest peaks per source in the table.")
+@click.option("--tolerance", type=P.OPEN_FRACTION, default=DEFAULT_TOLERANCE, show_default=True,
               help="Largest relative distance |f - B| / B at which a peak is matched to mode B.")
 @click.option("--out-dir", type=click.Path(path_type=Path), default=Path("outputs/tables"), show_default=True)
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON records.")

@@ -22,6 +22,7 @@ from spinsail.sim.mpm.run import hold_interval
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, describe, prepare, run_to_files
 from spinsail.sim.mpm.thrusters import describe_firing, load_firing, make_external
 from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
+from spinsail.pipeline.cli import params as P
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
 
@@ -40,10 +41,10 @@ def mpm() -> None:
 @click.option("--out", type=click.Path(path_type=Path), required=True,
               help="Canonical telemetry Parquet to write (t [s], wx, wy, wz [rad/s], body frame); "
                    "sidecars RUN.diag.parquet and RUN.snapshots.npz go beside it.")
-@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
-@click.option("--duration-s", type=float, help="Override: simulated span [s].")
-@click.option("--stiffness-scale", type=float, help="Override: factor on membrane E h and tether EA [1].")
-@click.option("--sample-rate-hz", type=float, help="Override: telemetry sample rate [Hz].")
+@click.option("--resolution", type=P.RESOLUTION, help="Override: radial lines per quarter panel (even).")
+@click.option("--duration-s", type=P.POSITIVE, help="Override: simulated span [s].")
+@click.option("--stiffness-scale", type=P.POSITIVE, help="Override: factor on membrane E h and tether EA [1].")
+@click.option("--sample-rate-hz", type=P.POSITIVE, help="Override: telemetry sample rate [Hz].")
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
@@ -123,13 +124,13 @@ def _print(results: list[checks.CheckResult], as_json: bool) -> None:
               help="Also run the stiffness convergence sweep of free_oscillation (minutes).")
 @click.option("--scales", default="0.01,0.03,0.1", show_default=True,
               help="Stiffness scales [1] of the convergence sweep, comma separated.")
-@click.option("--sweep-resolution", type=int, default=8, show_default=True,
+@click.option("--sweep-resolution", type=P.RESOLUTION, default=8, show_default=True,
               help="Mesh resolution of the convergence sweep (radial lines per quarter).")
 @click.option("--run", "run_path", type=click.Path(path_type=Path),
               help="A deployment run's telemetry: check its B0 against the FMM's.")
 @click.option("--refined", "refined_path", type=click.Path(path_type=Path),
               help="The same deployment on a finer mesh: check B0 moves < 1 %.")
-@click.option("--settle-s", type=float, default=500.0, show_default=True,
+@click.option("--settle-s", type=P.NONNEGATIVE, default=500.0, show_default=True,
               help="Deployment spectra start this long after release [s].")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def check(config, scenarios_path, convergence, scales, sweep_resolution, run_path, refined_path, settle_s,
@@ -173,7 +174,7 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
               help="Scenario whose sail mesh (resolution, quarter panels) is used, flat and undeformed.")
 @click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
               show_default=True, help="Scenario TOML file.")
-@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
+@click.option("--resolution", type=P.RESOLUTION, help="Override: radial lines per quarter panel (even).")
 @click.option("--no-plume", is_flag=True, help="Reaction only (plume rows zero).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the summary as JSON: one record per source, force [N] and torque [N m].")
@@ -234,7 +235,7 @@ def _any_params() -> PlumeParams:
               help="Spacecraft TOML whose FMM modes (paper form) are the targets.")
 @click.option("--modes", "mode_names", default="B1,B2", show_default=True,
               help="FMM modes to look for, comma separated (B0, B1, B2).")
-@click.option("--tol", type=float, default=0.03, show_default=True,
+@click.option("--tol", type=P.OPEN_FRACTION, default=0.03, show_default=True,
               help="Largest relative error of a peak against its mode [1]; exit 1 beyond it.")
 @click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
 def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> None:

@@ -16,6 +16,7 @@ from spinsail.core.errors import InputError
 from spinsail.pipeline import modal
 from spinsail.pipeline import peaks as pk
 from spinsail.pipeline.products import json_safe, read_spectrum, read_window
+from spinsail.pipeline.cli import params as P
 
 DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
 MODE_COLUMNS = ("mode_f_hz", "mode_f_norm", "mode_zeta")
@@ -55,19 +56,19 @@ def _units(smeta: dict) -> dict[str, str]:
 @click.option("--axis", type=click.Choice(["wx", "wy"]), help="Rate axis [default: the event's axis, else wx].")
 @click.option("--out", type=click.Path(path_type=Path), help="Write the peaks: CSV, or JSON when the name ends .json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the peaks as JSON instead of a table.")
-@click.option("--f-min", "f_min_hz", type=float, help=f"Lowest frequency searched [Hz] [default: {DEFAULT_F_MIN_BINS:g}/T].")
-@click.option("--f-max", "f_max_hz", type=float, help="Highest frequency searched [Hz] [default: Nyquist].")
-@click.option("--floor-factor", type=float, default=pk.DEFAULT_FLOOR_FACTOR, show_default=True,
+@click.option("--f-min", "f_min_hz", type=P.NONNEGATIVE, help=f"Lowest frequency searched [Hz] [default: {DEFAULT_F_MIN_BINS:g}/T].")
+@click.option("--f-max", "f_max_hz", type=P.POSITIVE, help="Highest frequency searched [Hz] [default: Nyquist].")
+@click.option("--floor-factor", type=P.NONNEGATIVE, default=pk.DEFAULT_FLOOR_FACTOR, show_default=True,
               help="Prominence threshold as a multiple of the noise floor (median of the spectrum) [1].")
-@click.option("--rel-prominence", type=float, default=pk.DEFAULT_REL_PROMINENCE, show_default=True,
+@click.option("--rel-prominence", type=P.FRACTION, default=pk.DEFAULT_REL_PROMINENCE, show_default=True,
               help="Prominence threshold as a fraction of the highest peak [1].")
-@click.option("--min-prominence", type=float, default=0.0, show_default=True,
+@click.option("--min-prominence", type=P.NONNEGATIVE, default=0.0, show_default=True,
               help="Absolute prominence threshold [rad/s, or (rad/s)^2/Hz for a PSD].")
-@click.option("--max-peaks", type=int, default=pk.DEFAULT_MAX_PEAKS, show_default=True, help="Peaks reported at most.")
+@click.option("--max-peaks", type=P.count(1), default=pk.DEFAULT_MAX_PEAKS, show_default=True, help="Peaks reported at most.")
 @click.option("--modal", "modal_window", type=click.Path(path_type=Path),
               help="Window file the spectrum was taken from: also estimate modes by matrix pencil and put each "
                    "mode's frequency [Hz] and damping ratio [1] beside its FFT peak.")
-@click.option("--modal-f-max", type=float,
+@click.option("--modal-f-max", type=P.POSITIVE,
               help="Highest mode frequency [Hz] for the matrix pencil [default: 1.25 x the highest peak].")
 def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, rel_prominence, min_prominence,
           max_peaks, modal_window, modal_f_max) -> None:

@@ -18,6 +18,7 @@ from spinsail.pipeline.cli.match_cmd import TABLES, config_modes
 from spinsail.pipeline.products import read_spectrum
 from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
+from spinsail.pipeline.cli import params as P
 
 SOURCE_LABEL = {"surrogate": "SURROGATE telemetry (not flight data)", "flight": "flight telemetry",
                 "mpm": "MPM simulation"}
@@ -40,8 +41,8 @@ def figures() -> None:
               help="Spectrum files of the same event (from spinsail spectrum); repeat per source.")
 @click.option("--config", type=click.Path(path_type=Path), default=Path("sim/configs/ikaros.toml"),
               show_default=True, help="Spacecraft config whose FMM modes are marked on the spectra.")
-@click.option("--event-time-s", type=float, help="Event time [s since the telemetry epoch], drawn as a line.")
-@click.option("--f-max-hz", type=float, default=0.5, show_default=True, help="Upper end of the spectra [Hz].")
+@click.option("--event-time-s", type=P.ANY, help="Event time [s since the telemetry epoch], drawn as a line.")
+@click.option("--f-max-hz", type=P.POSITIVE, default=0.5, show_default=True, help="Upper end of the spectra [Hz].")
 @click.option("--out-dir", type=click.Path(path_type=Path), default=Path("outputs/figures"), show_default=True)
 def event_cmd(event, telemetry, spectra, config, event_time_s, f_max_hz, out_dir) -> None:
     """Body rates through EVENT and the wx spectra with B0, B1, B2 marked."""
@@ -73,7 +74,7 @@ def event_cmd(event, telemetry, spectra, config, event_time_s, f_max_hz, out_dir
 @click.argument("snapshots", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), default=Path("outputs/figures/sail_mesh_deployment.png"),
               show_default=True)
-@click.option("--count", type=int, default=4, show_default=True, help="How many snapshots to draw, evenly spread.")
+@click.option("--count", type=P.count(1, 1000), default=4, show_default=True, help="How many snapshots to draw, evenly spread.")
 def mesh_cmd(snapshots, out, count) -> None:
     """The sail mesh at a few instants of an MPM run (snapshots .npz from spinsail mpm run)."""
     if not snapshots.is_file():

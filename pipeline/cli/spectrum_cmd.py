@@ -15,6 +15,7 @@ import pyarrow as pa
 from spinsail.core.errors import InputError
 from spinsail.pipeline import spectrum as sp
 from spinsail.pipeline.products import SPECTRUM_COLUMNS, json_safe, read_window, write_product
+from spinsail.pipeline.cli import params as P
 
 AXES = ("wx", "wy")
 
@@ -37,13 +38,13 @@ def spectrum_columns(method: str) -> dict:
 @click.option("--method", type=click.Choice(["fft", "welch"]), default="fft", show_default=True,
               help="fft: amplitude spectrum [rad/s]; welch: power spectral density [(rad/s)^2/Hz].")
 @click.option("--taper", type=click.Choice(sp.TAPERS), default="hann", show_default=True, help="Taper (window function).")
-@click.option("--pad", type=float, default=sp.DEFAULT_PAD, show_default=True,
+@click.option("--pad", type=P.FiniteFloat(1.0, P.MAX_PAD), default=sp.DEFAULT_PAD, show_default=True,
               help="Zero padding factor [1]: the FFT length is at least pad x the samples.")
-@click.option("--segment", "segment_s", type=float,
+@click.option("--segment", "segment_s", type=P.POSITIVE,
               help="Welch segment length [s] [default: a quarter of the window].")
-@click.option("--resolution", "resolution_hz", type=float,
+@click.option("--resolution", "resolution_hz", type=P.POSITIVE,
               help="Frequency resolution [Hz] the analysis must reach; a shorter window (or segment) is refused.")
-@click.option("--spin-hz", type=float,
+@click.option("--spin-hz", type=P.POSITIVE,
               help="Spin rate [Hz] to normalise by, instead of the window's estimate (mean wz).")
 @click.option("--json", "as_json", is_flag=True, help="Print the spectrum's metadata as JSON.")
 def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spin_hz, as_json) -> None:

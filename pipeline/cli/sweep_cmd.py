@@ -16,6 +16,7 @@ from tqdm import tqdm
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
 from spinsail.pipeline import sweep as sw
+from spinsail.pipeline.cli import params as P
 
 # Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
 # would otherwise oversubscribe the cores that the other workers are using.
@@ -82,7 +83,7 @@ def run_pending(client, runs: list[sw.RunSpec], out: Path, progress: bool = True
 @click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
 @click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) "
                                   "[default: a LocalCluster on this machine].")
-@click.option("--workers", type=int, help="LocalCluster worker processes (1 thread each) [default: one per core].")
+@click.option("--workers", type=P.count(1, 256), help="LocalCluster worker processes (1 thread each) [default: one per core].")
 @click.option("--out", type=click.Path(path_type=Path), help="Output folder [default: the sweep file's sweep.out].")
 @click.option("--retry-failed", is_flag=True, help="Run again the runs whose recorded result is a failure.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")

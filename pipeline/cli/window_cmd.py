@@ -15,6 +15,7 @@ from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import windows
 from spinsail.pipeline.products import WINDOW_COLUMNS, json_safe, write_product
+from spinsail.pipeline.cli import params as P
 
 DEFAULT_CATALOGUE = Path("data/ikaros/events.toml")
 
@@ -24,14 +25,14 @@ DEFAULT_CATALOGUE = Path("data/ikaros/events.toml")
 @click.option("--event", "event_name", help="Event name in the catalogue; its time and window are used.")
 @click.option("--catalogue", type=click.Path(path_type=Path), default=DEFAULT_CATALOGUE, show_default=True,
               help="Event catalogue TOML (see data/ikaros/events.toml).")
-@click.option("--start", "start_s", type=float,
+@click.option("--start", "start_s", type=P.ANY,
               help="Window start [s since the telemetry epoch] (instead of --event, or overriding its window).")
-@click.option("--duration", "duration_s", type=float, help="Window duration [s].")
-@click.option("--max-gap", "max_gap_s", type=float, default=windows.DEFAULT_MAX_GAP_S, show_default=True,
+@click.option("--duration", "duration_s", type=P.POSITIVE, help="Window duration [s].")
+@click.option("--max-gap", "max_gap_s", type=P.NONNEGATIVE, default=windows.DEFAULT_MAX_GAP_S, show_default=True,
               help="Longest telemetry gap [s] filled by linear interpolation; a longer gap in the window is refused.")
-@click.option("--max-missing", type=float, default=windows.DEFAULT_MAX_MISSING, show_default=True,
+@click.option("--max-missing", type=P.FRACTION, default=windows.DEFAULT_MAX_MISSING, show_default=True,
               help="Largest share of the window's samples [fraction, 0-1] that may be filled.")
-@click.option("--detrend", "detrend_degree", type=int, default=windows.DEFAULT_DETREND_DEGREE, show_default=True,
+@click.option("--detrend", "detrend_degree", type=click.IntRange(-1, P.MAX_DETREND_DEGREE), default=windows.DEFAULT_DETREND_DEGREE, show_default=True,
               help="Degree of the polynomial trend [1] removed from each rate (-1: none; wz: at least 1).")
 @click.option("--out", type=click.Path(path_type=Path),
               help="Window Parquet to write [default: outputs/windows/<event or start>.parquet].")

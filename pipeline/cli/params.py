@@ -1,0 +1,105 @@
+"""Click parameter types shared by every command: finite, range-checked numbers.
+
+Every numeric option of the CLI is declared with one of these, so that NaN, infinity
+and out-of-range values are refused while the command line is parsed, with the
+option's name in the one-line error (exit 2), before any file is read.
+"""
+
+from __future__ import annotations
+
+import math
+
+import click
+
+# Largest value a "positive, finite" option takes unless it says otherwise: beyond it a
+# float's arithmetic (squares, products with spans) overflows or loses all precision.
+DEFAULT_MAX = 1e12
+
+
+def _fmt(value: float) -> str:
+    return f"{value:g}"
+
+
+class FiniteFloat(click.ParamType):
+    """A finite float within optional bounds; ``min_open``/``max_open`` exclude the bound itself.
+
+    Parameters
+    ----------
+    min, max : float, optional
+        Bounds in the option's own unit (named in its help).
+    min_open, max_open : bool
+        Whether the bound itself is excluded.
+    """
+
+    name = "float"
+
+    def __init__(self, min: float | None = None, max: float | None = None, *, min_open: bool = False,
+                 max_open: bool = False):
+        self.min, self.max, self.min_open, self.max_open = min, max, min_open, max_open
+
+    def describe(self) -> str:
+        lo = "" if self.min is None else f"{_fmt(self.min)}{'<' if self.min_open else '<='}"
+        hi = "" if self.max is None else f"{'<' if self.max_open else '<='}{_fmt(self.max)}"
+        return f"{lo}x{hi}" if lo or hi else "finite"
+
+    def get_metavar(self, param, ctx=None) -> str:
+        return f"FLOAT {self.describe()}" if (self.min is not None or self.max is not None) else "FLOAT"
+
+    def convert(self, value, param, ctx) -> float:
+        if isinstance(value, bool):
+            self.fail(f"{value!r} is not a number", param, ctx)
+        if isinstance(value, (int, float)):
+            number = float(value)
+        else:
+            try:
+                number = float(str(value).strip())
+            except ValueError:
+                self.fail(f"{value!r} is not a number", param, ctx)
+        if not math.isfinite(number):
+            self.fail(f"{value!r} is not a finite number; give one in {self.describe()}", param, ctx)
+        if self.min is not None and (number < self.min or (self.min_open and number == self.min)):
+            self.fail(f"{_fmt(number)} is out of range; give one in {self.describe()}", param, ctx)
+        if self.max is not None and (number > self.max or (self.max_open and number == self.max)):
+            self.fail(f"{_fmt(number)} is out of range; give one in {self.describe()}", param, ctx)
+        return number
+
+
+ANY = FiniteFloat()
+POSITIVE = FiniteFloat(0.0, DEFAULT_MAX, min_open=True)
+NONNEGATIVE = FiniteFloat(0.0, DEFAULT_MAX)
+FRACTION = FiniteFloat(0.0, 1.0)  # [0, 1]
+OPEN_FRACTION = FiniteFloat(0.0, 1.0, min_open=True, max_open=True)  # (0, 1)
+
+
+def count(minimum: int = 1, maximum: int = 1_000_000) -> click.IntRange:
+    """An integer option in [minimum, maximum]."""
+    return click.IntRange(minimum, maximum)
+
+
+def float_list(text: str, option: str, kind: FiniteFloat = POSITIVE) -> tuple[float, ...]:
+    """Comma-separated numbers of an option, each checked by ``kind``; BadParameter naming ``option``."""
+    values = []
+    for item in (v.strip() for v in text.split(",")):
+        if not item:
+            continue
+        try:
+            values.append(kind.convert(item, None, None))
+        except click.BadParameter as exc:
+            raise click.BadParameter(exc.message, param_hint=option) from None
+    if not values:
+        raise click.BadParameter(f"{text!r}: give comma-separated numbers", param_hint=option)
+    return tuple(values)
+
+
+# Option-specific limits, each with its reason.
+# A polynomial trend beyond degree 10 over a long window is ill-conditioned and fits the modes themselves.
+MAX_DETREND_DEGREE = 10
+# Zero padding beyond 64x adds no information and multiplies the FFT's memory by the factor.
+MAX_PAD = 64.0
+# Nsc = Iz/Ix <= 2 for a real body (Iz <= Ix + Iy); sim.fmm.NSC_MAX.
+NSC = FiniteFloat(0.0, 2.0, min_open=True)
+# I1/Ix: sail over main-body inertia; beyond 1e6 the FMM's cubic loses its roots to rounding.
+INERTIA_RATIO = FiniteFloat(0.0, 1e6, min_open=True)
+# MPM mesh resolution (radial lines per quarter panel); the run's memory and time estimate
+# refuses what this machine cannot do (docs/errors.md), so the bound here is only a sanity one.
+RESOLUTION = click.IntRange(2, 100_000)
