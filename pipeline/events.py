@@ -33,6 +33,7 @@ import numpy as np
 import scipy.signal
 
 from spinsail.core.errors import InputError
+from spinsail.core.schema import Table, check_keys
 
 KINDS = ("deployment", "reorientation", "other")
 AXES = ("wx", "wy")
@@ -105,35 +106,28 @@ def parse_catalogue(text: str, where: str) -> list[Event]:
     entries = doc.get("event", [])
     if not isinstance(entries, list) or not entries:
         raise InputError(f"{where}: no [[event]] tables; see data/ikaros/events.toml for the format")
+    check_keys(doc, ("event",), "", where)
     events, seen = [], set()
-    for i, e in enumerate(entries, start=1):
-        at = f"{where}: event {i}"
-        name = e.get("name")
-        if not isinstance(name, str) or not name:
-            raise InputError(f"{at}: needs a name")
+    for i, raw in enumerate(entries, start=1):
+        e = Table(raw, f"event[{i}]", where)
+        name = e.string("name", nonempty=True)
         at = f"{where}: event {name!r}"
         if name in seen:
             raise InputError(f"{at}: the name appears twice; names must be unique")
         seen.add(name)
-        kind = e.get("kind", "other")
-        if kind not in KINDS:
-            raise InputError(f"{at}: kind {kind!r} is not one of {', '.join(KINDS)}")
-        if ("t" in e) == ("utc" in e):
+        kind = e.string("kind", "other", choices=KINDS)
+        if e.has("t") == e.has("utc"):
             raise InputError(f"{at}: give the time as exactly one of t (s since the telemetry epoch) or utc")
-        if "utc" in e:
-            parse_utc(e["utc"], at)
-        axis = e.get("axis", "wx")
-        if axis not in AXES:
-            raise InputError(f"{at}: axis {axis!r} is not one of {', '.join(AXES)}")
-        try:
-            start = float(e.get("window_start_s", DEFAULT_WINDOW_OFFSET_S))
-            duration = float(e.get("window_duration_s", DEFAULT_WINDOW_DURATION_S))
-            t = float(e["t"]) if "t" in e else None
-        except (TypeError, ValueError):
-            raise InputError(f"{at}: t, window_start_s and window_duration_s must be numbers of seconds") from None
-        if duration <= 0:
-            raise InputError(f"{at}: window_duration_s must be positive")
-        events.append(Event(name, kind, t, e.get("utc"), start, duration, axis, e.get("telemetry")))
+        utc = e.string("utc", None)
+        if utc is not None:
+            parse_utc(utc, at)
+        t = e.number("t", None)
+        axis = e.string("axis", "wx", choices=AXES)
+        start = e.number("window_start_s", DEFAULT_WINDOW_OFFSET_S)
+        duration = e.number("window_duration_s", DEFAULT_WINDOW_DURATION_S, positive=True)
+        telemetry = e.string("telemetry", None, nonempty=True)
+        e.done()
+        events.append(Event(name, kind, t, utc, start, duration, axis, telemetry))
     return events
 
 

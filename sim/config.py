@@ -64,6 +64,7 @@ from types import MappingProxyType
 from typing import Any
 
 from spinsail.core.errors import InputError
+from spinsail.core.schema import Table as _Table
 from spinsail.core.tomlfile import read_toml
 
 PATCH_KINDS = ("solar_cell", "steering_device", "other")
@@ -208,87 +209,6 @@ class Spacecraft:
 # ---- loading and validation -------------------------------------------------------
 
 
-class _Table:
-    """A TOML table with the path of keys that led to it, for error messages."""
-
-    def __init__(self, data: Any, where: str, source: str):
-        if not isinstance(data, Mapping):
-            raise InputError(f"{source}: {where}: expected a table; got {type(data).__name__}")
-        self.data = data
-        self.where = where
-        self.source = source
-        self.used: set[str] = set()
-
-    def key(self, name: str) -> str:
-        return f"{self.where}.{name}" if self.where else name
-
-    def fail(self, name: str, what: str) -> InputError:
-        return InputError(f"{self.source}: {self.key(name)}: {what}")
-
-    def has(self, name: str) -> bool:
-        return name in self.data
-
-    def raw(self, name: str) -> Any:
-        if name not in self.data:
-            raise self.fail(name, "missing; add it to the config")
-        self.used.add(name)
-        return self.data[name]
-
-    def number(self, name: str, *, positive: bool = False, nonneg: bool = False,
-               below: float | None = None) -> float:
-        value = self.raw(name)
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise self.fail(name, f"expected a number; got {value!r}")
-        value = float(value)
-        if not math.isfinite(value):
-            raise self.fail(name, f"must be finite; got {value!r}")
-        if positive and not value > 0:
-            raise self.fail(name, f"must be > 0; got {value!r}")
-        if nonneg and value < 0:
-            raise self.fail(name, f"must be >= 0; got {value!r}")
-        if below is not None and not value < below:
-            raise self.fail(name, f"must be < {below}; got {value!r}")
-        return value
-
-    def integer(self, name: str, *, minimum: int) -> int:
-        value = self.raw(name)
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise self.fail(name, f"expected an integer; got {value!r}")
-        if value < minimum:
-            raise self.fail(name, f"must be >= {minimum}; got {value!r}")
-        return value
-
-    def string(self, name: str) -> str:
-        value = self.raw(name)
-        if not isinstance(value, str):
-            raise self.fail(name, f"expected a string; got {value!r}")
-        return value
-
-    def vector(self, name: str, n: int) -> tuple[float, ...]:
-        value = self.raw(name)
-        if (not isinstance(value, list) or len(value) != n
-                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
-            raise self.fail(name, f"expected a list of {n} numbers; got {value!r}")
-        out = tuple(float(v) for v in value)
-        if not all(math.isfinite(v) for v in out):
-            raise self.fail(name, f"must be finite; got {value!r}")
-        return out
-
-    def table(self, name: str) -> _Table:
-        return _Table(self.raw(name), self.key(name), self.source)
-
-    def tables(self, name: str) -> list[_Table]:
-        value = self.raw(name) if self.has(name) else []
-        if not isinstance(value, list):
-            raise self.fail(name, "expected an array of tables ([[...]])")
-        return [_Table(v, f"{self.key(name)}[{i}]", self.source) for i, v in enumerate(value)]
-
-    def done(self) -> None:
-        extra = sorted(set(self.data) - self.used)
-        if extra:
-            raise self.fail(extra[0], "unknown key; check its spelling against sim/config.py")
-
-
 def _body(t: _Table) -> Body:
     mass = t.number("mass_kg", positive=True)
     radius = t.number("radius_m", positive=True)
@@ -417,6 +337,9 @@ def spacecraft_from_mapping(data: Mapping[str, Any], source: str = "<memory>") -
     if top.has("plume"):
         plume = _freeze(top.table("plume").data)
         top.used.add("plume")
+        from spinsail.sim.plume import PlumeParams  # the plume model owns the table's schema
+
+        PlumeParams.from_mapping(plume, source=source)  # refuse a bad [plume] now, not at the first firing
     top.done()
     return Spacecraft(name, body, sail, tether, spin_rate, thrusters, plume, source)
 

@@ -135,10 +135,13 @@ def test_bad_config_file_names_the_file(tmp_path):
 
 
 def test_plume_table_is_kept_read_only_for_the_plume_model(ikaros_doc):
-    craft = _craft(ikaros_doc, plume={"gas": {"gamma": 1.3}})
-    assert craft.plume["gas"]["gamma"] == 1.3
+    craft = _craft(ikaros_doc, plume={**ikaros_doc["plume"], "sigma_normal": 0.9})
+    assert craft.plume["sigma_normal"] == 0.9
     with pytest.raises(TypeError):
-        craft.plume["gas"]["gamma"] = 1.4
+        craft.plume["sigma_normal"] = 0.4
+    # a [plume] table the plume model cannot use is refused when the config is read
+    with pytest.raises(InputError, match="plume.sigma_normal"):
+        _craft(ikaros_doc, plume={**ikaros_doc["plume"], "sigma_normal": "high"})
     # IKAROS's own [plume] table is read-only too, and is what the plume model is built from
     ikaros_plume = load_config(IKAROS).plume
     with pytest.raises(TypeError):

@@ -111,8 +111,8 @@ def test_bundled_catalogue_matches_the_surrogate_truth():
 @pytest.mark.parametrize("body, words", [
     ('[[event]]\nname = "a"\nkind = "deployment"\n', "exactly one of t"),
     ('[[event]]\nname = "a"\nt = 1.0\nutc = "2010-06-09T00:00:00Z"\n', "exactly one of t"),
-    ('[[event]]\nname = "a"\nkind = "launch"\nt = 1.0\n', "kind 'launch'"),
-    ('[[event]]\nname = "a"\nt = 1.0\naxis = "wz"\n', "axis 'wz'"),
+    ('[[event]]\nname = "a"\nkind = "launch"\nt = 1.0\n', "kind: 'launch' is not one of"),
+    ('[[event]]\nname = "a"\nt = 1.0\naxis = "wz"\n', "axis: 'wz' is not one of"),
     ('[[event]]\nname = "a"\nutc = "yesterday"\n', "not an ISO 8601"),
     ('[[event]]\nname = "a"\nt = 1.0\n[[event]]\nname = "a"\nt = 2.0\n', "appears twice"),
     ('title = "nothing"\n', "no [[event]] tables"),

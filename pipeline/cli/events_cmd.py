@@ -10,6 +10,7 @@ import click
 from spinsail.core.atomic import write_text
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import decode_text
 from spinsail.pipeline import events as ev
 from spinsail.pipeline.products import json_safe
 from spinsail.pipeline.cli import params as P
@@ -27,7 +28,7 @@ def list_events(catalogue: Path, as_json: bool) -> None:
     """Print the events of CATALOGUE (TOML) [default: data/ikaros/events.toml]."""
     if not catalogue.is_file():
         raise InputError(f"{catalogue}: no such event catalogue")
-    items = ev.parse_catalogue(catalogue.read_text(encoding="utf-8"), str(catalogue))
+    items = ev.parse_catalogue(decode_text(catalogue.read_bytes(), catalogue, "event catalogue"), str(catalogue))
     if as_json:
         click.echo(json.dumps([e.__dict__ for e in items], indent=2))
         return

@@ -12,6 +12,7 @@ import pandas as pd
 
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import decode_text
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import windows
 from spinsail.pipeline.products import WINDOW_COLUMNS, json_safe, write_product
@@ -113,4 +114,4 @@ def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max
 def _read_text(path: Path) -> str:
     if not Path(path).is_file():
         raise InputError(f"{path}: no such event catalogue; give --catalogue or --start/--duration")
-    return Path(path).read_text(encoding="utf-8")
+    return decode_text(Path(path).read_bytes(), path, "event catalogue")

@@ -16,12 +16,19 @@ from pathlib import Path
 import numpy as np
 
 from spinsail.core.errors import InputError
+from spinsail.core.schema import check_keys, suggest
 from spinsail.core.tomlfile import read_toml
 from spinsail.sim.mpm.forces import Model, make_model, pack
 from spinsail.sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
 
 DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "mpm_scenarios.toml"
 START_KINDS = ("flat", "gathered")
+# The initial first-mode slope is a small-angle shape (w = (r - ra) phi sin theta): beyond this it is not one.
+MAX_DEFLECTION_RAD = 0.5
+# A transverse rate beyond this [rad/s] is no nutation of a spinning sail (IKAROS spun at < 0.3 rad/s).
+MAX_TRANSVERSE_RATE_RAD_S = 10.0
+# A run must record at least this many telemetry samples (a sample period needs two).
+MIN_SAMPLES = 2
 
 
 @dataclass(frozen=True)
@@ -77,7 +84,8 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
     values = {}
     for key, value in table.items():
         if key not in known or key == "name":
-            raise InputError(f"{where}.{key}: unknown key; see sim/mpm/scenario.py Scenario for the keys")
+            raise InputError(f"{where}.{key}: unknown key{suggest(key, set(known) - {'name'})}; "
+                             "see sim/configs/mpm_scenarios.toml for the keys")
         default = known[key].default
         values[key] = _check_value(key, value, 1.0 if default is None else default, where)
     sc = Scenario(name=name, **values)
@@ -104,6 +112,16 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
         raise InputError(f"{where}.spin_rate_hz: must be > 0; got {sc.spin_rate_hz}")
     if not 0 < sc.gather_factor <= 1:
         raise InputError(f"{where}.gather_factor: must be in (0, 1]; got {sc.gather_factor}")
+    if not abs(sc.deflection_rad) <= MAX_DEFLECTION_RAD:
+        raise InputError(f"{where}.deflection_rad: must be in [-{MAX_DEFLECTION_RAD}, {MAX_DEFLECTION_RAD}] rad "
+                         f"(a small first-mode slope); got {sc.deflection_rad!r}")
+    if not abs(sc.transverse_rate_rad_s) <= MAX_TRANSVERSE_RATE_RAD_S:
+        raise InputError(f"{where}.transverse_rate_rad_s: must be within +-{MAX_TRANSVERSE_RATE_RAD_S} rad/s; "
+                         f"got {sc.transverse_rate_rad_s!r}")
+    if round(sc.duration_s * sc.sample_rate_hz) < MIN_SAMPLES:
+        raise InputError(f"{where}.duration_s: {sc.duration_s:g} s at {sc.sample_rate_hz:g} Hz records "
+                         f"{round(sc.duration_s * sc.sample_rate_hz)} sample(s); give a span of at least "
+                         f"{MIN_SAMPLES / sc.sample_rate_hz:g} s")
     return sc
 
 
@@ -111,9 +129,20 @@ def load_scenarios(path: str | os.PathLike = DEFAULT_SCENARIOS) -> dict[str, Sce
     """All scenarios of a scenario TOML file, by name."""
     path = Path(path)
     data = read_toml(path, "scenario")
+    check_keys(data, ("scenario", "firing"), "", str(path))
     tables = data.get("scenario")
     if not isinstance(tables, dict) or not tables:
         raise InputError(f"{path}: no [scenario.NAME] tables; add at least one")
+    for name, t in tables.items():
+        if not isinstance(t, dict):
+            raise InputError(f"{path}: scenario.{name}: expected a table [scenario.{name}]; got {t!r}")
+    firings = data.get("firing", {})
+    if not isinstance(firings, dict):
+        raise InputError(f"{path}: firing: expected [firing.NAME] tables; got {firings!r}")
+    for name in firings:
+        if name not in tables:
+            raise InputError(f"{path}: firing.{name}: no scenario {name!r} to fire in"
+                             f"{suggest(name, tables)}; name a [scenario.NAME] of this file")
     return {name: scenario_from_mapping(name, t, f"{path}: scenario.{name}") for name, t in tables.items()}
 
 

@@ -45,6 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from spinsail.core.errors import InputError
+from spinsail.core.schema import suggest
 from spinsail.core.tomlfile import read_toml
 from spinsail.sim.mpm.forces import rotation_matrix, unpack
 from spinsail.sim.plume import (PlumeParams, PulseTrain, body_plume_load, cylinder_panels, sail_particle_forces,
@@ -76,7 +77,8 @@ def firing_from_mapping(table: Mapping, where: str) -> Firing:
         raise InputError(f"{where}: expected a table; got {type(table).__name__}")
     extra = sorted(set(table) - {"plume", "pulses"})
     if extra:
-        raise InputError(f"{where}.{extra[0]}: unknown key; expected plume and [[...pulses]]")
+        raise InputError(f"{where}.{extra[0]}: unknown key{suggest(extra[0], ('plume', 'pulses'))}; "
+                         "expected plume and [[...pulses]]")
     plume = table.get("plume", True)
     if not isinstance(plume, bool):
         raise InputError(f"{where}.plume: expected true or false; got {plume!r}")
@@ -92,6 +94,8 @@ def load_firing(name: str, path: str | os.PathLike) -> Firing:
     path = Path(path)
     data = read_toml(path, "scenario")
     tables = data.get("firing", {})
+    if not isinstance(tables, Mapping):
+        raise InputError(f"{path}: firing: expected [firing.NAME] tables; got {tables!r}")
     if name not in tables:
         return Firing()
     return firing_from_mapping(tables[name], f"{path}: firing.{name}")
