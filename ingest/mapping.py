@@ -10,13 +10,14 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 from spinsail.ingest.canonical import SOURCES
 from spinsail.core.errors import InputError
+from spinsail.core.schema import Table
+from spinsail.core.tomlfile import read_toml
 
 RATE_COLUMNS = ("wx", "wy", "wz")
 FORMATS = ("delimited", "ccsds", "parquet", "arrow")
@@ -32,6 +33,8 @@ RATE_UNITS = {
 # at most ~25 rpm = 2.6 rad/s before deployment); assumed, overridable.
 DEFAULT_MAX_RATE_RAD_S = 10.0
 CCSDS_TYPES = ("uint", "int", "float", "str", "fill")
+# No packet field is longer than this [bits]; a larger bit_length is a typo.
+MAX_CCSDS_BITS = 1 << 16
 
 
 @dataclass(frozen=True)
@@ -117,10 +120,23 @@ class Mapping:
                     raise InputError(f"{where}: ccsds field {f.name!r} has data_type {f.data_type!r}; use {CCSDS_TYPES}")
                 if f.bit_length <= 0:
                     raise InputError(f"{where}: ccsds field {f.name!r} needs a positive bit_length")
+        self._check_distinct()
         if not self.header and self.format == "delimited":
             bad = [k for k, v in self._all_columns().items() if not isinstance(v, int)]
             if bad:
                 raise InputError(f"{where}: header = false, so columns {', '.join(bad)} must be 0-based integer indices")
+
+    def _check_distinct(self) -> None:
+        seen: dict = {}
+        for canon, raw in self._all_columns().items():
+            if raw in seen:
+                raise InputError(f"{self.origin}: {canon} and {seen[raw]} both map to raw column {raw!r}; "
+                                 f"map each canonical column to its own raw column")
+            seen[raw] = canon
+        zero = [k for k, v in self.scale.items() if v == 0 or not math.isfinite(v)]
+        if zero:
+            raise InputError(f"{self.origin}: [scale] {zero[0]} = {self.scale[zero[0]]!r}: give a finite, "
+                             f"nonzero factor (0 erases the channel)")
 
     def _all_columns(self) -> dict[str, str | int]:
         cols = dict(self.columns)
@@ -132,89 +148,102 @@ class Mapping:
         return self._all_columns()
 
 
-def _identity(value: Any) -> Any:
+def _column(t: Table, name: str) -> str | int:
+    """A raw column: a name (string) or a 0-based field index (integer >= 0)."""
+    value = t.raw(name)
+    if isinstance(value, bool) or not isinstance(value, (str, int)):
+        raise t.fail(name, f"expected a raw column name (string) or a 0-based index (integer); got {value!r}")
+    if isinstance(value, int) and value < 0:
+        raise t.fail(name, f"a column index is 0-based and >= 0; got {value}")
+    if isinstance(value, str) and not value:
+        raise t.fail(name, "the raw column name is empty")
     return value
 
 
-# (TOML table, key, Mapping field, conversion) for keys that are copied as they are.
-_PLAIN_KEYS = (
-    ("file", "format", "format", _identity),
-    ("file", "header", "header", bool),
-    ("file", "comment", "comment", lambda v: v or None),
-    ("time", "format", "time_format", _identity),
-    ("time", "epoch_utc", "epoch_utc", _identity),
-    ("time", "scale_s", "counts_scale_s", float),
-    ("time", "offset_counts", "counts_offset", float),
-    ("dataset", "source", "source", _identity),
-    ("dataset", "spacecraft", "spacecraft", str),
-    ("dataset", "max_rate_rad_s", "max_rate_rad_s", float),
-)
-
-
-def _table(doc: dict, key: str, where: str) -> dict:
-    value = doc.get(key, {})
-    if not isinstance(value, dict):
-        raise InputError(f"{where}: [{key}] must be a table")
-    return value
+MAPPING_TABLES = ("file", "columns", "time", "units", "scale", "offset", "dataset", "extra", "ccsds")
 
 
 def load_mapping(path: str | Path) -> Mapping:
-    """Read and validate a mapping TOML file."""
+    """Read and validate a mapping TOML file: every key known, every value of its type, never coerced."""
     path = Path(path)
     where = str(path)
     if not path.is_file():
         raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (see README, Ingest)")
-    try:
-        doc = tomllib.loads(path.read_text(encoding="utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{where}: not valid TOML ({exc})") from None
-    known = {"file", "columns", "time", "units", "scale", "offset", "dataset", "extra", "ccsds"}
-    unknown = sorted(set(doc) - known)
-    if unknown:
-        raise InputError(f"{where}: unknown table(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}")
-    f = _table(doc, "file", where)
-    t = _table(doc, "time", where)
-    d = _table(doc, "dataset", where)
-    table_of = {"file": f, "time": t, "dataset": d}
+    top = Table(read_toml(path, "mapping"), "", where)
     kwargs: dict[str, Any] = {"origin": where}
-    for table, key, name, convert in _PLAIN_KEYS:
-        if key in table_of[table]:
-            kwargs[name] = convert(table_of[table][key])
-    if "delimiter" in f:
-        if f["delimiter"] not in DELIMITERS:
-            raise InputError(f"{where}: [file] delimiter {f['delimiter']!r}; use ',', '\\t' or 'whitespace'")
-        kwargs["delimiter"] = DELIMITERS[f["delimiter"]]
-    if "columns" in doc:
-        kwargs["columns"] = dict(_table(doc, "columns", where))
-    if "units" in doc:
+
+    f = top.table("file", {})
+    if f.has("format"):
+        kwargs["format"] = f.string("format", choices=FORMATS)
+    if f.has("delimiter"):
+        kwargs["delimiter"] = DELIMITERS[f.string("delimiter", choices=[",", "\t", "tab", "comma", "whitespace",
+                                                                         "space"])]
+    if f.has("header"):
+        kwargs["header"] = f.boolean("header")
+    if f.has("comment"):
+        kwargs["comment"] = f.string("comment") or None
+    f.done()
+
+    if top.has("columns"):
+        c = top.table("columns")
+        kwargs["columns"] = {name: _column(c, name) for name in ("t", *RATE_COLUMNS) if c.has(name)}
+        c.done()
+
+    t = top.table("time", {})
+    if t.has("format"):
+        kwargs["time_format"] = t.string("format", choices=TIME_FORMATS)
+    if t.has("epoch_utc"):
+        kwargs["epoch_utc"] = t.string("epoch_utc", nonempty=True)
+    if t.has("scale_s"):
+        kwargs["counts_scale_s"] = t.number("scale_s", positive=True)
+    if t.has("offset_counts"):
+        kwargs["counts_offset"] = t.number("offset_counts")
+    t.done()
+
+    if top.has("units"):
+        u = top.table("units")
         units = {c: "rad/s" for c in RATE_COLUMNS}
-        units.update(_table(doc, "units", where))
+        units.update({name: u.string(name, choices=RATE_UNITS) for name in RATE_COLUMNS if u.has(name)})
+        u.done()
         kwargs["units"] = units
-    for key in ("scale", "offset"):
-        if key in doc:
-            kwargs[key] = {k: float(v) for k, v in _table(doc, key, where).items()}
+
+    d = top.table("dataset", {})
+    if d.has("source"):
+        kwargs["source"] = d.string("source", choices=SOURCES)
+    if d.has("spacecraft"):
+        kwargs["spacecraft"] = d.string("spacecraft", nonempty=True)
+    if d.has("max_rate_rad_s"):
+        kwargs["max_rate_rad_s"] = d.number("max_rate_rad_s", positive=True)
+    d.done()
+
     extra = {}
-    for name, spec in _table(doc, "extra", where).items():
-        if not isinstance(spec, dict) or "column" not in spec:
-            raise InputError(f"{where}: [extra.{name}] needs column = \"<raw column>\" (and unit)")
-        extra[name] = ExtraChannel(column=spec["column"], unit=str(spec.get("unit", "1")))
+    e = top.table("extra", {})
+    for name in e.names():
+        spec = e.table(name)
+        extra[name] = ExtraChannel(column=_column(spec, "column"), unit=spec.string("unit", "1"))
+        spec.done()
     kwargs["extra"] = extra
-    ccsds = _table(doc, "ccsds", where)
-    if ccsds:
+    scalable = ("t", *RATE_COLUMNS, *extra)
+    for key, nonzero in (("scale", True), ("offset", False)):
+        if top.has(key):
+            table = top.table(key)
+            kwargs[key] = {name: table.number(name, nonzero=nonzero) for name in scalable if table.has(name)}
+            table.done()
+
+    if top.has("ccsds"):
+        cc = top.table("ccsds")
         fields = []
-        for i, spec in enumerate(ccsds.get("fields", [])):
-            try:
-                fields.append(
-                    CcsdsField(
-                        name=str(spec["name"]),
-                        data_type=str(spec["data_type"]),
-                        bit_length=int(spec["bit_length"]),
-                        byte_order=str(spec.get("byte_order", "big")),
-                    )
-                )
-            except KeyError as exc:
-                raise InputError(f"{where}: [[ccsds.fields]] entry {i} lacks {exc.args[0]!r}") from None
+        for spec in cc.tables("fields"):
+            fields.append(CcsdsField(
+                name=spec.string("name", nonempty=True),
+                data_type=spec.string("data_type", choices=CCSDS_TYPES),
+                bit_length=spec.integer("bit_length", minimum=1, maximum=MAX_CCSDS_BITS),
+                byte_order=spec.string("byte_order", "big", choices=("big", "little")),
+            ))
+            spec.done()
+        cc.done()
         kwargs["ccsds_fields"] = tuple(fields)
+    top.done(MAPPING_TABLES)
     mapping = Mapping(**kwargs)
     mapping.validate()
     return mapping

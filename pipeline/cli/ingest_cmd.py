@@ -8,17 +8,22 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
+from spinsail.core.schema import suggest
+from spinsail.ingest.clean import parse_utc
 from spinsail.ingest.mapping import DELIMITERS, FORMATS, RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping
 from spinsail.ingest.run import ingest_file
 from spinsail.pipeline.cli import params as P
 
 
-def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
+def _pairs(values: tuple[str, ...], option: str, names: tuple[str, ...] = ()) -> dict[str, str]:
     out = {}
     for item in values:
         name, sep, value = item.partition("=")
         if not sep or not name or not value:
             raise InputError(f"{option} {item!r}: write NAME=VALUE, e.g. {option} wx=gyro_x")
+        if names and name.strip() not in names:
+            raise InputError(f"{option} {item!r}: {name.strip()!r} is not one of {', '.join(names)}"
+                             f"{suggest(name.strip(), names)}")
         out[name.strip()] = value.strip()
     return out
 
@@ -62,12 +67,13 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, ep
         changes["header"] = header
     if cols:
         columns = dict(mapping.columns)
-        for name, value in _pairs(cols, "--col").items():
+        for name, value in _pairs(cols, "--col", ("t", *RATE_COLUMNS, *mapping.extra)).items():
             columns[name] = int(value) if value.isdigit() else value
         changes["columns"] = columns
     if time_format:
         changes["time_format"] = time_format
     if epoch_utc:
+        parse_utc(epoch_utc, "--epoch-utc")  # a bad value is the option's, not the mapping file's
         changes["epoch_utc"] = epoch_utc
     if counts_scale_s is not None:
         changes["counts_scale_s"] = counts_scale_s
@@ -75,7 +81,7 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, ep
         merged = dict(mapping.units)
         if rate_unit:
             merged.update({c: rate_unit for c in RATE_COLUMNS})
-        merged.update(_pairs(units, "--unit"))
+        merged.update(_pairs(units, "--unit", RATE_COLUMNS))
         changes["units"] = merged
     if source:
         changes["source"] = source
