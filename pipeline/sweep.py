@@ -53,7 +53,6 @@ import os
 import shutil
 import socket
 import time
-import tomllib
 import traceback
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -70,7 +69,8 @@ import tomli_w
 from spinsail.core.atomic import atomic_path, write_text
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
-from spinsail.core.tomlfile import read_toml
+from spinsail.core.schema import suggest
+from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.pipeline import peaks as pk
 from spinsail.pipeline import spectrum as sp
 from spinsail.pipeline import windows
@@ -177,7 +177,8 @@ def _parameter(t: Any, i: int, config: Mapping[str, Any], source: str) -> Parame
         raise InputError(f"{where}: expected a table [[parameter]] with key and values/range/random")
     unknown = set(t) - PARAMETER_KEYS
     if unknown:
-        raise InputError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(PARAMETER_KEYS)}")
+        raise InputError(f"{where}: unknown keys {sorted(unknown)}{suggest(min(unknown), PARAMETER_KEYS)}; "
+                         f"allowed: {sorted(PARAMETER_KEYS)}")
     key = t.get("key")
     if not isinstance(key, str) or not key:
         raise InputError(f"{where}.key: give the dotted config key to vary, e.g. 'sail.tip_mass_kg'")
@@ -232,11 +233,14 @@ def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapp
     """Validate a parsed sweep file (the base config and scenario already read)."""
     top_unknown = set(data) - {"sweep", "mpm", "parameter"}
     if top_unknown:
-        raise InputError(f"{source}: unknown tables {sorted(top_unknown)}; allowed: [sweep], [mpm], [[parameter]]")
+        raise InputError(f"{source}: unknown tables {sorted(top_unknown)}"
+                         f"{suggest(min(top_unknown), ('sweep', 'mpm', 'parameter'))}; "
+                         "allowed: [sweep], [mpm], [[parameter]]")
     s = data["sweep"]
     unknown = set(s) - SWEEP_KEYS
     if unknown:
-        raise InputError(f"{source}: [sweep] unknown keys {sorted(unknown)}; allowed: {sorted(SWEEP_KEYS)}")
+        raise InputError(f"{source}: [sweep] unknown keys {sorted(unknown)}{suggest(min(unknown), SWEEP_KEYS)}; "
+                         f"allowed: {sorted(SWEEP_KEYS)}")
     name = s.get("name", Path(source).stem)
     if not isinstance(name, str) or not name or "/" in name:
         raise InputError(f"{source}: sweep.name: expected a non-empty name without '/'; got {name!r}")
@@ -289,13 +293,10 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     config_path = folder / s["config"]
     try:
         config_bytes = config_path.read_bytes()
-    except FileNotFoundError:
+    except (FileNotFoundError, IsADirectoryError):
         raise InputError(f"{path}: sweep.config: no such file {config_path}; paths are relative to the "
                          f"sweep file") from None
-    try:
-        config = tomllib.loads(config_bytes.decode("utf-8"))
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{config_path}: not valid TOML ({exc}); fix the syntax") from None
+    config = parse_toml(config_bytes, config_path, "config")
     scenarios = folder / s["scenarios"] if isinstance(s.get("scenarios"), str) else DEFAULT_SCENARIOS
     scenario = load_scenario(s["scenario"], scenarios)
     overrides = data.get("mpm", {})
@@ -304,8 +305,10 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
     allowed = {f.name for f in fields(Scenario)} - {"name", "description"}
     bad = set(overrides) - allowed
     if bad:
-        raise InputError(f"{path}: [mpm] unknown keys {sorted(bad)}; allowed: scenario fields {sorted(allowed)}")
-    scenario = with_overrides(scenario, **overrides)
+        raise InputError(f"{path}: [mpm] unknown keys {sorted(bad)}{suggest(min(bad), allowed)}; "
+                         f"allowed: scenario fields {sorted(allowed)}")
+    scenario = with_overrides(scenario, _where=f"{path}: [mpm] overrides of scenario {scenario.name}", **overrides)
+    spacecraft_from_mapping(config, source=str(config_path))  # a bad base config fails here, not in every run
     return parse_sweep(data, source, folder, config, config_path, hashlib.sha256(config_bytes).hexdigest(),
                        scenario)
 

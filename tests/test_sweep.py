@@ -93,8 +93,9 @@ def test_killed_sweep_resumes_with_every_run_done_exactly_once(tmp_path):
     assert status["pending"] == len(runs) - len(before) and status["done"] + status["failed"] == len(before)
 
     result = CliRunner().invoke(main, ["sweep", str(path), "--workers", "2", "--no-progress", "--json"])
-    assert result.exit_code == 0, result.output
-    counts = json.loads(result.output.strip().splitlines()[-1])
+    assert result.exit_code == 1, result.output  # two runs failed: a failed check, not success
+    assert "2 of 10 runs failed" in result.stderr
+    counts = json.loads(result.stdout.strip().splitlines()[-1])
     assert counts["ran"] == len(runs) - len(before)  # only what had no result
     assert (counts["done"], counts["failed"]) == (8, 2)
 

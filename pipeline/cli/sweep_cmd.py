@@ -16,6 +16,7 @@ from tqdm import tqdm
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
 from spinsail.pipeline import sweep as sw
+from spinsail.pipeline.cli import CheckFailed
 from spinsail.pipeline.cli import params as P
 
 # Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
@@ -115,6 +116,9 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
     else:
         click.echo(f"sweep {s.name}: {counts['runs']} runs, {counts['ran']} run now; done {counts['done']}, "
                    f"failed {counts['failed']}; summary {out / 'summary.parquet'} ({counts['wall_s']:.1f} s wall)")
+    if counts["failed"]:
+        raise CheckFailed(f"sweep {s.name}: {counts['failed']} of {counts['runs']} runs failed; see "
+                          f"spinsail sweep status {sweep_file}, fix and rerun with --retry-failed")
 
 
 @sweep.command()

@@ -261,9 +261,12 @@ def initial_state(mesh: Mesh, scenario: Scenario, spin_rate_hz: float) -> tuple[
     return y, omega0
 
 
-def with_overrides(scenario: Scenario, **changes) -> Scenario:
-    """A copy of the scenario with some fields changed (None values are ignored), validated again."""
+def with_overrides(scenario: Scenario, _where: str | None = None, **changes) -> Scenario:
+    """A copy of the scenario with some fields changed (None values are ignored), validated again.
+
+    ``_where`` names the overrides' origin in errors [default: the command line's].
+    """
     new = replace(scenario, **{k: v for k, v in changes.items() if v is not None})
     table = {f.name: getattr(new, f.name) for f in fields(Scenario)
              if f.name != "name" and getattr(new, f.name) is not None}
-    return scenario_from_mapping(new.name, table, f"scenario {new.name} (with command-line overrides)")
+    return scenario_from_mapping(new.name, table, _where or f"scenario {new.name} (with command-line overrides)")
