@@ -14,6 +14,7 @@ from spinsail.core.tomlfile import decode_text
 from spinsail.pipeline import events as ev
 from spinsail.pipeline.products import json_safe
 from spinsail.pipeline.cli import params as P
+from spinsail.pipeline import guards
 
 
 @click.group()
@@ -49,6 +50,8 @@ def list_events(catalogue: Path, as_json: bool) -> None:
 def detect(telemetry: Path, out: Path | None, as_json: bool, half_window_s: float, flag_column: str | None) -> None:
     """Find candidate events in canonical TELEMETRY: spin-rate steps, transverse-rate energy onsets, thruster pulses."""
     frame, meta = read_telemetry(telemetry)
+    guards.enough_rows(frame, 2, telemetry, "event detection")
+    guards.output_not_input(out, "--out", [telemetry])
     if flag_column is None:
         flags = [c for c in frame.columns if "thruster" in c]
         flag_column = flags[0] if flags else None

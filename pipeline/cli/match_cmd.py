@@ -9,6 +9,8 @@ import click
 import pandas as pd
 
 from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import decode_text
+from spinsail.pipeline import guards
 from spinsail.pipeline.match import DEFAULT_TOLERANCE
 from spinsail.pipeline.published import EVENTS, TABLE2_IKAROS
 from spinsail.pipeline.tables import fmm_rows, peak_rows, write_table
@@ -31,9 +33,10 @@ def read_peaks_json(path: Path) -> tuple[pd.DataFrame, dict]:
     if not path.is_file():
         raise InputError(f"{path}: no such peaks file; make it with spinsail peaks SPECTRUM --out {path.name}")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
+        doc = json.loads(decode_text(path.read_bytes(), path, "peaks"))
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not JSON ({exc}); give the .json written by spinsail peaks") from None
+    guards.peaks_document(doc, path)
     if doc.get("product") != "peaks":
         raise InputError(f"{path}: not a peaks file (product {doc.get('product')!r}); give spinsail peaks' JSON")
     frame = pd.DataFrame(doc.get("peaks", []))

@@ -13,6 +13,8 @@ from tqdm import tqdm
 
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import decode_text
+from spinsail.pipeline import guards
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.sim.config import load_config
 from spinsail.sim.mpm import checks, peakmatch
@@ -53,6 +55,7 @@ def mpm() -> None:
 def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, sample_rate_hz,
         no_plume, resume, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
+    guards.output_not_input(out, "--out", [config, scenarios_path])
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
     p = prepare(config, sc)
@@ -144,7 +147,7 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
     results.append(checks.check_rigid_nutation(geom, load_scenario("rigid_check", scenarios_path), spin))
     if convergence:
         sc = with_overrides(load_scenario("free_oscillation", scenarios_path), resolution=sweep_resolution)
-        values = tuple(float(v) for v in scales.split(","))
+        values = P.float_list(scales, "--scales")
         results += checks.check_stiffness_convergence(checks.stiffness_sweep(geom, sc, spin, values))
     if run_path is not None:
         fmm = checks.fmm_of_config(craft)
@@ -273,11 +276,12 @@ def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> N
 
 def _peaks(path: Path) -> list[dict]:
     try:
-        data = json.loads(Path(path).read_text())
-    except FileNotFoundError:
+        data = json.loads(decode_text(Path(path).read_bytes(), path, "peaks"))
+    except (FileNotFoundError, IsADirectoryError):
         raise InputError(f"{path}: no such peaks file; run `spinsail peaks ... --out {path}` first") from None
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: not JSON ({exc}); pass a file from `spinsail peaks --out X.json`") from None
+    guards.peaks_document(data, path, full=False)
     peaks = data.get("peaks") if isinstance(data, dict) else None
     if not isinstance(peaks, list) or any(not {"f_norm", "amplitude"} <= set(p) for p in peaks):
         raise InputError(f"{path}: peaks: expected a list of records with f_norm and amplitude")

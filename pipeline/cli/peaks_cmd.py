@@ -17,6 +17,7 @@ from spinsail.pipeline import modal
 from spinsail.pipeline import peaks as pk
 from spinsail.pipeline.products import json_safe, read_spectrum, read_window
 from spinsail.pipeline.cli import params as P
+from spinsail.pipeline import guards
 
 DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
 MODE_COLUMNS = ("mode_f_hz", "mode_f_norm", "mode_zeta")
@@ -78,6 +79,7 @@ def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, r
     f_unc_hz [Hz, 1 sigma]; with --modal also mode_f_hz [Hz], mode_f_norm, mode_zeta [1].
     """
     spectrum, smeta = read_spectrum(spectrum_file)
+    guards.output_not_input(out, "--out", [spectrum_file, modal_window])
     axis = axis or smeta.get("axis") or "wx"
     table = peak_table(spectrum, smeta, axis, f_min_hz=f_min_hz, f_max_hz=f_max_hz, floor_factor=floor_factor,
                        rel_prominence=rel_prominence, min_prominence=min_prominence, max_peaks=max_peaks)

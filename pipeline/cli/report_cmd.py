@@ -19,6 +19,7 @@ from spinsail.pipeline.products import read_spectrum
 from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
 from spinsail.pipeline.cli import params as P
+from spinsail.pipeline import guards
 
 SOURCE_LABEL = {"surrogate": "SURROGATE telemetry (not flight data)", "flight": "flight telemetry",
                 "mpm": "MPM simulation"}
@@ -113,6 +114,7 @@ FIGURE_CAPTIONS = {
 @click.option("--out", type=click.Path(path_type=Path), default=Path("outputs/report.html"), show_default=True)
 def report(tables_dir, figures_dir, config, notes, out) -> None:
     """One self-contained HTML report: tables, figures, configuration, assumptions, provenance."""
+    guards.output_not_input(out, "--out", [config])
     craft = load_config(config)
     mp = mass_properties(craft)
     modes, params = config_modes(config, exact=False)

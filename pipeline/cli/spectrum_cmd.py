@@ -16,6 +16,7 @@ from spinsail.core.errors import InputError
 from spinsail.pipeline import spectrum as sp
 from spinsail.pipeline.products import SPECTRUM_COLUMNS, json_safe, read_window, write_product
 from spinsail.pipeline.cli import params as P
+from spinsail.pipeline import guards
 
 AXES = ("wx", "wy")
 
@@ -50,6 +51,7 @@ def spectrum_columns(method: str) -> dict:
 def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spin_hz, as_json) -> None:
     """Spectrum of wx and wy in WINDOW (a file from spinsail window): frequency in Hz and in units of the spin rate."""
     frame, wmeta = read_window(window_file)
+    guards.finite_columns(frame, AXES, window_file, "cut the window again with spinsail window")
     if spin_hz is not None:
         if not spin_hz > 0:
             raise InputError(f"--spin-hz {spin_hz:g}: give a positive spin rate in Hz")
@@ -96,6 +98,7 @@ def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spi
         "units": {"spin_rate_hz": "Hz", "resolution_hz": "Hz", "bin_hz": "Hz", "duration_s": "s",
                   "segment_s": "s", "noise_spread_s": "s"},
     })
+    guards.output_not_input(out, "--out", [window_file])
     write_product(table, meta, out, spectrum_columns(method))
     if as_json:
         click.echo(json.dumps(meta, indent=2, sort_keys=True))

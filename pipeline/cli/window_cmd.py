@@ -17,6 +17,7 @@ from spinsail.pipeline import events as ev
 from spinsail.pipeline import windows
 from spinsail.pipeline.products import WINDOW_COLUMNS, json_safe, write_product
 from spinsail.pipeline.cli import params as P
+from spinsail.pipeline import guards
 
 DEFAULT_CATALOGUE = Path("data/ikaros/events.toml")
 
@@ -100,6 +101,7 @@ def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max
         "units": {"spin_rate_hz": "Hz", "spin.drift_hz_per_s": "Hz/s", "start_s": "s", "duration_s": "s",
                   "trend": "rad/s per s^k (powers of t - trend_t_mid_s)"},
     })
+    guards.output_not_input(out, "--out", [telemetry, catalogue if event_name else None])
     write_product(table, wmeta, out, WINDOW_COLUMNS)
     if as_json:
         click.echo(json.dumps(wmeta, indent=2, sort_keys=True))

@@ -1,0 +1,113 @@
+"""Checks that the commands run on their inputs before any work: one call each, one-line errors.
+
+Each raises :class:`~spinsail.core.errors.InputError` naming the file (or option) and what to do.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from spinsail.core.errors import InputError
+
+PEAK_NUMBERS = ("f_hz", "f_norm", "amplitude")  # finite in every peak record
+PEAK_OPTIONAL_NUMBERS = ("prominence", "f_unc_hz", "half_width_hz", "mode_f_hz", "mode_f_norm", "mode_zeta")
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    """Whether two paths name one file: the same resolved path, or (both existing) the same inode."""
+    if os.path.realpath(a) == os.path.realpath(b):
+        return True
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def output_not_input(out: str | os.PathLike | None, option: str, inputs: Iterable[str | os.PathLike | None]) -> None:
+    """Refuse an output path that is one of the inputs (the same file by path, symlink or hard link).
+
+    Parameters
+    ----------
+    out : path or None
+        The output the command would write (None: nothing to check).
+    option : str
+        The option that named it, e.g. ``"--out"``.
+    inputs : paths
+        The files the command reads (None entries are skipped).
+    """
+    if out is None:
+        return
+    for path in inputs:
+        if path is not None and _same_file(Path(out), Path(path)):
+            raise InputError(f"{option} {out}: is the input {path}; writing it would destroy the input, "
+                             f"give another output path")
+
+
+def enough_rows(frame: pd.DataFrame, minimum: int, path: str | os.PathLike, what: str) -> None:
+    """Refuse a table with fewer than ``minimum`` rows; ``what`` says what needs them."""
+    if len(frame) < minimum:
+        raise InputError(f"{path}: {len(frame)} row(s); {what} needs at least {minimum}; give a longer record")
+
+
+def finite_columns(frame: pd.DataFrame, columns: Sequence[str], path: str | os.PathLike, hint: str) -> None:
+    """Refuse NaN or infinite values in ``columns`` (naming the first bad row)."""
+    for c in columns:
+        if c not in frame.columns:
+            continue
+        values = frame[c].to_numpy(dtype=np.float64)
+        bad = ~np.isfinite(values)
+        if bad.any():
+            row = int(np.argmax(bad))
+            raise InputError(f"{path}: column {c!r} has {int(bad.sum())} non-finite value(s), first at row {row} "
+                             f"({values[row]!r}); {hint}")
+
+
+def _is_number(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, (int, float))
+
+
+def peaks_document(doc: Any, path: str | os.PathLike, full: bool = True) -> None:
+    """Refuse anything that is not a peaks JSON as ``spinsail peaks --out X.json`` writes it.
+
+    The document must be an object with ``product = "peaks"``, a positive ``spin_rate_hz`` [Hz]
+    and ``peaks``: a list of records whose ``rank`` is an integer >= 1 and whose ``f_hz`` [Hz],
+    ``f_norm`` [1] and ``amplitude`` are finite numbers (the optional numeric fields are numbers
+    or null). With ``full`` False only ``peaks`` with finite ``f_norm`` and ``amplitude`` is required.
+    """
+    hint = "give the .json written by spinsail peaks --out"
+    if not isinstance(doc, Mapping):
+        raise InputError(f"{path}: a peaks file is a JSON object, not {type(doc).__name__}; {hint}")
+    if full and doc.get("product") != "peaks":
+        raise InputError(f"{path}: not a peaks file (product {doc.get('product')!r}); {hint}")
+    spin = doc.get("spin_rate_hz")
+    if full and not (_is_number(spin) and math.isfinite(spin) and spin > 0):
+        raise InputError(f"{path}: spin_rate_hz {spin!r}: expected a positive number of Hz; rerun spinsail peaks "
+                         "on a spectrum with a spin estimate")
+    if "peaks" not in doc:
+        raise InputError(f"{path}: no 'peaks' key; {hint}")
+    peaks = doc["peaks"]
+    if not isinstance(peaks, list):
+        raise InputError(f"{path}: peaks: expected a list of records; got {type(peaks).__name__}; {hint}")
+    for i, rec in enumerate(peaks):
+        if not isinstance(rec, Mapping):
+            raise InputError(f"{path}: peaks[{i}]: expected a record; got {rec!r}")
+        rank = rec.get("rank", 1 if not full else None)
+        if isinstance(rank, bool) or not isinstance(rank, int) or rank < 1:
+            raise InputError(f"{path}: peaks[{i}].rank: expected an integer >= 1; got {rank!r}")
+        for key in PEAK_NUMBERS if full else ("f_norm", "amplitude"):
+            v = rec.get(key)
+            if not (_is_number(v) and math.isfinite(v)):
+                raise InputError(f"{path}: peaks[{i}].{key}: expected a finite number; got {v!r}")
+        if rec.get("f_hz", 0.0) < 0 or rec["f_norm"] < 0:
+            raise InputError(f"{path}: peaks[{i}]: negative frequency; {hint}")
+        for key in PEAK_OPTIONAL_NUMBERS:
+            v = rec.get(key)
+            if v is not None and not (_is_number(v) and math.isfinite(v)):
+                raise InputError(f"{path}: peaks[{i}].{key}: expected a finite number or null; got {v!r}")
