@@ -311,6 +311,8 @@ def test_interrupted_run_resumes_to_the_same_telemetry(tmp_path):
     with pytest.raises(RunInterrupted):
         run_to_files(p, out, on_sample=stop)
     assert sidecar_paths(out)["checkpoint"].is_file() and not out.exists()
+    # no partial sidecars under their final names: the checkpoint holds what was recorded
+    assert not sidecar_paths(out)["diag"].exists() and not sidecar_paths(out)["snapshots"].exists()
     run_to_files(p, out, resume=True)
     a, meta = read_telemetry(whole)
     b, _ = read_telemetry(out)
@@ -347,8 +349,9 @@ def test_non_finite_state_stops_with_clear_message_and_keeps_diagnostics(tmp_pat
     p.dt_s *= 30.0  # far beyond the stability limit
     with pytest.raises(RunDiverged, match="non-finite"):
         run_to_files(p, tmp_path / "bad.parquet")
-    assert sidecar_paths(tmp_path / "bad.parquet")["diag"].is_file()
-    assert not (tmp_path / "bad.parquet").exists()
+    paths = sidecar_paths(tmp_path / "bad.parquet")
+    assert paths["diverged_diag"].is_file()  # the diagnostics up to the blow-up, under their own name
+    assert not (tmp_path / "bad.parquet").exists() and not paths["diag"].exists() and not paths["snapshots"].exists()
 
 
 def test_cli_mpm_run_writes_canonical_telemetry_and_prints_the_step(tmp_path):

@@ -50,15 +50,16 @@ def mpm() -> None:
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
+@click.option("--force", is_flag=True, help="Run even beyond the memory and wall-time limits (docs/errors.md).")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, sample_rate_hz,
-        no_plume, resume, no_progress, as_json) -> None:
+        no_plume, resume, force, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
     guards.output_not_input(out, "--out", [config, scenarios_path])
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
-    p = prepare(config, sc)
+    p = prepare(config, sc, force=force)
     firing = load_firing(scenario_name, scenarios_path)
     hold = hold_interval(p.dt_s, p.steps_per_sample)
     plume = firing.plume and not no_plume

@@ -8,6 +8,16 @@ Files written next to ``RUN.parquet`` (the canonical telemetry, ``source = "mpm"
   masses and corner nodes, enough to draw the sail;
 - ``RUN.checkpoint.npz``: written on Ctrl-C (and removed when a run completes);
   ``--resume`` continues from it.
+
+The telemetry, diagnostics and snapshots are one unit: all three are written to
+temporary files and renamed only when all are complete, so a failed or interrupted
+run leaves the previous set as it was. A run whose state went non-finite writes its
+diagnostics to ``RUN.diverged.diag.parquet`` only.
+
+Before the mesh is built, :func:`estimate_resources` estimates the run's memory from
+the particle count, samples and snapshots, and after the model is built its wall
+time from the particle-steps; :func:`prepare` refuses a run beyond
+:data:`MEMORY_LIMIT_BYTES` or :data:`WALL_LIMIT_S` unless ``force`` (docs/errors.md).
 """
 
 from __future__ import annotations
@@ -15,6 +25,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import zipfile
 from collections.abc import Callable
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -24,7 +35,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from spinsail.core.atomic import atomic_path
+from spinsail.core.atomic import atomic_group, atomic_path
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.core.errors import InputError
 from spinsail.sim.config import Spacecraft, load_config
@@ -35,6 +46,86 @@ from spinsail.sim.mpm.run import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_
 from spinsail.sim.mpm.scenario import Scenario, build_model, geometry_from_spacecraft, initial_state
 
 CHECKPOINT_VERSION = 1
+
+# Resource limits of one run (docs/errors.md). The machine has 24 GiB shared by several users,
+# so one run may take a third of it; a run longer than half a day is a mistake more often than not.
+MEMORY_LIMIT_BYTES = 8 * 2**30
+WALL_LIMIT_S = 12 * 3600.0
+# Cost model, from `make bench-mpm` on the 2-core machine (README): the numba kernel does about
+# 1.1e7 particle-steps/s on one thread; each telemetry sample costs about 1 ms of Python around it.
+PARTICLE_STEPS_PER_S = 1.0e7
+SAMPLE_OVERHEAD_S = 1.2e-3
+# Memory model [bytes]: interpreter and libraries; mesh, model and kernel state per particle
+# (about 340 measured, doubled for the kernel's work arrays and copies); one recorded sample
+# (time, three rates, list slots); one diagnostics row (a dict of 16 floats); snapshots are
+# float32 positions, held twice while they are written.
+BASE_BYTES = 400 * 2**20
+BYTES_PER_PARTICLE = 1024
+BYTES_PER_SAMPLE = 320
+BYTES_PER_DIAG_ROW = 2048
+BYTES_PER_SNAPSHOT_PARTICLE = 2 * 3 * 4
+
+
+@dataclass(frozen=True)
+class Resources:
+    """Estimated cost of a run: memory [bytes] and wall time [s] (None before the step is known)."""
+
+    particles: int
+    samples: int
+    snapshots: int
+    memory_bytes: float
+    wall_s: float | None = None
+    steps: int | None = None
+
+    def describe(self) -> str:
+        wall = "" if self.wall_s is None else f", about {_duration(self.wall_s)} wall on one thread ({self.steps:.3g} steps)"
+        return (f"estimate: about {self.memory_bytes / 2**20:.0f} MiB of memory{wall}; limits "
+                f"{MEMORY_LIMIT_BYTES / 2**30:g} GiB, {_duration(WALL_LIMIT_S)} (--force to go beyond)")
+
+
+def _duration(seconds: float) -> str:
+    if seconds < 120:
+        return f"{seconds:.0f} s"
+    if seconds < 7200:
+        return f"{seconds / 60:.0f} min"
+    return f"{seconds / 3600:.1f} h"
+
+
+def particle_count(resolution: int, split_quadrants: bool) -> int:
+    """Sail particles of a mesh of ``resolution`` (see :func:`sim.mpm.mesh.build_mesh`)."""
+    return (resolution + 1) * 4 * resolution + (4 * (resolution + 1) if split_quadrants else 0)
+
+
+def estimate_resources(scenario: Scenario, dt_s: float | None = None, steps_per_sample: int | None = None
+                       ) -> Resources:
+    """Memory (and, given the step, wall time) of running ``scenario``; cheap: builds nothing."""
+    s = scenario
+    n = particle_count(s.resolution, s.split_quadrants)
+    samples = int(round(s.duration_s * s.sample_rate_hz))
+    snaps = 1 + int(s.duration_s // max(s.snapshot_interval_s, 1.0 / s.sample_rate_hz))
+    diags = 1 + int(s.duration_s // max(s.diagnostics_interval_s, 1.0 / s.sample_rate_hz))
+    memory = (BASE_BYTES + n * BYTES_PER_PARTICLE + samples * BYTES_PER_SAMPLE + diags * BYTES_PER_DIAG_ROW
+              + snaps * n * BYTES_PER_SNAPSHOT_PARTICLE)
+    if steps_per_sample is None:
+        return Resources(n, samples, snaps, float(memory))
+    steps = samples * steps_per_sample
+    wall = steps * n / PARTICLE_STEPS_PER_S + samples * SAMPLE_OVERHEAD_S
+    return Resources(n, samples, snaps, float(memory), float(wall), int(steps))
+
+
+def check_resources(res: Resources, scenario: Scenario, force: bool) -> None:
+    """InputError if ``res`` is beyond the limits and not ``force``."""
+    if force:
+        return
+    what = (f"scenario {scenario.name!r}: {res.particles} particles, {res.samples} samples"
+            + ("" if res.steps is None else f", {res.steps:.3g} steps"))
+    fix = "lower the resolution, span or sample rate, or pass --force (docs/errors.md, limits)"
+    if res.memory_bytes > MEMORY_LIMIT_BYTES:
+        raise InputError(f"{what}: needs about {res.memory_bytes / 2**30:.3g} GiB of memory, beyond the limit of "
+                         f"{MEMORY_LIMIT_BYTES / 2**30:g} GiB; {fix}")
+    if res.wall_s is not None and res.wall_s > WALL_LIMIT_S:
+        raise InputError(f"{what}: would take about {_duration(res.wall_s)} of wall time, beyond the limit of "
+                         f"{_duration(WALL_LIMIT_S)}; {fix}")
 
 
 @dataclass
@@ -55,11 +146,17 @@ class Prepared:
     steps_per_sample: int
     n_samples: int
     config_sha256: str
+    resources: Resources | None = None
 
 
-def prepare(config_path: str | Path, scenario: Scenario) -> Prepared:
-    """Mesh, model, initial state and step of ``scenario`` for the craft in ``config_path``."""
+def prepare(config_path: str | Path, scenario: Scenario, *, force: bool = False) -> Prepared:
+    """Mesh, model, initial state and step of ``scenario`` for the craft in ``config_path``.
+
+    Refuses (InputError) a run whose estimated memory or wall time is beyond the limits
+    unless ``force``: the memory before the mesh is built, the time once the step is known.
+    """
     craft = load_config(config_path)
+    check_resources(estimate_resources(scenario), scenario, force)
     mesh = build_mesh(geometry_from_spacecraft(craft), scenario.resolution,
                       split_quadrants=scenario.split_quadrants)
     model = build_model(mesh, scenario)
@@ -71,8 +168,10 @@ def prepare(config_path: str | Path, scenario: Scenario) -> Prepared:
     nsps, dt = steps_per_sample(dt_stable, sample)
     n_samples = int(round(scenario.duration_s * scenario.sample_rate_hz))
     sha = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()
+    resources = estimate_resources(scenario, dt, nsps)
+    check_resources(resources, scenario, force)
     return Prepared(craft, scenario, mesh, model, y0, spin0, spin_hz, w_pair, w_bound, dt_stable, dt, nsps,
-                    n_samples, sha)
+                    n_samples, sha, resources)
 
 
 def describe(p: Prepared) -> list[str]:
@@ -93,13 +192,14 @@ def describe(p: Prepared) -> list[str]:
         f"span {s.duration_s:g} s",
         f"kernel: {'two threads' if kernel.default_parallel(p.model) else 'one thread'} "
         f"({kernel.N_PARTS}-part particle split; the same result either way)",
+        *([p.resources.describe()] if p.resources is not None else []),
     ]
 
 
 def sidecar_paths(out: Path) -> dict[str, Path]:
     stem = out.with_suffix("")
     return {"diag": Path(f"{stem}.diag.parquet"), "snapshots": Path(f"{stem}.snapshots.npz"),
-            "checkpoint": Path(f"{stem}.checkpoint.npz")}
+            "checkpoint": Path(f"{stem}.checkpoint.npz"), "diverged_diag": Path(f"{stem}.diverged.diag.parquet")}
 
 
 @dataclass
@@ -133,38 +233,55 @@ def write_checkpoint(path: Path, p: Prepared, t: float, y: np.ndarray, rec: Reco
 def read_checkpoint(path: Path, p: Prepared, forcing: str = "none") -> tuple[float, np.ndarray, Records]:
     if not path.is_file():
         raise InputError(f"{path}: no checkpoint to resume from; run without --resume")
-    with np.load(path) as z:
-        meta = json.loads(str(z["meta"]))
-        if meta.get("version") != CHECKPOINT_VERSION:
-            raise InputError(f"{path}: checkpoint version {meta.get('version')!r}; run without --resume")
-        if meta["scenario"] != json.loads(json.dumps(asdict(p.scenario))) or meta["config_sha256"] != p.config_sha256:
-            raise InputError(f"{path}: checkpoint is of another config or scenario; run without --resume")
-        if meta.get("forcing", "none") != forcing:
-            raise InputError(f"{path}: checkpoint was run with forcing {meta.get('forcing', 'none')!r}, this run "
-                             f"has {forcing!r} (e.g. --no-plume differs); resume with the same options or run "
-                             "without --resume")
-        rec = Records(list(z["t"]), [row for row in z["w"]], json.loads(str(z["diag"])), list(z["snap_t"]),
-                      [x for x in z["snap_x"]])
-        return float(meta["t"]), np.array(z["y"]), rec
+    corrupt = f"{path}: not a readable checkpoint (truncated or corrupt); delete it and run without --resume"
+    try:
+        with np.load(path) as z:
+            meta = json.loads(str(z["meta"]))
+            if not isinstance(meta, dict):
+                raise InputError(corrupt)
+            if meta.get("version") != CHECKPOINT_VERSION:
+                raise InputError(f"{path}: checkpoint version {meta.get('version')!r}; run without --resume")
+            if meta.get("scenario") != json.loads(json.dumps(asdict(p.scenario))) \
+                    or meta.get("config_sha256") != p.config_sha256:
+                raise InputError(f"{path}: checkpoint is of another config or scenario; run without --resume")
+            if meta.get("forcing", "none") != forcing:
+                raise InputError(f"{path}: checkpoint was run with forcing {meta.get('forcing', 'none')!r}, this run "
+                                 f"has {forcing!r} (e.g. --no-plume differs); resume with the same options or run "
+                                 "without --resume")
+            y = np.array(z["y"], dtype=np.float64)
+            t_rec, w_rec = np.asarray(z["t"], dtype=np.float64), np.asarray(z["w"], dtype=np.float64)
+            snap_t, snap_x = np.asarray(z["snap_t"], dtype=np.float64), np.asarray(z["snap_x"])
+            diag = json.loads(str(z["diag"]))
+            t = float(meta["t"])
+    except InputError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(f"{corrupt} ({type(exc).__name__})") from None
+    n = p.model.n_particles
+    if (y.shape != p.y0.shape or not np.all(np.isfinite(y)) or not math.isfinite(t) or t < 0
+            or w_rec.shape != (t_rec.size, 3) or not isinstance(diag, list)
+            or snap_x.ndim != 3 or snap_x.shape[1:] != (n, 3) or snap_x.shape[0] != snap_t.size
+            or (t_rec.size and not math.isclose(float(t_rec[-1]), t, rel_tol=1e-9, abs_tol=1e-9))):
+        raise InputError(corrupt)
+    rec = Records(list(t_rec), [row for row in w_rec], diag, list(snap_t), [x for x in snap_x])
+    return t, y, rec
 
 
-def _write_outputs(out: Path, p: Prepared, rec: Records, status: str, forcing: str) -> None:
-    paths = sidecar_paths(out)
-    diag = pd.DataFrame(rec.diag)
-    table = pa.Table.from_pandas(diag, preserve_index=False)
+def _diag_table(p: Prepared, rec: Records, status: str, forcing: str) -> pa.Table:
+    table = pa.Table.from_pandas(pd.DataFrame(rec.diag), preserve_index=False)
     meta = {"source": "mpm", "scenario": p.scenario.name, "status": status, "units": DIAGNOSTICS_UNITS,
             "config_sha256": p.config_sha256, "dt_s": p.dt_s, "forcing": forcing}
-    table = table.replace_schema_metadata({b"spinsail": json.dumps(meta).encode()})
-    with atomic_path(paths["diag"]) as tmp:
-        pq.write_table(table, tmp)
-    with atomic_path(paths["snapshots"]) as tmp:
-        with open(tmp, "wb") as fh:
-            np.savez_compressed(fh, t=np.asarray(rec.snap_t), x=np.asarray(rec.snap_x),
-                                triangles=p.mesh.triangles, mass=p.mesh.mass, corner_nodes=p.mesh.corner_nodes,
-                                quadrant=p.mesh.quadrant)
+    return table.replace_schema_metadata({b"spinsail": json.dumps(meta).encode()})
 
 
-def _write_telemetry(out: Path, p: Prepared, rec: Records, forcing: str) -> None:
+def _write_snapshots(dest: Path, p: Prepared, rec: Records) -> None:
+    with open(dest, "wb") as fh:
+        np.savez_compressed(fh, t=np.asarray(rec.snap_t), x=np.asarray(rec.snap_x),
+                            triangles=p.mesh.triangles, mass=p.mesh.mass, corner_nodes=p.mesh.corner_nodes,
+                            quadrant=p.mesh.quadrant)
+
+
+def _telemetry(p: Prepared, rec: Records, forcing: str) -> tuple[pd.DataFrame, dict]:
     w = np.asarray(rec.w).reshape(-1, 3)
     frame = pd.DataFrame({"t": np.asarray(rec.t, dtype=np.float64), "wx": w[:, 0], "wy": w[:, 1], "wz": w[:, 2]})
     s = p.scenario
@@ -172,7 +289,17 @@ def _write_telemetry(out: Path, p: Prepared, rec: Records, forcing: str) -> None
              f"RK-Gill step {p.dt_s:.6g} s; t = 0 at release; body-frame rates, each the mean over its "
              f"sample interval (t - T, t]; forcing: {forcing}")
     meta = make_metadata(frame, source="mpm", spacecraft=p.craft.name, epoch_utc=None, notes=notes)
-    write_telemetry(frame, meta, out)
+    return frame, meta
+
+
+def _write_run(out: Path, p: Prepared, rec: Records, forcing: str) -> None:
+    """Telemetry, diagnostics and snapshots of a complete run, as one unit (all or none renamed)."""
+    paths = sidecar_paths(out)
+    frame, meta = _telemetry(p, rec, forcing)
+    with atomic_group([paths["diag"], paths["snapshots"], out]) as (diag_tmp, snap_tmp, out_tmp):
+        pq.write_table(_diag_table(p, rec, "complete", forcing), diag_tmp)
+        _write_snapshots(snap_tmp, p, rec)
+        write_telemetry(frame, meta, out_tmp)
 
 
 class RunInterrupted(Exception):
@@ -234,12 +361,11 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
                 raise KeyboardInterrupt
     except KeyboardInterrupt:
         write_checkpoint(paths["checkpoint"], p, t, y, rec, forcing)
-        _write_outputs(out, p, rec, "interrupted", forcing)
         raise RunInterrupted(t, paths["checkpoint"]) from None
     except NonFiniteState as exc:
-        _write_outputs(out, p, rec, "non-finite", forcing)
-        raise RunDiverged(exc.t, paths["diag"]) from None
-    _write_outputs(out, p, rec, "complete", forcing)
-    _write_telemetry(out, p, rec, forcing)
+        with atomic_path(paths["diverged_diag"]) as tmp:
+            pq.write_table(_diag_table(p, rec, "non-finite", forcing), tmp)
+        raise RunDiverged(exc.t, paths["diverged_diag"]) from None
+    _write_run(out, p, rec, forcing)
     paths["checkpoint"].unlink(missing_ok=True)
     return out

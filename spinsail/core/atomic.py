@@ -43,3 +43,33 @@ def write_text(dest: str | os.PathLike, text: str) -> None:
     """Atomically write a text file (UTF-8)."""
     with atomic_path(dest) as tmp:
         tmp.write_text(text, encoding="utf-8")
+
+
+@contextlib.contextmanager
+def atomic_group(dests: list[str | os.PathLike]) -> Iterator[list[Path]]:
+    """Yield one temporary path per destination; rename them all only when the block succeeded.
+
+    The files of one product (a run and its sidecars) are then never seen half old, half
+    new after a failure or Ctrl-C in the block: on any error every temporary is removed
+    and every destination is left as it was. The renames happen in the order given, so a
+    reader that checks the last one (the main file) sees the others already complete.
+    """
+    paths = [Path(d) for d in dests]
+    tmps: list[Path] = []
+    try:
+        for dest in paths:
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
+            os.close(fd)
+            tmps.append(Path(tmp))
+        yield list(tmps)
+        mode = 0o666 & ~_umask()
+        for tmp in tmps:
+            os.chmod(tmp, mode)
+        for tmp, dest in zip(tmps, paths):
+            os.replace(tmp, dest)
+    except BaseException:
+        for tmp in tmps:
+            with contextlib.suppress(FileNotFoundError):
+                tmp.unlink()
+        raise
