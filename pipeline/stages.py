@@ -32,7 +32,7 @@ from spinsail.core.errors import InputError
 from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline import modal, windows
+from spinsail.pipeline import guards, modal, windows
 from spinsail.pipeline import peaks as pk
 from spinsail.pipeline import spectrum as sp
 from spinsail.pipeline.events import Event
@@ -120,6 +120,7 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
     start_s, duration_s : window span [s since the telemetry epoch], when there is no event.
     catalogue : where the event came from, recorded in the metadata.
     """
+    guards.output_not_input(out, "--out", [telemetry, catalogue if catalogue and Path(catalogue).is_file() else None])
     frame, meta = read_telemetry(telemetry)
     event_meta, axis = None, "wx"
     if event is not None:
@@ -163,6 +164,7 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
                      *, window_file: str | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Spectrum of wx and wy of a window (frame, metadata): (spectrum frame, its metadata)."""
     where = f"window {window_file}" if window_file else "window"
+    guards.finite_columns(frame, SPECTRUM_AXES, window_file or "window", "cut the window again with spinsail window")
     if params.spin_hz is not None:
         if not (math.isfinite(params.spin_hz) and params.spin_hz > 0):
             raise InputError(f"--spin-hz {params.spin_hz:g}: give a positive spin rate in Hz")
@@ -212,6 +214,7 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
 def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
                   params: SpectrumParams = SpectrumParams()) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Spectrum of a window file, written to ``out`` (Parquet): (spectrum frame, metadata)."""
+    guards.output_not_input(out, "--out", [window_file])
     frame, wmeta = read_window(window_file)
     table, meta = spectrum_product(frame, wmeta, params, window_file=str(window_file))
     write_parquet(table, meta, out, spectrum_columns(params.method))
@@ -319,6 +322,7 @@ def pick_peaks(spectrum_file: str | os.PathLike, out: str | os.PathLike | None =
                params: PeakParams = PeakParams(), *, modal_window: str | os.PathLike | None = None
                ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Peaks of a spectrum file (with modes when ``modal_window`` is given), written to ``out`` if given."""
+    guards.output_not_input(out, "--out", [spectrum_file, modal_window])
     spectrum, smeta = read_spectrum(spectrum_file)
     window = read_window(modal_window) if modal_window is not None else None
     table, doc = peaks_product(spectrum, smeta, params, window=window, spectrum_file=str(spectrum_file),
@@ -354,27 +358,12 @@ def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: not JSON ({exc}); give the .json written by spinsail peaks") from None
-    if not isinstance(doc, dict) or doc.get("product") != "peaks":
-        found = doc.get("product") if isinstance(doc, dict) else type(doc).__name__
-        raise InputError(f"{path}: not a peaks file (product {found!r}); give spinsail peaks' JSON")
-    if not isinstance(doc.get("peaks"), list):
-        raise InputError(f"{path}: no 'peaks' list; rerun spinsail peaks")
-    spin = doc.get("spin_rate_hz")
-    if not isinstance(spin, (int, float)) or isinstance(spin, bool) or not (math.isfinite(spin) and spin > 0):
-        raise InputError(f"{path}: spin_rate_hz {spin!r} is not a positive number of Hz; rerun spinsail peaks "
-                         "on a spectrum with a spin estimate")
-    for i, rec in enumerate(doc["peaks"]):
-        if not isinstance(rec, dict):
-            raise InputError(f"{path}: peaks[{i}] is not an object; rerun spinsail peaks")
-        for c in PEAK_COLUMNS:
-            v = rec.get(c)
-            if c not in rec:
-                raise InputError(f"{path}: peaks[{i}] lacks field {c!r}; rerun spinsail peaks")
-            if v is not None and (isinstance(v, bool) or not isinstance(v, (int, float))):
-                raise InputError(f"{path}: peaks[{i}].{c} = {v!r} is not a number; rerun spinsail peaks")
+    except IsADirectoryError:
+        raise InputError(f"{path}: is a folder; {hint}") from None
+    guards.peaks_document(doc, path)
     frame = pd.DataFrame(doc["peaks"]) if doc["peaks"] else pd.DataFrame(
         {c: pd.Series(dtype=float) for c in PEAK_COLUMNS})
     for c in PEAK_COLUMNS:
         if c != "rank":
-            frame[c] = frame[c].astype(float)
+            frame[c] = frame[c].astype(float) if c in frame.columns else float("nan")
     return frame, doc

@@ -125,9 +125,9 @@ def test_index_time_from_the_mapping_with_start_and_epoch_counts_every_data_row(
 
 @pytest.mark.parametrize("options, needle", [
     ([], "needs a positive, finite sample period"),
-    (["--sample-period-s", "nan"], "needs a positive, finite sample period"),
-    (["--sample-period-s", "-1"], "needs a positive, finite sample period"),
-    (["--sample-period-s", "1", "--start-s", "inf"], "start_s must be a finite number"),
+    (["--sample-period-s", "nan"], "'--sample-period-s': 'nan' is not a finite number"),
+    (["--sample-period-s", "-1"], "'--sample-period-s'"),
+    (["--sample-period-s", "1", "--start-s", "inf"], "'--start-s': 'inf' is not a finite number"),
 ])
 def test_index_time_without_a_good_period_exits_2(tmp_path, options, needle):
     raw = write(tmp_path / "g.csv", "a,b,c\n1,2,3\n")

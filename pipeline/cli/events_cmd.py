@@ -7,11 +7,13 @@ from pathlib import Path
 
 import click
 
+from spinsail.pipeline.cli import params as P
 from spinsail.core.atomic import write_text
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
 from spinsail.core.products import json_safe
+from spinsail.pipeline import guards
 
 
 @click.group()
@@ -38,13 +40,15 @@ def list_events(catalogue: Path, as_json: bool) -> None:
 @click.argument("telemetry", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), help="Write the detected events as a catalogue (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print the candidates as JSON.")
-@click.option("--half-window", "half_window_s", type=float, default=ev.DEFAULT_HALF_WINDOW_S, show_default=True,
+@click.option("--half-window", "half_window_s", type=P.POSITIVE, default=ev.DEFAULT_HALF_WINDOW_S, show_default=True,
               help="Averaging span [s] before and after each instant for steps and energy rises.")
 @click.option("--flag-column",
               help="Thruster flag channel (bit k-1 = thruster k) [default: an extra column named *thruster*].")
 def detect(telemetry: Path, out: Path | None, as_json: bool, half_window_s: float, flag_column: str | None) -> None:
     """Find candidate events in canonical TELEMETRY: spin-rate steps, transverse-rate energy onsets, thruster pulses."""
     frame, meta = read_telemetry(telemetry)
+    guards.enough_rows(frame, 2, telemetry, "event detection")
+    guards.output_not_input(out, "--out", [telemetry])
     if flag_column is None:
         flags = [c for c in frame.columns if "thruster" in c]
         flag_column = flags[0] if flags else None

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from spinsail.pipeline.cli import params as P
 from spinsail.core.errors import InputError
 from spinsail.pipeline import match as mt
 from spinsail.pipeline import stages, tables
@@ -26,9 +27,9 @@ from spinsail.sim.config import load_config
 @click.option("--config", type=click.Path(path_type=Path),
               help="Spacecraft config whose FMM modes the peaks are matched against [default: the campaign's].")
 @click.option("--exact", is_flag=True, help="Use the exact hinged-line FMM (flap inertia I3) instead of the paper's.")
-@click.option("--n-peaks", type=click.IntRange(min=1), help="Highest peaks per source in the table [default 3].")
+@click.option("--n-peaks", type=P.count(1), help="Highest peaks per source in the table [default 3].")
 @click.option("--strategy", type=click.Choice(mt.STRATEGIES), help="Which labelled peak stands for a mode.")
-@click.option("--tolerance", type=click.FloatRange(0, 0.5, min_open=True),
+@click.option("--tolerance", type=P.FiniteFloat(0.0, 0.5, min_open=True),
               help=f"Largest relative distance |f - B| / B at which a peak is matched to mode B "
                    f"[default {mt.DEFAULT_TOLERANCE:g}].")
 @click.option("--out-dir", type=click.Path(path_type=Path), default=Path("outputs/tables"), show_default=True)

@@ -11,11 +11,12 @@ from pathlib import Path
 import click
 from tqdm import tqdm
 
+from spinsail.pipeline.cli import params as P
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.sim.config import load_config
-from spinsail.pipeline import mpm_analysis, stages
+from spinsail.pipeline import guards, mpm_analysis, stages
 from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
@@ -39,21 +40,23 @@ def mpm() -> None:
 @click.option("--out", type=click.Path(path_type=Path), required=True,
               help="Canonical telemetry Parquet to write (t [s], wx, wy, wz [rad/s], body frame); "
                    "sidecars RUN.diag.parquet and RUN.snapshots.npz go beside it.")
-@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
-@click.option("--duration-s", type=float, help="Override: simulated span [s].")
-@click.option("--stiffness-scale", type=float, help="Override: factor on membrane E h and tether EA [1].")
-@click.option("--sample-rate-hz", type=float, help="Override: telemetry sample rate [Hz].")
+@click.option("--resolution", type=P.RESOLUTION, help="Override: radial lines per quarter panel (even).")
+@click.option("--duration-s", type=P.POSITIVE, help="Override: simulated span [s].")
+@click.option("--stiffness-scale", type=P.POSITIVE, help="Override: factor on membrane E h and tether EA [1].")
+@click.option("--sample-rate-hz", type=P.POSITIVE, help="Override: telemetry sample rate [Hz].")
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
+@click.option("--force", is_flag=True, help="Run even beyond the memory and wall-time limits (docs/errors.md).")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, sample_rate_hz,
-        no_plume, resume, no_progress, as_json) -> None:
+        no_plume, resume, force, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
-    forced = prepare_forced(config, sc, scenarios_path, plume=not no_plume)
+    guards.output_not_input(out, "--out", [config, scenarios_path])
+    forced = prepare_forced(config, sc, scenarios_path, plume=not no_plume, force=force)
     p = forced.prepared
     if not as_json:
         for line in forced.header:
@@ -116,13 +119,13 @@ def _print(results: list[checks.CheckResult], as_json: bool) -> None:
               help="Also run the stiffness convergence sweep of free_oscillation (minutes).")
 @click.option("--scales", default="0.01,0.03,0.1", show_default=True,
               help="Stiffness scales [1] of the convergence sweep, comma separated.")
-@click.option("--sweep-resolution", type=int, default=8, show_default=True,
+@click.option("--sweep-resolution", type=P.RESOLUTION, default=8, show_default=True,
               help="Mesh resolution of the convergence sweep (radial lines per quarter).")
 @click.option("--run", "run_path", type=click.Path(path_type=Path),
               help="A deployment run's telemetry: check its B0 against the FMM's.")
 @click.option("--refined", "refined_path", type=click.Path(path_type=Path),
               help="The same deployment on a finer mesh: check B0 moves < 1 %.")
-@click.option("--settle-s", type=float, default=500.0, show_default=True,
+@click.option("--settle-s", type=P.NONNEGATIVE, default=500.0, show_default=True,
               help="Deployment spectra start this long after release [s].")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def check(config, scenarios_path, convergence, scales, sweep_resolution, run_path, refined_path, settle_s,
@@ -166,7 +169,7 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
               help="Scenario whose sail mesh (resolution, quarter panels) is used, flat and undeformed.")
 @click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
               show_default=True, help="Scenario TOML file.")
-@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
+@click.option("--resolution", type=P.RESOLUTION, help="Override: radial lines per quarter panel (even).")
 @click.option("--no-plume", is_flag=True, help="Reaction only (plume rows zero).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the summary as JSON: one record per source, force [N] and torque [N m].")
@@ -227,7 +230,7 @@ def _any_params() -> PlumeParams:
               help="Spacecraft TOML whose FMM modes (paper form) are the targets.")
 @click.option("--modes", "mode_names", default="B1,B2", show_default=True,
               help="FMM modes to look for, comma separated (B0, B1, B2).")
-@click.option("--tol", type=float, default=0.03, show_default=True,
+@click.option("--tol", type=P.OPEN_FRACTION, default=0.03, show_default=True,
               help="Largest relative error of a peak against its mode [1]; exit 1 beyond it.")
 @click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
 def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> None:

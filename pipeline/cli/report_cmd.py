@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from spinsail.pipeline.cli import params as P
 from spinsail.pipeline import figures as fig
 from spinsail.pipeline import report as rep
 from spinsail.pipeline.validate import collect_products
@@ -27,8 +28,8 @@ def figures() -> None:
               help="Spectrum files of the same event (from spinsail spectrum); repeat per source.")
 @click.option("--config", type=click.Path(path_type=Path), required=True,
               help="Spacecraft config whose FMM modes are marked on the spectra.")
-@click.option("--event-time-s", type=float, help="Event time [s since the telemetry epoch], drawn as a line.")
-@click.option("--f-max-hz", type=click.FloatRange(min=0, min_open=True), default=0.5, show_default=True,
+@click.option("--event-time-s", type=P.ANY, help="Event time [s since the telemetry epoch], drawn as a line.")
+@click.option("--f-max-hz", type=P.POSITIVE, default=0.5, show_default=True,
               help="Upper end of the spectra [Hz].")
 @click.option("--out-dir", type=click.Path(path_type=Path), default=Path("outputs/figures"), show_default=True)
 def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir) -> None:

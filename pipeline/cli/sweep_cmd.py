@@ -14,6 +14,8 @@ import click
 from spinsail.core.errors import InputError
 from spinsail.pipeline import figures
 from spinsail.pipeline import sweep as sw
+from spinsail.pipeline.cli import CheckFailed
+from spinsail.pipeline.cli import params as P
 
 class _SweepGroup(click.Group):
     """A group whose first argument, if it is not a subcommand, is a sweep file for `run`."""
@@ -38,7 +40,7 @@ def _load(sweep_file: Path, out: Path | None) -> tuple[sw.Sweep, Path]:
 @click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
 @click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) "
                                   "[default: a LocalCluster on this machine].")
-@click.option("--workers", type=int, help="LocalCluster worker processes (1 thread each) [default: one per core].")
+@click.option("--workers", type=P.count(1, 256), help="LocalCluster worker processes (1 thread each) [default: one per core].")
 @click.option("--out", type=click.Path(path_type=Path), help="Output folder [default: the sweep file's sweep.out].")
 @click.option("--retry-failed", is_flag=True, help="Run again the runs whose recorded result is a failure.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
@@ -70,6 +72,9 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
     else:
         click.echo(f"sweep {s.name}: {counts['runs']} runs, {counts['ran']} run now; done {counts['done']}, "
                    f"failed {counts['failed']}; summary {out / 'summary.parquet'} ({counts['wall_s']:.1f} s wall)")
+    if counts["failed"]:
+        raise CheckFailed(f"sweep {s.name}: {counts['failed']} of {counts['runs']} runs failed; see "
+                          f"spinsail sweep status {sweep_file}, fix and rerun with --retry-failed")
 
 
 @sweep.command()
