@@ -11,14 +11,13 @@ Paths in a campaign are relative to the campaign file.
 
 from __future__ import annotations
 
-import difflib
-import math
 import os
 from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 from spinsail.core.errors import InputError
+from spinsail.core.schema import Table, unknown_key
 from spinsail.core.tomlfile import read_toml
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import match as mt
@@ -110,282 +109,211 @@ class Campaign:
         raise InputError(f"{self.path}: no event named {name!r}; events: {', '.join(e.name for e in self.events)}")
 
 
-# ---- strict reading ------------------------------------------------------------------------------
+# ---- strict reading (spinsail.core.schema: the one validator of every TOML input) ---------------
 
-def _suggest(key: str, allowed: set[str]) -> str:
-    near = difflib.get_close_matches(key, sorted(allowed), n=1)
-    return f" (did you mean {near[0]!r}?)" if near else f" (valid: {', '.join(sorted(allowed))})"
-
-
-def _table(value: Any, where: str, allowed: set[str], required: set[str] = frozenset()) -> dict[str, Any]:
-    if not isinstance(value, dict):
-        raise InputError(f"{where}: must be a table, not {type(value).__name__}")
-    for key in value:
-        if key not in allowed:
-            raise InputError(f"{where}: unknown key {key!r}{_suggest(key, allowed)}")
-    for key in sorted(required):
-        if key not in value:
-            raise InputError(f"{where}: missing key {key!r}")
-    return value
+CAMPAIGN_KEYS = ("name", "craft", "scenarios", "citation")
+TELEMETRY_KEYS = ("raw", "mapping", "canonical")
+EVENT_KEYS = ("name", "kind", "telemetry", "time", "window_start_s", "window_duration_s", "axis", "table", "title",
+              "max_gap_s", "max_missing", "modal", "mpm", "reference")
+MPM_KEYS = ("scenario", "window_start_s", "window_duration_s", "overrides", "plume", "members",
+            "perturbation_rate_rad_s", "perturbation_deflection_rad", "seed")
+REFERENCE_KEYS = ("source", "mode", "f_norm", "f_hz", "rank", "citation")
+MATCHING_KEYS = ("strategy", "tolerance", "n_peaks")
+FMM_ROW_KEYS = ("i2_over_i1", "b0", "b1", "b2")
+TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
+REFERENCE_SOURCES = ("flight", "mpm", "fmm")
+MODE_NAMES = ("B0", "B1", "B2")
+OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
 
 
-def _text(value: Any, where: str) -> str:
-    if not isinstance(value, str) or not value.strip():
-        raise InputError(f"{where}: must be a non-empty string")
-    return value
-
-
-def _number(value: Any, where: str, *, positive: bool = False, minimum: float | None = None,
-            maximum: float | None = None) -> float:
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{where}: must be a finite number, not {value!r}")
-    if positive and not value > 0:
-        raise InputError(f"{where}: must be > 0, not {value!r}")
-    if minimum is not None and value < minimum:
-        raise InputError(f"{where}: must be >= {minimum:g}, not {value!r}")
-    if maximum is not None and value > maximum:
-        raise InputError(f"{where}: must be <= {maximum:g}, not {value!r}")
-    return float(value)
-
-
-def _integer(value: Any, where: str, minimum: int = 1) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise InputError(f"{where}: must be a whole number >= {minimum}, not {value!r}")
-    return value
-
-
-def _flag(value: Any, where: str) -> bool:
-    if not isinstance(value, bool):
-        raise InputError(f"{where}: must be true or false, not {value!r}")
-    return value
-
-
-def _file(folder: Path, value: Any, where: str) -> Path:
-    path = folder / _text(value, where)
+def _file(t: Table, name: str, folder: Path) -> Path:
+    path = folder / t.string(name, nonempty=True)
     if not path.is_file():
-        raise InputError(f"{where}: {path} is not a file; give a path relative to the campaign file")
+        raise t.fail(name, f"{path} is not a file; give a path relative to the campaign file")
     return path
 
 
-CAMPAIGN_KEYS = {"name", "craft", "scenarios", "citation"}
-TELEMETRY_KEYS = {"raw", "mapping", "canonical"}
-EVENT_KEYS = {"name", "kind", "telemetry", "time", "window_start_s", "window_duration_s", "axis", "table", "title",
-              "max_gap_s", "max_missing", "modal", "mpm", "reference"}
-MPM_KEYS = {"scenario", "window_start_s", "window_duration_s", "overrides", "plume", "members",
-            "perturbation_rate_rad_s", "perturbation_deflection_rad", "seed"}
-REFERENCE_KEYS = {"source", "mode", "f_norm", "f_hz", "rank", "citation"}
-MATCHING_KEYS = {"strategy", "tolerance", "n_peaks"}
-FMM_TABLE_KEYS = {"citation", "rows"}
-FMM_ROW_KEYS = {"i2_over_i1", "b0", "b1", "b2"}
-PRESET_KEYS = {"description", "mpm", "event"}
-PRESET_MPM_KEYS = {"overrides", "members"}
-PRESET_EVENT_KEYS = {"mpm"}
-PRESET_EVENT_MPM_KEYS = {"window_start_s", "window_duration_s", "overrides", "members"}
-TOP_KEYS = {"campaign", "matching", "telemetry", "event", "fmm_table", "preset"}
-REFERENCE_SOURCES = ("flight", "mpm", "fmm")
-MODE_NAMES = ("B0", "B1", "B2")
+def _overrides(t: Table) -> dict[str, Any]:
+    """Scenario keys to change: each must be a key of the Scenario and a single value."""
+    out = {}
+    for name in list(t.data):
+        if name not in OVERRIDE_KEYS:
+            raise unknown_key(t.source, t.key(name), name, OVERRIDE_KEYS)
+        value = t.raw(name)
+        if isinstance(value, (dict, list)):
+            raise t.fail(name, "must be a single value")
+        out[name] = value
+    return out
 
 
-def _scenario_keys(scenarios: Path) -> tuple[dict[str, Any], set[str]]:
-    """The scenarios file's scenarios and the keys an override may set (the Scenario's fields)."""
-    return read_toml(scenarios, "scenarios"), {f.name for f in fields(Scenario)} - {"name"}
+def _ensemble(t: Table, default: EnsembleSpec = EnsembleSpec()) -> EnsembleSpec:
+    spec = EnsembleSpec(t.integer("members", default.members, minimum=1, maximum=1000),
+                        t.number("perturbation_rate_rad_s", default.rate_rad_s, nonneg=True),
+                        t.number("perturbation_deflection_rad", default.deflection_rad, nonneg=True, max=0.1),
+                        t.integer("seed", default.seed, minimum=0))
+    if spec.members > 1 and not (spec.rate_rad_s or spec.deflection_rad):
+        raise t.fail("members", f"{spec.members} members but no perturbation; give perturbation_rate_rad_s "
+                                "and/or perturbation_deflection_rad (1 sigma)")
+    return spec
 
 
-def _overrides(value: Any, where: str, allowed: set[str]) -> dict[str, Any]:
-    table = _table(value, where, allowed)
-    for k, v in table.items():
-        if isinstance(v, (dict, list)):
-            raise InputError(f"{where}.{k}: must be a single value")
-    return dict(table)
+def _reference(t: Table, citation: str) -> mt.Reference:
+    ref = mt.Reference(t.string("source", choices=REFERENCE_SOURCES), t.string("mode", choices=MODE_NAMES),
+                       t.number("f_norm", positive=True), t.number("f_hz", None, positive=True),
+                       t.integer("rank", None, minimum=1), t.string("citation", citation))
+    t.done(REFERENCE_KEYS)
+    return ref
 
 
-def _reference(value: Any, where: str, citation: str) -> mt.Reference:
-    r = _table(value, where, REFERENCE_KEYS, {"source", "mode", "f_norm"})
-    source = r["source"]
-    if source not in REFERENCE_SOURCES:
-        raise InputError(f"{where}.source: {source!r} is not one of {', '.join(REFERENCE_SOURCES)}")
-    mode = r["mode"]
-    if mode not in MODE_NAMES:
-        raise InputError(f"{where}.mode: {mode!r} is not one of {', '.join(MODE_NAMES)}")
-    f_hz = _number(r["f_hz"], f"{where}.f_hz", positive=True) if "f_hz" in r else None
-    rank = _integer(r["rank"], f"{where}.rank") if "rank" in r else None
-    return mt.Reference(source, mode, _number(r["f_norm"], f"{where}.f_norm", positive=True), f_hz, rank,
-                        _text(r.get("citation", citation), f"{where}.citation") if r.get("citation", citation)
-                        else "")
+def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, Any], citation: str) -> EventSpec:
+    name = t.string("name", nonempty=True)
+    kind = t.string("kind", "other", choices=ev.KINDS)
+    telemetry = t.string("telemetry", choices=list(sources))
+    if not t.has("time"):
+        raise t.fail("time", 'missing: give a UTC time, seconds since the telemetry epoch, or "detect"')
+    time = t.raw("time")
+    if isinstance(time, str):
+        if time != DETECT:
+            ev.parse_utc(time, f"{t.source}: {t.key('time')}")
+    else:
+        time = t.number("time")
+    mpm = None
+    if t.has("mpm"):
+        m = t.table("mpm")
+        scenario = m.string("scenario", choices=list(scenarios))
+        mpm = MpmSpec(scenario, m.number("window_start_s", nonneg=True), m.number("window_duration_s", positive=True),
+                      _overrides(m.table("overrides", {})), m.boolean("plume", True), _ensemble(m))
+        m.done(MPM_KEYS)
+    refs = tuple(_reference(r, citation) for r in t.tables("reference"))
+    spec = EventSpec(
+        name=name, kind=kind, telemetry=telemetry, time=time,
+        window_start_s=t.number("window_start_s", ev.DEFAULT_WINDOW_OFFSET_S),
+        window_duration_s=t.number("window_duration_s", ev.DEFAULT_WINDOW_DURATION_S, positive=True),
+        axis=t.string("axis", "wx", choices=ev.AXES), table=t.string("table", name, nonempty=True),
+        title=t.string("title", name, nonempty=True),
+        max_gap_s=t.number("max_gap_s", windows.DEFAULT_MAX_GAP_S, positive=True),
+        max_missing=t.number("max_missing", windows.DEFAULT_MAX_MISSING, min=0.0, max=1.0),
+        modal=t.boolean("modal", True), mpm=mpm, references=refs)
+    t.done(EVENT_KEYS)
+    return spec
 
 
 def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaign:
     """Read and check a campaign file; with ``preset``, apply that preset's overrides."""
     path = Path(path)
-    doc = read_toml(path, "campaign")
-    where = str(path)
     folder = path.parent
-    _table(doc, where, TOP_KEYS, {"campaign", "telemetry", "event"})
-    head = _table(doc["campaign"], f"{where}: [campaign]", CAMPAIGN_KEYS, {"name", "craft"})
-    name = _text(head["name"], f"{where}: campaign.name")
-    craft = _file(folder, head["craft"], f"{where}: campaign.craft")
-    scenarios = _file(folder, head["scenarios"], f"{where}: campaign.scenarios") if "scenarios" in head \
-        else DEFAULT_SCENARIOS
-    citation = _text(head["citation"], f"{where}: campaign.citation") if "citation" in head else ""
+    top = Table(read_toml(path, "campaign"), "", str(path))
+    head = top.table("campaign")
+    name = head.string("name", nonempty=True)
+    craft = _file(head, "craft", folder)
+    scenarios = _file(head, "scenarios", folder) if head.has("scenarios") else DEFAULT_SCENARIOS
+    citation = head.string("citation", "")
+    head.done(CAMPAIGN_KEYS)
 
-    m = _table(doc.get("matching", {}), f"{where}: [matching]", MATCHING_KEYS)
-    strategy = m.get("strategy", mt.DEFAULT_STRATEGY)
-    if strategy not in mt.STRATEGIES:
-        raise InputError(f"{where}: matching.strategy {strategy!r} is not one of {', '.join(mt.STRATEGIES)}")
-    matching = Matching(strategy,
-                        _number(m.get("tolerance", mt.DEFAULT_TOLERANCE), f"{where}: matching.tolerance",
-                                positive=True, maximum=0.5),
-                        _integer(m.get("n_peaks", 3), f"{where}: matching.n_peaks"))
+    m = top.table("matching", {})
+    matching = Matching(m.string("strategy", mt.DEFAULT_STRATEGY, choices=mt.STRATEGIES),
+                        m.number("tolerance", mt.DEFAULT_TOLERANCE, positive=True, max=0.5),
+                        m.integer("n_peaks", 3, minimum=1, maximum=100))
+    m.done(MATCHING_KEYS)
 
+    tel = top.table("telemetry")
     sources: dict[str, TelemetrySource] = {}
-    tel = _table(doc["telemetry"], f"{where}: [telemetry]", set(doc["telemetry"]) if isinstance(
-        doc["telemetry"], dict) else set())
-    if not tel:
-        raise InputError(f"{where}: [telemetry] names no source; add [telemetry.NAME] with raw + mapping")
-    for sname, spec in tel.items():
-        at = f"{where}: telemetry.{sname}"
-        s = _table(spec, at, TELEMETRY_KEYS)
-        if "canonical" in s:
-            if "raw" in s or "mapping" in s:
-                raise InputError(f"{at}: give either canonical or raw + mapping, not both")
-            sources[sname] = TelemetrySource(sname, canonical=_file(folder, s["canonical"], f"{at}.canonical"))
-        elif "raw" in s and "mapping" in s:
-            sources[sname] = TelemetrySource(sname, raw=_file(folder, s["raw"], f"{at}.raw"),
-                                             mapping=_file(folder, s["mapping"], f"{at}.mapping"))
+    for sname in tel.names():
+        s = Table(tel.data[sname], tel.key(sname), tel.source)
+        if s.has("canonical"):
+            if s.has("raw") or s.has("mapping"):
+                raise s.fail("canonical", "give either canonical or raw + mapping, not both")
+            sources[sname] = TelemetrySource(sname, canonical=_file(s, "canonical", folder))
+        elif s.has("raw") and s.has("mapping"):
+            sources[sname] = TelemetrySource(sname, raw=_file(s, "raw", folder), mapping=_file(s, "mapping", folder))
         else:
-            raise InputError(f"{at}: give raw and mapping (a raw file and its ingest mapping), or canonical")
+            raise s.fail("raw", "give raw and mapping (a raw file and its ingest mapping), or canonical")
+        s.done(TELEMETRY_KEYS)
+    if not sources:
+        raise top.fail("telemetry", "names no source; add [telemetry.NAME] with raw + mapping")
 
-    scenario_doc, override_keys = _scenario_keys(scenarios)
-    entries = doc["event"]
-    if not isinstance(entries, list) or not entries:
-        raise InputError(f"{where}: no [[event]] tables; a campaign needs at least one event")
+    scenario_doc = (read_toml(scenarios, "scenarios").get("scenario") or {})
+    entries = top.tables("event")
+    if not entries:
+        raise top.fail("event", "no [[event]] tables; a campaign needs at least one event")
     events: list[EventSpec] = []
-    for i, e in enumerate(entries, start=1):
-        at = f"{where}: event {i}"
-        e = _table(e, at, EVENT_KEYS, {"name", "telemetry"})
-        ename = _text(e["name"], f"{at}.name")
-        at = f"{where}: event {ename!r}"
-        if any(x.name == ename for x in events):
-            raise InputError(f"{at}: the name appears twice; event names must be unique")
-        kind = e.get("kind", "other")
-        if kind not in ev.KINDS:
-            raise InputError(f"{at}.kind: {kind!r} is not one of {', '.join(ev.KINDS)}")
-        if e["telemetry"] not in sources:
-            raise InputError(f"{at}.telemetry: no telemetry source {e['telemetry']!r}; "
-                             f"sources: {', '.join(sources)}")
-        if "time" not in e:
-            raise InputError(f'{at}: missing key \'time\': give a UTC time, seconds since the telemetry epoch, '
-                             f'or "detect"')
-        time = e["time"]
-        if isinstance(time, str):
-            if time != DETECT:
-                ev.parse_utc(time, f"{at}.time")
-        else:
-            time = _number(time, f"{at}.time")
-        axis = e.get("axis", "wx")
-        if axis not in ev.AXES:
-            raise InputError(f"{at}.axis: {axis!r} is not one of {', '.join(ev.AXES)}")
-        mpm = None
-        if "mpm" in e:
-            mp = _table(e["mpm"], f"{at}.mpm", MPM_KEYS, {"scenario", "window_start_s", "window_duration_s"})
-            scen = _text(mp["scenario"], f"{at}.mpm.scenario")
-            if scen not in (scenario_doc.get("scenario") or {}):
-                known = ", ".join(scenario_doc.get("scenario") or {}) or "none"
-                raise InputError(f"{at}.mpm.scenario: {scen!r} is not a scenario of {scenarios} (known: {known})")
-            ensemble = EnsembleSpec(
-                _integer(mp.get("members", 1), f"{at}.mpm.members"),
-                _number(mp.get("perturbation_rate_rad_s", 0.0), f"{at}.mpm.perturbation_rate_rad_s", minimum=0.0),
-                _number(mp.get("perturbation_deflection_rad", 0.0), f"{at}.mpm.perturbation_deflection_rad",
-                        minimum=0.0, maximum=0.1),
-                _integer(mp.get("seed", 0), f"{at}.mpm.seed", minimum=0))
-            if ensemble.members > 1 and not (ensemble.rate_rad_s or ensemble.deflection_rad):
-                raise InputError(f"{at}.mpm: members = {ensemble.members} but no perturbation; give "
-                                 "perturbation_rate_rad_s and/or perturbation_deflection_rad (1 sigma)")
-            mpm = MpmSpec(scen, _number(mp["window_start_s"], f"{at}.mpm.window_start_s", minimum=0.0),
-                          _number(mp["window_duration_s"], f"{at}.mpm.window_duration_s", positive=True),
-                          _overrides(mp.get("overrides", {}), f"{at}.mpm.overrides", override_keys),
-                          _flag(mp.get("plume", True), f"{at}.mpm.plume"), ensemble)
-        refs = e.get("reference", [])
-        if not isinstance(refs, list):
-            raise InputError(f"{at}.reference: must be an array of tables ([[event.reference]])")
-        references = tuple(_reference(r, f"{at}.reference[{k}]", citation) for k, r in enumerate(refs, start=1))
-        events.append(EventSpec(
-            name=ename, kind=kind, telemetry=e["telemetry"], time=time,
-            window_start_s=_number(e.get("window_start_s", ev.DEFAULT_WINDOW_OFFSET_S), f"{at}.window_start_s"),
-            window_duration_s=_number(e.get("window_duration_s", ev.DEFAULT_WINDOW_DURATION_S),
-                                      f"{at}.window_duration_s", positive=True),
-            axis=axis, table=_text(e.get("table", ename), f"{at}.table"),
-            title=_text(e.get("title", ename), f"{at}.title"),
-            max_gap_s=_number(e.get("max_gap_s", windows.DEFAULT_MAX_GAP_S), f"{at}.max_gap_s", positive=True),
-            max_missing=_number(e.get("max_missing", windows.DEFAULT_MAX_MISSING), f"{at}.max_missing",
-                                minimum=0.0, maximum=1.0),
-            modal=_flag(e.get("modal", True), f"{at}.modal"), mpm=mpm, references=references))
-    tables = [x.table for x in events]
-    if len(set(tables)) != len(tables):
-        raise InputError(f"{where}: two events write the same table; give each a distinct 'table'")
+    for t in entries:
+        e = _event(t, sources, scenario_doc, citation)
+        if any(x.name == e.name for x in events):
+            raise t.fail("name", f"{e.name!r} appears twice; event names must be unique")
+        if any(x.table == e.table for x in events):
+            raise t.fail("table", f"{e.table!r}: another event writes that table; give each a distinct 'table'")
+        events.append(e)
 
     fmm_rows: tuple = ()
     fmm_citation = citation
-    if "fmm_table" in doc:
-        ft = _table(doc["fmm_table"], f"{where}: [fmm_table]", FMM_TABLE_KEYS, {"rows"})
-        fmm_citation = _text(ft.get("citation", citation or "published"), f"{where}: fmm_table.citation")
-        rows = ft["rows"]
-        if not isinstance(rows, list) or len(rows) < 2:
-            raise InputError(f"{where}: fmm_table.rows: give at least two rows {{i2_over_i1, b0, b1, b2}}")
+    if top.has("fmm_table"):
+        ft = top.table("fmm_table")
+        fmm_citation = ft.string("citation", citation or "published", nonempty=True)
+        rows = ft.tables("rows")
+        if len(rows) < 2:
+            raise ft.fail("rows", "give at least two rows {i2_over_i1, b0, b1, b2}")
         parsed = []
-        for k, r in enumerate(rows, start=1):
-            at = f"{where}: fmm_table.rows[{k}]"
-            r = _table(r, at, FMM_ROW_KEYS, FMM_ROW_KEYS)
-            for key in FMM_ROW_KEYS:  # strings, so that the printed digits are kept
-                text = _text(r[key], f"{at}.{key}")
+        for r in rows:
+            values = {k: r.string(k, nonempty=True) for k in FMM_ROW_KEYS}  # strings keep the printed digits
+            for k, text in values.items():
                 try:
                     float(text)
                 except ValueError:
-                    raise InputError(f"{at}.{key}: {text!r} is not a number written as a string") from None
-            parsed.append((r["i2_over_i1"], (r["b0"], r["b1"], r["b2"])))
+                    raise r.fail(k, f"{text!r} is not a number written as a string") from None
+            r.done(FMM_ROW_KEYS)
+            parsed.append((values["i2_over_i1"], (values["b0"], values["b1"], values["b2"])))
+        ft.done(("citation", "rows"))
         fmm_rows = tuple(parsed)
 
-    presets_doc = _table(doc.get("preset", {}), f"{where}: [preset]", set(doc.get("preset", {}) or {}))
+    presets = top.table("preset", {})
+    preset_names = tuple(presets.names())
+    top.done(TOP_KEYS)
     campaign = Campaign(path, name, craft, scenarios, citation, sources, tuple(events), matching, fmm_rows,
-                        fmm_citation, preset or "", tuple(presets_doc))
+                        fmm_citation, preset or "", preset_names)
     if preset is None:
         return campaign
-    if preset not in presets_doc:
-        raise InputError(f"{where}: no preset {preset!r}; presets: {', '.join(presets_doc) or 'none'}")
-    return _apply_preset(campaign, presets_doc[preset], f"{where}: preset.{preset}", override_keys)
+    if preset not in preset_names:
+        raise top.fail("preset", f"no preset {preset!r}; presets: {', '.join(preset_names) or 'none'}")
+    return _apply_preset(campaign, Table(presets.data[preset], presets.key(preset), presets.source))
 
 
-def _apply_preset(c: Campaign, p: Any, where: str, override_keys: set[str]) -> Campaign:
-    p = _table(p, where, PRESET_KEYS)
-    pmpm = _table(p.get("mpm", {}), f"{where}.mpm", PRESET_MPM_KEYS)
-    common = _overrides(pmpm.get("overrides", {}), f"{where}.mpm.overrides", override_keys)
-    common_members = _integer(pmpm["members"], f"{where}.mpm.members") if "members" in pmpm else None
-    per_event = _table(p.get("event", {}), f"{where}.event", {e.name for e in c.events})
+def _apply_preset(c: Campaign, p: Table) -> Campaign:
+    p.string("description", "")
+    pmpm = p.table("mpm", {})
+    common = _overrides(pmpm.table("overrides", {}))
+    common_members = pmpm.integer("members", None, minimum=1, maximum=1000)
+    pmpm.done(("overrides", "members"))
+    per_event = p.table("event", {})
+    for name in per_event.data:
+        if name not in {e.name for e in c.events}:
+            raise unknown_key(per_event.source, per_event.key(name), name, [e.name for e in c.events])
     events = []
     for e in c.events:
+        if not per_event.has(e.name):
+            pe = None
+        else:
+            pe = per_event.table(e.name)
         if e.mpm is None:
-            if e.name in per_event:
-                raise InputError(f"{where}.event.{e.name}: the event has no MPM run to override")
+            if pe is not None:
+                raise pe.fail("mpm", f"the event {e.name!r} has no MPM run to override")
             events.append(e)
             continue
-        at = f"{where}.event.{e.name}"
-        pe = _table(per_event.get(e.name, {}), at, PRESET_EVENT_KEYS)
-        pm = _table(pe.get("mpm", {}), f"{at}.mpm", PRESET_EVENT_MPM_KEYS)
-        members = pm.get("members", common_members)
-        ensemble = e.mpm.ensemble if members is None else replace(
-            e.mpm.ensemble, members=_integer(members, f"{at}.mpm.members"))
+        pm = pe.table("mpm", {}) if pe is not None else Table({}, "", p.source)
+        members = pm.integer("members", common_members, minimum=1, maximum=1000)
+        ensemble = e.mpm.ensemble if members is None else replace(e.mpm.ensemble, members=members)
         if ensemble.members > 1 and not (ensemble.rate_rad_s or ensemble.deflection_rad):
-            raise InputError(f"{at}.mpm.members: {ensemble.members} members but the event's MPM run states no "
-                             "perturbation")
-        mpm = replace(
-            e.mpm, ensemble=ensemble,
-            window_start_s=_number(pm.get("window_start_s", e.mpm.window_start_s), f"{at}.mpm.window_start_s",
-                                   minimum=0.0),
-            window_duration_s=_number(pm.get("window_duration_s", e.mpm.window_duration_s),
-                                      f"{at}.mpm.window_duration_s", positive=True),
-            overrides={**e.mpm.overrides, **common,
-                       **_overrides(pm.get("overrides", {}), f"{at}.mpm.overrides", override_keys)})
+            raise pm.fail("members", f"{ensemble.members} members but the event's MPM run states no perturbation")
+        mpm = replace(e.mpm, ensemble=ensemble,
+                      window_start_s=pm.number("window_start_s", e.mpm.window_start_s, nonneg=True),
+                      window_duration_s=pm.number("window_duration_s", e.mpm.window_duration_s, positive=True),
+                      overrides={**e.mpm.overrides, **common, **_overrides(pm.table("overrides", {}))})
+        pm.done(("window_start_s", "window_duration_s", "overrides", "members"))
+        if pe is not None:
+            pe.done(("mpm",))
         events.append(replace(e, mpm=mpm))
+    per_event.done([e.name for e in c.events])
+    p.done(("description", "mpm", "event"))
     return replace(c, events=tuple(events))
 
 

@@ -247,17 +247,17 @@ def _edit(campaign: Path, tmp_path: Path, old: str, new: str) -> Path:
 
 
 BAD = {
-    "unknown key": ("n_peaks = 3", "n_peaks = 3\ntolerence = 0.1", r"unknown key 'tolerence' \(did you mean 'tolerance'\?\)"),
+    "unknown key": ("n_peaks = 3", "n_peaks = 3\ntolerence = 0.1", r"matching\.tolerence: unknown key; did you mean 'tolerance'\?"),
     "missing file": ('raw = "surrogate_kestrel_trim.csv"', 'raw = "surrogate_kestrel_trm.csv"',
                      r"telemetry\.trim\.raw: .*surrogate_kestrel_trm\.csv is not a file"),
     "neither time nor detect": ('time = "detect"\n', "",
-                                r"event 'attitude_trim': missing key 'time'"),
+                                r"event\[1\]\.time: missing"),
     "window beyond the data": ("window_duration_s = 6000.0\n\n[event.mpm]", "window_duration_s = 9000.0\n\n[event.mpm]",
                                r"event 'sail_unfurl': window \[3100, 12100\) s is not inside telemetry 'unfurl'"),
     "override the scenario does not have": ("window_duration_s = 300.0", "window_duration_s = 300.0\n"
                                             "overrides = { resolutoin = 6 }",
-                                            r"sail_unfurl'\.mpm\.overrides: unknown key 'resolutoin' "
-                                            r"\(did you mean 'resolution'\?\)"),
+                                            r"event\[0\]\.mpm\.overrides\.resolutoin: unknown key; "
+                                            r"did you mean 'resolution'\?"),
 }
 
 
