@@ -134,5 +134,23 @@ mpm-reorientation: validate $(OUT)/tables/peaks_mpm_reorientation_noplume.json
 	$(SPINSAIL) mpm firing $(CONFIG) --thrusters 3,4
 	$(SPINSAIL) mpm match-fmm $(OUT)/tables/peaks_mpm_reorientation.json --reference $(OUT)/tables/peaks_mpm_reorientation_noplume.json
 
+# ---- the report in a real browser ----------------------------------------------
+# Headless Chromium renders $(OUT)/report.html at 1280 px wide into a PNG, to look at the page as a
+# reader does (run `make validate` first). Needs the Debian package chromium
+# (apt-get install chromium); CHROMIUM=/path/to/chrome for another build.
+CHROMIUM ?= $(shell command -v chromium || command -v chromium-browser || command -v google-chrome)
+SCREENSHOT := $(OUT)/figures/report_screenshot.png
+.PHONY: report-screenshot
+report-screenshot:
+	@test -n "$(CHROMIUM)" || { echo "report-screenshot: no chromium found; install it (Debian: apt-get install chromium) or set CHROMIUM=/path/to/chromium" >&2; exit 2; }
+	@test -f $(OUT)/report.html || { echo "report-screenshot: $(OUT)/report.html is missing; run make validate PRESET=$(PRESET) first" >&2; exit 2; }
+	@mkdir -p $(dir $(SCREENSHOT))
+	@profile=$$(mktemp -d); trap 'rm -rf "$$profile"' EXIT; \
+	"$(CHROMIUM)" --headless --no-sandbox --disable-gpu --disable-quic --no-first-run \
+		--disable-background-networking --disable-component-update --disable-sync \
+		--user-data-dir="$$profile" --hide-scrollbars --window-size=1280,2000 \
+		--screenshot="$(abspath $(SCREENSHOT))" "file://$(abspath $(OUT)/report.html)" 2>/dev/null; \
+	test -s "$(SCREENSHOT)" && echo "wrote $(SCREENSHOT) (1280 x 2000 px)"
+
 clean:
 	rm -rf $(OUT)/telemetry $(OUT)/windows $(OUT)/spectra $(OUT)/figures $(OUT)/tables $(OUT)/report.html bench

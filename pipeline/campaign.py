@@ -22,6 +22,7 @@ from spinsail.core.errors import InputError
 from spinsail.core.tomlfile import read_toml
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import match as mt
+from spinsail.pipeline import verdict as vd
 from spinsail.pipeline import windows
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
 
@@ -84,6 +85,7 @@ class Matching:
     strategy: str = mt.DEFAULT_STRATEGY
     tolerance: float = mt.DEFAULT_TOLERANCE  # relative |f - B| / B [1]
     n_peaks: int = 3  # highest peaks per source in a table
+    model_tolerance: float = vd.DEFAULT_MODEL_TOLERANCE  # relative |f_model - f_telemetry| / f_telemetry [1]
 
 
 @dataclass(frozen=True)
@@ -171,7 +173,7 @@ EVENT_KEYS = {"name", "kind", "telemetry", "time", "window_start_s", "window_dur
               "max_gap_s", "max_missing", "modal", "mpm", "reference"}
 MPM_KEYS = {"scenario", "window_start_s", "window_duration_s", "overrides", "plume"}
 REFERENCE_KEYS = {"source", "mode", "f_norm", "f_hz", "rank", "citation"}
-MATCHING_KEYS = {"strategy", "tolerance", "n_peaks"}
+MATCHING_KEYS = {"strategy", "tolerance", "n_peaks", "model_tolerance"}
 FMM_TABLE_KEYS = {"citation", "rows"}
 FMM_ROW_KEYS = {"i2_over_i1", "b0", "b1", "b2"}
 PRESET_KEYS = {"description", "mpm", "event"}
@@ -232,7 +234,9 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     matching = Matching(strategy,
                         _number(m.get("tolerance", mt.DEFAULT_TOLERANCE), f"{where}: matching.tolerance",
                                 positive=True, maximum=0.5),
-                        _integer(m.get("n_peaks", 3), f"{where}: matching.n_peaks"))
+                        _integer(m.get("n_peaks", 3), f"{where}: matching.n_peaks"),
+                        _number(m.get("model_tolerance", vd.DEFAULT_MODEL_TOLERANCE),
+                                f"{where}: matching.model_tolerance", positive=True, maximum=0.5))
 
     sources: dict[str, TelemetrySource] = {}
     tel = _table(doc["telemetry"], f"{where}: [telemetry]", set(doc["telemetry"]) if isinstance(

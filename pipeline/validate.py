@@ -34,6 +34,7 @@ from spinsail.pipeline import fmmtables
 from spinsail.pipeline import match as mt
 from spinsail.pipeline import report as rep
 from spinsail.pipeline import stages, tables
+from spinsail.pipeline import verdict as vd
 from spinsail.pipeline.campaign import DETECT, Campaign, EventSpec, load_campaign, scenario_of
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
@@ -52,10 +53,13 @@ CODE = {
     "mpm": ("spinsail.sim", "spinsail.ingest.canonical", "spinsail.core"),
     "match": ("spinsail.pipeline.match", "spinsail.pipeline.tables", "spinsail.pipeline.stages", "spinsail.sim.fmm",
               "spinsail.sim.mass", "spinsail.sim.config", "spinsail.core"),
+    "verdict": ("spinsail.pipeline.verdict", "spinsail.pipeline.match", "spinsail.pipeline.tables", "spinsail.sim.fmm",
+                "spinsail.sim.mass", "spinsail.sim.config", "spinsail.core"),
     "fmm": ("spinsail.sim.fmm", "spinsail.pipeline.fmmtables", "spinsail.pipeline.figures", "spinsail.core"),
     "figures": ("spinsail.pipeline.figures", "spinsail.pipeline.stages", "spinsail.ingest.canonical",
                 "spinsail.sim.fmm", "spinsail.core"),
-    "report": ("spinsail.pipeline.report", "spinsail.pipeline.validate", "spinsail.pipeline.tables", "spinsail.core"),
+    "report": ("spinsail.pipeline.report", "spinsail.pipeline.validate", "spinsail.pipeline.tables",
+               "spinsail.pipeline.verdict", "spinsail.core"),
 }
 
 
@@ -164,6 +168,7 @@ class EventProducts:
     mpm_spectrum: Path | None = None
     mpm_peaks: Path | None = None
     table: Path | None = None
+    verdict: Path | None = None
     figures: list[Path] = field(default_factory=list)
 
 
@@ -217,6 +222,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     craft_path = c.craft
     craft = load_config(craft_path)
     modes = fmm.mode_dict(fmm.craft_modes(craft), str(craft_path))
+    exact_modes = fmm.mode_dict(fmm.craft_modes(craft, exact=True), f"{craft_path} (exact hinged-line form)")
 
     # Telemetry: ingest each source once, detect events in it.
     telemetry: dict[str, Path] = {}
@@ -237,7 +243,8 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
 
     products: list[EventProducts] = []
     for e in c.events:
-        products.append(_event(c, e, out, r, telemetry[e.telemetry], detected[e.telemetry], modes, progress))
+        products.append(_event(c, e, out, r, telemetry[e.telemetry], detected[e.telemetry], modes, exact_modes,
+                               progress))
 
     fmm_table = None
     fmm_printed = c.fmm_table
@@ -251,7 +258,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
            {"printed": fmm_printed}, lambda: _mode_diagram(c, craft, diagram, out / "tables" / "fmm_sweep.csv"))
 
     report_path = out / "report.html"
-    inputs = [p for e in products for p in [e.table, *e.figures] if p is not None]
+    inputs = [p for e in products for p in [e.verdict, e.table, *e.figures] if p is not None]
     inputs += [diagram] + ([fmm_table] if fmm_table else []) + [craft_path]
     r.step("report", "report", [report_path], inputs, {"notes": list(notes), "preset": c.preset},
            lambda: rep.campaign_report(c, products, fmm_table, [diagram], report_path, notes))
@@ -293,7 +300,7 @@ def _event_time(c: Campaign, e: EventSpec, detected: list[ev.Event]) -> ev.Event
 
 
 def _event(c: Campaign, e: EventSpec, out: Path, r: Runner, telemetry: Path, detected: list[ev.Event],
-           modes: dict[str, float], progress: bool) -> EventProducts:
+           modes: dict[str, float], exact_modes: dict[str, float], progress: bool) -> EventProducts:
     frame, meta = read_telemetry(telemetry)
     p = event_products(c, e, out, telemetry)
     event = _event_time(c, e, detected)
@@ -330,6 +337,10 @@ def _event(c: Campaign, e: EventSpec, out: Path, r: Runner, telemetry: Path, det
            {"matching": [c.matching.strategy, c.matching.tolerance, c.matching.n_peaks],
             "references": [ref.__dict__ for ref in e.references], "event": e.name},
            lambda: match_event(c, e, p.peaks, p.mpm_peaks, modes, p.table))
+    r.step("verdict", f"verdict {e.name}", [p.verdict, p.verdict.with_suffix(".md")], [p.table],
+           {"modes": modes, "exact_modes": exact_modes, "strategy": c.matching.strategy,
+            "model_tolerance": c.matching.model_tolerance, "references": [ref.__dict__ for ref in e.references]},
+           lambda: verdict_event(c, e, p.table, modes, exact_modes, p.verdict))
 
     rates, spectra = p.figures[:2]
     fig_inputs = [telemetry, p.spectrum] + ([p.mpm, p.mpm_spectrum] if p.mpm else []) + [c.craft]
@@ -389,6 +400,20 @@ def match_event(c: Campaign, e: EventSpec, telemetry_peaks: Path, mpm_peaks: Pat
                                                                          mpm_peaks is not None))
 
 
+def verdict_event(c: Campaign, e: EventSpec, table: Path, modes: dict[str, float], exact_modes: dict[str, float],
+                  dest: Path) -> tuple[Path, Path]:
+    """Write the verdict table of one event (CSV and Markdown) from its comparison table."""
+    frame, _ = tables.read_table(table)
+    v = vd.verdict_table(frame, modes, exact_modes, strategy=c.matching.strategy,
+                         tolerance=c.matching.model_tolerance, references=e.references)
+    n = sorted(set(v["mpm_n"]))
+    caption = (f"{c.name}, {e.title}: verdict per mode. Telemetry peak +- 1 sigma, MPM mean +- standard deviation "
+               f"over {'/'.join(map(str, n))} run(s), FMM (paper form and exact hinged line) [f/f_spin]; consistent "
+               f"if |model - telemetry| <= {100 * c.matching.model_tolerance:g} % or <= {vd.N_SIGMA:g} sigma "
+               "combined (docs/validation.md).")
+    return vd.write_verdict(v, dest.with_suffix(""), caption)
+
+
 def table_caption(c: Campaign, e: EventSpec, telemetry_source: str, with_mpm: bool) -> str:
     label = "SURROGATE telemetry (not flight data)" if telemetry_source == "surrogate" \
         else f"{telemetry_source} telemetry"
@@ -418,7 +443,8 @@ def event_products(c: Campaign, e: EventSpec, out: Path, telemetry: Path) -> Eve
     source = read_metadata(telemetry)["source"]
     stem = f"{source}_{e.name}"
     p = EventProducts(e, telemetry, out / "windows" / f"{stem}.parquet", out / "spectra" / f"{stem}.parquet",
-                      out / "tables" / f"peaks_{stem}.json", table=out / "tables" / f"{e.table}.csv")
+                      out / "tables" / f"peaks_{stem}.json", table=out / "tables" / f"{e.table}.csv",
+                      verdict=out / "tables" / f"verdict_{e.name}.csv")
     p.figures = [out / "figures" / f"rates_{e.name}.png", out / "figures" / f"spectra_{e.name}.png"]
     if e.mpm is not None:
         p.mpm = out / "mpm" / f"{e.name}.parquet"
@@ -440,7 +466,7 @@ def collect_products(campaign: str | os.PathLike, out: str | os.PathLike, preset
     out = Path(out)
     products = [event_products(c, e, out, telemetry_path(c, e.telemetry, out)) for e in c.events]
     for p in products:
-        for path in [p.table, *p.figures]:
+        for path in [p.table, p.verdict, *p.figures]:
             if not path.is_file():
                 raise InputError(f"{path}: missing; run spinsail validate {c.path} --out {out} first")
     fmm_table = out / "tables" / "table2_fmm.csv" if c.fmm_table else None

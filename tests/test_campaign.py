@@ -203,7 +203,8 @@ def test_a_second_run_does_nothing_and_a_new_window_reruns_only_its_event(kestre
     (work / "campaign.toml").write_text(changed, encoding="utf-8")
     result = run_campaign(work / "campaign.toml", work / "out", preset="tiny")
     assert result.runner.ran == ["window attitude_trim", "spectrum attitude_trim (telemetry)",
-                                 "peaks attitude_trim (telemetry)", "table attitude_trim", "figures attitude_trim",
+                                 "peaks attitude_trim (telemetry)", "table attitude_trim", "verdict attitude_trim",
+                                 "figures attitude_trim",
                                  "report"]
     assert len(result.runner.records) == len(again.runner.records)
 
