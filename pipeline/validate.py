@@ -182,6 +182,10 @@ class ValidationResult:
     report: Path
 
     @property
+    def verdicts(self) -> list[Path]:
+        return [e.verdict for e in self.events if e.verdict is not None]
+
+    @property
     def tables(self) -> list[Path]:
         return [e.table for e in self.events if e.table is not None] + ([self.fmm_table] if self.fmm_table else [])
 

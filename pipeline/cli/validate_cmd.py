@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from spinsail.pipeline import verdict as vd
+from spinsail.pipeline.report import verdict_summary
 from spinsail.pipeline.validate import run_campaign
 
 
@@ -22,7 +24,7 @@ from spinsail.pipeline.validate import run_campaign
 @click.option("--json", "as_json", is_flag=True, help="Print what ran and the products as JSON at the end.")
 def validate(campaign, preset, out, force, no_progress, notes, as_json) -> None:
     """Run CAMPAIGN (a campaign TOML, see docs/campaigns.md): ingest -> events -> window -> spectrum ->
-    peaks -> MPM runs -> match -> tables -> figures -> report.
+    peaks -> MPM runs -> match -> tables -> verdicts -> figures -> report.
 
     A stage runs only when its inputs, parameters or code changed since it last ran.
     """
@@ -33,9 +35,13 @@ def validate(campaign, preset, out, force, no_progress, notes, as_json) -> None:
     if as_json:
         click.echo(json.dumps({"campaign": result.campaign.name, "preset": result.campaign.preset or None,
                                "ran": ran, "up_to_date": len(result.runner.records) - len(ran),
-                               "tables": [str(p) for p in result.tables], "report": str(result.report)},
+                               "tables": [str(p) for p in result.tables],
+                               "verdicts": [str(p) for p in result.verdicts], "report": str(result.report)},
                               indent=2))
         return
     click.echo(f"{result.campaign.name}: {len(ran)} stage(s) ran, "
                f"{len(result.runner.records) - len(ran)} up to date; tables: "
                + ", ".join(str(p) for p in result.tables) + f"; report: {result.report}")
+    for e in result.events:
+        v, _ = vd.read_verdict(e.verdict)
+        click.echo(f"{e.event.name}: {verdict_summary(v, e.mpm is not None)} ({e.verdict})")
