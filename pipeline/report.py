@@ -364,6 +364,10 @@ def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path 
         files.append(("published FMM table reproduced", fmm_table))
     rows = [{"Role": role, "File": path.name, "SHA-256": _sha256(path)}
             for role, path in files if path is not None and Path(path).is_file()]
+    from spinsail.pipeline.validate import code_hash  # the runner imports this module
+
+    rows.append({"Role": "code of the report stage", "File": "report, verdict, validate, tables, core",
+                 "SHA-256": code_hash("report")})
     return pd.DataFrame(rows, columns=["Role", "File", "SHA-256"])
 
 

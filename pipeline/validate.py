@@ -408,8 +408,11 @@ def verdict_event(c: Campaign, e: EventSpec, table: Path, modes: dict[str, float
                   dest: Path) -> tuple[Path, Path]:
     """Write the verdict table of one event (CSV and Markdown) from its comparison table."""
     frame, _ = tables.read_table(table)
-    v = vd.verdict_table(frame, modes, exact_modes, strategy=c.matching.strategy,
-                         tolerance=c.matching.model_tolerance, references=e.references)
+    try:
+        v = vd.verdict_table(frame, modes, exact_modes, strategy=c.matching.strategy,
+                             tolerance=c.matching.model_tolerance, references=e.references)
+    except InputError as exc:
+        raise InputError(f"{table}: {exc}; rerun spinsail validate {c.path}") from None
     n = sorted(set(v["mpm_n"]))
     caption = (f"{c.name}, {e.title}: verdict per mode. Telemetry peak +- 1 sigma, MPM mean +- standard deviation "
                f"over {'/'.join(map(str, n))} run(s), FMM (paper form and exact hinged line) [f/f_spin]; consistent "
