@@ -43,6 +43,7 @@ h1 { font-size: 1.6em; margin: 0.3em 0; border-bottom: 2px solid #444; }
 h2 { margin-top: 1.6em; border-bottom: 1px solid #aaa; } h3 { margin: 1.2em 0 0.3em; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em; max-width: 100%; }
 th, td { border: 1px solid #bbb; padding: 0.25em 0.5em; text-align: right; vertical-align: top; }
+td { white-space: nowrap; } td.text { white-space: normal; }
 th { background: #eee; text-align: center; } td.text { text-align: left; }
 table.verdict { font-size: 0.9em; width: 100%; } table.verdict td { white-space: nowrap; }
 .basis { color: #555; font-weight: normal; }
@@ -145,7 +146,7 @@ def _basis(row: pd.Series, model: str) -> str:
     v = row[f"{model}_verdict"]
     tol = f"{100 * float(row['model_tolerance']):g} %"
     if v == vd.NO_PEAK:
-        return "in the telemetry" if not math.isfinite(row["flight_f_norm"]) else "in the MPM"
+        return "telemetry" if not math.isfinite(row["flight_f_norm"]) else "MPM"
     if v == vd.NOT_ENOUGH_DATA:
         if model == "mpm" and int(row["mpm_n"]) < 2:
             return f"> {tol}, n = {int(row['mpm_n'])}"
@@ -222,7 +223,8 @@ def rule_text(tolerance: float) -> str:
             f"{100 * tolerance:g} % (the campaign's model tolerance) or by at most {vd.N_SIGMA:g} sigma combined "
             "(telemetry's one-sigma and the MPM ensemble's standard deviation; the FMM, a formula of the mass "
             "model, has none); inconsistent if beyond both; not enough data if beyond the tolerance while a "
-            "sigma is unknown (an MPM of one run has no spread). Flight: the telemetry's peak ± 1 sigma. "
+            "sigma is unknown (an MPM of one run has no spread); no peak if the telemetry or the MPM has none "
+            "assigned to the mode among its highest peaks. Flight: the telemetry's peak ± 1 sigma. "
             "Paper: the published values.")
 
 
@@ -250,7 +252,8 @@ def peak_display(frame: pd.DataFrame) -> pd.DataFrame:
         elif col == "f_unc_hz":
             out[head] = [("" if pd.isna(x) else f"{float(x):.1e}".replace("e-0", "e-")) for x in v]
         else:
-            out[head] = [("" if pd.isna(x) else significant(float(x), 5 if col != "amplitude" else 3)) for x in v]
+            digits = 3 if col in ("amplitude", "paper_f_hz", "paper_f_norm") else 5  # published: 3 printed digits
+            out[head] = [("" if pd.isna(x) else significant(float(x), digits)) for x in v]
     return pd.DataFrame(out)
 
 
@@ -415,7 +418,7 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
             "I2/I1": t2["i2_over_i1"].map(lambda x: f"{x:g}"), "Mode": t2["mode"],
             "Published [f/f_spin]": t2["printed_over_fspin"].map(lambda x: f"{x:g}"),
             "Reproduced [f/f_spin]": t2["reproduced_over_fspin"].map(lambda x: significant(x, 4)),
-            "Relative error": t2["rel_err"].map(lambda x: f"{x:+.1e}".replace("e-0", "e-")),
+            "Relative error [%]": t2["rel_err"].map(lambda x: f"{100 * x:+.2f}".replace("-", "−")),
             "Within printed digits": t2["within_printed_digits"].map(lambda x: "yes" if x else "no")})
         details.append(Table(f"Published FMM modes reproduced ({c.fmm_table_citation})", fit, shown))
     summary = "\n".join([
