@@ -187,6 +187,27 @@ def test_kestrel_outputs_carry_its_own_names_and_no_ikaros_numbers(kestrel):
     assert not (out / "tables" / "table2_fmm.csv").exists()  # no published FMM table in this campaign
 
 
+def test_kestrel_verdicts_find_the_programmed_fmm_consistent_and_claim_nothing_from_one_mpm_run(kestrel):
+    _, out, output = kestrel
+    modes = _kestrel_modes()
+    for event, has_mpm in (("sail_unfurl", True), ("attitude_trim", False)):
+        v = pd.read_csv(out / "tables" / f"verdict_{event}.csv").set_index("mode")
+        assert list(v.index) == ["B0", "B1", "B2"]
+        # the telemetry was programmed at the FMM's own modes (paper form): within a bin, so consistent
+        assert (v["fmm_verdict"] == "consistent").all(), v["fmm_verdict"]
+        for m, f in modes.items():
+            assert abs(v.loc[m, "fmm_dev_pct"]) < 100 * 0.002 / f
+        if has_mpm:
+            assert (v["mpm_n"] == 1).all() and v["mpm_sigma"].isna().all()
+            # one run: a verdict only where the MPM is within the tolerance, never "inconsistent"
+            assert set(v["mpm_verdict"]) <= {"consistent", "not enough data", "no peak"}
+        else:
+            assert (v["mpm_n"] == 0).all() and (v["mpm_verdict"] == "no peak").all()
+        assert f"{event}: " in output and f"verdict_{event}.csv" in output
+    page = (out / "report.html").read_text(encoding="utf-8")
+    assert page.index('<table class="verdict">') < page.index("<figure>")
+
+
 def test_a_second_run_does_nothing_and_a_new_window_reruns_only_its_event(kestrel, tmp_path):
     campaign, out, _ = kestrel
     again = run_campaign(campaign, out, preset="tiny")
@@ -258,7 +279,7 @@ def test_bad_campaign_file_exits_2_with_one_line_naming_the_key(kestrel, tmp_pat
 def test_campaign_progress_names_every_stage(kestrel):
     _, _, output = kestrel
     for stage in ("ingest unfurl", "events detect trim", "window sail_unfurl", "MPM run sail_unfurl",
-                  "table attitude_trim", "report"):
+                  "table attitude_trim", "verdict attitude_trim", "report"):
         assert stage in output
     assert re.search(r"KESTREL: \d+ stage\(s\) ran, 0 up to date", output)
     assert math.isfinite(float(re.search(r"done in ([0-9.]+) s", output).group(1)))
