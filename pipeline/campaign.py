@@ -21,6 +21,7 @@ from spinsail.core.schema import Table, unknown_key
 from spinsail.core.tomlfile import read_toml
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import match as mt
+from spinsail.pipeline import verdict as vd
 from spinsail.pipeline import windows
 from spinsail.pipeline.ensemble import EnsembleSpec
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
@@ -85,6 +86,7 @@ class Matching:
     strategy: str = mt.DEFAULT_STRATEGY
     tolerance: float = mt.DEFAULT_TOLERANCE  # relative |f - B| / B [1]
     n_peaks: int = 3  # highest peaks per source in a table
+    model_tolerance: float = vd.DEFAULT_MODEL_TOLERANCE  # relative |f_model - f_telemetry| / f_telemetry [1]
 
 
 @dataclass(frozen=True)
@@ -118,7 +120,7 @@ EVENT_KEYS = ("name", "kind", "telemetry", "time", "window_start_s", "window_dur
 MPM_KEYS = ("scenario", "window_start_s", "window_duration_s", "overrides", "plume", "members",
             "perturbation_rate_rad_s", "perturbation_deflection_rad", "seed")
 REFERENCE_KEYS = ("source", "mode", "f_norm", "f_hz", "rank", "citation")
-MATCHING_KEYS = ("strategy", "tolerance", "n_peaks")
+MATCHING_KEYS = ("strategy", "tolerance", "n_peaks", "model_tolerance")
 FMM_ROW_KEYS = ("i2_over_i1", "b0", "b1", "b2")
 TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
 REFERENCE_SOURCES = ("flight", "mpm", "fmm")
@@ -213,7 +215,8 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     m = top.table("matching", {})
     matching = Matching(m.string("strategy", mt.DEFAULT_STRATEGY, choices=mt.STRATEGIES),
                         m.number("tolerance", mt.DEFAULT_TOLERANCE, positive=True, max=0.5),
-                        m.integer("n_peaks", 3, minimum=1, maximum=100))
+                        m.integer("n_peaks", 3, minimum=1, maximum=100),
+                        m.number("model_tolerance", vd.DEFAULT_MODEL_TOLERANCE, positive=True, max=0.5))
     m.done(MATCHING_KEYS)
 
     tel = top.table("telemetry")
