@@ -197,7 +197,8 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
         "notes": wmeta.get("notes"),
         "window_file": window_file,
         "window": {k: wmeta.get(k) for k in ("telemetry", "raw_file", "event", "start_s", "duration_s",
-                                               "n_samples", "interpolated", "n_interpolated")},
+                                               "n_samples", "interpolated", "n_interpolated", "sample_period_s",
+                                               "gaps_filled_s")},
         "axis": wmeta.get("axis", "wx"),
         "spin_rate_hz": spin,
         "spin_from": spin_from,
@@ -239,6 +240,28 @@ class PeakParams:
     modal_f_max_hz: float | None = None  # matrix pencil band; default 1.25 x the highest peak
 
 
+def record_gaps(smeta: dict[str, Any]) -> tuple[float | None, np.ndarray | None]:
+    """(sample period [s], filled gaps as rows n0, n1 [sample index]) of the record an FFT spectrum was taken of.
+
+    Each gap is given by the known samples its filling was interpolated between, counted from
+    the record's first sample. (None, None) for a Welch PSD; no gaps when the spectrum's
+    metadata does not list them (a spectrum of a gap-free record, or one made before they were recorded).
+    """
+    if smeta.get("method") != "fft":
+        return None, None
+    window = smeta.get("window") or {}
+    n = smeta.get("n_samples")
+    dt = window.get("sample_period_s") or (float(smeta["duration_s"]) / n if n else None)
+    if dt is None:
+        return None, None
+    filled = window.get("gaps_filled_s") or []
+    start = window.get("start_s")
+    if not filled or start is None:
+        return float(dt), None
+    rows = (np.asarray(filled, dtype=np.float64).reshape(-1, 2) - float(start)) / float(dt)
+    return float(dt), rows
+
+
 def peak_table(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams = PeakParams()) -> pd.DataFrame:
     """Peaks of one axis of a spectrum (frame, metadata): rank, f_hz, f_norm, amplitude, prominence, f_unc_hz."""
     axis = params.axis or smeta.get("axis") or "wx"
@@ -248,6 +271,7 @@ def peak_table(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams
         raise InputError(f"axis {axis!r}: the spectrum has no column {column}; choose wx or wy")
     phase = spectrum[f"phase_{axis}"].to_numpy() if f"phase_{axis}" in spectrum.columns else None
     resolution = float(smeta["resolution_hz"])
+    dt, gaps = record_gaps(smeta)
     result = pk.find_spectral_peaks(
         spectrum["f_hz"].to_numpy(), spectrum[column].to_numpy(), float(smeta["bin_hz"]), resolution,
         float(smeta["noise_spread_s"]), phase=phase, taper=smeta["taper"], power=power,
@@ -255,6 +279,7 @@ def peak_table(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams
         f_max_hz=math.inf if params.f_max_hz is None else params.f_max_hz,
         floor_factor=params.floor_factor, rel_prominence=params.rel_prominence,
         min_prominence=params.min_prominence, max_peaks=params.max_peaks,
+        sample_period_s=dt, gaps=gaps,
     )
     table = pd.DataFrame(result)
     table.insert(2, "f_norm", table["f_hz"] / float(smeta["spin_rate_hz"]))
@@ -274,6 +299,22 @@ def modal_estimates(window: pd.DataFrame, wmeta: dict[str, Any], smeta: dict[str
     if f_max_hz is None:
         f_max_hz = min(1.25 * float(table["f_hz"].max()), 0.45 / float(wmeta["sample_period_s"]))
     return modal.estimate_modes(window[axis].to_numpy(), float(wmeta["sample_period_s"]), f_max_hz, len(table))
+
+
+def start_sensitivity(window: pd.DataFrame, wmeta: dict[str, Any], smeta: dict[str, Any], table: pd.DataFrame,
+                      axis: str, params: PeakParams = PeakParams()) -> np.ndarray:
+    """Window-start sensitivity [Hz] of each peak of ``table`` (see :func:`spinsail.pipeline.peaks.window_start_spread`).
+
+    The window's ``axis`` rate, cut at DEFAULT_START_SHIFTS starts over DEFAULT_START_SPAN of
+    it, each spectrum taken with the spectrum's taper and padding; a peak is followed within
+    max(3 f_unc, 1 / T) of its frequency.
+    """
+    dt = float(wmeta["sample_period_s"])
+    tol = np.maximum(3.0 * table["f_unc_hz"].to_numpy(), float(smeta["resolution_hz"]))
+    return pk.window_start_spread(window[axis].to_numpy(), dt, table["f_hz"].to_numpy(), tol,
+                                  taper=smeta["taper"], pad=float(smeta.get("pad") or sp.DEFAULT_PAD),
+                                  f_min_bins=DEFAULT_F_MIN_BINS, floor_factor=params.floor_factor,
+                                  rel_prominence=params.rel_prominence, max_peaks=params.max_peaks)
 
 
 def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams = PeakParams(), *,
@@ -296,7 +337,10 @@ def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakPar
         table["mode_f_hz"] = matched["mode_f_hz"]
         table["mode_f_norm"] = matched["mode_f_hz"] / float(smeta["spin_rate_hz"])
         table["mode_zeta"] = matched["mode_zeta"]
-    units = peak_units(smeta["quantity"], modes is not None)
+    start = window is not None and smeta["method"] == "fft"
+    if start:
+        table["f_start_unc_hz"] = start_sensitivity(window[0], window[1], smeta, table, axis, params)
+    units = peak_units(smeta["quantity"], modes is not None, start)
     columns = list(units)
     doc = json_safe({
         "product": "peaks",

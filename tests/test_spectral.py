@@ -9,6 +9,7 @@ import numpy as np
 import pandas as pd
 import pytest
 import scipy.signal
+import scipy.stats
 from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
@@ -168,20 +169,6 @@ def test_welch_psd_integrates_to_the_variance_of_white_noise():
     assert np.trapezoid(psd, f) == pytest.approx(np.var(x), rel=0.02)
 
 
-def test_frequency_uncertainty_is_a_calibrated_one_sigma():
-    # Over noise draws, the error divided by the stated f_unc has a spread near 1 (0.4-1.3:
-    # f_unc includes the interpolation-bias bound, which makes it mildly conservative).
-    rng = np.random.default_rng(7)
-    t = np.arange(N) * DT
-    z = []
-    for _ in range(120):
-        x = damped_sum(t, ((0.05, 0.001, 1.0e-3),), [rng.uniform(0, 2 * math.pi)]) + rng.normal(0, 3e-4, N)
-        found, _ = fft_peaks(x, max_peaks=1)
-        z.append((found["f_hz"][0] - 0.05) / found["f_unc_hz"][0])
-    assert 0.4 < np.std(z) < 1.3
-    assert abs(np.mean(z)) < 0.3
-
-
 def test_hann_side_lobes_of_a_strong_tone_are_not_peaks():
     rng = np.random.default_rng(5)
     t = np.arange(N) * DT
@@ -198,6 +185,179 @@ def test_peaks_ranked_by_height_not_frequency():
     assert list(found["rank"]) == [1, 2, 3]
     assert np.all(np.diff(found["amplitude"]) < 0)
     assert abs(found["f_hz"][0] - 0.0488) < TOL_HZ  # the strongest first, as in Table 4
+
+
+# ---- the frequency uncertainty, calibrated on realistic records ---------------------------------
+
+CAL_N = 2048  # samples per record
+CAL_DRAWS = 600
+
+
+def calibration_draws(seed=7, draws=CAL_DRAWS, n=CAL_N):
+    """Normalised errors z = (f_est - f_true) / f_unc of one line in records drawn as flight records are.
+
+    Each record: a damped line (decay time 0.3 to 3 records, or steady) at a random offset
+    from the bins, random phase; white noise of 10^-2 to 10^-0.5 of its amplitude per sample (the
+    peak stands tens to thousands of times above the median of the spectrum, as the surrogate's
+    modes do); up to two neighbouring lines 6 to 20 resolution bins away, 0.3 to 10 times as strong, with their
+    own decay and phase; up to four gaps of 1 to 14 samples filled by linear interpolation
+    as the window stage fills them. All records are made and transformed at once.
+    """
+    rng = np.random.default_rng(seed)
+    t = np.arange(n, dtype=np.float64)
+    f1 = (rng.integers(150, 350, draws) + rng.uniform(0.0, 1.0, draws)) / n
+    steady = rng.uniform(size=draws) < 0.2
+    tau = np.where(steady, np.inf, rng.uniform(0.3, 3.0, draws) * n)
+    x = np.exp(-t / tau[:, None]) * np.cos(2 * math.pi * f1[:, None] * t + rng.uniform(0, 2 * math.pi, (draws, 1)))
+    n_neighbours = rng.integers(0, 3, draws)
+    for k in range(2):
+        d = rng.uniform(6.0, 20.0, draws) * rng.choice([-1.0, 1.0], draws) / n
+        a = np.where(n_neighbours > k, 10.0 ** rng.uniform(-0.5, 1.0, draws), 0.0)
+        tau_k = rng.uniform(0.3, 3.0, draws) * n
+        x += (a[:, None] * np.exp(-t / tau_k[:, None])
+              * np.cos(2 * math.pi * (f1 + d)[:, None] * t + rng.uniform(0, 2 * math.pi, (draws, 1))))
+    x += rng.normal(0.0, 1.0, x.shape) * 10.0 ** rng.uniform(-2.0, -0.5, (draws, 1))
+    gaps = []
+    for i in range(draws):
+        rows = []
+        for _ in range(rng.integers(0, 5)):
+            n0 = int(rng.integers(1, n - 20))
+            n1 = n0 + int(rng.integers(2, 16))
+            m = np.arange(n0 + 1, n1)
+            u = (m - n0) / (n1 - n0)
+            x[i, m] = (1.0 - u) * x[i, n0] + u * x[i, n1]
+            rows.append((n0, n1))
+        gaps.append(np.array(rows, dtype=np.float64).reshape(-1, 2))
+    f, _, info = spectrum.amplitude_spectrum(x[0], DT, "hann", 2)
+    w = scipy.signal.get_window("hann", n, fftbins=True)
+    spec = np.fft.rfft(w * x, info.n_fft, axis=1) * (2.0 / w.sum())
+    spec[:, 0] *= 0.5
+    z = np.empty(draws)
+    for i in range(draws):
+        found = peaks.find_spectral_peaks(f, np.abs(spec[i]), info.bin_hz, info.resolution_hz, info.noise_spread_s,
+                                          phase=np.angle(spec[i]), f_min_hz=5 * info.resolution_hz,
+                                          sample_period_s=DT, gaps=gaps[i])
+        j = int(np.argmin(np.abs(found["f_hz"] - f1[i])))
+        z[i] = (found["f_hz"][j] - f1[i]) / found["f_unc_hz"][j]
+    return z
+
+
+def test_frequency_uncertainty_is_a_calibrated_one_sigma():
+    # If f_unc is a calibrated 1 sigma, z is N(0, 1) and (M - 1) var(z) follows chi-square with
+    # M - 1 degrees of freedom. The band holds 99.9 % of that distribution; with M = 600 draws it
+    # is about [0.83, 1.19] in variance, so an f_unc 1.2 x too large (var / 1.44) or too small
+    # (var x 1.44) falls outside it, as the last two asserts show on these same draws.
+    z = calibration_draws()
+    dof = z.size - 1
+    lo, hi = scipy.stats.chi2.ppf([0.0005, 0.9995], dof) / dof
+    var = float(np.var(z, ddof=1))
+    assert lo < var < hi, (lo, var, hi)
+    assert abs(np.mean(z)) < 3.0 / math.sqrt(z.size)
+    for wrong in (1.2, 1.0 / 1.2):
+        assert not lo < float(np.var(z / wrong, ddof=1)) < hi, wrong
+
+
+@pytest.mark.parametrize("taper", spectrum.TAPERS)
+def test_tapered_exponential_sums_are_the_direct_sums(taper):
+    n = 1000
+    m = np.arange(n)
+    w = scipy.signal.get_window(taper, n, fftbins=True)
+    z = np.array([-3e-3 + 0.2j, 2e-3 - 0.05j, 0.031j, -1e-4 + 0j, 0j, 2j * math.pi / n])
+    s0, s1 = peaks.tapered_exponential_sums(z, n, taper)
+    for i, zi in enumerate(z):
+        e = np.exp(zi * m)
+        assert abs(s0[i] - np.sum(w * e)) <= 1e-9 * np.sum(w)
+        assert abs(s1[i] - np.sum(w * m * e)) <= 1e-9 * np.sum(w * m)
+
+
+def test_decay_rate_follows_from_the_group_delay_of_a_damped_line():
+    n, dt = 4000, 0.5
+    t = np.arange(n) * dt
+    for tau in (300.0, 1500.0, 8000.0, -3000.0):  # decaying, and one growing
+        x = np.exp(-t / tau) * np.cos(2 * math.pi * 0.0713 * t + 0.4)
+        found, info = fft_peaks(x, dt=dt, max_peaks=1)
+        f, spec, _ = spectrum.amplitude_spectrum(x, dt)
+        k = int(np.argmin(np.abs(f - found["f_hz"][0])))
+        # The phase slope at the peak about the record's centre is -2 pi times the group delay.
+        slope = np.angle(spec[k + 1] * np.conj(spec[k - 1]) * np.exp(2j * math.pi * (f[k + 1] - f[k - 1]) * n * dt / 2))
+        offset = -slope / (2 * math.pi * (f[k + 1] - f[k - 1]))
+        alpha = peaks.decay_rate_from_group_delay(offset, n, dt, "hann")[0]
+        assert alpha == pytest.approx(1.0 / tau, rel=0.05, abs=2e-6)
+
+
+def _rms_shift(x_of_phase, gaps=None, phases=48):
+    """Rms over phases of (peak frequency with the perturbation - without), and the f_unc term it should match."""
+    shifts = []
+    for ph in np.linspace(0, 2 * math.pi, phases, endpoint=False):
+        clean, perturbed = x_of_phase(ph)
+        f_clean = fft_peaks(clean, max_peaks=1, sample_period_s=DT)[0]["f_hz"][0]
+        shifts.append(fft_peaks(perturbed, max_peaks=1, sample_period_s=DT, gaps=gaps)[0]["f_hz"][0] - f_clean)
+    return float(np.sqrt(np.mean(np.square(shifts))))
+
+
+def test_gap_term_is_the_shift_that_filling_a_gap_gives():
+    # One damped line, no noise; a 14-sample gap a quarter of the way into the record filled by
+    # a straight line moves the peak. Over phases its rms is what the gap term predicts.
+    t = np.arange(N) * DT
+    n0, n1 = 2000, 2015
+    m = np.arange(n0 + 1, n1)
+    u = (m - n0) / (n1 - n0)
+
+    def record(ph):
+        x = 0.01 * np.exp(-t / 5000.0) * np.cos(2 * math.pi * 0.0432 * t + ph)
+        y = x.copy()
+        y[m] = (1 - u) * x[n0] + u * x[n1]
+        return x, y
+
+    gaps = np.array([[n0, n1]], dtype=float)
+    x, _ = record(0.0)
+    found, info = fft_peaks(x, max_peaks=1, sample_period_s=DT)
+    f, spec, _ = spectrum.amplitude_spectrum(x, DT)
+    k = int(np.argmax(np.abs(spec)))
+    _, height, curv = peaks.interpolate_peak(np.abs(spec), k)
+    alpha = np.array([1.0 / 5000.0])  # the line's decay rate and its group delay
+    s0, s1 = peaks.tapered_exponential_sums(-alpha * DT + 0j, N, "hann")
+    t_c = s1.real / s0.real * DT
+    _, own = peaks.line_sigma_hz(found["f_hz"], t_c, np.array([height]), np.array([height * abs(curv) / info.bin_hz**2]),
+                                 alpha, N, DT, "hann", gaps)
+    assert _rms_shift(record, gaps) == pytest.approx(own[0], rel=0.25)
+
+
+def test_neighbour_term_is_the_shift_that_a_neighbouring_line_gives():
+    # A line 8 resolution bins from a stronger one: its leakage moves the weaker peak by an
+    # amount that depends on their relative phase; the rms over phases is the neighbour term.
+    t = np.arange(N) * DT
+    f1, f2 = 0.0432, 0.0432 + 8.0 / T
+
+    def record(ph):
+        x = 0.01 * np.cos(2 * math.pi * f1 * t + 0.3)
+        return x, x + 0.03 * np.cos(2 * math.pi * f2 * t + ph)
+
+    both, info = fft_peaks(record(0.0)[1], sample_period_s=DT)
+    j = int(np.argmin(np.abs(both["f_hz"] - f1)))
+    alone = fft_peaks(record(0.0)[0], max_peaks=1, sample_period_s=DT)[0]
+    neighbour_term = math.sqrt(both["f_unc_hz"][j] ** 2 - alone["f_unc_hz"][0] ** 2)
+
+    shifts = []
+    for ph in np.linspace(0, 2 * math.pi, 48, endpoint=False):
+        found = fft_peaks(record(ph)[1], sample_period_s=DT)[0]
+        shifts.append(nearest(found["f_hz"], f1) - alone["f_hz"][0])
+    assert float(np.sqrt(np.mean(np.square(shifts)))) == pytest.approx(neighbour_term, rel=0.25)
+
+
+def test_window_start_spread_measures_a_drifting_line_and_is_small_for_a_steady_one():
+    rng = np.random.default_rng(4)
+    t = np.arange(N) * DT
+    drift = 2.0e-8  # Hz/s: the line's frequency moves by 1.6 resolution bins over the record
+    steady = 0.01 * np.cos(2 * math.pi * 0.0432 * t) + rng.normal(0, 1e-4, N)
+    drifting = 0.01 * np.cos(2 * math.pi * (0.0432 * t + 0.5 * drift * t**2)) + rng.normal(0, 1e-4, N)
+    tol = np.array([1.0 / T])
+    quiet = peaks.window_start_spread(steady, DT, np.array([0.0432]), tol)[0]
+    moving = peaks.window_start_spread(drifting, DT, np.array([0.0432 + drift * T / 2]), tol)[0]
+    # Each sub-record sees the frequency at its centre; the 5 centres span 0.2 T evenly.
+    want = drift * 0.2 * T * float(np.std(np.linspace(0, 1, 5), ddof=1))
+    assert moving == pytest.approx(want, rel=0.2)
+    assert quiet < 0.1 * want
 
 
 # ---- windows -----------------------------------------------------------------------------------

@@ -133,6 +133,20 @@ def test_raw_to_peaks_recovers_programmed_frequencies_within_tenth_of_resolution
         assert best["mode_zeta"] == pytest.approx(mode["zeta"], rel=0.2), mode["label"]
 
 
+@pytest.mark.parametrize("name", list(SPECS))
+def test_frequency_uncertainty_of_each_programmed_mode_is_an_honest_one_sigma(chain, name):
+    # The record has gaps filled by interpolation, neighbouring modes and decaying lines: f_unc
+    # must cover what they do to each programmed mode's peak, |f - f_programmed| < 3 f_unc.
+    doc = chain[name][2]
+    f_peaks = np.array([p["f_hz"] for p in doc["peaks"]])
+    for mode in truth(name)["modes"]:
+        best = doc["peaks"][int(np.argmin(np.abs(f_peaks - mode["f_hz"])))]
+        z = (best["f_hz"] - mode["f_hz"]) / best["f_unc_hz"]
+        assert abs(z) < 3.0, (mode["label"], z, best["f_unc_hz"])
+        # The window-start term is a separate, positive figure of the same peak.
+        assert best["f_start_unc_hz"] > 0.0, mode["label"]
+
+
 def test_reorientation_peaks_ranked_as_in_table_4(chain):
     # Flight: the first peak (by height) near B2 at 0.0488 Hz, the second at 0.0391 Hz.
     peaks = chain["reorientation"][2]["peaks"]

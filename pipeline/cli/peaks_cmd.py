@@ -36,7 +36,8 @@ def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, r
     """Peaks of SPECTRUM (a file from spinsail spectrum), ranked by height, with sub-bin frequencies.
 
     Columns: rank, f_hz [Hz], f_norm [f / spin rate], amplitude [rad/s], prominence [rad/s],
-    f_unc_hz [Hz, 1 sigma]; with --modal also mode_f_hz [Hz], mode_f_norm, mode_zeta [1].
+    f_unc_hz [Hz, 1 sigma: noise, interpolation bias, leakage, gaps]; with --modal also f_start_unc_hz
+    [Hz, the spread over window starts], mode_f_hz [Hz], mode_f_norm, mode_zeta [1].
     """
     params = stages.PeakParams(axis, f_min_hz, f_max_hz, floor_factor, rel_prominence, min_prominence, max_peaks,
                                modal_f_max)

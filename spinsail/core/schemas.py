@@ -51,13 +51,15 @@ PEAK_COLUMNS = {
     "f_unc_hz": "Hz (1 sigma)",
 }
 MODAL_COLUMNS = {"mode_f_hz": "Hz", "mode_f_norm": "1", "mode_zeta": "1 (damping ratio)"}
+# Optional, when the window is given: the window-start sensitivity, a term separate from f_unc_hz.
+START_COLUMNS = {"f_start_unc_hz": "Hz (1 sigma, spread over window starts)"}
 
 
-def peak_units(quantity: str, modal: bool) -> dict[str, str]:
+def peak_units(quantity: str, modal: bool, start: bool = False) -> dict[str, str]:
     """Column -> unit of a peaks table of a spectrum of ``quantity`` ("amplitude" or "psd")."""
     value = "(rad/s)^2/Hz" if quantity == "psd" else "rad/s"
     units = {c: u.replace("{value}", value) for c, u in PEAK_COLUMNS.items()}
-    return {**units, **(MODAL_COLUMNS if modal else {})}
+    return {**units, **(START_COLUMNS if start else {}), **(MODAL_COLUMNS if modal else {})}
 
 
 # Comparison table of one event (CSV + Markdown): one row per peak of each source and per FMM mode.
