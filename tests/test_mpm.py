@@ -180,7 +180,8 @@ def test_angular_momentum_conserved_and_energy_bounded_without_damping(geom, cra
 
 
 def test_damping_dissipates_energy_but_keeps_angular_momentum(geom, craft):
-    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01, damping_ratio=0.1, deflection_rad=0.02,
+    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01, tether_stiffness_scale=0.01, damping_ratio=0.1,
+                  deflection_rad=0.02,
                   transverse_rate_rad_s=0.005)
     mesh = build_mesh(geom, 4)
     model = build_model(mesh, sc)
@@ -193,7 +194,7 @@ def test_damping_dissipates_energy_but_keeps_angular_momentum(geom, craft):
 
 
 def test_external_body_force_changes_linear_momentum_by_impulse(geom, craft):
-    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01)
+    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01, tether_stiffness_scale=0.01)
     mesh = build_mesh(geom, 4)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
@@ -212,7 +213,8 @@ def test_external_body_force_changes_linear_momentum_by_impulse(geom, craft):
 
 
 def test_rigid_limit_nutation_rate(geom, craft):
-    sc = replace(load_scenario("rigid_check"), resolution=4, duration_s=300.0, stiffness_scale=0.03)
+    sc = replace(load_scenario("rigid_check"), resolution=4, duration_s=300.0, stiffness_scale=0.03,
+                 tether_stiffness_scale=0.03)
     r = checks.check_rigid_nutation(geom, sc, craft.spin_rate_hz)
     assert r.passed, r
 
@@ -270,6 +272,7 @@ SMALL = """
 [scenario.tiny]
 resolution = 4
 stiffness_scale = 0.01
+tether_stiffness_scale = 0.01
 damping_ratio = 0.02
 duration_s = 12.0
 sample_rate_hz = 1.0

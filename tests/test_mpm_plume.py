@@ -31,7 +31,8 @@ def craft():
 @pytest.fixture(scope="module")
 def small():
     """A coarse flat sail at the reorientation spin; 2 s sampled at 16 Hz (forces held 1/128 s)."""
-    sc = Scenario(name="t", resolution=4, split_quadrants=True, stiffness_scale=0.01, damping_ratio=0.02,
+    sc = Scenario(name="t", resolution=4, split_quadrants=True, stiffness_scale=0.01,
+                  tether_stiffness_scale=0.01, damping_ratio=0.02,
                   safety_factor=0.8, duration_s=2.0, sample_rate_hz=16.0, spin_rate_hz=0.0247)
     return prepare(CONFIG, sc)
 

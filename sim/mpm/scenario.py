@@ -32,11 +32,12 @@ class Scenario:
     description: str = ""
     resolution: int = 16  # radial lines per quarter; (resolution + 1) * 4 * resolution particles
     split_quadrants: bool = False
-    # In-plane stiffness factor on E h and the tethers' EA (physics.md section 2: legitimate
+    # In-plane stiffness factor on the membrane's E h (physics.md section 2: legitimate
     # only with the stiffness convergence check of `spinsail mpm check`).
     stiffness_scale: float = 1.0
-    # Factor on the tethers' EA alone; None: the same as stiffness_scale.
-    tether_stiffness_scale: float | None = None
+    # Factor on the tethers' EA, independent of stiffness_scale: 1 is the config's EA. A
+    # scenario that softens its tethers with the membrane says so (and why) in its own table.
+    tether_stiffness_scale: float = 1.0
     compression_alpha: float = 0.01  # eq. (16) alpha
     damping_ratio: float = 0.0  # per spring: c = 2 zeta sqrt(k m_reduced)
     safety_factor: float = 0.5  # dt = safety * 2 sqrt(2) / omega_max
@@ -81,8 +82,8 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
         default = known[key].default
         values[key] = _check_value(key, value, 1.0 if default is None else default, where)
     sc = Scenario(name=name, **values)
-    positive = ("stiffness_scale", "safety_factor", "duration_s", "sample_rate_hz", "diagnostics_interval_s",
-                "snapshot_interval_s", "gather_factor", "stay_height_m")
+    positive = ("stiffness_scale", "tether_stiffness_scale", "safety_factor", "duration_s", "sample_rate_hz",
+                "diagnostics_interval_s", "snapshot_interval_s", "gather_factor", "stay_height_m")
     for key in positive:
         if not getattr(sc, key) > 0:
             raise InputError(f"{where}.{key}: must be > 0; got {getattr(sc, key)!r}")
@@ -98,8 +99,6 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
         raise InputError(f"{where}: damping_ratio and stay_stiffness_n_m must be >= 0")
     if sc.safety_factor > 1:
         raise InputError(f"{where}.safety_factor: must be <= 1 (a fraction of the stability limit)")
-    if sc.tether_stiffness_scale is not None and not sc.tether_stiffness_scale > 0:
-        raise InputError(f"{where}.tether_stiffness_scale: must be > 0; got {sc.tether_stiffness_scale}")
     if sc.spin_rate_hz is not None and not sc.spin_rate_hz > 0:
         raise InputError(f"{where}.spin_rate_hz: must be > 0; got {sc.spin_rate_hz}")
     if not 0 < sc.gather_factor <= 1:
@@ -161,8 +160,7 @@ def build_model(mesh: Mesh, scenario: Scenario) -> Model:
     lp = [mesh.tether_node]
     la = [mesh.tether_attach_b]
     ll0 = [mesh.tether_l0]
-    tether_scale = scenario.tether_stiffness_scale or scenario.stiffness_scale
-    lk = [mesh.tether_k * tether_scale]
+    lk = [mesh.tether_k * scenario.tether_stiffness_scale]
     lalpha = [np.zeros(mesh.tether_node.size)]
     if scenario.stay_stiffness_n_m > 0:
         for z in (scenario.stay_height_m, -scenario.stay_height_m):

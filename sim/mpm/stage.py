@@ -82,7 +82,8 @@ def describe(p: Prepared) -> list[str]:
         f"mesh: {p.model.n_particles} particles, {p.model.spring_i.size} springs, "
         f"{p.mesh.tether_node.size} tether legs, {p.model.link_p.size - p.mesh.tether_node.size} stays; "
         f"sail mass {p.mesh.mass.sum():.4g} kg",
-        f"stiffness scale {s.stiffness_scale:g} on E h and EA; compression alpha {s.compression_alpha:g}; "
+        f"stiffness scale {s.stiffness_scale:g} on the membrane's E h, {s.tether_stiffness_scale:g} on the tethers' EA; "
+        f"{'quarter panels' if s.split_quadrants else 'one continuous membrane'}; compression alpha {s.compression_alpha:g}; "
         f"damping ratio {s.damping_ratio:g}",
         f"stability: stiffest spring-mass pair {p.omega_pair_rad_s:.4g} rad/s, Gershgorin bound "
         f"{p.omega_bound_rad_s:.4g} rad/s; RK-Gill limit 2*sqrt(2)/omega = "
@@ -168,7 +169,8 @@ def _write_telemetry(out: Path, p: Prepared, rec: Records, forcing: str) -> None
     w = np.asarray(rec.w).reshape(-1, 3)
     frame = pd.DataFrame({"t": np.asarray(rec.t, dtype=np.float64), "wx": w[:, 0], "wy": w[:, 1], "wz": w[:, 2]})
     s = p.scenario
-    notes = (f"MPM scenario {s.name!r}: {p.model.n_particles} particles, stiffness scale {s.stiffness_scale:g}, "
+    notes = (f"MPM scenario {s.name!r}: {p.model.n_particles} particles, stiffness scale {s.stiffness_scale:g} "
+             f"(membrane), {s.tether_stiffness_scale:g} (tethers), "
              f"RK-Gill step {p.dt_s:.6g} s; t = 0 at release; body-frame rates, each the mean over its "
              f"sample interval (t - T, t]; forcing: {forcing}")
     meta = make_metadata(frame, source="mpm", spacecraft=p.craft.name, epoch_utc=None, notes=notes)
