@@ -42,18 +42,24 @@ def mpm() -> None:
                    "sidecars RUN.diag.parquet and RUN.snapshots.npz go beside it.")
 @click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
 @click.option("--duration-s", type=float, help="Override: simulated span [s].")
-@click.option("--stiffness-scale", type=float, help="Override: factor on membrane E h and tether EA [1].")
+@click.option("--stiffness-scale", type=float, help="Override: factor on the membrane's E h [1].")
+@click.option("--tether-stiffness-scale", type=float,
+              help="Override: factor on the tethers' EA [1] (1: the config's EA; independent of --stiffness-scale).")
+@click.option("--split-quadrants/--one-membrane", "split_quadrants", default=None,
+              help="Override: four separate quarter panels, or one continuous membrane.")
 @click.option("--sample-rate-hz", type=float, help="Override: telemetry sample rate [Hz].")
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
-def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, sample_rate_hz,
-        no_plume, resume, no_progress, as_json) -> None:
+def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, tether_stiffness_scale,
+        split_quadrants, sample_rate_hz, no_plume, resume, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
-                        duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
+                        duration_s=duration_s, stiffness_scale=stiffness_scale,
+                        tether_stiffness_scale=tether_stiffness_scale, split_quadrants=split_quadrants,
+                        sample_rate_hz=sample_rate_hz)
     p = prepare(config, sc)
     firing = load_firing(scenario_name, scenarios_path)
     hold = hold_interval(p.dt_s, p.steps_per_sample)
@@ -131,9 +137,14 @@ def _print(results: list[checks.CheckResult], as_json: bool) -> None:
               help="The same deployment on a finer mesh: check B0 moves < 1 %.")
 @click.option("--settle-s", type=float, default=500.0, show_default=True,
               help="Deployment spectra start this long after release [s].")
+@click.option("--continuous/--no-continuous", default=True, show_default=True,
+              help="Run free_oscillation_continuous (one membrane) at each --continuous-tethers scale and check "
+                   "its B0 and B1 against the prestressed FMM to 1 % (about 4 minutes).")
+@click.option("--continuous-tethers", default="0.01,1.0", show_default=True,
+              help="Tether EA scales [1] of the continuous-membrane runs, comma separated.")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def check(config, scenarios_path, convergence, scales, sweep_resolution, run_path, refined_path, settle_s,
-          as_json) -> None:
+          continuous, continuous_tethers, as_json) -> None:
     """Run the MPM's physical checks and print them; exit 1 if any fails."""
     craft = load_config(config)
     geom = geometry_from_spacecraft(craft)
@@ -143,8 +154,14 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
     results.append(checks.check_rigid_nutation(geom, load_scenario("rigid_check", scenarios_path), spin))
     if convergence:
         sc = with_overrides(load_scenario("free_oscillation", scenarios_path), resolution=sweep_resolution)
-        values = tuple(float(v) for v in scales.split(","))
+        values = _scales(scales, "--scales")
         results += checks.check_stiffness_convergence(checks.stiffness_sweep(geom, sc, spin, values))
+    if continuous:
+        base = load_scenario("free_oscillation_continuous", scenarios_path)
+        for ts in _scales(continuous_tethers, "--continuous-tethers"):
+            pred, measured, _ = checks.continuous_membrane_run(
+                geom, with_overrides(base, tether_stiffness_scale=ts), spin)
+            results += checks.check_continuous_membrane(pred, measured, f"tethers_{ts:g}")
     if run_path is not None:
         fmm = checks.fmm_of_config(craft)
         b0 = {}
@@ -214,6 +231,16 @@ def firing(config, thruster_ids, scenario_name, scenarios_path, resolution, no_p
         click.echo(f"{name:<14} " + " ".join(f"{v:11.4g}" for v in row.to_numpy()))
 
 
+def _scales(text: str, option: str) -> tuple[float, ...]:
+    try:
+        values = tuple(float(v) for v in text.split(",") if v.strip())
+    except ValueError:
+        raise InputError(f"{option}: expected comma-separated positive numbers; got {text!r}") from None
+    if not values or any(not v > 0 for v in values):
+        raise InputError(f"{option}: expected comma-separated positive numbers; got {text!r}")
+    return values
+
+
 def _plume_params(craft) -> PlumeParams:
     if craft.plume is None:
         raise InputError(f"{craft.source}: plume: no [plume] table; add one or pass --no-plume")
@@ -224,6 +251,61 @@ def _any_params() -> PlumeParams:
     # firing_summary wants parameters even with plume=False; they are not used then.
     return PlumeParams(molar_mass_kg_mol=0.1, heat_capacity_ratio=1.4, stagnation_temperature_k=300.0,
                        wall_temperature_k=300.0)
+
+
+@mpm.command("modes")
+@click.argument("config", type=click.Path(path_type=Path))
+@click.option("--scenario", "scenario_name", default="free_oscillation_continuous", show_default=True,
+              help="Scenario whose mesh, stiffness scales and tethers are used.")
+@click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
+              show_default=True, help="Scenario TOML file.")
+@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
+@click.option("--stiffness-scale", type=float, help="Override: factor on the membrane's E h [1].")
+@click.option("--tether-stiffness-scale", type=float, help="Override: factor on the tethers' EA [1].")
+@click.option("--split-quadrants/--one-membrane", "split_quadrants", default=None,
+              help="Override: four separate quarter panels, or one continuous membrane.")
+@click.option("--shapes", type=int, default=checks.REDUCED_MODEL_SHAPES, show_default=True,
+              help="Radial shapes (r - ra)^k, k = 1..SHAPES, of the prestressed FMM.")
+@click.option("--full", is_flag=True,
+              help="Also solve the MPM's own small out-of-plane modes, every particle's height free "
+                   "(about a minute at resolution 16).")
+@click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
+def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, tether_stiffness_scale,
+          split_quadrants, shapes, full, as_json) -> None:
+    """B0, B1, B2 [f / f_spin] of the scenario's sail from linear models, without time stepping.
+
+    The FMM fed with the mesh's masses; the prestressed FMM (the FMM with the flap stiffness
+    of the sail's own spinning prestress, sim/mpm/linear.py); with --full the MPM's own
+    small-oscillation wx lines. Also kappa (the prestress's flap stiffness over the FMM's)
+    and the share of the centrifugal load the tethers carry.
+    """
+    if shapes < 1:
+        raise InputError(f"--shapes: must be >= 1; got {shapes}")
+    craft = load_config(config)
+    sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
+                        stiffness_scale=stiffness_scale, tether_stiffness_scale=tether_stiffness_scale,
+                        split_quadrants=split_quadrants)
+    spin = sc.spin_rate_hz or craft.spin_rate_hz
+    pred = checks.linear_prediction(geometry_from_spacecraft(craft), sc, spin, shapes=shapes, full=full)
+    out = {"scenario": sc.name, "resolution": sc.resolution, "split_quadrants": sc.split_quadrants,
+           "stiffness_scale": sc.stiffness_scale, "tether_stiffness_scale": sc.tether_stiffness_scale,
+           "spin_rate_hz": spin, "kappa": pred.kappa, "tether_share": pred.tether_share,
+           "fmm": list(pred.fmm), "prestressed_fmm": list(pred.reduced), "shapes": shapes,
+           "mpm_linear": None if pred.mpm_linear is None else list(pred.mpm_linear)}
+    if as_json:
+        click.echo(json.dumps(out))
+        return
+    click.echo(f"{sc.name}: resolution {sc.resolution}, "
+               f"{'quarter panels' if sc.split_quadrants else 'one continuous membrane'}, membrane E h x "
+               f"{sc.stiffness_scale:g}, tether EA x {sc.tether_stiffness_scale:g}, spin {spin:g} Hz")
+    click.echo(f"tethers carry {100 * pred.tether_share:.1f} % of the centrifugal load; "
+               f"kappa (flap stiffness / I2 Omega^2) = {pred.kappa:.4f}")
+    rows = [("FMM (mesh masses)", pred.fmm), (f"prestressed FMM ({shapes} shapes)", pred.reduced)]
+    if pred.mpm_linear is not None:
+        rows.append(("MPM, small oscillation", pred.mpm_linear))
+    click.echo(f"{'model':<28} {'B0':>7} {'B1':>7} {'B2':>7}   [f / f_spin]")
+    for name, b in rows:
+        click.echo(f"{name:<28} " + " ".join(f"{v:7.4f}" for v in b))
 
 
 @mpm.command("match-fmm")

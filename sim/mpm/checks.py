@@ -6,7 +6,10 @@
 - stiffness convergence: B0, B1, B2 of the free oscillation do not move (1 %) when the
   reduced in-plane stiffness is raised towards the physical value;
 - deployment: B0 of a deployment run within 2 % of the FMM's B0; mesh refinement moves
-  it by less than 1 %.
+  it by less than 1 %;
+- continuous membrane: B0 and the next wx line (B1, at 1.11 x spin) of a one-sheet free
+  oscillation within 1 % of the prestressed FMM (:mod:`sim.mpm.linear`), at two tether
+  stiffnesses.
 """
 
 from __future__ import annotations
@@ -18,7 +21,7 @@ import numpy as np
 
 from spinsail.sim.fmm import modes, params_from_mass
 from spinsail.sim.mass import mass_properties
-from spinsail.sim.mpm import forces, kernel
+from spinsail.sim.mpm import forces, kernel, linear
 from spinsail.sim.mpm.analysis import band_peak, fmm_modes_of_mesh, relative_drift, rigid_nutation, sine_frequency
 from spinsail.sim.mpm.mesh import SailGeometry, build_mesh
 from spinsail.sim.mpm.run import integrate, integrate_sampled, steps_per_sample
@@ -31,6 +34,12 @@ RIGID_NUTATION_TOL = 5e-3  # issue 5: 0.5 %
 CONVERGENCE_TOL = 1e-2  # B0, B1, B2 move < 1 % when stiffness is raised
 DEPLOYMENT_B0_TOL = 2e-2  # issue 5: within 2 % of the FMM's B0
 REFINEMENT_TOL = 1e-2  # issue 5: mesh refinement moves the peak < 1 %
+CONTINUOUS_TOL = 1e-2  # issue 16: the reduced model predicts the one-sheet MPM's B0 and B1 to 1 %
+# Radial shapes of the prestressed FMM the continuous-membrane check compares against: with
+# 3 the model is within 0.2 % of its converged value (6 shapes) at resolutions 8 and 16.
+REDUCED_MODEL_SHAPES = 3
+# The continuous-membrane spectra start here [s]: after the start-up stretch has damped.
+CONTINUOUS_SETTLE_S = 200.0
 # Mode bands [multiples of the spin rate] for picking B0, B1, B2 in an MPM spectrum: each
 # FMM mode times (1 -+ this), narrower than the gaps between the modes of physics.md's Table 2 row.
 MODE_BAND = 0.15
@@ -53,8 +62,8 @@ class CheckResult:
 
 
 def _small_scenario(**kw) -> Scenario:
-    base = dict(name="check", resolution=4, stiffness_scale=0.01, damping_ratio=0.0, safety_factor=0.8,
-                transverse_rate_rad_s=0.005, deflection_rad=0.01, compression_alpha=0.01)
+    base = dict(name="check", resolution=4, stiffness_scale=0.01, tether_stiffness_scale=0.01, damping_ratio=0.0,
+                safety_factor=0.8, transverse_rate_rad_s=0.005, deflection_rad=0.01, compression_alpha=0.01)
     base.update(kw)
     return Scenario(**base)
 
@@ -139,10 +148,11 @@ def mode_peaks(t: np.ndarray, wx: np.ndarray, spin_hz: float, fmm: tuple[float, 
 
 def stiffness_sweep(geom: SailGeometry, sc: Scenario, spin_rate_hz: float, scales: tuple[float, ...]
                     ) -> list[tuple[float, tuple[float, float, float]]]:
-    """(scale, (B0, B1, B2)) of the free-oscillation scenario at each in-plane stiffness scale."""
+    """(scale, (B0, B1, B2)) of the free-oscillation scenario at each stiffness scale, applied to the
+    membrane's E h and the tethers' EA alike."""
     out = []
     for s in scales:
-        mesh, model, t, w, _ = _simulate(geom, replace(sc, stiffness_scale=s), spin_rate_hz)
+        mesh, model, t, w, _ = _simulate(geom, replace(sc, stiffness_scale=s, tether_stiffness_scale=s), spin_rate_hz)
         keep = t >= 0.1 * t[-1]
         spin = float(np.mean(w[keep, 2])) / (2 * math.pi)
         out.append((s, mode_peaks(t[keep], w[keep, 0], spin, fmm_modes_of_mesh(mesh))))
@@ -188,3 +198,60 @@ def check_refinement(b0_default: float, b0_refined: float) -> CheckResult:
     err = abs(b0_refined / b0_default - 1.0)
     return CheckResult("mesh_refinement_b0", err, REFINEMENT_TOL, "relative", err <= REFINEMENT_TOL,
                        f"B0 {b0_default:.4f} -> {b0_refined:.4f}")
+
+
+@dataclass(frozen=True)
+class LinearPrediction:
+    """What the linear models say about one scenario's mesh: FMM, prestressed FMM, MPM's own modes."""
+
+    fmm: tuple[float, float, float]  # the paper's FMM fed with the mesh's masses [f / f_spin]
+    kappa: float  # flap stiffness of the prestress over the hinged lines' I2 Omega^2 [1]
+    tether_share: float  # part of the centrifugal load the tethers carry [1]
+    reduced: tuple[float, float, float]  # prestressed FMM, REDUCED_MODEL_SHAPES shapes [f / f_spin]
+    mpm_linear: tuple[float, ...] | None  # the MPM's three strongest small-oscillation wx lines [f / f_spin]
+
+
+def linear_prediction(geom: SailGeometry, sc: Scenario, spin_rate_hz: float, shapes: int = REDUCED_MODEL_SHAPES,
+                      full: bool = False) -> LinearPrediction:
+    """Equilibrium, prestress and modes of ``sc``'s mesh; ``full`` also solves every particle's height."""
+    mesh = build_mesh(geom, sc.resolution, split_quadrants=sc.split_quadrants)
+    model = build_model(mesh, sc)
+    om = 2 * math.pi * spin_rate_hz
+    x = linear.relative_equilibrium(model, mesh.x0, om)
+    ps = linear.prestress(model, x, om)
+    ra = mesh.attachment_radius_m
+    pull, load = linear.load_split(model, x, om)
+    own = tuple(float(v) for v in linear.out_of_plane_modes(ps).strongest(3)) if full else None
+    return LinearPrediction(fmm_modes_of_mesh(mesh, x), linear.flap_stiffness_ratio(ps, ra), pull / load,
+                            linear.prestressed_fmm(ps, ra, shapes), own)
+
+
+def continuous_membrane_run(geom: SailGeometry, sc: Scenario, spin_rate_hz: float
+                            ) -> tuple[LinearPrediction, tuple[float, float], float]:
+    """(prediction, MPM (B0, B1) [f / f_spin], spin [Hz]) of one free-oscillation run of ``sc``.
+
+    Each MPM line is the highest wx peak within MODE_BAND of the prestressed FMM's, then
+    refined by a sine fit over the window after CONTINUOUS_SETTLE_S.
+    """
+    pred = linear_prediction(geom, sc, spin_rate_hz)
+    _, _, t, w, _ = _simulate(geom, sc, spin_rate_hz)
+    keep = t >= CONTINUOUS_SETTLE_S
+    spin = float(np.mean(w[keep, 2])) / (2 * math.pi)
+    out = []
+    for b in pred.reduced[:2]:
+        f0, _ = band_peak(t[keep], w[keep, 0], (1 - MODE_BAND) * b * spin, (1 + MODE_BAND) * b * spin)
+        out.append(f0 / spin)
+    return pred, (out[0], out[1]), spin
+
+
+def check_continuous_membrane(pred: LinearPrediction, measured: tuple[float, float], label: str
+                              ) -> list[CheckResult]:
+    """B0 and B1 of a one-sheet MPM run against the prestressed FMM (bar CONTINUOUS_TOL)."""
+    results = []
+    for k, name in enumerate(("B0", "B1")):
+        err = abs(measured[k] / pred.reduced[k] - 1.0)
+        results.append(CheckResult(
+            f"continuous_membrane_{name}_{label}", err, CONTINUOUS_TOL, "relative", err <= CONTINUOUS_TOL,
+            f"MPM {measured[k]:.4f}, prestressed FMM {pred.reduced[k]:.4f} (kappa {pred.kappa:.3f}, tethers carry "
+            f"{100 * pred.tether_share:.0f} % of the load); the FMM's {name} {pred.fmm[k]:.4f}"))
+    return results
