@@ -179,7 +179,8 @@ bench-sweep: $(STAMP)
 
 # ---- MPM (issue 5): long runs, never part of the tests ------------------------
 MPM_RUNS := $(OUT)/mpm
-# Physical checks, including the stiffness convergence sweep (a few minutes).
+# Physical checks, including the stiffness convergence sweep and the continuous-membrane runs
+# against the prestressed FMM (docs/mpm-continuous-membrane.md); about 10 minutes.
 mpm-check: $(STAMP)
 	$(SPINSAIL) mpm check --convergence
 
@@ -189,7 +190,7 @@ $(MPM_RUNS)/deployment_fine.parquet: $(MPM_SOURCES) $(STAMP)
 
 # Deployment B0 against the FMM's and against the finer mesh.
 mpm-validate: $(MPM_RUNS)/deployment.parquet $(MPM_RUNS)/deployment_fine.parquet
-	$(SPINSAIL) mpm check --run $(MPM_RUNS)/deployment.parquet --refined $(MPM_RUNS)/deployment_fine.parquet
+	$(SPINSAIL) mpm check --no-continuous --run $(MPM_RUNS)/deployment.parquet --refined $(MPM_RUNS)/deployment_fine.parquet
 
 # The reorientation's wx peaks of the free motion after the firing against the FMM's B1 and B2
 # (exit 1 beyond 3 %), plume on / plume off, and the torques of one firing.
