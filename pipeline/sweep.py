@@ -80,7 +80,7 @@ from spinsail.sim.mpm.stage import prepare, run_to_files
 
 STAGES = ("spectrum", "peaks", "fmm")
 MODE_NAMES = ("b0", "b1", "b2")
-# A measured mode is the highest peak within this fraction of the FMM mode (as sim.mpm.checks does).
+# A measured mode is the highest peak assigned to an FMM mode within this fraction of it (assign_modes).
 MODE_BAND = 0.15
 # Peaks below 5/T are the residue of detrending (as `spinsail peaks` defaults).
 F_MIN_BINS = 5.0
