@@ -18,7 +18,8 @@ Pure functions of arrays and floats.
   the bins; (3) the other peaks' leakage into this one's bins (their taper lobes and their
   negative-frequency images); (4) window leakage, the peak's own image at -f through the
   taper's lobes; (5) the error of linear interpolation across the filled gaps, of this peak's
-  line and of the others. Terms 3-5 need the record's length, sample period and gaps (and
+  line and of the others (that error is also taken out of the median floor of term 1, which
+  would count it a second time). Terms 3-5 need the record's length, sample period and gaps (and
   the phase); each line is taken as a damped cosine whose decay follows from its group delay,
   with independent uniform phases. docs/model.md, "The frequency uncertainty of a peak",
   derives each term. For a Welch PSD only terms 1 and 2 are given.
@@ -266,47 +267,45 @@ def line_sigma_hz(f0_hz: np.ndarray, t_c_s: np.ndarray, height: np.ndarray, a_ka
     return scale * np.sqrt(each.sum(axis=1)), scale * np.sqrt(own)
 
 
-def gap_error_power(f_hz: np.ndarray, f_line_hz: np.ndarray, alpha: np.ndarray, c: np.ndarray, n: int, dt: float,
-                    taper: str, gaps: np.ndarray) -> np.ndarray:
-    """Expected |E(f)|^2 [unit^2] at f_hz [Hz] of the interpolation error across the gaps, over the lines' phases.
+def gap_error_spectrum(f_hz: np.ndarray, f_line_hz: np.ndarray, alpha: np.ndarray, c: np.ndarray, n: int,
+                       dt: float, taper: str, gaps: np.ndarray) -> np.ndarray:
+    """The spectrum E(f) (complex, unit of X) at f_hz [Hz] of the interpolation error across the gaps.
 
-    Lines as in :func:`line_perturbation_sums`, with |C_j| / sum(w) = c_j [unit]; the error
-    spectrum is (C_j G+ + conj(C_j) G-) / sum(w) with G+- = sum_m w_m e_m^(+-) exp(-2 pi i f t_m),
-    so its expected power over uniform phases is sum_j c_j^2 (|G+|^2 + |G-|^2).
+    Lines as in :func:`line_perturbation_sums`, with ``c`` = C_j / sum(w) (complex: amplitude
+    and phase, time origin at the first sample). E = sum_j (C_j G+ + conj(C_j) G-) / sum(w)
+    with G+- = sum_m w_m e_m^(+-) exp(-2 pi i f t_m) over the filled samples m.
     """
     m, n0, n1 = gap_samples(gaps, n)
     f_hz = np.asarray(f_hz, dtype=np.float64)
+    out = np.zeros(f_hz.shape, dtype=np.complex128)
     if not m.size:
-        return np.zeros(f_hz.shape)
+        return out
     b, k = taper_exponentials(taper)
     w = (b[None, :] * np.exp(2j * math.pi * np.outer(m, k) / n)).sum(axis=1).real
     u = (m - n0) / (n1 - n0)
     phase = np.exp(-2j * math.pi * dt * np.outer(f_hz, m)) * w  # (K, M)
-    power = np.zeros(f_hz.shape)
-    for fj, aj, cj in zip(np.asarray(f_line_hz, float), np.asarray(alpha, float), np.asarray(c, float), strict=True):
+    for fj, aj, cj in zip(np.asarray(f_line_hz, float), np.asarray(alpha, float), np.asarray(c, complex), strict=True):
         z = (-aj + 2j * math.pi * fj) * dt
-        for zz in (z, np.conj(z)):
+        for zz, cc in ((z, cj), (np.conj(z), np.conj(cj))):
             err = (1.0 - u) * np.exp(zz * n0) + u * np.exp(zz * n1) - np.exp(zz * m)
-            power += cj**2 * np.abs((phase * err).sum(axis=1)) ** 2
-    return power
+            out += cc * (phase * err).sum(axis=1)
+    return out
 
 
 FLOOR_GAP_BINS = 512  # bins (evenly strided) on which the gaps' share of the noise floor is measured
 
 
-def white_floor_share(f: np.ndarray, values: np.ndarray, gap_power: np.ndarray, stride: int) -> float:
-    """The share of the noise floor (a median amplitude) that is white noise, with the gaps' error power taken out.
+def white_floor_share(spectrum_bins: np.ndarray, gap_error: np.ndarray) -> float:
+    """The share of the noise floor (a median amplitude) that is not the gaps' interpolation error.
 
-    The ratio of medians over the same strided bins, of sqrt(max(|X|^2 - P_gap, 0)) and of
-    |X|: the gaps' interpolation error raises the median of a spectrum, but it is already
-    counted, where it sits in time, by the gap term of f_unc.
+    The ratio of the medians, over the same bins, of |X - E_gap| and |X| (complex X): the
+    gaps' error raises the median of a spectrum, but the gap term of f_unc already counts it
+    where it sits in time.
     """
-    sample = values[1::stride][: gap_power.size]
-    total = float(np.median(sample))
+    total = float(np.median(np.abs(spectrum_bins)))
     if not total > 0:
         return 1.0
-    white = float(np.median(np.sqrt(np.maximum(sample**2 - gap_power[: sample.size], 0.0))))
-    return min(1.0, white / total)
+    return min(1.0, float(np.median(np.abs(spectrum_bins - gap_error))) / total)
 
 
 def interp_bias_rms_bins(taper: str, pad: float) -> float:
@@ -413,13 +412,16 @@ def find_spectral_peaks(
         alpha = decay_rate_from_group_delay(offsets_s, n, sample_period_s, taper)
         others, own = line_sigma_hz(f_peak[sel], t_c, amp_of[sel], a_kappa, alpha, n, sample_period_s, taper, gaps)
         if gaps is not None and len(gaps):
-            # The gaps' error also raises the median floor; take it out of the white-noise term.
+            # The gaps' error also raises the median floor; take it out of the white-noise term. Each line's
+            # C / sum(w): its height over the tapered envelope, its phase at the peak (from the bin's phase).
             s0, _ = tapered_exponential_sums(-alpha * sample_period_s + 0j, n, taper)
+            k_peak = idx[sel]
+            arg = phase[k_peak] - 2.0 * math.pi * (f_peak[sel] - f[k_peak]) * t_c
+            c = amp_of[sel] / s0.real * np.exp(1j * arg)
             stride = max(1, (values.size - 1) // FLOOR_GAP_BINS)
-            probe = f[1::stride][:FLOOR_GAP_BINS]
-            power = gap_error_power(probe, f_peak[sel], alpha, amp_of[sel] / s0.real, n, sample_period_s, taper,
-                                    gaps)
-            share = white_floor_share(f, values, power, stride)
+            probe = np.arange(1, values.size, stride)[:FLOOR_GAP_BINS]
+            error = gap_error_spectrum(f[probe], f_peak[sel], alpha, c, n, sample_period_s, taper, gaps)
+            share = white_floor_share(values[probe] * np.exp(1j * phase[probe]), error)
             f_unc = np.sqrt((sigma_noise * share) ** 2 + bias**2)
         lines = np.hypot(others, own)
         f_unc = np.sqrt(f_unc**2 + np.where(np.isfinite(lines) & np.isfinite(a_kappa), lines, 0.0) ** 2)

@@ -245,7 +245,7 @@ def calibration_draws(seed=7, draws=CAL_DRAWS, n=CAL_N):
 def test_frequency_uncertainty_is_a_calibrated_one_sigma():
     # If f_unc is a calibrated 1 sigma, z is N(0, 1) and (M - 1) var(z) follows chi-square with
     # M - 1 degrees of freedom. The band holds 99.9 % of that distribution; with M = 600 draws it
-    # is about [0.83, 1.19] in variance, so an f_unc 1.2 x too large (var / 1.44) or too small
+    # is about [0.82, 1.20] in variance, so an f_unc 1.2 x too large (var / 1.44) or too small
     # (var x 1.44) falls outside it, as the last two asserts show on these same draws.
     z = calibration_draws()
     dof = z.size - 1
@@ -358,6 +358,35 @@ def test_window_start_spread_measures_a_drifting_line_and_is_small_for_a_steady_
     want = drift * 0.2 * T * float(np.std(np.linspace(0, 1, 5), ddof=1))
     assert moving == pytest.approx(want, rel=0.2)
     assert quiet < 0.1 * want
+
+
+def test_gap_error_spectrum_is_the_spectrum_of_the_filling_error_and_comes_out_of_the_floor():
+    # A strong damped line, weak white noise and four 14-sample gaps filled by straight lines.
+    # The modelled error spectrum is the spectrum of (filled - true record); the interpolation
+    # error raises the spectrum's median above the white noise's, and with it removed the
+    # floor is the white noise's again, which the noise term needs.
+    rng = np.random.default_rng(12)
+    t = np.arange(N) * DT
+    sigma, f1, alpha, phase0 = 2e-4, 0.0813, 1.0 / 6000.0, 0.5
+    true = np.exp(-alpha * t) * np.cos(2 * math.pi * f1 * t + phase0)
+    x = true + rng.normal(0.0, sigma, N)
+    rows = np.array([[700, 715], [2900, 2915], [5100, 5115], [7300, 7315]], dtype=float)
+    filled, line = x.copy(), true.copy()
+    for n0, n1 in rows.astype(int):
+        m = np.arange(n0 + 1, n1)
+        filled[m] = x[n0] + (m - n0) / (n1 - n0) * (x[n1] - x[n0])
+        line[m] = true[n0] + (m - n0) / (n1 - n0) * (true[n1] - true[n0])
+    w = scipy.signal.get_window("hann", N, fftbins=True)
+    f, spec, info = spectrum.amplitude_spectrum(filled, DT)
+    want = np.fft.rfft(w * (line - true), info.n_fft) * (2.0 / w.sum())
+    probe = np.arange(1, f.size, 37)
+    c = np.array([np.exp(1j * phase0) / w.sum()])  # C / sum(w) of the line Re(C exp((-alpha + 2 pi i f1) t))
+    got = peaks.gap_error_spectrum(f[probe], np.array([f1]), np.array([alpha]), c, N, DT, "hann", rows)
+    assert np.abs(got - want[probe]).max() < 1e-9 * np.abs(want).max()
+    white = 2.0 * sigma * math.sqrt(np.sum(w**2)) / np.sum(w) * math.sqrt(math.log(2.0))  # a Rayleigh median
+    floor = float(np.median(np.abs(spec[probe])))
+    assert floor > 1.3 * white
+    assert floor * peaks.white_floor_share(spec[probe], got) == pytest.approx(white, rel=0.1)
 
 
 # ---- windows -----------------------------------------------------------------------------------
