@@ -169,7 +169,7 @@ def tapered_exponential_sums(z: np.ndarray, n: int, taper: str) -> tuple[np.ndar
 
 @functools.lru_cache(maxsize=16)
 def _centroid_table(n: int, taper: str) -> tuple[np.ndarray, np.ndarray]:
-    """(centroid offset [samples from N/2], alpha [1/sample]) of w_n exp(-alpha n) on a grid of alpha, centroid ascending."""
+    """(centroid [samples from N/2], alpha [1/sample]) of w_n exp(-alpha n) on a grid of alpha, centroid ascending."""
     alpha = np.linspace(ALPHA_MAX_T, -ALPHA_MAX_T, 4001) / n
     s0, s1 = tapered_exponential_sums(-alpha + 0j, n, taper)
     return s1.real / s0.real - 0.5 * n, alpha
@@ -309,7 +309,7 @@ def white_floor_share(spectrum_bins: np.ndarray, gap_error: np.ndarray) -> float
 
 
 def interp_bias_rms_bins(taper: str, pad: float) -> float:
-    """The log-parabola bias's rms over the true frequency's offset within a bin [FFT bins], for zero padding ``pad``."""
+    """The log-parabola bias's rms over the true frequency's offset within a bin [FFT bins], zero padding ``pad``."""
     unpadded, padded = INTERP_BIAS_RMS_BINS.get(taper, INTERP_BIAS_RMS_BINS["boxcar"])
     return unpadded if pad < 2.0 - 1e-6 else padded
 

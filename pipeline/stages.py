@@ -303,7 +303,7 @@ def modal_estimates(window: pd.DataFrame, wmeta: dict[str, Any], smeta: dict[str
 
 def start_sensitivity(window: pd.DataFrame, wmeta: dict[str, Any], smeta: dict[str, Any], table: pd.DataFrame,
                       axis: str, params: PeakParams = PeakParams()) -> np.ndarray:
-    """Window-start sensitivity [Hz] of each peak of ``table`` (see :func:`spinsail.pipeline.peaks.window_start_spread`).
+    """Window-start sensitivity [Hz] of each peak of ``table`` (:func:`spinsail.pipeline.peaks.window_start_spread`).
 
     The window's ``axis`` rate, cut at DEFAULT_START_SHIFTS starts over DEFAULT_START_SPAN of
     it, each spectrum taken with the spectrum's taper and padding; a peak is followed within

@@ -318,8 +318,8 @@ def test_gap_term_is_the_shift_that_filling_a_gap_gives():
     alpha = np.array([1.0 / 5000.0])  # the line's decay rate and its group delay
     s0, s1 = peaks.tapered_exponential_sums(-alpha * DT + 0j, N, "hann")
     t_c = s1.real / s0.real * DT
-    _, own = peaks.line_sigma_hz(found["f_hz"], t_c, np.array([height]), np.array([height * abs(curv) / info.bin_hz**2]),
-                                 alpha, N, DT, "hann", gaps)
+    a_kappa = np.array([height * abs(curv) / info.bin_hz**2])
+    _, own = peaks.line_sigma_hz(found["f_hz"], t_c, np.array([height]), a_kappa, alpha, N, DT, "hann", gaps)
     assert _rms_shift(record, gaps) == pytest.approx(own[0], rel=0.25)
 
 
