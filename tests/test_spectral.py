@@ -118,6 +118,21 @@ def test_log_parabola_bias_on_pure_tones_within_stated_bound(taper, pad):
 
 
 @pytest.mark.parametrize("taper", spectrum.TAPERS)
+@pytest.mark.parametrize("pad", [1, 2])
+def test_log_parabola_bias_rms_over_bin_offsets_is_the_stated_one_sigma(taper, pad):
+    # f_unc's bias term is this rms: tones spread evenly over a bin, as random frequencies are.
+    n = 4096
+    errors = []
+    for offset in np.linspace(0.0, 1.0, 40, endpoint=False):
+        f0 = (500.0 + offset) / n
+        f, spec, info = spectrum.amplitude_spectrum(np.cos(2 * math.pi * f0 * np.arange(n) + 0.3), 1.0, taper, pad)
+        k = int(np.argmax(np.abs(spec)))
+        delta, _, _ = peaks.interpolate_peak(np.abs(spec), k)
+        errors.append((f[k] + delta * info.bin_hz - f0) / info.bin_hz)
+    assert math.sqrt(np.mean(np.square(errors))) == pytest.approx(peaks.interp_bias_rms_bins(taper, pad), rel=0.05)
+
+
+@pytest.mark.parametrize("taper", spectrum.TAPERS)
 @pytest.mark.parametrize(("n", "pad", "workers"), [(4096, 1, None), (4096, 2, None), (1000, 3, None),
                                                    (1009, 2, None), (1000, 1.5, None),
                                                    (spectrum.SPLIT_MIN_SAMPLES, 2, 2),
