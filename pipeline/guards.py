@@ -50,6 +50,22 @@ def output_not_input(out: str | os.PathLike | None, option: str, inputs: Iterabl
                              f"give another output path")
 
 
+def writable_output(out: str | os.PathLike | None, option: str) -> None:
+    """Refuse, before any work, an output path that names a folder or lies where no file can be made."""
+    if out is None:
+        return
+    out = Path(out)
+    if out.is_dir():
+        raise InputError(f"{option} {out}: is a folder; give a file name")
+    parent = out.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{option} {out}: {parent} is a file, not a folder; fix the path")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {out}: the folder {parent} is not writable; choose another path")
+
+
 def enough_rows(frame: pd.DataFrame, minimum: int, path: str | os.PathLike, what: str) -> None:
     """Refuse a table with fewer than ``minimum`` rows; ``what`` says what needs them."""
     if len(frame) < minimum:
@@ -66,7 +82,7 @@ def finite_columns(frame: pd.DataFrame, columns: Sequence[str], path: str | os.P
         if bad.any():
             row = int(np.argmax(bad))
             raise InputError(f"{path}: column {c!r} has {int(bad.sum())} non-finite value(s), first at row {row} "
-                             f"({values[row]!r}); {hint}")
+                             f"({float(values[row])!r}); {hint}")
 
 
 def _is_number(value: Any) -> bool:

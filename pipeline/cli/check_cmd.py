@@ -18,7 +18,7 @@ GOLDEN_TABLES = ("table2_fmm.csv", "table3_deployment.csv", "table4_reorientatio
 def _read(path: Path) -> pd.DataFrame:
     try:
         return pd.read_csv(path, comment="#")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+    except (OSError, UnicodeDecodeError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
         raise InputError(f"{path}: cannot be read as a CSV table ({exc})") from None
 
 

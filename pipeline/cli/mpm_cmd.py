@@ -46,7 +46,7 @@ def mpm() -> None:
 @click.option("--resolution", type=P.RESOLUTION, help="Override: radial lines per quarter panel (even).")
 @click.option("--duration-s", type=P.POSITIVE, help="Override: simulated span [s].")
 @click.option("--stiffness-scale", type=P.POSITIVE, help="Override: factor on membrane E h and tether EA [1].")
-@click.option("--sample-rate-hz", type=P.POSITIVE, help="Override: telemetry sample rate [Hz].")
+@click.option("--sample-rate-hz", type=P.FiniteFloat(P.DEFAULT_MIN_POSITIVE, 100.0), help="Override: telemetry sample rate [Hz].")
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
@@ -57,6 +57,7 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
         no_plume, resume, force, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
     guards.output_not_input(out, "--out", [config, scenarios_path])
+    guards.writable_output(out, "--out")  # before the run, not after hours of it
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale, sample_rate_hz=sample_rate_hz)
     p = prepare(config, sc, force=force)

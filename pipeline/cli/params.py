@@ -11,9 +11,11 @@ import math
 
 import click
 
-# Largest value a "positive, finite" option takes unless it says otherwise: beyond it a
-# float's arithmetic (squares, products with spans) overflows or loses all precision.
+# Range of a "positive, finite" option unless it says otherwise (in the option's own unit):
+# beyond it a float's arithmetic (squares, products with spans, reciprocals such as 1/sigma^2)
+# overflows or loses all precision.
 DEFAULT_MAX = 1e12
+DEFAULT_MIN_POSITIVE = 1e-9
 
 
 def _fmt(value: float) -> str:
@@ -65,7 +67,7 @@ class FiniteFloat(click.ParamType):
 
 
 ANY = FiniteFloat()
-POSITIVE = FiniteFloat(0.0, DEFAULT_MAX, min_open=True)
+POSITIVE = FiniteFloat(DEFAULT_MIN_POSITIVE, DEFAULT_MAX)
 NONNEGATIVE = FiniteFloat(0.0, DEFAULT_MAX)
 FRACTION = FiniteFloat(0.0, 1.0)  # [0, 1]
 OPEN_FRACTION = FiniteFloat(0.0, 1.0, min_open=True, max_open=True)  # (0, 1)

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from spinsail.core.errors import InputError
-from spinsail.core.schema import check_keys, suggest
+from spinsail.core.schema import check_keys, check_magnitude, suggest
 from spinsail.core.tomlfile import read_toml
 from spinsail.sim.mpm.forces import Model, make_model, pack
 from spinsail.sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
@@ -29,6 +29,9 @@ MAX_DEFLECTION_RAD = 0.5
 MAX_TRANSVERSE_RATE_RAD_S = 10.0
 # A run must record at least this many telemetry samples (a sample period needs two).
 MIN_SAMPLES = 2
+# Telemetry faster than this [Hz] resolves nothing of the modes (0.03-0.1 Hz) and costs a Python
+# round trip per sample; the flight gyro data are 1 Hz.
+MAX_SAMPLE_RATE_HZ = 100.0
 
 
 @dataclass(frozen=True)
@@ -75,6 +78,7 @@ def _check_value(name: str, value, default, where: str):
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
         raise InputError(f"{where}.{name}: expected a finite number; got {value!r}")
+    check_magnitude(float(value), lambda what: InputError(f"{where}.{name}: {what}"))
     return float(value)
 
 
@@ -118,6 +122,8 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
     if not abs(sc.transverse_rate_rad_s) <= MAX_TRANSVERSE_RATE_RAD_S:
         raise InputError(f"{where}.transverse_rate_rad_s: must be within +-{MAX_TRANSVERSE_RATE_RAD_S} rad/s; "
                          f"got {sc.transverse_rate_rad_s!r}")
+    if sc.sample_rate_hz > MAX_SAMPLE_RATE_HZ:
+        raise InputError(f"{where}.sample_rate_hz: must be <= {MAX_SAMPLE_RATE_HZ:g} Hz; got {sc.sample_rate_hz:g}")
     if round(sc.duration_s * sc.sample_rate_hz) < MIN_SAMPLES:
         raise InputError(f"{where}.duration_s: {sc.duration_s:g} s at {sc.sample_rate_hz:g} Hz records "
                          f"{round(sc.duration_s * sc.sample_rate_hz)} sample(s); give a span of at least "

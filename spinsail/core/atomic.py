@@ -8,6 +8,7 @@ temporary file is removed and the destination is left as it was.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import tempfile
 from collections.abc import Iterator
@@ -24,6 +25,8 @@ def _umask() -> int:
 def atomic_path(dest: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``dest``; rename it to ``dest`` on success."""
     dest = Path(dest)
+    if dest.is_dir():
+        raise IsADirectoryError(errno.EISDIR, "is a folder", str(dest))
     dest.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
     os.close(fd)
@@ -58,6 +61,8 @@ def atomic_group(dests: list[str | os.PathLike]) -> Iterator[list[Path]]:
     tmps: list[Path] = []
     try:
         for dest in paths:
+            if dest.is_dir():
+                raise IsADirectoryError(errno.EISDIR, "is a folder", str(dest))
             dest.parent.mkdir(parents=True, exist_ok=True)
             fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
             os.close(fd)

@@ -19,6 +19,9 @@ from typing import Any
 from spinsail.core.errors import InputError
 
 REQUIRED = object()  # default of a key that must be present
+# No SI quantity of a sail craft's description comes near this magnitude; beyond it products and
+# squares of a few such numbers overflow a float (about 1.8e308) in the models.
+MAX_MAGNITUDE = 1e15
 
 
 def suggest(name: str, known: Iterable[str]) -> str:
@@ -40,6 +43,12 @@ def check_keys(data: Mapping, known: Iterable[str], where: str, source: str) -> 
     for name in data:
         if name not in known:
             raise unknown_key(source, f"{where}.{name}" if where else str(name), str(name), known)
+
+
+def check_magnitude(value: float, fail) -> None:
+    """Raise ``fail(what)`` if ``|value|`` exceeds :data:`MAX_MAGNITUDE`."""
+    if abs(value) > MAX_MAGNITUDE:
+        raise fail(f"{value!r} is beyond any physical value (|x| <= {MAX_MAGNITUDE:g})")
 
 
 def _kind(value: Any) -> str:
@@ -122,6 +131,7 @@ class Table:
         value = float(value)
         if not math.isfinite(value):
             raise self.fail(name, f"must be finite; got {value!r}")
+        check_magnitude(value, lambda what: self.fail(name, what))
         if positive and not value > 0:
             raise self.fail(name, f"must be > 0; got {value!r}")
         if nonneg and value < 0:
@@ -185,6 +195,8 @@ class Table:
         out = tuple(float(v) for v in value)
         if not all(math.isfinite(v) for v in out):
             raise self.fail(name, f"must be finite; got {value!r}")
+        for v in out:
+            check_magnitude(v, lambda what: self.fail(name, what))
         return out
 
     def table(self, name: str, default: Any = REQUIRED) -> Table:

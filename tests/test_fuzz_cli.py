@@ -1,0 +1,705 @@
+"""Hostile input for every command (except ingest's raw-file readers), run in-process.
+
+Every TOML format (spacecraft config, MPM scenarios and firings, ingest mapping, sweep
+file, event catalogue) has each of its keys set in turn to a wrong type, NaN, infinity, a
+negative number, zero and a huge number, and gets an unknown key; every numeric option
+gets the same; outputs go to folders, under files and into read-only folders; inputs are
+random bytes (hypothesis) and other encodings. Each invocation must:
+
+- exit 0 or 2 (1 only where the command runs a check), never 3 (an internal error);
+- print no Python traceback, and at most one line on stderr when it fails;
+- leave no file under its final name, and no temporary file, when it fails;
+- leave every input file byte-identical.
+
+NaN, infinity and unknown keys are always bad input (exit 2); the other values may be valid.
+"""
+
+from __future__ import annotations
+
+import copy
+import itertools
+import json
+import math
+import os
+import tomllib
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+import tomli_w
+from click.testing import CliRunner
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.pipeline.cli import EXIT_INTERNAL, LOG_DIR_ENV, main
+
+ROOT = Path(__file__).resolve().parents[1]
+CONFIG = ROOT / "sim" / "configs" / "ikaros.toml"
+SPIN_HZ = 0.0417
+BAD_VALUES = ["ten", math.nan, math.inf, -1.0, 0, 1e300, True, [1, "a"]]
+ALWAYS_BAD = ("nan", "inf")  # reprs of values that no key accepts
+BAD_OPTION_VALUES = ["nan", "inf", "-inf", "-1", "0", "1e300", "1e-300", "abc"]
+IS_ROOT = hasattr(os, "geteuid") and os.geteuid() == 0
+
+SCENARIOS = """
+[scenario.tiny]
+resolution = 4
+stiffness_scale = 0.01
+damping_ratio = 0.02
+duration_s = 12.0
+sample_rate_hz = 1.0
+deflection_rad = 0.01
+transverse_rate_rad_s = 0.003
+diagnostics_interval_s = 2.0
+snapshot_interval_s = 4.0
+
+[scenario.blip]
+resolution = 4
+stiffness_scale = 0.01
+duration_s = 2.0
+sample_rate_hz = 1.0
+diagnostics_interval_s = 1.0
+snapshot_interval_s = 1.0
+
+[firing.blip]
+plume = false
+
+[[firing.blip.pulses]]
+group = [3, 4]
+start_s = 0.0
+duration_s = 0.5
+period_s = 1.0
+count = 1
+"""
+
+MAPPING = """
+[file]
+format = "delimited"
+delimiter = ","
+header = true
+comment = "#"
+
+[columns]
+t = "time"
+wx = "gx"
+wy = "gy"
+wz = "gz"
+
+[time]
+format = "seconds"
+
+[units]
+wx = "deg/s"
+wy = "deg/s"
+wz = "deg/s"
+
+[scale]
+wx = 1.0
+
+[offset]
+wy = 0.0
+
+[dataset]
+source = "surrogate"
+spacecraft = "IKAROS"
+max_rate_rad_s = 5.0
+
+[extra.thruster_flag]
+column = "thr"
+unit = "1"
+"""
+
+CATALOGUE = """
+[[event]]
+name = "e1"
+kind = "deployment"
+t = 100.0
+window_start_s = 100.0
+window_duration_s = 3000.0
+axis = "wx"
+"""
+
+
+def _sweep_text(config: Path, scenarios: Path) -> str:
+    return f"""
+[sweep]
+name = "fuzz"
+config = "{config}"
+scenario = "tiny"
+scenarios = "{scenarios}"
+out = "out"
+stages = ["spectrum", "peaks", "fmm"]
+settle_s = 2.0
+
+[mpm]
+resolution = 4
+duration_s = 12.0
+
+[[parameter]]
+key = "sail.tip_mass_kg"
+values = [0.4, 0.6]
+"""
+
+
+# ---- running a command and checking the invariants ------------------------------------------
+
+_counter = itertools.count()
+
+
+def fresh(folder: Path, suffix: str) -> Path:
+    """A path in ``folder`` that no invocation has used."""
+    return folder / f"out{next(_counter)}{suffix}"
+
+
+def invoke(args, *, inputs=(), outputs=(), codes=(0, 2)):
+    """Run ``spinsail ARGS`` in-process and assert the invariants of the module docstring."""
+    inputs = [Path(p) for p in inputs]
+    outputs = [Path(p) for p in outputs]
+    before = {p: p.read_bytes() for p in inputs if p.is_file()}
+    folders = {p.parent for p in outputs if p.parent.is_dir()}
+    listing = {f: set(f.iterdir()) for f in folders}
+    result = CliRunner().invoke(main, [str(a) for a in args])
+    shown = f"spinsail {' '.join(map(str, args))}\nexit {result.exit_code}\n{result.output}"
+    assert result.exit_code in codes, shown + f"\n{result.exception!r}"
+    assert result.exit_code != EXIT_INTERNAL, shown
+    assert "Traceback" not in result.output, shown
+    if result.exit_code != 0:
+        assert len(result.stderr.strip().splitlines()) <= 1, shown
+        for out in outputs:
+            assert not out.exists(), f"{out} written by a failed command\n{shown}"
+        for folder in folders:
+            assert set(folder.iterdir()) <= listing[folder] | set(outputs) - {o for o in outputs if not o.exists()}, \
+                f"files left in {folder}: {set(folder.iterdir()) - listing[folder]}\n{shown}"
+    for p, data in before.items():
+        assert p.read_bytes() == data, f"input {p} changed\n{shown}"
+    return result
+
+
+def leaves(doc, path=()):
+    """Dotted paths (tuples) of every scalar or array-of-scalars value in a TOML document."""
+    if isinstance(doc, dict):
+        for k, v in doc.items():
+            yield from leaves(v, (*path, k))
+    elif isinstance(doc, list) and doc and all(isinstance(v, dict) for v in doc):
+        for i, v in enumerate(doc):
+            yield from leaves(v, (*path, i))
+    else:
+        yield path
+
+
+def tables(doc, path=()):
+    """Paths of every table (including the top level) of a TOML document."""
+    if isinstance(doc, dict):
+        yield path
+        for k, v in doc.items():
+            yield from tables(v, (*path, k))
+    elif isinstance(doc, list) and doc and all(isinstance(v, dict) for v in doc):
+        for i, v in enumerate(doc):
+            yield from tables(v, (*path, i))
+
+
+def mutated(doc, path, value):
+    new = copy.deepcopy(doc)
+    node = new
+    for part in path[:-1]:
+        node = node[part]
+    node[path[-1]] = value
+    return new
+
+
+def with_unknown_key(doc, path):
+    new = copy.deepcopy(doc)
+    node = new
+    for part in path:
+        node = node[part]
+    node["bogus_key_x"] = 1
+    return new
+
+
+def toml_mutations(doc):
+    """(label, document, must_fail) for every leaf x every bad value, and an unknown key in every table."""
+    for path in leaves(doc):
+        for value in BAD_VALUES:
+            must_fail = repr(value) in ALWAYS_BAD
+            yield f"{'.'.join(map(str, path))} = {value!r}", mutated(doc, path, value), must_fail
+    for path in tables(doc):
+        yield f"{'.'.join(map(str, path)) or 'top'}.bogus_key_x", with_unknown_key(doc, path), True
+
+
+def check_toml_format(doc, folder: Path, name: str, run):
+    """Write each mutation of ``doc`` as ``folder/name`` and run ``run(path)`` (which returns a Result)."""
+    for label, bad, must_fail in toml_mutations(doc):
+        path = folder / f"{next(_counter)}_{name}"
+        path.write_text(tomli_w.dumps(bad), encoding="utf-8")
+        result = run(path)
+        if must_fail:
+            assert result.exit_code == 2, f"{name}: {label} was accepted\n{result.output}"
+
+
+# ---- fixtures: small valid inputs of every kind ---------------------------------------------
+
+
+@pytest.fixture(autouse=True)
+def _crash_logs_in_tmp(tmp_path_factory, monkeypatch):
+    monkeypatch.setenv(LOG_DIR_ENV, str(tmp_path_factory.getbasetemp() / "crash-logs"))
+
+
+@pytest.fixture(scope="module")
+def files(tmp_path_factory):
+    d = tmp_path_factory.mktemp("fuzz")
+    t = np.arange(4000.0)
+    rng = np.random.default_rng(1)
+    w = 2 * np.pi * SPIN_HZ
+    frame = pd.DataFrame({
+        "t": t,
+        "wx": 1e-3 * np.sin(2 * np.pi * 0.89 * SPIN_HZ * t) + 1e-5 * rng.standard_normal(t.size),
+        "wy": 1e-3 * np.cos(2 * np.pi * 0.89 * SPIN_HZ * t) + 1e-5 * rng.standard_normal(t.size),
+        "wz": w + 1e-6 * rng.standard_normal(t.size),
+    })
+    tel = d / "tel.parquet"
+    write_telemetry(frame, make_metadata(frame, source="surrogate", spacecraft="IKAROS",
+                                         epoch_utc="2010-06-09T06:00:00Z"), tel)
+    scenarios = d / "scenarios.toml"
+    scenarios.write_text(SCENARIOS, encoding="utf-8")
+    catalogue = d / "events.toml"
+    catalogue.write_text(CATALOGUE, encoding="utf-8")
+    mapping = d / "map.toml"
+    mapping.write_text(MAPPING, encoding="utf-8")
+    raw = d / "raw.csv"
+    rows = ["time,gx,gy,gz,thr"] + [f"{i},{0.01 * math.sin(i / 5):.6f},{0.01 * math.cos(i / 5):.6f},15.0,0"
+                                     for i in range(60)]
+    raw.write_text("\n".join(rows) + "\n", encoding="utf-8")
+    sweep = d / "sweep.toml"
+    sweep.write_text(_sweep_text(CONFIG, scenarios), encoding="utf-8")
+    window, spectrum, peaks = d / "w.parquet", d / "s.parquet", d / "p.json"
+    for args in (["window", tel, "--start", 200, "--duration", 3000, "--out", window],
+                 ["spectrum", window, "--out", spectrum],
+                 ["peaks", spectrum, "--out", peaks]):
+        result = CliRunner().invoke(main, [str(a) for a in args])
+        assert result.exit_code == 0, result.output
+    return {"dir": d, "tel": tel, "scenarios": scenarios, "catalogue": catalogue, "mapping": mapping, "raw": raw,
+            "sweep": sweep, "window": window, "spectrum": spectrum, "peaks": peaks}
+
+
+# ---- every key of every TOML format ---------------------------------------------------------
+
+
+def test_every_config_key(files):
+    doc = tomllib.loads(CONFIG.read_text(encoding="utf-8"))
+    check_toml_format(doc, files["dir"], "config.toml",
+                      lambda p: invoke(["fmm", "modes", "--config", p, "--json"], inputs=[p]))
+
+
+def test_every_scenario_key(files):
+    doc = tomllib.loads(SCENARIOS)
+    doc["firing"] = {}  # fired only by mpm run (below)
+    scenario_only = {"scenario": {"tiny": doc["scenario"]["tiny"]}}
+    check_toml_format(scenario_only, files["dir"], "scenarios.toml",
+                      lambda p: invoke(["mpm", "firing", CONFIG, "--scenarios", p, "--scenario", "tiny",
+                                        "--no-plume", "--json"], inputs=[p, CONFIG]))
+
+
+def test_every_firing_key(files):
+    doc = tomllib.loads(SCENARIOS)
+    firing_only = copy.deepcopy(doc)
+    d = files["dir"]
+
+    def run(p):
+        out = fresh(d, ".parquet")
+        return invoke(["mpm", "run", CONFIG, "--scenarios", p, "--scenario", "blip", "--out", out, "--no-progress",
+                       "--no-plume"], inputs=[p, CONFIG], outputs=[out])
+
+    for label, bad, must_fail in toml_mutations(firing_only["firing"]):
+        candidate = copy.deepcopy(firing_only)
+        candidate["firing"] = bad
+        path = d / f"{next(_counter)}_firing.toml"
+        path.write_text(tomli_w.dumps(candidate), encoding="utf-8")
+        result = run(path)
+        if must_fail:
+            assert result.exit_code == 2, f"firing: {label} was accepted\n{result.output}"
+
+
+def test_a_firing_without_its_scenario_is_refused(files):
+    p = files["dir"] / "orphan.toml"
+    p.write_text(SCENARIOS.replace("[firing.blip]", "[firing.bilp]").replace("firing.blip.pulses", "firing.bilp.pulses"))
+    r = invoke(["mpm", "firing", CONFIG, "--scenarios", p, "--scenario", "tiny", "--no-plume"], inputs=[p])
+    assert r.exit_code == 2 and "firing.bilp" in r.stderr and "did you mean 'blip'" in r.stderr
+
+
+def test_every_mapping_key(files):
+    doc = tomllib.loads(MAPPING)
+    d = files["dir"]
+
+    def run(p):
+        out = fresh(d, ".parquet")
+        return invoke(["ingest", files["raw"], "--mapping", p, "--out", out], inputs=[p, files["raw"]],
+                      outputs=[out, out.with_name(out.stem + ".quarantine.parquet")])
+
+    check_toml_format(doc, d, "map.toml", run)
+
+
+@pytest.mark.parametrize("text, words", [
+    ('[file]\nheadr = false\n', "did you mean 'header'"),
+    ('[file]\nheader = "false"\n', "expected true or false"),
+    ('[dataset]\nmax_rate_rad_s = "ten"\n', "expected a number"),
+    ('[scale]\nwx = "big"\n', "expected a number"),
+    ('[scale]\nwx = 0\n', "must not be 0"),
+    ('[columns]\nt = "time"\nwx = "gx"\nwy = "gx"\nwz = "gz"\n', "both map to raw column 'gx'"),
+    ('[[ccsds.fields]]\nname = "a"\ndata_type = "int"\nbit_length = "sixteen"\n', "expected an integer"),
+])
+def test_mapping_examples_of_the_issue(files, text, words):
+    p = files["dir"] / f"{next(_counter)}_m.toml"
+    p.write_text(text, encoding="utf-8")
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["ingest", files["raw"], "--mapping", p, "--out", out], inputs=[p, files["raw"]], outputs=[out])
+    assert r.exit_code == 2 and words in r.stderr
+
+
+def test_every_sweep_key(files):
+    doc = tomllib.loads(files["sweep"].read_text(encoding="utf-8"))
+    check_toml_format(doc, files["dir"], "sweep.toml",
+                      lambda p: invoke(["sweep", "status", p, "--json"], inputs=[p, CONFIG, files["scenarios"]]))
+
+
+def test_every_catalogue_key(files):
+    doc = tomllib.loads(CATALOGUE)
+    d = files["dir"]
+
+    def run(p):
+        invoke(["events", "list", p, "--json"], inputs=[p])
+        out = fresh(d, ".parquet")
+        return invoke(["window", files["tel"], "--event", "e1", "--catalogue", p, "--out", out],
+                      inputs=[p, files["tel"]], outputs=[out])
+
+    check_toml_format(doc, d, "events.toml", run)
+
+
+# ---- every numeric option -------------------------------------------------------------------
+
+def _option_cases(f):
+    d = f["dir"]
+    tel, win, spec, peaks = f["tel"], f["window"], f["spectrum"], f["peaks"]
+    window = ["window", tel, "--start", 200, "--duration", 3000]
+    fmm = ["fmm", "modes", "--i2-i1", 0.5, "--nsc", 1.0, "--i1-ix", 5.0]
+    return [
+        # (argument list without the option, option, output suffix or None, allowed exit codes)
+        (window, "--start", ".parquet", (0, 2)),
+        (["window", tel, "--start", 200], "--duration", ".parquet", (0, 2)),
+        (window, "--max-gap", ".parquet", (0, 2)),
+        (window, "--max-missing", ".parquet", (0, 2)),
+        (window, "--detrend", ".parquet", (0, 2)),
+        (["spectrum", win], "--pad", ".parquet", (0, 2)),
+        (["spectrum", win, "--method", "welch"], "--segment", ".parquet", (0, 2)),
+        (["spectrum", win], "--resolution", ".parquet", (0, 2)),
+        (["spectrum", win], "--spin-hz", ".parquet", (0, 2)),
+        (["peaks", spec], "--f-min", ".json", (0, 2)),
+        (["peaks", spec], "--f-max", ".json", (0, 2)),
+        (["peaks", spec], "--floor-factor", ".json", (0, 2)),
+        (["peaks", spec], "--rel-prominence", ".json", (0, 2)),
+        (["peaks", spec], "--min-prominence", ".json", (0, 2)),
+        (["peaks", spec], "--max-peaks", ".json", (0, 2)),
+        (["peaks", spec, "--modal", win], "--modal-f-max", ".json", (0, 2)),
+        (["events", "detect", tel], "--half-window", ".toml", (0, 2)),
+        (["fmm", "modes", "--nsc", 1.0, "--i1-ix", 5.0], "--i2-i1", None, (0, 2)),
+        (["fmm", "modes", "--i2-i1", 0.5, "--i1-ix", 5.0], "--nsc", None, (0, 2)),
+        (["fmm", "modes", "--i2-i1", 0.5, "--nsc", 1.0], "--i1-ix", None, (0, 2)),
+        (fmm, "--spin-hz", None, (0, 2)),
+        (fmm + ["--exact"], "--i3-i2", None, (0, 2)),
+        (["fmm", "sweep", "--points", 5, "--nsc", 1.0], "--i1-ix", ".csv", (0, 2)),
+        (["fmm", "sweep", "--points", 5], "--spin-hz", ".csv", (0, 2)),
+        (["fmm", "sweep"], "--points", ".csv", (0, 2)),
+        (["fmm", "invert", "--b0-sigma", 0.01], "--b0", None, (0, 1, 2)),
+        (["fmm", "invert", "--b0", 0.89], "--b0-sigma", None, (0, 1, 2)),
+        (["fmm", "invert", "--b0", 0.89, "--b0-sigma", 0.01], "--max-sigma", None, (0, 1, 2)),
+        (["match", "--event", "deployment", "--telemetry", peaks, "--config", CONFIG], "--n-peaks", "/", (0, 2)),
+        (["match", "--event", "deployment", "--telemetry", peaks, "--config", CONFIG], "--tolerance", "/", (0, 2)),
+        (["mpm", "match-fmm", peaks, "--config", CONFIG], "--tol", None, (0, 1, 2)),
+        (["mpm", "firing", CONFIG, "--scenarios", f["scenarios"], "--scenario", "tiny", "--no-plume"],
+         "--resolution", None, (0, 2)),
+        (["mpm", "run", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume",
+          "--no-progress"], "--duration-s", ".parquet", (0, 2)),
+        (["mpm", "run", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume",
+          "--no-progress"], "--sample-rate-hz", ".parquet", (0, 2)),
+        (["mpm", "run", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume",
+          "--no-progress"], "--stiffness-scale", ".parquet", (0, 2)),
+        (["mpm", "run", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume",
+          "--no-progress"], "--resolution", ".parquet", (0, 2)),
+        (["figures", "event", "--event", "deployment", "--telemetry", tel, "--spectrum", spec, "--config", CONFIG],
+         "--f-max-hz", "/", (0, 2)),
+    ]
+
+
+def _out_args(args, suffix, folder):
+    """Add the output option of a command; (arguments, outputs)."""
+    if suffix is None:
+        return list(args), []
+    if suffix == "/":
+        out = fresh(folder, "")
+        return [*args, "--out-dir", out], [out]
+    out = fresh(folder, suffix)
+    if args[:2] == ["fmm", "sweep"]:
+        png = out.with_suffix(".png")
+        return [*args, "--csv", out, "--png", png], [out, png]
+    if args[0] == "mpm" and args[1] == "run":
+        return [*args, "--out", out], [out, out.with_suffix(".diag.parquet"), out.with_suffix(".snapshots.npz")]
+    return [*args, "--out", out], [out]
+
+
+def test_every_numeric_option(files):
+    inputs = [files[k] for k in ("tel", "window", "spectrum", "peaks", "scenarios")] + [CONFIG]
+    for args, option, suffix, codes in _option_cases(files):
+        for value in BAD_OPTION_VALUES:
+            full, outputs = _out_args([*args, option, value], suffix, files["dir"])
+            r = invoke(full, inputs=inputs, outputs=outputs, codes=codes)
+            if value in ("nan", "inf", "-inf", "abc"):
+                assert r.exit_code == 2 and option in r.stderr, r.output
+
+
+def test_sweep_workers_option_is_checked_before_any_cluster_starts(files):
+    for value in ("nan", "-1", "0", "1e300", "abc"):
+        r = invoke(["sweep", "run", files["sweep"], "--workers", value], inputs=[files["sweep"]])
+        assert r.exit_code == 2 and "--workers" in r.stderr
+
+
+def test_mpm_run_refuses_a_runaway_before_it_starts(files):
+    for extra, words in ((["--resolution", 10000], "GiB of memory, beyond the limit"),
+                         (["--duration-s", "1e9"], "GiB of memory, beyond the limit"),
+                         (["--resolution", 16, "--stiffness-scale", 1, "--duration-s", "1e5"],
+                          "of wall time, beyond the limit"),
+                         (["--sample-rate-hz", "1e6"], "--sample-rate-hz"),
+                         (["--duration-s", "0.001"], "0 sample(s)")):
+        out = fresh(files["dir"], ".parquet")
+        r = invoke(["mpm", "run", CONFIG, "--scenarios", files["scenarios"], "--scenario", "tiny", "--out", out,
+                    "--no-progress", "--no-plume", *extra], inputs=[files["scenarios"]], outputs=[out])
+        assert r.exit_code == 2 and words in r.stderr, r.stderr
+
+
+# ---- outputs on folders, under files, in read-only folders ----------------------------------
+
+def _writers(f):
+    d = f["dir"]
+    return [
+        ["window", f["tel"], "--start", 200, "--duration", 3000, "--out"],
+        ["spectrum", f["window"], "--out"],
+        ["peaks", f["spectrum"], "--out"],
+        ["events", "detect", f["tel"], "--half-window", 100, "--out"],
+        ["fmm", "sweep", "--points", 5, "--png", d / "x.png", "--csv"],
+        ["fmm", "table2", "--out-dir"],
+        ["match", "--event", "deployment", "--telemetry", f["peaks"], "--config", CONFIG, "--out-dir"],
+        ["mpm", "run", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume", "--no-progress",
+         "--out"],
+        ["report", "--tables", d / "none", "--figures", d / "none", "--config", CONFIG, "--out"],
+    ]
+
+
+def test_outputs_on_folders_and_under_files(files):
+    d = files["dir"]
+    blocker = d / "a_file"
+    blocker.write_text("not a folder")
+    inputs = [files[k] for k in ("tel", "window", "spectrum", "peaks", "scenarios")] + [CONFIG, blocker]
+    for args in _writers(files):
+        folder = d / f"folder{next(_counter)}"
+        folder.mkdir()
+        if args[-1] != "--out-dir":  # a folder where a file is to be written
+            invoke([*args, folder], inputs=inputs, codes=(2,))
+        r = invoke([*args, blocker / "sub" / "x.out"], inputs=inputs, codes=(1, 2) if args[1] == "table2" else (2,))
+        assert r.exit_code != 0
+
+
+@pytest.mark.skipif(IS_ROOT, reason="root writes into read-only folders")
+def test_outputs_in_a_read_only_folder(files):
+    d = files["dir"]
+    inputs = [files[k] for k in ("tel", "window", "spectrum", "peaks", "scenarios")] + [CONFIG]
+    for args in _writers(files):
+        folder = d / f"ro{next(_counter)}"
+        folder.mkdir()
+        folder.chmod(0o555)
+        try:
+            invoke([*args, folder / "x.out"], inputs=inputs, codes=(1, 2) if args[1] == "table2" else (2,))
+        finally:
+            folder.chmod(0o755)
+
+
+def test_an_output_that_is_the_input_is_refused(files):
+    d = files["dir"]
+    link = d / "link.parquet"
+    if not link.exists():
+        link.symlink_to(files["window"])
+    hard = d / "hard.parquet"
+    if not hard.exists():
+        os.link(files["spectrum"], hard)
+    for args in (["window", files["tel"], "--start", 200, "--duration", 3000, "--out", files["tel"]],
+                 ["spectrum", files["window"], "--out", files["window"]],
+                 ["spectrum", link, "--out", files["window"]],
+                 ["peaks", files["spectrum"], "--out", hard],
+                 ["events", "detect", files["tel"], "--half-window", 100, "--out", files["tel"]],
+                 ["mpm", "run", CONFIG, "--scenarios", files["scenarios"], "--scenario", "blip", "--out",
+                  files["scenarios"]]):
+        r = invoke(args, inputs=[files["tel"], files["window"], files["spectrum"], files["scenarios"]], codes=(2,))
+        assert "is the input" in r.stderr
+
+
+# ---- hostile file contents ------------------------------------------------------------------
+
+FUZZ = settings(max_examples=15, deadline=None, derandomize=True,
+                suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
+
+
+def _consumers(f, path):
+    d = f["dir"]
+    return {
+        "config": (["fmm", "modes", "--config", path], []),
+        "scenario": (["mpm", "firing", CONFIG, "--scenarios", path, "--scenario", "tiny", "--no-plume"], []),
+        "mapping": (["ingest", f["raw"], "--mapping", path, "--out"], [".parquet"]),
+        "sweep": (["sweep", "status", path], []),
+        "catalogue": (["events", "list", path], []),
+        "peaks": (["match", "--event", "deployment", "--telemetry", path, "--config", CONFIG, "--out-dir"], ["/"]),
+        "window": (["spectrum", path, "--out"], [".parquet"]),
+        "spectrum": (["peaks", path, "--out"], [".json"]),
+        "telemetry": (["events", "detect", path, "--out"], [".toml"]),
+    }
+
+
+def _run_consumer(f, kind, data: bytes):
+    path = f["dir"] / f"{next(_counter)}_{kind}.in"
+    path.write_bytes(data)
+    args, outs = _consumers(f, path)[kind]
+    outputs = []
+    if outs:
+        out = fresh(f["dir"], "" if outs[0] == "/" else outs[0])
+        args, outputs = [*args, out], [out]
+    return invoke(args, inputs=[path, f["raw"]], outputs=outputs)
+
+
+@pytest.mark.parametrize("kind", ["config", "scenario", "mapping", "sweep", "catalogue", "peaks", "window",
+                                  "spectrum", "telemetry"])
+def test_random_bytes(files, kind):
+    @FUZZ
+    @given(st.binary(max_size=300))
+    def check(data):
+        assert _run_consumer(files, kind, data).exit_code == 2
+
+    check()
+
+
+@pytest.mark.parametrize("kind, source", [("config", CONFIG), ("scenario", None), ("mapping", None),
+                                          ("catalogue", None)])
+@pytest.mark.parametrize("encoding, words", [("utf-16", "UTF-16"), ("latin-1", "not UTF-8")])
+def test_other_encodings_are_named(files, kind, source, encoding, words):
+    text = {"config": CONFIG.read_text(encoding="utf-8") + "\n# caf\u00e9\n", "scenario": SCENARIOS + "# caf\u00e9\n",
+            "mapping": MAPPING + "# caf\u00e9\n", "catalogue": CATALOGUE + "# caf\u00e9\n"}[kind]
+    r = _run_consumer(files, kind, text.encode(encoding))
+    assert r.exit_code == 2 and words in r.stderr
+
+
+def test_a_byte_order_mark_is_accepted(files):
+    p = files["dir"] / "bom.toml"
+    p.write_bytes(b"\xef\xbb\xbf" + CONFIG.read_bytes())
+    assert invoke(["fmm", "modes", "--config", p, "--json"], inputs=[p]).exit_code == 0
+
+
+def _peaks_doc(files):
+    return json.loads(files["peaks"].read_text(encoding="utf-8"))
+
+
+@pytest.mark.parametrize("edit, words", [
+    (lambda d: d["peaks"], "JSON object, not list"),
+    (lambda d: {k: v for k, v in d.items() if k != "peaks"}, "no 'peaks' key"),
+    (lambda d: {**d, "peaks": [{**d["peaks"][0], "f_norm": "0.9"}]}, "f_norm: expected a finite number"),
+    (lambda d: {**d, "spin_rate_hz": "fast"}, "spin_rate_hz"),
+    (lambda d: {**d, "peaks": {"a": 1}}, "expected a list"),
+])
+def test_peaks_json_is_read_strictly(files, edit, words):
+    p = files["dir"] / f"{next(_counter)}_peaks.json"
+    p.write_text(json.dumps(edit(_peaks_doc(files))))
+    out = fresh(files["dir"], "")
+    r = invoke(["match", "--event", "deployment", "--telemetry", p, "--config", CONFIG, "--out-dir", out],
+               inputs=[p], outputs=[out], codes=(2,))
+    assert words in r.stderr
+    r = invoke(["mpm", "match-fmm", p, "--config", CONFIG], inputs=[p], codes=(1, 2))
+
+
+def _with_frame(src: Path, dest: Path, edit) -> Path:
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    table = pq.read_table(src)
+    frame = edit(table.to_pandas())
+    pq.write_table(pa.Table.from_pandas(frame, schema=table.schema, preserve_index=False)
+                   .replace_schema_metadata(table.schema.metadata), dest)
+    return dest
+
+
+def test_a_window_holding_nan_is_refused(files):
+    def poke(frame):
+        frame.loc[17, "wx"] = np.nan
+        return frame
+
+    bad = _with_frame(files["window"], files["dir"] / "nan_window.parquet", poke)
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["spectrum", bad, "--out", out], inputs=[bad], outputs=[out], codes=(2,))
+    assert "non-finite" in r.stderr and "row 17" in r.stderr
+
+
+@pytest.mark.parametrize("rows", [0, 1])
+def test_events_detect_on_too_short_telemetry(files, tmp_path, rows):
+    frame = pd.DataFrame({"t": np.arange(float(rows)), "wx": np.zeros(rows), "wy": np.zeros(rows),
+                          "wz": np.full(rows, 0.26)})
+    tel = tmp_path / "short.parquet"
+    write_telemetry(frame, make_metadata(frame, source="flight", spacecraft="IKAROS", epoch_utc=None), tel)
+    out = tmp_path / "ev.toml"
+    r = invoke(["events", "detect", tel, "--out", out], inputs=[tel], outputs=[out], codes=(2,))
+    assert f"{rows} row(s)" in r.stderr
+
+
+@pytest.mark.parametrize("damage", ["truncate", "random"])
+def test_a_corrupt_checkpoint_on_resume(files, damage):
+    out = fresh(files["dir"], ".parquet")
+    ckpt = out.with_suffix(".checkpoint.npz")
+    data = os.urandom(2000) if damage == "random" else b"PK\x03\x04" + os.urandom(100)
+    ckpt.write_bytes(data)
+    r = invoke(["mpm", "run", CONFIG, "--scenarios", files["scenarios"], "--scenario", "blip", "--out", out,
+                "--no-plume", "--no-progress", "--resume"], inputs=[ckpt], outputs=[out], codes=(2,))
+    assert "checkpoint" in r.stderr and ckpt.read_bytes() == data
+
+
+# ---- the error boundary itself --------------------------------------------------------------
+
+def test_an_internal_error_is_exit_3_with_a_log_and_debug_prints_it(files, tmp_path, monkeypatch):
+    from spinsail.sim import fmm
+
+    def broken(*args, **kwargs):
+        raise ZeroDivisionError("a bug")
+
+    monkeypatch.setattr(fmm, "modes", broken)
+    monkeypatch.setenv(LOG_DIR_ENV, str(tmp_path))
+    r = CliRunner().invoke(main, ["fmm", "modes", "--i2-i1", "0.5", "--nsc", "1", "--i1-ix", "5"])
+    assert r.exit_code == EXIT_INTERNAL and len(r.stderr.strip().splitlines()) == 1
+    (log,) = tmp_path.glob("spinsail-crash-*.log")
+    assert str(log) in r.stderr and "ZeroDivisionError: a bug" in log.read_text() and "Traceback" in log.read_text()
+    assert "Traceback" not in r.stderr
+    r = CliRunner().invoke(main, ["--debug", "fmm", "modes", "--i2-i1", "0.5", "--nsc", "1", "--i1-ix", "5"])
+    assert r.exit_code == EXIT_INTERNAL and "Traceback" in r.stderr
+
+
+def test_ctrl_c_exits_130_and_leaves_no_file(files, monkeypatch):
+    import pyarrow.parquet as pq
+
+    real = pq.write_table
+
+    def interrupted(table, where, *args, **kwargs):
+        real(table, where, *args, **kwargs)  # the temporary is complete: Ctrl-C lands just before the rename
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(pq, "write_table", interrupted)
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["spectrum", files["window"], "--out", out], inputs=[files["window"]], outputs=[out], codes=(130,))
+    assert "interrupted" in r.stderr
+
+
+def test_exit_codes_are_in_the_help():
+    r = CliRunner().invoke(main, ["--help"])
+    for code in ("0", "1", "2", "3", "130"):
+        assert f"  {code}  " in r.output
