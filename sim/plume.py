@@ -81,6 +81,7 @@ import pandas as pd
 from scipy import integrate
 
 from spinsail.core.errors import InputError
+from spinsail.core.schema import suggest
 
 # CODATA 2018 exact SI values.
 BOLTZMANN_J_K = 1.380649e-23
@@ -186,7 +187,7 @@ class PlumeParams:
 
         extra = sorted(set(data) - set(_KEYS))
         if extra:
-            raise fail(extra[0], "unknown key; check its spelling against sim/plume.py")
+            raise fail(extra[0], f"unknown key{suggest(extra[0], _KEYS)}; check its spelling against sim/plume.py")
 
         def number(key: str) -> float:
             if key not in data:
@@ -654,7 +655,8 @@ class PulseTrain:
         allowed = {"group", "start_s", "duration_s", "period_s", "count"}
         extra = sorted(set(data) - allowed)
         if extra:
-            raise fail(extra[0], "unknown key; expected group, start_s, duration_s, period_s, count")
+            raise fail(extra[0], f"unknown key{suggest(extra[0], allowed)}; expected group, start_s, duration_s, "
+                                 "period_s, count")
         for key in allowed:
             if key not in data:
                 raise fail(key, "missing; add it to the pulse train")

@@ -170,7 +170,7 @@ def invoke(args, *, inputs=(), outputs=(), codes=(0, 2)):
         for out in outputs:
             assert not out.exists(), f"{out} written by a failed command\n{shown}"
         for folder in folders:
-            assert set(folder.iterdir()) <= listing[folder] | set(outputs) - {o for o in outputs if not o.exists()}, \
+            assert set(folder.iterdir()) <= listing[folder], \
                 f"files left in {folder}: {set(folder.iterdir()) - listing[folder]}\n{shown}"
     for p, data in before.items():
         assert p.read_bytes() == data, f"input {p} changed\n{shown}"
@@ -379,7 +379,6 @@ def test_every_catalogue_key(files):
 # ---- every numeric option -------------------------------------------------------------------
 
 def _option_cases(f):
-    d = f["dir"]
     tel, win, spec, peaks = f["tel"], f["window"], f["spectrum"], f["peaks"]
     window = ["window", tel, "--start", 200, "--duration", 3000]
     fmm = ["fmm", "modes", "--i2-i1", 0.5, "--nsc", 1.0, "--i1-ix", 5.0]
@@ -543,12 +542,11 @@ def test_an_output_that_is_the_input_is_refused(files):
 
 # ---- hostile file contents ------------------------------------------------------------------
 
-FUZZ = settings(max_examples=15, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=15, deadline=None, derandomize=True, database=None,
                 suppress_health_check=[HealthCheck.function_scoped_fixture, HealthCheck.too_slow])
 
 
 def _consumers(f, path):
-    d = f["dir"]
     return {
         "config": (["fmm", "modes", "--config", path], []),
         "scenario": (["mpm", "firing", CONFIG, "--scenarios", path, "--scenario", "tiny", "--no-plume"], []),
