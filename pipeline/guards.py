@@ -17,6 +17,11 @@ import pandas as pd
 from spinsail.core.errors import InputError
 
 PEAK_NUMBERS = ("f_hz", "f_norm", "amplitude")  # finite in every peak record
+# A spectrum may take at most this much memory [bytes] (as an MPM run: a third of the shared machine).
+SPECTRUM_MEMORY_LIMIT_BYTES = 8 * 2**30
+# Bytes per FFT point of an amplitude spectrum of two axes: the transform and its copies, and the
+# output table (f, f_norm, amplitude and phase of wx and wy per bin, half as many bins as points).
+SPECTRUM_BYTES_PER_POINT = 64
 PEAK_OPTIONAL_NUMBERS = ("prominence", "f_unc_hz", "half_width_hz", "mode_f_hz", "mode_f_norm", "mode_zeta")
 
 
@@ -64,6 +69,15 @@ def writable_output(out: str | os.PathLike | None, option: str) -> None:
         raise InputError(f"{option} {out}: {parent} is a file, not a folder; fix the path")
     if not os.access(parent, os.W_OK | os.X_OK):
         raise InputError(f"{option} {out}: the folder {parent} is not writable; choose another path")
+
+
+def spectrum_memory(n_samples: int, pad: float, path: str | os.PathLike) -> None:
+    """Refuse an FFT of ``n_samples`` padded ``pad`` times whose memory would pass the limit."""
+    need = SPECTRUM_BYTES_PER_POINT * pad * n_samples
+    if need > SPECTRUM_MEMORY_LIMIT_BYTES:
+        raise InputError(f"{path}: a spectrum of {n_samples} samples padded x{pad:g} needs about "
+                         f"{need / 2**30:.3g} GiB, beyond the limit of {SPECTRUM_MEMORY_LIMIT_BYTES / 2**30:g} GiB; "
+                         "lower --pad or cut a shorter window (docs/errors.md, limits)")
 
 
 def enough_rows(frame: pd.DataFrame, minimum: int, path: str | os.PathLike, what: str) -> None:

@@ -475,6 +475,18 @@ def test_mpm_run_refuses_a_runaway_before_it_starts(files):
         assert r.exit_code == 2 and words in r.stderr, r.stderr
 
 
+def test_a_spectrum_beyond_the_memory_limit_is_refused(files, monkeypatch):
+    from spinsail.pipeline import guards
+
+    # the window has 3000 samples: padded x64 they take 12 MiB, so a limit of 8 MiB refuses them
+    monkeypatch.setattr(guards, "SPECTRUM_MEMORY_LIMIT_BYTES", 8 * 2**20)
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["spectrum", files["window"], "--pad", 64, "--out", out], inputs=[files["window"]], outputs=[out],
+               codes=(2,))
+    assert "beyond the limit" in r.stderr and "--pad" in r.stderr
+    assert invoke(["spectrum", files["window"], "--pad", 2, "--out", out], inputs=[files["window"]]).exit_code == 0
+
+
 # ---- outputs on folders, under files, in read-only folders ----------------------------------
 
 def _writers(f):

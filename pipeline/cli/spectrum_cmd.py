@@ -67,6 +67,7 @@ def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spi
     dt = float(wmeta["sample_period_s"])
     duration = float(wmeta["duration_s"])
     if method == "fft":
+        guards.spectrum_memory(len(frame), pad, window_file)
         sp.check_resolution(duration, resolution_hz, taper, f"window {window_file}")
         data: dict[str, np.ndarray] = {}
         for axis in AXES:
