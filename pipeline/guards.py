@@ -80,6 +80,34 @@ def spectrum_memory(n_samples: int, pad: float, path: str | os.PathLike) -> None
                          "lower --pad or cut a shorter window (docs/errors.md, limits)")
 
 
+def read_table(path: str | os.PathLike, columns: Sequence[str], hint: str) -> pd.DataFrame:
+    """A CSV table with at least ``columns``; InputError naming the file (and what is missing) otherwise."""
+    try:
+        frame = pd.read_csv(path, comment="#")
+    except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise InputError(f"{path}: cannot be read as a CSV table ({type(exc).__name__}: {exc}); {hint}") from None
+    missing = [c for c in columns if c not in frame.columns]
+    if missing or frame.empty:
+        what = f"no column(s) {', '.join(missing)}" if missing else "no rows"
+        raise InputError(f"{path}: {what}; {hint}")
+    return frame
+
+
+def snapshot_arrays(t: np.ndarray, x: np.ndarray, triangles: np.ndarray, path: str | os.PathLike) -> None:
+    """Refuse snapshot arrays that are not (n,) times [s], (n, N, 3) positions [m] and (M, 3) node indices."""
+    hint = "give the RUN.snapshots.npz written by spinsail mpm run"
+    if t.ndim != 1 or t.size < 1 or x.ndim != 3 or x.shape[0] != t.size or x.shape[2] != 3 or x.shape[1] < 3:
+        raise InputError(f"{path}: snapshots of shapes t {t.shape}, x {x.shape}: expected (n,) and (n, N, 3) with "
+                         f"n >= 1; {hint}")
+    if (triangles.ndim != 2 or triangles.shape[1] != 3 or triangles.shape[0] < 1
+            or not np.issubdtype(triangles.dtype, np.integer)
+            or triangles.min() < 0 or triangles.max() >= x.shape[1]):
+        raise InputError(f"{path}: triangles {triangles.shape} are not (M, 3) indices of the {x.shape[1]} "
+                         f"particles; {hint}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+        raise InputError(f"{path}: snapshots hold non-finite times or positions; {hint}")
+
+
 def enough_rows(frame: pd.DataFrame, minimum: int, path: str | os.PathLike, what: str) -> None:
     """Refuse a table with fewer than ``minimum`` rows; ``what`` says what needs them."""
     if len(frame) < minimum:

@@ -559,6 +559,7 @@ FUZZ = settings(max_examples=15, deadline=None, derandomize=True, database=None,
 
 
 def _consumers(f, path):
+    d = f["dir"]
     return {
         "config": (["fmm", "modes", "--config", path], []),
         "scenario": (["mpm", "firing", CONFIG, "--scenarios", path, "--scenario", "tiny", "--no-plume"], []),
@@ -569,12 +570,23 @@ def _consumers(f, path):
         "window": (["spectrum", path, "--out"], [".parquet"]),
         "spectrum": (["peaks", path, "--out"], [".json"]),
         "telemetry": (["events", "detect", path, "--out"], [".toml"]),
+        "snapshots": (["figures", "mesh", path, "--out"], [".png"]),
+        "table": (["report", "--tables", f.get("tables", d), "--figures", f.get("tables", d), "--config", CONFIG, "--out"],
+                  [".html"]),
+        "golden": (["check", "--tables", f.get("tables", d), "--golden", f.get("tables", d)], []),
     }
 
 
 def _run_consumer(f, kind, data: bytes):
     path = f["dir"] / f"{next(_counter)}_{kind}.in"
-    path.write_bytes(data)
+    if kind in ("table", "golden"):  # the commands read fixed names in a folder
+        f["tables"] = f["dir"] / f"tables{next(_counter)}"
+        f["tables"].mkdir()
+        for name in ("table2_fmm.csv", "table3_deployment.csv"):
+            (f["tables"] / name).write_bytes(data)
+        path = f["tables"] / "table2_fmm.csv"
+    else:
+        path.write_bytes(data)
     args, outs = _consumers(f, path)[kind]
     outputs = []
     if outs:
@@ -584,14 +596,29 @@ def _run_consumer(f, kind, data: bytes):
 
 
 @pytest.mark.parametrize("kind", ["config", "scenario", "mapping", "sweep", "catalogue", "peaks", "window",
-                                  "spectrum", "telemetry"])
+                                  "spectrum", "telemetry", "snapshots", "table", "golden"])
 def test_random_bytes(files, kind):
     @FUZZ
     @given(st.binary(max_size=300))
     def check(data):
-        assert _run_consumer(files, kind, data).exit_code == 2
+        # a random table may happen to parse; it then matches itself (check) or makes a report
+        allowed = {"table": (0, 2), "golden": (0, 1, 2)}.get(kind, (2,))
+        assert _run_consumer(files, kind, data).exit_code in allowed
 
     check()
+
+
+def test_snapshots_of_the_wrong_shape(files):
+    bad = {"empty": dict(t=np.zeros(0), x=np.zeros((0, 3, 3)), triangles=np.zeros((0, 3), int)),
+           "index": dict(t=np.zeros(2), x=np.zeros((2, 3, 3)), triangles=np.array([[0, 1, 9]])),
+           "flat": dict(t=np.zeros(2), x=np.zeros((2, 3)), triangles=np.array([[0, 1, 2]])),
+           "nan": dict(t=np.array([np.nan]), x=np.zeros((1, 3, 3)), triangles=np.array([[0, 1, 2]]))}
+    for name, arrays in bad.items():
+        path = files["dir"] / f"{next(_counter)}_{name}.npz"
+        np.savez(path, **arrays)
+        out = fresh(files["dir"], ".png")
+        r = invoke(["figures", "mesh", path, "--out", out], inputs=[path], outputs=[out], codes=(2,))
+        assert "give the RUN.snapshots.npz" in r.stderr, name
 
 
 @pytest.mark.parametrize("kind, source", [("config", CONFIG), ("scenario", None), ("mapping", None),

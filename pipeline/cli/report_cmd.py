@@ -3,11 +3,11 @@
 from __future__ import annotations
 
 import json
+import zipfile
 from pathlib import Path
 
 import click
 import numpy as np
-import pandas as pd
 
 from spinsail.core.atomic import write_text
 from spinsail.ingest.canonical import read_telemetry
@@ -83,8 +83,9 @@ def mesh_cmd(snapshots, out, count) -> None:
     try:
         data = np.load(snapshots)
         t, x, tri = data["t"], data["x"], data["triangles"]  # s, m (inertial), node indices
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError(f"{snapshots}: not an MPM snapshot file ({exc})") from None
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(f"{snapshots}: not an MPM snapshot file ({type(exc).__name__}: {exc})") from None
+    guards.snapshot_arrays(t, x, tri, snapshots)
     pick = np.unique(np.linspace(0, len(t) - 1, min(count, len(t))).round().astype(int))
     frames = x[pick]
     # Plot in the body's spin plane: remove each snapshot's mean offset along z.
@@ -125,7 +126,7 @@ def report(tables_dir, figures_dir, config, notes, out) -> None:
         if not path.is_file():
             sections.append(rep.Text(f"{name}: not produced", f"{path} does not exist; run spinsail match."))
             continue
-        frame = pd.read_csv(path)
+        frame = guards.read_table(path, ("source",), "regenerate it with spinsail match")
         sources |= set(frame["source"])
         md = (tables_dir / f"{stem}.md")
         caption = md.read_text(encoding="utf-8").splitlines()[0] if md.is_file() else name
@@ -133,7 +134,8 @@ def report(tables_dir, figures_dir, config, notes, out) -> None:
     t2 = tables_dir / "table2_fmm.csv"
     if not t2.is_file():
         raise InputError(f"{t2}: missing; run spinsail fmm table2 --out-dir {tables_dir}")
-    t2f = pd.read_csv(t2)
+    t2f = guards.read_table(t2, ("nsc", "i1_over_ix", "rel_err", "within_printed_digits"),
+                            "regenerate it with spinsail fmm table2")
     fit = (f"Fitted body-inertia pair (least squares over all twelve entries): Nsc = Iz/Ix = {t2f['nsc'].iloc[0]:.6g}, "
            f"I1/Ix = {t2f['i1_over_ix'].iloc[0]:.6g}; worst relative error {t2f['rel_err'].abs().max():.3g}; "
            f"all entries within printed digits: {bool(t2f['within_printed_digits'].all())}.")
