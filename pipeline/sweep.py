@@ -441,7 +441,14 @@ def read_results(out: Path) -> dict[str, dict]:
     rows = {}
     if folder.is_dir():
         for p in sorted(folder.glob("*.json")):
-            rows[p.stem] = json.loads(p.read_text(encoding="utf-8"))
+            try:
+                row = json.loads(p.read_text(encoding="utf-8"))
+            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+                row = exc
+            if not isinstance(row, dict) or not isinstance(row.get("status"), str):
+                raise InputError(f"{p}: not a sweep result row (corrupt); delete it and run the sweep again to "
+                                 f"redo that run")
+            rows[p.stem] = row
     return rows
 
 

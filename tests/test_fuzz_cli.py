@@ -608,6 +608,16 @@ def test_random_bytes(files, kind):
     check()
 
 
+@pytest.mark.parametrize("text", ["{broken", "[1, 2]", '{"run_id": "x"}', "\udcff"])
+def test_a_corrupt_sweep_result_is_named(files, text):
+    out = files["dir"] / f"sweep_out{next(_counter)}"
+    (out / "results").mkdir(parents=True)
+    bad = out / "results" / "0123456789abcdef.json"
+    bad.write_bytes(text.encode("utf-8", "surrogateescape"))
+    r = invoke(["sweep", "status", files["sweep"], "--out", out], inputs=[bad, files["sweep"]], codes=(2,))
+    assert str(bad) in r.stderr and "corrupt" in r.stderr
+
+
 def test_snapshots_of_the_wrong_shape(files):
     bad = {"empty": dict(t=np.zeros(0), x=np.zeros((0, 3, 3)), triangles=np.zeros((0, 3), int)),
            "index": dict(t=np.zeros(2), x=np.zeros((2, 3, 3)), triangles=np.array([[0, 1, 9]])),
