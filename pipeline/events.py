@@ -35,6 +35,7 @@ import numpy as np
 import scipy.signal
 
 from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import decode_text
 from spinsail.core.schema import Table, check_keys
 
 KINDS = ("deployment", "reorientation", "other")
@@ -138,11 +139,7 @@ def load_catalogue(path: str | os.PathLike) -> list[Event]:
     path = Path(path)
     if not path.is_file():
         raise InputError(f"{path}: no such event catalogue; give an existing TOML file (see data/ikaros/events.toml)")
-    try:
-        text = path.read_text(encoding="utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: not UTF-8 text ({exc.reason} at byte {exc.start}); save it as UTF-8") from None
-    return parse_catalogue(text, str(path))
+    return parse_catalogue(decode_text(path.read_bytes(), path, "event catalogue"), str(path))
 
 
 def find_event(events: list[Event], name: str, where: str) -> Event:

@@ -8,6 +8,7 @@ MPM snapshots) and save the figures of one event.
 from __future__ import annotations
 
 import math
+import zipfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
@@ -20,6 +21,7 @@ import numpy as np  # noqa: E402
 from spinsail.core.atomic import atomic_path  # noqa: E402
 from spinsail.core.errors import InputError  # noqa: E402
 from spinsail.ingest.canonical import read_telemetry  # noqa: E402
+from spinsail.pipeline import guards  # noqa: E402
 from spinsail.pipeline.stages import read_spectrum  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
@@ -199,8 +201,9 @@ def mesh_figure(snapshots: Path, dest: Path, title: str, count: int = 4) -> Path
     try:
         data = np.load(snapshots)
         t, x, tri = data["t"], data["x"], data["triangles"]  # s, m (inertial), node indices
-    except (OSError, KeyError, ValueError) as exc:
-        raise InputError(f"{snapshots}: not an MPM snapshot file ({exc})") from None
+    except (OSError, KeyError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise InputError(f"{snapshots}: not an MPM snapshot file ({type(exc).__name__}: {exc})") from None
+    guards.snapshot_arrays(t, x, tri, snapshots)
     pick = np.unique(np.linspace(0, len(t) - 1, min(count, len(t))).round().astype(int))
     # Plot in the body's spin plane: remove each snapshot's mean offset along z.
     frames = x[pick] - x[pick].mean(axis=1, keepdims=True) * np.array([0.0, 0.0, 1.0])

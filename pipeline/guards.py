@@ -8,6 +8,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -17,6 +18,11 @@ from spinsail.core.atomic import refuse_overwrite_of_inputs
 from spinsail.core.errors import InputError
 
 PEAK_NUMBERS = ("f_hz", "f_norm", "amplitude")  # finite in every peak record
+# A spectrum may take at most this much memory [bytes] (as an MPM run: a third of the shared machine).
+SPECTRUM_MEMORY_LIMIT_BYTES = 8 * 2**30
+# Bytes per FFT point of an amplitude spectrum of two axes: the transform and its copies, and the
+# output table (f, f_norm, amplitude and phase of wx and wy per bin, half as many bins as points).
+SPECTRUM_BYTES_PER_POINT = 64
 PEAK_OPTIONAL_NUMBERS = ("prominence", "f_unc_hz", "half_width_hz", "mode_f_hz", "mode_f_norm", "mode_zeta")
 
 
@@ -36,6 +42,59 @@ def output_not_input(out: str | os.PathLike | None, option: str, inputs: Iterabl
         refuse_overwrite_of_inputs(out, *[p for p in inputs if p is not None], option=option)
 
 
+def writable_output(out: str | os.PathLike | None, option: str) -> None:
+    """Refuse, before any work, an output path that names a folder or lies where no file can be made."""
+    if out is None:
+        return
+    out = Path(out)
+    if out.is_dir():
+        raise InputError(f"{option} {out}: is a folder; give a file name")
+    parent = out.parent
+    while not parent.exists() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise InputError(f"{option} {out}: {parent} is a file, not a folder; fix the path")
+    if not os.access(parent, os.W_OK | os.X_OK):
+        raise InputError(f"{option} {out}: the folder {parent} is not writable; choose another path")
+
+
+def spectrum_memory(n_samples: int, pad: float, path: str | os.PathLike) -> None:
+    """Refuse an FFT of ``n_samples`` padded ``pad`` times whose memory would pass the limit."""
+    need = SPECTRUM_BYTES_PER_POINT * pad * n_samples
+    if need > SPECTRUM_MEMORY_LIMIT_BYTES:
+        raise InputError(f"{path}: a spectrum of {n_samples} samples padded x{pad:g} needs about "
+                         f"{need / 2**30:.3g} GiB, beyond the limit of {SPECTRUM_MEMORY_LIMIT_BYTES / 2**30:g} GiB; "
+                         "lower --pad or cut a shorter window (docs/errors.md, limits)")
+
+
+def read_table(path: str | os.PathLike, columns: Sequence[str], hint: str) -> pd.DataFrame:
+    """A CSV table with at least ``columns``; InputError naming the file (and what is missing) otherwise."""
+    try:
+        frame = pd.read_csv(path, comment="#")
+    except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
+        raise InputError(f"{path}: cannot be read as a CSV table ({type(exc).__name__}: {exc}); {hint}") from None
+    missing = [c for c in columns if c not in frame.columns]
+    if missing or frame.empty:
+        what = f"no column(s) {', '.join(missing)}" if missing else "no rows"
+        raise InputError(f"{path}: {what}; {hint}")
+    return frame
+
+
+def snapshot_arrays(t: np.ndarray, x: np.ndarray, triangles: np.ndarray, path: str | os.PathLike) -> None:
+    """Refuse snapshot arrays that are not (n,) times [s], (n, N, 3) positions [m] and (M, 3) node indices."""
+    hint = "give the RUN.snapshots.npz written by spinsail mpm run"
+    if t.ndim != 1 or t.size < 1 or x.ndim != 3 or x.shape[0] != t.size or x.shape[2] != 3 or x.shape[1] < 3:
+        raise InputError(f"{path}: snapshots of shapes t {t.shape}, x {x.shape}: expected (n,) and (n, N, 3) with "
+                         f"n >= 1; {hint}")
+    if (triangles.ndim != 2 or triangles.shape[1] != 3 or triangles.shape[0] < 1
+            or not np.issubdtype(triangles.dtype, np.integer)
+            or triangles.min() < 0 or triangles.max() >= x.shape[1]):
+        raise InputError(f"{path}: triangles {triangles.shape} are not (M, 3) indices of the {x.shape[1]} "
+                         f"particles; {hint}")
+    if not (np.all(np.isfinite(t)) and np.all(np.isfinite(x))):
+        raise InputError(f"{path}: snapshots hold non-finite times or positions; {hint}")
+
+
 def enough_rows(frame: pd.DataFrame, minimum: int, path: str | os.PathLike, what: str) -> None:
     """Refuse a table with fewer than ``minimum`` rows; ``what`` says what needs them."""
     if len(frame) < minimum:
@@ -52,7 +111,7 @@ def finite_columns(frame: pd.DataFrame, columns: Sequence[str], path: str | os.P
         if bad.any():
             row = int(np.argmax(bad))
             raise InputError(f"{path}: column {c!r} has {int(bad.sum())} non-finite value(s), first at row {row} "
-                             f"({values[row]!r}); {hint}")
+                             f"({float(values[row])!r}); {hint}")
 
 
 def _is_number(value: Any) -> bool:

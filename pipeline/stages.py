@@ -180,6 +180,7 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
     duration = float(wmeta["duration_s"])
     data: dict[str, np.ndarray] = {}
     if params.method == "fft":
+        guards.spectrum_memory(len(frame), params.pad, window_file or "window")
         sp.check_resolution(duration, params.resolution_hz, params.taper, where)
         for axis in SPECTRUM_AXES:
             f, spec, info = sp.amplitude_spectrum(frame[axis].to_numpy(), dt, params.taper, params.pad)

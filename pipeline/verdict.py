@@ -193,7 +193,6 @@ def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: 
     tel_name = telemetry_source(table)
     tel = table[table["source"] == tel_name]
     spin = float(tel["spin_rate_hz"].iloc[0]) if len(tel) else math.nan
-    fmm_rows = table[table["source"] == "fmm"]
     names = list(modes)
     est = dict(mpm) if mpm is not None else mpm_estimates(table, names, strategy)
     rows = []

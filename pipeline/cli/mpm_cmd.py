@@ -47,7 +47,7 @@ def mpm() -> None:
               help="Override: factor on the tethers' EA [1] (1: the config's EA; independent of --stiffness-scale).")
 @click.option("--split-quadrants/--one-membrane", "split_quadrants", default=None,
               help="Override: four separate quarter panels, or one continuous membrane.")
-@click.option("--sample-rate-hz", type=P.POSITIVE, help="Override: telemetry sample rate [Hz].")
+@click.option("--sample-rate-hz", type=P.FiniteFloat(P.DEFAULT_MIN_POSITIVE, 100.0), help="Override: telemetry sample rate [Hz].")
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
@@ -57,6 +57,7 @@ def mpm() -> None:
 def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, tether_stiffness_scale,
         split_quadrants, sample_rate_hz, no_plume, resume, force, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
+    guards.writable_output(out, "--out")  # before the run, not after hours of it
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale,
                         tether_stiffness_scale=tether_stiffness_scale, split_quadrants=split_quadrants,
