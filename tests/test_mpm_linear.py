@@ -2,12 +2,15 @@
 
 from __future__ import annotations
 
+import json
 import math
 from pathlib import Path
 
 import numpy as np
 import pytest
+from click.testing import CliRunner
 
+from spinsail.pipeline.cli import main
 from spinsail.sim.config import load_config
 from spinsail.sim.fmm import FmmParams, modes
 from spinsail.sim.mpm import checks, forces, linear
@@ -157,3 +160,17 @@ def test_continuous_check_fails_beyond_the_bar():
 def test_shipped_continuous_scenario_is_one_sheet():
     sc = load_scenario("free_oscillation_continuous")
     assert not sc.split_quadrants and sc.deflection_rad > 0 and sc.transverse_rate_rad_s > 0
+
+
+def test_cli_mpm_modes_reports_the_softer_flap_of_one_membrane():
+    runs = {}
+    for flag in ("--one-membrane", "--split-quadrants"):
+        res = CliRunner().invoke(main, ["mpm", "modes", str(CONFIG), "--resolution", "4", flag, "--full", "--json"])
+        assert res.exit_code == 0, res.output
+        runs[flag] = json.loads(res.output)
+    one, panels = runs["--one-membrane"], runs["--split-quadrants"]
+    assert one["kappa"] < 0.95 < panels["kappa"]
+    assert one["mpm_linear"][0] < 0.95 * one["fmm"][0]
+    assert one["prestressed_fmm"][0] == pytest.approx(one["mpm_linear"][0], rel=5e-3)
+    bad = CliRunner().invoke(main, ["mpm", "modes", str(CONFIG), "--shapes", "0"])
+    assert bad.exit_code == 2 and "--shapes" in bad.output

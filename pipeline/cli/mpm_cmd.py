@@ -146,6 +146,8 @@ def _print(results: list[checks.CheckResult], as_json: bool) -> None:
 def check(config, scenarios_path, convergence, scales, sweep_resolution, run_path, refined_path, settle_s,
           continuous, continuous_tethers, as_json) -> None:
     """Run the MPM's physical checks and print them; exit 1 if any fails."""
+    sweep_scales = _scales(scales, "--scales")
+    tether_scales = _scales(continuous_tethers, "--continuous-tethers")
     craft = load_config(config)
     geom = geometry_from_spacecraft(craft)
     spin = craft.spin_rate_hz
@@ -154,11 +156,10 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
     results.append(checks.check_rigid_nutation(geom, load_scenario("rigid_check", scenarios_path), spin))
     if convergence:
         sc = with_overrides(load_scenario("free_oscillation", scenarios_path), resolution=sweep_resolution)
-        values = _scales(scales, "--scales")
-        results += checks.check_stiffness_convergence(checks.stiffness_sweep(geom, sc, spin, values))
+        results += checks.check_stiffness_convergence(checks.stiffness_sweep(geom, sc, spin, sweep_scales))
     if continuous:
         base = load_scenario("free_oscillation_continuous", scenarios_path)
-        for ts in _scales(continuous_tethers, "--continuous-tethers"):
+        for ts in tether_scales:
             pred, measured, _ = checks.continuous_membrane_run(
                 geom, with_overrides(base, tether_stiffness_scale=ts), spin)
             results += checks.check_continuous_membrane(pred, measured, f"tethers_{ts:g}")

@@ -30,7 +30,6 @@ all three modes move down (docs/mpm-continuous-membrane.md).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
