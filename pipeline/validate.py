@@ -413,9 +413,10 @@ def verdict_event(c: Campaign, e: EventSpec, table: Path, modes: dict[str, float
                              tolerance=c.matching.model_tolerance, references=e.references)
     except InputError as exc:
         raise InputError(f"{table}: {exc}; rerun spinsail validate {c.path}") from None
-    n = sorted(set(v["mpm_n"]))
-    caption = (f"{c.name}, {e.title}: verdict per mode. Telemetry peak +- 1 sigma, MPM mean +- standard deviation "
-               f"over {'/'.join(map(str, n))} run(s), FMM (paper form and exact hinged line) [f/f_spin]; consistent "
+    n = int(v["mpm_n"].max())
+    mpm = f"MPM mean +- standard deviation over {n} run(s)" if e.mpm is not None else "no MPM run"
+    caption = (f"{c.name}, {e.title}: verdict per mode. Telemetry peak +- 1 sigma, {mpm}, "
+               f"FMM (paper form and exact hinged line) [f/f_spin]; consistent "
                f"if |model - telemetry| <= {100 * c.matching.model_tolerance:g} % or <= {vd.N_SIGMA:g} sigma "
                "combined (docs/validation.md).")
     return vd.write_verdict(v, dest.with_suffix(""), caption)
