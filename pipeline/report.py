@@ -279,14 +279,22 @@ def _cell_html(value, column: str) -> str:
     return "<br>".join(html.escape(line) for line in lines)
 
 
+# Columns of the verdict table whose lines mix numbers and words: aligned left like text.
+LEFT_COLUMNS = ("MPM [f/f_spin]", "FMM [f/f_spin]", "Paper [f/f_spin]", "Verdict")
+
+
+def _is_number(v) -> bool:
+    """Whether a cell reads as a number (aligned right): not text, or text starting with a digit or sign."""
+    return not isinstance(v, str) or (v[:1].isdigit() or v[:1] in ("−", "-", "+"))
+
+
 def _table_html(frame: pd.DataFrame, css: str = "") -> str:
     head = "".join(f"<th>{html.escape(str(c))}</th>" for c in frame.columns)
     rows = []
     for _, row in frame.iterrows():
         cells = []
         for col, v in row.items():
-            text = isinstance(v, str) and not any(ch.isdigit() for ch in v[:1]) and not v[:1] in "−-+"
-            cls = ' class="text"' if text or col in ("Verdict", "Paper [f/f_spin]", "FMM [f/f_spin]", "MPM [f/f_spin]") else ""
+            cls = ' class="text"' if col in LEFT_COLUMNS or not _is_number(v) else ""
             if col == "SHA-256":
                 cls = ' class="hash"'
             cells.append(f"<td{cls}>{_cell_html(v, col)}</td>")
