@@ -25,10 +25,14 @@ def _read(path: Path) -> pd.DataFrame:
 
 
 def _table_files(folder: Path) -> list[Path]:
-    """The tables a golden set holds: comparison tables, Table 2, ensemble tables (not peaks or sweeps)."""
+    """The tables a golden set holds: comparison tables, Table 2, ensemble tables.
+
+    Not peaks (the comparison tables hold the ones compared), sweeps, or verdicts (words drawn from the
+    comparison and ensemble tables, which are checked with their tolerances).
+    """
     keep = []
     for p in sorted(folder.glob("*.csv")):
-        if p.name == TOLERANCES_FILE or p.name.startswith(("peaks_", "fmm_sweep")):
+        if p.name == TOLERANCES_FILE or p.name.startswith(("peaks_", "fmm_sweep", "verdict_")):
             continue
         keep.append(p)
     return keep
