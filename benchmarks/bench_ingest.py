@@ -78,7 +78,7 @@ def main() -> None:
     print(f"pyarrow.csv.read_csv: {arrow['seconds']:.2f} s, peak {arrow['peak_rss_mb']:.0f} MB")
     print(f"spinsail ingest:      {ing['seconds']:.2f} s, peak {ing['peak_rss_mb']:.0f} MB "
           f"(read, judge, sort, hash, write Parquet)")
-    print(f"target: within 2x of pyarrow's read and under 3000 MB peak")
+    print("target: within 2x of pyarrow's read and under 3000 MB peak")
     print(f"BENCH ingest_rows_per_s {args.rows / ing['seconds']:.0f} rows/s")
     print(f"BENCH ingest_peak_rss {ing['peak_rss_mb']:.0f} MB")
     print(f"BENCH ingest_ratio_vs_pyarrow_read {ratio:.2f} x")

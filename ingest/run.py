@@ -3,14 +3,13 @@
 from __future__ import annotations
 
 import errno
-import hashlib
 import os
 import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 
-from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs
+from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha256_of
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.clean import clean
 from spinsail.core.errors import InputError
@@ -34,14 +33,6 @@ def quarantine_path(out: Path) -> Path:
     """`deploy.parquet` -> `deploy.quarantine.parquet`, beside it."""
     out = Path(out)
     return out.with_name(out.name.removesuffix(".parquet") + ".quarantine.parquet")
-
-
-def sha256_of(path: Path) -> str:
-    digest = hashlib.sha256()
-    with path.open("rb") as fh:
-        for block in iter(lambda: fh.read(1 << 22), b""):
-            digest.update(block)
-    return digest.hexdigest()
 
 
 def _write_quarantine(frame, meta: dict, path: Path, units: dict[str, str]) -> None:

@@ -13,7 +13,6 @@ assumptions, and the provenance of every input with its SHA-256).
 from __future__ import annotations
 
 import base64
-import hashlib
 import html
 import math
 from collections.abc import Sequence
@@ -23,7 +22,7 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from spinsail.core.atomic import write_text
+from spinsail.core.atomic import sha256_of, write_text
 from spinsail.pipeline import tables
 from spinsail.pipeline import verdict as vd
 from spinsail.sim import fmm
@@ -355,14 +354,6 @@ FIGURE_WORDS = {
 }
 
 
-def _sha256(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None) -> pd.DataFrame:
     files: list[tuple[str, Path]] = [("campaign", c.path), ("craft config", c.craft), ("MPM scenarios", c.scenarios)]
     for src in c.telemetry.values():
@@ -373,7 +364,7 @@ def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path 
             files.append((f"MPM run {p.event.name}", p.mpm))
     if fmm_table is not None:
         files.append(("published FMM table reproduced", fmm_table))
-    rows = [{"Role": role, "File": path.name, "SHA-256": _sha256(path)}
+    rows = [{"Role": role, "File": path.name, "SHA-256": sha256_of(path)}
             for role, path in files if path is not None and Path(path).is_file()]
     from spinsail.pipeline.validate import code_hash  # the runner imports this module
 

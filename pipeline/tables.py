@@ -40,13 +40,18 @@ def to_markdown(table: pd.DataFrame, caption: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_table(table: pd.DataFrame, out_stem: Path, caption: str) -> tuple[Path, Path]:
-    """Write ``<stem>.csv`` and ``<stem>.md`` atomically."""
+def write_table(table: pd.DataFrame, out_stem: Path, caption: str, *, csv_text=None, markdown=None
+                ) -> tuple[Path, Path]:
+    """Write ``<stem>.csv`` and ``<stem>.md`` atomically (a comparison table unless other renderers are given).
+
+    ``csv_text(table)`` and ``markdown(table, caption)`` render the two files; the defaults are this
+    module's, for :data:`TABLE_COLUMNS`.
+    """
     out_stem = Path(out_stem)
     csv_path = out_stem.with_name(out_stem.name + ".csv")
     md_path = out_stem.with_name(out_stem.name + ".md")
-    write_text(csv_path, to_csv_text(table))
-    write_text(md_path, to_markdown(table, caption))
+    write_text(csv_path, (csv_text or to_csv_text)(table))
+    write_text(md_path, (markdown or to_markdown)(table, caption))
     return csv_path, md_path
 
 

@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spinsail.core.atomic import write_text
+from spinsail.core.atomic import sha256_of, write_text
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
 from spinsail.pipeline import ensemble as ens
@@ -89,14 +89,6 @@ def code_hash(kind: str) -> str:
     return _CODE_HASH[kind]
 
 
-def file_hash(path: Path) -> str:
-    h = hashlib.sha256()
-    with open(path, "rb") as fh:
-        for block in iter(lambda: fh.read(1 << 20), b""):
-            h.update(block)
-    return h.hexdigest()
-
-
 def stamp_path(product: Path) -> Path:
     return product.with_name(f".{product.name}.stamp.json")
 
@@ -124,7 +116,7 @@ class Runner:
             raise InputError(f"{missing[0]}: input of the {kind} stage is missing")
         return {"version": STAMP_VERSION, "kind": kind, "code": code_hash(kind),
                 "params": json.loads(json.dumps(params, sort_keys=True, default=str)),
-                "inputs": [[Path(p).name, file_hash(Path(p))] for p in inputs]}  # in order: names may repeat
+                "inputs": [[Path(p).name, sha256_of(p)] for p in inputs]}  # in order: names may repeat
 
     def _fresh(self, key: dict[str, Any], products: Sequence[Path]) -> bool:
         """Whether ``products`` exist and their stamp holds ``key`` (always False with ``force``)."""

@@ -30,9 +30,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
 from spinsail.pipeline import match as mt
+from spinsail.pipeline import tables
 
 CONSISTENT = "consistent"
 INCONSISTENT = "inconsistent"
@@ -264,12 +264,7 @@ def to_markdown(frame: pd.DataFrame, caption: str) -> str:
 
 def write_verdict(frame: pd.DataFrame, out_stem: Path, caption: str) -> tuple[Path, Path]:
     """Write ``<stem>.csv`` and ``<stem>.md`` atomically."""
-    out_stem = Path(out_stem)
-    csv_path = out_stem.with_name(out_stem.name + ".csv")
-    md_path = out_stem.with_name(out_stem.name + ".md")
-    write_text(csv_path, to_csv_text(frame))
-    write_text(md_path, to_markdown(frame, caption))
-    return csv_path, md_path
+    return tables.write_table(frame, out_stem, caption, csv_text=to_csv_text, markdown=to_markdown)
 
 
 def read_verdict(path: Path) -> tuple[pd.DataFrame, str]:

@@ -8,6 +8,7 @@ temporary file is removed and the destination is left as it was.
 from __future__ import annotations
 
 import contextlib
+import hashlib
 import errno
 import os
 import tempfile
@@ -108,3 +109,12 @@ def refuse_overwrite_of_inputs(outs: str | os.PathLike | tuple | list, *inputs: 
                     f"{option} {out}: is the input file {source} (same file on disk); writing it would "
                     "destroy the input, choose another output path"
                 )
+
+
+def sha256_of(path: str | os.PathLike) -> str:
+    """SHA-256 (hex) of a file's bytes, read in blocks."""
+    digest = hashlib.sha256()
+    with open(path, "rb") as fh:
+        for block in iter(lambda: fh.read(1 << 22), b""):
+            digest.update(block)
+    return digest.hexdigest()
