@@ -44,40 +44,40 @@ EXIT_CODES = {
 LOG_DIR_ENV = "SPINSAIL_LOG_DIR"
 
 
-class BadInput(click.ClickException):
+class _OneLineError(click.ClickException):
+    """An error shown as one line on stderr, ``spinsail: PREFIX message``, with its own exit code."""
+
+    prefix = ""
+
+    def show(self, file=None) -> None:
+        click.echo(f"spinsail: {self.prefix}{_one_line(self.format_message())}", err=True)
+
+
+class BadInput(_OneLineError):
     """Bad input: one line on stderr, exit code 2."""
 
     exit_code = EXIT_BAD_INPUT
-
-    def show(self, file=None) -> None:
-        click.echo(f"spinsail: error: {_one_line(self.format_message())}", err=True)
+    prefix = "error: "
 
 
-class CheckFailed(click.ClickException):
+class CheckFailed(_OneLineError):
     """A check that ran and failed: exit code 1."""
 
     exit_code = EXIT_CHECK_FAILED
-
-    def show(self, file=None) -> None:
-        click.echo(f"spinsail: check failed: {_one_line(self.format_message())}", err=True)
+    prefix = "check failed: "
 
 
-class Interrupted(click.ClickException):
+class Interrupted(_OneLineError):
     """Ctrl-C: exit code 130."""
 
     exit_code = EXIT_INTERRUPTED
 
-    def show(self, file=None) -> None:
-        click.echo(f"spinsail: {self.format_message()}", err=True)
 
-
-class InternalError(click.ClickException):
+class InternalError(_OneLineError):
     """An error the code did not expect (a bug): exit code 3, the traceback in a log file."""
 
     exit_code = EXIT_INTERNAL
-
-    def show(self, file=None) -> None:
-        click.echo(f"spinsail: internal error: {_one_line(self.format_message())}", err=True)
+    prefix = "internal error: "
 
 
 def _one_line(text: str) -> str:
