@@ -24,7 +24,7 @@ from spinsail.pipeline import match as mt
 from spinsail.pipeline import verdict as vd
 from spinsail.pipeline import windows
 from spinsail.pipeline.ensemble import EnsembleSpec
-from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
+from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, MAX_ASYMMETRY_REL, Scenario, load_scenario, with_overrides
 
 DETECT = "detect"
 FIGURE_TITLE_DEFAULT = "{name}"
@@ -118,7 +118,7 @@ TELEMETRY_KEYS = ("raw", "mapping", "canonical")
 EVENT_KEYS = ("name", "kind", "telemetry", "time", "window_start_s", "window_duration_s", "axis", "table", "title",
               "max_gap_s", "max_missing", "modal", "mpm", "reference")
 MPM_KEYS = ("scenario", "window_start_s", "window_duration_s", "overrides", "plume", "members",
-            "perturbation_rate_rad_s", "perturbation_deflection_rad", "seed")
+            "perturbation_rate_rad_s", "perturbation_deflection_rad", "perturbation_asymmetry_rel", "seed")
 REFERENCE_KEYS = ("source", "mode", "f_norm", "f_hz", "rank", "citation")
 MATCHING_KEYS = ("strategy", "tolerance", "n_peaks", "model_tolerance")
 FMM_ROW_KEYS = ("i2_over_i1", "b0", "b1", "b2")
@@ -152,10 +152,12 @@ def _ensemble(t: Table, default: EnsembleSpec = EnsembleSpec()) -> EnsembleSpec:
     spec = EnsembleSpec(t.integer("members", default.members, minimum=1, maximum=1000),
                         t.number("perturbation_rate_rad_s", default.rate_rad_s, nonneg=True),
                         t.number("perturbation_deflection_rad", default.deflection_rad, nonneg=True, max=0.1),
-                        t.integer("seed", default.seed, minimum=0))
-    if spec.members > 1 and not (spec.rate_rad_s or spec.deflection_rad):
-        raise t.fail("members", f"{spec.members} members but no perturbation; give perturbation_rate_rad_s "
-                                "and/or perturbation_deflection_rad (1 sigma)")
+                        t.integer("seed", default.seed, minimum=0),
+                        t.number("perturbation_asymmetry_rel", default.asymmetry_rel, nonneg=True,
+                                 max=MAX_ASYMMETRY_REL))
+    if spec.members > 1 and not spec.perturbed:
+        raise t.fail("members", f"{spec.members} members but no perturbation; give perturbation_rate_rad_s, "
+                                "perturbation_deflection_rad and/or perturbation_asymmetry_rel (1 sigma)")
     return spec
 
 
@@ -305,7 +307,7 @@ def _apply_preset(c: Campaign, p: Table) -> Campaign:
         pm = pe.table("mpm", {}) if pe is not None else Table({}, "", p.source)
         members = pm.integer("members", common_members, minimum=1, maximum=1000)
         ensemble = e.mpm.ensemble if members is None else replace(e.mpm.ensemble, members=members)
-        if ensemble.members > 1 and not (ensemble.rate_rad_s or ensemble.deflection_rad):
+        if ensemble.members > 1 and not ensemble.perturbed:
             raise pm.fail("members", f"{ensemble.members} members but the event's MPM run states no perturbation")
         mpm = replace(e.mpm, ensemble=ensemble,
                       window_start_s=pm.number("window_start_s", e.mpm.window_start_s, nonneg=True),

@@ -1,8 +1,10 @@
 """MPM ensembles: N runs of one event that differ by small physical perturbations of the start.
 
 Member 0 is the scenario as written (the run the comparison table shows); member k >= 1
-adds, seeded by ``seed + k``, a transverse rate to wx and wy and a first-mode deflection at
-a random azimuth, each drawn from a normal distribution of the stated standard deviation
+adds, seeded by ``seed + k``, a transverse rate to wx and wy, a first-mode deflection at
+a random azimuth and an asymmetry (each quarter panel's fold of a gathered start, each
+thruster's thrust in a firing, scaled by 1 + a relative error), each drawn from a normal
+distribution of the stated standard deviation
 (:class:`spinsail.sim.mpm.scenario.Scenario`'s ``perturbation_*`` keys). The spread of a
 mode's frequency across the members is how well the MPM determines it: it includes the
 run's sensitivity to its start and to rounding, which one deterministic run cannot show.
@@ -37,6 +39,12 @@ class EnsembleSpec:
     rate_rad_s: float = 0.0  # added to wx and wy [rad/s]
     deflection_rad: float = 0.0  # first-mode slope [rad]
     seed: int = 0
+    asymmetry_rel: float = 0.0  # relative error of each quarter panel's fold and each thruster's thrust [1]
+
+    @property
+    def perturbed(self) -> bool:
+        """Whether members k >= 1 differ from member 0 at all."""
+        return bool(self.rate_rad_s or self.deflection_rad or self.asymmetry_rel)
 
 
 def member_scenario(base: Scenario, spec: EnsembleSpec, k: int) -> Scenario:
@@ -44,7 +52,8 @@ def member_scenario(base: Scenario, spec: EnsembleSpec, k: int) -> Scenario:
     if k == 0:
         return base
     return with_overrides(base, perturbation_seed=spec.seed + k, perturbation_rate_rad_s=spec.rate_rad_s,
-                          perturbation_deflection_rad=spec.deflection_rad)
+                          perturbation_deflection_rad=spec.deflection_rad,
+                          perturbation_asymmetry_rel=spec.asymmetry_rel)
 
 
 def member_path(run: Path, k: int) -> Path:
@@ -150,7 +159,8 @@ def ensemble_stats(event: str, member_peaks: Sequence[pd.DataFrame], spins_hz: S
 def write_ensemble(table: pd.DataFrame, dest: Path, spec: EnsembleSpec) -> Path:
     """The ensemble table as CSV, with a comment line stating the members and their perturbation."""
     head = (f"# MPM ensemble: {spec.members} member(s); member 0 as written, members k >= 1 perturbed with "
-            f"1-sigma transverse rate {spec.rate_rad_s:g} rad/s and first-mode slope {spec.deflection_rad:g} rad, "
+            f"1-sigma transverse rate {spec.rate_rad_s:g} rad/s, first-mode slope {spec.deflection_rad:g} rad and "
+            f"relative asymmetry {spec.asymmetry_rel:g} (quarter-panel folds, thrusts), "
             f"seeds {spec.seed} + k. Units: "
             + ", ".join(f"{c} [{u}]" for c, u in ENSEMBLE_COLUMNS.items() if u) + "\n")
     write_text(dest, head + table.to_csv(index=False, float_format="%.10g", lineterminator="\n"))

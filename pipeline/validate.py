@@ -382,7 +382,7 @@ def _mpm_ensemble(c: Campaign, e: EventSpec, out: Path, r: Runner, p: EventProdu
         items.append((label, [run, side["snapshots"], side["diag"]], [c.craft, c.scenarios],
                       {"scenario": sc.name, "overrides": e.mpm.overrides, "plume": e.mpm.plume,
                        "perturbation": [sc.perturbation_seed, sc.perturbation_rate_rad_s,
-                                        sc.perturbation_deflection_rad]}))
+                                        sc.perturbation_deflection_rad, sc.perturbation_asymmetry_rel]}))
 
     def make(stale: list[int]) -> None:
         if stale == [0] and spec.members == 1:

@@ -20,8 +20,8 @@ from spinsail.pipeline.mpm_analysis import band_peak, rigid_nutation, sine_frequ
 from spinsail.sim.mpm.forces import make_model, pack
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.run import integrate, steps_per_sample
-from spinsail.sim.mpm.scenario import (Scenario, build_model, gathered_positions, geometry_from_spacecraft, initial_state,
-                              load_scenario, load_scenarios, spin_axis_inertia)
+from spinsail.sim.mpm.scenario import (Scenario, build_model, fold_factors, gathered_positions, geometry_from_spacecraft,
+                              initial_state, load_scenario, load_scenarios, scenario_from_mapping, spin_axis_inertia)
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths
 
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
@@ -90,6 +90,36 @@ def test_gathered_cross_leaves_every_spring_slack_and_lowers_spin_inertia(geom):
     hinge = mesh.ring == 0
     np.testing.assert_allclose(x[hinge], mesh.x0[hinge], atol=1e-12)
     assert spin_axis_inertia(x, mesh) < spin_axis_inertia(mesh.x0, mesh)
+
+
+def test_uneven_release_folds_each_quarter_panel_by_its_own_factor_and_keeps_the_final_spin(craft, geom):
+    """An ensemble member's release asymmetry: four fold factors, drawn from the seed, one per panel;
+    the start's spin still gives the scenario's spin once deployed (angular momentum)."""
+    mesh = build_mesh(geom, 8, split_quadrants=True)
+    base = Scenario(name="g", resolution=8, split_quadrants=True, start="gathered", gather_factor=0.1)
+    member = replace(base, perturbation_seed=3, perturbation_asymmetry_rel=0.05)
+    f = fold_factors(member)
+    assert f.shape == (4,) and np.all(f != 1.0) and np.std(f) < 0.2  # four draws near 1
+    np.testing.assert_array_equal(fold_factors(member), f)  # seeded
+    assert np.all(fold_factors(base) == 1.0) and np.all(fold_factors(replace(member, perturbation_seed=-1)) == 1.0)
+    x = gathered_positions(mesh, 0.1 * f)
+    for q in range(4):  # each panel is the uniform fold of its own factor
+        own = mesh.quadrant == q
+        np.testing.assert_allclose(x[own], gathered_positions(mesh, 0.1 * f[q])[own], atol=1e-12)
+    y_base, w_base = initial_state(mesh, base, craft.spin_rate_hz)
+    y_member, w_member = initial_state(mesh, member, craft.spin_rate_hz)
+    assert w_member != w_base
+    x_member = y_member[: 3 * len(mesh.x0)].reshape(-1, 3)
+    omega = 2 * math.pi * craft.spin_rate_hz
+    assert w_member * spin_axis_inertia(x_member, mesh) == pytest.approx(omega * spin_axis_inertia(mesh.x0, mesh),
+                                                                         rel=1e-12)
+
+
+def test_asymmetry_level_is_a_checked_relative_sigma():
+    with pytest.raises(InputError, match="perturbation_asymmetry_rel"):
+        scenario_from_mapping("x", {"perturbation_asymmetry_rel": 0.5}, "scenario x")
+    with pytest.raises(InputError, match="perturbation_asymmetry_rel"):
+        scenario_from_mapping("x", {"perturbation_asymmetry_rel": -0.01}, "scenario x")
 
 
 def _two_particle_model(k=40.0, c=0.0):

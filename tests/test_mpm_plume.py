@@ -15,7 +15,7 @@ from spinsail.pipeline.cli import main
 from spinsail.sim.config import load_config
 from spinsail.sim.mpm.forces import angular_momentum, rotation_matrix, unpack
 from spinsail.sim.mpm.run import hold_interval, integrate_sampled
-from spinsail.sim.mpm.scenario import Scenario
+from spinsail.sim.mpm.scenario import Scenario, thrust_factors
 from spinsail.sim.mpm.stage import prepare
 from spinsail.sim.mpm.thrusters import Firing, firing_loads, load_firing, make_external, on_fraction, thruster_weights
 from spinsail.sim.plume import PlumeParams, PulseTrain, cylinder_panels, firing_thrusters
@@ -67,6 +67,27 @@ def _fire(p, firing, *, plume=True):
     starts[max(starts) + 1] = y_end
     holds = [(k * hold, y, starts[k + 1], loads) for k, (y, loads) in sorted(fired.items())]
     return p.y0, y_end, holds, hold
+
+
+def test_thrust_factors_scale_each_thrusters_loads_and_are_drawn_per_member(small):
+    """A member's thrust asymmetry: one seeded factor per thruster id, whatever the schedule's order;
+    every load of a thruster (reaction and plume) scales with its factor."""
+    member = Scenario(name="t", perturbation_seed=7, perturbation_asymmetry_rel=0.03)
+    f = thrust_factors(member, (4, 3))
+    assert list(f) == [3, 4] and f == thrust_factors(member, (3, 4)) and f[3] != f[4]
+    assert thrust_factors(Scenario(name="t"), (3, 4)) == {3: 1.0, 4: 1.0}
+    hold = hold_interval(small.dt_s, small.steps_per_sample)
+    one = Firing((PulseTrain((3,), start_s=0.0, duration_s=10.0, period_s=0.0, count=1),), plume=True)
+
+    def loads(factors):
+        ext = make_external(small.craft, small.mesh.triangles, small.model.n_particles, one, hold,
+                            thrust_factors=factors)
+        return ext(1.0, small.y0)
+
+    plain, scaled = loads(None), loads({3: 1.25, 4: 0.5})
+    for a, b in zip(plain, scaled, strict=True):
+        assert np.abs(a).max() > 0
+        np.testing.assert_allclose(b, 1.25 * a, rtol=1e-12, atol=1e-18)
 
 
 # An off-grid pulse (its edges inside hold intervals) of the reorientation pair.

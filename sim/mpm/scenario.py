@@ -25,6 +25,11 @@ DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "mpm_sc
 START_KINDS = ("flat", "gathered")
 # The initial first-mode slope is a small-angle shape (w = (r - ra) phi sin theta): beyond this it is not one.
 MAX_DEFLECTION_RAD = 0.5
+# The asymmetry's relative standard deviation: small enough that 1 + error stays positive.
+MAX_ASYMMETRY_REL = 0.2
+# Random streams of a member's seed: one per kind of perturbation, so adding one kind leaves
+# the others' draws as they were.
+_START_STREAM, _FOLD_STREAM, _THRUST_STREAM = 0x5A11, 0xF01D, 0x7857
 # A transverse rate beyond this [rad/s] is no nutation of a spinning sail (IKAROS spun at < 0.3 rad/s).
 MAX_TRANSVERSE_RATE_RAD_S = 10.0
 # A run must record at least this many telemetry samples (a sample period needs two).
@@ -60,12 +65,15 @@ class Scenario:
     gather_factor: float = 0.1  # gathered: distance from the arm's centre line scaled by this
     transverse_rate_rad_s: float = 0.0  # initial body-frame wx: excites nutation
     deflection_rad: float = 0.0  # initial first-mode slope phi: w = (r - ra) phi sin(theta)
-    # An ensemble member's small physical perturbation of the start (none when the seed is negative):
-    # a transverse rate added to wx and wy, and a first-mode deflection (slope) at a random azimuth,
-    # each drawn from a normal distribution of this standard deviation.
+    # An ensemble member's small physical perturbation (none when the seed is negative): a
+    # transverse rate added to wx and wy, a first-mode deflection (slope) at a random azimuth,
+    # and an asymmetry: each quarter panel's fold of a gathered start, and each thruster's thrust
+    # in a firing, scaled by 1 + a relative error. Each is drawn from a normal distribution of
+    # the stated standard deviation.
     perturbation_seed: int = -1
     perturbation_rate_rad_s: float = 0.0
     perturbation_deflection_rad: float = 0.0
+    perturbation_asymmetry_rel: float = 0.0
     stay_stiffness_n_m: float = 0.0  # > 0: stays from every particle to the spin axis (rigid sail)
     stay_height_m: float = 5.0  # stays meet the spin axis at z = +-this
 
@@ -116,6 +124,9 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
     if sc.perturbation_rate_rad_s < 0 or sc.perturbation_deflection_rad < 0:
         raise InputError(f"{where}: perturbation_rate_rad_s and perturbation_deflection_rad are standard "
                          "deviations, >= 0")
+    if not 0 <= sc.perturbation_asymmetry_rel <= MAX_ASYMMETRY_REL:
+        raise InputError(f"{where}.perturbation_asymmetry_rel: a relative standard deviation in [0, "
+                         f"{MAX_ASYMMETRY_REL}]; got {sc.perturbation_asymmetry_rel!r}")
     if sc.damping_ratio < 0 or sc.stay_stiffness_n_m < 0:
         raise InputError(f"{where}: damping_ratio and stay_stiffness_n_m must be >= 0")
     if sc.safety_factor > 1:
@@ -221,7 +232,30 @@ def build_model(mesh: Mesh, scenario: Scenario) -> Model:
                       lk_a, lc, np.concatenate(lalpha), mesh.body_mass_kg, mesh.body_inertia_kg_m2)
 
 
-def gathered_positions(mesh: Mesh, gather_factor: float) -> np.ndarray:
+def asymmetry_factors(scenario: Scenario, count: int, stream: int) -> np.ndarray:
+    """``count`` factors 1 + e, e drawn with standard deviation ``perturbation_asymmetry_rel``
+    from the member's seed and ``stream`` (all ones when the scenario is not perturbed)."""
+    if scenario.perturbation_seed < 0 or not scenario.perturbation_asymmetry_rel:
+        return np.ones(count)
+    rng = np.random.default_rng([scenario.perturbation_seed, stream])
+    return 1.0 + rng.normal(0.0, scenario.perturbation_asymmetry_rel, size=count)
+
+
+def fold_factors(scenario: Scenario) -> np.ndarray:
+    """Each quarter panel's factor on the gathered start's fold (an uneven release), shape (4,)."""
+    return asymmetry_factors(scenario, 4, _FOLD_STREAM)
+
+
+def thrust_factors(scenario: Scenario, thruster_ids) -> dict[int, float]:
+    """Each thruster's factor on its thrust (thrusters of one group giving unequal impulse).
+
+    Drawn in the order of the sorted thruster ids, so a schedule's order does not change them.
+    """
+    ids = sorted(thruster_ids)
+    return dict(zip(ids, asymmetry_factors(scenario, len(ids), _THRUST_STREAM).tolist(), strict=True))
+
+
+def gathered_positions(mesh: Mesh, gather_factor: float | np.ndarray) -> np.ndarray:
     """First-stage cross: each quarter panel fan-folded towards the centre line of its arm.
 
     Every radial line of the mesh keeps its hinge (its point on the hole's edge, held
@@ -229,9 +263,12 @@ def gathered_positions(mesh: Mesh, gather_factor: float) -> np.ndarray:
     its azimuth offset from the arm is scaled by ``gather_factor``. Distances along a
     line are kept and those across lines shrink, so no spring is stretched and the
     folded membrane starts slack. Released, centrifugal force swings each line back
-    to radial about its hinge, which spreads the panel to the square.
+    to radial about its hinge, which spreads the panel to the square. An array of four
+    factors gives each quarter panel (by ``mesh.quadrant``) its own.
     """
     arm = mesh.arm_azimuth_rad[mesh.quadrant]
+    if np.ndim(gather_factor):
+        gather_factor = np.minimum(np.asarray(gather_factor, dtype=float)[mesh.quadrant], 1.0)
     xy = mesh.x0[:, :2]
     theta = np.arctan2(xy[:, 1], xy[:, 0])
     offset = np.angle(np.exp(1j * (theta - arm)))  # wrapped to (-pi, pi]
@@ -259,7 +296,7 @@ def initial_state(mesh: Mesh, scenario: Scenario, spin_rate_hz: float) -> tuple[
     """
     omega = 2.0 * math.pi * spin_rate_hz
     if scenario.start == "gathered":
-        x = gathered_positions(mesh, scenario.gather_factor)
+        x = gathered_positions(mesh, scenario.gather_factor * fold_factors(scenario))
         omega0 = omega * spin_axis_inertia(mesh.x0, mesh) / spin_axis_inertia(x, mesh)
     else:
         x = mesh.x0.copy()
@@ -270,7 +307,7 @@ def initial_state(mesh: Mesh, scenario: Scenario, spin_rate_hz: float) -> tuple[
             x[:, 2] += (r - mesh.attachment_radius_m) * scenario.deflection_rad * np.sin(theta)
     w = np.array([scenario.transverse_rate_rad_s, 0.0, omega0])
     if scenario.perturbation_seed >= 0:
-        rng = np.random.default_rng([scenario.perturbation_seed, 0x5A11])
+        rng = np.random.default_rng([scenario.perturbation_seed, _START_STREAM])
         dw = rng.normal(0.0, scenario.perturbation_rate_rad_s, size=2)
         slope, azimuth = rng.normal(0.0, scenario.perturbation_deflection_rad), rng.uniform(0.0, 2.0 * math.pi)
         w[:2] += dw

@@ -420,14 +420,17 @@ def prepare_forced(config_path: str | Path, scenario: Scenario, scenarios_path: 
     beyond the resource limits (see :func:`prepare`).
     """
     from spinsail.sim.mpm.run import hold_interval
+    from spinsail.sim.mpm.scenario import thrust_factors
     from spinsail.sim.mpm.thrusters import describe_firing, load_firing, make_external
 
     p = prepare(config_path, scenario, force=force)
     firing = load_firing(scenario.name, scenarios_path)
     hold = hold_interval(p.dt_s, p.steps_per_sample)
     with_plume = firing.plume and plume
-    external = (make_external(p.craft, p.mesh.triangles, p.model.n_particles, firing, hold, plume=with_plume)
+    factors = thrust_factors(scenario, firing.thruster_ids)
+    external = (make_external(p.craft, p.mesh.triangles, p.model.n_particles, firing, hold, plume=with_plume,
+                              thrust_factors=factors)
                 if firing.pulses else None)
     forcing = (f"thruster firing [firing.{scenario.name}], plume {'on' if with_plume else 'off'}"
                if firing.pulses else "none")
-    return ForcedRun(p, external, forcing, describe(p) + describe_firing(firing, p.craft, with_plume, hold))
+    return ForcedRun(p, external, forcing, describe(p) + describe_firing(firing, p.craft, with_plume, hold, factors))

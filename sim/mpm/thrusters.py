@@ -220,14 +220,15 @@ def firing_loads(y: np.ndarray, n_particles: int, triangles: np.ndarray, positio
 
 
 def make_external(craft, triangles: np.ndarray, n_particles: int, firing: Firing, hold_s: float,
-                  *, plume: bool | None = None,
+                  *, plume: bool | None = None, thrust_factors: Mapping[int, float] | None = None,
                   record: Callable[[float, np.ndarray, Loads], None] | None = None
                   ) -> Callable[[float, np.ndarray], tuple]:
     """The ``external(t, y)`` callback of :func:`sim.mpm.run.integrate_sampled` for a schedule.
 
     Each call covers the hold interval [t, t + hold_s) [s]; thrusts are weighted by
-    their on-fraction in it. ``plume`` overrides ``firing.plume``; ``record``, if
-    given, is called with (t, y, loads) whenever a thruster fires (for bookkeeping).
+    their on-fraction in it. ``plume`` overrides ``firing.plume``; ``thrust_factors``
+    scales each thruster's thrust by id (an ensemble member's asymmetry; missing ids: 1);
+    ``record``, if given, is called with (t, y, loads) whenever a thruster fires (for bookkeeping).
     """
     use_plume = firing.plume if plume is None else plume
     check_firing(firing, craft, use_plume)
@@ -235,7 +236,8 @@ def make_external(craft, triangles: np.ndarray, n_particles: int, firing: Firing
     ids = firing.thruster_ids
     positions = np.array([craft.thruster(i).position_m for i in ids], dtype=float).reshape(-1, 3)
     directions = np.array([craft.thruster(i).direction for i in ids], dtype=float).reshape(-1, 3)
-    thrusts = np.array([craft.thruster(i).thrust_n for i in ids], dtype=float)
+    factors = thrust_factors or {}
+    thrusts = np.array([craft.thruster(i).thrust_n * factors.get(i, 1.0) for i in ids], dtype=float)
     panels = cylinder_panels(craft.body.radius_m, craft.body.height_m)
     tri = np.asarray(triangles)
 
@@ -253,14 +255,16 @@ def make_external(craft, triangles: np.ndarray, n_particles: int, firing: Firing
     return external
 
 
-def describe_firing(firing: Firing, craft, plume: bool, hold_s: float) -> list[str]:
-    """Human-readable lines: the pulse trains and how the forces are held."""
+def describe_firing(firing: Firing, craft, plume: bool, hold_s: float,
+                    thrust_factors: Mapping[int, float] | None = None) -> list[str]:
+    """Human-readable lines: the pulse trains, their thrusts and how the forces are held."""
     if not firing.pulses:
         return []
+    factors = thrust_factors or {}
     lines = [f"firing: plume {'on' if plume else 'off'}; forces held over {hold_s:g} s, thrust weighted "
              f"by each pulse's on-fraction"]
     for tr in firing.pulses:
-        thrust = ", ".join(f"{craft.thruster(i).thrust_n:g} N" for i in tr.group)
+        thrust = ", ".join(f"{craft.thruster(i).thrust_n * factors.get(i, 1.0):.6g} N" for i in tr.group)
         lines.append(f"  thrusters {','.join(map(str, tr.group))} ({thrust}): {tr.count} pulses of "
                      f"{tr.duration_s:g} s every {tr.period_s:g} s from {tr.start_s:g} s (last ends "
                      f"{tr.end_s:g} s)")
