@@ -28,6 +28,7 @@ DEFAULT_TOLERANCES: dict[str, tuple[str, float]] = {
     "f_hz": ("rel", 1e-4),
     "f_norm": ("rel", 1e-4),
     "f_unc_hz": ("rel", 0.5),  # an uncertainty is itself known to tens of per cent
+    "f_start_unc_hz": ("rel", 0.5),
     "amplitude": ("rel", 0.05),
     "spin_rate_hz": ("rel", 1e-4),
     "mode_f_norm": ("abs", 1e-9),

@@ -23,7 +23,7 @@ SPECTRUM_MEMORY_LIMIT_BYTES = 8 * 2**30
 # Bytes per FFT point of an amplitude spectrum of two axes: the transform and its copies, and the
 # output table (f, f_norm, amplitude and phase of wx and wy per bin, half as many bins as points).
 SPECTRUM_BYTES_PER_POINT = 64
-PEAK_OPTIONAL_NUMBERS = ("prominence", "f_unc_hz", "half_width_hz", "mode_f_hz", "mode_f_norm", "mode_zeta")
+PEAK_OPTIONAL_NUMBERS = ("prominence", "f_unc_hz", "f_start_unc_hz", "half_width_hz", "mode_f_hz", "mode_f_norm", "mode_zeta")
 
 
 def output_not_input(out: str | os.PathLike | None, option: str, inputs: Iterable[str | os.PathLike | None]) -> None:

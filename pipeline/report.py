@@ -220,7 +220,8 @@ def verdict_summary(frame: pd.DataFrame, has_mpm: bool = True) -> str:
 def rule_text(tolerance: float) -> str:
     return (f"Rule: a model is consistent with the telemetry's peak of a mode if they differ by at most "
             f"{100 * tolerance:g} % (the campaign's model tolerance) or by at most {vd.N_SIGMA:g} sigma combined "
-            "(telemetry's one-sigma and the MPM ensemble's standard deviation; the FMM, a formula of the mass "
+            "(the telemetry's one sigma, its spectral and window-start terms in quadrature, and the MPM "
+            "ensemble's standard deviation; the FMM, a formula of the mass "
             "model, has none); inconsistent if beyond both; not enough data if beyond the tolerance while a "
             "sigma is unknown (an MPM of one run has no spread); no peak if the telemetry or the MPM has none "
             "assigned to the mode among its highest peaks. Flight: the telemetry's peak ± 1 sigma. "
@@ -231,7 +232,7 @@ def rule_text(tolerance: float) -> str:
 
 PEAK_HEADERS = {
     "source": "Source", "rank": "Rank", "f_hz": "f [Hz]", "f_norm": "f [f/f_spin]", "f_unc_hz": "σf [Hz]",
-    "amplitude": "Amplitude [rad/s]", "spin_rate_hz": "Spin [Hz]", "mode": "Mode", "mode_f_norm": "Mode [f/f_spin]",
+    "f_start_unc_hz": "σf start [Hz]", "amplitude": "Amplitude [rad/s]", "spin_rate_hz": "Spin [Hz]", "mode": "Mode", "mode_f_norm": "Mode [f/f_spin]",
     "dev_from_mode_pct": "From mode [%]", "paper_f_hz": "Paper [Hz]", "paper_f_norm": "Paper [f/f_spin]",
     "dev_from_paper_pct": "From paper [%]",
 }
@@ -241,14 +242,14 @@ def peak_display(frame: pd.DataFrame) -> pd.DataFrame:
     """An event's comparison table with its columns in words and units and its numbers readable."""
     out = {}
     for col, head in PEAK_HEADERS.items():
-        v = frame[col]
+        v = frame[col] if col in frame else pd.Series(float("nan"), index=frame.index)
         if col in ("source", "mode"):
             out[head] = v.astype(str)
         elif col == "rank":
             out[head] = [("" if pd.isna(x) else str(int(x))) for x in v]
         elif col.endswith("_pct"):
             out[head] = [("" if pd.isna(x) else deviation(float(x), 0.01)) for x in v]
-        elif col == "f_unc_hz":
+        elif col in ("f_unc_hz", "f_start_unc_hz"):
             out[head] = [("" if pd.isna(x) else f"{float(x):.1e}".replace("e-0", "e-")) for x in v]
         else:
             digits = 3 if col in ("amplitude", "paper_f_hz", "paper_f_norm") else 5  # published: 3 printed digits

@@ -11,7 +11,7 @@ telemetry's peak ``f_T`` of the same mode, all in f / f_spin:
 
 - ``no peak``: the telemetry, or the MPM, has no peak assigned to the mode.
 - ``Delta = f_M - f_T``; ``sigma_c = sqrt(sigma_T^2 + sigma_M^2)``, with ``sigma_T`` the
-  peak's ``f_unc_hz / spin_rate_hz`` and ``sigma_M`` the MPM ensemble's standard deviation
+  peak's ``sqrt(f_unc_hz^2 + f_start_unc_hz^2) / spin_rate_hz`` (:func:`telemetry_sigma`) and ``sigma_M`` the MPM ensemble's standard deviation
   (known only for n >= 2 runs) or 0 for the FMM (a closed-form function of the mass model).
 - ``consistent``: ``|Delta| <= tau |f_T|`` (the campaign's model tolerance), or
   ``sigma_c`` is known and ``|Delta| <= 3 sigma_c``.
@@ -199,7 +199,7 @@ def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: 
     for m in names:
         peak = _chosen(tel, m, strategy)
         f_t = float(peak["f_norm"]) if peak is not None else math.nan
-        s_t = float(peak["f_unc_hz"]) / float(peak["spin_rate_hz"]) if peak is not None else math.nan
+        s_t = telemetry_sigma(peak) if peak is not None else math.nan
         e = est.get(m, Estimate(math.nan, math.nan, 0))
         paper = {src: _published(references, table, tel_name if src == "flight" else src, m)
                  for src in ("flight", "mpm", "fmm")}
@@ -221,6 +221,15 @@ def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: 
     frame = pd.DataFrame(rows, columns=list(VERDICT_COLUMNS))
     frame["mpm_n"] = frame["mpm_n"].astype(int)
     return frame
+
+
+def telemetry_sigma(peak: Mapping) -> float:
+    """A telemetry peak's one sigma [f/f_spin]: its spectral ``f_unc_hz`` and, where the peak has
+    one, its window-start sensitivity ``f_start_unc_hz``, in quadrature, over the spin rate."""
+    start = float(peak.get("f_start_unc_hz", math.nan))
+    spectral = float(peak["f_unc_hz"])
+    total = math.hypot(spectral, start) if math.isfinite(start) else spectral
+    return total / float(peak["spin_rate_hz"])
 
 
 def _published(references: Sequence[mt.Reference], table: pd.DataFrame, source: str, mode: str) -> float:

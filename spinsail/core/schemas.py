@@ -70,6 +70,7 @@ MATCH_COLUMNS = {
     "f_hz": "Hz",
     "f_norm": "f/f_spin",
     "f_unc_hz": "Hz",
+    "f_start_unc_hz": "Hz",  # the window-start sensitivity, where the peaks carry it (telemetry)
     "amplitude": "rad/s",
     "spin_rate_hz": "Hz",
     "mode": "",
