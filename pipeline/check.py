@@ -112,7 +112,8 @@ def load_tolerances(path: Path) -> dict[tuple[str, str, str, str, str], tuple[st
     """(table, event, source, mode, column) -> (kind, tolerance) from a tolerances.csv; empty if absent."""
     if not Path(path).is_file():
         return {}
-    frame = pd.read_csv(path, comment="#", dtype={"mode": str, "source": str, "event": str})
+    # keys as text, an empty cell as "" (an ensemble table's rows have no source)
+    frame = pd.read_csv(path, comment="#", dtype=str, keep_default_na=False)
     return {(r.table, r.event, r.source, r.mode, r.column): (r.kind, float(r.tolerance))
             for r in frame.itertuples(index=False)}
 
@@ -151,6 +152,38 @@ def compare_tables(golden: pd.DataFrame, new: pd.DataFrame, name: str,
             elif not ((pd.isna(a) and pd.isna(b)) or str(a) == str(b)):
                 diffs.append(Difference(name, _label(keys, key), col, a, b, "must match exactly"))
     return diffs
+
+
+def ensemble_tolerances(ensembles: dict[str, pd.DataFrame]) -> list[dict]:
+    """Tolerance rows for the ensemble tables' own columns, from their spread (n >= 2 only).
+
+    A mean moves by SIGMAS standard errors (std / sqrt n); member 0's frequency, one draw, by
+    SIGMAS standard deviations; a standard deviation by SIGMAS times its own relative standard
+    error, 1 / sqrt(2 (n - 1)), and never by less than its default.
+    """
+    rows = []
+    for event, ens in ensembles.items():
+        for _, e in ens.iterrows():
+            n, f_mean, f_std = int(e["n"]), float(e["f_norm_mean"]), float(e["f_norm_std"])
+            if n < 2 or not (np.isfinite(f_std) and f_mean > 0):
+                continue
+            a_mean, a_std = float(e["amplitude_mean"]), float(e["amplitude_std"])
+            rel_se = SIGMAS * f_std / math.sqrt(n) / f_mean
+            cols = [("f_norm_mean", rel_se, "standard errors of the mean"),
+                    ("f_hz_mean", rel_se, "standard errors of the mean"),
+                    ("f_norm_nominal", SIGMAS * f_std / f_mean, "standard deviations (one member)")]
+            if a_mean > 0 and np.isfinite(a_std):
+                cols.append(("amplitude_mean", SIGMAS * a_std / math.sqrt(n) / a_mean, "standard errors of the mean"))
+            spread = SIGMAS / math.sqrt(2 * (n - 1))
+            cols += [(c, spread, "relative standard errors of a standard deviation")
+                     for c in ("f_norm_std", "f_hz_std", "amplitude_std")]
+            for col, tol, what in cols:
+                floor = DEFAULT_TOLERANCES[col][1]
+                basis = f"{SIGMAS:g} {what} of the {n}-member MPM ensemble"
+                rows.append({"table": f"ensemble_{event}.csv", "event": event, "source": "", "mode": str(e["mode"]),
+                             "column": col, "kind": "rel", "tolerance": max(tol, floor),
+                             "basis": basis if tol >= floor else f"the default (less than {basis})"})
+    return rows
 
 
 def derive_tolerances(tables: Iterable[Path], ensembles: dict[str, pd.DataFrame]) -> pd.DataFrame:
@@ -199,6 +232,7 @@ def derive_tolerances(tables: Iterable[Path], ensembles: dict[str, pd.DataFrame]
             for col, kind, tol in cols:
                 rows.append({"table": Path(path).name, "event": event, "source": source, "mode": mode,
                              "column": col, "kind": kind, "tolerance": tol, "basis": basis})
+    rows += ensemble_tolerances(ensembles)
     frame = pd.DataFrame(rows, columns=TOLERANCE_COLUMNS)
     # one row per key: the loosest of several peaks of one mode
     return (frame.sort_values("tolerance").drop_duplicates(["table", "event", "source", "mode", "column"],

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numpy as np
@@ -180,3 +181,30 @@ def test_golden_check_passes_rounding_and_rank_swaps_and_fails_a_five_sigma_shif
     assert all("source=mpm, mode=B1" in str(d) for d in moved)
     # without the ensemble's tolerances the same one-sigma move is far beyond the defaults
     assert compare_tables(golden, _mpm_table(b1 * (1 + sigma_b1 / 1.50), b2), path.name, {})
+
+
+def test_golden_ensemble_tables_move_within_their_standard_errors_and_fail_beyond(tmp_path):
+    """A summation-order change moves every member, so an ensemble's mean moves by about one
+    standard error: that passes; five standard errors fail; a spread may move by its own error."""
+    from spinsail.pipeline.check import derive_tolerances, load_tolerances
+
+    sigma = 0.008
+    golden = _ensemble(sigma, 0.001)
+    tol = derive_tolerances([], {"reorientation": golden})
+    tol.to_csv(tmp_path / "tolerances.csv", index=False)
+    rules = load_tolerances(tmp_path / "tolerances.csv")  # read back: the rows' empty source is ""
+    name = "ensemble_reorientation.csv"
+    se = sigma / math.sqrt(8)
+
+    def moved(**changes) -> pd.DataFrame:
+        frame = golden.copy()
+        for col, (mode, value) in changes.items():
+            frame.loc[frame["mode"] == mode, col] = value
+        return frame
+
+    assert compare_tables(golden, moved(f_norm_mean=("B1", 1.50 + se)), name, rules) == []
+    assert compare_tables(golden, moved(f_norm_std=("B1", 1.5 * sigma)), name, rules) == []
+    assert compare_tables(golden, moved(f_norm_nominal=("B1", 1.50 + 2 * sigma)), name, rules) == []
+    shifted = compare_tables(golden, moved(f_norm_mean=("B1", 1.50 + 5 * se)), name, rules)
+    assert [(d.column, d.row) for d in shifted] == [("f_norm_mean", "event=reorientation, mode=B1")]
+    assert compare_tables(golden, moved(f_norm_mean=("B1", 1.50 + se)), name, {})  # the default is far tighter
