@@ -25,7 +25,7 @@ DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "mpm_sc
 START_KINDS = ("flat", "gathered")
 # The initial first-mode slope is a small-angle shape (w = (r - ra) phi sin theta): beyond this it is not one.
 MAX_DEFLECTION_RAD = 0.5
-# The asymmetry's relative standard deviation: small enough that 1 + error stays positive.
+# The largest relative standard deviation of the asymmetry: 1 + error stays positive to five sigma.
 MAX_ASYMMETRY_REL = 0.2
 # Random streams of a member's seed: one per kind of perturbation, so adding one kind leaves
 # the others' draws as they were.
