@@ -13,28 +13,17 @@ from click.testing import CliRunner
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline.cli import main
-from spinsail.sim.config import load_config
 from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm import forces, kernel
 from spinsail.pipeline.mpm_analysis import band_peak, rigid_nutation, sine_frequency
 from spinsail.sim.mpm.forces import make_model, pack
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.run import integrate, steps_per_sample
-from spinsail.sim.mpm.scenario import (Scenario, build_model, fold_factors, gathered_positions, geometry_from_spacecraft,
-                              initial_state, load_scenario, load_scenarios, scenario_from_mapping, spin_axis_inertia)
+from spinsail.sim.mpm.scenario import (Scenario, build_model, fold_factors, gathered_positions, initial_state,
+                              load_scenario, load_scenarios, scenario_from_mapping, spin_axis_inertia)
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths
 
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
-
-
-@pytest.fixture(scope="module")
-def craft():
-    return load_config(CONFIG)
-
-
-@pytest.fixture(scope="module")
-def geom(craft):
-    return geometry_from_spacecraft(craft)
 
 
 def _polygon_area(mesh) -> float:

@@ -11,25 +11,14 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.pipeline.cli import main
-from spinsail.sim.config import load_config
 from spinsail.sim.fmm import FmmParams, modes
 from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm import forces, linear
 from spinsail.pipeline.mpm_analysis import band_peak
 from spinsail.sim.mpm.mesh import build_mesh
-from spinsail.sim.mpm.scenario import Scenario, build_model, geometry_from_spacecraft, load_scenario, load_scenarios
+from spinsail.sim.mpm.scenario import Scenario, build_model, load_scenario, load_scenarios
 
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
-
-
-@pytest.fixture(scope="module")
-def craft():
-    return load_config(CONFIG)
-
-
-@pytest.fixture(scope="module")
-def geom(craft):
-    return geometry_from_spacecraft(craft)
 
 
 def _equilibrium(geom, craft, split, resolution=4):

@@ -12,7 +12,6 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.pipeline.cli import main
-from spinsail.sim.config import load_config
 from spinsail.sim.mpm.forces import angular_momentum, rotation_matrix, unpack
 from spinsail.sim.mpm.run import hold_interval, integrate_sampled
 from spinsail.sim.mpm.scenario import Scenario, thrust_factors
@@ -21,11 +20,6 @@ from spinsail.sim.mpm.thrusters import Firing, firing_loads, load_firing, make_e
 from spinsail.sim.plume import PlumeParams, PulseTrain, cylinder_panels, firing_thrusters
 
 CONFIG = Path(__file__).resolve().parents[1] / "sim" / "configs" / "ikaros.toml"
-
-
-@pytest.fixture(scope="module")
-def craft():
-    return load_config(CONFIG)
 
 
 @pytest.fixture(scope="module")

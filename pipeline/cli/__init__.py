@@ -124,6 +124,26 @@ def write_crash_log(exc: BaseException, argv: list[str]) -> Path | None:
     return Path(name)
 
 
+def _cli_error(exc: BaseException, debug: bool) -> click.ClickException:
+    """The one-line CLI error (with its exit code) that stands for ``exc``; with ``debug`` the
+    traceback is printed first. An unexpected exception also leaves a crash log."""
+    if debug:
+        traceback.print_exc()
+    if isinstance(exc, KeyboardInterrupt):
+        return Interrupted("interrupted (Ctrl-C); nothing was written under a final name")
+    if isinstance(exc, InputError):
+        return BadInput(str(exc))
+    if isinstance(exc, UnicodeDecodeError):
+        return BadInput(_unicode_message(exc))
+    if isinstance(exc, OSError):
+        return BadInput(_os_error_message(exc))
+    if isinstance(exc, MemoryError):
+        return BadInput("out of memory; use a smaller input, span or mesh (see docs/errors.md, limits)")
+    log = write_crash_log(exc, sys.argv[1:])
+    where = f"traceback in {log}" if log else "no log could be written; rerun with --debug"
+    return InternalError(f"{type(exc).__name__}: {exc} ({where}; rerun with --debug to print it; please report it)")
+
+
 class _Group(click.Group):
     """The top-level group: turns every exception into its exit code and one stderr line."""
 
@@ -153,40 +173,16 @@ class _Group(click.Group):
         sys.exit(rv if isinstance(rv, int) else EXIT_OK)
 
     def invoke(self, ctx: click.Context):
-        debug = bool(ctx.params.get("debug"))
         try:
             return super().invoke(ctx)
         except (click.exceptions.Exit, click.exceptions.Abort, click.ClickException):
             raise
-        except KeyboardInterrupt:
-            if debug:
-                traceback.print_exc()
-            raise Interrupted("interrupted (Ctrl-C); nothing was written under a final name") from None
-        except InputError as exc:
-            if debug:
-                traceback.print_exc()
-            raise BadInput(str(exc)) from None
-        except UnicodeDecodeError as exc:
-            if debug:
-                traceback.print_exc()
-            raise BadInput(_unicode_message(exc)) from None
         except OSError as exc:
             if exc.errno == errno.EPIPE:  # the reader of stdout went away (| head): not an error
                 raise
-            if debug:
-                traceback.print_exc()
-            raise BadInput(_os_error_message(exc)) from None
-        except MemoryError:
-            if debug:
-                traceback.print_exc()
-            raise BadInput("out of memory; use a smaller input, span or mesh (see docs/errors.md, limits)") from None
-        except Exception as exc:
-            if debug:
-                traceback.print_exc()
-            log = write_crash_log(exc, sys.argv[1:])
-            where = f"traceback in {log}" if log else "no log could be written; rerun with --debug"
-            raise InternalError(f"{type(exc).__name__}: {exc} ({where}; rerun with --debug to print it; "
-                                "please report it)") from None
+            raise _cli_error(exc, bool(ctx.params.get("debug"))) from None
+        except (KeyboardInterrupt, Exception) as exc:
+            raise _cli_error(exc, bool(ctx.params.get("debug"))) from None
 
 
 def _exit_codes_help() -> str:
