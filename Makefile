@@ -29,7 +29,7 @@ MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 # Keep every intermediate file (windows, spectra): they are products a user may want to read.
 .SECONDARY:
 
-.PHONY: all venv test validate tables check golden data clean bench bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm mpm-check mpm-validate
+.PHONY: all venv test validate tables check golden data clean bench bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-implicit-probe mpm-check mpm-validate
 
 all: test
 
@@ -87,6 +87,11 @@ bench-spectrum: $(STAMP)
 
 bench-mpm: $(STAMP)
 	$(RECORD)
+
+# The implicit-integrator probe (benchmarks/probe_implicit.py, docs/decisions.md): what TR-BDF2 meets on the
+# MPM (sparse LU costs at the real stiffness, a short run against RK-Gill); a few minutes.
+bench-implicit-probe: $(STAMP)
+	set -o pipefail; $(PY) -u benchmarks/probe_implicit.py | $(PY) benchmarks/record.py --bench $@
 
 # The full preset's MPM ensemble of the reorientation on 2 workers against one run (an hour on
 # two idle cores); BENCH_ENSEMBLE_OPTS="--preset ci" for a quick one.
