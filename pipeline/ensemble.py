@@ -62,17 +62,27 @@ def member_path(run: Path, k: int) -> Path:
     return run if k == 0 else run.with_name(f"{run.stem}.member{k:02d}{run.suffix}")
 
 
-def run_member(config: str, scenario: Scenario, scenarios: str, plume: bool, out: str) -> dict:
-    """One member's MPM run into ``out`` (a task a dask worker runs); returns its wall time [s]."""
-    from spinsail.sim.mpm.stage import RunDiverged, prepare_forced, run_to_files
+def run_member(config: str, scenario: Scenario, scenarios: str, plume: bool, out: str, *,
+               on_sample: Callable[[float], None] | None = None,
+               report: Callable[[str], None] | None = None) -> dict:
+    """One member's MPM run into ``out`` (a task a dask worker runs); returns its wall time [s].
+
+    ``on_sample`` and ``report`` are :func:`spinsail.sim.mpm.stage.run_scenario`'s (a progress bar
+    and the run's header lines, for a run in this process).
+    """
+    from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario
 
     start = time.perf_counter()
-    forced = prepare_forced(config, scenario, scenarios, plume=plume)
     try:
-        run_to_files(forced.prepared, Path(out), external=forced.external, forcing=forced.forcing)
+        run_scenario(config, scenario, scenarios, out, plume=plume, on_sample=on_sample, report=report)
     except RunDiverged as exc:
-        raise InputError(f"MPM run {scenario.name} (seed {scenario.perturbation_seed}): {exc}; reduce the step "
-                         "(safety_factor) or the perturbation") from None
+        perturbed = bool(scenario.perturbation_rate_rad_s or scenario.perturbation_deflection_rad
+                         or scenario.perturbation_asymmetry_rel)
+        which = f" (seed {scenario.perturbation_seed})" if perturbed else ""
+        raise InputError(f"MPM run {scenario.name}{which}: {exc}; reduce the step (safety_factor), the stiffness "
+                         "or the perturbation") from None
+    except RunInterrupted:
+        raise KeyboardInterrupt from None  # a campaign reruns a member from its start: its checkpoint is not used
     return {"out": out, "wall_s": time.perf_counter() - start}
 
 

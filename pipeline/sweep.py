@@ -28,8 +28,9 @@ its overrides, and the stages to run on each result::
 
 Runs are the Cartesian product of the grid parameters, crossed with ``samples``
 random draws of the random ones. Each run's id is a hash of its parameter values,
-the base config's bytes and the scenario, so the same sweep file always names the
-same runs and a changed scenario names new ones.
+the base config's bytes and the scenario (with its ``[firing.NAME]``, if it has one), so the
+same sweep file always names the same runs and a changed scenario names new ones. A run is
+the scenario as `spinsail mpm run` runs it, thruster firing and plume included.
 
 Layout of the output folder::
 
@@ -76,7 +77,8 @@ from spinsail.pipeline.match import assign_modes
 from spinsail.sim.config import spacecraft_from_mapping
 from spinsail.sim.fmm import craft_modes
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
-from spinsail.sim.mpm.stage import prepare, run_to_files
+from spinsail.sim.mpm.stage import RunInterrupted, run_scenario
+from spinsail.sim.mpm.thrusters import Firing, load_firing
 
 STAGES = ("spectrum", "peaks", "fmm")
 MODE_NAMES = ("b0", "b1", "b2")
@@ -127,6 +129,8 @@ class Sweep:
     config: Mapping[str, Any]  # the parsed base config TOML
     config_sha256: str
     scenario: Scenario  # with the [mpm] overrides applied
+    scenarios_path: Path  # the scenario file it came from, which holds its [firing.NAME] (if any)
+    firing: Firing  # the scenario's thruster firing (no pulses if none)
     parameters: tuple[Parameter, ...]
     stages: tuple[str, ...]
     settle_s: float
@@ -144,6 +148,7 @@ class RunSpec:
     config: dict[str, Any]  # the varied config mapping
     config_source: str
     scenario: Scenario
+    scenarios_path: str  # the scenario file, for the scenario's [firing.NAME]
     stages: tuple[str, ...]
     settle_s: float
 
@@ -227,7 +232,8 @@ def _parameter(t: Any, i: int, config: Mapping[str, Any], source: str) -> Parame
 
 
 def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapping[str, Any],
-                config_path: Path, config_sha256: str, scenario: Scenario) -> Sweep:
+                config_path: Path, config_sha256: str, scenario: Scenario, scenarios_path: Path,
+                firing: Firing | None = None) -> Sweep:
     """Validate a parsed sweep file (the base config and scenario already read)."""
     top_unknown = set(data) - {"sweep", "mpm", "parameter"}
     if top_unknown:
@@ -272,8 +278,9 @@ def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapp
     if out is not None and not isinstance(out, str):
         raise InputError(f"{source}: sweep.out: expected a path string; got {out!r}")
     out_path = Path(os.path.normpath(folder / out)) if out else Path("outputs") / "sweeps" / name
-    return Sweep(name, source, config_path, config, config_sha256, scenario, params, tuple(stages), settle,
-                 int(samples or 0), seed, out_path)
+    return Sweep(name, source, config_path, config, config_sha256, scenario, Path(scenarios_path),
+                 firing if firing is not None else Firing(), params, tuple(stages), settle, int(samples or 0), seed,
+                 out_path)
 
 
 def load_sweep(path: str | os.PathLike) -> Sweep:
@@ -307,8 +314,9 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
                          f"allowed: scenario fields {sorted(allowed)}")
     scenario = with_overrides(scenario, _where=f"{path}: [mpm] overrides of scenario {scenario.name}", **overrides)
     spacecraft_from_mapping(config, source=str(config_path))  # a bad base config fails here, not in every run
+    firing = load_firing(scenario.name, scenarios)  # a bad [firing] table fails here, not in every run
     return parse_sweep(data, source, folder, config, config_path, hashlib.sha256(config_bytes).hexdigest(),
-                       scenario)
+                       scenario, scenarios, firing)
 
 
 # ---- planning (pure) ---------------------------------------------------------------------------
@@ -338,10 +346,16 @@ def parameter_points(params: Sequence[Parameter], samples: int, seed: int) -> li
     return points
 
 
-def run_id(params: Mapping[str, float], config_sha256: str, scenario: Scenario) -> str:
-    """Deterministic id of a run: hash of its parameter values, the base config and the scenario."""
+def run_id(params: Mapping[str, float], config_sha256: str, scenario: Scenario, firing: Firing | None = None) -> str:
+    """Deterministic id of a run: hash of its parameter values, the base config, the scenario and its firing.
+
+    A scenario without pulses hashes as it did before sweeps applied firings; one with pulses
+    hashes them too, so that results of runs made without its firing are not taken for its own.
+    """
     doc = {"params": {k: repr(float(v)) for k, v in sorted(params.items())}, "config": config_sha256,
            "scenario": asdict(scenario)}
+    if firing is not None and firing.pulses:
+        doc["firing"] = asdict(firing)
     return hashlib.sha256(json.dumps(doc, sort_keys=True).encode()).hexdigest()[:RUN_ID_LENGTH]
 
 
@@ -364,10 +378,11 @@ def plan_runs(sweep: Sweep) -> list[RunSpec]:
     """The runs of a sweep, in a stable order."""
     runs = []
     for point in parameter_points(sweep.parameters, sweep.samples, sweep.seed):
-        rid = run_id(point, sweep.config_sha256, sweep.scenario)
+        rid = run_id(point, sweep.config_sha256, sweep.scenario, sweep.firing)
         label = ", ".join(f"{k} = {v:g}" for k, v in point.items())
         runs.append(RunSpec(rid, point, varied_config(sweep.config, point),
-                            f"{sweep.config_path} with {label}", sweep.scenario, sweep.stages, sweep.settle_s))
+                            f"{sweep.config_path} with {label}", sweep.scenario, str(sweep.scenarios_path),
+                            sweep.stages, sweep.settle_s))
     ids = [r.run_id for r in runs]
     if len(set(ids)) != len(ids):
         raise InputError(f"{sweep.source}: two runs have the same parameters; make the values distinct")
@@ -521,7 +536,8 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
         work.mkdir(parents=True)
         config_file = work / "config.toml"
         config_file.write_text(tomli_w.dumps(run.config), encoding="utf-8")
-        telemetry = run_to_files(prepare(config_file, run.scenario), work / "run.parquet")
+        telemetry = work / "run.parquet"
+        run_scenario(config_file, run.scenario, run.scenarios_path, telemetry)
         frame, meta = read_telemetry(telemetry)
         _write_table(frame, run.params, meta["columns"], partition_path(out, "runs", run.run_id))
         if "spectrum" in run.stages:
@@ -545,6 +561,8 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
                         row[f"dev_{name}"] = b_mpm / b_fmm - 1.0
         row["status"] = "done"
         shutil.rmtree(work, ignore_errors=True)
+    except RunInterrupted:
+        raise KeyboardInterrupt from None  # Ctrl-C stops the sweep, not a failure of this run; it reruns afresh
     except Exception as exc:  # a failed run is recorded, never allowed to stop the sweep
         last = traceback.extract_tb(exc.__traceback__)[-1]
         row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"

@@ -386,7 +386,12 @@ def _mpm_ensemble(c: Campaign, e: EventSpec, out: Path, r: Runner, p: EventProdu
 
     def make(stale: list[int]) -> None:
         if stale == [0] and spec.members == 1:
-            _run_mpm(c, scenarios[0], e.mpm.plume, runs[0], progress, r.report)
+            on_sample, close = _mpm_progress(scenarios[0].duration_s, progress)
+            try:
+                ens.run_member(str(c.craft), scenarios[0], str(c.scenarios), e.mpm.plume, str(runs[0]),
+                               on_sample=on_sample, report=lambda line: r.report(f"    {line}"))
+            finally:
+                close()
             return
         jobs = [(str(c.craft), scenarios[i], str(c.scenarios), e.mpm.plume, str(runs[i])) for i in stale]
         ens.run_members(jobs, workers=workers, scheduler=scheduler, report=r.report)
@@ -431,22 +436,6 @@ def _spectrum_and_peaks(r: Runner, event: str, what: str, window: Path, spectrum
 
     r.step("peaks", f"peaks {event} ({what})", [peaks, csv_path], [spectrum] + ([window] if modal else []),
            {"modal": modal}, make)
-
-
-def _run_mpm(c: Campaign, scenario, plume: bool, dest: Path, progress: bool, report) -> None:
-    from spinsail.sim.mpm.stage import RunDiverged, prepare_forced, run_to_files
-
-    forced = prepare_forced(c.craft, scenario, c.scenarios, plume=plume)
-    for line in forced.header:
-        report(f"    {line}")
-    on_sample, close = _mpm_progress(scenario.duration_s, progress)
-    try:
-        run_to_files(forced.prepared, dest, on_sample=on_sample, external=forced.external, forcing=forced.forcing)
-    except RunDiverged as exc:
-        raise InputError(f"MPM run {scenario.name}: {exc}; reduce the step (safety_factor) or the stiffness") \
-            from None
-    finally:
-        close()
 
 
 def match_event(c: Campaign, e: EventSpec, telemetry_peaks: Path, mpm_peaks: Path | None,

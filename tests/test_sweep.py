@@ -17,6 +17,7 @@ import pyarrow.dataset as ds
 import pytest
 from click.testing import CliRunner
 
+from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline import sweep as sw
 from spinsail.pipeline.cli import main
 from spinsail.sim.config import load_config, spacecraft_from_mapping
@@ -247,3 +248,74 @@ def test_lock_of_a_killed_sweep_is_taken_over(tmp_path):
     with sw.folder_lock(out) as lock:
         assert lock.read_text(encoding="utf-8").split()[0] == str(os.getpid())
     assert not lock.exists()
+
+
+# A reorientation in miniature: a flat sail and one thruster pulse early in a short span.
+KICK_SCENARIOS = """
+[scenario.kick]
+resolution = 4
+split_quadrants = true
+stiffness_scale = 0.01
+tether_stiffness_scale = 0.01
+compression_alpha = 0.01
+damping_ratio = 0.02
+safety_factor = 0.8
+duration_s = 12.0
+sample_rate_hz = 1.0
+spin_rate_hz = 0.0247
+diagnostics_interval_s = 4.0
+snapshot_interval_s = 6.0
+
+[firing.kick]
+plume = true
+[[firing.kick.pulses]]
+group = [3, 4]
+start_s = 2.0
+duration_s = 0.5
+period_s = 40.5
+count = 1
+"""
+
+# The sweep varies the tip mass over one value, the base config's own, so its run is the craft as written.
+KICK_SWEEP = f"""
+[sweep]
+config = "{CONFIG}"
+scenario = "kick"
+scenarios = "scenarios.toml"
+out = "out"
+stages = ["spectrum"]
+settle_s = 0.0
+
+[[parameter]]
+key = "sail.tip_mass_kg"
+values = [{load_config(CONFIG).sail.tip_mass_kg!r}]
+"""
+
+
+def test_sweep_run_of_a_firing_scenario_is_the_mpm_run_of_it_bit_for_bit(tmp_path):
+    _write(tmp_path, KICK_SCENARIOS, "scenarios.toml")
+    sweep = sw.load_sweep(_write(tmp_path, KICK_SWEEP))
+    [run] = sw.plan_runs(sweep)
+    row = sw.execute_run(run, tmp_path / "out")
+    assert row["status"] == "done", row["error"]
+    swept = pd.read_parquet(sw.partition_path(tmp_path / "out", "runs", run.run_id))[["t", "wx", "wy", "wz"]]
+
+    single = tmp_path / "single.parquet"
+    res = CliRunner().invoke(main, ["mpm", "run", str(CONFIG), "--scenario", "kick", "--scenarios",
+                                    str(tmp_path / "scenarios.toml"), "--out", str(single), "--no-progress"])
+    assert res.exit_code == 0, res.output
+    frame, meta = read_telemetry(single)
+    assert "thruster firing [firing.kick]" in meta["notes"]
+    assert (frame["wx"].abs() > 0).any() and (frame["wy"].abs() > 0).any()  # the pulse tipped the spin axis
+    pd.testing.assert_frame_equal(swept.reset_index(drop=True), frame[["t", "wx", "wy", "wz"]], check_exact=True)
+
+
+def test_a_firing_enters_the_run_id_and_a_scenario_without_one_keeps_its_id(tmp_path):
+    _write(tmp_path, KICK_SCENARIOS, "scenarios.toml")
+    with_firing = sw.load_sweep(_write(tmp_path, KICK_SWEEP))
+    _write(tmp_path, KICK_SCENARIOS.split("[firing.kick]")[0], "scenarios.toml")
+    without = sw.load_sweep(tmp_path / "sweep.toml")
+    assert with_firing.firing.pulses and not without.firing.pulses
+    [a], [b] = sw.plan_runs(with_firing), sw.plan_runs(without)
+    assert a.run_id != b.run_id
+    assert b.run_id == sw.run_id(b.params, without.config_sha256, without.scenario)

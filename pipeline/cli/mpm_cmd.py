@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import signal
 import time
 from dataclasses import asdict
 from pathlib import Path
@@ -20,7 +19,7 @@ from spinsail.pipeline import guards, mpm_analysis, stages
 from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
-from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare_forced, run_to_files
+from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario
 from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
 
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
@@ -63,40 +62,32 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
                         tether_stiffness_scale=tether_stiffness_scale, split_quadrants=split_quadrants,
                         sample_rate_hz=sample_rate_hz)
     guards.output_not_input(out, "--out", [config, scenarios_path])
-    forced = prepare_forced(config, sc, scenarios_path, plume=not no_plume, force=force)
-    p = forced.prepared
-    if not as_json:
-        for line in forced.header:
-            click.echo(line)
     start_wall = time.perf_counter()
-    bar = tqdm(total=sc.duration_s, unit="sim s", disable=no_progress or as_json, dynamic_ncols=True,
-               bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s sim [{elapsed}<{remaining}, {rate_fmt}]")
-    last = [0.0]
+    # The bar starts with the first sample, so that it comes after the run's header lines.
+    bars: list[tqdm] = []
 
     def on_sample(t: float) -> None:
-        bar.update(t - last[0])
-        last[0] = t
+        if not bars:
+            bars.append(tqdm(total=sc.duration_s, unit="sim s", disable=no_progress or as_json, dynamic_ncols=True,
+                             bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s sim [{elapsed}<{remaining}, {rate_fmt}]"))
+        bars[0].update(t - bars[0].n)
 
-    # Ctrl-C only raises a flag: the run stops after the current sample and writes a checkpoint.
-    stop = {"flag": False}
+    def close_bar() -> None:
+        for bar in bars:
+            bar.close()
 
-    def on_sigint(signum, frame) -> None:
-        stop["flag"] = True
-
-    previous = signal.signal(signal.SIGINT, on_sigint)
     try:
-        run_to_files(p, out, resume=resume, on_sample=on_sample, should_stop=lambda: stop["flag"],
-                     external=forced.external, forcing=forced.forcing)
+        forced = run_scenario(config, sc, scenarios_path, out, plume=not no_plume, force=force, resume=resume,
+                              on_sample=on_sample, report=None if as_json else click.echo)
     except RunInterrupted as exc:
-        bar.close()
+        close_bar()
         click.echo(f"spinsail mpm: {exc}", err=True)
         raise SystemExit(130) from None
     except RunDiverged as exc:
-        bar.close()
         raise CheckFailed(str(exc)) from None
     finally:
-        signal.signal(signal.SIGINT, previous)
-    bar.close()
+        close_bar()
+    p = forced.prepared
     wall = time.perf_counter() - start_wall
     summary = {"out": str(out), "scenario": sc.name, "particles": p.model.n_particles, "dt_s": p.dt_s,
                "simulated_s": sc.duration_s, "wall_s": wall}

@@ -434,3 +434,35 @@ def prepare_forced(config_path: str | Path, scenario: Scenario, scenarios_path: 
     forcing = (f"thruster firing [firing.{scenario.name}], plume {'on' if with_plume else 'off'}"
                if firing.pulses else "none")
     return ForcedRun(p, external, forcing, describe(p) + describe_firing(firing, p.craft, with_plume, hold, factors))
+
+
+def run_scenario(config_path: str | Path, scenario: Scenario, scenarios_path: str | Path, out: str | Path, *,
+                 plume: bool = True, force: bool = False, resume: bool = False,
+                 on_sample: Callable[[float], None] | None = None,
+                 should_stop: Callable[[], bool] | None = None,
+                 report: Callable[[str], None] | None = None) -> ForcedRun:
+    """Run ``scenario`` with its ``[firing.NAME]`` from ``scenarios_path`` and write its files: the one MPM run driver.
+
+    `spinsail mpm run`, a campaign's runs, ensemble members and sweep runs all run a scenario
+    through here, so they integrate the same forcing and give the same telemetry. ``scenario``
+    is passed on as it is. ``report`` gets the run's header lines (mesh, step, firing) before it
+    starts; ``plume``, ``force``: :func:`prepare_forced`; ``resume``, ``on_sample``,
+    ``should_stop``: :func:`run_to_files`. Ctrl-C only asks the run to stop after the current
+    sample (the kernel is never interrupted mid-call): :class:`RunInterrupted`, with a
+    checkpoint. A Ctrl-C after the last sample leaves the run complete and raises
+    KeyboardInterrupt, so that what follows the run does not start.
+
+    Returns the prepared run (its model, step and forcing); raises as :func:`run_to_files`.
+    """
+    from spinsail.core.interrupt import sigint_as_request
+
+    forced = prepare_forced(config_path, scenario, scenarios_path, plume=plume, force=force)
+    for line in forced.header if report is not None else ():
+        report(line)
+    with sigint_as_request() as pressed:
+        stop = pressed if should_stop is None else (lambda: pressed() or should_stop())
+        run_to_files(forced.prepared, Path(out), resume=resume, on_sample=on_sample, should_stop=stop,
+                     external=forced.external, forcing=forced.forcing)
+        if pressed():
+            raise KeyboardInterrupt
+    return forced
