@@ -87,7 +87,8 @@ def run_member(config: str, scenario: Scenario, scenarios: str, plume: bool, out
 
 
 def run_members(jobs: Sequence[tuple], *, workers: int | None = None, scheduler: str | None = None,
-                report: Callable[[str], None] = lambda line: None) -> list[dict]:
+                report: Callable[[str], None] = lambda line: None,
+                on_done: Callable[[int], None] = lambda index: None) -> list[dict]:
     """Run ``run_member(*job)`` for every job: in this process for one worker, else on dask.
 
     Parameters
@@ -95,32 +96,30 @@ def run_members(jobs: Sequence[tuple], *, workers: int | None = None, scheduler:
     jobs : argument tuples of :func:`run_member`.
     workers : LocalCluster worker processes (one thread each); None: one per core.
     scheduler : address of an existing dask scheduler (tcp://HOST:PORT) instead of a LocalCluster.
+    on_done : called with a job's index in ``jobs`` as soon as its member's files are complete, so that
+        a campaign stamps it then: members done before a Ctrl-C or a kill are not run again.
     """
     n_workers = workers or os.cpu_count() or 1
     if scheduler is None and (n_workers == 1 or len(jobs) == 1):
         rows = []
-        for job in jobs:
+        for index, job in enumerate(jobs):
             rows.append(run_member(*job))
+            on_done(index)
             report(f"    member done: {Path(job[4]).name} ({rows[-1]['wall_s']:.0f} s)")
         return rows
-    from dask.distributed import Client, as_completed
+    from dask.distributed import as_completed
 
-    from spinsail.pipeline.sweep import local_cluster
+    from spinsail.pipeline.cluster import dask_client
 
-    def collect(client) -> list[dict]:
-        futures = [client.submit(run_member, *job, key=f"ensemble-{Path(job[4]).name}-{i}", pure=False)
-                   for i, job in enumerate(jobs)]
+    with dask_client(None if scheduler is not None else min(n_workers, len(jobs)), scheduler) as client:
+        index = {client.submit(run_member, *job, key=f"ensemble-{Path(job[4]).name}-{i}", pure=False): i
+                 for i, job in enumerate(jobs)}
         rows = []
-        for future in as_completed(futures):
+        for future in as_completed(list(index)):
             rows.append(future.result())
+            on_done(index[future])
             report(f"    member done: {Path(rows[-1]['out']).name} ({rows[-1]['wall_s']:.0f} s)")
         return rows
-
-    if scheduler is not None:
-        with Client(scheduler) as client:
-            return collect(client)
-    with local_cluster(min(n_workers, len(jobs))) as cluster, Client(cluster) as client:
-        return collect(client)
 
 
 # ---- the members' modes -------------------------------------------------------------------------

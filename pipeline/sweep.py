@@ -73,6 +73,7 @@ from spinsail.core.products import write_parquet
 from spinsail.core.schema import suggest
 from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.pipeline import stages
+from spinsail.pipeline.cluster import WORKER_ENV, local_cluster  # noqa: F401 (used by the benchmarks)
 from spinsail.pipeline.match import assign_modes
 from spinsail.sim.config import spacecraft_from_mapping
 from spinsail.sim.fmm import craft_modes
@@ -573,24 +574,6 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
 
 
 # ---- running on dask ------------------------------------------------------------------------
-
-# Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
-# would otherwise oversubscribe the cores that the other workers are using.
-WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
-              "MKL_NUM_THREADS": "1"}
-
-
-def local_cluster(n_workers: int | None):
-    """A LocalCluster of one-thread worker processes; n_workers None: one per core.
-
-    The dashboard goes on a free port (":0"): a fixed one clashes with other clusters on the machine.
-    """
-    from dask.distributed import LocalCluster
-
-    n = n_workers or os.cpu_count() or 1
-    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
-                        env=WORKER_ENV, silence_logs=40)
-
 
 def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True) -> list[dict]:
     """Submit each run to the cluster and collect the result rows as they finish."""

@@ -131,14 +131,17 @@ class Runner:
     def step(self, kind: str, label: str, products: Sequence[Path], inputs: Sequence[Path],
              params: dict[str, Any], make: Callable[[], None]) -> bool:
         """Make ``products`` with ``make`` unless their stamp matches; returns True if it ran."""
-        return bool(self.batch(kind, [(label, products, inputs, params)], lambda stale: make()))
+        return bool(self.batch(kind, [(label, products, inputs, params)], lambda stale, finished: make()))
 
     def batch(self, kind: str, items: Sequence[tuple[str, Sequence[Path], Sequence[Path], dict[str, Any]]],
-              make: Callable[[list[int]], None]) -> list[int]:
+              make: Callable[[list[int], Callable[[int], None]], None]) -> list[int]:
         """Make several products together: ``make`` gets the indices of the stale ones; returns them.
 
         ``items`` are (label, products, inputs, params). A product made again is stale (its stamp
-        removed) until it is complete; the stamp is written after it.
+        removed) until it is complete; the stamp is written after it. ``make`` also gets a callable
+        ``finished(i)`` that stamps item ``i`` at once, for products that are complete before the
+        others (ensemble members): an interrupted batch then keeps them. Every stale item is stamped
+        when ``make`` returns.
         """
         keys = [self.key(kind, inputs, params) for _, _, inputs, params in items]
         stale = [i for i, (key, item) in enumerate(zip(keys, items, strict=True)) if not self._fresh(key, item[1])]
@@ -153,12 +156,19 @@ class Runner:
         first = len(self.records) + 1
         span = f"[{first}]" if len(stale) == 1 else f"[{first}..{first + len(stale) - 1}]"
         self.report(f"{span} " + ", ".join(items[i][0] for i in stale) + " ...")
+        stamped: set[int] = set()
+
+        def finished(i: int) -> None:
+            if i not in stamped:
+                write_text(stamp_path(Path(items[i][1][0])), json.dumps(keys[i], indent=1, sort_keys=True) + "\n")
+                stamped.add(i)
+
         start = time.perf_counter()
-        make(stale)
+        make(stale, finished)
         wall = time.perf_counter() - start
         for i in stale:
             label, products, _, _ = items[i]
-            write_text(stamp_path(Path(products[0])), json.dumps(keys[i], indent=1, sort_keys=True) + "\n")
+            finished(i)
             self.records.append(StageRecord(kind, label, Path(products[0]), True, wall))
             self.report(f"[{len(self.records)}] {label}: done in {wall:.1f} s -> {products[0]}")
         return stale
@@ -384,7 +394,7 @@ def _mpm_ensemble(c: Campaign, e: EventSpec, out: Path, r: Runner, p: EventProdu
                        "perturbation": [sc.perturbation_seed, sc.perturbation_rate_rad_s,
                                         sc.perturbation_deflection_rad, sc.perturbation_asymmetry_rel]}))
 
-    def make(stale: list[int]) -> None:
+    def make(stale: list[int], finished: Callable[[int], None]) -> None:
         if stale == [0] and spec.members == 1:
             on_sample, close = _mpm_progress(scenarios[0].duration_s, progress)
             try:
@@ -394,7 +404,8 @@ def _mpm_ensemble(c: Campaign, e: EventSpec, out: Path, r: Runner, p: EventProdu
                 close()
             return
         jobs = [(str(c.craft), scenarios[i], str(c.scenarios), e.mpm.plume, str(runs[i])) for i in stale]
-        ens.run_members(jobs, workers=workers, scheduler=scheduler, report=r.report)
+        ens.run_members(jobs, workers=workers, scheduler=scheduler, report=r.report,
+                        on_done=lambda index: finished(stale[index]))
 
     r.batch("mpm", items, make)
     member_peaks = []

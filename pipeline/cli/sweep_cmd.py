@@ -16,6 +16,7 @@ from spinsail.pipeline import figures
 from spinsail.pipeline import sweep as sw
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cluster import dask_client
 
 class _SweepGroup(click.Group):
     """A group whose first argument, if it is not a subcommand, is a sweep file for `run`."""
@@ -55,14 +56,8 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
         todo = sw.pending_runs(runs, sw.read_results(out), retry_failed)
         start = time.perf_counter()
         if todo:
-            from dask.distributed import Client
-
-            if scheduler:
-                with Client(scheduler) as client:
-                    sw.run_pending(client, todo, out, progress=not (no_progress or as_json))
-            else:
-                with sw.local_cluster(workers) as cluster, Client(cluster) as client:
-                    sw.run_pending(client, todo, out, progress=not (no_progress or as_json))
+            with dask_client(workers, scheduler or None) as client:
+                sw.run_pending(client, todo, out, progress=not (no_progress or as_json))
         frame = sw.write_summary(s, out)
     counts = {"sweep": s.name, "out": str(out), "runs": len(runs), "ran": len(todo),
               "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),

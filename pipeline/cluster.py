@@ -1,0 +1,119 @@
+"""A dask cluster for one command: where MPM ensemble members and sweep runs go.
+
+:func:`dask_client` connects to an existing scheduler, or starts a LocalCluster of one-thread
+worker processes on this machine and shuts it down at the end: the client first, then the
+workers, then the scheduler, each with a timeout. Ctrl-C is this process's to handle: the local
+workers ignore it (the terminal sends it to them too, and a worker interrupted inside the
+numba kernel dies with a SystemError), and the end of the command closes them. What the
+distributed loggers say while the cluster shuts down (a heartbeat that met a closed scheduler,
+comms closed under a worker) is kept out of stderr: it is the shutdown, not an error of the run.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+from collections.abc import Iterator
+from contextlib import contextmanager
+
+# Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
+# would otherwise oversubscribe the cores that the other workers are using.
+WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
+              "MKL_NUM_THREADS": "1"}
+# How long each step of the shutdown may take [s] before it is cut short.
+CLOSE_TIMEOUT_S = 30.0
+# A heartbeat that failed is retried by the worker; a scheduler that is really gone fails the tasks.
+HEARTBEAT_FAILURE = "Failed to communicate with scheduler during heartbeat"
+
+
+def local_cluster(n_workers: int | None):
+    """A LocalCluster of one-thread worker processes; n_workers None: one per core.
+
+    The dashboard goes on a free port (":0"): a fixed one clashes with other clusters on the machine.
+    """
+    from dask.distributed import LocalCluster
+
+    n = n_workers or os.cpu_count() or 1
+    return LocalCluster(n_workers=n, threads_per_worker=1, processes=True, dashboard_address=":0",
+                        env=WORKER_ENV, silence_logs=logging.ERROR)
+
+
+class _ShutdownQuiet(logging.Filter):
+    """Drops a worker's log records once it is shutting down, and its heartbeat failures."""
+
+    def __init__(self, worker):
+        super().__init__()
+        self.worker = worker
+
+    def filter(self, record: logging.LogRecord) -> bool:
+        from distributed.core import Status
+
+        running = self.worker.status in (Status.running, Status.paused, Status.init)
+        return running and not record.getMessage().startswith(HEARTBEAT_FAILURE)
+
+
+def _worker_plugin():
+    """The plugin that sets up each local worker (restarted ones too): Ctrl-C ignored, shutdown quiet."""
+    from distributed.diagnostics.plugin import WorkerPlugin
+
+    class LocalWorkerSetup(WorkerPlugin):
+        name = "spinsail-local-worker"
+
+        def setup(self, worker) -> None:
+            from spinsail.core.interrupt import ignore_sigint
+
+            ignore_sigint()
+            quiet = _ShutdownQuiet(worker)
+            for handler in logging.getLogger("distributed").handlers:
+                handler.addFilter(quiet)
+
+    return LocalWorkerSetup()
+
+
+@contextmanager
+def _distributed_logs_silenced() -> Iterator[None]:
+    """Nothing from the distributed loggers of this process (scheduler, nannies, client) while inside."""
+    root = logging.getLogger("distributed")
+    level = root.level
+    root.setLevel(logging.CRITICAL + 1)
+    try:
+        yield
+    finally:
+        root.setLevel(level)
+
+
+def close_quietly(client, cluster=None) -> None:
+    """Close ``client``, then ``cluster`` (its workers first, then its scheduler), with timeouts, logs silenced."""
+    with _distributed_logs_silenced():
+        try:
+            client.close(timeout=CLOSE_TIMEOUT_S)
+        finally:
+            if cluster is not None:
+                cluster.close(timeout=CLOSE_TIMEOUT_S)
+
+
+@contextmanager
+def dask_client(workers: int | None = None, scheduler: str | None = None) -> Iterator:
+    """A dask Client for this command: to ``scheduler`` (tcp://HOST:PORT) if given, else to a LocalCluster
+    of ``workers`` one-thread processes (None: one per core) started here and shut down on exit."""
+    from dask.distributed import Client
+
+    if scheduler is not None:
+        client = Client(scheduler)
+        try:
+            yield client
+        finally:
+            close_quietly(client)
+        return
+    cluster = local_cluster(workers)
+    try:
+        client = Client(cluster)
+    except BaseException:
+        with _distributed_logs_silenced():
+            cluster.close(timeout=CLOSE_TIMEOUT_S)
+        raise
+    try:
+        client.register_plugin(_worker_plugin())
+        yield client
+    finally:
+        close_quietly(client, cluster)

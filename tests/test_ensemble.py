@@ -1,0 +1,155 @@
+"""MPM ensembles of a campaign under hostile conditions: Ctrl-C, a kill part way, a rerun.
+
+The campaign here is the smallest that has an ensemble: the IKAROS craft, a tone as its
+surrogate telemetry, and an event whose MPM run has three members on a coarse mesh.
+"""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.pipeline import ensemble as ens
+from spinsail.pipeline.validate import run_campaign, stamp_path
+from spinsail.sim.mpm.stage import sidecar_paths
+
+REPO = Path(__file__).resolve().parents[1]
+CONFIG = REPO / "sim" / "configs" / "ikaros.toml"
+SPINSAIL = Path(sys.executable).parent / "spinsail"
+
+SCENARIOS = """
+[scenario.tiny]
+resolution = 4
+split_quadrants = true
+stiffness_scale = 0.01
+tether_stiffness_scale = 0.01
+damping_ratio = 0.02
+duration_s = 40.0
+sample_rate_hz = 1.0
+deflection_rad = 0.01
+transverse_rate_rad_s = 0.003
+diagnostics_interval_s = 10.0
+snapshot_interval_s = 20.0
+"""
+
+CAMPAIGN = f"""
+[campaign]
+name = "TINY"
+craft = "{CONFIG}"
+scenarios = "scenarios.toml"
+
+[telemetry.run]
+canonical = "telemetry.parquet"
+
+[[event]]
+name = "release"
+kind = "other"
+telemetry = "run"
+time = 0.0
+window_start_s = 100.0
+window_duration_s = 1000.0
+modal = false
+
+[event.mpm]
+scenario = "tiny"
+window_start_s = 5.0
+window_duration_s = 30.0
+members = 3
+perturbation_rate_rad_s = 3.0e-4
+seed = 2
+
+[preset.long]
+description = "members long enough to be interrupted"
+[preset.long.mpm]
+overrides = {{ duration_s = 20000.0 }}
+"""
+
+
+def _write_telemetry(dest: Path) -> None:
+    """Surrogate telemetry: the spin plus one transverse tone, long enough for event detection."""
+    t = np.arange(1.0, 1601.0)
+    frame = pd.DataFrame({"t": t, "wx": 0.003 * np.cos(2 * np.pi * 0.035 * t),
+                          "wy": 0.003 * np.sin(2 * np.pi * 0.035 * t), "wz": np.full(t.size, 0.26)})
+    write_telemetry(frame, make_metadata(frame, source="surrogate", spacecraft="IKAROS", epoch_utc=None,
+                                         notes="SURROGATE: a test tone"), dest)
+
+
+@pytest.fixture()
+def campaign(tmp_path):
+    """A campaign folder with surrogate telemetry and the tiny MPM scenario; the campaign file's path."""
+    (tmp_path / "scenarios.toml").write_text(SCENARIOS, encoding="utf-8")
+    _write_telemetry(tmp_path / "telemetry.parquet")
+    path = tmp_path / "campaign.toml"
+    path.write_text(CAMPAIGN, encoding="utf-8")
+    return path
+
+
+def _member_runs(out: Path) -> list[Path]:
+    return [ens.member_path(out / "mpm" / "release.parquet", k) for k in range(3)]
+
+
+def test_members_done_before_an_interrupt_are_kept_and_only_the_others_run(campaign, monkeypatch):
+    out = campaign.parent / "out"
+    real = ens.run_member
+
+    def stopped_at_the_last(config, scenario, scenarios, plume, dest, **hooks):
+        if dest.endswith("member02.parquet"):
+            raise KeyboardInterrupt  # as Ctrl-C before the third member finished
+        return real(config, scenario, scenarios, plume, dest, **hooks)
+
+    monkeypatch.setattr(ens, "run_member", stopped_at_the_last)
+    with pytest.raises(KeyboardInterrupt):
+        run_campaign(campaign, out, workers=1)
+    runs = _member_runs(out)
+    assert all(stamp_path(run).is_file() for run in runs[:2]) and not stamp_path(runs[2]).exists()
+    kept = [run.read_bytes() for run in runs[:2]]
+
+    monkeypatch.setattr(ens, "run_member", real)
+    again = run_campaign(campaign, out, workers=1)
+    ran_mpm = [label for label in again.runner.ran if label.startswith("MPM run")]
+    assert len(ran_mpm) == 1 and ran_mpm[0].endswith("member 2)")
+    assert [run.read_bytes() for run in runs[:2]] == kept
+    assert runs[2].is_file() and stamp_path(runs[2]).is_file()
+
+    # Up to date is the stamps' rule: a changed scenario file makes every member stale again.
+    scenarios = campaign.parent / "scenarios.toml"
+    scenarios.write_text(scenarios.read_text(encoding="utf-8") + "\n# edited\n", encoding="utf-8")
+    edited = run_campaign(campaign, out, workers=1)
+    assert len([label for label in edited.runner.ran if label.startswith("MPM run")]) == 3
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix",
+                    reason="needs POSIX signals to send Ctrl-C to a process group")
+def test_ctrl_c_during_an_in_process_member_exits_130_with_one_line_and_no_traceback(campaign):
+    out = campaign.parent / "out"
+    cmd = [str(SPINSAIL), "validate", str(campaign), "--preset", "long", "--out", str(out), "--workers", "1",
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:  # the ensemble's batch line: the first member starts now
+            if line.startswith("[") and "MPM run" in line and line.rstrip().endswith("..."):
+                break
+        else:
+            pytest.fail(f"validate ended before its MPM runs: {proc.wait()}, {proc.stderr.read()}")
+        time.sleep(3.0)  # inside the first member's run (its kernel, or numba compiling it)
+        os.killpg(proc.pid, signal.SIGINT)  # as a terminal sends Ctrl-C: to the whole process group
+        stdout, stderr = proc.communicate(timeout=120)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr
+    assert "Traceback" not in stderr and "SystemError" not in stderr
+    assert stderr.strip().splitlines() == ["spinsail: interrupted (Ctrl-C); nothing was written under a final name"]
+    first = _member_runs(out)[0]
+    assert not first.exists() and not stamp_path(first).exists()
+    assert not sidecar_paths(first)["diag"].exists() and not sidecar_paths(first)["snapshots"].exists()
