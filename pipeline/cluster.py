@@ -13,6 +13,8 @@ from __future__ import annotations
 
 import logging
 import os
+import signal
+import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
@@ -82,11 +84,30 @@ def _distributed_logs_silenced() -> Iterator[None]:
         root.setLevel(level)
 
 
-def close_quietly(client, cluster=None) -> None:
+@contextmanager
+def _sigint_ignored() -> Iterator[None]:
+    """Ctrl-C is ignored while inside, and by every process started inside for good.
+
+    An ignored signal stays ignored across exec and Python keeps it so: the worker processes
+    the cluster spawns would otherwise die of a Ctrl-C while they import (before any handler of
+    theirs is set), tracebacks and all. The price: a Ctrl-C while the cluster starts is lost.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, previous)
+
+
+def close_quietly(client=None, cluster=None) -> None:
     """Close ``client``, then ``cluster`` (its workers first, then its scheduler), with timeouts, logs silenced."""
     with _distributed_logs_silenced():
         try:
-            client.close(timeout=CLOSE_TIMEOUT_S)
+            if client is not None:
+                client.close(timeout=CLOSE_TIMEOUT_S)
         finally:
             if cluster is not None:
                 cluster.close(timeout=CLOSE_TIMEOUT_S)
@@ -105,14 +126,11 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
         finally:
             close_quietly(client)
         return
-    cluster = local_cluster(workers)
+    cluster = client = None
     try:
+        with _sigint_ignored():
+            cluster = local_cluster(workers)
         client = Client(cluster)
-    except BaseException:
-        with _distributed_logs_silenced():
-            cluster.close(timeout=CLOSE_TIMEOUT_S)
-        raise
-    try:
         client.register_plugin(_worker_plugin())
         yield client
     finally:

@@ -747,6 +747,20 @@ def test_ctrl_c_exits_130_and_leaves_no_file(files, monkeypatch):
     assert "interrupted" in r.stderr
 
 
+def test_ctrl_c_that_compiled_code_reports_as_a_system_error_exits_130(files, monkeypatch):
+    import pyarrow.parquet as pq
+
+    def interrupted_inside(*args, **kwargs):
+        # What numba raises when SIGINT's KeyboardInterrupt is pending as a compiled call returns.
+        raise SystemError("CPUDispatcher(<function _advance>) returned a result with an exception set") \
+            from KeyboardInterrupt()
+
+    monkeypatch.setattr(pq, "write_table", interrupted_inside)
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["spectrum", files["window"], "--out", out], inputs=[files["window"]], outputs=[out], codes=(130,))
+    assert "interrupted" in r.stderr and "internal error" not in r.stderr
+
+
 def test_exit_codes_are_in_the_help():
     r = CliRunner().invoke(main, ["--help"])
     for code in ("0", "1", "2", "3", "130"):

@@ -124,12 +124,21 @@ def write_crash_log(exc: BaseException, argv: list[str]) -> Path | None:
     return Path(name)
 
 
+def _is_ctrl_c(exc: BaseException) -> bool:
+    """Whether ``exc`` is a Ctrl-C: a KeyboardInterrupt, or the SystemError that compiled (numba) code
+    raises for one that arrived while it ran ("returned a result with an exception set")."""
+    if isinstance(exc, KeyboardInterrupt):
+        return True
+    return isinstance(exc, SystemError) and any(isinstance(e, KeyboardInterrupt)
+                                                for e in (exc.__cause__, exc.__context__))
+
+
 def _cli_error(exc: BaseException, debug: bool) -> click.ClickException:
     """The one-line CLI error (with its exit code) that stands for ``exc``; with ``debug`` the
     traceback is printed first. An unexpected exception also leaves a crash log."""
     if debug:
         traceback.print_exc()
-    if isinstance(exc, KeyboardInterrupt):
+    if _is_ctrl_c(exc):
         return Interrupted("interrupted (Ctrl-C); nothing was written under a final name")
     if isinstance(exc, InputError):
         return BadInput(str(exc))
