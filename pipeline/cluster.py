@@ -86,7 +86,7 @@ def _distributed_logs_silenced() -> Iterator[None]:
 
 @contextmanager
 def _sigint_ignored() -> Iterator[None]:
-    """Ctrl-C is ignored while inside, and by every process started inside for good.
+    """Ctrl-C is ignored while inside (in the main thread), and by every process started inside for good.
 
     An ignored signal stays ignored across exec and Python keeps it so: the worker processes
     the cluster spawns would otherwise die of a Ctrl-C while they import (before any handler of
@@ -103,8 +103,12 @@ def _sigint_ignored() -> Iterator[None]:
 
 
 def close_quietly(client=None, cluster=None) -> None:
-    """Close ``client``, then ``cluster`` (its workers first, then its scheduler), with timeouts, logs silenced."""
-    with _distributed_logs_silenced():
+    """Close ``client``, then ``cluster`` (its workers first, then its scheduler), with timeouts, logs silenced.
+
+    A second Ctrl-C while this runs is ignored: cut short, the shutdown would leave the cluster to
+    distributed's exit handler, which reports it with a traceback.
+    """
+    with _sigint_ignored(), _distributed_logs_silenced():
         try:
             if client is not None:
                 client.close(timeout=CLOSE_TIMEOUT_S)

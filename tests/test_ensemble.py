@@ -153,3 +153,31 @@ def test_ctrl_c_during_an_in_process_member_exits_130_with_one_line_and_no_trace
     first = _member_runs(out)[0]
     assert not first.exists() and not stamp_path(first).exists()
     assert not sidecar_paths(first)["diag"].exists() and not sidecar_paths(first)["snapshots"].exists()
+
+
+@pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix",
+                    reason="needs POSIX signals to send Ctrl-C to a process group")
+def test_ctrl_c_during_members_on_dask_workers_exits_130_with_one_line_and_no_traceback(campaign):
+    out = campaign.parent / "out"
+    cmd = [str(SPINSAIL), "validate", str(campaign), "--preset", "long", "--out", str(out), "--workers", "2",
+           "--no-progress"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        for line in proc.stdout:
+            if line.startswith("[") and "MPM run" in line and line.rstrip().endswith("..."):
+                break
+        else:
+            pytest.fail(f"validate ended before its MPM runs: {proc.wait()}, {proc.stderr.read()}")
+        # A Ctrl-C while the local cluster starts is not seen, so press it again, as a person would.
+        end = time.monotonic() + 120
+        while proc.poll() is None and time.monotonic() < end:
+            os.killpg(proc.pid, signal.SIGINT)
+            time.sleep(3.0)
+        stdout, stderr = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+            proc.wait()
+    assert proc.returncode == 130, stderr
+    assert stderr.strip().splitlines() == ["spinsail: interrupted (Ctrl-C); nothing was written under a final name"]
+    assert not any(stamp_path(run).exists() or run.exists() for run in _member_runs(out))
