@@ -149,7 +149,7 @@ class RunSpec:
     config: dict[str, Any]  # the varied config mapping
     config_source: str
     scenario: Scenario
-    scenarios_path: str  # the scenario file, for the scenario's [firing.NAME]
+    scenarios_toml: str  # the text of the scenario's file (its [firing.NAME]), written beside the run's config
     stages: tuple[str, ...]
     settle_s: float
 
@@ -377,12 +377,14 @@ def varied_config(config: Mapping[str, Any], params: Mapping[str, float]) -> dic
 
 def plan_runs(sweep: Sweep) -> list[RunSpec]:
     """The runs of a sweep, in a stable order."""
+    # A worker gets the scenario file's text, not its path: the path may not exist where it runs.
+    scenarios_toml = sweep.scenarios_path.read_text(encoding="utf-8")
     runs = []
     for point in parameter_points(sweep.parameters, sweep.samples, sweep.seed):
         rid = run_id(point, sweep.config_sha256, sweep.scenario, sweep.firing)
         label = ", ".join(f"{k} = {v:g}" for k, v in point.items())
         runs.append(RunSpec(rid, point, varied_config(sweep.config, point),
-                            f"{sweep.config_path} with {label}", sweep.scenario, str(sweep.scenarios_path),
+                            f"{sweep.config_path} with {label}", sweep.scenario, scenarios_toml,
                             sweep.stages, sweep.settle_s))
     ids = [r.run_id for r in runs]
     if len(set(ids)) != len(ids):
@@ -517,7 +519,8 @@ def _write_table(frame: pd.DataFrame, params: Mapping[str, float], units: Mappin
 def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
     """Do one run: MPM, then the stages; write its partitions and its result row; return the row.
 
-    Never raises for a failed run: the error goes into the row (status "failed").
+    Never raises for a failed run: the error goes into the row (status "failed"). A Ctrl-C is no
+    failure of the run: it raises KeyboardInterrupt and records nothing, so the run is pending again.
     """
     out = Path(out)
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -537,8 +540,10 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
         work.mkdir(parents=True)
         config_file = work / "config.toml"
         config_file.write_text(tomli_w.dumps(run.config), encoding="utf-8")
+        scenarios_file = work / "scenarios.toml"
+        scenarios_file.write_text(run.scenarios_toml, encoding="utf-8")
         telemetry = work / "run.parquet"
-        run_scenario(config_file, run.scenario, run.scenarios_path, telemetry)
+        run_scenario(config_file, run.scenario, scenarios_file, telemetry)
         frame, meta = read_telemetry(telemetry)
         _write_table(frame, run.params, meta["columns"], partition_path(out, "runs", run.run_id))
         if "spectrum" in run.stages:
