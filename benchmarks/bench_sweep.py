@@ -15,10 +15,10 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from dask.distributed import Client, wait
+from dask.distributed import wait
 
 from spinsail.pipeline import sweep as sw
-from spinsail.pipeline.sweep import local_cluster
+from spinsail.pipeline.cluster import dask_client
 
 REPO = Path(__file__).resolve().parents[1]
 
@@ -44,7 +44,7 @@ values = [{radii}]
 def timed_sweep(runs: list[sw.RunSpec], workers: int, folder: Path) -> tuple[float, float]:
     """(wall time [s] of all ``runs``, mean CPU share of a core per run [1]) on a fresh, warmed
     LocalCluster of ``workers`` workers."""
-    with local_cluster(workers) as cluster, Client(cluster) as client:
+    with dask_client(workers) as client:
         warm = [replace(runs[0], run_id=f"warm{k}", scenario=replace(runs[0].scenario, duration_s=20.0))
                 for k in range(workers)]
         wait([client.submit(sw.execute_run, r, str(folder / "warm"), pure=False,

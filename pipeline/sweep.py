@@ -73,7 +73,6 @@ from spinsail.core.products import write_parquet
 from spinsail.core.schema import suggest
 from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.pipeline import stages
-from spinsail.pipeline.cluster import WORKER_ENV, local_cluster  # noqa: F401 (used by the benchmarks)
 from spinsail.pipeline.match import assign_modes
 from spinsail.sim.config import spacecraft_from_mapping
 from spinsail.sim.fmm import craft_modes
