@@ -181,3 +181,23 @@ def test_ctrl_c_during_members_on_dask_workers_exits_130_with_one_line_and_no_tr
     assert proc.returncode == 130, stderr
     assert stderr.strip().splitlines() == ["spinsail: interrupted (Ctrl-C); nothing was written under a final name"]
     assert not any(stamp_path(run).exists() or run.exists() for run in _member_runs(out))
+
+
+def test_a_local_worker_logs_nothing_once_it_shuts_down_and_no_heartbeat_failure():
+    import logging
+    from types import SimpleNamespace
+
+    from distributed.core import Status
+
+    from spinsail.pipeline.cluster import HEARTBEAT_FAILURE, _ShutdownQuiet
+
+    def record(message: str) -> logging.LogRecord:
+        return logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, message, None, None)
+
+    worker = SimpleNamespace(status=Status.running)
+    quiet = _ShutdownQuiet(worker)
+    assert quiet.filter(record("Compute Failed"))  # an error of the run itself still shows
+    assert not quiet.filter(record(f"{HEARTBEAT_FAILURE}."))
+    for status in (Status.closing, Status.closing_gracefully, Status.closed):
+        worker.status = status
+        assert not quiet.filter(record("Connection to tcp://127.0.0.1:1 has been closed."))
