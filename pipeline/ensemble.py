@@ -62,22 +62,33 @@ def member_path(run: Path, k: int) -> Path:
     return run if k == 0 else run.with_name(f"{run.stem}.member{k:02d}{run.suffix}")
 
 
-def run_member(config: str, scenario: Scenario, scenarios: str, plume: bool, out: str) -> dict:
-    """One member's MPM run into ``out`` (a task a dask worker runs); returns its wall time [s]."""
-    from spinsail.sim.mpm.stage import RunDiverged, prepare_forced, run_to_files
+def run_member(config: str, scenario: Scenario, scenarios: str, plume: bool, out: str, *,
+               on_sample: Callable[[float], None] | None = None,
+               report: Callable[[str], None] | None = None) -> dict:
+    """One member's MPM run into ``out`` (a task a dask worker runs); returns its wall time [s].
+
+    ``on_sample`` and ``report`` are :func:`spinsail.sim.mpm.stage.run_scenario`'s (a progress bar
+    and the run's header lines, for a run in this process).
+    """
+    from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario
 
     start = time.perf_counter()
-    forced = prepare_forced(config, scenario, scenarios, plume=plume)
     try:
-        run_to_files(forced.prepared, Path(out), external=forced.external, forcing=forced.forcing)
+        run_scenario(config, scenario, scenarios, out, plume=plume, on_sample=on_sample, report=report)
     except RunDiverged as exc:
-        raise InputError(f"MPM run {scenario.name} (seed {scenario.perturbation_seed}): {exc}; reduce the step "
-                         "(safety_factor) or the perturbation") from None
+        perturbed = bool(scenario.perturbation_rate_rad_s or scenario.perturbation_deflection_rad
+                         or scenario.perturbation_asymmetry_rel)
+        which = f" (seed {scenario.perturbation_seed})" if perturbed else ""
+        raise InputError(f"MPM run {scenario.name}{which}: {exc}; reduce the step (safety_factor), the stiffness "
+                         "or the perturbation") from None
+    except RunInterrupted:
+        raise KeyboardInterrupt from None  # a campaign reruns a member from its start: its checkpoint is not used
     return {"out": out, "wall_s": time.perf_counter() - start}
 
 
 def run_members(jobs: Sequence[tuple], *, workers: int | None = None, scheduler: str | None = None,
-                report: Callable[[str], None] = lambda line: None) -> list[dict]:
+                report: Callable[[str], None] = lambda line: None,
+                on_done: Callable[[int], None] = lambda index: None) -> list[dict]:
     """Run ``run_member(*job)`` for every job: in this process for one worker, else on dask.
 
     Parameters
@@ -85,32 +96,30 @@ def run_members(jobs: Sequence[tuple], *, workers: int | None = None, scheduler:
     jobs : argument tuples of :func:`run_member`.
     workers : LocalCluster worker processes (one thread each); None: one per core.
     scheduler : address of an existing dask scheduler (tcp://HOST:PORT) instead of a LocalCluster.
+    on_done : called with a job's index in ``jobs`` as soon as its member's files are complete, so that
+        a campaign stamps it then: members done before a Ctrl-C or a kill are not run again.
     """
     n_workers = workers or os.cpu_count() or 1
     if scheduler is None and (n_workers == 1 or len(jobs) == 1):
         rows = []
-        for job in jobs:
+        for index, job in enumerate(jobs):
             rows.append(run_member(*job))
+            on_done(index)
             report(f"    member done: {Path(job[4]).name} ({rows[-1]['wall_s']:.0f} s)")
         return rows
-    from dask.distributed import Client, as_completed
+    from dask.distributed import as_completed
 
-    from spinsail.pipeline.sweep import local_cluster
+    from spinsail.pipeline.cluster import dask_client
 
-    def collect(client) -> list[dict]:
-        futures = [client.submit(run_member, *job, key=f"ensemble-{Path(job[4]).name}-{i}", pure=False)
-                   for i, job in enumerate(jobs)]
+    with dask_client(None if scheduler is not None else min(n_workers, len(jobs)), scheduler) as client:
+        index = {client.submit(run_member, *job, key=f"ensemble-{Path(job[4]).name}-{i}", pure=False): i
+                 for i, job in enumerate(jobs)}
         rows = []
-        for future in as_completed(futures):
+        for future in as_completed(list(index)):
             rows.append(future.result())
+            on_done(index[future])
             report(f"    member done: {Path(rows[-1]['out']).name} ({rows[-1]['wall_s']:.0f} s)")
         return rows
-
-    if scheduler is not None:
-        with Client(scheduler) as client:
-            return collect(client)
-    with local_cluster(min(n_workers, len(jobs))) as cluster, Client(cluster) as client:
-        return collect(client)
 
 
 # ---- the members' modes -------------------------------------------------------------------------
