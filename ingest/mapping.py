@@ -36,6 +36,15 @@ RATE_UNITS = {
 MAX_CCSDS_BITS = 1 << 16
 DEFAULT_MAX_RATE_RAD_S = 10.0
 CCSDS_TYPES = ("uint", "int", "float", "str", "fill")
+# Time format "index" ([time] period_s, start_s; --sample-period-s, --start-s). A gyro sampled
+# faster than 1 MHz or slower than once in 11.6 days is not attitude telemetry of a spinning craft.
+INDEX_PERIOD_MIN_S = 1e-6
+INDEX_PERIOD_MAX_S = 1e6
+# |start_s| of 1e10 s (317 years) holds any epoch in use (Unix, GPS, TAI, J2000, a mission's own).
+INDEX_START_MAX_S = 1e10
+# t = start_s + row x period_s is a float: its rounding at the start must stay below this share of
+# the period, or consecutive rows get equal (duplicate) or unevenly spaced time tags.
+INDEX_ROUNDING_SHARE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -115,12 +124,7 @@ class Mapping:
                 raise InputError(f"{where}: epoch_utc {self.epoch_utc!r} is not an ISO 8601 UTC time "
                                  "(e.g. 2010-06-09T00:00:00Z)") from None
         if self.time_format == "index":
-            p = self.sample_period_s
-            if p is None or not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):
-                raise InputError(f"{where}: time format index needs a positive, finite sample period "
-                                 "([time] period_s or --sample-period-s, in s)")
-            if not (isinstance(self.start_s, (int, float)) and math.isfinite(self.start_s)):
-                raise InputError(f"{where}: [time] start_s must be a finite number of seconds")
+            self._check_index_time()
         elif self.sample_period_s is not None or self.start_s != 0.0:
             raise InputError(f"{where}: a sample period and start_s ([time] period_s, start_s, --sample-period-s, "
                              "--start-s) apply to time format index only; use --time-format index or drop them")
@@ -147,6 +151,27 @@ class Mapping:
             bad = [k for k, v in self._all_columns().items() if not isinstance(v, int)]
             if bad:
                 raise InputError(f"{where}: header = false, so columns {', '.join(bad)} must be 0-based integer indices")
+
+    def _check_index_time(self) -> None:
+        """Refuse an index time (t = start_s + row x period_s) outside its physical range or unresolvable."""
+        where, p, start = self.origin, self.sample_period_s, self.start_s
+        period_range = f"{INDEX_PERIOD_MIN_S:g} s <= period <= {INDEX_PERIOD_MAX_S:g} s"
+        if isinstance(p, bool) or not isinstance(p, (int, float)) or not math.isfinite(p) or p <= 0:
+            raise InputError(f"{where}: time format index needs a positive, finite sample period "
+                             f"([time] period_s or --sample-period-s, in s; {period_range})")
+        if not INDEX_PERIOD_MIN_S <= p <= INDEX_PERIOD_MAX_S:
+            raise InputError(f"{where}: [time] period_s (--sample-period-s) = {p:g} s is outside {period_range}; "
+                             "give the gyro's sample period in s")
+        if isinstance(start, bool) or not isinstance(start, (int, float)) or not math.isfinite(start):
+            raise InputError(f"{where}: [time] start_s must be a finite number of seconds")
+        if abs(start) > INDEX_START_MAX_S:
+            raise InputError(f"{where}: [time] start_s (--start-s) = {start:g} s is beyond +-{INDEX_START_MAX_S:g} s "
+                             "(317 years); give the first row's time in s since the epoch")
+        if math.ulp(abs(start)) > INDEX_ROUNDING_SHARE * p:
+            raise InputError(f"{where}: [time] start_s (--start-s) = {start:g} s is too large for period_s = {p:g} s: "
+                             f"a float rounds t there by {math.ulp(abs(start)):.2g} s, more than "
+                             f"{INDEX_ROUNDING_SHARE:g} of a period; count from a later epoch (epoch_utc) "
+                             "so that start_s is smaller")
 
     def _check_distinct(self) -> None:
         seen: dict = {}

@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from spinsail.core import arguments as arg
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
 from spinsail.core.products import json_safe, read_product, write_parquet
@@ -38,6 +39,8 @@ from spinsail.pipeline import spectrum as sp
 from spinsail.pipeline.events import Event
 
 DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
+METHODS = ("fft", "welch")
+TELEMETRY_COLUMNS = ("t", "wx", "wy", "wz")
 
 
 # ---- window ----------------------------------------------------------------------------------
@@ -51,6 +54,13 @@ class WindowParams:
     max_gap_s: float = windows.DEFAULT_MAX_GAP_S
     max_missing: float = windows.DEFAULT_MAX_MISSING
     detrend_degree: int = windows.DEFAULT_DETREND_DEGREE
+
+    def __post_init__(self) -> None:
+        arg.finite_number("start_s", self.start_s, unit="s")
+        arg.positive("duration_s", self.duration_s, unit="s")
+        arg.non_negative("max_gap_s", self.max_gap_s, unit="s")
+        arg.fraction("max_missing", self.max_missing)
+        arg.integer("detrend_degree", self.detrend_degree, min=-1, max=arg.MAX_DETREND_DEGREE)
 
 
 def event_span(event: Event, meta: dict[str, Any]) -> tuple[float, float, dict[str, Any]]:
@@ -68,6 +78,12 @@ def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowPara
     Short gaps are filled by linear interpolation and flagged; the spin rate (mean wz [Hz])
     and its drift [Hz/s] are estimated; the trend is removed from wx, wy, wz.
     """
+    arg.data_frame("frame", frame, TELEMETRY_COLUMNS)
+    arg.mapping("meta", meta, "the telemetry's metadata (a dict, as read_telemetry returns it)")
+    arg.instance("params", params, WindowParams, "a spinsail.WindowParams")
+    arg.choice("axis", axis, SPECTRUM_AXES)
+    arg.optional(arg.mapping, "event", event)
+    arg.optional(arg.text, "telemetry", telemetry)
     period = float(meta["sample_period_s"]) if meta.get("sample_period_s") is not None else math.nan
     if not math.isfinite(period) or period <= 0:
         raise InputError(f"{telemetry or 'telemetry'}: no sample period in its metadata; re-run spinsail ingest")
@@ -120,6 +136,10 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
     start_s, duration_s : window span [s since the telemetry epoch], when there is no event.
     catalogue : where the event came from, recorded in the metadata.
     """
+    arg.path("telemetry", telemetry)
+    arg.path("out", out)
+    arg.optional(arg.instance, "event", event, kind=Event, what="a spinsail.pipeline.events.Event (from its catalogue)")
+    arg.optional(arg.path, "catalogue", catalogue)
     guards.output_not_input(out, "--out", [telemetry, catalogue if catalogue and Path(catalogue).is_file() else None])
     frame, meta = read_telemetry(telemetry)
     event_meta, axis = None, "wx"
@@ -143,6 +163,7 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
 
 def read_window(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A window file: (frame, metadata)."""
+    arg.path("path", path)
     return read_product(path, "window", "make one with spinsail window")
 
 
@@ -159,10 +180,22 @@ class SpectrumParams:
     resolution_hz: float | None = None  # required resolution [Hz]; a shorter record is refused
     spin_hz: float | None = None  # spin rate [Hz] to normalise by instead of the window's estimate
 
+    def __post_init__(self) -> None:
+        arg.choice("method", self.method, METHODS)
+        arg.choice("taper", self.taper, sp.TAPERS)
+        arg.finite_number("pad", self.pad, min=1.0, max=arg.MAX_PAD, unit="(zero padding factor)")
+        arg.optional(arg.positive, "segment_s", self.segment_s, unit="s")
+        arg.optional(arg.positive, "resolution_hz", self.resolution_hz, unit="Hz")
+        arg.optional(arg.positive, "spin_hz", self.spin_hz, unit="Hz")
+
 
 def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: SpectrumParams = SpectrumParams(),
                      *, window_file: str | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Spectrum of wx and wy of a window (frame, metadata): (spectrum frame, its metadata)."""
+    arg.data_frame("frame", frame, SPECTRUM_AXES)
+    arg.mapping("wmeta", wmeta, "the window's metadata (a dict, as read_window returns it)")
+    arg.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
+    arg.optional(arg.text, "window_file", window_file)
     where = f"window {window_file}" if window_file else "window"
     guards.finite_columns(frame, SPECTRUM_AXES, window_file or "window", "cut the window again with spinsail window")
     if params.spin_hz is not None:
@@ -216,6 +249,9 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
 def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
                   params: SpectrumParams = SpectrumParams()) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Spectrum of a window file, written to ``out`` (Parquet): (spectrum frame, metadata)."""
+    arg.path("window_file", window_file)
+    arg.path("out", out)
+    arg.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
     guards.output_not_input(out, "--out", [window_file])
     frame, wmeta = read_window(window_file)
     table, meta = spectrum_product(frame, wmeta, params, window_file=str(window_file))
@@ -225,6 +261,7 @@ def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
 
 def read_spectrum(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A spectrum file: (frame, metadata)."""
+    arg.path("path", path)
     return read_product(path, "spectrum", "make one with spinsail spectrum")
 
 
@@ -242,6 +279,17 @@ class PeakParams:
     min_prominence: float = 0.0
     max_peaks: int = pk.DEFAULT_MAX_PEAKS
     modal_f_max_hz: float | None = None  # matrix pencil band; default 1.25 x the highest peak
+
+    def __post_init__(self) -> None:
+        arg.optional(arg.choice, "axis", self.axis, choices=SPECTRUM_AXES)
+        # A band that holds no bins (f_min_hz >= f_max_hz) is refused against the spectrum, naming it.
+        arg.optional(arg.non_negative, "f_min_hz", self.f_min_hz, unit="Hz")
+        arg.optional(arg.positive, "f_max_hz", self.f_max_hz, unit="Hz")
+        arg.non_negative("floor_factor", self.floor_factor, unit="(times the noise floor)")
+        arg.fraction("rel_prominence", self.rel_prominence)
+        arg.non_negative("min_prominence", self.min_prominence, unit="(the spectrum's unit)")
+        arg.integer("max_peaks", self.max_peaks, min=1, max=arg.MAX_COUNT)
+        arg.optional(arg.positive, "modal_f_max_hz", self.modal_f_max_hz, unit="Hz")
 
 
 def record_gaps(smeta: dict[str, Any]) -> tuple[float | None, np.ndarray | None]:
@@ -329,6 +377,18 @@ def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakPar
     Returns (peaks table, peaks document): the document is what :func:`write_peaks` writes
     (``peaks`` records, ``columns`` units, spin rate, source, axis, event, modes).
     """
+    arg.data_frame("spectrum", spectrum, ("f_hz",))
+    arg.mapping("smeta", smeta, "the spectrum's metadata (a dict, as read_spectrum returns it)")
+    arg.instance("params", params, PeakParams, "a spinsail.PeakParams")
+    if window is not None:
+        arg.instance("window", window, tuple, "(window frame, window metadata), as read_window returns it")
+        if len(window) != 2:
+            raise arg.BadValue(f"window: a tuple of {len(window)} items; give (window frame, window metadata), "
+                               "as read_window returns it")
+        arg.data_frame("window[0]", window[0], SPECTRUM_AXES)
+        arg.mapping("window[1]", window[1], "the window's metadata (a dict)")
+    arg.optional(arg.text, "spectrum_file", spectrum_file)
+    arg.optional(arg.text, "window_file", window_file)
     axis = params.axis or smeta.get("axis") or "wx"
     table = peak_table(spectrum, smeta, PeakParams(**{**asdict(params), "axis": axis}))
     modes = None
@@ -367,6 +427,10 @@ def pick_peaks(spectrum_file: str | os.PathLike, out: str | os.PathLike | None =
                params: PeakParams = PeakParams(), *, modal_window: str | os.PathLike | None = None
                ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Peaks of a spectrum file (with modes when ``modal_window`` is given), written to ``out`` if given."""
+    arg.path("spectrum_file", spectrum_file)
+    arg.optional(arg.path, "out", out)
+    arg.instance("params", params, PeakParams, "a spinsail.PeakParams")
+    arg.optional(arg.path, "modal_window", modal_window)
     guards.output_not_input(out, "--out", [spectrum_file, modal_window])
     spectrum, smeta = read_spectrum(spectrum_file)
     window = read_window(modal_window) if modal_window is not None else None
@@ -395,7 +459,7 @@ def write_peaks(table: pd.DataFrame, doc: dict[str, Any], out: str | os.PathLike
 
 def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A peaks JSON as :func:`write_peaks` writes it: (peaks frame, document). Strict about its shape."""
-    path = Path(path)
+    path = arg.path("path", path)
     hint = f"make it with spinsail peaks SPECTRUM --out {path.name}"
     if not path.is_file():
         raise InputError(f"{path}: no such peaks file; {hint}")

@@ -21,6 +21,7 @@ from pathlib import Path
 
 import click
 
+from spinsail.core.arguments import BadValue
 from spinsail.core.errors import InputError
 
 try:
@@ -124,14 +125,26 @@ def write_crash_log(exc: BaseException, argv: list[str]) -> Path | None:
     return Path(name)
 
 
+def _close_progress_bars() -> None:
+    """Close the progress bars still open, so that the error line starts a line of its own.
+
+    A bar (``mpm run``, ``validate``, ``sweep``) leaves the cursor after itself; an error
+    raised during it would otherwise be printed on the bar's line.
+    """
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", None) or ()):
+        bar.close()
+
+
 def _cli_error(exc: BaseException, debug: bool) -> click.ClickException:
     """The one-line CLI error (with its exit code) that stands for ``exc``; with ``debug`` the
     traceback is printed first. An unexpected exception also leaves a crash log."""
+    _close_progress_bars()
     if debug:
         traceback.print_exc()
     if isinstance(exc, KeyboardInterrupt):
         return Interrupted("interrupted (Ctrl-C); nothing was written under a final name")
-    if isinstance(exc, InputError):
+    if isinstance(exc, (InputError, BadValue)):
         return BadInput(str(exc))
     if isinstance(exc, UnicodeDecodeError):
         return BadInput(_unicode_message(exc))

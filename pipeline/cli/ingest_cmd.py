@@ -9,7 +9,8 @@ import click
 
 from spinsail.pipeline.cli import params as P
 from spinsail.core.errors import InputError
-from spinsail.ingest.mapping import DELIMITERS, FORMATS, RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping
+from spinsail.ingest.mapping import (DELIMITERS, FORMATS, INDEX_PERIOD_MAX_S, INDEX_PERIOD_MIN_S, INDEX_START_MAX_S,
+                                     RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping)
 from spinsail.ingest.run import ingest_file
 
 
@@ -38,9 +39,9 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--time-format", type=click.Choice(TIME_FORMATS),
               help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts; "
                    "index: no time column, t = start + row x --sample-period-s.")
-@click.option("--sample-period-s", type=P.POSITIVE,
+@click.option("--sample-period-s", type=P.FiniteFloat(INDEX_PERIOD_MIN_S, INDEX_PERIOD_MAX_S),
               help="Seconds between samples [s] (with --time-format index).")
-@click.option("--start-s", type=P.ANY,
+@click.option("--start-s", type=P.FiniteFloat(-INDEX_START_MAX_S, INDEX_START_MAX_S),
               help="t of the first data row [s since the epoch] (with --time-format index) [default: 0].")
 @click.option("--epoch-utc", help="ISO 8601 UTC instant of t = 0 s (for ISO time the default is the first sample).")
 @click.option("--counts-scale-s", type=P.POSITIVE, help="Seconds per spacecraft clock count (with --time-format counts).")

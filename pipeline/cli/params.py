@@ -11,11 +11,12 @@ import math
 
 import click
 
-# Range of a "positive, finite" option unless it says otherwise (in the option's own unit):
-# beyond it a float's arithmetic (squares, products with spans, reciprocals such as 1/sigma^2)
-# overflows or loses all precision.
-DEFAULT_MAX = 1e12
-DEFAULT_MIN_POSITIVE = 1e-9
+from spinsail.core import arguments
+
+# Range of a "positive, finite" option unless it says otherwise (in the option's own unit); the
+# Python API checks the same bounds (spinsail.core.arguments, which says why).
+DEFAULT_MAX = arguments.LARGEST
+DEFAULT_MIN_POSITIVE = arguments.SMALLEST_POSITIVE
 
 
 def _fmt(value: float) -> str:
@@ -73,7 +74,7 @@ FRACTION = FiniteFloat(0.0, 1.0)  # [0, 1]
 OPEN_FRACTION = FiniteFloat(0.0, 1.0, min_open=True, max_open=True)  # (0, 1)
 
 
-def count(minimum: int = 1, maximum: int = 1_000_000) -> click.IntRange:
+def count(minimum: int = 1, maximum: int = arguments.MAX_COUNT) -> click.IntRange:
     """An integer option in [minimum, maximum]."""
     return click.IntRange(minimum, maximum)
 
@@ -94,10 +95,9 @@ def float_list(text: str, option: str, kind: FiniteFloat = POSITIVE) -> tuple[fl
 
 
 # Option-specific limits, each with its reason.
-# A polynomial trend beyond degree 10 over a long window is ill-conditioned and fits the modes themselves.
-MAX_DETREND_DEGREE = 10
-# Zero padding beyond 64x adds no information and multiplies the FFT's memory by the factor.
-MAX_PAD = 64.0
+MAX_DETREND_DEGREE = arguments.MAX_DETREND_DEGREE
+MAX_PAD = arguments.MAX_PAD
+MAX_WORKERS = arguments.MAX_WORKERS
 # Nsc = Iz/Ix <= 2 for a real body (Iz <= Ix + Iy); sim.fmm.NSC_MAX.
 NSC = FiniteFloat(0.0, 2.0, min_open=True)
 # I1/Ix: sail over main-body inertia; beyond 1e6 the FMM's cubic loses its roots to rounding.

@@ -40,7 +40,7 @@ def _load(sweep_file: Path, out: Path | None) -> tuple[sw.Sweep, Path]:
 @click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
 @click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) "
                                   "[default: a LocalCluster on this machine].")
-@click.option("--workers", type=P.count(1, 256), help="LocalCluster worker processes (1 thread each) [default: one per core].")
+@click.option("--workers", type=P.count(1, P.MAX_WORKERS), help="LocalCluster worker processes (1 thread each) [default: one per core].")
 @click.option("--out", type=click.Path(path_type=Path), help="Output folder [default: the sweep file's sweep.out].")
 @click.option("--retry-failed", is_flag=True, help="Run again the runs whose recorded result is a failure.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")

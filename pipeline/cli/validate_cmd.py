@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 
 from spinsail.pipeline import verdict as vd
+from spinsail.pipeline.cli import params as P
 from spinsail.pipeline.report import verdict_summary
 from spinsail.pipeline.validate import run_campaign
 
@@ -20,7 +21,7 @@ from spinsail.pipeline.validate import run_campaign
               help="Output folder: telemetry/, windows/, spectra/, mpm/, tables/, figures/, report.html.")
 @click.option("--force", is_flag=True, help="Run every stage, even those that are up to date.")
 @click.option("--no-progress", is_flag=True, help="No progress bar for MPM runs (plain lines, for logs).")
-@click.option("--workers", type=click.IntRange(min=1),
+@click.option("--workers", type=P.count(1, P.MAX_WORKERS),
               help="Worker processes for MPM ensemble members (one thread each) [default: one per core].")
 @click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) for the MPM ensemble "
                                   "members, instead of workers on this machine.")
