@@ -24,6 +24,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
+from spinsail.core import arguments as arg
 from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.products import write_parquet
@@ -150,6 +151,7 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
 
 def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Read a canonical telemetry file: (frame, metadata). Rejects a file that breaks the contract."""
+    arg.path("path", path)
     meta = read_metadata(path)
     frame = products.read_table(path, "telemetry", "re-run spinsail ingest")
     _check(frame, meta, str(path))

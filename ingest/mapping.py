@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from spinsail.ingest.canonical import SOURCES
+from spinsail.core import arguments as arg
 from spinsail.core.errors import InputError
 from spinsail.core.schema import Table
 from spinsail.core.tomlfile import read_toml
@@ -90,13 +91,16 @@ class Mapping:
     ccsds_fields: tuple[CcsdsField, ...] = ()
     origin: str = "<defaults>"
 
+    def __post_init__(self) -> None:
+        # Checked when made, so that a Mapping built in Python is held to what a mapping file is.
+        self.validate()
+
     def rate_factor(self, name: str) -> float:
         return RATE_UNITS[self.units[name]]
 
     def replace(self, **changes: Any) -> "Mapping":
-        merged = dataclasses.replace(self, **changes)
-        merged.validate()
-        return merged
+        """A copy with ``changes`` (checked as a whole: the copy is made through __post_init__)."""
+        return dataclasses.replace(self, **changes)
 
     def validate(self) -> None:
         where = self.origin
@@ -214,7 +218,7 @@ MAPPING_TABLES = ("file", "columns", "time", "units", "scale", "offset", "datase
 
 def load_mapping(path: str | Path) -> Mapping:
     """Read and validate a mapping TOML file: every key known, every value of its type, never coerced."""
-    path = Path(path)
+    path = arg.path("path", path)
     where = str(path)
     if not path.is_file():
         raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (docs/ingest-mapping.md)")
@@ -299,6 +303,4 @@ def load_mapping(path: str | Path) -> Mapping:
         cc.done()
         kwargs["ccsds_fields"] = tuple(fields)
     top.done(MAPPING_TABLES)
-    mapping = Mapping(**kwargs)
-    mapping.validate()
-    return mapping
+    return Mapping(**kwargs)

@@ -9,6 +9,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
+from spinsail.core import arguments as arg
 from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha256_of
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.clean import clean
@@ -85,8 +86,9 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     An `out` (or its quarantine) that is the raw file or the mapping file, by path,
     symlink or hard link, is refused before anything is read.
     """
-    raw_path = Path(raw_path)
-    out = Path(out)
+    raw_path = arg.path("raw_path", raw_path)
+    arg.instance("mapping", mapping, Mapping, "a spinsail.ingest.mapping.Mapping, e.g. spinsail.load_mapping(PATH)")
+    out = arg.path("out", out)
     _check_input(raw_path)
     qpath = quarantine_path(out)
     mapping_file = Path(mapping.origin)

@@ -16,6 +16,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
+from spinsail.core import arguments as arg
 from spinsail.core.errors import InputError
 from spinsail.core.schema import Table, unknown_key
 from spinsail.core.tomlfile import read_toml
@@ -123,7 +124,7 @@ REFERENCE_KEYS = ("source", "mode", "f_norm", "f_hz", "rank", "citation")
 MATCHING_KEYS = ("strategy", "tolerance", "n_peaks", "model_tolerance")
 FMM_ROW_KEYS = ("i2_over_i1", "b0", "b1", "b2")
 TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
-REFERENCE_SOURCES = ("flight", "mpm", "fmm")
+REFERENCE_SOURCES = mt.REFERENCE_SOURCES
 MODE_NAMES = ("B0", "B1", "B2")
 OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
 
@@ -204,7 +205,8 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
 
 def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaign:
     """Read and check a campaign file; with ``preset``, apply that preset's overrides."""
-    path = Path(path)
+    path = arg.path("path", path)
+    arg.optional(arg.text, "preset", preset)
     folder = path.parent
     top = Table(read_toml(path, "campaign"), "", str(path))
     head = top.table("campaign")

@@ -12,6 +12,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
+from spinsail.core import arguments as arg
+
 UNMATCHED = "unmatched"
 STRATEGIES = ("nearest", "highest")
 # A peak further than this from every mode (relative to the mode) is left unmatched.
@@ -60,15 +62,18 @@ def assign_modes(f_norm: np.ndarray, modes: Mapping[str, float], *, amplitude: n
     -------
     ModeAssignment
     """
-    if strategy not in STRATEGIES:
-        raise ValueError(f"strategy {strategy!r}: use one of {', '.join(STRATEGIES)}")
+    arg.choice("strategy", strategy, STRATEGIES)
     if strategy == "highest" and amplitude is None:
-        raise ValueError("strategy 'highest' needs the peaks' amplitudes")
-    if not 0 < tolerance < 1:
-        raise ValueError(f"tolerance {tolerance!r}: a fraction between 0 and 1")
-    f = np.asarray(f_norm, dtype=np.float64)
+        raise arg.BadValue("amplitude = None: strategy 'highest' needs the peaks' amplitudes; give amplitude")
+    arg.fraction("tolerance", tolerance, open=True)
+    f = arg.one_d_array("f_norm", f_norm, unit="[f / f_spin]")
+    modes = arg.mode_values("modes", modes)
+    if amplitude is not None:
+        # NaN is allowed: a peak without a height is never chosen by "highest" over one with a height.
+        amplitude = arg.one_d_array("amplitude", amplitude, finite=False)
+        arg.same_length({"f_norm": f, "amplitude": amplitude})
     names = list(modes)
-    if not names or not f.size:
+    if not f.size:
         return ModeAssignment(np.full(f.shape, UNMATCHED, dtype=object), np.full(f.shape, np.nan),
                               {m: None for m in names})
     b = np.array([modes[n] for n in names], dtype=np.float64)
@@ -77,7 +82,7 @@ def assign_modes(f_norm: np.ndarray, modes: Mapping[str, float], *, amplitude: n
     dev = rel[np.arange(f.size), nearest]
     ok = np.abs(dev) <= tolerance
     labels = np.where(ok, np.array(names, dtype=object)[nearest], UNMATCHED).astype(object)
-    score = -np.abs(dev) if strategy == "nearest" else np.asarray(amplitude, dtype=np.float64)
+    score = -np.abs(dev) if strategy == "nearest" else amplitude
     chosen: dict[str, int | None] = {}
     for name in names:
         idx = np.nonzero(labels == name)[0]
@@ -97,6 +102,17 @@ class Reference:
     f_hz: float | None = None  # [Hz]; None: f_norm times the event's spin rate
     rank: int | None = None  # by peak height in the publication, 1 = highest
     citation: str = ""
+
+    def __post_init__(self) -> None:
+        arg.choice("source", self.source, REFERENCE_SOURCES)
+        arg.text("mode", self.mode)
+        arg.positive("f_norm", self.f_norm, unit="[f / f_spin]")
+        arg.optional(arg.positive, "f_hz", self.f_hz, unit="Hz")
+        arg.optional(arg.integer, "rank", self.rank, min=1)
+        arg.text("citation", self.citation, nonempty=False)
+
+
+REFERENCE_SOURCES = ("flight", "mpm", "fmm")
 
 
 # Telemetry of source "surrogate" stands in for flight data: it is compared with published flight values.
@@ -174,6 +190,15 @@ class PeakSource:
     peaks: pd.DataFrame
     spin_rate_hz: float
 
+    def __post_init__(self) -> None:
+        arg.text("source", self.source)
+        arg.data_frame("peaks", self.peaks, PEAK_TABLE_COLUMNS)
+        arg.positive("spin_rate_hz", self.spin_rate_hz, unit="Hz")
+
+
+# What a source's peaks table needs for its rows (the peaks stage writes these and more).
+PEAK_TABLE_COLUMNS = ("rank", "f_hz", "f_norm", "f_unc_hz", "amplitude")
+
 
 def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, float],
                 references: Sequence[Reference] = (), *, n_peaks: int = 3, strategy: str = DEFAULT_STRATEGY,
@@ -182,10 +207,16 @@ def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, f
 
     The model rows are evaluated at the first source's spin rate (the telemetry's).
     """
-    if n_peaks < 1:
-        raise ValueError(f"n_peaks {n_peaks}: at least 1")
+    arg.text("event", event)
+    arg.integer("n_peaks", n_peaks, min=1, max=arg.MAX_COUNT)
+    sources = list(arg.instance("sources", sources, (list, tuple), "a list of PeakSource"))
     if not sources:
-        raise ValueError("an event table needs at least one source of peaks")
+        raise arg.BadValue("sources = []: an event table needs at least one source of peaks; give a PeakSource")
+    for i, s in enumerate(sources):
+        arg.instance(f"sources[{i}]", s, PeakSource, "a spinsail.pipeline.match.PeakSource")
+    modes = arg.mode_values("modes", modes)
+    for i, r in enumerate(arg.instance("references", references, (list, tuple), "a list of Reference")):
+        arg.instance(f"references[{i}]", r, Reference, "a spinsail.pipeline.match.Reference")
     parts = [peak_rows(event, s.source, s.peaks, s.spin_rate_hz, modes, references, n_peaks,
                        strategy=strategy, tolerance=tolerance) for s in sources]
     parts.append(model_rows(event, modes, sources[0].spin_rate_hz, references))

@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from spinsail.core import arguments as arg
 from spinsail.core.atomic import sha256_of, write_text
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
@@ -235,8 +236,18 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     force : run every stage even when its stamp says it is up to date.
     workers, scheduler : where MPM ensemble members run (see :func:`spinsail.pipeline.ensemble.run_members`).
     """
+    if not isinstance(campaign, Campaign):
+        arg.path("campaign", campaign)
+    arg.optional(arg.text, "preset", preset)
+    out = arg.path("out", out)
+    arg.function("report", report)
+    arg.instance("progress", progress, bool, "True or False")
+    arg.instance("force", force, bool, "True or False")
+    for i, note in enumerate(arg.instance("notes", notes, (list, tuple), "a list of strings")):
+        arg.text(f"notes[{i}]", note, nonempty=False)
+    arg.optional(arg.integer, "workers", workers, min=1, max=arg.MAX_WORKERS)
+    arg.optional(arg.text, "scheduler", scheduler)
     c = campaign if isinstance(campaign, Campaign) else load_campaign(campaign, preset)
-    out = Path(out)
     r = Runner(report, force)
     craft_path = c.craft
     craft = load_config(craft_path)

@@ -64,6 +64,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
+from spinsail.core import arguments as arg
 from spinsail.core.errors import InputError
 from spinsail.core.schema import Table as _Table
 from spinsail.core.tomlfile import read_toml
@@ -347,6 +348,6 @@ def spacecraft_from_mapping(data: Mapping[str, Any], source: str = "<memory>") -
 
 def load_config(path: str | os.PathLike) -> Spacecraft:
     """Read a spacecraft TOML file (once) into a frozen :class:`Spacecraft`."""
-    path = Path(path)
+    path = arg.path("path", path)
     data = read_toml(path, "config")
     return spacecraft_from_mapping(data, source=str(path))

@@ -33,7 +33,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
+from spinsail.core import arguments as arg
 from spinsail.core.errors import InputError
+from spinsail.sim.config import Spacecraft
 from spinsail.sim.mass import mass_properties
 
 MODE_NAMES = ("B0", "B1", "B2")
@@ -476,11 +478,15 @@ def craft_modes(craft, *, exact: bool = False) -> Modes:
     The one way the project turns a craft into B0, B1, B2; ``exact`` uses the hinged-line
     flap inertia I3 instead of the paper's I2^2 / I1.
     """
+    arg.instance("craft", craft, Spacecraft, "a spacecraft config, e.g. spinsail.load_config('sim/configs/ikaros.toml')")
+    arg.instance("exact", exact, bool, "True or False")
     return modes(params_from_mass(mass_properties(craft), exact=exact))
 
 
 def mode_dict(m: Modes, where: str) -> dict[str, float]:
     """{"B0": ..., "B1": ..., "B2": ...} [f / f_spin] of stable modes; an unstable craft is bad input."""
+    arg.instance("m", m, Modes, "the modes of a craft, spinsail.craft_modes(config)")
+    arg.text("where", where)
     if not m.stable:
         raise InputError(f"{where}: the FMM of this craft is unstable ({m.reason}); no modes to match against")
     return dict(zip(MODE_NAMES, m.as_tuple(), strict=True))
