@@ -3,6 +3,12 @@
 Everything is written to a temporary file in the destination's folder and
 renamed over the destination only once it is complete; on any error the
 temporary file is removed and the destination is left as it was.
+
+A temporary is named ``.NAME.PID.RANDOM.tmp`` beside ``NAME``. A process killed
+while writing (kill -9, a power cut) cannot remove its temporary; the next
+successful write of the same product removes every temporary of it whose process
+is gone (:func:`remove_stale_temporaries`). An error while writing (a full disk)
+names the destination, not the temporary nor "a file".
 """
 
 from __future__ import annotations
@@ -11,11 +17,94 @@ import contextlib
 import hashlib
 import errno
 import os
+import re
 import tempfile
+import time
 from collections.abc import Iterator
 from pathlib import Path
 
 from spinsail.core.errors import InputError
+
+TEMPORARY_SUFFIX = ".tmp"
+# Temporaries written before their names held a pid (.NAME.RANDOM.tmp) are stale once older
+# than this: longer than any write lasts (an MPM run, written as it goes, is limited to 12 h).
+STALE_AGE_S = 24 * 3600.0
+_RANDOM = r"[a-z0-9_]{8}"  # the part tempfile.mkstemp adds
+
+
+def _temporary(dest: Path) -> Path:
+    """A new empty temporary file beside ``dest``, its name holding this process's pid."""
+    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.{os.getpid()}.", suffix=TEMPORARY_SUFFIX, dir=dest.parent)
+    os.close(fd)
+    return Path(tmp)
+
+
+def _process_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except (PermissionError, OverflowError, ValueError):
+        return pid > 0  # another user's process (or a pid no system has): only a live one refuses the signal
+    return True
+
+
+def stale_temporaries(dest: str | os.PathLike, now: float | None = None) -> list[Path]:
+    """The temporaries beside ``dest`` left by writes of it that can no longer finish.
+
+    One with a pid in its name is stale when that process is gone; one without (the older
+    naming) when it is older than :data:`STALE_AGE_S`. Temporaries of other files, and those
+    of live processes (this one included), are never listed.
+    """
+    dest = Path(dest)
+    now = time.time() if now is None else now
+    pattern = re.compile(rf"\.{re.escape(dest.name)}\.(?:(\d+)\.)?{_RANDOM}{re.escape(TEMPORARY_SUFFIX)}")
+    stale = []
+    try:
+        entries = list(os.scandir(dest.parent))
+    except OSError:
+        return []
+    for entry in entries:
+        match = pattern.fullmatch(entry.name)
+        if match is None:
+            continue
+        try:
+            if not entry.is_file(follow_symlinks=False):
+                continue
+            if match.group(1) is not None:
+                gone = not _process_alive(int(match.group(1)))
+            else:
+                gone = now - entry.stat(follow_symlinks=False).st_mtime > STALE_AGE_S
+        except OSError:
+            continue
+        if gone:
+            stale.append(Path(entry.path))
+    return stale
+
+
+def remove_stale_temporaries(dest: str | os.PathLike) -> None:
+    """Remove :func:`stale_temporaries` of ``dest``; never fails (a write that succeeded stays a success)."""
+    for path in stale_temporaries(dest):
+        with contextlib.suppress(OSError):
+            path.unlink()
+
+
+def _naming_destination(exc: OSError, temporaries: list[Path], dests: list[Path]) -> OSError:
+    """``exc`` with the destination as its file name when it named a temporary or no file at all.
+
+    A full disk is reported by pyarrow, numpy and file writes without the file's name (or with
+    the temporary's, which the user never asked for); the one-line error must name the product.
+    """
+    named = None if exc.filename is None else str(exc.filename)
+    if named is not None and named not in {str(t) for t in temporaries}:
+        return exc
+    dest = next((d for t, d in zip(temporaries, dests) if str(t) == named), None)
+    where = dest if dest is not None else (dests[0] if len(dests) == 1 else ", ".join(str(d) for d in dests))
+    renamed = OSError(exc.errno, exc.strerror or str(exc), str(where))
+    renamed.__cause__ = exc
+    return renamed
 
 
 def _umask() -> int:
@@ -27,22 +116,8 @@ def _umask() -> int:
 @contextlib.contextmanager
 def atomic_path(dest: str | os.PathLike) -> Iterator[Path]:
     """Yield a temporary path beside ``dest``; rename it to ``dest`` on success."""
-    dest = Path(dest)
-    if dest.is_dir():
-        raise IsADirectoryError(errno.EISDIR, "is a folder", str(dest))
-    dest.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
-    try:
-        yield tmp_path
-        # mkstemp creates the file 0600; give it the permissions a plain open() would.
-        os.chmod(tmp_path, 0o666 & ~_umask())
-        os.replace(tmp_path, dest)
-    except BaseException:
-        with contextlib.suppress(FileNotFoundError):
-            tmp_path.unlink()
-        raise
+    with atomic_paths(dest) as (tmp,):
+        yield tmp
 
 
 def write_text(dest: str | os.PathLike, text: str) -> None:
@@ -67,20 +142,25 @@ def atomic_paths(*dests: str | os.PathLike) -> Iterator[tuple[Path, ...]]:
             if dest.is_dir():
                 raise IsADirectoryError(errno.EISDIR, "is a folder", str(dest))
             dest.parent.mkdir(parents=True, exist_ok=True)
-            fd, tmp = tempfile.mkstemp(prefix=f".{dest.name}.", suffix=".tmp", dir=dest.parent)
-            os.close(fd)
-            temps.append(Path(tmp))
+            temps.append(_temporary(dest))
         yield tuple(temps)
+        # mkstemp creates the file 0600; give it the permissions a plain open() would.
         mode = 0o666 & ~_umask()
         for tmp in temps:
             os.chmod(tmp, mode)
         for tmp, dest in zip(temps, paths):
             os.replace(tmp, dest)
-    except BaseException:
+    except BaseException as exc:
         for tmp in temps:
             with contextlib.suppress(FileNotFoundError):
                 tmp.unlink()
+        if isinstance(exc, OSError):
+            renamed = _naming_destination(exc, temps, paths)
+            if renamed is not exc:
+                raise renamed from exc
         raise
+    for dest in paths:
+        remove_stale_temporaries(dest)
 
 
 def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
