@@ -14,6 +14,8 @@ hex, a Parquet row as JSON.
 
 Text files are checked before they are parsed (`scan_text`): UTF-8 with or
 without a byte-order mark, no NUL bytes, no line longer than MAX_LINE_BYTES.
+Lines end in LF, CR LF or (old Mac files) a lone CR, as Python's universal newlines
+read them; a file whose first block has CRs and no LF is taken to end its lines in CR.
 """
 
 from __future__ import annotations
@@ -94,8 +96,16 @@ def read_raw(path: Path, mapping: Mapping) -> RawTable:
 # ---- text files: encoding, NUL bytes, line length ------------------------------------
 
 
-def _line_of(newlines_before: int, block: bytes, at: int) -> int:
-    return newlines_before + block.count(b"\n", 0, at) + 1
+LF, CR = 10, 13
+
+
+def _line_of(newlines_before: int, block: bytes, at: int, line_break: int = LF) -> int:
+    return newlines_before + block.count(bytes([line_break]), 0, at) + 1
+
+
+def line_break_of(first_block: bytes) -> int:
+    """The byte that ends a text file's lines: LF (also for CR LF), or CR in a CR-only (old Mac) file."""
+    return CR if b"\r" in first_block and b"\n" not in first_block else LF
 
 
 @dataclass(frozen=True)
@@ -110,7 +120,8 @@ def scan_text(path: Path, what: str = "text") -> TextScan:
     Refused, naming the encoding, line or offset: a UTF-16 or UTF-32 byte-order mark,
     NUL bytes (UTF-16 without a mark, binary data, a sparse file: found in the first
     block, without reading on), bytes that are not UTF-8, and a line longer than
-    MAX_LINE_BYTES. Memory stays at one block whatever the file's size.
+    MAX_LINE_BYTES. Memory stays at one block whatever the file's size. Lines end as
+    :func:`line_break_of` the first block says.
     """
     digest = hashlib.sha256()
     decoder = codecs.getincrementaldecoder("utf-8")("strict")
@@ -118,12 +129,14 @@ def scan_text(path: Path, what: str = "text") -> TextScan:
     blank = 0
     line_start = 0  # file offset of the current line's first byte
     offset = 0  # file offset of the current block
+    line_break = LF
     with path.open("rb") as fh:
         while True:
             block = fh.read(_SCAN_BLOCK)
             if not block:
                 break
             if offset == 0:
+                line_break = line_break_of(block)
                 for bom, name in _BOMS:
                     if block.startswith(bom):
                         raise InputError(f"{path}: the file is {name} text; spinsail reads UTF-8 "
@@ -136,15 +149,15 @@ def scan_text(path: Path, what: str = "text") -> TextScan:
                     raise InputError(f"{path}: looks like {kind} text without a byte-order mark (NUL bytes); "
                                      "spinsail reads UTF-8: convert the file")
                 raise InputError(f"{path}: NUL byte at offset {offset + nul} (line "
-                                 f"{_line_of(newlines, block, nul)}): binary data, not {what}; "
+                                 f"{_line_of(newlines, block, nul, line_break)}): binary data, not {what}; "
                                  "check the file and its [file] format")
             try:
                 decoder.decode(block, final=False)
             except UnicodeDecodeError as exc:
-                line = _line_of(newlines, block, exc.start)
+                line = _line_of(newlines, block, exc.start, line_break)
                 raise InputError(f"{path}: byte 0x{block[exc.start]:02x} on line {line} is not UTF-8 (the file may be "
                                  "Latin-1 or Windows-1252); save it as UTF-8") from None
-            breaks = np.flatnonzero(np.frombuffer(block, dtype=np.uint8) == 10)
+            breaks = np.flatnonzero(np.frombuffer(block, dtype=np.uint8) == line_break)
             if breaks.size:
                 starts = np.r_[line_start, offset + breaks[:-1] + 1]
                 lengths = offset + breaks - starts
@@ -152,7 +165,7 @@ def scan_text(path: Path, what: str = "text") -> TextScan:
                 if lengths[longest] > MAX_LINE_BYTES:
                     raise InputError(f"{path}: line {newlines + longest + 1} is {int(lengths[longest])} bytes long, "
                                      f"more than the {MAX_LINE_BYTES} a {what} record may have; is it the right file?")
-                crlf = np.frombuffer(block, dtype=np.uint8)[np.maximum(breaks - 1, 0)] == 13
+                crlf = (np.frombuffer(block, dtype=np.uint8)[np.maximum(breaks - 1, 0)] == CR) & (line_break == LF)
                 blank += int(np.count_nonzero((lengths == 0) | ((lengths == 1) & crlf & (breaks > 0))))
                 line_start = offset + int(breaks[-1]) + 1
             newlines += int(breaks.size)
