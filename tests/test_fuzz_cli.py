@@ -17,6 +17,7 @@ NaN, infinity and unknown keys are always bad input (exit 2); the other values m
 from __future__ import annotations
 
 import copy
+import errno
 import itertools
 import json
 import math
@@ -751,3 +752,109 @@ def test_exit_codes_are_in_the_help():
     r = CliRunner().invoke(main, ["--help"])
     for code in ("0", "1", "2", "3", "130"):
         assert f"  {code}  " in r.output
+
+
+# ---- messages of issue 23 item 3 -------------------------------------------------------------
+
+def _disk_full(*args, **kwargs):
+    raise OSError(errno.ENOSPC, "No space left on device")  # as pyarrow and file writes say it: no file name
+
+
+@pytest.fixture
+def full_disk(monkeypatch):
+    """Every way a product is written (Parquet, text, PNG) fails as on a full disk."""
+    import matplotlib.figure
+    import pyarrow.parquet as pq
+
+    monkeypatch.setattr(pq, "write_table", _disk_full)
+    monkeypatch.setattr(Path, "write_text", _disk_full)
+    monkeypatch.setattr(matplotlib.figure.Figure, "savefig", _disk_full)
+
+
+def test_a_full_disk_names_the_file_being_written(files, full_disk):
+    inputs = [files[k] for k in ("tel", "window", "spectrum", "peaks", "scenarios")] + [CONFIG]
+    for args in _writers(files)[:-1]:  # report (the last) reads the products in its --out folder first
+        folder = files["dir"] / f"full{next(_counter)}"
+        folder.mkdir()
+        out = folder / ("x.json" if args[0] == "peaks" else "x.png" if args[0] == "fmm" else "x.parquet")
+        target = folder if args[-1] == "--out-dir" else out
+        r = invoke([*args, target], inputs=inputs, outputs=[out], codes=(2,))
+        assert "the disk is full" in r.stderr and str(folder) in r.stderr and "a file:" not in r.stderr, r.stderr
+        assert not [p for p in folder.iterdir() if p.name.endswith(".tmp")]
+
+
+def test_a_full_disk_in_mpm_run_is_not_glued_to_the_progress_bar(files, full_disk):
+    out = fresh(files["dir"], ".parquet")
+    r = CliRunner().invoke(main, ["mpm", "run", str(CONFIG), "--scenarios", str(files["scenarios"]),
+                                  "--scenario", "blip", "--no-plume", "--out", str(out)])
+    assert r.exit_code == 2, r.output
+    last = r.stderr.rstrip("\n").split("\n")[-1]
+    assert last.startswith("spinsail: error: ") and str(out.parent) in last and "the disk is full" in last, r.stderr
+
+
+@pytest.mark.parametrize("ending", ["\r", "\r\n", "\n"])
+def test_a_csv_of_any_line_ending_is_read(files, ending):
+    raw = files["dir"] / f"endings{next(_counter)}.csv"
+    lines = MAPPING_ROWS[:3] + ["", MAPPING_ROWS[3].replace("15.0", "x")] + MAPPING_ROWS[4:]
+    raw.write_bytes(ending.join(lines).encode() + ending.encode())
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["ingest", raw, "--mapping", files["mapping"], "--out", out, "--json"], inputs=[raw])
+    assert r.exit_code == 0, r.output
+    quarantine = pd.read_parquet(out.with_name(out.stem + ".quarantine.parquet"))
+    assert json.loads(r.stdout)["rows_kept"] == len(MAPPING_ROWS) - 2
+    assert quarantine["raw_row"].tolist() == [5]  # line 4 is blank, line 5 the bad row, as an editor numbers them
+
+
+MAPPING_ROWS = ["time,gx,gy,gz,thr"] + [f"{i},{0.01 * math.sin(i / 5):.6f},{0.01 * math.cos(i / 5):.6f},15.0,0"
+                                        for i in range(20)]
+
+
+@pytest.mark.parametrize("options, words", [
+    (["--sample-period-s", "1e-300"], "--sample-period-s"),
+    (["--sample-period-s", "2e6"], "--sample-period-s"),
+    (["--sample-period-s", "1", "--start-s", "1e300"], "--start-s"),
+    (["--sample-period-s", "1e-5", "--start-s", "1e9"], "start_s (--start-s) = 1e+09 s is too large"),
+])
+def test_index_time_out_of_its_range_is_refused_naming_it(files, options, words):
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["ingest", files["raw"], "--mapping", files["mapping"], "--time-format", "index", *options,
+                "--out", out], inputs=[files["raw"]], outputs=[out], codes=(2,))
+    assert words in r.stderr and "duplicate" not in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("key, value, words", [
+    ("period_s", 1e-300, "[time] period_s (--sample-period-s) = 1e-300 s is outside 1e-06 s <= period <= 1e+06 s"),
+    ("start_s", 1e12, "[time] start_s (--start-s) = 1e+12 s is beyond +-1e+10 s"),
+])
+def test_index_time_keys_out_of_range_are_refused_naming_the_key(files, key, value, words):
+    doc = tomllib.loads(MAPPING)
+    doc["time"] = {"format": "index", "period_s": 1.0, key: value}
+    doc["columns"].pop("t")
+    p = files["dir"] / f"{next(_counter)}_index.toml"
+    p.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    out = fresh(files["dir"], ".parquet")
+    r = invoke(["ingest", files["raw"], "--mapping", p, "--out", out], inputs=[p, files["raw"]], outputs=[out],
+               codes=(2,))
+    assert str(p) in r.stderr and words in r.stderr, r.stderr
+
+
+def test_stale_temporaries_of_a_product_go_with_its_next_write(files):
+    import subprocess
+    import sys
+
+    dead = subprocess.Popen([sys.executable, "-c", "pass"])
+    dead.wait()
+    folder = files["dir"] / f"stale{next(_counter)}"
+    folder.mkdir()
+    png = folder / "sweep.png"
+    killed = folder / f".sweep.png.{dead.pid}.abcd1234.tmp"  # left by kill -9 during figures
+    old = folder / ".sweep.png.abcd1234.tmp"  # an older spinsail's name, without a pid
+    live = folder / f".sweep.png.{os.getpid()}.abcd1234.tmp"  # a write still going on
+    other = folder / f".other.png.{dead.pid}.abcd1234.tmp"  # another product's
+    for p in (killed, old, live, other):
+        p.write_bytes(b"partial")
+    os.utime(old, (1e9, 1e9))
+    invoke(["fmm", "sweep", "--points", 5, "--png", png, "--csv", folder / "sweep.csv"], inputs=[CONFIG])
+    assert png.is_file()
+    assert not killed.exists() and not old.exists()
+    assert live.exists() and other.exists()
