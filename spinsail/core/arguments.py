@@ -62,10 +62,11 @@ def describe_range(min: float | None, max: float | None, *, min_open: bool = Fal
 
 
 def _refuse(exc: type[BadValue | BadType], name: str, value: Any, problem: str, wanted: str) -> Exception:
-    shown = repr(value)
+    # A number or a short string is shown; an array or a table would be many lines of it.
+    shown = repr(value) if isinstance(value, (numbers.Number, str, bytes, type(None))) else ""
     if len(shown) > 60:
         shown = shown[:57] + "..."
-    return exc(f"{name} = {shown}: {problem}; give {wanted}")
+    return exc(f"{name}{f' = {shown}' if shown else ''}: {problem}; give {wanted}")
 
 
 def finite_number(name: str, value: Any, *, min: float | None = -LARGEST, max: float | None = LARGEST,
@@ -174,7 +175,8 @@ def one_d_array(name: str, value: Any, *, unit: str = "", finite: bool = True):
     if finite:
         bad = np.flatnonzero(~np.isfinite(a))
         if bad.size:
-            raise BadValue(f"{name}[{bad[0]}] = {a[bad[0]]!r}: not finite ({bad.size} such values); give {wanted}")
+            raise BadValue(f"{name}[{bad[0]}] = {float(a[bad[0]])!r}: not finite ({bad.size} of {a.size} values); "
+                           f"give {wanted}")
     return a
 
 
