@@ -754,7 +754,7 @@ def test_exit_codes_are_in_the_help():
         assert f"  {code}  " in r.output
 
 
-# ---- messages of issue 23 item 3 -------------------------------------------------------------
+# ---- messages: a full disk, line endings, index time, stale temporaries ------------------------
 
 def _disk_full(*args, **kwargs):
     raise OSError(errno.ENOSPC, "No space left on device")  # as pyarrow and file writes say it: no file name
