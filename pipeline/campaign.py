@@ -89,6 +89,12 @@ class Matching:
     n_peaks: int = 3  # highest peaks per source in a table
     model_tolerance: float = vd.DEFAULT_MODEL_TOLERANCE  # relative |f_model - f_telemetry| / f_telemetry [1]
 
+    def __post_init__(self) -> None:
+        arg.choice("strategy", self.strategy, mt.STRATEGIES)
+        arg.fraction("tolerance", self.tolerance, open=True)
+        arg.integer("n_peaks", self.n_peaks, min=1, max=arg.MAX_COUNT)
+        arg.fraction("model_tolerance", self.model_tolerance, open=True)
+
 
 @dataclass(frozen=True)
 class Campaign:

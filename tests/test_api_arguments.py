@@ -17,6 +17,7 @@ import spinsail
 from spinsail.core import arguments as arg
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.mapping import Mapping
+from spinsail.pipeline.campaign import Matching
 from spinsail.pipeline.events import Event
 from spinsail.pipeline.match import PeakSource, Reference
 
@@ -78,6 +79,11 @@ CASES = [
     ("mapping period", lambda p: Mapping(time_format="index", sample_period_s=1e-300), "period_s"),
     ("reference source", lambda p: Reference("telescope", "B0", 0.88), "source"),
     ("reference f_norm", lambda p: Reference("flight", "B0", math.nan), "f_norm"),
+    ("event duration", lambda p: Event("e", "deployment", 0.0, None, 120.0, -1.0), "window_duration_s"),
+    ("event axis", lambda p: Event("e", "deployment", 0.0, None, 120.0, 100.0, axis="x"), "axis"),
+    ("event time", lambda p: Event("e", "deployment", math.nan, None, 120.0, 100.0), "t_s"),
+    ("matching tolerance", lambda p: Matching(tolerance=1.0), "tolerance"),
+    ("matching n_peaks", lambda p: Matching(n_peaks=-3), "n_peaks"),
     ("peak source spin", lambda p: _source(p, spin_rate_hz=-1.0), "spin_rate_hz"),
     ("peak source table", lambda p: _source(p, peaks={"f_norm": [1.0]}), "peaks"),
     # the window stage
