@@ -87,7 +87,8 @@ def _one_line(text: str) -> str:
 
 def _os_error_message(exc: OSError) -> str:
     """One line for an OSError: the path, what went wrong, what to do."""
-    path = exc.filename if exc.filename is not None else "a file"
+    # Writes name their destination (spinsail.core.atomic); an error that names no file says so.
+    path = exc.filename if exc.filename is not None else "(no file named)"
     if exc.filename2 is not None:
         path = f"{path} -> {exc.filename2}"
     what = exc.strerror or str(exc)
