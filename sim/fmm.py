@@ -478,7 +478,7 @@ def craft_modes(craft, *, exact: bool = False) -> Modes:
     The one way the project turns a craft into B0, B1, B2; ``exact`` uses the hinged-line
     flap inertia I3 instead of the paper's I2^2 / I1.
     """
-    arg.instance("craft", craft, Spacecraft, "a spacecraft config, e.g. spinsail.load_config('sim/configs/ikaros.toml')")
+    arg.instance("craft", craft, Spacecraft, "a spacecraft config: spinsail.load_config(PATH)")
     arg.instance("exact", exact, bool, "True or False")
     return modes(params_from_mass(mass_properties(craft), exact=exact))
 
