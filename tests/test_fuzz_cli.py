@@ -793,16 +793,19 @@ def test_a_full_disk_in_mpm_run_is_not_glued_to_the_progress_bar(files, full_dis
 
 
 @pytest.mark.parametrize("ending", ["\r", "\r\n", "\n"])
-def test_a_csv_of_any_line_ending_is_read(files, ending):
+@pytest.mark.parametrize("damaged", [False, True], ids=["clean", "blank-and-bad-row"])
+def test_a_csv_of_any_line_ending_is_read(files, ending, damaged):
     raw = files["dir"] / f"endings{next(_counter)}.csv"
-    lines = MAPPING_ROWS[:3] + ["", MAPPING_ROWS[3].replace("15.0", "x")] + MAPPING_ROWS[4:]
+    lines = MAPPING_ROWS[:3] + ["", MAPPING_ROWS[3].replace("15.0", "x")] + MAPPING_ROWS[4:] if damaged \
+        else MAPPING_ROWS  # a clean file goes through pyarrow's parser, a damaged one line by line
     raw.write_bytes(ending.join(lines).encode() + ending.encode())
     out = fresh(files["dir"], ".parquet")
     r = invoke(["ingest", raw, "--mapping", files["mapping"], "--out", out, "--json"], inputs=[raw])
     assert r.exit_code == 0, r.output
     quarantine = pd.read_parquet(out.with_name(out.stem + ".quarantine.parquet"))
-    assert json.loads(r.stdout)["rows_kept"] == len(MAPPING_ROWS) - 2
-    assert quarantine["raw_row"].tolist() == [5]  # line 4 is blank, line 5 the bad row, as an editor numbers them
+    assert json.loads(r.stdout)["rows_kept"] == len(MAPPING_ROWS) - 1 - damaged
+    # line 4 is blank, line 5 the bad row, as an editor numbers them
+    assert quarantine["raw_row"].tolist() == ([5] if damaged else [])
 
 
 MAPPING_ROWS = ["time,gx,gy,gz,thr"] + [f"{i},{0.01 * math.sin(i / 5):.6f},{0.01 * math.cos(i / 5):.6f},15.0,0"

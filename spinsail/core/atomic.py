@@ -40,14 +40,19 @@ def _temporary(dest: Path) -> Path:
 
 
 def _process_alive(pid: int) -> bool:
+    """Whether process ``pid`` runs on this machine (signal 0 is a check that sends nothing)."""
     if pid == os.getpid():
         return True
+    if pid <= 0:
+        return False
     try:
         os.kill(pid, 0)
     except ProcessLookupError:
         return False
-    except (PermissionError, OverflowError, ValueError):
-        return pid > 0  # another user's process (or a pid no system has): only a live one refuses the signal
+    except PermissionError:  # another user's process: alive
+        return True
+    except (OverflowError, ValueError):  # a pid no system has
+        return False
     return True
 
 
