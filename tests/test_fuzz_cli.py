@@ -861,3 +861,15 @@ def test_stale_temporaries_of_a_product_go_with_its_next_write(files):
     assert png.is_file()
     assert not killed.exists() and not old.exists()
     assert live.exists() and other.exists()
+
+
+def test_a_bad_value_of_the_argument_checks_is_bad_input(files, monkeypatch):
+    from spinsail.core.arguments import BadValue
+    from spinsail.sim import fmm
+
+    def refused(*args, **kwargs):  # as when a value of a user's file reaches a parameter dataclass
+        raise BadValue("tolerance = 1.5: out of range; give a number 0 < x < 1")
+
+    monkeypatch.setattr(fmm, "modes", refused)
+    r = invoke(["fmm", "modes", "--i2-i1", "0.5", "--nsc", "1", "--i1-ix", "5"], codes=(2,))
+    assert r.stderr.startswith("spinsail: error: tolerance = 1.5")
