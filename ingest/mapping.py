@@ -15,6 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from spinsail.ingest.canonical import SOURCES
+from spinsail.core import arguments as arg
 from spinsail.core.errors import InputError
 from spinsail.core.schema import Table
 from spinsail.core.tomlfile import read_toml
@@ -36,6 +37,15 @@ RATE_UNITS = {
 MAX_CCSDS_BITS = 1 << 16
 DEFAULT_MAX_RATE_RAD_S = 10.0
 CCSDS_TYPES = ("uint", "int", "float", "str", "fill")
+# Time format "index" ([time] period_s, start_s; --sample-period-s, --start-s). A gyro sampled
+# faster than 1 MHz or slower than once in 11.6 days is not attitude telemetry of a spinning craft.
+INDEX_PERIOD_MIN_S = 1e-6
+INDEX_PERIOD_MAX_S = 1e6
+# |start_s| of 1e10 s (317 years) holds any epoch in use (Unix, GPS, TAI, J2000, a mission's own).
+INDEX_START_MAX_S = 1e10
+# t = start_s + row x period_s is a float: its rounding at the start must stay below this share of
+# the period, or consecutive rows get equal (duplicate) or unevenly spaced time tags.
+INDEX_ROUNDING_SHARE = 1e-3
 
 
 @dataclass(frozen=True)
@@ -81,13 +91,16 @@ class Mapping:
     ccsds_fields: tuple[CcsdsField, ...] = ()
     origin: str = "<defaults>"
 
+    def __post_init__(self) -> None:
+        # Checked when made, so that a Mapping built in Python is held to what a mapping file is.
+        self.validate()
+
     def rate_factor(self, name: str) -> float:
         return RATE_UNITS[self.units[name]]
 
     def replace(self, **changes: Any) -> "Mapping":
-        merged = dataclasses.replace(self, **changes)
-        merged.validate()
-        return merged
+        """A copy with ``changes`` (checked as a whole: the copy is made through __post_init__)."""
+        return dataclasses.replace(self, **changes)
 
     def validate(self) -> None:
         where = self.origin
@@ -115,12 +128,7 @@ class Mapping:
                 raise InputError(f"{where}: epoch_utc {self.epoch_utc!r} is not an ISO 8601 UTC time "
                                  "(e.g. 2010-06-09T00:00:00Z)") from None
         if self.time_format == "index":
-            p = self.sample_period_s
-            if p is None or not (isinstance(p, (int, float)) and math.isfinite(p) and p > 0):
-                raise InputError(f"{where}: time format index needs a positive, finite sample period "
-                                 "([time] period_s or --sample-period-s, in s)")
-            if not (isinstance(self.start_s, (int, float)) and math.isfinite(self.start_s)):
-                raise InputError(f"{where}: [time] start_s must be a finite number of seconds")
+            self._check_index_time()
         elif self.sample_period_s is not None or self.start_s != 0.0:
             raise InputError(f"{where}: a sample period and start_s ([time] period_s, start_s, --sample-period-s, "
                              "--start-s) apply to time format index only; use --time-format index or drop them")
@@ -147,6 +155,27 @@ class Mapping:
             bad = [k for k, v in self._all_columns().items() if not isinstance(v, int)]
             if bad:
                 raise InputError(f"{where}: header = false, so columns {', '.join(bad)} must be 0-based integer indices")
+
+    def _check_index_time(self) -> None:
+        """Refuse an index time (t = start_s + row x period_s) outside its physical range or unresolvable."""
+        where, p, start = self.origin, self.sample_period_s, self.start_s
+        period_range = f"{INDEX_PERIOD_MIN_S:g} s <= period <= {INDEX_PERIOD_MAX_S:g} s"
+        if isinstance(p, bool) or not isinstance(p, (int, float)) or not math.isfinite(p) or p <= 0:
+            raise InputError(f"{where}: time format index needs a positive, finite sample period "
+                             f"([time] period_s or --sample-period-s, in s; {period_range})")
+        if not INDEX_PERIOD_MIN_S <= p <= INDEX_PERIOD_MAX_S:
+            raise InputError(f"{where}: [time] period_s (--sample-period-s) = {p:g} s is outside {period_range}; "
+                             "give the gyro's sample period in s")
+        if isinstance(start, bool) or not isinstance(start, (int, float)) or not math.isfinite(start):
+            raise InputError(f"{where}: [time] start_s must be a finite number of seconds")
+        if abs(start) > INDEX_START_MAX_S:
+            raise InputError(f"{where}: [time] start_s (--start-s) = {start:g} s is beyond +-{INDEX_START_MAX_S:g} s "
+                             "(317 years); give the first row's time in s since the epoch")
+        if math.ulp(abs(start)) > INDEX_ROUNDING_SHARE * p:
+            raise InputError(f"{where}: [time] start_s (--start-s) = {start:g} s is too large for period_s = {p:g} s: "
+                             f"a float rounds t there by {math.ulp(abs(start)):.2g} s, more than "
+                             f"{INDEX_ROUNDING_SHARE:g} of a period; count from a later epoch (epoch_utc) "
+                             "so that start_s is smaller")
 
     def _check_distinct(self) -> None:
         seen: dict = {}
@@ -189,7 +218,7 @@ MAPPING_TABLES = ("file", "columns", "time", "units", "scale", "offset", "datase
 
 def load_mapping(path: str | Path) -> Mapping:
     """Read and validate a mapping TOML file: every key known, every value of its type, never coerced."""
-    path = Path(path)
+    path = arg.path("path", path)
     where = str(path)
     if not path.is_file():
         raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (docs/ingest-mapping.md)")
@@ -274,6 +303,4 @@ def load_mapping(path: str | Path) -> Mapping:
         cc.done()
         kwargs["ccsds_fields"] = tuple(fields)
     top.done(MAPPING_TABLES)
-    mapping = Mapping(**kwargs)
-    mapping.validate()
-    return mapping
+    return Mapping(**kwargs)

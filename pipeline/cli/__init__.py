@@ -21,6 +21,7 @@ from pathlib import Path
 
 import click
 
+from spinsail.core.arguments import BadValue
 from spinsail.core.errors import InputError
 
 try:
@@ -86,7 +87,8 @@ def _one_line(text: str) -> str:
 
 def _os_error_message(exc: OSError) -> str:
     """One line for an OSError: the path, what went wrong, what to do."""
-    path = exc.filename if exc.filename is not None else "a file"
+    # Writes name their destination (spinsail.core.atomic); an error that names no file says so.
+    path = exc.filename if exc.filename is not None else "(no file named)"
     if exc.filename2 is not None:
         path = f"{path} -> {exc.filename2}"
     what = exc.strerror or str(exc)
@@ -133,14 +135,26 @@ def _is_ctrl_c(exc: BaseException) -> bool:
                                                 for e in (exc.__cause__, exc.__context__))
 
 
+def _close_progress_bars() -> None:
+    """Close the progress bars still open, so that the error line starts a line of its own.
+
+    A bar (``mpm run``, ``validate``, ``sweep``) leaves the cursor after itself; an error
+    raised during it would otherwise be printed on the bar's line.
+    """
+    tqdm = sys.modules.get("tqdm")
+    for bar in list(getattr(getattr(tqdm, "tqdm", None), "_instances", None) or ()):
+        bar.close()
+
+
 def _cli_error(exc: BaseException, debug: bool) -> click.ClickException:
     """The one-line CLI error (with its exit code) that stands for ``exc``; with ``debug`` the
     traceback is printed first. An unexpected exception also leaves a crash log."""
+    _close_progress_bars()
     if debug:
         traceback.print_exc()
     if _is_ctrl_c(exc):
         return Interrupted("interrupted (Ctrl-C); nothing was written under a final name")
-    if isinstance(exc, InputError):
+    if isinstance(exc, (InputError, BadValue)):
         return BadInput(str(exc))
     if isinstance(exc, UnicodeDecodeError):
         return BadInput(_unicode_message(exc))
