@@ -37,6 +37,7 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import read_input
 from spinsail.ingest import timescales
 from spinsail.ingest.mapping import Mapping
 from spinsail.ingest.readers import TEXT_ENCODING, RawTable, scan_text
@@ -87,7 +88,8 @@ def read_aem(path: Path, mapping: Mapping) -> RawTable:
     with path.open("r", encoding=TEXT_ENCODING) as fh:
         head = fh.read(4096)
     if head.lstrip().startswith("<"):
-        version, segments = _read_xml(path, path.read_text(encoding=TEXT_ENCODING))
+        # parsed whole by ccsds-ndm, so its size is limited (scan_text has checked it is UTF-8)
+        version, segments = _read_xml(path, read_input(path, "AEM XML").decode(TEXT_ENCODING))
     else:
         with path.open("r", encoding=TEXT_ENCODING) as fh:  # streamed: memory follows the data lines
             version, segments = _read_kvn(path, fh)

@@ -191,7 +191,7 @@ def load_mapping(path: str | Path) -> Mapping:
     """Read and validate a mapping TOML file: every key known, every value of its type, never coerced."""
     path = Path(path)
     where = str(path)
-    if not path.is_file():
+    if not path.exists() and not path.is_symlink():
         raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (docs/ingest-mapping.md)")
     top = Table(read_toml(path, "mapping"), "", where)
     kwargs: dict[str, Any] = {"origin": where}

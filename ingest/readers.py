@@ -36,6 +36,7 @@ import pyarrow.feather as feather
 import pyarrow.parquet as pq
 
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import input_file
 from spinsail.ingest.mapping import Mapping
 
 # The longest line a text reader accepts [bytes]: a gyro record is some tens of bytes, so a
@@ -79,7 +80,8 @@ class RawTable:
 
 
 def read_raw(path: Path, mapping: Mapping) -> RawTable:
-    """Dispatch on the mapping's format."""
+    """Dispatch on the mapping's format (``path`` must be a regular file: a pipe would block the reader)."""
+    input_file(path, "telemetry")
     if mapping.format == "delimited":
         return read_delimited(path, mapping)
     if mapping.format == "ccsds":

@@ -2,9 +2,6 @@
 
 from __future__ import annotations
 
-import errno
-import os
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -13,6 +10,7 @@ from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha25
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.clean import clean
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import input_file
 from spinsail.core.products import write_parquet
 from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
 from spinsail.ingest.readers import read_raw
@@ -58,25 +56,6 @@ def _format_mapping(mapping: Mapping) -> Mapping:
     return mapping
 
 
-def _check_input(raw_path: Path) -> None:
-    """Refuse a raw path that is not a readable regular file, saying what it is instead."""
-    try:
-        st = os.stat(raw_path)
-    except FileNotFoundError:
-        if raw_path.is_symlink():
-            raise InputError(f"{raw_path}: a symlink to nothing (dangling); give the raw telemetry file") from None
-        raise InputError(f"{raw_path}: no such file; check the path to the raw telemetry") from None
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            raise InputError(f"{raw_path}: a loop of symlinks; give the raw telemetry file itself") from None
-        raise InputError(f"{raw_path}: cannot be opened ({exc.strerror}); check the path") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"{raw_path}: is a folder, not a telemetry file; give the path of the raw file")
-    if not stat.S_ISREG(st.st_mode):
-        raise InputError(f"{raw_path}: is not a regular file (a device, pipe or socket); "
-                         "give a telemetry file on disk")
-
-
 def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> IngestResult:
     """Ingest one raw file. Writes `out` and its quarantine file; raises InputError on bad input.
 
@@ -87,7 +66,7 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     """
     raw_path = Path(raw_path)
     out = Path(out)
-    _check_input(raw_path)
+    input_file(raw_path, "telemetry")
     qpath = quarantine_path(out)
     mapping_file = Path(mapping.origin)
     refuse_overwrite_of_inputs([out, qpath], raw_path, *([mapping_file] if mapping_file.is_file() else []))

@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import input_file
 from spinsail.core.schema import Table, unknown_key
 from spinsail.core.tomlfile import read_toml
 from spinsail.pipeline import events as ev
@@ -122,17 +123,25 @@ MPM_KEYS = ("scenario", "window_start_s", "window_duration_s", "overrides", "plu
 REFERENCE_KEYS = ("source", "mode", "f_norm", "f_hz", "rank", "citation")
 MATCHING_KEYS = ("strategy", "tolerance", "n_peaks", "model_tolerance")
 FMM_ROW_KEYS = ("i2_over_i1", "b0", "b1", "b2")
+# Most rows of a published FMM table (docs/errors.md, input limits): the paper's Table 2 has a
+# dozen; the fit's cost grows with the rows, and beyond this it would run for minutes.
+MAX_FMM_ROWS = 1000
+# Most published values of one event: three sources times three modes, with room for more ranks.
+MAX_REFERENCES = 100
 TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
 REFERENCE_SOURCES = ("flight", "mpm", "fmm")
 MODE_NAMES = ("B0", "B1", "B2")
 OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
 
 
-def _file(t: Table, name: str, folder: Path) -> Path:
+def _file(t: Table, name: str, folder: Path, kind: str) -> Path:
+    """The input file at key ``name`` (relative to the campaign's folder): a regular file within
+    the size limit of ``kind`` (:func:`spinsail.core.inputs.input_file`)."""
     path = folder / t.string(name, nonempty=True)
-    if not path.is_file():
-        raise t.fail(name, f"{path} is not a file; give a path relative to the campaign file")
-    return path
+    try:
+        return input_file(path, kind)
+    except InputError as exc:
+        raise t.fail(name, f"{exc} (paths are relative to the campaign file)") from None
 
 
 def _overrides(t: Table) -> dict[str, Any]:
@@ -188,7 +197,7 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
         mpm = MpmSpec(scenario, m.number("window_start_s", nonneg=True), m.number("window_duration_s", positive=True),
                       _overrides(m.table("overrides", {})), m.boolean("plume", True), _ensemble(m))
         m.done(MPM_KEYS)
-    refs = tuple(_reference(r, citation) for r in t.tables("reference"))
+    refs = tuple(_reference(r, citation) for r in t.tables("reference", maximum=MAX_REFERENCES))
     spec = EventSpec(
         name=name, kind=kind, telemetry=telemetry, time=time,
         window_start_s=t.number("window_start_s", ev.DEFAULT_WINDOW_OFFSET_S),
@@ -209,8 +218,8 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     top = Table(read_toml(path, "campaign"), "", str(path))
     head = top.table("campaign")
     name = head.string("name", nonempty=True)
-    craft = _file(head, "craft", folder)
-    scenarios = _file(head, "scenarios", folder) if head.has("scenarios") else DEFAULT_SCENARIOS
+    craft = _file(head, "craft", folder, "config")
+    scenarios = _file(head, "scenarios", folder, "scenarios") if head.has("scenarios") else DEFAULT_SCENARIOS
     citation = head.string("citation", "")
     head.done(CAMPAIGN_KEYS)
 
@@ -228,9 +237,10 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
         if s.has("canonical"):
             if s.has("raw") or s.has("mapping"):
                 raise s.fail("canonical", "give either canonical or raw + mapping, not both")
-            sources[sname] = TelemetrySource(sname, canonical=_file(s, "canonical", folder))
+            sources[sname] = TelemetrySource(sname, canonical=_file(s, "canonical", folder, "product"))
         elif s.has("raw") and s.has("mapping"):
-            sources[sname] = TelemetrySource(sname, raw=_file(s, "raw", folder), mapping=_file(s, "mapping", folder))
+            sources[sname] = TelemetrySource(sname, raw=_file(s, "raw", folder, "telemetry"),
+                                             mapping=_file(s, "mapping", folder, "mapping"))
         else:
             raise s.fail("raw", "give raw and mapping (a raw file and its ingest mapping), or canonical")
         s.done(TELEMETRY_KEYS)
@@ -238,16 +248,20 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
         raise top.fail("telemetry", "names no source; add [telemetry.NAME] with raw + mapping")
 
     scenario_doc = (read_toml(scenarios, "scenarios").get("scenario") or {})
-    entries = top.tables("event")
+    entries = top.tables("event", maximum=ev.MAX_EVENTS)
     if not entries:
         raise top.fail("event", "no [[event]] tables; a campaign needs at least one event")
     events: list[EventSpec] = []
+    names: set[str] = set()
+    table_names: set[str] = set()
     for t in entries:
         e = _event(t, sources, scenario_doc, citation)
-        if any(x.name == e.name for x in events):
+        if e.name in names:
             raise t.fail("name", f"{e.name!r} appears twice; event names must be unique")
-        if any(x.table == e.table for x in events):
+        if e.table in table_names:
             raise t.fail("table", f"{e.table!r}: another event writes that table; give each a distinct 'table'")
+        names.add(e.name)
+        table_names.add(e.table)
         events.append(e)
 
     fmm_rows: tuple = ()
@@ -255,7 +269,7 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     if top.has("fmm_table"):
         ft = top.table("fmm_table")
         fmm_citation = ft.string("citation", citation or "published", nonempty=True)
-        rows = ft.tables("rows")
+        rows = ft.tables("rows", maximum=MAX_FMM_ROWS)
         if len(rows) < 2:
             raise ft.fail("rows", "give at least two rows {i2_over_i1, b0, b1, b2}")
         parsed = []
@@ -290,8 +304,9 @@ def _apply_preset(c: Campaign, p: Table) -> Campaign:
     common_members = pmpm.integer("members", None, minimum=1, maximum=1000)
     pmpm.done(("overrides", "members"))
     per_event = p.table("event", {})
+    event_names = {e.name for e in c.events}
     for name in per_event.data:
-        if name not in {e.name for e in c.events}:
+        if name not in event_names:
             raise unknown_key(per_event.source, per_event.key(name), name, [e.name for e in c.events])
     events = []
     for e in c.events:

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import os
-import tomllib
 from pathlib import Path
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
@@ -35,7 +34,7 @@ import numpy as np
 import scipy.signal
 
 from spinsail.core.errors import InputError
-from spinsail.core.tomlfile import decode_text
+from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.core.schema import Table, check_keys
 
 KINDS = ("deployment", "reorientation", "other")
@@ -51,6 +50,10 @@ DEFAULT_WINDOW_OFFSET_S = 120.0  # after the event (or after the last thruster p
 DEFAULT_WINDOW_DURATION_S = 10_000.0
 # Thruster flag bit masks (bit k-1 = thruster k), paper section 3.2.
 REORIENTATION_MASKS = (0b0011, 0b1100)
+# Most events one catalogue or campaign may hold (docs/errors.md, input limits): a mission's
+# deployments and manoeuvres number in the hundreds; the limit keeps a mistaken file from
+# taking minutes before it is refused.
+MAX_EVENTS = 100_000
 
 
 @dataclass(frozen=True)
@@ -102,17 +105,17 @@ def utc_after(epoch_utc: str, t_s: float) -> str:
 
 def parse_catalogue(text: str, where: str) -> list[Event]:
     """Events of a catalogue TOML text; ``where`` names the file in errors."""
-    try:
-        doc = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise InputError(f"{where}: not valid TOML ({exc})") from None
-    entries = doc.get("event", [])
-    if not isinstance(entries, list) or not entries:
+    return catalogue_events(parse_toml(text, where, "event catalogue"), where)
+
+
+def catalogue_events(doc: dict, where: str) -> list[Event]:
+    """Events of a parsed catalogue document; ``where`` names the file in errors."""
+    entries = Table(doc, "", where).tables("event", maximum=MAX_EVENTS)
+    if not entries:
         raise InputError(f"{where}: no [[event]] tables; see data/ikaros/events.toml for the format")
     check_keys(doc, ("event",), "", where)
     events, seen = [], set()
-    for i, raw in enumerate(entries, start=1):
-        e = Table(raw, f"event[{i}]", where)
+    for e in entries:
         name = e.string("name", nonempty=True)
         at = f"{where}: event {name!r}"
         if name in seen:
@@ -135,11 +138,8 @@ def parse_catalogue(text: str, where: str) -> list[Event]:
 
 
 def load_catalogue(path: str | os.PathLike) -> list[Event]:
-    """Events of a catalogue TOML file."""
-    path = Path(path)
-    if not path.is_file():
-        raise InputError(f"{path}: no such event catalogue; give an existing TOML file (see data/ikaros/events.toml)")
-    return parse_catalogue(decode_text(path.read_bytes(), path, "event catalogue"), str(path))
+    """Events of a catalogue TOML file (a regular file within its size limit, spinsail.core.inputs)."""
+    return catalogue_events(read_toml(path, "event catalogue"), str(path))
 
 
 def find_event(events: list[Event], name: str, where: str) -> Event:

@@ -29,6 +29,7 @@ import pandas as pd
 
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import parse_json, read_input
 from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
 from spinsail.ingest.canonical import read_telemetry
@@ -397,14 +398,11 @@ def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A peaks JSON as :func:`write_peaks` writes it: (peaks frame, document). Strict about its shape."""
     path = Path(path)
     hint = f"make it with spinsail peaks SPECTRUM --out {path.name}"
-    if not path.is_file():
-        raise InputError(f"{path}: no such peaks file; {hint}")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not JSON ({exc}); give the .json written by spinsail peaks") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a folder; {hint}") from None
+        text = read_input(path, "peaks").decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 JSON ({exc}); {hint}") from None
+    doc = parse_json(text, path, "peaks")
     guards.peaks_document(doc, path)
     frame = pd.DataFrame(doc["peaks"]) if doc["peaks"] else pd.DataFrame(
         {c: pd.Series(dtype=float) for c in PEAK_COLUMNS})

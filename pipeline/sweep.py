@@ -70,6 +70,7 @@ from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.core.products import write_parquet
 from spinsail.core.schema import suggest
+from spinsail.core.inputs import read_input
 from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.pipeline import stages
 from spinsail.pipeline.match import assign_modes
@@ -289,11 +290,10 @@ def load_sweep(path: str | os.PathLike) -> Sweep:
             raise InputError(f"{path}: sweep.{key}: missing or not a string; name the base {key}")
     folder = path.parent
     config_path = folder / s["config"]
-    try:
-        config_bytes = config_path.read_bytes()
-    except (FileNotFoundError, IsADirectoryError):
+    if not config_path.exists():
         raise InputError(f"{path}: sweep.config: no such file {config_path}; paths are relative to the "
-                         f"sweep file") from None
+                         f"sweep file")
+    config_bytes = read_input(config_path, "config")
     config = parse_toml(config_bytes, config_path, "config")
     scenarios = folder / s["scenarios"] if isinstance(s.get("scenarios"), str) else DEFAULT_SCENARIOS
     scenario = load_scenario(s["scenario"], scenarios)

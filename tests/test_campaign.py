@@ -274,7 +274,7 @@ def _edit(campaign: Path, tmp_path: Path, old: str, new: str) -> Path:
 BAD = {
     "unknown key": ("n_peaks = 3", "n_peaks = 3\ntolerence = 0.1", r"matching\.tolerence: unknown key; did you mean 'tolerance'\?"),
     "missing file": ('raw = "surrogate_kestrel_trim.csv"', 'raw = "surrogate_kestrel_trm.csv"',
-                     r"telemetry\.trim\.raw: .*surrogate_kestrel_trm\.csv is not a file"),
+                     r"telemetry\.trim\.raw: .*surrogate_kestrel_trm\.csv: no such telemetry file"),
     "neither time nor detect": ('time = "detect"\n', "",
                                 r"event\[1\]\.time: missing"),
     "window beyond the data": ("window_duration_s = 6000.0\n\n[event.mpm]", "window_duration_s = 9000.0\n\n[event.mpm]",

@@ -339,7 +339,7 @@ def _one_line_error(result, *needles: str) -> None:
 
 
 def test_missing_file_exits_2(tmp_path):
-    _one_line_error(run_cli("ingest", tmp_path / "nope.csv"), "nope.csv", "no such file")
+    _one_line_error(run_cli("ingest", tmp_path / "nope.csv"), "nope.csv", "no such telemetry file")
 
 
 def test_empty_file_exits_2(tmp_path):

@@ -28,6 +28,7 @@ import pyarrow.parquet as pq
 
 from spinsail.core.atomic import atomic_path
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import check_nesting, input_file, nesting_error
 
 METADATA_KEY = b"spinsail"
 UNIT_KEY = b"unit"
@@ -87,6 +88,8 @@ def read_metadata(path: str | os.PathLike, what: str, hint: str) -> dict[str, An
     """
     path = Path(path)
     if not path.is_file():
+        if path.exists():
+            input_file(path, "product")  # says what it is instead (a folder, a pipe, a device)
         raise InputError(f"{path}: no such {what} file; {hint}")
     try:
         schema = pq.read_schema(path)
@@ -96,9 +99,11 @@ def read_metadata(path: str | os.PathLike, what: str, hint: str) -> dict[str, An
     if raw is None:
         raise InputError(f"{path}: no 'spinsail' metadata, so not a {what} file; {hint}")
     try:
-        meta = json.loads(raw)
+        meta = check_nesting(json.loads(raw), path, what)
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: its 'spinsail' metadata is not JSON ({exc}); {hint}") from None
+    except RecursionError:
+        raise nesting_error(path, what) from None
     if not isinstance(meta, dict):
         raise InputError(f"{path}: its 'spinsail' metadata is not a JSON object; {hint}")
     return meta

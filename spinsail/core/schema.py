@@ -203,11 +203,17 @@ class Table:
         """A sub-table (``default`` must be a mapping, e.g. ``{}``, to make it optional)."""
         return Table(self.raw(name, default), self.key(name), self.source)
 
-    def tables(self, name: str) -> list[Table]:
-        """An array of tables (``[[name]]``), empty if absent."""
+    def tables(self, name: str, maximum: int | None = None) -> list[Table]:
+        """An array of tables (``[[name]]``), empty if absent; with ``maximum``, at most that many.
+
+        The count is checked before any entry is read, so a file of a million entries is refused at once.
+        """
         value = self.raw(name, [])
         if not isinstance(value, list):
             raise self.fail(name, f"expected an array of tables ([[{self.key(name)}]]); got {_kind(value)}")
+        if maximum is not None and len(value) > maximum:
+            raise self.fail(name, f"{len(value)} entries, beyond the limit of {maximum} (docs/errors.md, input "
+                                  "limits); split the file or give the right one")
         return [Table(v, f"{self.key(name)}[{i}]", self.source) for i, v in enumerate(value)]
 
     def names(self) -> list[str]:

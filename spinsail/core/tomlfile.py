@@ -8,6 +8,7 @@ from pathlib import Path
 from typing import Any
 
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import check_nesting, nesting_error, read_input
 
 _BOMS = {b"\xff\xfe\x00\x00": "UTF-32", b"\x00\x00\xfe\xff": "UTF-32", b"\xff\xfe": "UTF-16",
          b"\xfe\xff": "UTF-16"}
@@ -27,23 +28,21 @@ def decode_text(data: bytes, path: str | os.PathLike, kind: str) -> str:
                          f"{exc.start}); save it as UTF-8") from None
 
 
-def parse_toml(data: bytes, path: str | os.PathLike, kind: str) -> dict[str, Any]:
-    """The parsed TOML document in ``data`` (the bytes of ``path``)."""
+def parse_toml(data: bytes | str, path: str | os.PathLike, kind: str) -> dict[str, Any]:
+    """The parsed TOML document in ``data`` (the bytes, or the text, of ``path``), its nesting checked."""
     try:
-        return tomllib.loads(decode_text(data, path, kind))
+        doc = tomllib.loads(decode_text(data, path, kind) if isinstance(data, bytes) else data)
     except tomllib.TOMLDecodeError as exc:
         raise InputError(f"{path}: not valid TOML ({exc}); fix the syntax") from None
+    except RecursionError:
+        raise nesting_error(path, kind) from None
+    return check_nesting(doc, path, kind)
 
 
 def read_toml(path: str | os.PathLike, kind: str) -> dict[str, Any]:
-    """The parsed TOML document at ``path``; ``kind`` names it in errors ("config", "scenario")."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such {kind} file; pass an existing TOML file") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a folder, not a {kind} file; pass a TOML file") from None
-    except PermissionError:
-        raise InputError(f"{path}: the {kind} file cannot be read (permission denied); check its permissions") from None
-    return parse_toml(data, path, kind)
+    """The parsed TOML document at ``path``; ``kind`` names it in errors ("config", "scenario").
+
+    ``kind`` is a key of :data:`spinsail.core.inputs.INPUT_LIMITS_BYTES`: the file must be a regular
+    file within that kind's size limit (:func:`spinsail.core.inputs.read_input`).
+    """
+    return parse_toml(read_input(path, kind), Path(path), kind)
