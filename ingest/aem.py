@@ -26,6 +26,7 @@ elapsed SI seconds since the earliest epoch of the message (``ingest.timescales`
 
 from __future__ import annotations
 
+import math
 import re
 import warnings
 from collections.abc import Iterable
@@ -67,6 +68,9 @@ TIME_SYSTEMS = ("UTC", "TAI", "TT", "TDB", "TCG", "TCB", "GPS")
 BODY_FRAME = re.compile(r"^SC_BODY_\d+$")
 _DOY = re.compile(r"^(\d{4})-(\d{3})T(.*)$")
 _KEY_VALUE = re.compile(r"^([A-Z][A-Z0-9_]*)\s*=\s*(.*?)\s*$")
+# A quaternion's norm may differ from 1 by rounding of its printed digits; beyond this the
+# state is corrupt (a zero or scaled quaternion) and its row is quarantined with the reason.
+QUATERNION_NORM_TOLERANCE = 1e-3
 
 
 @dataclass
@@ -80,6 +84,7 @@ class Segment:
     rates_deg_s: list[tuple[float, float, float]] = field(default_factory=list)
     rows: list[int] = field(default_factory=list)
     texts: list[str] = field(default_factory=list)
+    reasons: list[str | None] = field(default_factory=list)  # why a state is quarantined; None: kept
 
 
 def read_aem(path: Path, mapping: Mapping) -> RawTable:
@@ -96,6 +101,7 @@ def read_aem(path: Path, mapping: Mapping) -> RawTable:
     if not segments:
         raise InputError(f"{path}: the AEM has no segment (no META_START); give a message with attitude data")
     tai_parts = [_epochs_tai_ns(path, seg) for seg in segments]
+    _segments_in_order(path, segments, tai_parts)
     tai = np.concatenate(tai_parts)
     if tai.size == 0:
         raise InputError(f"{path}: the AEM's segments hold no attitude states; give a message with data lines")
@@ -119,7 +125,7 @@ def read_aem(path: Path, mapping: Mapping) -> RawTable:
     return RawTable(
         raw_row=np.array([r for seg in segments for r in seg.rows], dtype=np.int64),
         fields={"t": t, "wx": rates[:, 0], "wy": rates[:, 1], "wz": rates[:, 2]},
-        reason=np.full(n, None, dtype=object),
+        reason=np.array([r for seg in segments for r in seg.reasons], dtype=object),
         raw_text=np.array([x for seg in segments for x in seg.texts], dtype=object),
         sha256=sha256,
         epoch_utc=epoch_utc,
@@ -239,6 +245,7 @@ def _data_line(path: Path, version: str, seg: Segment, number: int, line: str) -
     seg.rates_deg_s.append(tuple(values[start:start + 3]))
     seg.rows.append(number)
     seg.texts.append(line.rstrip("\r\n"))
+    seg.reasons.append(quaternion_reason(values[:4]) if kind.startswith("QUATERNION") else None)
 
 
 def _is_number(text: str) -> bool:
@@ -298,17 +305,19 @@ def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
         state_no = sum(len(s.epochs) for s in segments)
         for k, state in enumerate(xseg.data.attitude_state, start=1):
             where = f"{path}: {seg.where}, attitude state {k}"
-            epoch, rates = _xml_state(where, version, kind, state)
+            epoch, rates, quaternion = _xml_state(where, version, kind, state)
             seg.epochs.append(epoch)
             seg.rates_deg_s.append(rates)
+            seg.reasons.append(quaternion_reason(quaternion) if quaternion is not None else None)
             seg.rows.append(state_no + k)
             seg.texts.append(raw_states[state_no + k - 1] if state_no + k - 1 < len(raw_states) else None)
         segments.append(seg)
     return version, segments
 
 
-def _xml_state(where: str, version: str, kind: str, state) -> tuple[str, tuple[float, float, float]]:
-    """(epoch, rates [deg/s]) of one XML attitude state of a segment type with rates."""
+def _xml_state(where: str, version: str, kind: str, state
+               ) -> tuple[str, tuple[float, float, float], tuple[float, ...] | None]:
+    """(epoch, rates [deg/s], quaternion or None) of one XML attitude state of a segment type with rates."""
     if version == "2.0":
         block = state.quaternion_ang_vel if kind == "QUATERNION/ANGVEL" else state.euler_angle_ang_vel
         if block is None:
@@ -333,7 +342,26 @@ def _xml_state(where: str, version: str, kind: str, state) -> tuple[str, tuple[f
         if not isinstance(value, (int, float)):
             raise InputError(f"{where}: rate {name} {value!r} is not a number")
         rates.append(float(value))
-    return str(block.epoch), tuple(rates)
+    q = getattr(block, "quaternion", None) if kind.startswith("QUATERNION") else None
+    quaternion = None
+    if q is not None:
+        parts = [getattr(q, name, None) for name in ("q1", "q2", "q3", "qc")]
+        if not all(isinstance(v, (int, float)) for v in parts):
+            raise InputError(f"{where}: quaternion {parts!r} is not four numbers")
+        quaternion = tuple(float(v) for v in parts)
+    return str(block.epoch), tuple(rates), quaternion
+
+
+def quaternion_reason(q) -> str | None:
+    """Why an attitude quaternion (four components, any order) is not one, or None if it is."""
+    if not all(math.isfinite(v) for v in q):
+        return f"non-finite quaternion ({', '.join(repr(float(v)) for v in q)})"
+    norm = math.sqrt(sum(v * v for v in q))
+    if norm == 0.0:
+        return "zero quaternion (no attitude)"
+    if abs(norm - 1.0) > QUATERNION_NORM_TOLERANCE:
+        return f"quaternion norm {norm:.6g}, not 1 within {QUATERNION_NORM_TOLERANCE:g}"
+    return None
 
 
 # ---- checks and time --------------------------------------------------------------------------------
@@ -401,12 +429,32 @@ def _epochs_tai_ns(path: Path, seg: Segment) -> np.ndarray:
         k = int(np.argmin(valid))
         raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {seg.epochs[k]!r} is not a valid "
                          f"{system} time (YYYY-MM-DDThh:mm:ss or YYYY-DDDThh:mm:ss)")
+    back = np.flatnonzero(np.diff(tai) < 0)
+    if back.size:
+        k = int(back[0]) + 1
+        raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {seg.epochs[k]!r} is before the previous "
+                         f"state's {seg.epochs[k - 1]!r}; an AEM's epochs increase, and spinsail does not re-sort "
+                         "them: fix the message's order")
     outside = np.flatnonzero((tai < bounds[0]) | (tai > bounds[1]))
     if outside.size:
         k = int(outside[0])
         raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {seg.epochs[k]!r} lies outside the "
                          f"segment's START_TIME..STOP_TIME ({seg.meta['START_TIME']} .. {seg.meta['STOP_TIME']})")
     return tai
+
+
+def _segments_in_order(path: Path, segments: list[Segment], tai_parts: list[np.ndarray]) -> None:
+    """Refuse a segment whose first state lies before the last state of the segment before it."""
+    last = None  # (segment, tai) of the latest state so far
+    for seg, tai in zip(segments, tai_parts):
+        if not tai.size:
+            continue
+        if last is not None and tai[0] < last[1]:
+            prev = last[0]
+            raise InputError(f"{path}: {seg.where}, row {seg.rows[0]}: epoch {seg.epochs[0]!r} is before the last "
+                             f"state of {prev.where} ({prev.epochs[-1]!r}); the states of an AEM go forward in time "
+                             "and spinsail does not re-sort them: put the segments in order")
+        last = (seg, tai[-1])
 
 
 def _to_tai(epochs: list[str], system: str) -> tuple[np.ndarray, np.ndarray]:

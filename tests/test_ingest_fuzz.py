@@ -7,13 +7,16 @@ an error is exactly one line on stderr; after a failure no file stands under a f
 
 from __future__ import annotations
 
+import os
 import shutil
 import tempfile
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
+import pytest
 from click.testing import CliRunner
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -174,3 +177,128 @@ def test_corrupted_columnar_files(flips, fmt):
     for at, value in flips:
         data[at] = value
     check_ingest(bytes(data), f"c.{fmt}", "--format", fmt)
+
+
+# ---- AEM content: quaternions and the order of epochs (KVN and XML) ---------------------------------
+
+def _aem_kvn(quaternions, seconds=(0, 1, 2, 3)) -> str:
+    lines = GOOD_AEM.split("\n")
+    start = lines.index("DATA_START") + 1
+    lines[start:start + 4] = [f"2010-06-09T00:00:0{s} {q} 0.1 0.2 14.9" for s, q in zip(seconds, quaternions)]
+    return "\n".join(lines)
+
+
+def _aem_xml(quaternions, seconds=(0, 1, 2, 3)) -> str:
+    states = "".join(
+        f"<attitudeState><quaternionAngVel><EPOCH>2010-06-09T00:00:0{s}</EPOCH><quaternion>"
+        + "".join(f"<{k}>{v}</{k}>" for k, v in zip(("Q1", "Q2", "Q3", "QC"), q.split()))
+        + "</quaternion><angVel><ANGVEL_X units=\"deg/s\">0.1</ANGVEL_X><ANGVEL_Y>0.2</ANGVEL_Y>"
+        "<ANGVEL_Z>14.9</ANGVEL_Z></angVel></quaternionAngVel></attitudeState>\n"
+        for s, q in zip(seconds, quaternions))
+    return ('<?xml version="1.0" encoding="UTF-8"?>\n<aem id="CCSDS_AEM_VERS" version="2.0">\n'
+            "<header><CREATION_DATE>2026-12-15T00:00:00</CREATION_DATE><ORIGINATOR>T</ORIGINATOR></header>\n"
+            "<body><segment><metadata><OBJECT_NAME>T</OBJECT_NAME><OBJECT_ID>2010-020D</OBJECT_ID>"
+            "<REF_FRAME_A>EME2000</REF_FRAME_A><REF_FRAME_B>SC_BODY_1</REF_FRAME_B><TIME_SYSTEM>UTC</TIME_SYSTEM>"
+            "<START_TIME>2010-06-09T00:00:00</START_TIME><STOP_TIME>2010-06-09T00:00:03</STOP_TIME>"
+            "<ATTITUDE_TYPE>QUATERNION/ANGVEL</ATTITUDE_TYPE><ANGVEL_FRAME>SC_BODY_1</ANGVEL_FRAME></metadata>\n"
+            f"<data>\n{states}</data></segment></body></aem>\n")
+
+
+UNIT_Q = "0 0 0.38268343 0.92387953"
+BAD_QUATERNIONS = {"zero": ("0 0 0 0", "zero quaternion"), "norm 10": ("0 0 0 10", "quaternion norm 10"),
+                   "nan": ("0 0 NaN 1", "non-finite quaternion"), "inf": ("0 inf 0 1", "non-finite quaternion")}
+AEM_WRITERS = {"kvn": (_aem_kvn, "q.aem"), "xml": (_aem_xml, "q.xml")}
+
+
+def _ingest_aem(tmp_path, text: str, name: str):
+    raw = tmp_path / name
+    raw.write_text(text)
+    out = tmp_path / "o.parquet"
+    result = CliRunner().invoke(main, ["ingest", str(raw), "--format", "ccsds-aem", "--out", str(out)])
+    assert "Traceback" not in result.output
+    return raw, out, result
+
+
+def _one_line(result, *needles):
+    assert result.exit_code == 2, (result.exit_code, result.output)
+    lines = result.stderr.splitlines()
+    assert len(lines) == 1 and lines[0].startswith("spinsail: error: "), result.stderr
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+
+
+@pytest.mark.parametrize("form", AEM_WRITERS)
+@pytest.mark.parametrize("case", BAD_QUATERNIONS)
+def test_aem_state_with_a_bad_quaternion_is_quarantined_with_its_reason(tmp_path, form, case):
+    write, name = AEM_WRITERS[form]
+    q, reason = BAD_QUATERNIONS[case]
+    raw, out, result = _ingest_aem(tmp_path, write([UNIT_Q, q, UNIT_Q, UNIT_Q]), name)
+    assert result.exit_code == 0, result.output
+    quarantine = pd.read_parquet(out.with_name("o.quarantine.parquet"))
+    assert len(quarantine) == 1 and reason in quarantine["reason"].iloc[0], quarantine
+    assert len(read_telemetry(out)[0]) == 3
+
+
+@pytest.mark.parametrize("form", AEM_WRITERS)
+@pytest.mark.parametrize("case", BAD_QUATERNIONS)
+def test_aem_with_only_bad_quaternions_exits_2_naming_the_file_and_reason(tmp_path, form, case):
+    write, name = AEM_WRITERS[form]
+    q, reason = BAD_QUATERNIONS[case]
+    raw, out, result = _ingest_aem(tmp_path, write([q] * 4), name)
+    _one_line(result, str(raw), reason)
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("form", AEM_WRITERS)
+def test_aem_quaternion_within_the_norm_tolerance_is_kept(tmp_path, form):
+    write, name = AEM_WRITERS[form]
+    raw, out, result = _ingest_aem(tmp_path, write(["0 0 0 1.0004", "0 0 0 0.9996", UNIT_Q, UNIT_Q]), name)
+    assert result.exit_code == 0, result.output
+    assert len(read_telemetry(out)[0]) == 4
+
+
+@pytest.mark.parametrize("form", AEM_WRITERS)
+def test_aem_epochs_going_backwards_exit_2_naming_the_row_not_sorted(tmp_path, form):
+    write, name = AEM_WRITERS[form]
+    raw, out, result = _ingest_aem(tmp_path, write([UNIT_Q] * 4, seconds=(0, 2, 1, 3)), name)
+    _one_line(result, str(raw), "2010-06-09T00:00:01", "before the previous")
+    assert not out.exists()
+
+
+def test_aem_segment_before_the_previous_one_exits_2(tmp_path):
+    lines = GOOD_AEM.split("\n")
+    first, stop = lines.index("META_START"), lines.index("DATA_STOP")
+    earlier = [x.replace("00:00:0", "00:00:1") for x in lines[first:stop + 1]]  # seconds 10..13 first
+    text = "\n".join(lines[:first] + earlier + lines[first:])
+    raw, out, result = _ingest_aem(tmp_path, text, "s.aem")
+    _one_line(result, str(raw), "segment 2", "before the last state of segment 1")
+
+
+# ---- files that are not regular files or are too large ----------------------------------------------
+
+def _special_inputs(tmp_path):
+    """(name, path) of a FIFO, /dev/zero and a sparse file larger than any input limit."""
+    fifo = tmp_path / "pipe"
+    os.mkfifo(fifo)
+    sparse = tmp_path / "sparse.toml"
+    with open(sparse, "wb") as fh:
+        fh.truncate(5 * 2**30)  # 5 GiB, no blocks on disk
+    return {"fifo": (fifo, "not a regular file"), "device": (Path("/dev/zero"), "not a regular file"),
+            "sparse": (sparse, "beyond the limit")}
+
+
+@pytest.mark.parametrize("role", ["raw", "mapping"])
+@pytest.mark.parametrize("kind", ["fifo", "device", "sparse"])
+def test_ingest_of_a_pipe_device_or_huge_file_exits_2_at_once(tmp_path, role, kind):
+    path, needle = _special_inputs(tmp_path)[kind]
+    good = tmp_path / "g.csv"
+    good.write_text(GOOD_CSV)
+    if role == "raw":
+        if kind == "sparse":  # raw telemetry is streamed: no size limit, a sparse file is refused as binary
+            needle = "NUL"
+        args = ["ingest", str(path), "--out", str(tmp_path / "o.parquet")]
+    else:
+        args = ["ingest", str(good), "--mapping", str(path), "--out", str(tmp_path / "o.parquet")]
+    result = CliRunner().invoke(main, args)
+    _one_line(result, str(path), needle)
+    assert not (tmp_path / "o.parquet").exists()
