@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spinsail.core.atomic import sha256_of, write_text
+from spinsail.core.atomic import refuse_overwrite_of_inputs, sha256_of, write_text
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
 from spinsail.pipeline import ensemble as ens
@@ -110,6 +110,7 @@ class Runner:
     report: Callable[[str], None] = lambda line: None
     force: bool = False
     records: list[StageRecord] = field(default_factory=list)
+    protected: Sequence[Path] = ()  # files no stage may write (the campaign's inputs)
 
     def key(self, kind: str, inputs: Sequence[Path], params: dict[str, Any]) -> dict[str, Any]:
         missing = [str(p) for p in inputs if not Path(p).is_file()]
@@ -148,6 +149,8 @@ class Runner:
                 self.report(f"[{len(self.records)}] {label}: up to date")
         if not stale:
             return []
+        # The plan was checked before the run (run_campaign); this catches a product it did not list.
+        refuse_writing_inputs([p for i in stale for p in items[i][1]], self.protected)
         for i in stale:
             stamp_path(Path(items[i][1][0])).unlink(missing_ok=True)
         first = len(self.records) + 1
@@ -237,7 +240,9 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     """
     c = campaign if isinstance(campaign, Campaign) else load_campaign(campaign, preset)
     out = Path(out)
-    r = Runner(report, force)
+    protected = campaign_inputs(c)
+    refuse_writing_inputs(campaign_products(c, out), protected)  # before anything runs
+    r = Runner(report, force, protected=protected)
     craft_path = c.craft
     craft = load_config(craft_path)
     modes = fmm.mode_dict(fmm.craft_modes(craft), str(craft_path))
@@ -394,10 +399,7 @@ def _mpm_ensemble(c: Campaign, e: EventSpec, out: Path, r: Runner, p: EventProdu
     r.batch("mpm", items, make)
     member_peaks = []
     for k, run in enumerate(runs):
-        stem = f"mpm_{e.name}" + (f".member{k:02d}" if k else "")
-        window = p.mpm_window if k == 0 else out / "windows" / f"{stem}.parquet"
-        spectrum = p.mpm_spectrum if k == 0 else out / "spectra" / f"{stem}.parquet"
-        peaks = p.mpm_peaks if k == 0 else out / "tables" / f"peaks_{stem}.json"
+        window, spectrum, peaks = member_files(out, p, k)
         what = "MPM" + (f" member {k}" if k else "")
         mw = {"start_s": e.mpm.window_start_s, "duration_s": e.mpm.window_duration_s}
         r.step("window", f"window {e.name} ({what})", [window], [run], mw,
@@ -417,6 +419,14 @@ def _mpm_ensemble(c: Campaign, e: EventSpec, out: Path, r: Runner, p: EventProdu
            {"tolerance": c.matching.tolerance, "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad,
                                                          spec.seed]}, stats)
     return table
+
+
+def member_files(out: Path, p: EventProducts, k: int) -> tuple[Path, Path, Path]:
+    """(window, spectrum, peaks JSON) of MPM ensemble member ``k`` of an event (member 0: the event's own)."""
+    if k == 0:
+        return p.mpm_window, p.mpm_spectrum, p.mpm_peaks
+    stem = f"mpm_{p.event.name}.member{k:02d}"
+    return out / "windows" / f"{stem}.parquet", out / "spectra" / f"{stem}.parquet", out / "tables" / f"peaks_{stem}.json"
 
 
 def _spectrum_and_peaks(r: Runner, event: str, what: str, window: Path, spectrum: Path, peaks: Path,
@@ -512,9 +522,10 @@ def _mode_diagram(c: Campaign, craft, png: Path, csv_path: Path) -> None:
     fig.save(fig.mode_diagram(rows, nsc, a, source, c.fmm_table), png, dpi=120)
 
 
-def event_products(c: Campaign, e: EventSpec, out: Path, telemetry: Path) -> EventProducts:
-    """Where the products of one event go (the telemetry's source names its files)."""
-    source = read_metadata(telemetry)["source"]
+def event_products(c: Campaign, e: EventSpec, out: Path, telemetry: Path, source: str | None = None
+                   ) -> EventProducts:
+    """Where the products of one event go (the telemetry's source names its files; default: from its metadata)."""
+    source = source if source is not None else read_metadata(telemetry)["source"]
     stem = f"{source}_{e.name}"
     p = EventProducts(e, telemetry, out / "windows" / f"{stem}.parquet", out / "spectra" / f"{stem}.parquet",
                       out / "tables" / f"peaks_{stem}.json", table=out / "tables" / f"{e.table}.csv",
@@ -528,6 +539,51 @@ def event_products(c: Campaign, e: EventSpec, out: Path, telemetry: Path) -> Eve
         p.ensemble = out / "tables" / f"ensemble_{e.name}.csv"
         p.figures.append(out / "figures" / f"sail_mesh_{e.name}.png")
     return p
+
+
+def campaign_inputs(c: Campaign) -> list[Path]:
+    """Every file of the user's that a run of the campaign reads: the campaign file, its craft and
+    scenarios, and each telemetry source's raw file and mapping or canonical file."""
+    files = [c.path, c.craft, c.scenarios]
+    for src in c.telemetry.values():
+        files += [p for p in (src.raw, src.mapping, src.canonical) if p is not None]
+    return files
+
+
+def campaign_products(c: Campaign, out: Path) -> list[Path]:
+    """Every file a run of the campaign into ``out`` may write, companions and sidecars included
+    (not the stamps: :func:`stamp_path` of each product)."""
+    from spinsail.ingest.mapping import load_mapping
+
+    files: list[Path] = []
+    sources = {}
+    for name, src in c.telemetry.items():
+        if src.canonical is not None:
+            sources[name] = read_metadata(src.canonical)["source"]
+        else:
+            sources[name] = load_mapping(src.mapping).source
+            dest = out / "telemetry" / f"{name}.parquet"
+            files += [dest, dest.with_name(f"{name}.quarantine.parquet")]
+        files.append(out / "tables" / f"events_detected_{name}.toml")
+    for e in c.events:
+        p = event_products(c, e, out, telemetry_path(c, e.telemetry, out), sources[e.telemetry])
+        files += [p.window, p.spectrum, p.peaks, p.peaks.with_suffix(".csv"), p.table, p.table.with_suffix(".md"),
+                  p.verdict, p.verdict.with_suffix(".md"), *p.figures]
+        if p.mpm is not None:
+            files.append(p.ensemble)
+            for k in range(e.mpm.ensemble.members):
+                window, spectrum, peaks = member_files(out, p, k)
+                run = ens.member_path(p.mpm, k)
+                files += [run, *sidecar_paths(run).values(), window, spectrum, peaks, peaks.with_suffix(".csv")]
+    files += [out / "tables" / "table2_fmm.csv", out / "tables" / "table2_fmm.md",
+              out / "figures" / "fmm_mode_diagram.png", out / "tables" / "fmm_sweep.csv", out / "report.html"]
+    return files
+
+
+def refuse_writing_inputs(products: Sequence[Path], inputs: Sequence[Path]) -> None:
+    """Refuse (InputError naming both) a product, or its stamp, that is one of ``inputs`` on disk."""
+    for product in products:
+        refuse_overwrite_of_inputs([product, stamp_path(Path(product))], *inputs)
 
 
 def telemetry_path(c: Campaign, name: str, out: Path) -> Path:

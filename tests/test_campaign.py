@@ -10,6 +10,7 @@ depends on changed, and that bad campaign files exit 2 with one line naming the 
 from __future__ import annotations
 
 import math
+import os
 import re
 import shutil
 from pathlib import Path
@@ -305,3 +306,47 @@ def test_campaign_progress_names_every_stage(kestrel):
         assert stage in output
     assert re.search(r"KESTREL: \d+ stage\(s\) ran, 0 up to date", output)
     assert math.isfinite(float(re.search(r"done in ([0-9.]+) s", output).group(1)))
+
+
+# An input of the campaign named like a product of the run, with --out the campaign's own folder.
+# (key in the campaign file, its file now, path relative to the folder that a product has)
+INPUT_NAMED_LIKE_A_PRODUCT = {
+    "mapping as the detected event catalogue": ('mapping = "surrogate_kestrel_unfurl.mapping.toml"',
+                                                "surrogate_kestrel_unfurl.mapping.toml",
+                                                "tables/events_detected_unfurl.toml"),
+    "craft as the report": ('craft = "kestrel.toml"', "kestrel.toml", "report.html"),
+    "scenarios as a comparison table": ('scenarios = "scenarios.toml"', "scenarios.toml", "tables/sail_unfurl.csv"),
+    "raw telemetry as the ingested telemetry": ('raw = "surrogate_kestrel_trim.csv"', "surrogate_kestrel_trim.csv",
+                                                "telemetry/trim.parquet"),
+}
+
+
+@pytest.fixture(scope="module")
+def fresh_kestrel(tmp_path_factory):
+    """The KESTREL campaign's files, not run."""
+    return _make_campaign(tmp_path_factory.mktemp("kestrel_inputs"))
+
+
+@pytest.mark.parametrize("link", ["renamed", "hard link", "symlink"])
+@pytest.mark.parametrize("case", sorted(INPUT_NAMED_LIKE_A_PRODUCT))
+def test_validate_refuses_before_anything_runs_to_write_over_an_input(fresh_kestrel, tmp_path, case, link):
+    key, old_name, product = INPUT_NAMED_LIKE_A_PRODUCT[case]
+    folder = tmp_path / "c"
+    shutil.copytree(fresh_kestrel.parent, folder)
+    target = folder / product
+    target.parent.mkdir(parents=True, exist_ok=True)
+    if link == "renamed":  # the campaign names the input by the product's path
+        (folder / old_name).rename(target)
+        text = (folder / "campaign.toml").read_text(encoding="utf-8")
+        (folder / "campaign.toml").write_text(text.replace(key, key.replace(old_name, product), 1), encoding="utf-8")
+    elif link == "hard link":  # the same file under the product's name
+        os.link(folder / old_name, target)
+    else:
+        target.symlink_to(folder / old_name)
+    before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    res = CliRunner().invoke(main, ["validate", str(folder / "campaign.toml"), "--out", str(folder), "--no-progress"])
+    assert res.exit_code == 2, res.output
+    errors = [line for line in res.output.splitlines() if line.startswith("spinsail: error:")]
+    assert len(errors) == 1 and str(target) in errors[0] and "is the input file" in errors[0], res.output
+    after = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    assert after == before  # nothing written, nothing changed
