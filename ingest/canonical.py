@@ -33,6 +33,15 @@ SCHEMA_VERSION = 2  # 2: column units under "columns" and on each field
 REQUIRED_COLUMNS = ("t", "wx", "wy", "wz")
 REQUIRED_UNITS = TELEMETRY_UNITS
 SOURCES = ("flight", "surrogate", "mpm")
+# How every table, caption, figure and report names telemetry of each source. The surrogate's
+# label must never call it flight data, nor leave out that it is made up.
+SOURCE_LABELS = {"flight": "flight telemetry", "surrogate": "SURROGATE telemetry (simulated, not measured)",
+                 "mpm": "MPM simulation"}
+
+
+def source_label(source: str | None) -> str:
+    """What telemetry of ``source`` (a canonical file's ``source``, e.g. a mapping's [dataset] source) is, in words."""
+    return SOURCE_LABELS.get(source, f"{source} telemetry")
 # A spacing larger than this multiple of the nominal sample period is a gap.
 DEFAULT_GAP_FACTOR = 1.5
 

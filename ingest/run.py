@@ -7,7 +7,7 @@ from pathlib import Path
 
 
 from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha256_of
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.ingest.canonical import make_metadata, source_label, write_telemetry
 from spinsail.ingest.clean import clean
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
@@ -104,7 +104,7 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     }
     qunits = {"raw_row": "1", "reason": "text", "raw_text": "text", "t": "s", "wx": "rad/s", "wy": "rad/s",
               "wz": "rad/s", **units}
-    notes = ["SURROGATE telemetry, not flight data"] if mapping.source == "surrogate" else []
+    notes = [source_label(mapping.source)] if mapping.source == "surrogate" else []
     if mapping.time_format == "index":
         notes.append(f"time from the sample index: t = {mapping.start_s:g} s + row x {mapping.sample_period_s:g} s "
                      "over data rows; gaps cannot be detected in such a file")

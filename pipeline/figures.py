@@ -21,6 +21,7 @@ import numpy as np  # noqa: E402
 from spinsail.core.atomic import atomic_path  # noqa: E402
 from spinsail.core.errors import InputError  # noqa: E402
 from spinsail.ingest.canonical import read_telemetry  # noqa: E402
+from spinsail.ingest.canonical import source_label as canonical_label  # noqa: E402
 from spinsail.pipeline import guards  # noqa: E402
 from spinsail.pipeline.stages import read_spectrum  # noqa: E402
 
@@ -162,12 +163,9 @@ def sweep_modes(frame, keys: Sequence[str], name: str, mode_names: Sequence[str]
     return fig
 
 
-SOURCE_LABEL = {"surrogate": "SURROGATE telemetry (not flight data)", "flight": "flight telemetry",
-                "mpm": "MPM simulation"}
-
-
 def source_label(meta: dict) -> str:
-    return SOURCE_LABEL.get(meta.get("source"), str(meta.get("source")))
+    """The label of a product's data in a figure: its source in words (spinsail.ingest.canonical.source_label)."""
+    return canonical_label(meta.get("source"))
 
 
 def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequence[Path], modes: dict[str, float],

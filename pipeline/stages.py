@@ -32,7 +32,7 @@ from spinsail.core.errors import InputError
 from spinsail.core.inputs import parse_json, read_input
 from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.ingest.canonical import read_telemetry, source_label
 from spinsail.pipeline import guards, modal, windows
 from spinsail.pipeline import peaks as pk
 from spinsail.pipeline import spectrum as sp
@@ -80,7 +80,7 @@ def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowPara
         "product": "window",
         "source": meta["source"],
         "spacecraft": meta.get("spacecraft"),
-        "notes": "SURROGATE telemetry, not flight data" if meta["source"] == "surrogate" else meta.get("notes"),
+        "notes": source_label(meta["source"]) if meta["source"] == "surrogate" else meta.get("notes"),
         "telemetry": telemetry,
         "raw_file": meta.get("raw_file"),
         "epoch_utc": meta.get("epoch_utc"),
@@ -385,8 +385,7 @@ def write_peaks(table: pd.DataFrame, doc: dict[str, Any], out: str | os.PathLike
         write_text(out, json.dumps(doc, indent=2, sort_keys=True) + "\n")
     else:
         buf = io.StringIO()
-        label = "SURROGATE telemetry, not flight data; " if doc["source"] == "surrogate" else ""
-        buf.write(f"# spinsail peaks of {doc['axis']} ({label}source {doc['source']}), "
+        buf.write(f"# spinsail peaks of {doc['axis']} ({source_label(doc['source'])}, source {doc['source']}), "
                   f"spin {doc['spin_rate_hz']:.6g} Hz\n")
         buf.write("# units: " + ", ".join(f"{k} [{v}]" for k, v in doc["columns"].items()) + "\n")
         table.to_csv(buf, index=False, float_format="%.9g")

@@ -27,7 +27,7 @@ from typing import Any
 
 from spinsail.core.atomic import refuse_overwrite_of_inputs, sha256_of, write_text
 from spinsail.core.errors import InputError
-from spinsail.ingest.canonical import read_metadata, read_telemetry
+from spinsail.ingest.canonical import read_metadata, read_telemetry, source_label
 from spinsail.pipeline import ensemble as ens
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import figures as fig
@@ -491,18 +491,20 @@ def verdict_event(c: Campaign, e: EventSpec, table: Path, modes: dict[str, float
         raise InputError(f"{table}: {exc}; rerun spinsail validate {c.path}") from None
     n = int(v["mpm_n"].max())
     mpm = f"MPM mean +- standard deviation over {n} run(s)" if e.mpm is not None else "no MPM run"
-    caption = (f"{c.name}, {e.title}: verdict per mode. Telemetry peak +- 1 sigma, {mpm}, "
+    telemetry = "; ".join(source_label(s) for s in dict.fromkeys(v["telemetry_source"]))
+    caption = (f"{c.name}, {e.title}: verdict per mode. Telemetry: {telemetry}; its peak +- 1 sigma "
+               f"(telemetry_*), {mpm}, "
                f"FMM (paper form and exact hinged line) [f/f_spin]; consistent "
                f"if |model - telemetry| <= {100 * c.matching.model_tolerance:g} % or <= {vd.N_SIGMA:g} sigma "
-               "combined (docs/validation.md).")
+               "combined (docs/validation.md); paper_flight_f_norm: the paper's published flight value.")
     return vd.write_verdict(v, dest.with_suffix(""), caption)
 
 
 def table_caption(c: Campaign, e: EventSpec, telemetry_source: str, with_mpm: bool) -> str:
-    label = "SURROGATE telemetry (not flight data)" if telemetry_source == "surrogate" \
-        else f"{telemetry_source} telemetry"
+    label = source_label(telemetry_source)
     cited = sorted({r.citation for r in e.references if r.citation})
-    refs = (f"paper_* columns: the published value of the same source and mode ({'; '.join(cited)})."
+    refs = (f"paper_* columns: the published value of the same mode from the same source, for the telemetry "
+            f"the paper's flight value ({'; '.join(cited)})."
             if e.references else "No published values for this event.")
     return (f"{c.name}, {e.title}: peaks of {e.axis}. Telemetry: {label}; "
             f"{'MPM run of the same event; ' if with_mpm else 'no MPM run; '}"

@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core.errors import InputError
+from spinsail.ingest.canonical import source_label
 from spinsail.pipeline import match as mt
 from spinsail.pipeline import tables
 
@@ -48,16 +49,16 @@ MODEL_SOURCES = ("mpm", "fmm")  # event-table sources that are not telemetry
 VERDICT_COLUMNS = {
     "event": "",
     "mode": "",
-    "telemetry_source": "",  # surrogate | flight | ...
+    "telemetry_source": "",  # the telemetry's source: surrogate | flight | mpm (a mapping's [dataset] source)
     "spin_rate_hz": "Hz",  # the telemetry's spin rate in the window
-    "flight_f_norm": "f/f_spin",  # the telemetry's peak assigned to the mode
-    "flight_sigma": "f/f_spin",  # its one-sigma uncertainty
+    "telemetry_f_norm": "f/f_spin",  # the telemetry's peak assigned to the mode
+    "telemetry_sigma": "f/f_spin",  # its one-sigma uncertainty
     "mpm_f_norm": "f/f_spin",  # mean over the MPM runs
     "mpm_sigma": "f/f_spin",  # standard deviation over the runs (empty for n < 2)
     "mpm_n": "",  # number of MPM runs with a peak for the mode
     "fmm_f_norm": "f/f_spin",  # FMM, the paper's form
     "fmm_exact_f_norm": "f/f_spin",  # FMM, exact hinged-line flap inertia
-    "paper_flight_f_norm": "f/f_spin",  # published values the campaign gives
+    "paper_flight_f_norm": "f/f_spin",  # published values the campaign gives: the paper's flight, MPM, FMM
     "paper_mpm_f_norm": "f/f_spin",
     "paper_fmm_f_norm": "f/f_spin",
     "mpm_dev_pct": "%",  # 100 (model - telemetry) / telemetry
@@ -69,8 +70,8 @@ VERDICT_COLUMNS = {
     "fmm_exact_dev_pct": "%",
     "fmm_exact_dev_sigma": "sigma",
     "fmm_exact_verdict": "",
-    "flight_dev_paper_pct": "%",  # telemetry against the published flight value
-    "flight_dev_paper_sigma": "sigma",  # in the telemetry's sigma
+    "telemetry_dev_paper_pct": "%",  # telemetry against the paper's published flight value
+    "telemetry_dev_paper_sigma": "sigma",  # in the telemetry's sigma
     "mpm_dev_paper_pct": "%",  # MPM mean against the published MPM value
     "model_tolerance": "1",  # tau, relative
 }
@@ -207,14 +208,14 @@ def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: 
                "fmm": compare(float(modes[m]), 0.0, f_t, s_t, tolerance),
                "fmm_exact": compare(float(exact_modes[m]), 0.0, f_t, s_t, tolerance)}
         row = {"event": events[0], "mode": m, "telemetry_source": tel_name, "spin_rate_hz": spin,
-               "flight_f_norm": f_t, "flight_sigma": s_t, "mpm_f_norm": e.mean, "mpm_sigma": e.sigma,
+               "telemetry_f_norm": f_t, "telemetry_sigma": s_t, "mpm_f_norm": e.mean, "mpm_sigma": e.sigma,
                "mpm_n": e.n, "fmm_f_norm": float(modes[m]), "fmm_exact_f_norm": float(exact_modes[m]),
                "paper_flight_f_norm": paper["flight"], "paper_mpm_f_norm": paper["mpm"],
                "paper_fmm_f_norm": paper["fmm"]}
         for k, c in cmp.items():
             row.update({f"{k}_dev_pct": c.dev_pct, f"{k}_dev_sigma": c.dev_sigma, f"{k}_verdict": c.verdict})
-        row["flight_dev_paper_pct"] = 100.0 * (f_t - paper["flight"]) / paper["flight"]
-        row["flight_dev_paper_sigma"] = (f_t - paper["flight"]) / s_t if s_t > 0 else math.nan
+        row["telemetry_dev_paper_pct"] = 100.0 * (f_t - paper["flight"]) / paper["flight"]
+        row["telemetry_dev_paper_sigma"] = (f_t - paper["flight"]) / s_t if s_t > 0 else math.nan
         row["mpm_dev_paper_pct"] = 100.0 * (e.mean - paper["mpm"]) / paper["mpm"]
         row["model_tolerance"] = tolerance
         rows.append(row)
@@ -246,8 +247,17 @@ def _published(references: Sequence[mt.Reference], table: pd.DataFrame, source: 
 
 # ---- writer and reader ---------------------------------------------------------------------------
 
+def csv_header(frame: pd.DataFrame) -> str:
+    """The comment line above a verdict CSV: whose telemetry the table judges, and what paper_flight_* is."""
+    sources = list(dict.fromkeys(frame["telemetry_source"])) if len(frame) else []
+    telemetry = "; ".join(f"{source_label(s)} (source {s})" for s in sources) or "none"
+    return (f"# spinsail verdict per mode; telemetry: {telemetry}; telemetry_*: its peaks; "
+            "paper_flight_f_norm: the paper's published flight values\n")
+
+
 def to_csv_text(frame: pd.DataFrame) -> str:
-    return frame[list(VERDICT_COLUMNS)].to_csv(index=False, float_format="%.10g", lineterminator="\n")
+    return csv_header(frame) + frame[list(VERDICT_COLUMNS)].to_csv(index=False, float_format="%.10g",
+                                                                   lineterminator="\n")
 
 
 def _cell(v, col: str) -> str:
@@ -280,7 +290,7 @@ def read_verdict(path: Path) -> tuple[pd.DataFrame, str]:
     """A verdict table as :func:`write_verdict` wrote it: (frame, caption from the Markdown beside it)."""
     path = Path(path)
     try:
-        frame = pd.read_csv(path, keep_default_na=False, na_values=[""])
+        frame = pd.read_csv(path, keep_default_na=False, na_values=[""], comment="#")
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot be read as a verdict table ({exc}); rerun spinsail validate") from None
     missing = [c for c in VERDICT_COLUMNS if c not in frame.columns]

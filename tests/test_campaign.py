@@ -211,7 +211,7 @@ def test_kestrel_verdicts_find_the_programmed_fmm_consistent_and_take_the_mpm_sp
     _, out, output = kestrel
     modes = _kestrel_modes()
     for event, has_mpm in (("sail_unfurl", True), ("attitude_trim", False)):
-        v = pd.read_csv(out / "tables" / f"verdict_{event}.csv").set_index("mode")
+        v = pd.read_csv(out / "tables" / f"verdict_{event}.csv", comment="#").set_index("mode")
         assert list(v.index) == ["B0", "B1", "B2"]
         # the telemetry was programmed at the FMM's own modes (paper form): within a bin, so consistent
         assert (v["fmm_verdict"] == "consistent").all(), v["fmm_verdict"]

@@ -8,6 +8,7 @@ width check renders the page in headless Chromium at 1280 px and is skipped wher
 
 from __future__ import annotations
 
+import html
 import json
 import math
 import re
@@ -171,8 +172,8 @@ def test_the_verdict_tables_come_first_then_figures_then_details(products):
     assert len(verdict) == len(c.events)
     assert [i for i, _ in tables_][:len(verdict)] == verdict and verdict[-1] < first_figure
     heads = [text.strip() for tag, _, text in els[verdict[0]:] if tag == "th"][:7]
-    assert heads == ["Mode", "Flight [f/f_spin]", "MPM [f/f_spin]", "FMM [f/f_spin]", "Paper [f/f_spin]",
-                     "Deviation from flight [%]", "Verdict"]
+    assert heads == ["Mode", "Telemetry (surrogate) [f/f_spin]", "MPM [f/f_spin]", "FMM [f/f_spin]",
+                     "Paper [f/f_spin]", "Deviation from telemetry [%]", "Verdict"]
     details = next(i for i, (tag, _, text) in enumerate(els) if tag == "h2" and text.strip() == "Details")
     assert all(i > details for i, attrs in tables_ if attrs.get("class") != "verdict")
 
@@ -270,3 +271,44 @@ def test_the_width_check_sees_a_table_that_is_too_wide(tmp_path):
     wide = pd.DataFrame({f"column_{k}": ["a_long_unbreakable_cell_text"] for k in range(12)})
     page = rep.render("wide", "a table too wide for the page", [rep.Part("The answer", [rep.Table("t", "", wide)])])
     assert overflowing(measure_in_chromium(page, tmp_path))
+
+
+# "flight" where it is the paper's: its published values, labelled as the paper's.
+PAPERS_FLIGHT = re.compile(r"paper_flight_f_norm|paper's (published )?flight|paper's flight, MPM and FMM", re.I)
+
+
+def _calls_it_flight(text: str) -> list[str]:
+    """Each place in ``text`` that says "flight" other than of the paper's published flight values."""
+    rest = PAPERS_FLIGHT.sub("", text)
+    return [rest[max(0, m.start() - 60):m.end() + 60] for m in re.finditer("flight", rest, re.I)]
+
+
+def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
+    """Verdict tables (CSV, Markdown), comparison captions, the report and figure labels say
+    surrogate; "flight" appears only as the paper's published flight values, labelled so."""
+    from spinsail.pipeline import figures as fig
+
+    c, made, dest = products
+    page = html.unescape(dest.read_text(encoding="utf-8"))
+    config = page.index("Configuration and its assumptions")  # the craft file as the user wrote it
+    texts = {"report": page[:config]}
+    for p in made:
+        for path in (p.verdict, p.verdict.with_suffix(".md"), p.table.with_suffix(".md")):
+            texts[path.name] = path.read_text(encoding="utf-8")
+        header = p.verdict.read_text(encoding="utf-8").splitlines()[0]
+        assert header.startswith("#") and "SURROGATE" in header and "source surrogate" in header, header
+        caption = p.verdict.with_suffix(".md").read_text(encoding="utf-8").splitlines()[0]
+        assert "SURROGATE" in caption, caption
+    assert "Telemetry: SURROGATE" in page and "paper's flight 0.730" in page
+    label = fig.source_label({"source": "surrogate"})
+    t = np.linspace(0.0, 10.0, 11)
+    figures = [fig.body_rates([(label, t, t, t, t)], "After the sail unfurls"),
+               fig.spectra([(label, t, t + 1.0)], {"B0": 1.0}, "After the sail unfurls")]
+    texts["figures"] = "\n".join(x.get_text() for f in figures for x in f.findobj(fig.matplotlib.text.Text))
+    for f in figures:
+        fig.plt.close(f)
+    assert "SURROGATE" in texts["figures"]
+    for name, text in texts.items():
+        assert _calls_it_flight(text) == [], name
+    # and the check itself finds the old labels
+    assert _calls_it_flight("| Flight [f/f_spin] |") and _calls_it_flight("SURROGATE telemetry (not flight data)")

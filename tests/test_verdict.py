@@ -75,7 +75,7 @@ def test_fmm_verdicts_follow_the_telemetry_offsets(modes):
         assert v.loc[m, "fmm_dev_pct"] == pytest.approx(100 * (paper[m] - f_t) / f_t)
         assert v.loc[m, "fmm_exact_dev_pct"] == pytest.approx(100 * (exact[m] - f_t) / f_t)
         assert v.loc[m, "fmm_dev_sigma"] == pytest.approx((paper[m] - f_t) / 2e-4)
-        assert v.loc[m, "flight_sigma"] == pytest.approx(2e-4)
+        assert v.loc[m, "telemetry_sigma"] == pytest.approx(2e-4)
 
 
 def test_one_mpm_run_never_makes_a_deviation_inconsistent_and_says_n_1(modes):
@@ -118,7 +118,7 @@ def test_a_mode_without_a_telemetry_peak_is_no_peak_for_every_model(modes):
     tel = peaks([paper["B0"], paper["B2"]])
     v = vd.verdict_table(table(paper, tel, peaks(list(paper.values()))), paper, exact).set_index("mode")
     assert [v.loc["B1", f"{m}_verdict"] for m in vd.MODELS] == [vd.NO_PEAK] * 3
-    assert math.isnan(v.loc["B1", "flight_f_norm"])
+    assert math.isnan(v.loc["B1", "telemetry_f_norm"])
     assert v.loc["B0", "fmm_verdict"] == vd.CONSISTENT
 
 
@@ -128,7 +128,7 @@ def test_the_matching_strategy_chooses_which_peak_stands_for_a_mode(modes):
     tel = peaks([paper["B0"], far, near, paper["B2"]], amplitude=[1.0, 0.9, 0.2, 0.5])
     for strategy, expected in (("nearest", near), ("highest", far)):
         v = vd.verdict_table(table(paper, tel, strategy=strategy), paper, exact, strategy=strategy)
-        assert v.set_index("mode").loc["B1", "flight_f_norm"] == pytest.approx(expected)
+        assert v.set_index("mode").loc["B1", "telemetry_f_norm"] == pytest.approx(expected)
 
 
 def test_published_values_come_from_the_references_of_the_same_source(modes):
@@ -140,8 +140,8 @@ def test_published_values_come_from_the_references_of_the_same_source(modes):
     assert v.loc["B0", "paper_flight_f_norm"] == 0.73  # surrogate telemetry is compared with flight
     assert v.loc["B0", "paper_mpm_f_norm"] == 0.72 and math.isnan(v.loc["B0", "paper_fmm_f_norm"])
     assert v.loc["B1", "paper_fmm_f_norm"] == 1.15
-    assert v.loc["B0", "flight_dev_paper_pct"] == pytest.approx(100 * (paper["B0"] - 0.73) / 0.73)
-    assert v.loc["B0", "flight_dev_paper_sigma"] == pytest.approx((paper["B0"] - 0.73) / 2e-4)
+    assert v.loc["B0", "telemetry_dev_paper_pct"] == pytest.approx(100 * (paper["B0"] - 0.73) / 0.73)
+    assert v.loc["B0", "telemetry_dev_paper_sigma"] == pytest.approx((paper["B0"] - 0.73) / 2e-4)
 
 
 def test_writer_and_reader_round_trip_and_a_bad_file_is_refused(modes, tmp_path):

@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 import pandas as pd
 
+from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.cli import params as P
 from spinsail.pipeline import peaks as pk
 from spinsail.pipeline import stages
@@ -52,7 +53,7 @@ def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, r
 
 
 def _text(table: pd.DataFrame, doc: dict) -> str:
-    label = " [SURROGATE telemetry, not flight data]" if doc["source"] == "surrogate" else ""
+    label = f" [{source_label(doc['source'])}]" if doc["source"] == "surrogate" else ""
     head = f"peaks of {doc['axis']}{label}, spin {doc['spin_rate_hz']:.6g} Hz, resolution 1/T {doc['resolution_hz']:.4g} Hz"
     unit = doc["columns"]["amplitude"]
     cols = [("rank", "rank", "{:d}"), ("f_hz", "f [Hz]", "{:.6f}"), ("f_norm", "f/f_spin", "{:.4f}"),
