@@ -290,11 +290,13 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     top.done(TOP_KEYS)
     campaign = Campaign(path, name, craft, scenarios, citation, sources, tuple(events), matching, fmm_rows,
                         fmm_citation, preset or "", preset_names)
+    # Every preset is checked, chosen or not: a broken one must not wait for the day it is chosen.
+    applied = {name: _apply_preset(campaign, presets.table(name)) for name in preset_names}
     if preset is None:
         return campaign
     if preset not in preset_names:
         raise top.fail("preset", f"no preset {preset!r}; presets: {', '.join(preset_names) or 'none'}")
-    return _apply_preset(campaign, Table(presets.data[preset], presets.key(preset), presets.source))
+    return applied[preset]
 
 
 def _apply_preset(c: Campaign, p: Table) -> Campaign:

@@ -20,6 +20,7 @@ import numpy as np  # noqa: E402
 
 from spinsail.core.atomic import atomic_path  # noqa: E402
 from spinsail.core.errors import InputError  # noqa: E402
+from spinsail.core.inputs import input_file  # noqa: E402
 from spinsail.ingest.canonical import read_telemetry  # noqa: E402
 from spinsail.ingest.canonical import source_label as canonical_label  # noqa: E402
 from spinsail.pipeline import guards  # noqa: E402
@@ -195,6 +196,8 @@ def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequenc
 def mesh_figure(snapshots: Path, dest: Path, title: str, count: int = 4) -> Path:
     """The sail mesh at a few instants of an MPM run (its snapshots file)."""
     if not Path(snapshots).is_file():
+        if Path(snapshots).exists():
+            input_file(snapshots, "product")  # says what it is instead (a folder, a pipe, a device)
         raise InputError(f"{snapshots}: no such snapshot file; spinsail mpm run writes one beside its output")
     try:
         data = np.load(snapshots)

@@ -13,6 +13,7 @@ import pandas as pd
 
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import input_file
 from spinsail.core.schemas import MATCH_COLUMNS
 
 TABLE_COLUMNS = MATCH_COLUMNS
@@ -57,7 +58,7 @@ def write_table(table: pd.DataFrame, out_stem: Path, caption: str, *, csv_text=N
 
 def read_table(path: Path) -> tuple[pd.DataFrame, str]:
     """A comparison table as :func:`write_table` wrote it: (frame, caption from the Markdown beside it)."""
-    path = Path(path)
+    path = input_file(path, "product")
     try:
         frame = pd.read_csv(path, comment="#")
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:

@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import input_file
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline import match as mt
 from spinsail.pipeline import tables
@@ -288,7 +289,7 @@ def write_verdict(frame: pd.DataFrame, out_stem: Path, caption: str) -> tuple[Pa
 
 def read_verdict(path: Path) -> tuple[pd.DataFrame, str]:
     """A verdict table as :func:`write_verdict` wrote it: (frame, caption from the Markdown beside it)."""
-    path = Path(path)
+    path = input_file(path, "product")
     try:
         frame = pd.read_csv(path, keep_default_na=False, na_values=[""], comment="#")
     except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:

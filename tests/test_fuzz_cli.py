@@ -751,3 +751,174 @@ def test_exit_codes_are_in_the_help():
     r = CliRunner().invoke(main, ["--help"])
     for code in ("0", "1", "2", "3", "130"):
         assert f"  {code}  " in r.output
+
+
+# ---- campaign files, files that are not regular or too large, nesting, long lists -----------
+
+def _campaign_text(f) -> str:
+    return f"""
+[campaign]
+name = "FUZZ"
+craft = "{CONFIG}"
+scenarios = "{f['scenarios'].name}"
+citation = "fuzz notes"
+
+[matching]
+strategy = "nearest"
+tolerance = 0.08
+n_peaks = 3
+model_tolerance = 0.02
+
+[telemetry.raw]
+raw = "{f['raw'].name}"
+mapping = "{f['mapping'].name}"
+
+[[event]]
+name = "e1"
+kind = "deployment"
+telemetry = "raw"
+time = 10.0
+window_start_s = 1.0
+window_duration_s = 40.0
+axis = "wx"
+
+[event.mpm]
+scenario = "tiny"
+window_start_s = 1.0
+window_duration_s = 10.0
+members = 2
+perturbation_rate_rad_s = 1.0e-4
+seed = 1
+
+[[event.reference]]
+source = "flight"
+mode = "B0"
+f_norm = 0.89
+
+[fmm_table]
+citation = "fuzz"
+rows = [{{i2_over_i1 = "0.1", b0 = "0.9", b1 = "1.5", b2 = "2.0"}},
+        {{i2_over_i1 = "0.2", b0 = "0.9", b1 = "1.5", b2 = "2.0"}}]
+
+[preset.ci]
+description = "smaller"
+mpm = {{ members = 1 }}
+"""
+
+
+def _load_campaign_only(f, path):
+    """`spinsail report`: reads the campaign strictly (with its preset), then stops at the products it lacks
+    (exit 2 either way)."""
+    return invoke(["report", path, "--preset", "ci", "--out", f["dir"] / "no_products"], inputs=[path], codes=(2,))
+
+
+def test_every_campaign_key(files):
+    d = files["dir"]
+    text = _campaign_text(files)
+    (d / "fuzz_campaign.toml").write_text(text, encoding="utf-8")
+    assert "no such telemetry file" in _load_campaign_only(files, d / "fuzz_campaign.toml").stderr  # read, valid
+    doc = tomllib.loads(text)
+    for label, bad, must_fail in toml_mutations(doc):
+        path = d / f"{next(_counter)}_campaign.toml"
+        path.write_text(tomli_w.dumps(bad), encoding="utf-8")
+        r = _load_campaign_only(files, path)
+        if must_fail:  # refused for the campaign file itself, not for a missing product
+            assert str(path) in r.stderr, f"campaign: {label} was accepted\n{r.stderr}"
+
+
+def _special(d: Path) -> dict[str, tuple[Path, str]]:
+    """A named pipe, a character device and a sparse file beyond every input limit, with what the error says."""
+    fifo = d / "pipe.in"
+    if not fifo.exists():
+        os.mkfifo(fifo)
+    sparse = d / "sparse.in"
+    if not sparse.exists():
+        with open(sparse, "wb") as fh:
+            fh.truncate(5 * 2**30)  # 5 GiB, no blocks on disk
+    return {"fifo": (fifo, "not a regular file (a named pipe)"),
+            "device": (Path("/dev/zero"), "not a regular file (a character device)"),
+            "sparse": (sparse, "beyond the limit")}
+
+
+SIZE_LIMITED = ("config", "scenario", "mapping", "sweep", "catalogue", "peaks", "campaign")
+STREAMED = ("window", "spectrum", "telemetry", "snapshots")
+
+
+def _consumer_args(f, kind, path):
+    if kind == "campaign":
+        return ["validate", path, "--out", f["dir"] / f"out{next(_counter)}"], []
+    args, outs = _consumers(f, path)[kind]
+    if outs:
+        out = fresh(f["dir"], "" if outs[0] == "/" else outs[0])
+        return [*args, out], [out]
+    return args, []
+
+
+@pytest.mark.parametrize("special", ["fifo", "device", "sparse"])
+@pytest.mark.parametrize("kind", SIZE_LIMITED + STREAMED)
+def test_a_pipe_device_or_huge_sparse_file_is_refused_before_it_is_read(files, kind, special):
+    path, words = _special(files["dir"])[special]
+    if special == "sparse" and kind in STREAMED:
+        pytest.skip("no size limit: streamed products are read only as far as their format needs")
+    args, outputs = _consumer_args(files, kind, path)
+    r = invoke(args, outputs=outputs, codes=(2,))
+    assert str(path) in r.stderr and words in r.stderr, r.stderr
+
+
+DEEP_TOML = {"array": "a = " + "[" * 2000 + "]" * 2000 + "\n",
+             "inline table": "a = " + "{b = " * 40 + "1" + "}" * 40 + "\n",
+             "headers": "[" + ".".join(["t"] * 100) + "]\nx = 1\n"}
+
+
+@pytest.mark.parametrize("deep", sorted(DEEP_TOML))
+@pytest.mark.parametrize("kind", ["config", "scenario", "mapping", "sweep", "catalogue", "campaign"])
+def test_deeply_nested_toml_is_exit_2_naming_the_file(files, kind, deep):
+    path = files["dir"] / f"{next(_counter)}_deep.toml"
+    path.write_text(DEEP_TOML[deep], encoding="utf-8")
+    args, outputs = _consumer_args(files, kind, path)
+    r = invoke(args, inputs=[path], outputs=outputs, codes=(2,))
+    assert str(path) in r.stderr and "levels deep" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("depth", [40, 100_000])
+def test_deeply_nested_peaks_json_is_exit_2_naming_the_file(files, depth):
+    path = files["dir"] / f"{next(_counter)}_deep.json"
+    path.write_text('{"product": "peaks", "peaks": ' + "[" * depth + "]" * depth + "}", encoding="utf-8")
+    args, outputs = _consumer_args(files, "peaks", path)
+    r = invoke(args, inputs=[path], outputs=outputs, codes=(2,))
+    assert str(path) in r.stderr and "levels deep" in r.stderr, r.stderr
+
+
+def test_an_fmm_table_beyond_its_row_limit_is_refused_at_once(files):
+    from spinsail.pipeline.campaign import MAX_FMM_ROWS
+
+    d = files["dir"]
+    rows = ",\n".join('{i2_over_i1 = "0.5", b0 = "0.9", b1 = "1.5", b2 = "2.0"}' for _ in range(MAX_FMM_ROWS + 1))
+    text = _campaign_text(files).split("[fmm_table]")[0] + f'[fmm_table]\nrows = [{rows}]\n'
+    path = d / f"{next(_counter)}_campaign.toml"
+    path.write_text(text, encoding="utf-8")
+    r = _load_campaign_only(files, path)
+    assert str(path) in r.stderr and f"fmm_table.rows: {MAX_FMM_ROWS + 1} entries, beyond the limit" in r.stderr
+
+
+def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files, monkeypatch):
+    import time
+
+    from spinsail.pipeline import events as ev
+
+    d = files["dir"]
+    head = _campaign_text(files).split("[[event]]")[0]
+    many = "".join(f'[[event]]\nname = "e{i}"\ntelemetry = "raw"\ntime = {i}.0\n' for i in range(20_000))
+    path = d / f"{next(_counter)}_campaign.toml"
+    path.write_text(head + many + '[preset.ci]\ndescription = "x"\n', encoding="utf-8")
+    start = time.perf_counter()
+    r = _load_campaign_only(files, path)
+    assert "no such telemetry file" in r.stderr, r.stderr  # the campaign itself was read
+    assert time.perf_counter() - start < 10.0  # was 28 s: a duplicate check over the events read so far
+    catalogue = d / f"{next(_counter)}_events.toml"
+    catalogue.write_text("".join(f'[[event]]\nname = "e{i}"\nt = {i}.0\n' for i in range(6)), encoding="utf-8")
+    monkeypatch.setattr(ev, "MAX_EVENTS", 5)
+    for p in (path, catalogue):
+        r = invoke(["events", "list", p] if p == catalogue else ["report", p, "--out", d / "none"], inputs=[p],
+                   codes=(2,))
+        assert str(p) in r.stderr and "beyond the limit of 5" in r.stderr, r.stderr
