@@ -389,9 +389,12 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
     answer: list = []
     details: list = []
     sources: set[str] = set()
+    telemetry_of: dict[str, str] = {}  # event -> its telemetry's source in words
     for p in products:
         frame, caption = tables.read_table(p.table)
         sources |= set(frame["source"])
+        telemetry_of[p.event.name] = "; ".join(source_label(s) for s in dict.fromkeys(frame["source"])
+                                               if s not in vd.MODEL_SOURCES) or "none"
         has_mpm = p.mpm is not None
         if p.verdict is not None and p.verdict.is_file():
             v, _ = vd.read_verdict(p.verdict)
@@ -405,8 +408,9 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         for png in p.figures:
             kind = next(k for k in FIGURE_WORDS if png.stem.startswith(k))
             words, caption = FIGURE_WORDS[kind]
+            telemetry = f" Telemetry: {telemetry_of[p.event.name]}." if kind != "sail_mesh" else ""
             figures.append(Figure(f"{p.event.title}: {words.lower() if kind != 'sail_mesh' else words}",
-                                  f"{caption} Event: {p.event.title.lower()}.", png.read_bytes()))
+                                  f"{caption} Event: {p.event.title.lower()}.{telemetry}", png.read_bytes()))
     for png in extra_figures:
         figures.append(Figure("FMM modes against the flap inertia ratio",
                               "FMM modes B0, B1, B2 [f/f_spin] against I2/I1 for the craft's body ratios; the "

@@ -300,6 +300,8 @@ def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
         caption = p.verdict.with_suffix(".md").read_text(encoding="utf-8").splitlines()[0]
         assert "SURROGATE" in caption, caption
     assert "Telemetry: SURROGATE" in page and "paper's flight 0.730" in page
+    captions = [text for tag, _, text in outline(page) if tag == "figcaption"]
+    assert captions and all("Telemetry: SURROGATE" in x for x in captions), captions  # rates and spectra
     label = fig.source_label({"source": "surrogate"})
     t = np.linspace(0.0, 10.0, 11)
     figures = [fig.body_rates([(label, t, t, t, t)], "After the sail unfurls"),
