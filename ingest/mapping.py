@@ -34,6 +34,9 @@ RATE_UNITS = {
 # at most ~25 rpm = 2.6 rad/s before deployment); assumed, overridable.
 # No packet field is longer than this [bits]; a larger bit_length is a typo.
 MAX_CCSDS_BITS = 1 << 16
+# Most [[ccsds.fields]] of a packet definition (docs/errors.md, input limits): a gyro packet has
+# a handful; a longer list is a generated or mistaken file.
+MAX_CCSDS_FIELDS = 4096
 DEFAULT_MAX_RATE_RAD_S = 10.0
 CCSDS_TYPES = ("uint", "int", "float", "str", "fill")
 
@@ -263,7 +266,7 @@ def load_mapping(path: str | Path) -> Mapping:
     if top.has("ccsds"):
         cc = top.table("ccsds")
         fields = []
-        for spec in cc.tables("fields"):
+        for spec in cc.tables("fields", maximum=MAX_CCSDS_FIELDS):
             fields.append(CcsdsField(
                 name=spec.string("name", nonempty=True),
                 data_type=spec.string("data_type", choices=CCSDS_TYPES),

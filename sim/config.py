@@ -77,6 +77,9 @@ UNIT_VECTOR_TOL = 1e-6
 SURFACE_TOL_M = 1e-9
 # Only the four corners of a square carry tip masses (paper section 2.1).
 TIP_MASS_COUNT = 4
+# Most [[sail.patches]] (docs/errors.md, input limits): a craft's solar cells and steering devices
+# are a few groups (each with its copies); a longer list is a generated or mistaken file.
+MAX_PATCHES = 1000
 
 
 @dataclass(frozen=True)
@@ -277,7 +280,7 @@ def _sail(t: _Table, body: Body) -> Sail:
         raise t.fail("attachment_radius_m",
                      f"must be < half the sail's side ({diagonal / (2 * math.sqrt(2)):.6g} m); got {ra}")
     tip = t.number("tip_mass_kg", nonneg=True)
-    patches = tuple(_patch(p, ra, diagonal / 2.0, corner_az) for p in t.tables("patches"))
+    patches = tuple(_patch(p, ra, diagonal / 2.0, corner_az) for p in t.tables("patches", maximum=MAX_PATCHES))
     t.done()
     return Sail(diagonal, corner_az, thickness, density, young, nu, ra, tip, patches)
 
