@@ -42,6 +42,8 @@ SOURCE_LABELS = {"flight": "flight telemetry", "surrogate": "SURROGATE telemetry
 def source_label(source: str | None) -> str:
     """What telemetry of ``source`` (a canonical file's ``source``, e.g. a mapping's [dataset] source) is, in words."""
     return SOURCE_LABELS.get(source, f"{source} telemetry")
+
+
 # A spacing larger than this multiple of the nominal sample period is a gap.
 DEFAULT_GAP_FACTOR = 1.5
 

@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import math
 import os
-from pathlib import Path
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
 
