@@ -2,18 +2,16 @@
 
 from __future__ import annotations
 
-import errno
-import os
-import stat
 from dataclasses import dataclass
 from pathlib import Path
 
 
 from spinsail.core import arguments as arg
 from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha256_of
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.ingest.canonical import make_metadata, source_label, write_telemetry
 from spinsail.ingest.clean import clean
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import input_file
 from spinsail.core.products import write_parquet
 from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
 from spinsail.ingest.readers import read_raw
@@ -59,25 +57,6 @@ def _format_mapping(mapping: Mapping) -> Mapping:
     return mapping
 
 
-def _check_input(raw_path: Path) -> None:
-    """Refuse a raw path that is not a readable regular file, saying what it is instead."""
-    try:
-        st = os.stat(raw_path)
-    except FileNotFoundError:
-        if raw_path.is_symlink():
-            raise InputError(f"{raw_path}: a symlink to nothing (dangling); give the raw telemetry file") from None
-        raise InputError(f"{raw_path}: no such file; check the path to the raw telemetry") from None
-    except OSError as exc:
-        if exc.errno == errno.ELOOP:
-            raise InputError(f"{raw_path}: a loop of symlinks; give the raw telemetry file itself") from None
-        raise InputError(f"{raw_path}: cannot be opened ({exc.strerror}); check the path") from None
-    if stat.S_ISDIR(st.st_mode):
-        raise InputError(f"{raw_path}: is a folder, not a telemetry file; give the path of the raw file")
-    if not stat.S_ISREG(st.st_mode):
-        raise InputError(f"{raw_path}: is not a regular file (a device, pipe or socket); "
-                         "give a telemetry file on disk")
-
-
 def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> IngestResult:
     """Ingest one raw file. Writes `out` and its quarantine file; raises InputError on bad input.
 
@@ -89,7 +68,7 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     raw_path = arg.path("raw_path", raw_path)
     arg.instance("mapping", mapping, Mapping, "a spinsail.ingest.mapping.Mapping, e.g. spinsail.load_mapping(PATH)")
     out = arg.path("out", out)
-    _check_input(raw_path)
+    input_file(raw_path, "telemetry")
     qpath = quarantine_path(out)
     mapping_file = Path(mapping.origin)
     refuse_overwrite_of_inputs([out, qpath], raw_path, *([mapping_file] if mapping_file.is_file() else []))
@@ -127,7 +106,7 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     }
     qunits = {"raw_row": "1", "reason": "text", "raw_text": "text", "t": "s", "wx": "rad/s", "wy": "rad/s",
               "wz": "rad/s", **units}
-    notes = ["SURROGATE telemetry, not flight data"] if mapping.source == "surrogate" else []
+    notes = [source_label(mapping.source)] if mapping.source == "surrogate" else []
     if mapping.time_format == "index":
         notes.append(f"time from the sample index: t = {mapping.start_s:g} s + row x {mapping.sample_period_s:g} s "
                      "over data rows; gaps cannot be detected in such a file")

@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from spinsail.core.atomic import sha256_of, write_text
+from spinsail.ingest.canonical import source_label
 from spinsail.pipeline import tables
 from spinsail.pipeline import verdict as vd
 from spinsail.sim import fmm
@@ -145,7 +146,7 @@ def _basis(row: pd.Series, model: str) -> str:
     v = row[f"{model}_verdict"]
     tol = f"{100 * float(row['model_tolerance']):g} %"
     if v == vd.NO_PEAK:
-        return "telemetry" if not math.isfinite(row["flight_f_norm"]) else "MPM"
+        return "telemetry" if not math.isfinite(row["telemetry_f_norm"]) else "MPM"
     if v == vd.NOT_ENOUGH_DATA:
         if model == "mpm" and int(row["mpm_n"]) < 2:
             return f"> {tol}, n = {int(row['mpm_n'])}"
@@ -173,28 +174,31 @@ def verdict_display(frame: pd.DataFrame, has_mpm: bool = True) -> pd.DataFrame:
     Verdict column's lines are beside the Deviation column's, which name the model.
     """
     models = [m for m in vd.MODELS if has_mpm or m != "mpm"]
+    sources = list(dict.fromkeys(frame["telemetry_source"])) if len(frame) else []
+    telemetry_head = f"Telemetry ({', '.join(sources) or 'none'}) [f/f_spin]"
     rows = []
     for _, r in frame.iterrows():
-        flight = with_uncertainty(r["flight_f_norm"], r["flight_sigma"]) if math.isfinite(r["flight_f_norm"]) \
-            else "no peak"
-        paper = [f"{w} {significant(r[c], 3)}" for w, c in (("flight", "paper_flight_f_norm"),
-                                                            ("MPM", "paper_mpm_f_norm"), ("FMM", "paper_fmm_f_norm"))
+        f_t = r["telemetry_f_norm"]
+        telemetry = with_uncertainty(f_t, r["telemetry_sigma"]) if math.isfinite(f_t) else "no peak"
+        paper = [f"paper's {w} {significant(r[c], 3)}" for w, c in (("flight", "paper_flight_f_norm"),
+                                                                    ("MPM", "paper_mpm_f_norm"),
+                                                                    ("FMM", "paper_fmm_f_norm"))
                  if math.isfinite(r[c])]
-        sig_t = 100 * r["flight_sigma"] / r["flight_f_norm"] if math.isfinite(r["flight_f_norm"]) else math.nan
+        sig_t = 100 * r["telemetry_sigma"] / f_t if math.isfinite(f_t) else math.nan
         devs, verdicts = [], []
         for m in models:
-            sig_m = (100 * r["mpm_sigma"] / r["flight_f_norm"] if int(r["mpm_n"]) > 1 else math.nan) \
+            sig_m = (100 * r["mpm_sigma"] / f_t if int(r["mpm_n"]) > 1 else math.nan) \
                 if m == "mpm" else 0.0
             devs.append(f"{MODEL_WORDS[m]} {deviation(r[f'{m}_dev_pct'], math.hypot(sig_t, sig_m))}")
             verdicts.append(f"{r[f'{m}_verdict']} ({_basis(r, m)})")
         rows.append({
             "Mode": r["mode"],
-            "Flight [f/f_spin]": flight,
+            telemetry_head: telemetry,
             "MPM [f/f_spin]": _mpm_cell(r, has_mpm),
             "FMM [f/f_spin]": f"{significant(r['fmm_f_norm'], 4)} paper form\n"
                               f"{significant(r['fmm_exact_f_norm'], 4)} exact",
             "Paper [f/f_spin]": "\n".join(paper) or "none",
-            "Deviation from flight [%]": "\n".join(devs),
+            "Deviation from telemetry [%]": "\n".join(devs),
             "Verdict": "\n".join(verdicts),
         })
     return pd.DataFrame(rows)
@@ -224,8 +228,8 @@ def rule_text(tolerance: float) -> str:
             "ensemble's standard deviation; the FMM, a formula of the mass "
             "model, has none); inconsistent if beyond both; not enough data if beyond the tolerance while a "
             "sigma is unknown (an MPM of one run has no spread); no peak if the telemetry or the MPM has none "
-            "assigned to the mode among its highest peaks. Flight: the telemetry's peak ± 1 sigma. "
-            "Paper: the published values.")
+            "assigned to the mode among its highest peaks. Telemetry (its source in brackets): its peak ± 1 "
+            "sigma. Paper: the paper's published values (the paper's flight, MPM and FMM values).")
 
 
 # ---- the details: full peak tables in words ------------------------------------------------------
@@ -385,9 +389,12 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
     answer: list = []
     details: list = []
     sources: set[str] = set()
+    telemetry_of: dict[str, str] = {}  # event -> its telemetry's source in words
     for p in products:
         frame, caption = tables.read_table(p.table)
         sources |= set(frame["source"])
+        telemetry_of[p.event.name] = "; ".join(source_label(s) for s in dict.fromkeys(frame["source"])
+                                               if s not in vd.MODEL_SOURCES) or "none"
         has_mpm = p.mpm is not None
         if p.verdict is not None and p.verdict.is_file():
             v, _ = vd.read_verdict(p.verdict)
@@ -401,8 +408,9 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         for png in p.figures:
             kind = next(k for k in FIGURE_WORDS if png.stem.startswith(k))
             words, caption = FIGURE_WORDS[kind]
+            telemetry = f" Telemetry: {telemetry_of[p.event.name]}." if kind != "sail_mesh" else ""
             figures.append(Figure(f"{p.event.title}: {words.lower() if kind != 'sail_mesh' else words}",
-                                  f"{caption} Event: {p.event.title.lower()}.", png.read_bytes()))
+                                  f"{caption} Event: {p.event.title.lower()}.{telemetry}", png.read_bytes()))
     for png in extra_figures:
         figures.append(Figure("FMM modes against the flap inertia ratio",
                               "FMM modes B0, B1, B2 [f/f_spin] against I2/I1 for the craft's body ratios; the "
@@ -439,11 +447,13 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
     details.append(Table("Provenance", "Every input and product the answer rests on, with its SHA-256.",
                          _provenance(c, products, fmm_table)))
 
-    surrogate = "surrogate" in sources
+    telemetry = [s for s in sorted(sources) if s not in vd.MODEL_SOURCES]
+    surrogate = "surrogate" in telemetry
     banner = (
         f"Campaign {c.name} ({c.path.name}{', preset ' + c.preset if c.preset else ''}). "
-        + ("The telemetry is a SURROGATE, flight-like data set generated by spinsail's surrogate generator, "
-           "NOT flight data. " if surrogate else "Telemetry as ingested. ")
+        + f"Telemetry: {'; '.join(source_label(s) for s in telemetry) or 'none'}. "
+        + ("It is a SURROGATE data set made by spinsail's surrogate generator: no craft measured it. "
+           if surrogate else "Telemetry as ingested. ")
         + "MPM: spinsail's own Multi Particle Model runs of the same events. "
         + (f"Paper: {c.citation}. " if c.citation else "")
         + " ".join(notes))

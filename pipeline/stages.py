@@ -30,9 +30,10 @@ import pandas as pd
 from spinsail.core import arguments as arg
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import parse_json, read_input
 from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.ingest.canonical import read_telemetry, source_label
 from spinsail.pipeline import guards, modal, windows
 from spinsail.pipeline import peaks as pk
 from spinsail.pipeline import spectrum as sp
@@ -95,7 +96,7 @@ def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowPara
         "product": "window",
         "source": meta["source"],
         "spacecraft": meta.get("spacecraft"),
-        "notes": "SURROGATE telemetry, not flight data" if meta["source"] == "surrogate" else meta.get("notes"),
+        "notes": source_label(meta["source"]) if meta["source"] == "surrogate" else meta.get("notes"),
         "telemetry": telemetry,
         "raw_file": meta.get("raw_file"),
         "epoch_utc": meta.get("epoch_utc"),
@@ -448,8 +449,7 @@ def write_peaks(table: pd.DataFrame, doc: dict[str, Any], out: str | os.PathLike
         write_text(out, json.dumps(doc, indent=2, sort_keys=True) + "\n")
     else:
         buf = io.StringIO()
-        label = "SURROGATE telemetry, not flight data; " if doc["source"] == "surrogate" else ""
-        buf.write(f"# spinsail peaks of {doc['axis']} ({label}source {doc['source']}), "
+        buf.write(f"# spinsail peaks of {doc['axis']} ({source_label(doc['source'])}, source {doc['source']}), "
                   f"spin {doc['spin_rate_hz']:.6g} Hz\n")
         buf.write("# units: " + ", ".join(f"{k} [{v}]" for k, v in doc["columns"].items()) + "\n")
         table.to_csv(buf, index=False, float_format="%.9g")
@@ -461,14 +461,11 @@ def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A peaks JSON as :func:`write_peaks` writes it: (peaks frame, document). Strict about its shape."""
     path = arg.path("path", path)
     hint = f"make it with spinsail peaks SPECTRUM --out {path.name}"
-    if not path.is_file():
-        raise InputError(f"{path}: no such peaks file; {hint}")
     try:
-        doc = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: not JSON ({exc}); give the .json written by spinsail peaks") from None
-    except IsADirectoryError:
-        raise InputError(f"{path}: is a folder; {hint}") from None
+        text = read_input(path, "peaks").decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: not UTF-8 JSON ({exc}); {hint}") from None
+    doc = parse_json(text, path, "peaks")
     guards.peaks_document(doc, path)
     frame = pd.DataFrame(doc["peaks"]) if doc["peaks"] else pd.DataFrame(
         {c: pd.Series(dtype=float) for c in PEAK_COLUMNS})
