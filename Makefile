@@ -19,6 +19,21 @@ else
 $(error PRESET=$(PRESET): use full or ci)
 endif
 GOLDEN := outputs/golden/$(PRESET)
+# FPENV=alt: the same run in a floating-point environment that rounds differently from this
+# machine's native one, into its own folder ($(OUT)-alt, its own stamps and numba cache): numba
+# compiled for a generic CPU, OpenBLAS's Haswell (AVX2) kernels instead of the AVX-512 ones, and
+# numpy's AVX-512 loops off. The regression gate must hold in both (docs/validation.md).
+FPENV ?= native
+ALT_ENV = NUMBA_CPU_NAME=generic OPENBLAS_CORETYPE=Haswell NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR" \
+	NUMBA_CACHE_DIR=$(abspath $(OUT))-alt/.numba-cache
+ifeq ($(FPENV),alt)
+ENV := $(ALT_ENV)
+OUT := $(OUT)-alt
+else ifeq ($(FPENV),native)
+ENV :=
+else
+$(error FPENV=$(FPENV): use native or alt)
+endif
 CAMPAIGN := data/ikaros/campaign.toml
 # A progress bar for people; plain lines in CI logs.
 MPM_PROGRESS := $(if $(CI),--no-progress,)
@@ -29,7 +44,7 @@ MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 # Keep every intermediate file (windows, spectra): they are products a user may want to read.
 .SECONDARY:
 
-.PHONY: all venv test validate tables check golden data clean bench bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-implicit-probe mpm-check mpm-validate
+.PHONY: all venv test validate tables check golden scatter data clean bench bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-implicit-probe mpm-check mpm-validate
 
 all: test
 
@@ -50,7 +65,7 @@ test: $(STAMP)
 # MPM runs, match, tables, figures, report) and reruns only what is stale: each product has a
 # stamp of its inputs, parameters and code beside it. Telemetry: SURROGATE, not flight data.
 validate: $(STAMP)
-	$(SPINSAIL) validate $(CAMPAIGN) --preset $(PRESET) --out $(OUT) $(MPM_PROGRESS)
+	$(ENV) $(SPINSAIL) validate $(CAMPAIGN) --preset $(PRESET) --out $(OUT) $(MPM_PROGRESS)
 
 tables: validate
 
@@ -65,8 +80,17 @@ data: $(STAMP)
 check: validate
 	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN)
 
+# make golden runs the campaign natively and in the alt environment; every value that differs
+# between the two gets a tolerance of at least 3 times its difference. FPENV=native only.
 golden: validate
-	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --accept
+	$(MAKE) validate FPENV=alt PRESET=$(PRESET)
+	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --accept --scatter $(OUT)-alt/tables \
+		--environment "native against FPENV=alt: $(ALT_ENV)"
+
+# The measured differences between the two environments beside their tolerances (docs/validation.md).
+scatter: validate
+	$(MAKE) validate FPENV=alt PRESET=$(PRESET)
+	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --scatter $(OUT)-alt/tables
 
 # ---- benchmarks (never part of the tests) -------------------------------------
 # Each bench's output goes through benchmarks/record.py, which appends its BENCH lines with the

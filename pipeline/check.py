@@ -23,12 +23,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-# column -> ("abs", tolerance in the column's unit) or ("rel", fraction), when tolerances.csv has no row
+# column -> ("abs", tolerance in the column's unit), ("rel", fraction of the larger value) or
+# ("factor", largest ratio of the two values), when tolerances.csv has no row
 DEFAULT_TOLERANCES: dict[str, tuple[str, float]] = {
     "f_hz": ("rel", 1e-4),
     "f_norm": ("rel", 1e-4),
-    "f_unc_hz": ("rel", 0.5),  # an uncertainty is itself known to tens of per cent
-    "f_start_unc_hz": ("rel", 0.5),
+    # An uncertainty is itself known to tens of per cent: it may move by a factor.
+    "f_unc_hz": ("factor", 2.0),
+    "f_start_unc_hz": ("factor", 2.0),
     "amplitude": ("rel", 0.05),
     "spin_rate_hz": ("rel", 1e-4),
     "mode_f_norm": ("abs", 1e-9),
@@ -44,11 +46,11 @@ DEFAULT_TOLERANCES: dict[str, tuple[str, float]] = {
     "i2_over_i1": ("abs", 0.0),
     # ensemble tables
     "f_norm_mean": ("rel", 1e-3),
-    "f_norm_std": ("rel", 1.0),
+    "f_norm_std": ("factor", 2.0),
     "f_hz_mean": ("rel", 1e-3),
-    "f_hz_std": ("rel", 1.0),
+    "f_hz_std": ("factor", 2.0),
     "amplitude_mean": ("rel", 0.5),
-    "amplitude_std": ("rel", 1.0),
+    "amplitude_std": ("factor", 2.0),
     "f_norm_nominal": ("rel", 1e-3),
 }
 # Columns that say which row this is, in the order they key it; rank is not among them.
@@ -57,6 +59,10 @@ KEYS = ("event", "source", "mode", "i2_over_i1")
 # many members found a mode (compared through the ensemble statistics instead).
 IGNORED = {"rank"}
 SIGMAS = 3.0  # a tolerance is this many standard deviations
+# A tolerance is at least this many times the difference measured between two floating-point
+# environments (native and one that rounds differently): one measured difference is one draw of
+# how far another CPU's rounding carries a run that amplifies it.
+SCATTER_MARGIN = 3.0
 TOLERANCE_COLUMNS = ["table", "event", "source", "mode", "column", "kind", "tolerance", "basis"]
 
 
@@ -80,7 +86,24 @@ def _within(kind: str, tol: float, a: float, b: float) -> bool:
         return False
     if kind == "abs":
         return abs(a - b) <= tol
+    if kind == "factor":
+        if a == b:
+            return True
+        return a * b > 0 and max(a / b, b / a) <= tol
     return abs(a - b) <= tol * max(abs(a), abs(b))
+
+
+def difference(kind: str, a: float, b: float) -> float:
+    """How far apart ``a`` and ``b`` are in the terms of a tolerance of ``kind`` (0 when equal)."""
+    if a == b or (math.isnan(a) and math.isnan(b)):
+        return 0.0 if kind != "factor" else 1.0
+    if math.isnan(a) or math.isnan(b):
+        return math.inf
+    if kind == "abs":
+        return abs(a - b)
+    if kind == "factor":
+        return max(a / b, b / a) if a * b > 0 else math.inf
+    return abs(a - b) / max(abs(a), abs(b))
 
 
 def _show(v) -> str:
@@ -158,8 +181,8 @@ def ensemble_tolerances(ensembles: dict[str, pd.DataFrame]) -> list[dict]:
     """Tolerance rows for the ensemble tables' own columns, from their spread (n >= 2 only).
 
     A mean moves by SIGMAS standard errors (std / sqrt n); member 0's frequency, one draw, by
-    SIGMAS standard deviations; a standard deviation by SIGMAS times its own relative standard
-    error, 1 / sqrt(2 (n - 1)), and never by less than its default.
+    SIGMAS standard deviations; a standard deviation by the factor exp(SIGMAS / sqrt(2 (n - 1))),
+    SIGMAS of its own relative standard errors; never by less than the default.
     """
     rows = []
     for event, ens in ensembles.items():
@@ -174,14 +197,16 @@ def ensemble_tolerances(ensembles: dict[str, pd.DataFrame]) -> list[dict]:
                     ("f_norm_nominal", SIGMAS * f_std / f_mean, "standard deviations (one member)")]
             if a_mean > 0 and np.isfinite(a_std):
                 cols.append(("amplitude_mean", SIGMAS * a_std / math.sqrt(n) / a_mean, "standard errors of the mean"))
-            spread = SIGMAS / math.sqrt(2 * (n - 1))
+            # A standard deviation of n draws has a relative standard error 1 / sqrt(2 (n - 1)),
+            # taken as the error of its logarithm: it may move by that factor.
+            spread = math.exp(SIGMAS / math.sqrt(2 * (n - 1)))
             cols += [(c, spread, "relative standard errors of a standard deviation")
                      for c in ("f_norm_std", "f_hz_std", "amplitude_std")]
             for col, tol, what in cols:
-                floor = DEFAULT_TOLERANCES[col][1]
+                kind, floor = DEFAULT_TOLERANCES[col]
                 basis = f"{SIGMAS:g} {what} of the {n}-member MPM ensemble"
                 rows.append({"table": f"ensemble_{event}.csv", "event": event, "source": "", "mode": str(e["mode"]),
-                             "column": col, "kind": "rel", "tolerance": max(tol, floor),
+                             "column": col, "kind": kind, "tolerance": max(tol, floor),
                              "basis": basis if tol >= floor else f"the default (less than {basis})"})
     return rows
 
@@ -238,3 +263,59 @@ def derive_tolerances(tables: Iterable[Path], ensembles: dict[str, pd.DataFrame]
     return (frame.sort_values("tolerance").drop_duplicates(["table", "event", "source", "mode", "column"],
                                                            keep="last")
             .sort_values(["table", "event", "source", "mode", "column"]).reset_index(drop=True))
+
+
+def cross_environment_scatter(golden: dict[str, pd.DataFrame], other: dict[str, pd.DataFrame],
+                              tolerances: dict[tuple[str, str, str, str, str], tuple[str, float]] | None = None
+                              ) -> pd.DataFrame:
+    """Every gated value that differs between two runs of the same tables in two floating-point
+    environments, with its difference in the terms of its tolerance.
+
+    ``golden`` and ``other``: file name -> table. Rows are matched as :func:`compare_tables`
+    matches them. Returns one row per differing value: table, event, source, mode, column,
+    both values, the tolerance's kind, the difference and the tolerance now in force.
+    """
+    tolerances = tolerances or {}
+    rows = []
+    for name, g_frame in golden.items():
+        if name not in other:
+            continue
+        o_frame = other[name]
+        keys = [k for k in KEYS if k in g_frame.columns]
+        g, o = _keyed(g_frame), _keyed(o_frame)
+        for key in sorted(g.keys() & o.keys()):
+            gr, orow = g[key], o[key]
+            ident = {k: _show(gr[k]) for k in keys}
+            where = (name, ident.get("event", ""), ident.get("source", ""), ident.get("mode", ""))
+            for col in g_frame.columns:
+                if col not in o_frame.columns or col in keys or col in IGNORED:
+                    continue
+                rule = tolerances.get(where + (col,)) or DEFAULT_TOLERANCES.get(col)
+                if rule is None:
+                    continue
+                a = float(gr[col]) if not pd.isna(gr[col]) else math.nan
+                b = float(orow[col]) if not pd.isna(orow[col]) else math.nan
+                d = difference(rule[0], a, b)
+                if d != (1.0 if rule[0] == "factor" else 0.0):
+                    rows.append({"table": name, "event": where[1], "source": where[2], "mode": where[3],
+                                 "column": col, "value": a, "other": b, "kind": rule[0], "difference": d,
+                                 "tolerance": rule[1]})
+    return pd.DataFrame(rows, columns=["table", "event", "source", "mode", "column", "value", "other", "kind",
+                                       "difference", "tolerance"])
+
+
+def widen_for_scatter(tolerances: pd.DataFrame, scatter: pd.DataFrame, environment: str) -> pd.DataFrame:
+    """``tolerances`` with every value that differs across environments given at least
+    SCATTER_MARGIN times its measured difference (for a factor: the ratio to that power)."""
+    out = tolerances.set_index(["table", "event", "source", "mode", "column"])
+    for r in scatter.itertuples(index=False):
+        key = (r.table, r.event, r.source, r.mode, r.column)
+        if not math.isfinite(r.difference):
+            continue
+        need = r.difference ** SCATTER_MARGIN if r.kind == "factor" else SCATTER_MARGIN * r.difference
+        current = out.loc[key, "tolerance"] if key in out.index else r.tolerance
+        if need <= current:
+            continue
+        basis = f"{SCATTER_MARGIN:g}x its difference between floating-point environments ({environment})"
+        out.loc[key, ["kind", "tolerance", "basis"]] = [r.kind, need, basis]
+    return out.reset_index()[TOLERANCE_COLUMNS].sort_values(TOLERANCE_COLUMNS[:5]).reset_index(drop=True)

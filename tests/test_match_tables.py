@@ -208,3 +208,57 @@ def test_golden_ensemble_tables_move_within_their_standard_errors_and_fail_beyon
     shifted = compare_tables(golden, moved(f_norm_mean=("B1", 1.50 + 5 * se)), name, rules)
     assert [(d.column, d.row) for d in shifted] == [("f_norm_mean", "event=reorientation, mode=B1")]
     assert compare_tables(golden, moved(f_norm_mean=("B1", 1.50 + se)), name, {})  # the default is far tighter
+
+
+def test_a_spread_may_move_by_its_own_error_as_a_factor_and_fails_far_beyond():
+    """An 8-member standard deviation is known to a factor exp(3 / sqrt(14)) = 2.2 at three of
+    its own relative errors: halving passes, a tenth fails (a relative tolerance of 1 or more
+    could never fail for a positive spread)."""
+    from spinsail.pipeline.check import derive_tolerances
+
+    sigma = 0.008
+    golden = _ensemble(sigma, 0.001)
+    tol = derive_tolerances([], {"reorientation": golden})
+    rules = {(r.table, r.event, r.source, r.mode, r.column): (r.kind, r.tolerance) for r in tol.itertuples()}
+    name = "ensemble_reorientation.csv"
+    kind, factor = rules[(name, "reorientation", "", "B1", "f_norm_std")]
+    assert kind == "factor" and factor == pytest.approx(math.exp(3 / math.sqrt(14)))
+
+    def with_std(value):
+        frame = golden.copy()
+        frame.loc[frame["mode"] == "B1", "f_norm_std"] = value
+        return frame
+
+    assert compare_tables(golden, with_std(sigma / 2), name, rules) == []
+    assert [d.column for d in compare_tables(golden, with_std(sigma / 10), name, rules)] == ["f_norm_std"]
+    assert [d.column for d in compare_tables(golden, with_std(sigma * 10), name, rules)] == ["f_norm_std"]
+
+
+def test_a_value_that_differs_between_floating_point_environments_gets_three_times_its_difference(tmp_path):
+    """The regression gate's tolerances come from the scatter measured across environments: a
+    value that moved by d between two environments may move by 3 d; one that did not move keeps
+    its tolerance; an uncertainty that moved by a factor r may move by r cubed."""
+    from spinsail.pipeline.check import cross_environment_scatter, derive_tolerances, widen_for_scatter
+
+    spin = SPIN_HZ["reorientation"]
+    b1, b2 = 1.50 * spin, 1.97 * spin
+    golden = _mpm_table(b1, b2)
+    path = tmp_path / "table4_reorientation.csv"
+    golden.to_csv(path, index=False)
+    tol = derive_tolerances([path], {})
+    other = golden.copy()
+    mpm_b1 = (other["source"] == "mpm") & (other["mode"] == "B1")
+    other.loc[mpm_b1, "f_norm"] *= 1 + 2e-4  # beyond the default 1e-4
+    other.loc[mpm_b1, "f_unc_hz"] = golden.loc[mpm_b1, "f_unc_hz"] * 2.4  # beyond the default factor 2
+    scatter = cross_environment_scatter({path.name: golden}, {path.name: other})
+    assert set(scatter["column"]) == {"f_norm", "f_unc_hz"}
+    wide = widen_for_scatter(tol, scatter, "test")
+    rules = {(r.table, r.event, r.source, r.mode, r.column): (r.kind, r.tolerance) for r in wide.itertuples()}
+    assert rules[(path.name, "reorientation", "mpm", "B1", "f_norm")][1] == pytest.approx(3 * 2e-4 / (1 + 2e-4))
+    assert rules[(path.name, "reorientation", "mpm", "B1", "f_unc_hz")] == ("factor", pytest.approx(2.4 ** 3))
+    assert not any(k[3] == "B2" for k in rules)  # nothing moved there: the defaults stand
+    # the other environment's tables now pass; a move five times the scatter does not
+    assert compare_tables(golden, other, path.name, rules) == []
+    beyond = golden.copy()
+    beyond.loc[mpm_b1, "f_norm"] *= 1 + 1e-3
+    assert [d.column for d in compare_tables(golden, beyond, path.name, rules)] == ["f_norm"]

@@ -11,7 +11,8 @@ import pandas as pd
 
 from spinsail.core.atomic import write_text
 from spinsail.core.errors import InputError
-from spinsail.pipeline.check import DEFAULT_TOLERANCES, compare_tables, derive_tolerances, load_tolerances
+from spinsail.pipeline.check import (DEFAULT_TOLERANCES, compare_tables, cross_environment_scatter, derive_tolerances,
+                                     load_tolerances, widen_for_scatter)
 from spinsail.pipeline.cli import CheckFailed
 
 TOLERANCES_FILE = "tolerances.csv"
@@ -38,6 +39,34 @@ def _table_files(folder: Path) -> list[Path]:
     return keep
 
 
+def load_rows(tol: pd.DataFrame) -> dict:
+    """A tolerances frame as :func:`load_tolerances` returns a file."""
+    return {(r.table, r.event, r.source, r.mode, r.column): (r.kind, float(r.tolerance))
+            for r in tol.fillna("").itertuples(index=False)}
+
+
+def _scatter(tables: list[Path], other_dir: Path, tolerances: dict) -> pd.DataFrame:
+    missing = [p.name for p in tables if not (other_dir / p.name).is_file()]
+    if missing:
+        raise InputError(f"{other_dir}: lacks {', '.join(missing)}; make the tables in the other environment first")
+    return cross_environment_scatter({p.name: _read(p) for p in tables},
+                                     {p.name: _read(other_dir / p.name) for p in tables}, tolerances)
+
+
+def scatter_markdown(scatter: pd.DataFrame, here: Path, there: Path) -> str:
+    """The values that differ between two environments' tables, beside their tolerances."""
+    lines = [f"Values that differ between {here} and {there} ({len(scatter)}; every other gated value is "
+             "bit-identical):", "",
+             "| table | event | source | mode | column | here | there | difference | tolerance |",
+             "|---|---|---|---|---|---:|---:|---:|---:|"]
+    for r in scatter.itertuples(index=False):
+        d = f"x{r.difference:.4g}" if r.kind == "factor" else f"{r.difference:.3g}"
+        t = f"x{r.tolerance:.4g}" if r.kind == "factor" else f"{r.tolerance:.3g} {r.kind}"
+        lines.append(f"| {r.table} | {r.event} | {r.source or '-'} | {r.mode} | {r.column} | {r.value:.6g} | "
+                     f"{r.other:.6g} | {d} | {t} |")
+    return "\n".join(lines)
+
+
 @click.command()
 @click.option("--tables", "tables_dir", type=click.Path(path_type=Path), required=True,
               help="Folder of freshly generated tables (e.g. outputs/ci/tables).")
@@ -46,8 +75,14 @@ def _table_files(folder: Path) -> list[Path]:
 @click.option("--accept", is_flag=True,
               help="Make TABLES the golden tables: copy them into GOLDEN and derive tolerances.csv from their "
                    "ensemble spread (review the diff before committing).")
+@click.option("--scatter", "scatter_dir", type=click.Path(path_type=Path),
+              help="Folder of the same tables made in another floating-point environment (make golden makes "
+                   "them). With --accept, every value that differs there gets a tolerance of at least 3 times "
+                   "its difference; without, the differences are listed beside their tolerances (Markdown).")
+@click.option("--environment", default="another floating-point environment", show_default=True,
+              help="How the --scatter tables were made, in words (recorded in tolerances.csv).")
 @click.option("--json", "as_json", is_flag=True, help="Print the differences as JSON.")
-def check(tables_dir, golden_dir, accept, as_json) -> None:
+def check(tables_dir, golden_dir, accept, scatter_dir, environment, as_json) -> None:
     """Compare the tables in TABLES with the golden ones, row by (event, source, mode), within tolerances.
 
     Exit 0 when every golden value is reproduced, 1 with a readable list of what moved. The tolerances
@@ -64,6 +99,8 @@ def check(tables_dir, golden_dir, accept, as_json) -> None:
         ensembles = {str(f["event"].iloc[0]): f for f in (_read(p) for p in tables if p.name.startswith("ensemble_"))
                      if len(f)}
         tol = derive_tolerances([golden_dir / p.name for p in tables], ensembles)
+        if scatter_dir is not None:
+            tol = widen_for_scatter(tol, _scatter(tables, scatter_dir, load_rows(tol)), environment)
         write_text(golden_dir / TOLERANCES_FILE, tol.to_csv(index=False, float_format="%.6g", lineterminator="\n"))
         click.echo(f"copied {len(tables)} table(s) into {golden_dir}; {len(tol)} tolerance(s) in "
                    f"{golden_dir / TOLERANCES_FILE}")
@@ -80,6 +117,9 @@ def check(tables_dir, golden_dir, accept, as_json) -> None:
         if not new.is_file():
             raise InputError(f"{new}: missing; regenerate the tables (make validate PRESET=...) before checking")
         diffs += compare_tables(_read(golden), _read(new), golden.name, tolerances)
+    if scatter_dir is not None:
+        scatter = _scatter([tables_dir / g.name for g in goldens], scatter_dir, tolerances)
+        click.echo(scatter_markdown(scatter, tables_dir, scatter_dir))
     if as_json:
         click.echo(json.dumps([d.__dict__ for d in diffs], indent=2, default=str))
     else:
