@@ -20,15 +20,16 @@ $(error PRESET=$(PRESET): use full or ci)
 endif
 GOLDEN := outputs/golden/$(PRESET)
 # FPENV=alt: the same run in a floating-point environment that rounds differently from this
-# machine's native one, into its own folder ($(OUT)-alt, its own stamps and numba cache): numba
+# machine's native one, into its own folder (outputs/alt, outputs/ci-alt: its own stamps and numba cache): numba
 # compiled for a generic CPU, OpenBLAS's Haswell (AVX2) kernels instead of the AVX-512 ones, and
 # numpy's AVX-512 loops off. The regression gate must hold in both (docs/validation.md).
 FPENV ?= native
+ALT_OUT := $(if $(filter ci,$(PRESET)),outputs/ci-alt,outputs/alt)
 ALT_ENV = NUMBA_CPU_NAME=generic OPENBLAS_CORETYPE=Haswell NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL AVX512_SPR" \
-	NUMBA_CACHE_DIR=$(abspath $(OUT))-alt/.numba-cache
+	NUMBA_CACHE_DIR=$(abspath $(ALT_OUT))/.numba-cache
 ifeq ($(FPENV),alt)
 ENV := $(ALT_ENV)
-OUT := $(OUT)-alt
+OUT := $(ALT_OUT)
 else ifeq ($(FPENV),native)
 ENV :=
 else
@@ -84,13 +85,13 @@ check: validate
 # between the two gets a tolerance of at least 3 times its difference. FPENV=native only.
 golden: validate
 	$(MAKE) validate FPENV=alt PRESET=$(PRESET)
-	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --accept --scatter $(OUT)-alt/tables \
+	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --accept --scatter $(ALT_OUT)/tables \
 		--environment "native against FPENV=alt: $(ALT_ENV)"
 
 # The measured differences between the two environments beside their tolerances (docs/validation.md).
 scatter: validate
 	$(MAKE) validate FPENV=alt PRESET=$(PRESET)
-	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --scatter $(OUT)-alt/tables
+	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --scatter $(ALT_OUT)/tables
 
 # ---- benchmarks (never part of the tests) -------------------------------------
 # Each bench's output goes through benchmarks/record.py, which appends its BENCH lines with the

@@ -63,6 +63,9 @@ SIGMAS = 3.0  # a tolerance is this many standard deviations
 # environments (native and one that rounds differently): one measured difference is one draw of
 # how far another CPU's rounding carries a run that amplifies it.
 SCATTER_MARGIN = 3.0
+# A relative tolerance this large is held as a ratio (a factor) instead: relative to the larger
+# value, a tolerance of 1 would pass any value of the same sign.
+RELATIVE_AS_FACTOR = 0.5
 TOLERANCE_COLUMNS = ["table", "event", "source", "mode", "column", "kind", "tolerance", "basis"]
 
 
@@ -306,16 +309,25 @@ def cross_environment_scatter(golden: dict[str, pd.DataFrame], other: dict[str, 
 
 def widen_for_scatter(tolerances: pd.DataFrame, scatter: pd.DataFrame, environment: str) -> pd.DataFrame:
     """``tolerances`` with every value that differs across environments given at least
-    SCATTER_MARGIN times its measured difference (for a factor: the ratio to that power)."""
+    SCATTER_MARGIN times its measured difference (for a factor: the ratio to that power; a
+    relative difference that would need a tolerance of RELATIVE_AS_FACTOR or more is held as a
+    ratio)."""
     out = tolerances.set_index(["table", "event", "source", "mode", "column"])
     for r in scatter.itertuples(index=False):
         key = (r.table, r.event, r.source, r.mode, r.column)
         if not math.isfinite(r.difference):
             continue
-        need = r.difference ** SCATTER_MARGIN if r.kind == "factor" else SCATTER_MARGIN * r.difference
+        kind, d = r.kind, r.difference
+        if kind == "rel" and SCATTER_MARGIN * d >= RELATIVE_AS_FACTOR:
+            # a relative tolerance near 1 passes any positive value: hold the ratio instead
+            kind, d = "factor", 1.0 / (1.0 - d) if d < 1 else math.inf
+            if not math.isfinite(d):
+                continue
+        need = d ** SCATTER_MARGIN if kind == "factor" else SCATTER_MARGIN * d
+        current_kind = out.loc[key, "kind"] if key in out.index else r.kind
         current = out.loc[key, "tolerance"] if key in out.index else r.tolerance
-        if need <= current:
+        if kind == current_kind and need <= current:
             continue
         basis = f"{SCATTER_MARGIN:g}x its difference between floating-point environments ({environment})"
-        out.loc[key, ["kind", "tolerance", "basis"]] = [r.kind, need, basis]
+        out.loc[key, ["kind", "tolerance", "basis"]] = [kind, need, basis]
     return out.reset_index()[TOLERANCE_COLUMNS].sort_values(TOLERANCE_COLUMNS[:5]).reset_index(drop=True)

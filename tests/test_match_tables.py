@@ -250,15 +250,19 @@ def test_a_value_that_differs_between_floating_point_environments_gets_three_tim
     mpm_b1 = (other["source"] == "mpm") & (other["mode"] == "B1")
     other.loc[mpm_b1, "f_norm"] *= 1 + 2e-4  # beyond the default 1e-4
     other.loc[mpm_b1, "f_unc_hz"] = golden.loc[mpm_b1, "f_unc_hz"] * 2.4  # beyond the default factor 2
+    other.loc[mpm_b1, "amplitude"] = golden.loc[mpm_b1, "amplitude"] * 2.0  # a weak peak's height
     scatter = cross_environment_scatter({path.name: golden}, {path.name: other})
-    assert set(scatter["column"]) == {"f_norm", "f_unc_hz"}
+    assert set(scatter["column"]) == {"f_norm", "f_unc_hz", "amplitude"}
     wide = widen_for_scatter(tol, scatter, "test")
     rules = {(r.table, r.event, r.source, r.mode, r.column): (r.kind, r.tolerance) for r in wide.itertuples()}
     assert rules[(path.name, "reorientation", "mpm", "B1", "f_norm")][1] == pytest.approx(3 * 2e-4 / (1 + 2e-4))
     assert rules[(path.name, "reorientation", "mpm", "B1", "f_unc_hz")] == ("factor", pytest.approx(2.4 ** 3))
+    # 3 x a relative move of 0.5 would pass anything: the ratio is held instead, 2 cubed
+    assert rules[(path.name, "reorientation", "mpm", "B1", "amplitude")] == ("factor", pytest.approx(8.0))
     assert not any(k[3] == "B2" for k in rules)  # nothing moved there: the defaults stand
     # the other environment's tables now pass; a move five times the scatter does not
     assert compare_tables(golden, other, path.name, rules) == []
     beyond = golden.copy()
     beyond.loc[mpm_b1, "f_norm"] *= 1 + 1e-3
-    assert [d.column for d in compare_tables(golden, beyond, path.name, rules)] == ["f_norm"]
+    beyond.loc[mpm_b1, "amplitude"] *= 10
+    assert [d.column for d in compare_tables(golden, beyond, path.name, rules)] == ["f_norm", "amplitude"]
