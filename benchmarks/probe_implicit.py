@@ -90,7 +90,10 @@ MAX_FACTOR = 4.0
 H_KEEP = 1.25
 MIN_STEP_S = 1e-7
 # The strain within which a compressed spring counts as taut in the Jacobian (see _membrane_jacobian).
-KINK_BAND = 1e-3
+KINK_BAND = 0.0
+# Springs whose branch differs from the Jacobian's are corrected by a low-rank (Woodbury) update of
+# the factorisation; beyond this many, the Jacobian is rebuilt instead.
+MAX_CORRECTIONS = 80
 
 
 @dataclass(frozen=True)
@@ -455,6 +458,10 @@ def _tethers_and_body_jacobian(u, n, lp, la, lprm, inv_m, body_mass, inertia, w0
 # ---- the integrator ----------------------------------------------------------------------
 
 
+class _TooManyFlips(Exception):
+    """More springs are on another branch than the Jacobian's than a low-rank update should carry."""
+
+
 @dataclass
 class _Factor:
     h: float
@@ -520,6 +527,10 @@ class TRBDF2:
 
     def _jacobian(self, u, eb, et) -> sp.csc_matrix:
         n, size = self.n, u.size
+        self._f(u, np.zeros((n, 3)), eb, et)  # records every spring's branch at u
+        self._jac_branch = self._sbranch.copy()
+        self._jac_u = u.copy()
+        self._corr = {}
         rows = np.empty(self._nnz, dtype=np.int64)
         cols = np.empty(self._nnz, dtype=np.int64)
         vals = np.empty(self._nnz)
@@ -545,7 +556,51 @@ class TRBDF2:
         # whose stiffness blocks are nearly symmetric, so the diagonal is a safe pivot and the
         # factors stay far sparser than with column pivoting.
         lu = spla.splu(w, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0, options={"SymmetricMode": True})
+        self._corr = {}
+        self._flipped = np.zeros(0, dtype=np.int64)
         return _Factor(h, lu, fresh)
+
+    def _spring_correction(self, s: int):
+        """(u_s, g_s): the change of J when spring s is on the other branch than in the Jacobian,
+        d(acceleration)/dx = u_s g_s^T (g_s: the stretch's gradient), and W^-1 u_s."""
+        n = self.n
+        i, j = int(self._si[s]), int(self._sj[s])
+        x = self._jac_u
+        e = x[3 * j:3 * j + 3] - x[3 * i:3 * i + 3]
+        e = e / np.linalg.norm(e)
+        dk = self._sprm[s, 1 + self._sbranch[s]] - self._sprm[s, 1 + self._jac_branch[s]]
+        rows = np.concatenate([3 * n + 3 * i + np.arange(3), 3 * n + 3 * j + np.arange(3)])
+        uvals = np.concatenate([dk * e * self._inv_m[i], -dk * e * self._inv_m[j]])
+        gcols = np.concatenate([3 * i + np.arange(3), 3 * j + np.arange(3)])
+        gvals = np.concatenate([-e, e])
+        full = np.zeros(self._jac.shape[0])
+        full[rows] = uvals
+        return gcols, gvals, self._factor.lu.solve(full)
+
+    def _solve(self, r: np.ndarray) -> np.ndarray:
+        """W^-1 r for the current branches: the factorisation, corrected (Woodbury) for the springs
+        whose branch differs from the Jacobian's."""
+        x0 = self._factor.lu.solve(r)
+        flipped = np.flatnonzero(self._sbranch != self._jac_branch)
+        if flipped.size == 0:
+            return x0
+        if flipped.size > MAX_CORRECTIONS:
+            raise _TooManyFlips
+        key = tuple(flipped.tolist()) + tuple(self._sbranch[flipped].tolist())
+        if key != getattr(self, "_corr_key", None):
+            parts = [self._corr.get((int(s), int(self._sbranch[s]))) for s in flipped]
+            for k, s in enumerate(flipped):
+                if parts[k] is None:
+                    parts[k] = self._corr[(int(s), int(self._sbranch[s]))] = self._spring_correction(int(s))
+            z = np.stack([p[2] for p in parts], axis=1)
+            gtz = np.stack([z[p[0]].T @ p[1] for p in parts], axis=0)  # (m, m): g_k^T Z
+            a = D * self._factor.h
+            self._corr_key = key
+            self._corr_z = z
+            self._corr_parts = parts
+            self._corr_small = np.linalg.inv(np.eye(flipped.size) / a - gtz)
+        gx = np.array([x0[p[0]] @ p[1] for p in self._corr_parts])
+        return x0 + self._corr_z @ (self._corr_small @ gx)
 
     def _norm(self, v: np.ndarray, u: np.ndarray) -> float:
         return float(np.sqrt(np.mean((v / (self._atol + self._rtol * np.abs(u))) ** 2)))
@@ -561,11 +616,10 @@ class TRBDF2:
         stiffness for part of it; the error estimate, made from the derivatives with the
         true branches at the stage solutions, sees that and shortens the step if it matters.
         """
-        lu = self._factor.lu
         prev = None
         for k in range(NEWTON_MAX_ITER):
-            fz = self._f(z, *t_ext, frozen=k > 0)
-            delta = lu.solve(rhs_const + coef * fz - z)
+            fz = self._f(z, *t_ext)
+            delta = self._solve(rhs_const + coef * fz - z)
             self.stats.newton_iterations += 1
             size = self._norm(delta, u_scale)
             if not math.isfinite(size):
@@ -595,7 +649,7 @@ class TRBDF2:
         u1 = stage
         f1 = self._f(u1, *ext_1)
         est = h * (ERR_WEIGHTS[0] * f0 + ERR_WEIGHTS[1] * fg + ERR_WEIGHTS[2] * f1)
-        err = self._norm(self._factor.lu.solve(est), u)
+        err = self._norm(self._solve(est), u)
         return u1, f1, err
 
     def advance(self, y: np.ndarray, t0: float, span: float, ext_f=None, ext_body_f=None,
@@ -630,7 +684,12 @@ class TRBDF2:
 
             def shifted(dt, base=t):
                 return ext_at(base + dt)
-            result = self._try_step(u, f0, h_try, shifted)
+            try:
+                result = self._try_step(u, f0, h_try, shifted)
+            except _TooManyFlips:
+                self._jac = self._jacobian(u, *ext_at(t)[1:])
+                self._factor = self._factorize(h_try, True)
+                continue
             if result is None:  # Newton failed: a fresh Jacobian first, then a shorter step
                 self.stats.rejected += 1
                 if not self._factor.fresh:
