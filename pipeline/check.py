@@ -23,6 +23,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from spinsail.core import products
+
 # column -> ("abs", tolerance in the column's unit), ("rel", fraction of the larger value) or
 # ("factor", largest ratio of the two values), when tolerances.csv has no row
 DEFAULT_TOLERANCES: dict[str, tuple[str, float]] = {
@@ -136,7 +138,8 @@ def load_tolerances(path: Path) -> dict[tuple[str, str, str, str, str], tuple[st
     if not Path(path).is_file():
         return {}
     # keys as text, an empty cell as "" (an ensemble table's rows have no source)
-    frame = pd.read_csv(path, comment="#", dtype=str, keep_default_na=False)
+    frame = products.read_csv(path, kind="a tolerances table", hint="derive it with spinsail check --accept",
+                              missing="none")
     return {(r.table, r.event, r.source, r.mode, r.column): (r.kind, float(r.tolerance))
             for r in frame.itertuples(index=False)}
 
@@ -226,7 +229,7 @@ def derive_tolerances(tables: Iterable[Path], ensembles: dict[str, pd.DataFrame]
     """
     rows = []
     for path in tables:
-        frame = pd.read_csv(path, comment="#")
+        frame = products.read_csv(path, kind="a CSV table", hint="regenerate it (make validate PRESET=...)")
         if not {"event", "source", "mode", "f_norm"} <= set(frame.columns):
             continue
         for _, r in frame.iterrows():

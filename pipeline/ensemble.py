@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from spinsail.core.atomic import write_text
+from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.pipeline.match import assign_modes
 from spinsail.sim.mpm.scenario import Scenario, with_overrides
@@ -167,18 +167,15 @@ def ensemble_stats(event: str, member_peaks: Sequence[pd.DataFrame], spins_hz: S
 
 def write_ensemble(table: pd.DataFrame, dest: Path, spec: EnsembleSpec) -> Path:
     """The ensemble table as CSV, with a comment line stating the members and their perturbation."""
-    head = (f"# MPM ensemble: {spec.members} member(s); member 0 as written, members k >= 1 perturbed with "
+    head = (f"MPM ensemble: {spec.members} member(s); member 0 as written, members k >= 1 perturbed with "
             f"1-sigma transverse rate {spec.rate_rad_s:g} rad/s, first-mode slope {spec.deflection_rad:g} rad and "
             f"relative asymmetry {spec.asymmetry_rel:g} (quarter-panel folds, thrusts), "
             f"seeds {spec.seed} + k. Units: "
-            + ", ".join(f"{c} [{u}]" for c, u in ENSEMBLE_COLUMNS.items() if u) + "\n")
-    write_text(dest, head + table.to_csv(index=False, float_format="%.10g", lineterminator="\n"))
+            + ", ".join(f"{c} [{u}]" for c, u in ENSEMBLE_COLUMNS.items() if u))
+    products.write_csv(dest, table, header_comment=head)
     return dest
 
 
 def read_ensemble(path: Path) -> pd.DataFrame:
     """An ensemble table as :func:`write_ensemble` wrote it."""
-    try:
-        return pd.read_csv(path, comment="#")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot be read as an ensemble table ({exc}); rerun spinsail validate") from None
+    return products.read_csv(path, kind="an ensemble table", hint="rerun spinsail validate")

@@ -28,11 +28,14 @@ import math
 import os
 from dataclasses import dataclass, field
 from datetime import datetime, timezone
+from pathlib import Path
+from typing import Any
 
 import numpy as np
 import scipy.signal
 
 from spinsail.core import arguments as arg
+from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.core.schema import Table, check_keys
@@ -161,16 +164,27 @@ def find_event(events: list[Event], name: str, where: str) -> Event:
     raise InputError(f"{where}: no event named {name!r}; known: {', '.join(e.name for e in events)}")
 
 
-def render_catalogue(events: list[Event], header: str) -> str:
-    lines = [f"# {line}" for line in header.splitlines()]
+def catalogue_document(events: list[Event]) -> dict[str, Any]:
+    """``events`` as the TOML document of a catalogue (``[[event]]`` tables), as :func:`load_catalogue` reads it."""
+    tables = []
     for e in events:
-        lines += ["", "[[event]]", f'name = "{e.name}"', f'kind = "{e.kind}"']
-        lines.append(f'utc = "{e.utc}"' if e.t_s is None else f"t = {e.t_s!r}")
-        lines += [f"window_start_s = {e.window_start_s!r}", f"window_duration_s = {e.window_duration_s!r}",
-                  f'axis = "{e.axis}"']
+        table: dict[str, Any] = {"name": e.name, "kind": e.kind}
+        table.update({"utc": e.utc} if e.t_s is None else {"t": e.t_s})
+        table.update({"window_start_s": e.window_start_s, "window_duration_s": e.window_duration_s, "axis": e.axis})
         if e.telemetry:
-            lines.append(f'telemetry = "{e.telemetry}"')
-    return "\n".join(lines) + "\n"
+            table["telemetry"] = e.telemetry
+        tables.append(table)
+    return {"event": tables} if tables else {}
+
+
+def render_catalogue(events: list[Event], header: str) -> str:
+    """The text of a catalogue of ``events`` below ``header`` (``#`` lines)."""
+    return products.toml_text(catalogue_document(events), header_comment=header)
+
+
+def write_catalogue(path: str | os.PathLike, events: list[Event], header: str) -> Path:
+    """Atomically write a catalogue of ``events`` below ``header`` (``#`` lines); returns the path."""
+    return products.write_toml(path, catalogue_document(events), header_comment=header)
 
 
 # ---- detection --------------------------------------------------------------------------------

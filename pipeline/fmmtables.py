@@ -5,14 +5,13 @@ Both are CSV (for machines, every float written exactly) and, for the table, Mar
 
 from __future__ import annotations
 
-import csv
-import io
 from collections.abc import Sequence
 from pathlib import Path
 
 import numpy as np
+import pandas as pd
 
-from spinsail.core.atomic import write_text
+from spinsail.core import products
 from spinsail.sim import fmm as model
 
 
@@ -44,21 +43,21 @@ def table2_markdown(fit: model.Table2Fit, citation: str = "the paper") -> str:
     return "\n".join(lines) + "\n"
 
 
-def csv_text(rows: Sequence[dict]) -> str:
-    """Rows as CSV, floats written with repr (exact round trip)."""
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=list(rows[0]), lineterminator="\n")
-    w.writeheader()
-    for r in rows:
-        w.writerow({k: (repr(v) if isinstance(v, float) else v) for k, v in r.items()})
-    return buf.getvalue()
+def rows_frame(rows: Sequence[dict]) -> pd.DataFrame:
+    """Rows (dicts of one set of keys) as a frame, columns in the first row's order, None as a missing value."""
+    return pd.DataFrame(list(rows), columns=list(rows[0]))
+
+
+def write_rows(path: Path, rows: Sequence[dict]) -> Path:
+    """An FMM table as CSV, every float exact (:func:`spinsail.core.products.exact_float`)."""
+    return products.write_csv(path, rows_frame(rows), float_format=products.exact_float)
 
 
 def write_table2(fit: model.Table2Fit, out_dir: Path, citation: str = "the paper") -> tuple[Path, Path]:
     """Write ``table2_fmm.csv`` and ``table2_fmm.md`` into ``out_dir``."""
     csv_path, md_path = Path(out_dir) / "table2_fmm.csv", Path(out_dir) / "table2_fmm.md"
-    write_text(csv_path, csv_text(table2_rows(fit)))
-    write_text(md_path, table2_markdown(fit, citation))
+    write_rows(csv_path, table2_rows(fit))
+    products.write_markdown(md_path, table2_markdown(fit, citation))
     return csv_path, md_path
 
 
@@ -77,5 +76,5 @@ def mode_sweep(nsc: float, i1_over_ix: float, points: int, spin_hz: float | None
 
 
 def write_mode_sweep(rows: Sequence[dict], csv_path: Path) -> Path:
-    write_text(csv_path, csv_text([{k: ("" if v is None else v) for k, v in r.items()} for r in rows]))
-    return Path(csv_path)
+    """Write :func:`mode_sweep`'s rows as ``fmm_sweep.csv`` (empty cells where a mode is unstable)."""
+    return write_rows(Path(csv_path), rows)

@@ -14,9 +14,9 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
+from spinsail.core import products
 from spinsail.core.atomic import refuse_overwrite_of_inputs
 from spinsail.core.errors import InputError
-from spinsail.core.inputs import input_file
 
 PEAK_NUMBERS = ("f_hz", "f_norm", "amplitude")  # finite in every peak record
 # A spectrum may take at most this much memory [bytes] (as an MPM run: a third of the shared machine).
@@ -70,11 +70,7 @@ def spectrum_memory(n_samples: int, pad: float, path: str | os.PathLike) -> None
 
 def read_table(path: str | os.PathLike, columns: Sequence[str], hint: str) -> pd.DataFrame:
     """A CSV table with at least ``columns``; InputError naming the file (and what is missing) otherwise."""
-    input_file(path, "product")
-    try:
-        frame = pd.read_csv(path, comment="#")
-    except (OSError, UnicodeDecodeError, ValueError, pd.errors.ParserError, pd.errors.EmptyDataError) as exc:
-        raise InputError(f"{path}: cannot be read as a CSV table ({type(exc).__name__}: {exc}); {hint}") from None
+    frame = products.read_csv(path, kind="a CSV table", hint=hint)
     missing = [c for c in columns if c not in frame.columns]
     if missing or frame.empty:
         what = f"no column(s) {', '.join(missing)}" if missing else "no rows"

@@ -16,8 +16,6 @@ Products and their readers:
 
 from __future__ import annotations
 
-import io
-import json
 import math
 import os
 from dataclasses import asdict, dataclass
@@ -28,9 +26,8 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core import arguments as arg
-from spinsail.core.atomic import write_text
+from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.core.inputs import parse_json, read_input
 from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
 from spinsail.ingest.canonical import read_telemetry, source_label
@@ -42,6 +39,8 @@ from spinsail.pipeline.events import Event
 DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
 METHODS = ("fft", "welch")
 TELEMETRY_COLUMNS = ("t", "wx", "wy", "wz")
+# The peaks CSV is for people and spreadsheets: nine significant digits (the JSON keeps every digit).
+PEAKS_FLOAT_FORMAT = "%.9g"
 
 
 # ---- window ----------------------------------------------------------------------------------
@@ -446,26 +445,17 @@ def write_peaks(table: pd.DataFrame, doc: dict[str, Any], out: str | os.PathLike
     """Write a peaks product: JSON (the machine form, read by :func:`read_peaks`) or CSV by the suffix."""
     out = Path(out)
     if out.suffix == ".json":
-        write_text(out, json.dumps(doc, indent=2, sort_keys=True) + "\n")
-    else:
-        buf = io.StringIO()
-        buf.write(f"# spinsail peaks of {doc['axis']} ({source_label(doc['source'])}, source {doc['source']}), "
-                  f"spin {doc['spin_rate_hz']:.6g} Hz\n")
-        buf.write("# units: " + ", ".join(f"{k} [{v}]" for k, v in doc["columns"].items()) + "\n")
-        table.to_csv(buf, index=False, float_format="%.9g")
-        write_text(out, buf.getvalue())
-    return out
+        return products.write_json(out, doc, kind="peaks")
+    header = (f"spinsail peaks of {doc['axis']} ({source_label(doc['source'])}, source {doc['source']}), "
+              f"spin {doc['spin_rate_hz']:.6g} Hz\n"
+              "units: " + ", ".join(f"{k} [{v}]" for k, v in doc["columns"].items()))
+    return products.write_csv(out, table, header_comment=header, float_format=PEAKS_FLOAT_FORMAT)
 
 
 def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A peaks JSON as :func:`write_peaks` writes it: (peaks frame, document). Strict about its shape."""
     path = arg.path("path", path)
-    hint = f"make it with spinsail peaks SPECTRUM --out {path.name}"
-    try:
-        text = read_input(path, "peaks").decode("utf-8")
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{path}: not UTF-8 JSON ({exc}); {hint}") from None
-    doc = parse_json(text, path, "peaks")
+    doc = products.read_json(path, kind="peaks", hint=f"make it with spinsail peaks SPECTRUM --out {path.name}")
     guards.peaks_document(doc, path)
     frame = pd.DataFrame(doc["peaks"]) if doc["peaks"] else pd.DataFrame(
         {c: pd.Series(dtype=float) for c in PEAK_COLUMNS})

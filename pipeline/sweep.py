@@ -63,10 +63,9 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import tomli_w
 from tqdm import tqdm
 
-from spinsail.core.atomic import write_text
+from spinsail.core import products
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.core.products import write_parquet
@@ -90,6 +89,7 @@ F_MIN_BINS = 5.0
 # How many of the highest peaks the summary keeps as columns peak_N_f_hz.
 SUMMARY_PEAKS = 5
 DEFAULT_SETTLE_FRACTION = 0.1  # settle_s default: a tenth of the span (start-up transient)
+RESULT_KIND = "sweep result"  # a run's result row, results/ID.json
 RUN_ID_LENGTH = 16  # hex digits of sha256: collisions are not a concern for thousands of runs
 SWEEP_KEYS = {"name", "config", "scenario", "scenarios", "out", "stages", "settle_s", "samples", "seed"}
 PARAMETER_KEYS = {"key", "values", "range", "random"}
@@ -450,19 +450,30 @@ def partition_path(out: Path, dataset: str, rid: str) -> Path:
     return Path(out) / dataset / f"run_id={rid}" / "part.parquet"
 
 
+def write_result(out: Path, rid: str, row: Mapping[str, Any], *, lost_worker: bool = False) -> Path:
+    """Record a run's result row (NaN where a number is missing); the run is done or failed from then on.
+
+    A row recorded for a run whose worker died is one line, the others one key a line, as they
+    have always been written.
+    """
+    return products.write_json(result_path(out, rid), row, kind=RESULT_KIND, indent=None if lost_worker else 1,
+                               sort_keys=False, allow_nan=True, final_newline=False)
+
+
 def read_results(out: Path) -> dict[str, dict]:
     """Every recorded result row, by run id."""
     folder = Path(out) / "results"
     rows = {}
     if folder.is_dir():
         for p in sorted(folder.glob("*.json")):
-            try:
-                row = json.loads(p.read_text(encoding="utf-8"))
-            except (UnicodeDecodeError, json.JSONDecodeError) as exc:
-                row = exc
-            if not isinstance(row, dict) or not isinstance(row.get("status"), str):
-                raise InputError(f"{p}: not a sweep result row (corrupt); delete it and run the sweep again to "
+            corrupt = InputError(f"{p}: not a sweep result row (corrupt); delete it and run the sweep again to "
                                  f"redo that run")
+            try:
+                row = products.read_json(p, kind=RESULT_KIND, hint="")
+            except InputError:
+                raise corrupt from None
+            if not isinstance(row, dict) or not isinstance(row.get("status"), str):
+                raise corrupt
             rows[p.stem] = row
     return rows
 
@@ -538,7 +549,7 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
             shutil.rmtree(work)  # left by a run that was killed: start it afresh
         work.mkdir(parents=True)
         config_file = work / "config.toml"
-        config_file.write_text(tomli_w.dumps(run.config), encoding="utf-8")
+        products.write_toml(config_file, run.config)
         scenarios_file = work / "scenarios.toml"
         scenarios_file.write_text(run.scenarios_toml, encoding="utf-8")
         telemetry = work / "run.parquet"
@@ -573,7 +584,7 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
         row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"
     row["wall_s"] = time.perf_counter() - start
     row["cpu_s"] = time.process_time() - cpu_start  # cpu_s / wall_s: the share of a core the run got
-    write_text(result_path(out, run.run_id), json.dumps(row, allow_nan=True, indent=1))
+    write_result(out, run.run_id, row)
     return row
 
 
@@ -595,7 +606,7 @@ def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True) -
             rid = future.key.removeprefix("sweep-run-")
             row = {"run_id": rid, **next(r.params for r in runs if r.run_id == rid), "status": "failed",
                    "error": f"{type(exc).__name__}: {exc}"}
-            write_text(result_path(out, rid), json.dumps(row))
+            write_result(out, rid, row, lost_worker=True)
         rows.append(row)
         bar.set_postfix_str(f"failed {sum(r['status'] != 'done' for r in rows)}")
         bar.update(1)
@@ -628,5 +639,5 @@ def write_summary(sweep: Sweep, out: Path) -> pd.DataFrame:
     units = {**SUMMARY_UNITS, **{p.key: "config unit (key suffix)" for p in sweep.parameters}}
     write_parquet(frame, {"product": "sweep summary", "sweep": sweep.name}, Path(out) / "summary.parquet",
                   {c: (None, units.get(c, "1")) for c in frame.columns}, compression="snappy")
-    write_text(Path(out) / "summary.csv", frame.to_csv(index=False))
+    products.write_csv(Path(out) / "summary.csv", frame, float_format=None)
     return frame

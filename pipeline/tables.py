@@ -6,21 +6,21 @@ built by :func:`spinsail.pipeline.match.event_table`.
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from spinsail.core.atomic import write_text
-from spinsail.core.errors import InputError
-from spinsail.core.inputs import input_file
+from spinsail.core import products
 from spinsail.core.schemas import MATCH_COLUMNS
 
 TABLE_COLUMNS = MATCH_COLUMNS
 
 
 def to_csv_text(table: pd.DataFrame) -> str:
-    return table[list(TABLE_COLUMNS)].to_csv(index=False, float_format="%.10g", lineterminator="\n")
+    """The comparison table's CSV: its columns in schema order, :data:`products.TABLE_FLOAT_FORMAT`."""
+    return products.csv_text(table[list(TABLE_COLUMNS)])
 
 
 def to_markdown(table: pd.DataFrame, caption: str) -> str:
@@ -41,28 +41,31 @@ def to_markdown(table: pd.DataFrame, caption: str) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_table(table: pd.DataFrame, out_stem: Path, caption: str, *, csv_text=None, markdown=None
-                ) -> tuple[Path, Path]:
-    """Write ``<stem>.csv`` and ``<stem>.md`` atomically (a comparison table unless other renderers are given).
+def write_table(table: pd.DataFrame, out_stem: Path, caption: str, *, columns: Mapping[str, str] = TABLE_COLUMNS,
+                header_comment: str | None = None, markdown=None) -> tuple[Path, Path]:
+    """Write ``<stem>.csv`` and ``<stem>.md`` atomically (a comparison table unless told otherwise).
 
-    ``csv_text(table)`` and ``markdown(table, caption)`` render the two files; the defaults are this
-    module's, for :data:`TABLE_COLUMNS`.
+    The CSV holds ``columns`` (name -> unit) in their order, below ``header_comment`` (``#`` lines)
+    if given; ``markdown(table, caption)`` renders the Markdown (default: :func:`to_markdown`).
     """
     out_stem = Path(out_stem)
     csv_path = out_stem.with_name(out_stem.name + ".csv")
     md_path = out_stem.with_name(out_stem.name + ".md")
-    write_text(csv_path, (csv_text or to_csv_text)(table))
-    write_text(md_path, (markdown or to_markdown)(table, caption))
+    products.write_csv(csv_path, table[list(columns)], header_comment=header_comment)
+    products.write_markdown(md_path, (markdown or to_markdown)(table, caption))
     return csv_path, md_path
+
+
+def read_caption(csv_path: Path, hint: str) -> str:
+    """The caption of a table: the first line of the Markdown beside ``csv_path``, or its stem without one."""
+    md = Path(csv_path).with_suffix(".md")
+    if not md.is_file():
+        return Path(csv_path).stem
+    return (products.read_markdown(md, kind="a table's Markdown", hint=hint).splitlines() or [""])[0]
 
 
 def read_table(path: Path) -> tuple[pd.DataFrame, str]:
     """A comparison table as :func:`write_table` wrote it: (frame, caption from the Markdown beside it)."""
-    path = input_file(path, "product")
-    try:
-        frame = pd.read_csv(path, comment="#")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot be read as a comparison table ({exc}); rerun spinsail match") from None
-    md = path.with_suffix(".md")
-    caption = md.read_text(encoding="utf-8").splitlines()[0] if md.is_file() else path.stem
-    return frame, caption
+    hint = "rerun spinsail match"
+    frame = products.read_csv(path, kind="a comparison table", hint=hint)
+    return frame, read_caption(path, hint)

@@ -30,8 +30,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.core.inputs import input_file
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline import match as mt
 from spinsail.pipeline import tables
@@ -249,16 +249,16 @@ def _published(references: Sequence[mt.Reference], table: pd.DataFrame, source: 
 # ---- writer and reader ---------------------------------------------------------------------------
 
 def csv_header(frame: pd.DataFrame) -> str:
-    """The comment line above a verdict CSV: whose telemetry the table judges, and what paper_flight_* is."""
+    """The comment above a verdict CSV (a ``#`` line): whose telemetry the table judges, what paper_flight_* is."""
     sources = list(dict.fromkeys(frame["telemetry_source"])) if len(frame) else []
     telemetry = "; ".join(f"{source_label(s)} (source {s})" for s in sources) or "none"
-    return (f"# spinsail verdict per mode; telemetry: {telemetry}; telemetry_*: its peaks; "
-            "paper_flight_f_norm: the paper's published flight values\n")
+    return (f"spinsail verdict per mode; telemetry: {telemetry}; telemetry_*: its peaks; "
+            "paper_flight_f_norm: the paper's published flight values")
 
 
 def to_csv_text(frame: pd.DataFrame) -> str:
-    return csv_header(frame) + frame[list(VERDICT_COLUMNS)].to_csv(index=False, float_format="%.10g",
-                                                                   lineterminator="\n")
+    """The verdict CSV as :func:`write_verdict` writes it."""
+    return products.csv_text(frame[list(VERDICT_COLUMNS)], header_comment=csv_header(frame))
 
 
 def _cell(v, col: str) -> str:
@@ -284,24 +284,17 @@ def to_markdown(frame: pd.DataFrame, caption: str) -> str:
 
 def write_verdict(frame: pd.DataFrame, out_stem: Path, caption: str) -> tuple[Path, Path]:
     """Write ``<stem>.csv`` and ``<stem>.md`` atomically."""
-    return tables.write_table(frame, out_stem, caption, csv_text=to_csv_text, markdown=to_markdown)
+    return tables.write_table(frame, out_stem, caption, columns=VERDICT_COLUMNS, header_comment=csv_header(frame),
+                              markdown=to_markdown)
 
 
 def read_verdict(path: Path) -> tuple[pd.DataFrame, str]:
     """A verdict table as :func:`write_verdict` wrote it: (frame, caption from the Markdown beside it)."""
-    path = input_file(path, "product")
-    try:
-        frame = pd.read_csv(path, keep_default_na=False, na_values=[""], comment="#")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot be read as a verdict table ({exc}); rerun spinsail validate") from None
-    missing = [c for c in VERDICT_COLUMNS if c not in frame.columns]
-    if missing:
-        raise InputError(f"{path}: not a verdict table (no column {missing[0]!r}); rerun spinsail validate")
+    hint = "rerun spinsail validate"
+    frame = products.read_csv(path, kind="a verdict table", hint=hint, columns=VERDICT_COLUMNS, missing="empty")
     for c in VERDICT_COLUMNS:
         if c.endswith("_verdict"):
             bad = sorted(set(frame[c].dropna()) - set(VERDICTS))
             if bad:
                 raise InputError(f"{path}: column {c}: {bad[0]!r} is not a verdict ({', '.join(VERDICTS)})")
-    md = path.with_suffix(".md")
-    caption = md.read_text(encoding="utf-8").splitlines()[0] if md.is_file() else path.stem
-    return frame, caption
+    return frame, tables.read_caption(path, hint)

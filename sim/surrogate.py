@@ -44,13 +44,13 @@ files byte for byte.
 from __future__ import annotations
 
 import argparse
-import json
 import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from spinsail.core import products
 from spinsail.core.atomic import write_text
 
 SEED = 20100609  # fixed: the bundled files must regenerate byte for byte
@@ -382,26 +382,22 @@ def truth(spec: EventSpec, rows: dict[str, np.ndarray], seed: int = SEED) -> dic
     }
 
 
+EVENTS_HEADER = """Event catalogue for the bundled SURROGATE telemetry (sim.surrogate); not flight data.
+time: utc (ISO 8601) or t (s since the telemetry epoch); window: start offset from the
+event [s] and duration [s]; axis: the transverse rate whose spectrum the paper shows;
+telemetry: raw file, relative to this catalogue."""
+
+
+def events_document(specs: tuple[EventSpec, ...] = EVENTS) -> dict:
+    """The event catalogue of ``specs`` as a TOML document (``[[event]]`` tables)."""
+    return {"event": [{"name": s.name, "kind": s.kind, "utc": utc_at(s.start_utc, s.event_t_s),
+                       "window_start_s": s.window_offset_s, "window_duration_s": s.window_duration_s,
+                       "axis": "wx", "telemetry": f"{s.stem}.csv"} for s in specs]}
+
+
 def render_events(specs: tuple[EventSpec, ...] = EVENTS) -> str:
-    lines = [
-        "# Event catalogue for the bundled SURROGATE telemetry (sim.surrogate); not flight data.",
-        "# time: utc (ISO 8601) or t (s since the telemetry epoch); window: start offset from the",
-        "# event [s] and duration [s]; axis: the transverse rate whose spectrum the paper shows;",
-        "# telemetry: raw file, relative to this catalogue.",
-    ]
-    for s in specs:
-        lines += [
-            "",
-            "[[event]]",
-            f'name = "{s.name}"',
-            f'kind = "{s.kind}"',
-            f'utc = "{utc_at(s.start_utc, s.event_t_s)}"',
-            f"window_start_s = {s.window_offset_s!r}",
-            f"window_duration_s = {s.window_duration_s!r}",
-            'axis = "wx"',
-            f'telemetry = "{s.stem}.csv"',
-        ]
-    return "\n".join(lines) + "\n"
+    """The text of ``events.toml``."""
+    return products.toml_text(events_document(specs), header_comment=EVENTS_HEADER)
 
 
 # ---- thin writer ------------------------------------------------------------------------------
@@ -413,17 +409,15 @@ def write_all(out_dir: Path, specs: tuple[EventSpec, ...] = EVENTS, seed: int = 
     for k, spec in enumerate(specs):
         rng = np.random.default_rng([seed, k])
         rows = downlink_rows(spec, rng)
-        for suffix, text in (
-            (".csv", render_csv(spec, rows)),
-            (".mapping.toml", render_mapping(spec)),
-            (".truth.json", json.dumps(truth(spec, rows, seed), indent=2, sort_keys=True) + "\n"),
-        ):
+        # The raw CSV and the mapping stand in for a downlink's file and a hand-written mapping (with
+        # comments beside the values): inputs, not products, so they are written as the text they are.
+        for suffix, text in ((".csv", render_csv(spec, rows)), (".mapping.toml", render_mapping(spec))):
             path = out_dir / f"{spec.stem}{suffix}"
             write_text(path, text)
             written.append(path)
-    path = out_dir / "events.toml"
-    write_text(path, render_events(specs))
-    written.append(path)
+        written.append(products.write_json(out_dir / f"{spec.stem}.truth.json", truth(spec, rows, seed),
+                                           kind="surrogate truth"))
+    written.append(products.write_toml(out_dir / "events.toml", events_document(specs), header_comment=EVENTS_HEADER))
     return written
 
 

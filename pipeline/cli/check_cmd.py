@@ -9,20 +9,19 @@ from pathlib import Path
 import click
 import pandas as pd
 
-from spinsail.core.atomic import write_text
+from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.pipeline.check import (DEFAULT_TOLERANCES, compare_tables, cross_environment_scatter, derive_tolerances,
                                      load_tolerances, widen_for_scatter)
 from spinsail.pipeline.cli import CheckFailed
 
 TOLERANCES_FILE = "tolerances.csv"
+# Tolerances are factors and sigmas, six significant digits say more than they are known to.
+TOLERANCE_FLOAT_FORMAT = "%.6g"
 
 
 def _read(path: Path) -> pd.DataFrame:
-    try:
-        return pd.read_csv(path, comment="#")
-    except (OSError, pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise InputError(f"{path}: cannot be read as a CSV table ({exc})") from None
+    return products.read_csv(path, kind="a CSV table", hint="regenerate it (make validate PRESET=...)")
 
 
 def _table_files(folder: Path) -> list[Path]:
@@ -101,7 +100,7 @@ def check(tables_dir, golden_dir, accept, scatter_dir, environment, as_json) -> 
         tol = derive_tolerances([golden_dir / p.name for p in tables], ensembles)
         if scatter_dir is not None:
             tol = widen_for_scatter(tol, _scatter(tables, scatter_dir, load_rows(tol)), environment)
-        write_text(golden_dir / TOLERANCES_FILE, tol.to_csv(index=False, float_format="%.6g", lineterminator="\n"))
+        products.write_csv(golden_dir / TOLERANCES_FILE, tol, float_format=TOLERANCE_FLOAT_FORMAT)
         click.echo(f"copied {len(tables)} table(s) into {golden_dir}; {len(tol)} tolerance(s) in "
                    f"{golden_dir / TOLERANCES_FILE}")
         return

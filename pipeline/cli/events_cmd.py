@@ -8,7 +8,6 @@ from pathlib import Path
 import click
 
 from spinsail.pipeline.cli import params as P
-from spinsail.core.atomic import write_text
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
@@ -78,7 +77,7 @@ def detect(telemetry: Path, out: Path | None, as_json: bool, half_window_s: floa
         catalogue = ev.candidates_to_events(found, float(t[-1]), meta.get("raw_file"), epoch)
         header = (f"Events detected by spinsail events detect in {telemetry} (source {meta['source']}).\n"
                   "Window: start offset from the event [s] and duration [s].")
-        write_text(out, ev.render_catalogue(catalogue, header))
+        ev.write_catalogue(out, catalogue, header)
         if not as_json:
             click.echo(f"  -> {out}")
 

@@ -39,6 +39,8 @@ INPUT_LIMITS_BYTES: dict[str, int | None] = {
     "event catalogue": 32 * MIB,
     # a peaks JSON holds at most a spectrum's peaks, a few hundred bytes each
     "peaks": 64 * MIB,
+    # a sweep's result row (results/ID.json) is one flat record of a few dozen numbers
+    "sweep result": 4 * MIB,
     # an AEM in XML is parsed whole (ccsds-ndm builds its tree in memory); KVN is streamed
     "AEM XML": 512 * MIB,
     "telemetry": None,
