@@ -1,6 +1,6 @@
 """Raw gyro telemetry to canonical Parquet.
 
-`read_telemetry` is the one reader of the canonical schema (see `ingest.canonical`);
+`read_telemetry` is the one reader of the canonical schema (see `spinsail.core.telemetry`);
 `ingest_file` turns a raw file and its mapping into a canonical file and a
 quarantine file beside it.
 """

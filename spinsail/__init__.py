@@ -22,7 +22,7 @@ import importlib
 # public name -> module that defines it
 _API = {
     "InputError": "spinsail.core.errors",
-    "read_telemetry": "spinsail.ingest.canonical",
+    "read_telemetry": "spinsail.core.telemetry",
     "ingest_file": "spinsail.ingest.run",
     "load_mapping": "spinsail.ingest.mapping",
     "cut_window": "spinsail.pipeline.stages",

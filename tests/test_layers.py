@@ -1,9 +1,11 @@
 """The import contract: layers a newcomer can see, kept by a test.
 
-Bottom to top: ``spinsail.core`` (errors, atomic files, TOML, product schemas) ->
-``spinsail.ingest`` -> ``spinsail.sim`` (may read and write canonical telemetry) ->
+Bottom to top: ``spinsail.core`` (errors, atomic files, TOML, product writers and readers, the
+schemas, canonical telemetry included) -> ``spinsail.ingest`` and ``spinsail.sim`` side by side
+(each writes canonical telemetry through core; neither imports the other) ->
 ``spinsail.pipeline`` (the analysis stages, the campaign runner) -> ``spinsail.pipeline.cli``.
-A module may import its own layer and the layers below it, never one above. Nothing
+A module may import its own package and the layers below it, never one above nor a package
+beside it on its own layer. Nothing
 imports the bare folder names (``sim``, ``pipeline``, ``ingest``): installed, the
 packages exist only under ``spinsail``.
 """
@@ -19,7 +21,9 @@ ROOT = Path(__file__).resolve().parents[1]
 # folder in the repository -> the installed package it is
 PACKAGES = {"spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spinsail.sim",
             "pipeline": "spinsail.pipeline"}
-LAYERS = ["spinsail.core", "spinsail.ingest", "spinsail.sim", "spinsail.pipeline", "spinsail.pipeline.cli"]
+# package -> its layer, bottom (0) to top; packages of one layer may not import each other
+LAYERS = {"spinsail.core": 0, "spinsail.ingest": 1, "spinsail.sim": 1, "spinsail.pipeline": 2,
+          "spinsail.pipeline.cli": 3}
 BARE = {"ingest", "sim", "pipeline"}
 
 
@@ -32,12 +36,12 @@ def _module_name(path: Path) -> str:
     return ".".join(parts)
 
 
-def _layer(module: str) -> int | None:
-    """Index of the layer a module belongs to (the longest matching prefix); None: the top-level API."""
+def _package(module: str) -> str | None:
+    """The package of :data:`LAYERS` a module belongs to (the longest matching prefix); None: the top-level API."""
     best = None
-    for i, prefix in enumerate(LAYERS):
-        if module == prefix or module.startswith(prefix + "."):
-            best = i
+    for prefix in LAYERS:
+        if (module == prefix or module.startswith(prefix + ".")) and (best is None or len(prefix) > len(best)):
+            best = prefix
     return best
 
 
@@ -59,16 +63,22 @@ def _sources(*folders: str) -> list[Path]:
 
 
 def _violations(path: Path, module: str) -> list[str]:
-    own = _layer(module)
+    own = _package(module)
     out, lines = [], set()
     for line, name in _imports(path):
         if not name.startswith("spinsail.") or line in lines:
             continue
-        target = _layer(name)
-        if own is not None and target is not None and target > own:
-            lines.add(line)
-            out.append(f"{path.name}:{line}: {module} ({LAYERS[own]}) imports {name} "
-                       f"({LAYERS[target]}), a layer above it")
+        target = _package(name)
+        if own is None or target is None or target == own:
+            continue
+        if LAYERS[target] > LAYERS[own]:
+            where = "a layer above it"
+        elif LAYERS[target] == LAYERS[own]:
+            where = "beside it on its layer"
+        else:
+            continue
+        lines.add(line)
+        out.append(f"{path.name}:{line}: {module} ({own}) imports {name} ({target}), {where}")
     return out
 
 
@@ -88,12 +98,23 @@ def test_nothing_imports_the_bare_folder_names():
     assert bad == [], "\n".join(bad)
 
 
+def test_sim_imports_nothing_of_ingest():
+    """The MPM and the surrogate write canonical telemetry through spinsail.core.telemetry alone."""
+    bad = [f"{p.relative_to(ROOT)}:{line}: {name}" for p in _sources("sim") for line, name in _imports(p)
+           if name == "spinsail.ingest" or name.startswith("spinsail.ingest.")]
+    assert bad == [], "\n".join(bad)
+
+
 @pytest.mark.parametrize("code, module, expected", [
     ("from spinsail.pipeline.peaks import x\n", "spinsail.sim.mpm.analysis", 1),
     ("import spinsail.pipeline.cli\n", "spinsail.pipeline.stages", 1),
     ("def f():\n    from spinsail.sim import fmm\n", "spinsail.ingest.readers", 1),
     ("from spinsail.core.errors import InputError\n", "spinsail.ingest.readers", 0),
     ("from spinsail.sim.fmm import modes\n", "spinsail.pipeline.cli.fmm_cmd", 0),
+    ("from spinsail.ingest.canonical import write_telemetry\n", "spinsail.sim.mpm.stage", 1),
+    ("import spinsail.sim.surrogate\n", "spinsail.ingest.run", 1),
+    ("from spinsail.core.telemetry import write_telemetry\n", "spinsail.sim.mpm.stage", 0),
+    ("from spinsail.sim.mpm import stage\n", "spinsail.sim.surrogate", 0),
 ])
 def test_the_contract_catches_a_wrong_way_import(tmp_path, code, module, expected):
     path = tmp_path / "probe.py"

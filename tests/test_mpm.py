@@ -10,15 +10,16 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
+from spinsail.core.products import column_units, read_product
+from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.cli import main
 from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm import forces, kernel
 from spinsail.pipeline.mpm_analysis import band_peak, rigid_nutation, sine_frequency
 from spinsail.sim.mpm.forces import make_model, pack
 from spinsail.sim.mpm.mesh import build_mesh
-from spinsail.sim.mpm.run import integrate, steps_per_sample
+from spinsail.sim.mpm.run import DIAGNOSTICS_UNITS, integrate, steps_per_sample
 from spinsail.sim.mpm.scenario import (Scenario, build_model, fold_factors, gathered_positions, initial_state,
                               load_scenario, load_scenarios, scenario_from_mapping, spin_axis_inertia)
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths
@@ -375,6 +376,19 @@ def test_non_finite_state_stops_with_clear_message_and_keeps_diagnostics(tmp_pat
     paths = sidecar_paths(tmp_path / "bad.parquet")
     assert paths["diverged_diag"].is_file()  # the diagnostics up to the blow-up, under their own name
     assert not (tmp_path / "bad.parquet").exists() and not paths["diag"].exists() and not paths["snapshots"].exists()
+    _, meta = read_product(paths["diverged_diag"], "mpm diagnostics", "")
+    assert meta["status"] == "non-finite"
+
+
+def test_diagnostics_go_through_the_product_writer_with_their_units(tmp_path):
+    (tmp_path / "s.toml").write_text(SMALL)
+    p = prepare(CONFIG, load_scenario("tiny", tmp_path / "s.toml"))
+    diag = sidecar_paths(run_to_files(p, tmp_path / "run.parquet"))["diag"]
+    frame, meta = read_product(diag, "mpm diagnostics", "run spinsail mpm run")
+    assert list(frame.columns) == list(DIAGNOSTICS_UNITS) and len(frame) > 1
+    assert column_units(diag) == DIAGNOSTICS_UNITS == meta["columns"] == meta["units"]
+    assert meta["source"] == "mpm" and meta["scenario"] == "tiny" and meta["status"] == "complete"
+    assert meta["dt_s"] == p.dt_s and meta["config_sha256"] == p.config_sha256 and "forcing" in meta
 
 
 def test_cli_mpm_run_writes_canonical_telemetry_and_prints_the_step(tmp_path):

@@ -33,11 +33,11 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from spinsail.core.atomic import atomic_path, atomic_paths
-from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.core.errors import InputError
+from spinsail.core.products import write_parquet
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.sim.config import Spacecraft, load_config
 from spinsail.sim.mpm import forces, kernel
 from spinsail.sim.mpm.forces import Model
@@ -268,11 +268,20 @@ def read_checkpoint(path: Path, p: Prepared, forcing: str = "none") -> tuple[flo
     return t, y, rec
 
 
-def _diag_table(p: Prepared, rec: Records, status: str, forcing: str) -> pa.Table:
-    table = pa.Table.from_pandas(pd.DataFrame(rec.diag), preserve_index=False)
-    meta = {"source": "mpm", "scenario": p.scenario.name, "status": status, "units": DIAGNOSTICS_UNITS,
-            "config_sha256": p.config_sha256, "dt_s": p.dt_s, "forcing": forcing}
-    return table.replace_schema_metadata({b"spinsail": json.dumps(meta).encode()})
+DIAGNOSTICS_PRODUCT = "mpm diagnostics"
+DIAGNOSTICS_COLUMNS = {name: (pa.float64(), unit) for name, unit in DIAGNOSTICS_UNITS.items()}
+
+
+def write_diagnostics(dest: Path, p: Prepared, rec: Records, status: str, forcing: str) -> Path:
+    """Write the run's diagnostics rows as ``RUN.diag.parquet`` (or the diverged one) through the one writer.
+
+    ``status`` is complete, interrupted or non-finite. The metadata keeps ``units`` (column ->
+    unit, as files written before this writer had it) beside the writer's own ``columns``.
+    """
+    frame = pd.DataFrame(rec.diag) if rec.diag else pd.DataFrame({c: [] for c in DIAGNOSTICS_UNITS}, dtype=float)
+    meta = {"product": DIAGNOSTICS_PRODUCT, "source": "mpm", "scenario": p.scenario.name, "status": status,
+            "units": DIAGNOSTICS_UNITS, "config_sha256": p.config_sha256, "dt_s": p.dt_s, "forcing": forcing}
+    return write_parquet(frame, meta, dest, DIAGNOSTICS_COLUMNS)
 
 
 def _write_snapshots(dest: Path, p: Prepared, rec: Records) -> None:
@@ -299,7 +308,7 @@ def _write_run(out: Path, p: Prepared, rec: Records, forcing: str) -> None:
     paths = sidecar_paths(out)
     frame, meta = _telemetry(p, rec, forcing)
     with atomic_paths(paths["diag"], paths["snapshots"], out) as (diag_tmp, snap_tmp, out_tmp):
-        pq.write_table(_diag_table(p, rec, "complete", forcing), diag_tmp)
+        write_diagnostics(diag_tmp, p, rec, "complete", forcing)
         _write_snapshots(snap_tmp, p, rec)
         write_telemetry(frame, meta, out_tmp)
 
@@ -394,8 +403,7 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
         write_checkpoint(paths["checkpoint"], p, t, y, rec, forcing)
         raise RunInterrupted(t, paths["checkpoint"]) from None
     except NonFiniteState as exc:
-        with atomic_path(paths["diverged_diag"]) as tmp:
-            pq.write_table(_diag_table(p, rec, "non-finite", forcing), tmp)
+        write_diagnostics(paths["diverged_diag"], p, rec, "non-finite", forcing)
         raise RunDiverged(exc.t, paths["diverged_diag"]) from None
     _write_run(out, p, rec, forcing)
     paths["checkpoint"].unlink(missing_ok=True)

@@ -1,0 +1,171 @@
+"""The canonical telemetry Parquet: the contract every stage reads and writes.
+
+This module is the only code that knows the schema; it lives in the bottom layer so that
+every producer of telemetry (ingest, the MPM simulation, the surrogate) and every reader
+takes it from one place (``spinsail.ingest.canonical`` re-exports it). A canonical file holds
+
+- columns ``t`` (float64, seconds since the dataset's epoch, strictly
+  increasing) and ``wx``, ``wy``, ``wz`` (float64, rad/s, body frame), plus any
+  extra channels under their own names with their units recorded;
+- file metadata under the key ``spinsail``: a JSON object with the fields of
+  :data:`METADATA_FIELDS` (``columns``: the unit of every column, also on each Arrow
+  field as its ``unit``), written by :func:`spinsail.core.products.write_parquet`.
+
+Writers build the metadata with :func:`make_metadata` and call
+:func:`write_telemetry`; readers call :func:`read_telemetry`.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import pyarrow as pa
+
+from spinsail.core import arguments as arg
+from spinsail.core import products
+from spinsail.core.errors import InputError
+from spinsail.core.products import write_parquet
+from spinsail.core.schemas import TELEMETRY_UNITS
+
+SCHEMA_VERSION = 2  # 2: column units under "columns" and on each field
+REQUIRED_COLUMNS = ("t", "wx", "wy", "wz")
+REQUIRED_UNITS = TELEMETRY_UNITS
+SOURCES = ("flight", "surrogate", "mpm")
+# How every table, caption, figure and report names telemetry of each source. The surrogate's
+# label must never call it flight data, nor leave out that it is made up.
+SOURCE_LABELS = {"flight": "flight telemetry", "surrogate": "SURROGATE telemetry (simulated, not measured)",
+                 "mpm": "MPM simulation"}
+
+
+def source_label(source: str | None) -> str:
+    """What telemetry of ``source`` (a canonical file's ``source``, e.g. a mapping's [dataset] source) is, in words."""
+    return SOURCE_LABELS.get(source, f"{source} telemetry")
+
+
+# A spacing larger than this multiple of the nominal sample period is a gap.
+DEFAULT_GAP_FACTOR = 1.5
+
+METADATA_FIELDS = (
+    "schema_version",
+    "source",
+    "spacecraft",
+    "epoch_utc",
+    "columns",
+    "sample_period_s",
+    "gap_factor",
+    "gaps",
+    "raw_file",
+    "raw_sha256",
+    "rows_read",
+    "rows_kept",
+    "rows_quarantined",
+    "duplicates_dropped",
+    "notes",
+)
+
+
+def sampling(t: np.ndarray, gap_factor: float = DEFAULT_GAP_FACTOR) -> tuple[float, list[list[float]]]:
+    """Nominal sample period (median spacing, s) and gaps ``[[start, end], ...]`` in t."""
+    t = np.asarray(t, dtype=np.float64)
+    if t.size < 2:
+        return math.nan, []
+    dt = np.diff(t)
+    period = float(np.median(dt))
+    idx = np.nonzero(dt > gap_factor * period)[0]
+    return period, [[float(t[i]), float(t[i + 1])] for i in idx]
+
+
+def make_metadata(
+    frame: pd.DataFrame,
+    *,
+    source: str,
+    spacecraft: str,
+    epoch_utc: str | None,
+    units: dict[str, str] | None = None,
+    raw_file: str | None = None,
+    raw_sha256: str | None = None,
+    rows_read: int | None = None,
+    rows_quarantined: int = 0,
+    duplicates_dropped: int = 0,
+    gap_factor: float = DEFAULT_GAP_FACTOR,
+    notes: str | None = None,
+) -> dict[str, Any]:
+    """Metadata for ``frame``, with the sampling and gaps measured from its ``t``."""
+    period, gaps = sampling(frame["t"].to_numpy(), gap_factor)
+    all_units = dict(REQUIRED_UNITS)
+    all_units.update(units or {})
+    rows_kept = int(len(frame))
+    return {
+        "schema_version": SCHEMA_VERSION,
+        "source": source,
+        "spacecraft": spacecraft,
+        "epoch_utc": epoch_utc,
+        "columns": {c: all_units.get(c, "1") for c in frame.columns},
+        "sample_period_s": period,
+        "gap_factor": gap_factor,
+        "gaps": gaps,
+        "raw_file": raw_file,
+        "raw_sha256": raw_sha256,
+        "rows_read": rows_kept + rows_quarantined + duplicates_dropped if rows_read is None else int(rows_read),
+        "rows_kept": rows_kept,
+        "rows_quarantined": int(rows_quarantined),
+        "duplicates_dropped": int(duplicates_dropped),
+        "notes": notes,
+    }
+
+
+def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
+    missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
+    if missing:
+        raise InputError(f"{where}: missing column(s) {', '.join(missing)}; a canonical file needs t, wx, wy, wz")
+    for c in frame.columns:
+        if frame[c].dtype != np.float64:
+            raise InputError(f"{where}: column {c!r} is {frame[c].dtype}, expected float64")
+    t = frame["t"].to_numpy()
+    if t.size and not np.all(np.isfinite(t)):
+        raise InputError(f"{where}: column 't' has non-finite values; re-run spinsail ingest on the raw file")
+    if t.size > 1 and not np.all(np.diff(t) > 0):
+        bad = int(np.argmin(np.diff(t) > 0)) + 1
+        raise InputError(f"{where}: column 't' is not strictly increasing at row {bad}; re-run spinsail ingest")
+    missing_meta = [k for k in METADATA_FIELDS if k not in meta]
+    if missing_meta:
+        raise InputError(f"{where}: metadata lacks field(s) {', '.join(missing_meta)}")
+    if meta["schema_version"] != SCHEMA_VERSION:
+        raise InputError(f"{where}: schema version {meta['schema_version']!r}, this spinsail reads {SCHEMA_VERSION}")
+    if meta["source"] not in SOURCES:
+        raise InputError(f"{where}: metadata source {meta['source']!r} is not one of {', '.join(SOURCES)}")
+    for c, unit in REQUIRED_UNITS.items():
+        if meta["columns"].get(c) != unit:
+            raise InputError(f"{where}: column {c!r} must be in {unit}, metadata says {meta['columns'].get(c)!r}")
+    if meta["rows_kept"] != len(frame):
+        raise InputError(f"{where}: metadata rows_kept={meta['rows_kept']} but the file has {len(frame)} rows")
+    if meta["rows_kept"] + meta["rows_quarantined"] + meta["duplicates_dropped"] != meta["rows_read"]:
+        raise InputError(f"{where}: row counts do not balance (kept + quarantined + duplicates != read)")
+
+
+def write_telemetry(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Validate and atomically write a canonical telemetry file; returns its path."""
+    path = Path(path)
+    frame = frame.reset_index(drop=True)
+    _check(frame, meta, str(path))
+    columns = {c: (pa.float64(), meta["columns"].get(c, "1")) for c in frame.columns}
+    return write_parquet(frame, meta, path, columns)
+
+
+def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
+    """The ``spinsail`` metadata of a canonical file, without reading its data."""
+    return products.read_metadata(path, "telemetry", "give a file written by spinsail ingest")
+
+
+def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """Read a canonical telemetry file: (frame, metadata). Rejects a file that breaks the contract."""
+    arg.path("path", path)
+    meta = read_metadata(path)
+    frame = products.read_table(path, "telemetry", "re-run spinsail ingest")
+    _check(frame, meta, str(path))
+    return frame, meta
