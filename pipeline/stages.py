@@ -47,7 +47,37 @@ PEAKS_FLOAT_FORMAT = "%.9g"
 
 @dataclass(frozen=True)
 class WindowParams:
-    """How a window is cut: span [s since the telemetry epoch] and gap handling."""
+    """How a window is cut: span [s since the telemetry epoch] and gap handling.
+
+    Parameters
+    ----------
+    start_s : float
+        First sample of the window [s since the telemetry epoch].
+    duration_s : float
+        Length of the window [s], > 0.
+    max_gap_s : float
+        Longest gap filled by linear interpolation [s]; a longer one inside the window is refused.
+    max_missing : float
+        Largest share of filled samples in the window [1], in [0, 1].
+    detrend_degree : int
+        Degree of the polynomial trend removed from wx and wy (-1: none, 0: the mean), at most 10;
+        wz loses at least its mean and drift (degree 1), the spin fit.
+
+    Raises
+    ------
+    TypeError, ValueError
+        A value of the wrong kind or out of its range, naming the field and the range.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> spinsail.WindowParams(start_s=6120.0, duration_s=10000.0)
+    WindowParams(start_s=6120.0, duration_s=10000.0, max_gap_s=30.0, max_missing=0.05, detrend_degree=1)
+    >>> spinsail.WindowParams(start_s=0.0, duration_s=-1.0)
+    Traceback (most recent call last):
+    ...
+    spinsail.core.arguments.BadValue: duration_s = -1.0: out of range; give a number 1e-09 <= x <= 1e+12 s
+    """
 
     start_s: float
     duration_s: float
@@ -73,10 +103,51 @@ def event_span(event: Event, meta: dict[str, Any]) -> tuple[float, float, dict[s
 def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowParams, *, axis: str = "wx",
                    event: dict[str, Any] | None = None, telemetry: str | None = None
                    ) -> tuple[pd.DataFrame, dict[str, Any], windows.Window]:
-    """Cut a window from canonical telemetry (frame, metadata): (window frame, its metadata, the window).
+    """Cut a window from canonical telemetry held in memory.
 
     Short gaps are filled by linear interpolation and flagged; the spin rate (mean wz [Hz])
     and its drift [Hz/s] are estimated; the trend is removed from wx, wy, wz.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        Canonical telemetry: ``t`` [s], ``wx``, ``wy``, ``wz`` [rad/s], as :func:`read_telemetry` returns it.
+    meta : dict
+        Its metadata (``sample_period_s`` [s], ``source``, ...).
+    params : WindowParams
+        The span [s] and the gap handling.
+    axis : str
+        The transverse rate whose spectrum the later stages take by default: ``"wx"`` or ``"wy"``.
+    event : dict, optional
+        The event the window belongs to, recorded in the metadata.
+    telemetry : str, optional
+        The telemetry file's name, recorded in the metadata.
+
+    Returns
+    -------
+    window : pandas.DataFrame
+        ``t`` [s], ``wx``, ``wy``, ``wz`` [rad/s] (trend removed) and ``interpolated`` (bool).
+    wmeta : dict
+        The window's metadata (docs/data-products.md, Window): ``spin_rate_hz`` [Hz], ``start_s`` and
+        ``duration_s`` [s], ``n_interpolated``, ``units``, ...
+    w : spinsail.pipeline.windows.Window
+        The window's arrays and spin estimate.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> import spinsail
+    >>> from spinsail.core.telemetry import make_metadata
+    >>> t = np.arange(4000.0)  # [s], one sample a second
+    >>> mode = 2 * np.pi * 0.0356 * t  # a mode at 0.0356 Hz
+    >>> frame = pd.DataFrame({"t": t, "wx": 1e-3 * np.sin(mode), "wy": 1e-3 * np.cos(mode),
+    ...                       "wz": np.full(t.size, 2 * np.pi * 0.04)})  # [rad/s], spin 0.04 Hz
+    >>> meta = make_metadata(frame, source="surrogate", spacecraft="demo", epoch_utc=None)
+    >>> window, wmeta, _ = spinsail.window_product(frame, meta, spinsail.WindowParams(start_s=0.0, duration_s=4000.0))
+    >>> len(window), round(wmeta["spin_rate_hz"], 6), wmeta["n_interpolated"]
+    (4000, 0.04, 0)
+    >>> list(window.columns)
+    ['t', 'wx', 'wy', 'wz', 'interpolated']
     """
     arg.data_frame("frame", frame, TELEMETRY_COLUMNS)
     arg.mapping("meta", meta, "the telemetry's metadata (a dict, as read_telemetry returns it)")
@@ -130,11 +201,38 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
 
     Parameters
     ----------
-    telemetry : canonical telemetry file (t [s], rates [rad/s]).
-    out : window file to write.
-    event : the event whose time and window are used; ``start_s`` / ``duration_s`` [s] override them.
-    start_s, duration_s : window span [s since the telemetry epoch], when there is no event.
-    catalogue : where the event came from, recorded in the metadata.
+    telemetry : str or os.PathLike
+        Canonical telemetry file (``t`` [s], rates [rad/s]).
+    out : str or os.PathLike
+        Window file to write (the product "window", docs/data-products.md).
+    event : spinsail.pipeline.events.Event, optional
+        The event whose time and window are used; ``start_s`` / ``duration_s`` override them.
+    start_s, duration_s : float, optional
+        Window span [s since the telemetry epoch], when there is no event.
+    max_gap_s, max_missing, detrend_degree
+        As in :class:`WindowParams`: longest filled gap [s], largest filled share [1], trend degree.
+    catalogue : str, optional
+        Where the event came from, recorded in the metadata.
+
+    Returns
+    -------
+    window : pandas.DataFrame
+        ``t`` [s], ``wx``, ``wy``, ``wz`` [rad/s] and ``interpolated``, as written.
+    wmeta : dict
+        The window's metadata, as written (``spin_rate_hz`` [Hz], ``start_s`` [s], ...).
+    w : spinsail.pipeline.windows.Window
+        The window's arrays and spin estimate.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> tel = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet").out
+    >>> window, wmeta, _ = spinsail.cut_window(tel, tmp / "w.parquet", start_s=6120.0, duration_s=10000.0)
+    >>> len(window), round(wmeta["spin_rate_hz"], 4), wmeta["n_interpolated"]
+    (10000, 0.0417, 30)
     """
     arg.path("telemetry", telemetry)
     arg.path("out", out)
@@ -162,7 +260,37 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
 
 
 def read_window(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """A window file: (frame, metadata)."""
+    """A window file as :func:`cut_window` writes it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The window file (Parquet).
+
+    Returns
+    -------
+    window : pandas.DataFrame
+        ``t`` [s], ``wx``, ``wy``, ``wz`` [rad/s], ``interpolated``.
+    wmeta : dict
+        Its metadata; ``units`` gives the unit of each scalar field that has one.
+
+    Raises
+    ------
+    spinsail.InputError
+        Not a window file of this schema version (one line naming the file).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> tel = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet").out
+    >>> _ = spinsail.cut_window(tel, tmp / "w.parquet", start_s=6120.0, duration_s=10000.0)
+    >>> window, wmeta = spinsail.read_window(tmp / "w.parquet")
+    >>> wmeta["product"], wmeta["start_s"], wmeta["duration_s"], wmeta["units"]["start_s"]
+    ('window', 6120.0, 10000.0, 's')
+    """
     arg.path("path", path)
     return read_product(path, "window", "make one with spinsail window")
 
@@ -171,7 +299,30 @@ def read_window(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
 
 @dataclass(frozen=True)
 class SpectrumParams:
-    """How a spectrum is taken: ``fft`` (amplitude [rad/s]) or ``welch`` (PSD [(rad/s)^2/Hz])."""
+    """How a spectrum is taken: ``fft`` (amplitude [rad/s]) or ``welch`` (PSD [(rad/s)^2/Hz]).
+
+    Parameters
+    ----------
+    method : str
+        ``"fft"``: amplitude spectrum [rad/s] (a steady sinusoid of amplitude A peaks at A);
+        ``"welch"``: power spectral density [(rad/s)^2/Hz].
+    taper : str
+        The window function (``"hann"``, ...).
+    pad : float
+        Zero padding factor [1], in [1, 64].
+    segment_s : float, optional
+        Welch segment [s]; default a quarter of the window.
+    resolution_hz : float, optional
+        Required resolution [Hz]; a shorter record is refused.
+    spin_hz : float, optional
+        Spin rate [Hz] to normalise by instead of the window's estimate.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> spinsail.SpectrumParams(method="welch", segment_s=2000.0)
+    SpectrumParams(method='welch', taper='hann', pad=2, segment_s=2000.0, resolution_hz=None, spin_hz=None)
+    """
 
     method: str = "fft"
     taper: str = "hann"
@@ -191,7 +342,45 @@ class SpectrumParams:
 
 def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: SpectrumParams = SpectrumParams(),
                      *, window_file: str | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """Spectrum of wx and wy of a window (frame, metadata): (spectrum frame, its metadata)."""
+    """Spectrum of wx and wy of a window held in memory.
+
+    Parameters
+    ----------
+    frame : pandas.DataFrame
+        The window: ``wx``, ``wy`` [rad/s] on a uniform grid, as :func:`window_product` returns it.
+    wmeta : dict
+        Its metadata (``sample_period_s``, ``duration_s`` [s], ``spin_rate_hz`` [Hz]).
+    params : SpectrumParams
+        Method, taper, padding.
+    window_file : str, optional
+        The window's file name, recorded in the metadata.
+
+    Returns
+    -------
+    spectrum : pandas.DataFrame
+        ``f_hz`` [Hz], ``f_norm`` [1, f / f_spin] and per axis ``amp_*`` [rad/s] and ``phase_*``
+        [rad] (fft) or ``psd_*`` [(rad/s)^2/Hz] (welch).
+    smeta : dict
+        Its metadata: ``resolution_hz`` = 1/T [Hz], ``spin_rate_hz`` [Hz], ``quantity``, ``units``, ...
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> import spinsail
+    >>> from spinsail.core.telemetry import make_metadata
+    >>> t = np.arange(4000.0)  # [s], one sample a second
+    >>> mode = 2 * np.pi * 0.0356 * t  # a mode at 0.0356 Hz
+    >>> frame = pd.DataFrame({"t": t, "wx": 1e-3 * np.sin(mode), "wy": 1e-3 * np.cos(mode),
+    ...                       "wz": np.full(t.size, 2 * np.pi * 0.04)})  # [rad/s], spin 0.04 Hz
+    >>> meta = make_metadata(frame, source="surrogate", spacecraft="demo", epoch_utc=None)
+    >>> window, wmeta, _ = spinsail.window_product(frame, meta, spinsail.WindowParams(start_s=0.0, duration_s=4000.0))
+    >>> spectrum, smeta = spinsail.spectrum_product(window, wmeta)
+    >>> smeta["quantity"], smeta["resolution_hz"]
+    ('amplitude', 0.00025)
+    >>> top = spectrum.loc[spectrum["amp_wx"].idxmax()]
+    >>> round(float(top["f_hz"]), 4), round(float(top["amp_wx"]), 4)  # [Hz], [rad/s]
+    (0.0356, 0.001)
+    """
     arg.data_frame("frame", frame, SPECTRUM_AXES)
     arg.mapping("wmeta", wmeta, "the window's metadata (a dict, as read_window returns it)")
     arg.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
@@ -248,7 +437,38 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
 
 def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
                   params: SpectrumParams = SpectrumParams()) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """Spectrum of a window file, written to ``out`` (Parquet): (spectrum frame, metadata)."""
+    """Spectrum of a window file, written to ``out`` (Parquet).
+
+    Parameters
+    ----------
+    window_file : str or os.PathLike
+        A window file (:func:`cut_window`).
+    out : str or os.PathLike
+        The spectrum file to write (the product "spectrum", docs/data-products.md).
+    params : SpectrumParams
+        Method, taper, padding.
+
+    Returns
+    -------
+    spectrum : pandas.DataFrame
+        ``f_hz`` [Hz], ``f_norm`` [1], ``amp_*`` [rad/s] and ``phase_*`` [rad], or ``psd_*`` [(rad/s)^2/Hz].
+    smeta : dict
+        Its metadata, as written (``resolution_hz`` [Hz], ``spin_rate_hz`` [Hz], ...).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> tel = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet").out
+    >>> _ = spinsail.cut_window(tel, tmp / "w.parquet", start_s=6120.0, duration_s=10000.0)
+    >>> spectrum, smeta = spinsail.take_spectrum(tmp / "w.parquet", tmp / "s.parquet")
+    >>> list(spectrum.columns)
+    ['f_hz', 'f_norm', 'amp_wx', 'phase_wx', 'amp_wy', 'phase_wy']
+    >>> smeta["method"], smeta["resolution_hz"]  # [Hz]: 1 / (10000 s)
+    ('fft', 0.0001)
+    """
     arg.path("window_file", window_file)
     arg.path("out", out)
     arg.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
@@ -260,7 +480,38 @@ def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
 
 
 def read_spectrum(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """A spectrum file: (frame, metadata)."""
+    """A spectrum file as :func:`take_spectrum` writes it.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The spectrum file (Parquet).
+
+    Returns
+    -------
+    spectrum : pandas.DataFrame
+        ``f_hz`` [Hz], ``f_norm`` [1] and the per-axis columns (units under ``columns`` of the metadata).
+    smeta : dict
+        Its metadata.
+
+    Raises
+    ------
+    spinsail.InputError
+        Not a spectrum file of this schema version (one line naming the file).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> tel = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet").out
+    >>> _ = spinsail.cut_window(tel, tmp / "w.parquet", start_s=6120.0, duration_s=10000.0)
+    >>> _ = spinsail.take_spectrum(tmp / "w.parquet", tmp / "s.parquet")
+    >>> spectrum, smeta = spinsail.read_spectrum(tmp / "s.parquet")
+    >>> smeta["product"], smeta["columns"]["amp_wx"], round(smeta["spin_rate_hz"], 4)
+    ('spectrum', 'rad/s', 0.0417)
+    """
     arg.path("path", path)
     return read_product(path, "spectrum", "make one with spinsail spectrum")
 
@@ -269,7 +520,31 @@ def read_spectrum(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]
 
 @dataclass(frozen=True)
 class PeakParams:
-    """How peaks are picked (see :func:`spinsail.pipeline.peaks.find_spectral_peaks`)."""
+    """How peaks are picked (see :func:`spinsail.pipeline.peaks.find_spectral_peaks`).
+
+    Parameters
+    ----------
+    axis : str, optional
+        ``"wx"`` or ``"wy"``; default the event's axis, else wx.
+    f_min_hz, f_max_hz : float, optional
+        The band searched [Hz]; default from 5 / T to the Nyquist frequency.
+    floor_factor : float
+        A peak's prominence must exceed this many times the noise floor (the spectrum's median) [1].
+    rel_prominence : float
+        ... and this share of the highest peak [1], in [0, 1].
+    min_prominence : float
+        Smallest prominence in the spectrum's unit ([rad/s], or [(rad/s)^2/Hz] for a PSD).
+    max_peaks : int
+        At most this many peaks, the highest first.
+    modal_f_max_hz : float, optional
+        Upper edge of the matrix-pencil band [Hz]; default 1.25 times the highest peak's frequency.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> spinsail.PeakParams(max_peaks=5).max_peaks
+    5
+    """
 
     axis: str | None = None  # wx or wy; default the event's axis, else wx
     f_min_hz: float | None = None  # default DEFAULT_F_MIN_BINS / T
@@ -372,10 +647,48 @@ def start_sensitivity(window: pd.DataFrame, wmeta: dict[str, Any], smeta: dict[s
 def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams = PeakParams(), *,
                   window: tuple[pd.DataFrame, dict[str, Any]] | None = None, spectrum_file: str | None = None,
                   window_file: str | None = None) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """Peaks of a spectrum, with matrix-pencil modes beside them when its ``window`` is given.
+    """Peaks of a spectrum held in memory, with matrix-pencil modes beside them when its ``window`` is given.
 
-    Returns (peaks table, peaks document): the document is what :func:`write_peaks` writes
-    (``peaks`` records, ``columns`` units, spin rate, source, axis, event, modes).
+    Parameters
+    ----------
+    spectrum : pandas.DataFrame
+        A spectrum (``f_hz`` [Hz] and the axis' amplitude [rad/s] or PSD), as :func:`spectrum_product` returns it.
+    smeta : dict
+        Its metadata.
+    params : PeakParams
+        How peaks are picked.
+    window : tuple of (pandas.DataFrame, dict), optional
+        The window the spectrum was taken of: adds the modes (``mode_f_hz`` [Hz], ``mode_zeta`` [1])
+        and the window-start sensitivity ``f_start_unc_hz`` [Hz].
+    spectrum_file, window_file : str, optional
+        File names, recorded in the document.
+
+    Returns
+    -------
+    peaks : pandas.DataFrame
+        One row per peak, highest first: ``rank``, ``f_hz`` [Hz], ``f_norm`` [1], ``amplitude`` and
+        ``prominence`` [rad/s, or (rad/s)^2/Hz], ``f_unc_hz`` [Hz, 1 sigma].
+    doc : dict
+        The peaks document :func:`write_peaks` writes: ``peaks`` records, ``columns`` (column -> unit),
+        ``spin_rate_hz`` [Hz], source, axis, event, modes.
+
+    Examples
+    --------
+    >>> import numpy as np, pandas as pd
+    >>> import spinsail
+    >>> from spinsail.core.telemetry import make_metadata
+    >>> t = np.arange(4000.0)  # [s], one sample a second
+    >>> mode = 2 * np.pi * 0.0356 * t  # a mode at 0.0356 Hz
+    >>> frame = pd.DataFrame({"t": t, "wx": 1e-3 * np.sin(mode), "wy": 1e-3 * np.cos(mode),
+    ...                       "wz": np.full(t.size, 2 * np.pi * 0.04)})  # [rad/s], spin 0.04 Hz
+    >>> meta = make_metadata(frame, source="surrogate", spacecraft="demo", epoch_utc=None)
+    >>> window, wmeta, _ = spinsail.window_product(frame, meta, spinsail.WindowParams(start_s=0.0, duration_s=4000.0))
+    >>> peaks, doc = spinsail.peaks_product(*spinsail.spectrum_product(window, wmeta))
+    >>> peaks[["rank", "f_hz", "f_norm", "amplitude"]].round(4)
+       rank    f_hz  f_norm  amplitude
+    0     1  0.0356    0.89      0.001
+    >>> doc["product"], doc["columns"]["f_hz"]
+    ('peaks', 'Hz')
     """
     arg.data_frame("spectrum", spectrum, ("f_hz",))
     arg.mapping("smeta", smeta, "the spectrum's metadata (a dict, as read_spectrum returns it)")
@@ -426,7 +739,40 @@ def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakPar
 def pick_peaks(spectrum_file: str | os.PathLike, out: str | os.PathLike | None = None,
                params: PeakParams = PeakParams(), *, modal_window: str | os.PathLike | None = None
                ) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """Peaks of a spectrum file (with modes when ``modal_window`` is given), written to ``out`` if given."""
+    """Peaks of a spectrum file (with modes when ``modal_window`` is given), written to ``out`` if given.
+
+    Parameters
+    ----------
+    spectrum_file : str or os.PathLike
+        A spectrum file (:func:`take_spectrum`).
+    out : str or os.PathLike, optional
+        Where to write the peaks: ``.json`` (the machine form, :func:`read_peaks`) or ``.csv``.
+    params : PeakParams
+        How peaks are picked.
+    modal_window : str or os.PathLike, optional
+        The window file the spectrum was taken of: adds matrix-pencil modes and ``f_start_unc_hz`` [Hz].
+
+    Returns
+    -------
+    peaks : pandas.DataFrame
+        ``rank``, ``f_hz`` [Hz], ``f_norm`` [1, f / f_spin], ``amplitude``, ``prominence`` [rad/s],
+        ``f_unc_hz`` [Hz, 1 sigma], highest first.
+    doc : dict
+        The peaks document (as written to ``out``).
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> tel = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet").out
+    >>> _ = spinsail.cut_window(tel, tmp / "w.parquet", start_s=6120.0, duration_s=10000.0)
+    >>> _ = spinsail.take_spectrum(tmp / "w.parquet", tmp / "s.parquet")
+    >>> peaks, doc = spinsail.pick_peaks(tmp / "s.parquet", tmp / "p.json")
+    >>> peaks["f_norm"].round(3).tolist()  # [f / f_spin]: the surrogate's B0, B1, B2
+    [0.89, 1.5, 1.99]
+    """
     arg.path("spectrum_file", spectrum_file)
     arg.optional(arg.path, "out", out)
     arg.instance("params", params, PeakParams, "a spinsail.PeakParams")
@@ -453,7 +799,40 @@ def write_peaks(table: pd.DataFrame, doc: dict[str, Any], out: str | os.PathLike
 
 
 def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """A peaks JSON as :func:`write_peaks` writes it: (peaks frame, document). Strict about its shape."""
+    """A peaks JSON as :func:`write_peaks` writes it; strict about its shape.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The peaks JSON.
+
+    Returns
+    -------
+    peaks : pandas.DataFrame
+        ``rank``, ``f_hz`` [Hz], ``f_norm`` [1], ``amplitude``, ``prominence``, ``f_unc_hz`` [Hz]
+        (and the modal columns where the file has them); units under ``doc["columns"]``.
+    doc : dict
+        The whole document (``spin_rate_hz`` [Hz], ``source``, ``axis``, ...).
+
+    Raises
+    ------
+    spinsail.InputError
+        Not a peaks JSON (not UTF-8, not JSON, a field missing or of the wrong type), naming the file.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> tel = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet").out
+    >>> _ = spinsail.cut_window(tel, tmp / "w.parquet", start_s=6120.0, duration_s=10000.0)
+    >>> _ = spinsail.take_spectrum(tmp / "w.parquet", tmp / "s.parquet")
+    >>> _ = spinsail.pick_peaks(tmp / "s.parquet", tmp / "p.json")
+    >>> peaks, doc = spinsail.read_peaks(tmp / "p.json")
+    >>> doc["product"], doc["axis"], doc["columns"]["f_unc_hz"], len(peaks)
+    ('peaks', 'wx', 'Hz (1 sigma)', 3)
+    """
     path = arg.path("path", path)
     doc = products.read_json(path, kind="peaks", hint=f"make it with spinsail peaks SPECTRUM --out {path.name}")
     guards.peaks_document(doc, path)
