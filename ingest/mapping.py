@@ -220,7 +220,32 @@ MAPPING_TABLES = ("file", "columns", "time", "units", "scale", "offset", "datase
 
 
 def load_mapping(path: str | Path) -> Mapping:
-    """Read and validate a mapping TOML file: every key known, every value of its type, never coerced."""
+    """Read and validate a mapping TOML file: every key known, every value of its type, never coerced.
+
+    Parameters
+    ----------
+    path : str or pathlib.Path
+        The mapping (docs/ingest-mapping.md): the raw file's format, which raw column is which
+        canonical quantity, how time is written, the raw units.
+
+    Returns
+    -------
+    Mapping
+        The checked mapping (frozen), for :func:`ingest_file`; ``units`` are the raw columns'
+        units, converted to rad/s on ingest.
+
+    Raises
+    ------
+    spinsail.InputError
+        An unknown key (with the nearest known one), a value of the wrong type or range.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> mapping.format, mapping.columns["wx"], mapping.units["wx"], mapping.source
+    ('delimited', 'gyro_x', 'deg/s', 'surrogate')
+    """
     path = arg.path("path", path)
     where = str(path)
     if not path.exists() and not path.is_symlink():

@@ -58,12 +58,46 @@ def _format_mapping(mapping: Mapping) -> Mapping:
 
 
 def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> IngestResult:
-    """Ingest one raw file. Writes `out` and its quarantine file; raises InputError on bad input.
+    """Ingest one raw telemetry file into canonical Parquet and its quarantine.
 
     The two files are one unit: both are written to temporaries and renamed only when both
     were written, so a failed ingest leaves no new file and any earlier pair as it was.
-    An `out` (or its quarantine) that is the raw file or the mapping file, by path,
+    An ``out`` (or its quarantine) that is the raw file or the mapping file, by path,
     symlink or hard link, is refused before anything is read.
+
+    Parameters
+    ----------
+    raw_path : str or pathlib.Path
+        The raw file: delimited text, CCSDS, Parquet or Arrow, as the mapping says.
+    mapping : spinsail.ingest.mapping.Mapping
+        What the raw file is and how its columns, time and units become canonical ones
+        (:func:`load_mapping`; docs/ingest-mapping.md).
+    out : str or pathlib.Path
+        The canonical file to write; the quarantine goes beside it (``NAME.quarantine.parquet``).
+
+    Returns
+    -------
+    IngestResult
+        ``out`` and ``quarantine`` (paths), the counts ``rows_read``, ``rows_kept``,
+        ``rows_quarantined``, ``duplicates_dropped`` [rows; kept + quarantined + duplicates = read]
+        and the canonical ``metadata`` (``sample_period_s`` [s], ``gaps`` [s], ...).
+
+    Raises
+    ------
+    spinsail.InputError
+        A raw file, mapping or output that breaks its contract, in one line naming it.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> result = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet")
+    >>> result.rows_read, result.rows_kept, result.rows_quarantined, result.duplicates_dropped
+    (21777, 21769, 2, 6)
+    >>> result.quarantine.name, result.metadata["sample_period_s"]
+    ('tel.quarantine.parquet', 1.0)
     """
     raw_path = arg.path("raw_path", raw_path)
     arg.instance("mapping", mapping, Mapping, "a spinsail.ingest.mapping.Mapping, e.g. spinsail.load_mapping(PATH)")

@@ -219,7 +219,36 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
 
 
 def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaign:
-    """Read and check a campaign file; with ``preset``, apply that preset's overrides."""
+    """Read and check a campaign file; with ``preset``, apply that preset's overrides.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The campaign TOML (docs/campaigns.md): the craft, the telemetry sources, the events
+        with their windows [s], the matching rule, the published values.
+    preset : str, optional
+        A ``[preset.NAME]`` of the file (IKAROS: ``"full"`` or ``"ci"``).
+
+    Returns
+    -------
+    Campaign
+        The checked campaign: ``name``, ``craft`` (path), ``telemetry`` (name -> source),
+        ``events`` (windows in s), ``matching`` (``tolerance`` [1, relative]), ``preset``.
+
+    Raises
+    ------
+    spinsail.InputError
+        An unknown key, a missing file it names, a value of the wrong type or range.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> campaign = spinsail.load_campaign("data/ikaros/campaign.toml", preset="ci")
+    >>> campaign.name, [e.name for e in campaign.events], campaign.preset
+    ('IKAROS', ['deployment', 'reorientation'], 'ci')
+    >>> campaign.matching.strategy, campaign.matching.tolerance
+    ('nearest', 0.08)
+    """
     path = arg.path("path", path)
     arg.optional(arg.text, "preset", preset)
     folder = path.parent

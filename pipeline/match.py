@@ -52,15 +52,33 @@ def assign_modes(f_norm: np.ndarray, modes: Mapping[str, float], *, amplitude: n
 
     Parameters
     ----------
-    f_norm : peak frequencies as multiples of the spin rate [1], shape (n,).
-    modes : mode name -> normalised mode frequency [1] (e.g. {"B0": 0.884, ...}).
-    amplitude : peak heights (any unit), shape (n,); required by ``strategy="highest"``.
-    strategy : ``"nearest"`` or ``"highest"``: which labelled peak stands for its mode.
-    tolerance : largest accepted |f - B| / B [1].
+    f_norm : array_like of float, shape (n,)
+        Peak frequencies as multiples of the spin rate [1, f / f_spin].
+    modes : mapping of str to float
+        Mode name -> normalised mode frequency [1] (e.g. ``{"B0": 0.884, ...}``, :func:`mode_dict`).
+    amplitude : array_like of float, shape (n,), optional
+        Peak heights (any unit); required by ``strategy="highest"``.
+    strategy : str
+        ``"nearest"`` or ``"highest"``: which labelled peak stands for its mode.
+    tolerance : float
+        Largest accepted ``|f - B| / B`` [1].
 
     Returns
     -------
     ModeAssignment
+        ``labels`` (per peak: its mode or ``"unmatched"``), ``deviation_pct`` (per peak,
+        ``100 (f - B) / B`` [%], NaN where unmatched) and ``chosen`` (per mode: the index of the
+        peak that stands for it, or None).
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import spinsail
+    >>> a = spinsail.assign_modes(np.array([0.889, 1.50, 1.99, 3.1]), {"B0": 0.884, "B1": 1.497, "B2": 1.992})
+    >>> a.labels.tolist(), a.chosen
+    (['B0', 'B1', 'B2', 'unmatched'], {'B0': 0, 'B1': 1, 'B2': 2})
+    >>> a.deviation_pct.round(2).tolist()  # [%]
+    [0.57, 0.2, -0.1, nan]
     """
     arg.choice("strategy", strategy, STRATEGIES)
     if strategy == "highest" and amplitude is None:
@@ -206,6 +224,44 @@ def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, f
     """The comparison table of one event: each source's highest peaks, then the model's modes.
 
     The model rows are evaluated at the first source's spin rate (the telemetry's).
+
+    Parameters
+    ----------
+    event : str
+        The event's name, in every row.
+    sources : sequence of PeakSource
+        Each source's name (``"surrogate"``, ``"flight"``, ``"mpm"``), peaks table (``rank``,
+        ``f_hz`` [Hz], ``f_norm`` [1], ``f_unc_hz`` [Hz], ``amplitude`` [rad/s]) and spin rate [Hz].
+    modes : mapping of str to float
+        Mode name -> f / f_spin [1] of the model (:func:`mode_dict`).
+    references : sequence of Reference
+        Published values to compare with (``paper_*`` columns); none by default.
+    n_peaks : int
+        The highest peaks of each source that get a row.
+    strategy, tolerance
+        As in :func:`assign_modes`: which peak stands for a mode, largest relative deviation [1].
+
+    Returns
+    -------
+    pandas.DataFrame
+        The columns of :data:`spinsail.core.schemas.MATCH_COLUMNS` (docs/data-products.md,
+        Comparison tables): ``f_hz`` [Hz], ``f_norm`` [f/f_spin], ``dev_from_mode_pct`` [%], ...
+
+    Examples
+    --------
+    >>> import pandas as pd
+    >>> import spinsail
+    >>> from spinsail.pipeline.match import PeakSource
+    >>> peaks = pd.DataFrame({"rank": [1], "f_hz": [0.0356], "f_norm": [0.89], "f_unc_hz": [3e-7],
+    ...                       "amplitude": [1e-3]})
+    >>> table = spinsail.event_table("demo", [PeakSource("surrogate", peaks, 0.04)],
+    ...                              {"B0": 0.884, "B1": 1.497, "B2": 1.992})
+    >>> table[["source", "f_norm", "mode", "dev_from_mode_pct"]].round(3)
+          source  f_norm mode  dev_from_mode_pct
+    0  surrogate   0.890   B0              0.679
+    1        fmm   0.884   B0              0.000
+    2        fmm   1.497   B1              0.000
+    3        fmm   1.992   B2              0.000
     """
     arg.text("event", event)
     arg.integer("n_peaks", n_peaks, min=1, max=arg.MAX_COUNT)

@@ -350,7 +350,31 @@ def spacecraft_from_mapping(data: Mapping[str, Any], source: str = "<memory>") -
 
 
 def load_config(path: str | os.PathLike) -> Spacecraft:
-    """Read a spacecraft TOML file (once) into a frozen :class:`Spacecraft`."""
+    """Read a spacecraft TOML file (once) into a frozen :class:`Spacecraft`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A craft config (``sim/configs/ikaros.toml`` is IKAROS's): body, sail, tethers, spin and
+        thrusters, in SI units (m, kg, s; ``spin_rate_hz`` in Hz).
+
+    Returns
+    -------
+    Spacecraft
+        The checked config; its mass model gives the FMM's inertia ratios (:func:`craft_modes`).
+
+    Raises
+    ------
+    spinsail.InputError
+        A missing file, an unknown key, a value of the wrong type or out of its range.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> craft = spinsail.load_config("sim/configs/ikaros.toml")
+    >>> craft.name, round(craft.spin_rate_hz, 4)  # [Hz]
+    ('IKAROS', 0.0417)
+    """
     path = arg.path("path", path)
     data = read_toml(path, "config")
     return spacecraft_from_mapping(data, source=str(path))

@@ -473,10 +473,29 @@ def params_from_mass(mp, *, exact: bool = False) -> FmmParams:
 
 
 def craft_modes(craft, *, exact: bool = False) -> Modes:
-    """FMM modes of a spacecraft config (:class:`spinsail.sim.config.Spacecraft`) from its mass model.
+    """FMM modes B0, B1, B2 of a spacecraft config, from its mass model.
 
-    The one way the project turns a craft into B0, B1, B2; ``exact`` uses the hinged-line
-    flap inertia I3 instead of the paper's I2^2 / I1.
+    The one way the project turns a craft into B0, B1, B2.
+
+    Parameters
+    ----------
+    craft : spinsail.sim.config.Spacecraft
+        A craft config (:func:`load_config`).
+    exact : bool
+        Use the hinged-line flap inertia I3 instead of the paper's I2^2 / I1.
+
+    Returns
+    -------
+    Modes
+        ``b0``, ``b1``, ``b2`` [f / f_spin, multiples of the spin rate] and ``stable``; an
+        unstable craft has ``stable=False``, a ``reason`` and no numbers.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> modes = spinsail.craft_modes(spinsail.load_config("sim/configs/ikaros.toml"))
+    >>> modes.stable, round(modes.b0, 4), round(modes.b1, 4), round(modes.b2, 4)
+    (True, 0.8843, 1.4971, 1.9917)
     """
     arg.instance("craft", craft, Spacecraft, "a spacecraft config: spinsail.load_config(PATH)")
     arg.instance("exact", exact, bool, "True or False")
@@ -484,7 +503,32 @@ def craft_modes(craft, *, exact: bool = False) -> Modes:
 
 
 def mode_dict(m: Modes, where: str) -> dict[str, float]:
-    """{"B0": ..., "B1": ..., "B2": ...} [f / f_spin] of stable modes; an unstable craft is bad input."""
+    """The stable modes of a craft as a mode name -> f / f_spin mapping; an unstable craft is bad input.
+
+    Parameters
+    ----------
+    m : Modes
+        The modes of a craft (:func:`craft_modes`).
+    where : str
+        What the modes are of (the config, the craft's name), named in the error.
+
+    Returns
+    -------
+    dict of str to float
+        ``{"B0": ..., "B1": ..., "B2": ...}`` [f / f_spin], for :func:`assign_modes`.
+
+    Raises
+    ------
+    spinsail.InputError
+        The FMM of the craft is unstable: there are no modes to match against.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> modes = spinsail.craft_modes(spinsail.load_config("sim/configs/ikaros.toml"))
+    >>> {name: round(f, 3) for name, f in spinsail.mode_dict(modes, "IKAROS").items()}
+    {'B0': 0.884, 'B1': 1.497, 'B2': 1.992}
+    """
     arg.instance("m", m, Modes, "the modes of a craft, spinsail.craft_modes(config)")
     arg.text("where", where)
     if not m.stable:

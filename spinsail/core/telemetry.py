@@ -163,7 +163,41 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
 
 
 def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
-    """Read a canonical telemetry file: (frame, metadata). Rejects a file that breaks the contract."""
+    """Read a canonical telemetry file, rejecting one that breaks the contract.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A canonical telemetry Parquet file (written by ``spinsail ingest``, ``spinsail mpm run``
+        or :func:`write_telemetry`).
+
+    Returns
+    -------
+    frame : pandas.DataFrame
+        ``t`` [s since ``epoch_utc``, strictly increasing], ``wx``, ``wy``, ``wz`` [rad/s, body
+        frame] and any extra channels (float64; their units under ``meta["columns"]``).
+    meta : dict
+        The metadata of :data:`METADATA_FIELDS`: ``source``, ``sample_period_s`` [s], ``gaps``
+        [s], the row counts, ``columns`` (column -> unit), ...
+
+    Raises
+    ------
+    spinsail.InputError
+        Not a canonical file, or one whose columns, units or counts break the contract.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> tmp = pathlib.Path(tempfile.mkdtemp())
+    >>> mapping = spinsail.load_mapping("data/ikaros/surrogate_deployment.mapping.toml")
+    >>> _ = spinsail.ingest_file("data/ikaros/surrogate_deployment.csv", mapping, tmp / "tel.parquet")
+    >>> frame, meta = spinsail.read_telemetry(tmp / "tel.parquet")
+    >>> list(frame.columns), meta["columns"]["wx"], meta["sample_period_s"]
+    (['t', 'wx', 'wy', 'wz', 'thruster_flag'], 'rad/s', 1.0)
+    >>> meta["source"], len(frame)
+    ('surrogate', 21769)
+    """
     arg.path("path", path)
     meta = read_metadata(path)
     frame = products.read_table(path, "telemetry", "re-run spinsail ingest")
