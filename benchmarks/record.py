@@ -24,7 +24,7 @@ import sys
 from collections.abc import Iterable, Mapping
 from pathlib import Path
 
-from spinsail.core.atomic import write_text
+from spinsail.core.products import write_markdown
 
 DEFAULT_DOC = Path(__file__).resolve().parent.parent / "docs" / "performance.md"
 PREFIX = "BENCH "
@@ -105,7 +105,7 @@ def format_section(bench: str, when: dt.datetime, commit: str, host: Mapping[str
 def append_section(doc: Path, section: str) -> None:
     """Append ``section`` to ``doc`` (atomically: the file is rewritten whole, never half)."""
     old = doc.read_text(encoding="utf-8") if doc.exists() else "# Performance\n"
-    write_text(doc, old.rstrip("\n") + "\n\n" + section)
+    write_markdown(doc, old.rstrip("\n") + "\n\n" + section)
 
 
 def main(argv: list[str] | None = None) -> int:
