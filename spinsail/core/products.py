@@ -7,7 +7,7 @@ the project's products of that format carry:
 - JSON: :func:`write_json` / :func:`read_json` (peaks, sweep result rows, truth files);
 - CSV: :func:`write_csv` / :func:`read_csv` (comparison, verdict, ensemble, FMM, tolerance and
   summary tables), ``#`` comment lines above the header where the product states its
-  source or units, floats in the format the product is documented with, ``\n`` line ends;
+  source or units, floats in the format the product is documented with, ``\\n`` line ends;
 - Markdown: :func:`write_markdown` / :func:`read_markdown` (the tables for people);
 - TOML: :func:`write_toml` (event catalogues, a sweep run's config), read back with
   :func:`spinsail.core.tomlfile.read_toml`.
@@ -23,7 +23,8 @@ the unit of each column twice, so that any reader finds it:
   -> unit) and the stage's own fields; where a stage's scalar fields carry
   units, they are listed under ``units`` (field name -> unit).
 
-The column schemas themselves live in :mod:`spinsail.core.schemas`.
+The column schemas themselves live in :mod:`spinsail.core.schemas` (canonical telemetry's in
+:mod:`spinsail.core.telemetry`).
 """
 
 from __future__ import annotations
