@@ -22,7 +22,8 @@ from typing import TYPE_CHECKING
 
 import pandas as pd
 
-from spinsail.core.atomic import sha256_of, write_text
+from spinsail.core.atomic import sha256_of
+from spinsail.core.products import write_html
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline import tables
 from spinsail.pipeline import verdict as vd
@@ -458,5 +459,5 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         + (f"Paper: {c.citation}. " if c.citation else "")
         + " ".join(notes))
     parts = [Part("The answer", answer, rule_text(tolerance)), Part("Figures", figures), Part("Details", details)]
-    write_text(dest, render(f"spinsail validation report: {c.name}", banner, parts))
+    write_html(dest, render(f"spinsail validation report: {c.name}", banner, parts))
     return dest

@@ -204,3 +204,18 @@ def test_toml_writer_reads_back_through_the_strict_reader(tmp_path):
     path = products.write_toml(tmp_path / "c.toml", doc, header_comment="made here")
     assert path.read_text(encoding="utf-8").startswith("# made here\n\n")
     assert read_toml(path, "config") == doc
+
+
+def test_json_writer_reproduces_the_campaign_stamps_layout(tmp_path):
+    """The campaign runner's stamps (one key a line, sorted, a final newline) can move onto write_json as they are."""
+    key = {"version": 1, "kind": "window", "code": "ab" * 32, "params": {"start_s": 6120.0, "axis": "wx"},
+           "inputs": [["tel.parquet", "cd" * 32]]}
+    old = json.dumps(key, indent=1, sort_keys=True) + "\n"
+    assert products.write_json(tmp_path / ".w.stamp.json", key, kind="stamp", indent=1).read_text() == old
+
+
+def test_html_writer_writes_a_whole_page_only(tmp_path):
+    page = "<!DOCTYPE html>\n<html><body>é</body></html>\n"
+    assert products.write_html(tmp_path / "r.html", page).read_bytes() == page.encode("utf-8")
+    with pytest.raises(ValueError, match="DOCTYPE"):
+        products.write_html(tmp_path / "part.html", "<p>a fragment</p>")

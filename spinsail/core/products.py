@@ -9,6 +9,7 @@ the project's products of that format carry:
   summary tables), ``#`` comment lines above the header where the product states its
   source or units, floats in the format the product is documented with, ``\\n`` line ends;
 - Markdown: :func:`write_markdown` / :func:`read_markdown` (the tables for people);
+- HTML: :func:`write_html` (the report; nothing reads it back);
 - TOML: :func:`write_toml` (event catalogues, a sweep run's config), read back with
   :func:`spinsail.core.tomlfile.read_toml`.
 
@@ -299,6 +300,16 @@ def read_markdown(path: str | os.PathLike, *, kind: str, hint: str) -> str:
         return path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as exc:
         raise InputError(f"{path}: cannot be read as {kind} ({exc}); {hint}") from None
+
+
+# ---- HTML ---------------------------------------------------------------------------------------
+
+def write_html(path: str | os.PathLike, page: str) -> Path:
+    """Atomically write ``page`` (one self-contained HTML document, UTF-8) as a product; returns the path."""
+    if not page.lstrip().lower().startswith("<!doctype html"):
+        raise ValueError(f"{path}: an HTML product starts with <!DOCTYPE html>")
+    write_text(path, page)
+    return Path(path)
 
 
 # ---- TOML ---------------------------------------------------------------------------------------
