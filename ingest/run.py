@@ -68,7 +68,8 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     Parameters
     ----------
     raw_path : str or pathlib.Path
-        The raw file: delimited text, CCSDS, Parquet or Arrow, as the mapping says.
+        The raw file, of the format the mapping names: delimited text, CCSDS (``ccsds``, ``ccsds-aem``),
+        Parquet or Arrow.
     mapping : spinsail.ingest.mapping.Mapping
         What the raw file is and how its columns, time and units become canonical ones
         (:func:`load_mapping`; docs/ingest-mapping.md).
