@@ -67,6 +67,10 @@ def _peaks() -> tuple[pd.DataFrame, dict]:
 
 # ---- golden tables through the writers -------------------------------------------------------------
 
+def test_both_golden_sets_are_compared():
+    assert [p.name for p in GOLDEN] == ["ci", "full"]
+
+
 @pytest.mark.parametrize("golden", GOLDEN, ids=lambda p: p.name)
 def test_table2_written_now_is_the_golden_file(tmp_path, golden):
     csv_path, md_path = fmmtables.write_table2(fmm.fit_table2(), tmp_path)
