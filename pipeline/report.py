@@ -46,7 +46,7 @@ table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em; max-w
 th, td { border: 1px solid #bbb; padding: 0.25em 0.5em; text-align: right; vertical-align: top; }
 td { white-space: nowrap; } td.text { white-space: normal; }
 th { background: #eee; text-align: center; } td.text { text-align: left; }
-table.verdict { font-size: 0.9em; width: 100%; } table.verdict td { white-space: nowrap; }
+table.verdict { font-size: 0.88em; width: 100%; } table.verdict td { white-space: nowrap; }
 .basis { color: #555; font-weight: normal; }
 .consistent { color: #116622; font-weight: 600; } .inconsistent { color: #aa1111; font-weight: 600; }
 .no-peak, .not-enough-data { color: #885500; font-weight: 600; }
