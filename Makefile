@@ -45,12 +45,16 @@ MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 # Keep every intermediate file (windows, spectra): they are products a user may want to read.
 .SECONDARY:
 
-.PHONY: all venv test validate tables check golden scatter data clean bench bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-implicit-probe mpm-check mpm-validate
+.PHONY: all venv test wheel-test validate tables check golden scatter data clean bench bench-cli bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-implicit-probe mpm-check mpm-validate
 
 all: test
 
-# The venv is (re)installed when pyproject.toml changes.
+# The venv is (re)installed when pyproject.toml changes. The package's root moved from spinsail/
+# to src/spinsail/ (docs/decisions.md); a spinsail/ folder left holding only __pycache__ would be
+# imported, as an empty namespace package, by any python started here, so it is removed.
 $(STAMP): pyproject.toml
+	@if [ -d spinsail ] && [ -z "$$(find spinsail -type f ! -path '*/__pycache__/*' -print -quit)" ]; then \
+		echo "removing spinsail/ (only __pycache__ left since the move to src/spinsail/)"; rm -rf spinsail; fi
 	@test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e '.[test]'
@@ -60,6 +64,12 @@ venv: $(STAMP)
 
 test: $(STAMP)
 	$(PY) -m pytest
+
+# Builds the wheel, installs it with its dependencies (from the package index) into a new venv
+# outside the repository, writes the bundled example there and validates it without MPM runs
+# (tests/test_wheel.py). `make test` skips it: it needs the index and a few minutes.
+wheel-test: $(STAMP)
+	SPINSAIL_WHEEL_TEST=1 $(PY) -m pytest tests/test_wheel.py
 
 # ---- validate: the bundled IKAROS campaign, raw files -> outputs/ -------------------------
 # spinsail validate runs every stage of every event (ingest, events, window, spectrum, peaks,
@@ -99,9 +109,13 @@ scatter: validate
 # conditions. `make bench` runs them all (the MPM and sweep benches take many minutes).
 RECORD = set -o pipefail; $(PY) -u benchmarks/$(subst -,_,$@).py | $(PY) benchmarks/record.py --bench $@
 
-bench: bench-ingest bench-plume bench-spectrum bench-mpm bench-sweep bench-ensemble
+bench: bench-cli bench-ingest bench-plume bench-spectrum bench-mpm bench-sweep bench-ensemble
 
 bench-ingest: $(STAMP)
+	$(RECORD)
+
+# `spinsail --help` in a new process, the wall time of several runs (what TAB completion costs).
+bench-cli: $(STAMP)
 	$(RECORD)
 
 bench-plume: $(STAMP)

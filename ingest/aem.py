@@ -259,12 +259,25 @@ def _is_number(text: str) -> bool:
 # ---- XML (ccsds-ndm) -------------------------------------------------------------------------------
 
 
+# ccsds-ndm is GPL-3.0, so it is the optional extra aem-xml, not a dependency of spinsail's core.
+AEM_XML_EXTRA = "pip install 'spinsail[aem-xml]'"
+
+
+def _ndm_io(path: Path):
+    """ccsds-ndm's reader class; without the aem-xml extra, an InputError saying how to install it."""
+    try:
+        from ccsds_ndm.ndm_io import NdmIo
+    except ImportError:
+        raise InputError(f"{path}: an AEM in XML needs the optional package ccsds-ndm (GPL-3.0), "
+                         f"which is not installed: {AEM_XML_EXTRA} (KVN AEMs need nothing more)") from None
+    return NdmIo
+
+
 def _read_xml(path: Path, text: str) -> tuple[str, list[Segment]]:
     """An XML AEM through ccsds-ndm (schema-checked), into the same segments as the KVN reader."""
     from xml.etree import ElementTree
 
-    from ccsds_ndm.ndm_io import NdmIo
-
+    NdmIo = _ndm_io(path)
     # An AEM has no document type: a DOCTYPE could declare entities that expand or read other files.
     doctype = re.search(r"<!(DOCTYPE|ENTITY)", text, re.IGNORECASE)
     if doctype:

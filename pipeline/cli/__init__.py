@@ -4,6 +4,11 @@ Each stage's commands live in their own module in this package and are
 registered below. The group is the one error boundary of the CLI: every
 failure leaves through :class:`_Group.invoke` as one line on stderr and one of
 the exit codes in :data:`EXIT_CODES` (docs/errors.md says more).
+
+The group imports a command's module only when that command runs (or its own help or
+completion is asked for): the modules import numpy, pandas, numba and matplotlib, which
+would make ``spinsail --help`` and every TAB completion take seconds. The group's help
+and the completion of command names come from :data:`_STAGES` alone.
 """
 
 from __future__ import annotations
@@ -16,18 +21,14 @@ import os
 import sys
 import tempfile
 import traceback
-from importlib.metadata import PackageNotFoundError, version
+from collections.abc import Iterator, MutableMapping
 from pathlib import Path
 
 import click
 
+from spinsail import __version__
 from spinsail.core.arguments import BadValue
 from spinsail.core.errors import InputError
-
-try:
-    __version__ = version("spinsail")
-except PackageNotFoundError:  # running from a source tree that is not installed
-    __version__ = "0+unknown"
 
 EXIT_OK = 0
 EXIT_CHECK_FAILED = 1
@@ -195,6 +196,27 @@ class _Group(click.Group):
             return rv
         sys.exit(rv if isinstance(rv, int) else EXIT_OK)
 
+    def list_commands(self, ctx: click.Context) -> list[str]:
+        """The commands in the order of :data:`_STAGES` (stage order), not alphabetically."""
+        return list(self.commands)
+
+    def format_commands(self, ctx: click.Context, formatter: click.HelpFormatter) -> None:
+        """The command list of ``--help``, from the registry: no command module is imported."""
+        names = self.list_commands(ctx)
+        if not names:
+            return
+        limit = formatter.width - 6 - max(len(name) for name in names)
+        with formatter.section("Commands"):
+            formatter.write_dl([(name, _short_help(self, name, limit)) for name in names])
+
+    def shell_complete(self, ctx: click.Context, incomplete: str):
+        """TAB completion of command names from the registry, then click's own (the options)."""
+        from click.shell_completion import CompletionItem
+
+        items = [CompletionItem(name, help=_short_help(self, name, 45))
+                 for name in self.list_commands(ctx) if name.startswith(incomplete)]
+        return items + click.Command.shell_complete(self, ctx, incomplete)
+
     def invoke(self, ctx: click.Context):
         try:
             return super().invoke(ctx)
@@ -255,22 +277,89 @@ def entry() -> None:
         os._exit(code)
 
 
-# (module, command name) for each stage; a module defines a click command or group
-# under that name. Listed here so that every stage shows in `spinsail --help`.
+# (command name, module that defines it, short help) for each stage, in the order of
+# `spinsail --help`. The module defines a click command or group under that name (dashes as
+# underscores). The short help is here so that `spinsail --help` and the completion of command
+# names import no command module; tests/test_cli_lazy.py checks it against the command's own.
 _STAGES = [
-    ("spinsail.pipeline.cli.ingest_cmd", "ingest"),
-    ("spinsail.pipeline.cli.fmm_cmd", "fmm"),
-    ("spinsail.pipeline.cli.events_cmd", "events"),
-    ("spinsail.pipeline.cli.window_cmd", "window"),
-    ("spinsail.pipeline.cli.spectrum_cmd", "spectrum"),
-    ("spinsail.pipeline.cli.peaks_cmd", "peaks"),
-    ("spinsail.pipeline.cli.mpm_cmd", "mpm"),
-    ("spinsail.pipeline.cli.match_cmd", "match"),
-    ("spinsail.pipeline.cli.report_cmd", "figures"),
-    ("spinsail.pipeline.cli.report_cmd", "report"),
-    ("spinsail.pipeline.cli.check_cmd", "check"),
-    ("spinsail.pipeline.cli.sweep_cmd", "sweep"),
-    ("spinsail.pipeline.cli.validate_cmd", "validate"),
+    ("ingest", "spinsail.pipeline.cli.ingest_cmd",
+     "Ingest RAW telemetry into the canonical Parquet (t [s], wx, wy, wz [rad/s])."),
+    ("events", "spinsail.pipeline.cli.events_cmd",
+     "Event catalogue (name, kind, time, window) and detection from telemetry alone."),
+    ("window", "spinsail.pipeline.cli.window_cmd",
+     "Cut a window [t, t + duration) from canonical TELEMETRY (rates in rad/s), on a uniform grid."),
+    ("spectrum", "spinsail.pipeline.cli.spectrum_cmd",
+     "Spectrum of wx and wy in WINDOW (a file from spinsail window): frequency in Hz and in units of the spin rate."),
+    ("peaks", "spinsail.pipeline.cli.peaks_cmd",
+     "Peaks of SPECTRUM (a file from spinsail spectrum), ranked by height, with sub-bin frequencies."),
+    ("fmm", "spinsail.pipeline.cli.fmm_cmd",
+     "First Mode Model: out-of-plane modes B0, B1, B2 [f / f_spin] of a spinning sail."),
+    ("mpm", "spinsail.pipeline.cli.mpm_cmd",
+     "Multi Particle Model: mass-spring sail, rigid main body, Runge-Kutta-Gill (paper section 2.3)."),
+    ("match", "spinsail.pipeline.cli.match_cmd",
+     "Match peaks to the FMM modes B0, B1, B2 and write EVENT's comparison table (CSV and Markdown)."),
+    ("figures", "spinsail.pipeline.cli.report_cmd",
+     "Figures: body rates and wx spectra of an event (like the paper's Figs."),
+    ("report", "spinsail.pipeline.cli.report_cmd",
+     "One self-contained HTML report of a campaign's products: tables, figures, configuration, provenance."),
+    ("check", "spinsail.pipeline.cli.check_cmd",
+     "Compare the tables in TABLES with the golden ones, row by (event, source, mode), within tolerances."),
+    ("sweep", "spinsail.pipeline.cli.sweep_cmd",
+     "Parameter sweeps of MPM runs: `spinsail sweep SWEEP.toml`, `sweep status`, `sweep plot`."),
+    ("validate", "spinsail.pipeline.cli.validate_cmd",
+     "Run CAMPAIGN (a campaign TOML, see docs/campaigns.md): ingest -> events -> window -> spectrum -> peaks "
+     "-> MPM runs -> match -> tables -> verdicts -> figures -> report."),
+    ("example", "spinsail.pipeline.cli.example_cmd",
+     "Write a bundled example campaign (its telemetry, configs and campaign file) into a folder."),
 ]
-for _module, _name in _STAGES:
-    main.add_command(getattr(importlib.import_module(_module), _name.replace("-", "_")))
+
+
+class _LazyCommands(MutableMapping):
+    """Command name -> click command, the command's module imported on first access.
+
+    click's :class:`~click.Group` keeps its commands in ``self.commands`` and reads them only by
+    name, so a mapping that imports on lookup makes the whole group lazy; ``name in commands``
+    and iteration need no import.
+    """
+
+    def __init__(self, stages: list[tuple[str, str, str]]) -> None:
+        self._modules = {name: module for name, module, _ in stages}
+        self._loaded: dict[str, click.Command] = {}
+
+    def __getitem__(self, name: str) -> click.Command:
+        if name not in self._loaded:
+            module = importlib.import_module(self._modules[name])  # KeyError: not a command
+            self._loaded[name] = getattr(module, name.replace("-", "_"))
+        return self._loaded[name]
+
+    def __setitem__(self, name: str, command: click.Command) -> None:
+        self._loaded[name] = command
+        self._modules.setdefault(name, "")  # added at run time (add_command): already loaded
+
+    def __delitem__(self, name: str) -> None:
+        self._modules.pop(name)
+        self._loaded.pop(name, None)
+
+    def __iter__(self) -> Iterator[str]:
+        return iter(self._modules)
+
+    def __len__(self) -> int:
+        return len(self._modules)
+
+    def is_loaded(self, name: str) -> bool:
+        return name in self._loaded
+
+
+_SHORT_HELP = {name: text for name, _, text in _STAGES}
+
+
+def _short_help(group: click.Group, name: str, limit: int) -> str:
+    """A command's short help for the group's listing: the registered text, unless the
+    command is loaded anyway (or not registered), then its own."""
+    commands = group.commands
+    if name in _SHORT_HELP and not (isinstance(commands, _LazyCommands) and commands.is_loaded(name)):
+        return click.utils.make_default_short_help(_SHORT_HELP[name], limit)
+    return commands[name].get_short_help_str(limit)
+
+
+main.commands = _LazyCommands(_STAGES)

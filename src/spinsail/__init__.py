@@ -18,6 +18,12 @@ Names are imported when first used, so ``import spinsail`` stays cheap.
 from __future__ import annotations
 
 import importlib
+from importlib.metadata import PackageNotFoundError, version
+
+try:
+    __version__ = version("spinsail")
+except PackageNotFoundError:  # a checkout on sys.path that was never installed: no metadata to read
+    __version__ = "0+unknown"
 
 # public name -> module that defines it
 _API = {
