@@ -30,6 +30,15 @@ _WRITTEN_NOTE = ("# Written by `spinsail example`{what}: every file this campaig
 _HEADER = re.compile(r"^\s*\[\[?\s*([^\]]+?)\s*\]\]?\s*(#.*)?$")
 
 
+# The catalogue `spinsail window` and `spinsail events list` read when given none.
+IKAROS_CATALOGUE_HELP = "the bundled IKAROS catalogue, events.toml of `spinsail example ikaros`"
+
+
+def ikaros_catalogue() -> Path:
+    """The installed IKAROS event catalogue's path (package data; the repository's data/ikaros/events.toml)."""
+    return Path(str(resources.files(EXAMPLES["ikaros"][0]) / "events.toml"))
+
+
 @dataclass(frozen=True)
 class ExampleFile:
     """One file of an example: its name in the folder written and its bytes."""

@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # folder in the repository -> the installed package it is
-PACKAGES = {"spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spinsail.sim",
+PACKAGES = {"src/spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spinsail.sim",
             "pipeline": "spinsail.pipeline"}
 LAYERS = ["spinsail.core", "spinsail.ingest", "spinsail.sim", "spinsail.pipeline", "spinsail.pipeline.cli"]
 BARE = {"ingest", "sim", "pipeline"}
@@ -25,8 +25,8 @@ BARE = {"ingest", "sim", "pipeline"}
 
 def _module_name(path: Path) -> str:
     rel = path.relative_to(ROOT)
-    parts = list(rel.with_suffix("").parts)
-    parts[0] = PACKAGES[parts[0]]
+    folder = next(f for f in PACKAGES if rel.is_relative_to(f))
+    parts = [PACKAGES[folder], *rel.relative_to(folder).with_suffix("").parts]
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
@@ -74,14 +74,14 @@ def _violations(path: Path, module: str) -> list[str]:
 
 def test_no_module_imports_a_layer_above_its_own():
     bad = []
-    for path in _sources("spinsail", "ingest", "sim", "pipeline"):
+    for path in _sources(*PACKAGES):
         bad += _violations(path, _module_name(path))
     assert bad == [], "\n".join(bad)
 
 
 def test_nothing_imports_the_bare_folder_names():
     bad = []
-    for path in _sources("spinsail", "ingest", "sim", "pipeline", "tests", "benchmarks"):
+    for path in _sources(*PACKAGES, "tests", "benchmarks"):
         for line, name in _imports(path):
             if name.split(".")[0] in BARE:
                 bad.append(f"{path.relative_to(ROOT)}:{line}: imports {name}; use spinsail.{name}")

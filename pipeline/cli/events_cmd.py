@@ -12,6 +12,7 @@ from spinsail.core.atomic import write_text
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
+from spinsail.pipeline import examples
 from spinsail.core.products import json_safe
 from spinsail.pipeline import guards
 
@@ -22,10 +23,10 @@ def events() -> None:
 
 
 @events.command("list")
-@click.argument("catalogue", type=click.Path(path_type=Path), default=Path("data/ikaros/events.toml"))
+@click.argument("catalogue", type=click.Path(path_type=Path), default=examples.ikaros_catalogue)
 @click.option("--json", "as_json", is_flag=True, help="Print the catalogue as JSON.")
 def list_events(catalogue: Path, as_json: bool) -> None:
-    """Print the events of CATALOGUE (TOML) [default: data/ikaros/events.toml]."""
+    """Print the events of CATALOGUE (TOML) [default: the bundled IKAROS catalogue, events.toml of `spinsail example ikaros`]."""
     items = ev.load_catalogue(catalogue)
     if as_json:
         click.echo(json.dumps([e.__dict__ for e in items], indent=2))

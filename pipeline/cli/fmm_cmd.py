@@ -19,9 +19,10 @@ from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
 from spinsail.pipeline.cli import params as P
 
-DEFAULT_TABLE_DIR = Path("outputs/tables")
-DEFAULT_SWEEP_CSV = Path("outputs/tables/fmm_sweep.csv")
-DEFAULT_SWEEP_PNG = Path("outputs/figures/fmm_mode_diagram.png")
+# relative to the current folder (--help says so)
+DEFAULT_TABLE_DIR = "outputs/tables"
+DEFAULT_SWEEP_CSV = "outputs/tables/fmm_sweep.csv"
+DEFAULT_SWEEP_PNG = "outputs/figures/fmm_mode_diagram.png"
 
 
 @click.group(name="fmm")
@@ -106,7 +107,7 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
 
 
 @fmm.command("table2")
-@click.option("--out-dir", type=click.Path(path_type=Path), default=DEFAULT_TABLE_DIR, show_default=True,
+@click.option("--out-dir", type=click.Path(path_type=Path), **P.cwd_default(DEFAULT_TABLE_DIR),
               help="Folder for table2_fmm.csv and table2_fmm.md.")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit and every entry as JSON.")
 def table2_cmd(out_dir, as_json) -> None:
@@ -155,9 +156,9 @@ def _body_ratios(config, nsc, i1_ix):
 @click.option("--points", type=click.IntRange(3, 100000), default=197, show_default=True,
               help="Number of I2/I1 values, evenly spaced strictly inside (0, 1).")
 @click.option("--spin-hz", type=P.POSITIVE, help="Also give the modes in Hz at this spin rate [Hz].")
-@click.option("--csv", "csv_path", type=click.Path(path_type=Path), default=DEFAULT_SWEEP_CSV, show_default=True,
+@click.option("--csv", "csv_path", type=click.Path(path_type=Path), **P.cwd_default(DEFAULT_SWEEP_CSV),
               help="CSV to write.")
-@click.option("--png", "png_path", type=click.Path(path_type=Path), default=DEFAULT_SWEEP_PNG, show_default=True,
+@click.option("--png", "png_path", type=click.Path(path_type=Path), **P.cwd_default(DEFAULT_SWEEP_PNG),
               help="Mode diagram PNG to write.")
 def sweep_cmd(config, nsc, i1_ix, points, spin_hz, csv_path, png_path) -> None:
     """B0, B1, B2 [f / f_spin] over I2/I1 in (0, 1): a CSV and a mode diagram."""

@@ -29,7 +29,7 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--mapping", "mapping_path", type=click.Path(path_type=Path),
               help="TOML mapping of the raw file onto t, wx, wy, wz (docs/ingest-mapping.md). Options below override it.")
 @click.option("--out", type=click.Path(path_type=Path),
-              help="Canonical Parquet to write [default: outputs/telemetry/<raw name>.parquet]. "
+              help=f"Canonical Parquet to write [default: outputs/telemetry/<raw name>.parquet {P.CWD}]. "
                    "Rejected rows go beside it in <name>.quarantine.parquet.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), help="Raw file format.")
 @click.option("--delimiter", type=click.Choice(["comma", "tab", "whitespace"]), help="Field separator of text files.")

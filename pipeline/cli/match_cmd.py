@@ -32,7 +32,7 @@ from spinsail.sim.config import load_config
 @click.option("--tolerance", type=P.FiniteFloat(0.0, 0.5, min_open=True),
               help=f"Largest relative distance |f - B| / B at which a peak is matched to mode B "
                    f"[default {mt.DEFAULT_TOLERANCE:g}].")
-@click.option("--out-dir", type=click.Path(path_type=Path), default=Path("outputs/tables"), show_default=True)
+@click.option("--out-dir", type=click.Path(path_type=Path), **P.cwd_default("outputs/tables"))
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON records.")
 def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_peaks, strategy, tolerance, out_dir,
           as_json) -> None:

@@ -8,6 +8,7 @@ option's name in the one-line error (exit 2), before any file is read.
 from __future__ import annotations
 
 import math
+from pathlib import Path
 
 import click
 
@@ -17,6 +18,16 @@ from spinsail.core import arguments
 # Python API checks the same bounds (spinsail.core.arguments, which says why).
 DEFAULT_MAX = arguments.LARGEST
 DEFAULT_MIN_POSITIVE = arguments.SMALLEST_POSITIVE
+
+
+# A default path relative to the current folder says so in --help: the commands run from anywhere,
+# and an unexplained outputs/ would appear wherever the user happens to stand.
+CWD = "in the current folder"
+
+
+def cwd_default(path: str) -> dict:
+    """click option keywords for a default ``path`` relative to the current folder, shown as such."""
+    return {"default": Path(path), "show_default": f"{path} {CWD}"}
 
 
 def _fmt(value: float) -> str:

@@ -31,7 +31,7 @@ def figures() -> None:
 @click.option("--event-time-s", type=P.ANY, help="Event time [s since the telemetry epoch], drawn as a line.")
 @click.option("--f-max-hz", type=P.POSITIVE, default=0.5, show_default=True,
               help="Upper end of the spectra [Hz].")
-@click.option("--out-dir", type=click.Path(path_type=Path), default=Path("outputs/figures"), show_default=True)
+@click.option("--out-dir", type=click.Path(path_type=Path), **P.cwd_default("outputs/figures"))
 def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir) -> None:
     """Body rates through an event and the wx spectra with B0, B1, B2 marked."""
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config)), str(config))
@@ -54,7 +54,7 @@ def mesh_cmd(snapshots, out, title, count) -> None:
 @click.command()
 @click.argument("campaign", type=click.Path(path_type=Path))
 @click.option("--preset", help="The campaign preset the products were made with.")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), default=Path("outputs"), show_default=True,
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), **P.cwd_default("outputs"),
               help="The folder spinsail validate wrote; the report goes to OUT/report.html.")
 @click.option("--note", "notes", multiple=True, help="Extra provenance lines.")
 def report(campaign, preset, out_dir, notes) -> None:

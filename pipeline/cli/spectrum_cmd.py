@@ -14,7 +14,7 @@ from spinsail.pipeline import stages
 @click.command()
 @click.argument("window_file", metavar="WINDOW", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path),
-              help="Spectrum Parquet to write [default: outputs/spectra/<window name>.parquet].")
+              help=f"Spectrum Parquet to write [default: outputs/spectra/<window name>.parquet {P.CWD}].")
 @click.option("--method", type=click.Choice(["fft", "welch"]), default="fft", show_default=True,
               help="fft: amplitude spectrum [rad/s]; welch: power spectral density [(rad/s)^2/Hz].")
 @click.option("--taper", type=click.Choice(sp.TAPERS), default="hann", show_default=True, help="Taper (window function).")

@@ -111,7 +111,7 @@ def _stale_note(s: sw.Sweep, out: Path) -> str:
 @click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), help="Sweep output folder [default: sweep.out].")
 @click.option("--figure", type=click.Path(path_type=Path),
-              help="PNG to write [default: outputs/figures/sweep_NAME.png].")
+              help=f"PNG to write [default: outputs/figures/sweep_NAME.png {P.CWD}].")
 def plot(sweep_file, out, figure) -> None:
     """Measured B0, B1, B2 [f / spin] against each varied parameter, the FMM prediction as lines."""
     s, out = _load(sweep_file, out)

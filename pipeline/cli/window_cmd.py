@@ -10,16 +10,16 @@ import click
 from spinsail.pipeline.cli import params as P
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
-from spinsail.pipeline import stages, windows
+from spinsail.pipeline import examples, stages, windows
 
-DEFAULT_CATALOGUE = Path("data/ikaros/events.toml")
 
 
 @click.command()
 @click.argument("telemetry", type=click.Path(path_type=Path))
 @click.option("--event", "event_name", help="Event name in the catalogue; its time and window are used.")
-@click.option("--catalogue", type=click.Path(path_type=Path), default=DEFAULT_CATALOGUE, show_default=True,
-              help="Event catalogue TOML (see data/ikaros/events.toml).")
+@click.option("--catalogue", type=click.Path(path_type=Path), default=examples.ikaros_catalogue,
+              show_default=examples.IKAROS_CATALOGUE_HELP,
+              help="Event catalogue TOML (its format: events.toml of `spinsail example ikaros DIR`).")
 @click.option("--start", "start_s", type=P.ANY,
               help="Window start [s since the telemetry epoch] (instead of --event, or overriding its window).")
 @click.option("--duration", "duration_s", type=P.POSITIVE, help="Window duration [s].")
@@ -30,7 +30,7 @@ DEFAULT_CATALOGUE = Path("data/ikaros/events.toml")
 @click.option("--detrend", "detrend_degree", type=click.IntRange(-1, P.MAX_DETREND_DEGREE), default=windows.DEFAULT_DETREND_DEGREE, show_default=True,
               help="Degree of the polynomial trend [1] removed from each rate (-1: none; wz: at least 1).")
 @click.option("--out", type=click.Path(path_type=Path),
-              help="Window Parquet to write [default: outputs/windows/<event or start>.parquet].")
+              help=f"Window Parquet to write [default: outputs/windows/<event or start>.parquet {P.CWD}].")
 @click.option("--json", "as_json", is_flag=True, help="Print the window's metadata as JSON.")
 def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max_missing, detrend_degree, out,
            as_json) -> None:
