@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import math
 import os
+import sys
 import textwrap
 import tracemalloc
 from pathlib import Path
@@ -641,3 +642,18 @@ def test_a_failed_reingest_leaves_the_previous_pair_intact(tmp_path, monkeypatch
     assert (out.read_bytes(), quarantine_path(out).read_bytes()) == pair
     assert sorted(p.name for p in tmp_path.iterdir()) == ["bad.csv", "good.csv", "o.parquet",
                                                           "o.quarantine.parquet", "other.csv"]
+
+
+def test_aem_xml_without_the_aem_xml_extra_names_it(tmp_path, monkeypatch):
+    # ccsds-ndm (GPL-3.0) is the optional extra aem-xml: without it, one line saying how to install it.
+    t, rates = _states(6)
+    (tmp_path / "a.xml").write_text(_xml_v2(t, rates))
+    (tmp_path / "a.aem").write_text(_kvn_v2([{"t": t, "rates": rates}]))
+    for name in [m for m in list(sys.modules) if m == "ccsds_ndm" or m.startswith("ccsds_ndm.")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, "ccsds_ndm", None)  # `import ccsds_ndm` raises ImportError
+    result = run_cli("ingest", tmp_path / "a.xml", "--format", "ccsds-aem", "--out", tmp_path / "x.parquet")
+    one_line_error(result, "a.xml", "ccsds-ndm", "pip install 'spinsail[aem-xml]'")
+    assert not (tmp_path / "x.parquet").exists()
+    # KVN needs no extra
+    ingest_file(tmp_path / "a.aem", Mapping(format="ccsds-aem"), tmp_path / "k.parquet")

@@ -358,7 +358,8 @@ def _short_help(group: click.Group, name: str, limit: int) -> str:
     command is loaded anyway (or not registered), then its own."""
     commands = group.commands
     if name in _SHORT_HELP and not (isinstance(commands, _LazyCommands) and commands.is_loaded(name)):
-        return click.utils.make_default_short_help(_SHORT_HELP[name], limit)
+        # a bare command of that help: click's own rule for cutting it to the limit
+        return click.Command(name, help=_SHORT_HELP[name]).get_short_help_str(limit)
     return commands[name].get_short_help_str(limit)
 
 
