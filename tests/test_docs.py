@@ -107,7 +107,7 @@ def test_every_docs_reference_resolves(path: Path):
 @pytest.mark.parametrize("doc", doc_files(), ids=lambda p: _rel(p))
 def test_source_paths_named_in_the_docs_exist(doc: Path):
     """A `sim/mpm/kernel.py` in the prose must still be there (outputs/ are made by a run, not checked)."""
-    named = re.findall(r"`((?:ingest|sim|pipeline|spinsail|tests|benchmarks|data)/[^`\s]*)`",
+    named = re.findall(r"`((?:ingest|sim|pipeline|spinsail|src|tests|benchmarks|data)/[^`\s]*)`",
                        doc.read_text(encoding="utf-8"))
     missing = sorted({n for n in named if not any(c in n for c in "*{}<>") and not (ROOT / n.split("::")[0]).exists()})
     assert not missing, f"{_rel(doc)} names files that do not exist: {missing}"
