@@ -11,6 +11,7 @@ packages exist only under ``spinsail``.
 from __future__ import annotations
 
 import ast
+from importlib.machinery import PathFinder
 from pathlib import Path
 
 import pytest
@@ -99,3 +100,11 @@ def test_the_contract_catches_a_wrong_way_import(tmp_path, code, module, expecte
     path = tmp_path / "probe.py"
     path.write_text(code, encoding="utf-8")
     assert len(_violations(path, module)) == expected
+
+
+def test_the_repository_root_holds_no_spinsail_to_import():
+    # python puts the current folder first on sys.path: a spinsail there, complete or not, would
+    # be imported instead of the installed package (docs/decisions.md, the package's layout).
+    assert PathFinder.find_spec("spinsail", [str(ROOT)]) is None, (
+        "a spinsail folder at the repository's root shadows the installed package; "
+        "if it holds only __pycache__, remove it (make venv does)")
