@@ -14,8 +14,8 @@ from spinsail.pipeline import examples
 @click.argument("folder", type=click.Path(path_type=Path, file_okay=False))
 @click.option("--force", is_flag=True, help="Overwrite the example's files where they exist already in FOLDER.")
 @click.option("--no-mpm", is_flag=True,
-              help="Leave out the MPM runs: a telemetry-only campaign (ingest, windows, spectra, peaks, FMM tables, "
-                   "report) that runs in a minute or so.")
+              help="Leave out the MPM runs (the long part): a telemetry-only campaign of ingest, windows, spectra, "
+                   "peaks, tables against the FMM, figures and the report.")
 def example(name: str, folder: Path, force: bool, no_mpm: bool) -> None:
     """Write a bundled example campaign (its telemetry, configs and campaign file) into a folder.
 
