@@ -13,13 +13,14 @@ packages exist only under ``spinsail``.
 from __future__ import annotations
 
 import ast
+from importlib.machinery import PathFinder
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 # folder in the repository -> the installed package it is
-PACKAGES = {"spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spinsail.sim",
+PACKAGES = {"src/spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spinsail.sim",
             "pipeline": "spinsail.pipeline"}
 # package -> its layer, bottom (0) to top; packages of one layer may not import each other
 LAYERS = {"spinsail.core": 0, "spinsail.ingest": 1, "spinsail.sim": 1, "spinsail.pipeline": 2,
@@ -29,8 +30,8 @@ BARE = {"ingest", "sim", "pipeline"}
 
 def _module_name(path: Path) -> str:
     rel = path.relative_to(ROOT)
-    parts = list(rel.with_suffix("").parts)
-    parts[0] = PACKAGES[parts[0]]
+    folder = next(f for f in PACKAGES if rel.is_relative_to(f))
+    parts = [PACKAGES[folder], *rel.relative_to(folder).with_suffix("").parts]
     if parts[-1] == "__init__":
         parts.pop()
     return ".".join(parts)
@@ -84,14 +85,14 @@ def _violations(path: Path, module: str) -> list[str]:
 
 def test_no_module_imports_a_layer_above_its_own():
     bad = []
-    for path in _sources("spinsail", "ingest", "sim", "pipeline"):
+    for path in _sources(*PACKAGES):
         bad += _violations(path, _module_name(path))
     assert bad == [], "\n".join(bad)
 
 
 def test_nothing_imports_the_bare_folder_names():
     bad = []
-    for path in _sources("spinsail", "ingest", "sim", "pipeline", "tests", "benchmarks"):
+    for path in _sources(*PACKAGES, "tests", "benchmarks"):
         for line, name in _imports(path):
             if name.split(".")[0] in BARE:
                 bad.append(f"{path.relative_to(ROOT)}:{line}: imports {name}; use spinsail.{name}")
@@ -120,3 +121,11 @@ def test_the_contract_catches_a_wrong_way_import(tmp_path, code, module, expecte
     path = tmp_path / "probe.py"
     path.write_text(code, encoding="utf-8")
     assert len(_violations(path, module)) == expected
+
+
+def test_the_repository_root_holds_no_spinsail_to_import():
+    # python puts the current folder first on sys.path: a spinsail there, complete or not, would
+    # be imported instead of the installed package (docs/decisions.md, the package's layout).
+    assert PathFinder.find_spec("spinsail", [str(ROOT)]) is None, (
+        "a spinsail folder at the repository's root shadows the installed package; "
+        "if it holds only __pycache__, remove it (make venv does)")
