@@ -26,13 +26,14 @@ from spinsail.core.atomic import sha256_of, write_text
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline import tables
 from spinsail.pipeline import verdict as vd
+from spinsail.pipeline.runner import code_hash
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
 
 if TYPE_CHECKING:
     from spinsail.pipeline.campaign import Campaign
-    from spinsail.pipeline.validate import EventProducts
+    from spinsail.pipeline.event_products import EventProducts
 
 # The page is at most 1100 px wide, so that it reads at 1280 px without horizontal scrolling;
 # tables may wrap their cells' text but not exceed the page (tests/test_report.py measures it).
@@ -371,10 +372,8 @@ def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path 
         files.append(("published FMM table reproduced", fmm_table))
     rows = [{"Role": role, "File": path.name, "SHA-256": sha256_of(path)}
             for role, path in files if path is not None and Path(path).is_file()]
-    from spinsail.pipeline.validate import code_hash  # the runner imports this module
-
-    rows.append({"Role": "code of the report stage", "File": "report, verdict, validate, tables, core",
-                 "SHA-256": code_hash("report")})
+    rows.append({"Role": "code of the report stage", "File": f"{__name__} and the spinsail modules it imports",
+                 "SHA-256": code_hash(__name__)})
     return pd.DataFrame(rows, columns=["Role", "File", "SHA-256"])
 
 

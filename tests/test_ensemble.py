@@ -19,7 +19,8 @@ import pytest
 
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.pipeline import ensemble as ens
-from spinsail.pipeline.validate import run_campaign, stamp_path
+from spinsail.pipeline.runner import stamp_path
+from spinsail.pipeline.validate import run_campaign
 from spinsail.sim.mpm.stage import sidecar_paths
 
 REPO = Path(__file__).resolve().parents[1]

@@ -27,7 +27,9 @@ from spinsail.pipeline import match as mt
 from spinsail.pipeline import report as rep
 from spinsail.pipeline import tables
 from spinsail.pipeline.campaign import load_campaign
-from spinsail.pipeline.validate import EventProducts, table_caption, verdict_event
+from spinsail.pipeline.event_products import EventProducts
+from spinsail.pipeline.steps.match import table_caption
+from spinsail.pipeline.steps.verdict import verdict_event
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 

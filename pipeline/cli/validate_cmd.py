@@ -8,10 +8,28 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline import verdict as vd
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline import verdict
+from spinsail.pipeline.cli import params
 from spinsail.pipeline.report import verdict_summary
-from spinsail.pipeline.validate import run_campaign
+from spinsail.pipeline.validate import CampaignPlan, plan_campaign, run_campaign
+
+
+def plan_lines(plan: CampaignPlan) -> list[str]:
+    """The plan in words: one line per stage (what would run and why, or up to date), then a count."""
+    lines = [f"{plan.campaign.name}: plan for {plan.out} (nothing runs)"]
+    for i, decision in enumerate(plan.decisions, 1):
+        lines.append(f"[{i}] {decision.stage.label}: " + (f"would run ({decision.reason})" if decision.reason
+                                                          else "up to date"))
+    lines.append(f"{plan.campaign.name}: {len(plan.to_run)} stage(s) would run, "
+                 f"{len(plan.decisions) - len(plan.to_run)} up to date")
+    return lines
+
+
+def plan_json(plan: CampaignPlan) -> str:
+    return json.dumps({"campaign": plan.campaign.name, "preset": plan.campaign.preset or None,
+                       "stages": [{"stage": d.stage.label, "kind": d.stage.kind, "product": str(d.stage.outputs[0]),
+                                   "runs": d.reason is not None, "reason": d.reason} for d in plan.decisions]},
+                      indent=2)
 
 
 @click.command()
@@ -20,19 +38,26 @@ from spinsail.pipeline.validate import run_campaign
 @click.option("--out", type=click.Path(path_type=Path), default=Path("outputs"), show_default=True,
               help="Output folder: telemetry/, windows/, spectra/, mpm/, tables/, figures/, report.html.")
 @click.option("--force", is_flag=True, help="Run every stage, even those that are up to date.")
+@click.option("--dry-run", is_flag=True, help="Print the plan (each stage: would it run, and why) and run nothing.")
 @click.option("--no-progress", is_flag=True, help="No progress bar for MPM runs (plain lines, for logs).")
-@click.option("--workers", type=P.count(1, P.MAX_WORKERS),
-              help="Worker processes for MPM ensemble members (one thread each) [default: one per core].")
-@click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) for the MPM ensemble "
-                                  "members, instead of workers on this machine.")
+@click.option("--workers", type=params.count(1, params.MAX_WORKERS),
+              help="Worker processes for the stages (one thread each); 1 runs them in this process, in order "
+                   "[default: one per core].")
+@click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) for the stages, "
+                                  "instead of workers on this machine.")
 @click.option("--note", "notes", multiple=True, help="Extra provenance line for the report.")
-@click.option("--json", "as_json", is_flag=True, help="Print what ran and the products as JSON at the end.")
-def validate(campaign, preset, out, force, no_progress, workers, scheduler, notes, as_json) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print what ran (or the plan) and the products as JSON.")
+def validate(campaign, preset, out, force, dry_run, no_progress, workers, scheduler, notes, as_json) -> None:
     """Run CAMPAIGN (a campaign TOML, see docs/campaigns.md): ingest -> events -> window -> spectrum ->
     peaks -> MPM runs -> match -> tables -> verdicts -> figures -> report.
 
-    A stage runs only when its inputs, parameters or code changed since it last ran.
+    The whole campaign is checked before any stage runs. A stage runs only when its inputs, parameters
+    or code changed since it last ran, or a product of it is missing or damaged.
     """
+    if dry_run:
+        plan = plan_campaign(campaign, out, preset=preset, force=force, notes=notes)
+        click.echo(plan_json(plan) if as_json else "\n".join(plan_lines(plan)))
+        return
     progress = not no_progress and not as_json and not os.environ.get("CI")
     result = run_campaign(campaign, out, preset=preset, report=(lambda line: None) if as_json else click.echo,
                           progress=progress, force=force, notes=notes, workers=workers, scheduler=scheduler)
@@ -48,5 +73,5 @@ def validate(campaign, preset, out, force, no_progress, workers, scheduler, note
                f"{len(result.runner.records) - len(ran)} up to date; tables: "
                + ", ".join(str(p) for p in result.tables) + f"; report: {result.report}")
     for e in result.events:
-        v, _ = vd.read_verdict(e.verdict)
-        click.echo(f"{e.event.name}: {verdict_summary(v, e.mpm is not None)} ({e.verdict})")
+        table, _ = verdict.read_verdict(e.verdict)
+        click.echo(f"{e.event.name}: {verdict_summary(table, e.mpm is not None)} ({e.verdict})")
