@@ -9,6 +9,8 @@ depends on changed, and that bad campaign files exit 2 with one line naming the 
 
 from __future__ import annotations
 
+import hashlib
+import json
 import math
 import os
 import re
@@ -350,3 +352,119 @@ def test_validate_refuses_before_anything_runs_to_write_over_an_input(fresh_kest
     assert len(errors) == 1 and str(target) in errors[0] and "is the input file" in errors[0], res.output
     after = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
     assert after == before  # nothing written, nothing changed
+
+
+# ---- the campaign is checked whole before anything runs -----------------------------------------
+
+TRIM_MPM = ('window_start_s = 150.0\nwindow_duration_s = 6000.0\n',
+            'window_start_s = 150.0\nwindow_duration_s = 6000.0\n\n[event.mpm]\nscenario = "kestrel_free"\n'
+            'window_start_s = 100.0\nwindow_duration_s = 300.0\noverrides = { resolution = 3 }\n')
+
+REFUSED_BEFORE_ANYTHING_RUNS = {
+    "bad MPM override of the second event": ([TRIM_MPM], [],
+                                             r"event 'attitude_trim': MPM overrides .*resolution: must be an even"),
+    "bad MPM override that the chosen preset also sets": (
+        [TRIM_MPM, ('description = "the campaign as written"\n',
+                    'description = "the campaign as written"\n[preset.tiny.mpm]\noverrides = { resolution = 4 }\n')],
+        ["--preset", "tiny"], r"event 'attitude_trim': MPM overrides .*resolution: must be an even"),
+    "detected kind not found": ([('kind = "reorientation"', 'kind = "deployment"')], [],
+                                r"event 'attitude_trim': time = \"detect\" but no deployment event was detected"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED_BEFORE_ANYTHING_RUNS))
+def test_a_campaign_bad_in_a_later_event_exits_2_with_nothing_written(fresh_kestrel, tmp_path, case):
+    edits, options, message = REFUSED_BEFORE_ANYTHING_RUNS[case]
+    folder = tmp_path / "c"
+    shutil.copytree(fresh_kestrel.parent, folder)
+    text = (folder / "campaign.toml").read_text(encoding="utf-8")
+    for old, new in edits:
+        assert old in text, old
+        text = text.replace(old, new, 1)
+    (folder / "campaign.toml").write_text(text, encoding="utf-8")
+    before = {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()}
+    out = tmp_path / "out"
+    res = CliRunner().invoke(main, ["validate", str(folder / "campaign.toml"), "--out", str(out), "--no-progress",
+                                    *options])
+    assert res.exit_code == 2, res.output
+    errors = [line for line in res.output.splitlines() if line.startswith("spinsail: error:")]
+    assert len(errors) == 1 and re.search(message, errors[0]), res.output
+    assert not out.exists()  # not the first event's stages, not its ingest: nothing
+    assert {p: p.read_bytes() for p in folder.rglob("*") if p.is_file()} == before
+
+
+# ---- the plan: spinsail validate --dry-run ------------------------------------------------------
+
+def _dry_run(campaign: Path, out: Path, *options: str) -> dict[str, str | None]:
+    """{stage label: why it would run, or None when up to date} from `spinsail validate --dry-run --json`."""
+    res = CliRunner().invoke(main, ["validate", str(campaign), "--out", str(out), "--dry-run", "--json", *options])
+    assert res.exit_code == 0, res.output
+    return {s["stage"]: s["reason"] for s in json.loads(res.output)["stages"]}
+
+
+def test_dry_run_of_a_fresh_folder_has_every_product_missing_and_writes_nothing(fresh_kestrel, tmp_path):
+    out = tmp_path / "out"
+    plan = _dry_run(fresh_kestrel, out, "--preset", "tiny")
+    assert len(plan) > 20 and all(reason.startswith("missing: ") for reason in plan.values()), plan
+    assert {"ingest unfurl", "events detect trim", "window attitude_trim", "MPM run sail_unfurl (kestrel_free, "
+            "resolution 4, 400 s, member 2)", "report"} <= set(plan)
+    assert not out.exists()
+    text = CliRunner().invoke(main, ["validate", str(fresh_kestrel), "--out", str(out), "--dry-run"]).output
+    assert "would run (missing: " in text and re.search(rf"KESTREL: {len(plan)} stage\(s\) would run, 0 up to date",
+                                                      text), text
+
+
+def test_dry_run_after_a_run_has_nothing_to_do(kestrel):
+    campaign, out, _ = kestrel
+    plan = _dry_run(campaign, out, "--preset", "tiny")
+    assert [label for label, reason in plan.items() if reason] == []
+    assert len(plan) == len(run_campaign(campaign, out, preset="tiny").runner.records)
+
+
+def _copy_of_run(kestrel, tmp_path: Path) -> tuple[Path, Path]:
+    campaign, out, _ = kestrel
+    work = tmp_path / "copy"
+    shutil.copytree(campaign.parent, work, ignore=shutil.ignore_patterns("out"))
+    shutil.copytree(out, work / "out")
+    return work / "campaign.toml", work / "out"
+
+
+def test_dry_run_after_a_window_edit_names_that_window_and_what_reads_it(kestrel, tmp_path):
+    campaign, out = _copy_of_run(kestrel, tmp_path)
+    text = campaign.read_text(encoding="utf-8")
+    campaign.write_text(text.replace("window_start_s = 150.0\nwindow_duration_s = 6000.0",
+                                     "window_start_s = 150.0\nwindow_duration_s = 5000.0"), encoding="utf-8")
+    plan = _dry_run(campaign, out, "--preset", "tiny")
+    to_run = [label for label, reason in plan.items() if reason]
+    assert to_run == ["window attitude_trim", "spectrum attitude_trim (telemetry)", "peaks attitude_trim (telemetry)",
+                      "table attitude_trim", "verdict attitude_trim", "figures attitude_trim", "report"]
+    assert plan["window attitude_trim"] == "parameters changed: duration_s"
+    assert plan["spectrum attitude_trim (telemetry)"].startswith("input made again: ")
+
+
+def test_a_damaged_product_is_named_by_the_plan_and_made_again(kestrel):
+    campaign, out, _ = kestrel  # in place: products name their inputs' paths, so a copy's would differ
+    spectrum = out / "spectra" / "surrogate_sail_unfurl.parquet"
+    before = spectrum.read_bytes()
+    spectrum.write_bytes(before[: len(before) // 2])  # truncated after it was stamped
+    plan = _dry_run(campaign, out, "--preset", "tiny")
+    assert plan["spectrum sail_unfurl (telemetry)"].startswith(f"damaged: {spectrum}")
+    assert plan["window sail_unfurl"] is None
+    result = run_campaign(campaign, out, preset="tiny", workers=1)
+    assert result.runner.ran == ["spectrum sail_unfurl (telemetry)"]
+    assert spectrum.read_bytes() == before
+
+
+def test_stamps_hold_module_names_and_product_digests_not_paths(kestrel):
+    campaign, out, _ = kestrel
+    stamp = json.loads((out / "windows" / ".surrogate_sail_unfurl.parquet.stamp.json").read_text(encoding="utf-8"))
+    assert "spinsail.pipeline.windows" in stamp["code"] and "spinsail.sim.mpm.kernel" not in stamp["code"]
+    window = out / "windows" / "surrogate_sail_unfurl.parquet"
+    assert stamp["products"] == [[window.name, window.stat().st_size, hashlib.sha256(window.read_bytes()).hexdigest()]]
+    mpm = json.loads((out / "mpm" / ".sail_unfurl.parquet.stamp.json").read_text(encoding="utf-8"))
+    assert [row[0] for row in mpm["products"]] == ["sail_unfurl.parquet", "sail_unfurl.snapshots.npz",
+                                                   "sail_unfurl.diag.parquet"]  # the sidecars are its products
+    assert "spinsail.sim.mpm.kernel" in mpm["code"] and "spinsail.pipeline.report" not in mpm["code"]
+    for path in out.rglob(".*.stamp.json"):
+        text = path.read_text(encoding="utf-8")
+        assert str(campaign.parent) not in text and str(Path(__file__).resolve().parents[1]) not in text, path
