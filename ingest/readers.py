@@ -38,7 +38,6 @@ import pyarrow.feather as feather
 import pyarrow.parquet as pq
 
 from spinsail.core.errors import InputError
-from spinsail.core.inputs import input_file
 from spinsail.ingest.mapping import Mapping
 
 # The longest line a text reader accepts [bytes]: a gyro record is some tens of bytes, so a
@@ -79,20 +78,6 @@ class RawTable:
         if self.text_of is not None and idx.size:
             return self.text_of(idx)
         return [None] * idx.size
-
-
-def read_raw(path: Path, mapping: Mapping) -> RawTable:
-    """Dispatch on the mapping's format (``path`` must be a regular file: a pipe would block the reader)."""
-    input_file(path, "telemetry")
-    if mapping.format == "delimited":
-        return read_delimited(path, mapping)
-    if mapping.format == "ccsds":
-        return read_ccsds(path, mapping)
-    if mapping.format == "ccsds-aem":
-        from spinsail.ingest.aem import read_aem
-
-        return read_aem(path, mapping)
-    return read_columnar(path, mapping)
 
 
 # ---- text files: encoding, NUL bytes, line length ------------------------------------

@@ -14,7 +14,8 @@ from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
 from spinsail.core.products import write_parquet
 from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
-from spinsail.ingest.readers import read_raw
+from spinsail.ingest.aem import read_aem
+from spinsail.ingest.readers import RawTable, read_ccsds, read_columnar, read_delimited
 
 
 @dataclass(frozen=True)
@@ -26,6 +27,22 @@ class IngestResult:
     rows_quarantined: int
     duplicates_dropped: int
     metadata: dict
+
+
+def read_raw(path: Path, mapping: Mapping) -> RawTable:
+    """Dispatch on the mapping's format (``path`` must be a regular file: a pipe would block the reader).
+
+    It lives here, not in the readers module, because the AEM reader builds on the readers: the
+    dispatch there made the two import each other.
+    """
+    input_file(path, "telemetry")
+    if mapping.format == "delimited":
+        return read_delimited(path, mapping)
+    if mapping.format == "ccsds":
+        return read_ccsds(path, mapping)
+    if mapping.format == "ccsds-aem":
+        return read_aem(path, mapping)
+    return read_columnar(path, mapping)
 
 
 def quarantine_path(out: Path) -> Path:

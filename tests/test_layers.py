@@ -99,3 +99,73 @@ def test_the_contract_catches_a_wrong_way_import(tmp_path, code, module, expecte
     path = tmp_path / "probe.py"
     path.write_text(code, encoding="utf-8")
     assert len(_violations(path, module)) == expected
+
+
+def _modules() -> dict[str, Path]:
+    return {_module_name(p): p for p in _sources("spinsail", "ingest", "sim", "pipeline")}
+
+
+def _edges(path: Path, modules: set[str]) -> set[str]:
+    """The spinsail modules a file imports, functions and TYPE_CHECKING blocks included: ``from a.b import c``
+    is an edge to module a.b.c if there is one, else to a.b (a package's ``__init__`` running first is
+    Python's order of execution, not a dependency of the module on its siblings)."""
+    tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+    found = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names if a.name in modules}
+        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+            for a in node.names:
+                name = f"{node.module}.{a.name}"
+                found.add(name if name in modules else node.module)
+    return found & modules
+
+
+def _cycles(graph: dict[str, set[str]]) -> list[list[str]]:
+    """The strongly connected components of more than one module (or a module importing itself)."""
+    index: dict[str, int] = {}
+    low: dict[str, int] = {}
+    stack: list[str] = []
+    on_stack: set[str] = set()
+    found: list[list[str]] = []
+
+    def visit(v: str) -> None:
+        index[v] = low[v] = len(index)
+        stack.append(v)
+        on_stack.add(v)
+        for w in sorted(graph.get(v, ())):
+            if w not in index:
+                visit(w)
+                low[v] = min(low[v], low[w])
+            elif w in on_stack:
+                low[v] = min(low[v], index[w])
+        if low[v] == index[v]:
+            component = []
+            while True:
+                w = stack.pop()
+                on_stack.discard(w)
+                component.append(w)
+                if w == v:
+                    break
+            if len(component) > 1 or v in graph.get(v, ()):
+                found.append(sorted(component))
+
+    for v in sorted(graph):
+        if v not in index:
+            visit(v)
+    return found
+
+
+def test_no_import_cycles_among_spinsail_modules():
+    modules = _modules()
+    graph = {name: _edges(path, set(modules)) - {name} for name, path in modules.items()}
+    assert _cycles(graph) == [], "import cycles (each line a set of modules that import each other)"
+
+
+def test_the_cycle_check_finds_a_cycle_through_a_function_level_import(tmp_path):
+    a, b = tmp_path / "a.py", tmp_path / "b.py"
+    a.write_text("from spinsail.pipeline import b\n", encoding="utf-8")
+    b.write_text("def f():\n    from spinsail.pipeline.a import x\n", encoding="utf-8")
+    names = {"spinsail.pipeline.a", "spinsail.pipeline.b"}
+    graph = {"spinsail.pipeline.a": _edges(a, names), "spinsail.pipeline.b": _edges(b, names)}
+    assert _cycles(graph) == [["spinsail.pipeline.a", "spinsail.pipeline.b"]]
