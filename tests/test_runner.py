@@ -1,0 +1,143 @@
+"""The generic stage runner: code hashed from imports, stamps with product digests, the graph, dask.
+
+The last test is a telemetry-only campaign of 20 events run on a two-worker LocalCluster:
+the events' stages run side by side, and what they make is up to date for a run in this process.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib.util
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+
+from spinsail.core.errors import InputError
+from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.pipeline import runner
+from spinsail.pipeline.runner import Runner, Stage, plan, why_stale
+from spinsail.pipeline.validate import run_campaign
+from spinsail.sim import fmm
+from spinsail.sim.config import load_config
+
+KESTREL = Path(__file__).resolve().parent / "data" / "kestrel" / "kestrel.toml"
+
+
+def upper_case(source: Path, dest: Path, suffix: str = "") -> None:
+    """A stage function for the tests: ``dest`` is ``source`` in capitals."""
+    dest.write_text(source.read_text(encoding="utf-8").upper() + suffix, encoding="utf-8")
+
+
+def _stage(folder: Path, suffix: str = "", source: Path | None = None) -> Stage:
+    source = source or folder / "in.txt"
+    return Stage("upper", "upper in.txt", upper_case, {"source": source, "dest": folder / "out.txt", "suffix": suffix},
+                 (source,), (folder / "out.txt",), {"suffix": suffix})
+
+
+def test_code_is_every_spinsail_module_reached_through_imports_function_level_ones_included():
+    reached = runner.imported_modules("spinsail.pipeline.ensemble")
+    assert "spinsail.sim.mpm.stage" in reached  # imported inside run_member only
+    assert {"spinsail", "spinsail.pipeline", "spinsail.pipeline.match", "spinsail.core.atomic"} <= set(reached)
+    assert not any(name.split(".")[0] != "spinsail" for name in reached)  # numpy, pandas: not hashed
+    assert "spinsail.pipeline.report" not in runner.imported_modules("spinsail.pipeline.steps.mpm")
+    assert "spinsail.pipeline.figures" not in runner.imported_modules("spinsail.pipeline.steps.peaks")
+
+
+def test_the_code_hash_is_keyed_by_module_name_and_source_not_by_path():
+    digests = runner.code_digests("spinsail.pipeline.steps.peaks")
+    for name, digest in digests.items():
+        origin = Path(importlib.util.find_spec(name).origin)
+        assert digest == hashlib.sha256(origin.read_bytes()).hexdigest()
+    expected = hashlib.sha256(json.dumps(sorted(digests.items())).encode()).hexdigest()
+    assert runner.code_hash("spinsail.pipeline.steps.peaks") == expected
+
+
+def test_a_stage_runs_when_missing_damaged_or_changed_and_not_otherwise(tmp_path):
+    (tmp_path / "in.txt").write_text("sail", encoding="utf-8")
+    stage = _stage(tmp_path)
+    assert why_stale(stage).startswith("missing: ")
+    lines: list[str] = []
+    r = Runner(report=lines.append)
+    r.run([stage], workers=1)
+    assert r.ran == ["upper in.txt"] and (tmp_path / "out.txt").read_text() == "SAIL"
+    stamp = json.loads(stage.stamp.read_text(encoding="utf-8"))
+    assert stamp["products"] == [["out.txt", 4, hashlib.sha256(b"SAIL").hexdigest()]]
+    assert "test_runner" in stamp["code"]  # the function's own module
+    assert why_stale(stage) is None
+
+    (tmp_path / "out.txt").write_text("SAI")  # damaged after it was stamped
+    assert why_stale(stage).startswith("damaged: ")
+    Runner().run([stage], workers=1)
+    assert why_stale(stage) is None
+    assert why_stale(_stage(tmp_path, suffix="!")) == "parameters changed: suffix"
+    (tmp_path / "in.txt").write_text("spin", encoding="utf-8")
+    assert why_stale(stage) == "input changed: in.txt"
+    assert why_stale(stage, force=True) == "forced (--force)"
+    (tmp_path / "in.txt").unlink()
+    with pytest.raises(InputError, match="in.txt: input of the upper stage is missing"):
+        why_stale(stage)
+
+
+def test_the_graph_comes_from_inputs_and_outputs(tmp_path):
+    (tmp_path / "in.txt").write_text("sail", encoding="utf-8")
+    first = _stage(tmp_path)
+    second = Stage("upper", "upper out.txt", upper_case, {"source": tmp_path / "out.txt", "dest": tmp_path / "o2.txt"},
+                   (tmp_path / "out.txt",), (tmp_path / "o2.txt",))
+    assert runner.dependencies([first, second]) == [set(), {0}]
+    decisions = plan([first, second])
+    assert [d.reason.split(":")[0] for d in decisions] == ["missing", "missing"]
+    Runner().run([first, second], workers=1)
+    assert [d.reason for d in plan([first, second])] == [None, None]
+    (tmp_path / "in.txt").write_text("spin", encoding="utf-8")
+    assert [d.reason for d in plan([first, second])] == ["input changed: in.txt", f"input made again: {tmp_path / 'out.txt'}"]
+    with pytest.raises(RuntimeError, match="declared before"):
+        runner.dependencies([second, first])
+    with pytest.raises(RuntimeError, match="written by both"):
+        runner.producers([first, first])
+
+
+# ---- 20 events on a LocalCluster ------------------------------------------------------------------
+
+SPIN_HZ = 0.08
+N_EVENTS = 20
+
+
+def _telemetry_only_campaign(folder: Path, n_events: int) -> Path:
+    """A campaign of the KESTREL craft with ``n_events`` events in one canonical telemetry file."""
+    folder.mkdir(parents=True)
+    shutil.copy(KESTREL, folder / "kestrel.toml")
+    modes = fmm.mode_dict(fmm.craft_modes(load_config(KESTREL)), "kestrel")
+    t = np.arange(0.0, 500.0 * n_events + 2500.0)
+    wx = sum(a * np.cos(2 * np.pi * modes[m] * SPIN_HZ * t) for m, a in (("B0", 0.003), ("B1", 0.001), ("B2", 0.0008)))
+    wy = sum(a * np.sin(2 * np.pi * modes[m] * SPIN_HZ * t) for m, a in (("B0", 0.003), ("B1", 0.001), ("B2", 0.0008)))
+    frame = pd.DataFrame({"t": t, "wx": wx, "wy": wy, "wz": np.full(t.size, 2 * np.pi * SPIN_HZ)})
+    write_telemetry(frame, make_metadata(frame, source="surrogate", spacecraft="KESTREL", epoch_utc=None,
+                                         notes="SURROGATE: three tones"), folder / "telemetry.parquet")
+    text = ('[campaign]\nname = "MANY"\ncraft = "kestrel.toml"\n\n[telemetry.tones]\ncanonical = "telemetry.parquet"\n')
+    for k in range(n_events):
+        text += (f'\n[[event]]\nname = "event{k:02d}"\nkind = "other"\ntelemetry = "tones"\ntime = {500.0 * k}\n'
+                 "window_start_s = 0.0\nwindow_duration_s = 2000.0\nmodal = false\n")
+    (folder / "campaign.toml").write_text(text, encoding="utf-8")
+    return folder / "campaign.toml"
+
+
+def test_twenty_events_run_side_by_side_on_dask_and_are_then_up_to_date(tmp_path):
+    campaign = _telemetry_only_campaign(tmp_path / "many", N_EVENTS)
+    out = tmp_path / "many" / "out"
+    result = run_campaign(campaign, out, workers=2)
+    assert len(result.runner.ran) == len(result.runner.records) == 6 * N_EVENTS + 3  # + detect, diagram, report
+    assert result.runner.ran[:2] == ["events detect tones", "window event00"]  # in plan order, whatever finished first
+    for k in range(N_EVENTS):
+        verdict = pd.read_csv(out / "tables" / f"verdict_event{k:02d}.csv", comment="#")
+        assert (verdict["fmm_verdict"] == "consistent").all()
+    assert run_campaign(campaign, out, workers=1).runner.ran == []
+
+    # the first event alone, run in this process, gives the same tables
+    one = _telemetry_only_campaign(tmp_path / "one", 1)
+    run_campaign(one, tmp_path / "one" / "out", workers=1)
+    for name in ("tables/event00.csv", "tables/verdict_event00.csv"):
+        assert (tmp_path / "one" / "out" / name).read_bytes() == (out / name).read_bytes()
