@@ -308,7 +308,7 @@ class Runner:
         self.records.append(StageRecord(index, stage.kind, stage.label, stage.outputs[0], False))
         self.report(f"[{len(self.records)}] {stage.label}: up to date")
 
-    def _start(self, stage: Stage, reason: str) -> None:
+    def _start(self, stage: Stage) -> None:
         refuse_writing_inputs(stage.outputs, self.protected)  # the plan was checked; this catches what it missed
         stage.stamp.unlink(missing_ok=True)  # stale until the outputs are complete
         self.report(f"[{len(self.records) + 1}] {stage.label} ...")
@@ -345,7 +345,7 @@ class Runner:
             if reason is None:
                 self._up_to_date(index, stage)
                 continue
-            self._start(stage, reason)
+            self._start(stage)
             self._finish(index, stage, reason, call_stage(stage.function, stage.arguments))
 
     def _run_on_dask(self, stages: Sequence[Stage], deps: list[set[int]], client) -> None:
@@ -364,7 +364,7 @@ class Runner:
                     self._up_to_date(index, stage)
                     done.add(index)
                     continue
-                self._start(stage, reason)
+                self._start(stage)
                 future = client.submit(call_stage, stage.function, stage.arguments, key=f"stage-{index}-{stage.kind}",
                                        pure=False)
                 running[future] = (index, reason)

@@ -23,11 +23,17 @@ def _progress_bar(total_s: float):
     return on_sample, bar.close
 
 
+def _header_line(line: str) -> None:
+    print(f"    {line}", flush=True)
+
+
 def mpm_run(config: Path, scenario: Scenario, scenarios: Path, plume: bool, dest: Path, progress: bool) -> None:
-    """Run one MPM member into ``dest``; ``progress``: a bar over its simulated time (in this process only)."""
+    """Run one MPM member into ``dest``; ``progress`` (in this process only): the run's header lines and a
+    bar over its simulated time."""
     on_sample, close = _progress_bar(scenario.duration_s) if progress else (None, lambda: None)
     try:
         # looked up at call time: tests stand in for a member's run
-        ensemble.run_member(str(config), scenario, str(scenarios), plume, str(dest), on_sample=on_sample)
+        ensemble.run_member(str(config), scenario, str(scenarios), plume, str(dest), on_sample=on_sample,
+                            report=_header_line if progress else None)
     finally:
         close()
