@@ -372,7 +372,7 @@ def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path 
         files.append(("published FMM table reproduced", fmm_table))
     rows = [{"Role": role, "File": path.name, "SHA-256": sha256_of(path)}
             for role, path in files if path is not None and Path(path).is_file()]
-    rows.append({"Role": "code of the report stage", "File": f"{__name__} and the spinsail modules it imports",
+    rows.append({"Role": "code of the report stage", "File": "report.py and its imports",
                  "SHA-256": code_hash(__name__)})
     return pd.DataFrame(rows, columns=["Role", "File", "SHA-256"])
 

@@ -25,12 +25,13 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
-from spinsail.pipeline import ensemble, events, figures, report, stages
+from spinsail.pipeline import ensemble, events, figures, stages
 from spinsail.pipeline.campaign import DETECT, Campaign, EventSpec, load_campaign, scenario_of
 from spinsail.pipeline.event_products import EventProducts, event_products, member_files, telemetry_path
+from spinsail.pipeline.report import campaign_report
 from spinsail.pipeline.runner import Decision, Runner, Stage, plan, refuse_writing_inputs, stamp_path, why_stale
 from spinsail.pipeline.steps import detect as detect_step
 from spinsail.pipeline.steps import ensemble as ensemble_step
@@ -319,7 +320,7 @@ def closing_stages(c: Campaign, out: Path, products: Sequence[EventProducts], no
     report_path = out / "report.html"
     inputs = [path for p in products for path in [p.verdict, p.table, *p.figures] if path is not None]
     inputs += [diagram] + ([fmm_table] if fmm_table else []) + [c.craft]
-    result.append(Stage("report", "report", report.campaign_report,
+    result.append(Stage("report", "report", campaign_report,
                         {"c": c, "products": list(products), "fmm_table": fmm_table, "extra_figures": [diagram],
                          "dest": report_path, "notes": list(notes)},
                         tuple(inputs), (report_path,), {"notes": list(notes), "preset": c.preset}))
@@ -350,11 +351,11 @@ def _checked(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, pre
              notes: Sequence[str]) -> tuple[Campaign, Path]:
     """The campaign loaded and checked whole: every scenario of every variant, no product over an input."""
     if not isinstance(campaign, Campaign):
-        campaign = arg.path("campaign", campaign)
-    arg.optional(arg.text, "preset", preset)
-    out = arg.path("out", out)
-    for i, note in enumerate(arg.instance("notes", notes, (list, tuple), "a list of strings")):
-        arg.text(f"notes[{i}]", note, nonempty=False)
+        campaign = arguments.path("campaign", campaign)
+    arguments.optional(arguments.text, "preset", preset)
+    out = arguments.path("out", out)
+    for i, note in enumerate(arguments.instance("notes", notes, (list, tuple), "a list of strings")):
+        arguments.text(f"notes[{i}]", note, nonempty=False)
     c = campaign if isinstance(campaign, Campaign) else load_campaign(campaign, preset)
     for variant in campaign_variants(campaign, c):
         check_scenarios(variant)
@@ -373,7 +374,7 @@ def plan_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike
     Events of telemetry not yet ingested are planned unresolved: their stages run because their
     telemetry is made (they are checked against it when the campaign runs).
     """
-    arg.instance("force", force, bool, "True or False")
+    arguments.instance("force", force, bool, "True or False")
     c, out = _checked(campaign, out, preset, notes)
     times = resolve_times(c, out, scratch=None)
     return CampaignPlan(c, out, plan(campaign_stages(c, out, times, notes=notes).stages, force))
@@ -396,11 +397,11 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
         a LocalCluster of that many one-thread processes (None: one per core); ``scheduler``, an
         existing dask scheduler (tcp://HOST:PORT).
     """
-    arg.function("report", report)
-    arg.instance("progress", progress, bool, "True or False")
-    arg.instance("force", force, bool, "True or False")
-    arg.optional(arg.integer, "workers", workers, min=1, max=arg.MAX_WORKERS)
-    arg.optional(arg.text, "scheduler", scheduler)
+    arguments.function("report", report)
+    arguments.instance("progress", progress, bool, "True or False")
+    arguments.instance("force", force, bool, "True or False")
+    arguments.optional(arguments.integer, "workers", workers, min=1, max=arguments.MAX_WORKERS)
+    arguments.optional(arguments.text, "scheduler", scheduler)
     c, out = _checked(campaign, out, preset, notes)
     runner = Runner(report, force, protected=campaign_inputs(c))
     with tempfile.TemporaryDirectory(prefix="spinsail-check-") as scratch:
