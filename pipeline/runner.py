@@ -349,32 +349,37 @@ class Runner:
             self._finish(index, stage, reason, call_stage(stage.function, stage.arguments))
 
     def _run_on_dask(self, stages: Sequence[Stage], deps: list[set[int]], client) -> None:
-        from dask.distributed import wait
+        # as_completed waits on a thread queue, where a Ctrl-C lands cleanly; a blocking
+        # distributed.wait would be cut inside the client's event loop, which logs a traceback.
+        from dask.distributed import as_completed
 
         waiting = list(range(len(stages)))
         done: set[int] = set()
-        running: dict[Any, tuple[int, str]] = {}
+        running: dict[Any, tuple[int, str]] = {}  # future -> (stage, why it runs)
+        completed = as_completed()
         while waiting or running:
             ready = [i for i in waiting if deps[i] <= done]
-            for index in ready:
-                waiting.remove(index)
-                stage = stages[index]
-                reason = why_stale(stage, self.force)
-                if reason is None:
-                    self._up_to_date(index, stage)
-                    done.add(index)
-                    continue
-                self._start(stage)
-                future = client.submit(call_stage, stage.function, stage.arguments, key=f"stage-{index}-{stage.kind}",
-                                       pure=False)
-                running[future] = (index, reason)
-            if ready and not running:
-                continue  # stages found up to date may have made others ready
-            finished, _ = wait(list(running), return_when="FIRST_COMPLETED")
-            for future in finished:
-                index, reason = running.pop(future)
-                self._finish(index, stages[index], reason, future.result())
-                done.add(index)
+            while ready:  # a stage found up to date may make others ready at once
+                for index in ready:
+                    waiting.remove(index)
+                    stage = stages[index]
+                    reason = why_stale(stage, self.force)
+                    if reason is None:
+                        self._up_to_date(index, stage)
+                        done.add(index)
+                        continue
+                    self._start(stage)
+                    future = client.submit(call_stage, stage.function, stage.arguments,
+                                           key=f"stage-{index}-{stage.kind}", pure=False)
+                    running[future] = (index, reason)
+                    completed.add(future)
+                ready = [i for i in waiting if deps[i] <= done]
+            if not running:
+                continue
+            future = next(completed)
+            index, reason = running.pop(future)
+            self._finish(index, stages[index], reason, future.result())
+            done.add(index)
 
 
 def refuse_writing_inputs(products: Iterable[Path], inputs: Sequence[Path]) -> None:
