@@ -251,7 +251,8 @@ def mpm_stages(c: Campaign, e: EventSpec, out: Path, p: EventProducts, modes: di
                          "tolerance": c.matching.tolerance, "spec": spec, "dest": p.ensemble},
                         tuple(member_peaks), (p.ensemble,),
                         {"tolerance": c.matching.tolerance,
-                         "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad, spec.seed]}))
+                         "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad, spec.seed,
+                                  spec.asymmetry_rel]}))  # the table's header states them all
     return result
 
 
