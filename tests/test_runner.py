@@ -7,6 +7,7 @@ the events' stages run side by side, and what they make is up to date for a run 
 from __future__ import annotations
 
 import hashlib
+import importlib
 import importlib.util
 import json
 import shutil
@@ -141,3 +142,16 @@ def test_twenty_events_run_side_by_side_on_dask_and_are_then_up_to_date(tmp_path
     run_campaign(one, tmp_path / "one" / "out", workers=1)
     for name in ("tables/event00.csv", "tables/verdict_event00.csv"):
         assert (tmp_path / "one" / "out" / name).read_bytes() == (out / name).read_bytes()
+
+
+def test_a_change_to_the_source_of_a_stage_module_reruns_the_stage(tmp_path, monkeypatch):
+    module = tmp_path / "stage_module_probe.py"
+    module.write_text("def make(dest):\n    dest.write_text('made')\n", encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    probe = importlib.import_module("stage_module_probe")
+    stage = Stage("probe", "probe", probe.make, {"dest": tmp_path / "made.txt"}, (), (tmp_path / "made.txt",))
+    Runner().run([stage], workers=1)
+    assert why_stale(stage) is None
+    module.write_text("def make(dest):\n    dest.write_text('made')  # edited\n", encoding="utf-8")
+    runner.module_digest.cache_clear()  # a new process reads the sources afresh
+    assert why_stale(stage) == "code changed: stage_module_probe"
