@@ -28,13 +28,14 @@ from pathlib import Path
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
-from spinsail.pipeline import ensemble, events, figures, stages
+from spinsail.pipeline import ensemble, events, stages
 from spinsail.pipeline.campaign import DETECT, Campaign, EventSpec, load_campaign, scenario_of
 from spinsail.pipeline.event_products import EventProducts, event_products, member_files, telemetry_path
 from spinsail.pipeline.report import campaign_report
 from spinsail.pipeline.runner import Decision, Runner, Stage, plan, refuse_writing_inputs, stamp_path, why_stale
 from spinsail.pipeline.steps import detect as detect_step
 from spinsail.pipeline.steps import ensemble as ensemble_step
+from spinsail.pipeline.steps import figures as figures_step
 from spinsail.pipeline.steps import fmm as fmm_step
 from spinsail.pipeline.steps import ingest as ingest_step
 from spinsail.pipeline.steps import match as match_step
@@ -289,14 +290,14 @@ def event_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | N
     rates, spectra = p.figures[:2]
     telemetry_files = [p.telemetry] + ([p.mpm] if p.mpm else [])
     spectrum_files = [p.spectrum] + ([p.mpm_spectrum] if p.mpm_spectrum else [])
-    result.append(Stage("figures", f"figures {e.name}", figures.event_figures,
+    result.append(Stage("figures", f"figures {e.name}", figures_step.event_figures,
                         {"title": e.title, "telemetry": telemetry_files, "spectrum_files": spectrum_files,
                          "modes": modes, "rates_png": rates, "spectra_png": spectra, "event_t_s": t_event},
                         tuple(telemetry_files[:1] + spectrum_files[:1] + telemetry_files[1:] + spectrum_files[1:])
                         + (c.craft,), (rates, spectra), {"title": e.title, "t_event": t_event}))
     if p.mpm is not None:
         snapshots = sidecar_paths(p.mpm)["snapshots"]
-        result.append(Stage("figures", f"figure sail mesh {e.name}", figures.mesh_figure,
+        result.append(Stage("figures", f"figure sail mesh {e.name}", figures_step.mesh_figure,
                             {"snapshots": snapshots, "dest": p.figures[2], "title": f"MPM sail: {e.title}"},
                             (snapshots,), (p.figures[2],), {"title": e.title}))
     return result

@@ -155,3 +155,14 @@ def test_a_change_to_the_source_of_a_stage_module_reruns_the_stage(tmp_path, mon
     module.write_text("def make(dest):\n    dest.write_text('made')  # edited\n", encoding="utf-8")
     runner.module_digest.cache_clear()  # a new process reads the sources afresh
     assert why_stale(stage) == "code changed: stage_module_probe"
+
+
+def test_an_existing_scheduler_runs_the_stages(tmp_path):
+    from dask.distributed import LocalCluster
+
+    campaign = _telemetry_only_campaign(tmp_path / "one", 2)
+    out = tmp_path / "one" / "out"
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0") as cluster:
+        result = run_campaign(campaign, out, scheduler=cluster.scheduler_address)
+    assert len(result.runner.ran) == len(result.runner.records) == 6 * 2 + 3
+    assert run_campaign(campaign, out, workers=1).runner.ran == []

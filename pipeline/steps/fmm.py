@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from spinsail.pipeline import figures, fmmtables
+from spinsail.pipeline.steps.figures import DRAWING
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -25,4 +26,5 @@ def mode_diagram(craft: Path, printed: tuple, png: Path, csv_path: Path) -> None
         nsc, a, source = p.nsc, p.i1_over_ix, craft.name
     rows = fmmtables.mode_sweep(nsc, a, 197)
     fmmtables.write_mode_sweep(rows, csv_path)
-    figures.save(figures.mode_diagram(rows, nsc, a, source, printed), png, dpi=120)
+    with DRAWING:
+        figures.save(figures.mode_diagram(rows, nsc, a, source, printed), png, dpi=120)
