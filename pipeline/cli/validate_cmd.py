@@ -35,7 +35,7 @@ def plan_json(plan: CampaignPlan) -> str:
 @click.command()
 @click.argument("campaign", type=click.Path(path_type=Path))
 @click.option("--preset", help="Campaign preset to apply (e.g. full, ci) [default: the campaign as written].")
-@click.option("--out", type=click.Path(path_type=Path), **P.cwd_default("outputs"),
+@click.option("--out", type=click.Path(path_type=Path), **params.cwd_default("outputs"),
               help="Output folder: telemetry/, windows/, spectra/, mpm/, tables/, figures/, report.html.")
 @click.option("--force", is_flag=True, help="Run every stage, even those that are up to date.")
 @click.option("--dry-run", is_flag=True, help="Print the plan (each stage: would it run, and why) and run nothing.")
