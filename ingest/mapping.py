@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Any
 
 from spinsail.ingest.canonical import SOURCES
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.schema import Table
 from spinsail.core.tomlfile import read_toml
@@ -246,7 +246,7 @@ def load_mapping(path: str | Path) -> Mapping:
     >>> mapping.format, mapping.columns["wx"], mapping.units["wx"], mapping.source
     ('delimited', 'gyro_x', 'deg/s', 'surrogate')
     """
-    path = arg.path("path", path)
+    path = arguments.path("path", path)
     where = str(path)
     if not path.exists() and not path.is_symlink():
         raise InputError(f"{where}: mapping file not found; give --mapping a TOML file (docs/ingest-mapping.md)")

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha256_of
 from spinsail.ingest.canonical import make_metadata, source_label, write_telemetry
 from spinsail.ingest.clean import clean
@@ -117,9 +117,9 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     >>> result.quarantine.name, result.metadata["sample_period_s"]
     ('tel.quarantine.parquet', 1.0)
     """
-    raw_path = arg.path("raw_path", raw_path)
-    arg.instance("mapping", mapping, Mapping, "a spinsail.ingest.mapping.Mapping, e.g. spinsail.load_mapping(PATH)")
-    out = arg.path("out", out)
+    raw_path = arguments.path("raw_path", raw_path)
+    arguments.instance("mapping", mapping, Mapping, "a spinsail.ingest.mapping.Mapping, e.g. spinsail.load_mapping(PATH)")
+    out = arguments.path("out", out)
     input_file(raw_path, "telemetry")
     qpath = quarantine_path(out)
     mapping_file = Path(mapping.origin)

@@ -16,14 +16,14 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
 from spinsail.core.schema import Table, unknown_key
 from spinsail.core.tomlfile import read_toml
 from spinsail.pipeline import events as ev
-from spinsail.pipeline import match as mt
-from spinsail.pipeline import verdict as vd
+from spinsail.pipeline import match
+from spinsail.pipeline import verdict
 from spinsail.pipeline import windows
 from spinsail.pipeline.ensemble import EnsembleSpec
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, MAX_ASYMMETRY_REL, Scenario, load_scenario, with_overrides
@@ -71,7 +71,7 @@ class EventSpec:
     max_missing: float = windows.DEFAULT_MAX_MISSING
     modal: bool = True  # matrix-pencil modes beside the FFT peaks of the telemetry
     mpm: MpmSpec | None = None
-    references: tuple[mt.Reference, ...] = ()
+    references: tuple[match.Reference, ...] = ()
 
     def as_event(self, t_s: float | None = None, utc: str | None = None) -> ev.Event:
         """The pipeline's event (time in s since the telemetry epoch or UTC)."""
@@ -85,16 +85,16 @@ class EventSpec:
 
 @dataclass(frozen=True)
 class Matching:
-    strategy: str = mt.DEFAULT_STRATEGY
-    tolerance: float = mt.DEFAULT_TOLERANCE  # relative |f - B| / B [1]
+    strategy: str = match.DEFAULT_STRATEGY
+    tolerance: float = match.DEFAULT_TOLERANCE  # relative |f - B| / B [1]
     n_peaks: int = 3  # highest peaks per source in a table
-    model_tolerance: float = vd.DEFAULT_MODEL_TOLERANCE  # relative |f_model - f_telemetry| / f_telemetry [1]
+    model_tolerance: float = verdict.DEFAULT_MODEL_TOLERANCE  # relative |f_model - f_telemetry| / f_telemetry [1]
 
     def __post_init__(self) -> None:
-        arg.choice("strategy", self.strategy, mt.STRATEGIES)
-        arg.fraction("tolerance", self.tolerance, open=True)
-        arg.integer("n_peaks", self.n_peaks, min=1, max=arg.MAX_COUNT)
-        arg.fraction("model_tolerance", self.model_tolerance, open=True)
+        arguments.choice("strategy", self.strategy, match.STRATEGIES)
+        arguments.fraction("tolerance", self.tolerance, open=True)
+        arguments.integer("n_peaks", self.n_peaks, min=1, max=arguments.MAX_COUNT)
+        arguments.fraction("model_tolerance", self.model_tolerance, open=True)
 
 
 @dataclass(frozen=True)
@@ -136,7 +136,7 @@ MAX_FMM_ROWS = 1000
 # Most published values of one event: three sources times three modes, with room for more ranks.
 MAX_REFERENCES = 100
 TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
-REFERENCE_SOURCES = mt.REFERENCE_SOURCES
+REFERENCE_SOURCES = match.REFERENCE_SOURCES
 MODE_NAMES = ("B0", "B1", "B2")
 OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
 
@@ -177,8 +177,8 @@ def _ensemble(t: Table, default: EnsembleSpec = EnsembleSpec()) -> EnsembleSpec:
     return spec
 
 
-def _reference(t: Table, citation: str) -> mt.Reference:
-    ref = mt.Reference(t.string("source", choices=REFERENCE_SOURCES), t.string("mode", choices=MODE_NAMES),
+def _reference(t: Table, citation: str) -> match.Reference:
+    ref = match.Reference(t.string("source", choices=REFERENCE_SOURCES), t.string("mode", choices=MODE_NAMES),
                        t.number("f_norm", positive=True), t.number("f_hz", None, positive=True),
                        t.integer("rank", None, minimum=1), t.string("citation", citation))
     t.done(REFERENCE_KEYS)
@@ -249,8 +249,8 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     >>> campaign.matching.strategy, campaign.matching.tolerance
     ('nearest', 0.08)
     """
-    path = arg.path("path", path)
-    arg.optional(arg.text, "preset", preset)
+    path = arguments.path("path", path)
+    arguments.optional(arguments.text, "preset", preset)
     folder = path.parent
     top = Table(read_toml(path, "campaign"), "", str(path))
     head = top.table("campaign")
@@ -261,10 +261,10 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     head.done(CAMPAIGN_KEYS)
 
     m = top.table("matching", {})
-    matching = Matching(m.string("strategy", mt.DEFAULT_STRATEGY, choices=mt.STRATEGIES),
-                        m.number("tolerance", mt.DEFAULT_TOLERANCE, positive=True, max=0.5),
+    matching = Matching(m.string("strategy", match.DEFAULT_STRATEGY, choices=match.STRATEGIES),
+                        m.number("tolerance", match.DEFAULT_TOLERANCE, positive=True, max=0.5),
                         m.integer("n_peaks", 3, minimum=1, maximum=100),
-                        m.number("model_tolerance", vd.DEFAULT_MODEL_TOLERANCE, positive=True, max=0.5))
+                        m.number("model_tolerance", verdict.DEFAULT_MODEL_TOLERANCE, positive=True, max=0.5))
     m.done(MATCHING_KEYS)
 
     tel = top.table("telemetry")

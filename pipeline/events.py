@@ -34,7 +34,7 @@ from typing import Any
 import numpy as np
 import scipy.signal
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.tomlfile import parse_toml, read_toml
@@ -71,16 +71,16 @@ class Event:
     telemetry: str | None = None
 
     def __post_init__(self) -> None:
-        arg.text("name", self.name)
-        arg.text("kind", self.kind)
-        arg.optional(arg.finite_number, "t_s", self.t_s, unit="s")
-        arg.optional(arg.text, "utc", self.utc)
+        arguments.text("name", self.name)
+        arguments.text("kind", self.kind)
+        arguments.optional(arguments.finite_number, "t_s", self.t_s, unit="s")
+        arguments.optional(arguments.text, "utc", self.utc)
         if self.t_s is None and self.utc is None:
-            raise arg.BadValue(f"event {self.name!r}: t_s = None and utc = None; give its time as t_s [s] or utc")
-        arg.finite_number("window_start_s", self.window_start_s, unit="s")
-        arg.positive("window_duration_s", self.window_duration_s, unit="s")
-        arg.choice("axis", self.axis, AXES)
-        arg.optional(arg.text, "telemetry", self.telemetry)
+            raise arguments.BadValue(f"event {self.name!r}: t_s = None and utc = None; give its time as t_s [s] or utc")
+        arguments.finite_number("window_start_s", self.window_start_s, unit="s")
+        arguments.positive("window_duration_s", self.window_duration_s, unit="s")
+        arguments.choice("axis", self.axis, AXES)
+        arguments.optional(arguments.text, "telemetry", self.telemetry)
 
     def time_s(self, epoch_utc: str | None) -> float:
         """Event time in s since ``epoch_utc`` (the telemetry's epoch)."""

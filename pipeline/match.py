@@ -12,7 +12,7 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 
 UNMATCHED = "unmatched"
 STRATEGIES = ("nearest", "highest")
@@ -80,16 +80,16 @@ def assign_modes(f_norm: np.ndarray, modes: Mapping[str, float], *, amplitude: n
     >>> a.deviation_pct.round(2).tolist()  # [%]
     [0.57, 0.2, -0.1, nan]
     """
-    arg.choice("strategy", strategy, STRATEGIES)
+    arguments.choice("strategy", strategy, STRATEGIES)
     if strategy == "highest" and amplitude is None:
-        raise arg.BadValue("amplitude = None: strategy 'highest' needs the peaks' amplitudes; give amplitude")
-    arg.fraction("tolerance", tolerance, open=True)
-    f = arg.one_d_array("f_norm", f_norm, unit="[f / f_spin]")
-    modes = arg.mode_values("modes", modes)
+        raise arguments.BadValue("amplitude = None: strategy 'highest' needs the peaks' amplitudes; give amplitude")
+    arguments.fraction("tolerance", tolerance, open=True)
+    f = arguments.one_d_array("f_norm", f_norm, unit="[f / f_spin]")
+    modes = arguments.mode_values("modes", modes)
     if amplitude is not None:
         # NaN is allowed: a peak without a height is never chosen by "highest" over one with a height.
-        amplitude = arg.one_d_array("amplitude", amplitude, finite=False)
-        arg.same_length({"f_norm": f, "amplitude": amplitude})
+        amplitude = arguments.one_d_array("amplitude", amplitude, finite=False)
+        arguments.same_length({"f_norm": f, "amplitude": amplitude})
     names = list(modes)
     if not f.size:
         return ModeAssignment(np.full(f.shape, UNMATCHED, dtype=object), np.full(f.shape, np.nan),
@@ -122,12 +122,12 @@ class Reference:
     citation: str = ""
 
     def __post_init__(self) -> None:
-        arg.choice("source", self.source, REFERENCE_SOURCES)
-        arg.text("mode", self.mode)
-        arg.positive("f_norm", self.f_norm, unit="[f / f_spin]")
-        arg.optional(arg.positive, "f_hz", self.f_hz, unit="Hz")
-        arg.optional(arg.integer, "rank", self.rank, min=1)
-        arg.text("citation", self.citation, nonempty=False)
+        arguments.choice("source", self.source, REFERENCE_SOURCES)
+        arguments.text("mode", self.mode)
+        arguments.positive("f_norm", self.f_norm, unit="[f / f_spin]")
+        arguments.optional(arguments.positive, "f_hz", self.f_hz, unit="Hz")
+        arguments.optional(arguments.integer, "rank", self.rank, min=1)
+        arguments.text("citation", self.citation, nonempty=False)
 
 
 REFERENCE_SOURCES = ("flight", "mpm", "fmm")
@@ -209,9 +209,9 @@ class PeakSource:
     spin_rate_hz: float
 
     def __post_init__(self) -> None:
-        arg.text("source", self.source)
-        arg.data_frame("peaks", self.peaks, PEAK_TABLE_COLUMNS)
-        arg.positive("spin_rate_hz", self.spin_rate_hz, unit="Hz")
+        arguments.text("source", self.source)
+        arguments.data_frame("peaks", self.peaks, PEAK_TABLE_COLUMNS)
+        arguments.positive("spin_rate_hz", self.spin_rate_hz, unit="Hz")
 
 
 # What a source's peaks table needs for its rows (the peaks stage writes these and more).
@@ -263,16 +263,16 @@ def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, f
     2        fmm   1.497   B1              0.000
     3        fmm   1.992   B2              0.000
     """
-    arg.text("event", event)
-    arg.integer("n_peaks", n_peaks, min=1, max=arg.MAX_COUNT)
-    sources = list(arg.instance("sources", sources, (list, tuple), "a list of PeakSource"))
+    arguments.text("event", event)
+    arguments.integer("n_peaks", n_peaks, min=1, max=arguments.MAX_COUNT)
+    sources = list(arguments.instance("sources", sources, (list, tuple), "a list of PeakSource"))
     if not sources:
-        raise arg.BadValue("sources = []: an event table needs at least one source of peaks; give a PeakSource")
+        raise arguments.BadValue("sources = []: an event table needs at least one source of peaks; give a PeakSource")
     for i, s in enumerate(sources):
-        arg.instance(f"sources[{i}]", s, PeakSource, "a spinsail.pipeline.match.PeakSource")
-    modes = arg.mode_values("modes", modes)
-    for i, r in enumerate(arg.instance("references", references, (list, tuple), "a list of Reference")):
-        arg.instance(f"references[{i}]", r, Reference, "a spinsail.pipeline.match.Reference")
+        arguments.instance(f"sources[{i}]", s, PeakSource, "a spinsail.pipeline.match.PeakSource")
+    modes = arguments.mode_values("modes", modes)
+    for i, r in enumerate(arguments.instance("references", references, (list, tuple), "a list of Reference")):
+        arguments.instance(f"references[{i}]", r, Reference, "a spinsail.pipeline.match.Reference")
     parts = [peak_rows(event, s.source, s.peaks, s.spin_rate_hz, modes, references, n_peaks,
                        strategy=strategy, tolerance=tolerance) for s in sources]
     parts.append(model_rows(event, modes, sources[0].spin_rate_hz, references))

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.products import json_safe, read_product, write_parquet
@@ -86,11 +86,11 @@ class WindowParams:
     detrend_degree: int = windows.DEFAULT_DETREND_DEGREE
 
     def __post_init__(self) -> None:
-        arg.finite_number("start_s", self.start_s, unit="s")
-        arg.positive("duration_s", self.duration_s, unit="s")
-        arg.non_negative("max_gap_s", self.max_gap_s, unit="s")
-        arg.fraction("max_missing", self.max_missing)
-        arg.integer("detrend_degree", self.detrend_degree, min=-1, max=arg.MAX_DETREND_DEGREE)
+        arguments.finite_number("start_s", self.start_s, unit="s")
+        arguments.positive("duration_s", self.duration_s, unit="s")
+        arguments.non_negative("max_gap_s", self.max_gap_s, unit="s")
+        arguments.fraction("max_missing", self.max_missing)
+        arguments.integer("detrend_degree", self.detrend_degree, min=-1, max=arguments.MAX_DETREND_DEGREE)
 
 
 def event_span(event: Event, meta: dict[str, Any]) -> tuple[float, float, dict[str, Any]]:
@@ -149,12 +149,12 @@ def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowPara
     >>> list(window.columns)
     ['t', 'wx', 'wy', 'wz', 'interpolated']
     """
-    arg.data_frame("frame", frame, TELEMETRY_COLUMNS)
-    arg.mapping("meta", meta, "the telemetry's metadata (a dict, as read_telemetry returns it)")
-    arg.instance("params", params, WindowParams, "a spinsail.WindowParams")
-    arg.choice("axis", axis, SPECTRUM_AXES)
-    arg.optional(arg.mapping, "event", event)
-    arg.optional(arg.text, "telemetry", telemetry)
+    arguments.data_frame("frame", frame, TELEMETRY_COLUMNS)
+    arguments.mapping("meta", meta, "the telemetry's metadata (a dict, as read_telemetry returns it)")
+    arguments.instance("params", params, WindowParams, "a spinsail.WindowParams")
+    arguments.choice("axis", axis, SPECTRUM_AXES)
+    arguments.optional(arguments.mapping, "event", event)
+    arguments.optional(arguments.text, "telemetry", telemetry)
     period = float(meta["sample_period_s"]) if meta.get("sample_period_s") is not None else math.nan
     if not math.isfinite(period) or period <= 0:
         raise InputError(f"{telemetry or 'telemetry'}: no sample period in its metadata; re-run spinsail ingest")
@@ -234,10 +234,10 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
     >>> len(window), round(wmeta["spin_rate_hz"], 4), wmeta["n_interpolated"]
     (10000, 0.0417, 30)
     """
-    arg.path("telemetry", telemetry)
-    arg.path("out", out)
-    arg.optional(arg.instance, "event", event, kind=Event, what="a spinsail.pipeline.events.Event (from its catalogue)")
-    arg.optional(arg.path, "catalogue", catalogue)
+    arguments.path("telemetry", telemetry)
+    arguments.path("out", out)
+    arguments.optional(arguments.instance, "event", event, kind=Event, what="a spinsail.pipeline.events.Event (from its catalogue)")
+    arguments.optional(arguments.path, "catalogue", catalogue)
     guards.output_not_input(out, "--out", [telemetry, catalogue if catalogue and Path(catalogue).is_file() else None])
     frame, meta = read_telemetry(telemetry)
     event_meta, axis = None, "wx"
@@ -291,7 +291,7 @@ def read_window(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     >>> wmeta["product"], wmeta["start_s"], wmeta["duration_s"], wmeta["units"]["start_s"]
     ('window', 6120.0, 10000.0, 's')
     """
-    arg.path("path", path)
+    arguments.path("path", path)
     return read_product(path, "window", "make one with spinsail window")
 
 
@@ -332,12 +332,12 @@ class SpectrumParams:
     spin_hz: float | None = None  # spin rate [Hz] to normalise by instead of the window's estimate
 
     def __post_init__(self) -> None:
-        arg.choice("method", self.method, METHODS)
-        arg.choice("taper", self.taper, sp.TAPERS)
-        arg.finite_number("pad", self.pad, min=1.0, max=arg.MAX_PAD, unit="(zero padding factor)")
-        arg.optional(arg.positive, "segment_s", self.segment_s, unit="s")
-        arg.optional(arg.positive, "resolution_hz", self.resolution_hz, unit="Hz")
-        arg.optional(arg.positive, "spin_hz", self.spin_hz, unit="Hz")
+        arguments.choice("method", self.method, METHODS)
+        arguments.choice("taper", self.taper, sp.TAPERS)
+        arguments.finite_number("pad", self.pad, min=1.0, max=arguments.MAX_PAD, unit="(zero padding factor)")
+        arguments.optional(arguments.positive, "segment_s", self.segment_s, unit="s")
+        arguments.optional(arguments.positive, "resolution_hz", self.resolution_hz, unit="Hz")
+        arguments.optional(arguments.positive, "spin_hz", self.spin_hz, unit="Hz")
 
 
 def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: SpectrumParams = SpectrumParams(),
@@ -381,10 +381,10 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
     >>> round(float(top["f_hz"]), 4), round(float(top["amp_wx"]), 4)  # [Hz], [rad/s]
     (0.0356, 0.001)
     """
-    arg.data_frame("frame", frame, SPECTRUM_AXES)
-    arg.mapping("wmeta", wmeta, "the window's metadata (a dict, as read_window returns it)")
-    arg.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
-    arg.optional(arg.text, "window_file", window_file)
+    arguments.data_frame("frame", frame, SPECTRUM_AXES)
+    arguments.mapping("wmeta", wmeta, "the window's metadata (a dict, as read_window returns it)")
+    arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
+    arguments.optional(arguments.text, "window_file", window_file)
     where = f"window {window_file}" if window_file else "window"
     guards.finite_columns(frame, SPECTRUM_AXES, window_file or "window", "cut the window again with spinsail window")
     if params.spin_hz is not None:
@@ -469,9 +469,9 @@ def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
     >>> smeta["method"], smeta["resolution_hz"]  # [Hz]: 1 / (10000 s)
     ('fft', 0.0001)
     """
-    arg.path("window_file", window_file)
-    arg.path("out", out)
-    arg.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
+    arguments.path("window_file", window_file)
+    arguments.path("out", out)
+    arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
     guards.output_not_input(out, "--out", [window_file])
     frame, wmeta = read_window(window_file)
     table, meta = spectrum_product(frame, wmeta, params, window_file=str(window_file))
@@ -512,7 +512,7 @@ def read_spectrum(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]
     >>> smeta["product"], smeta["columns"]["amp_wx"], round(smeta["spin_rate_hz"], 4)
     ('spectrum', 'rad/s', 0.0417)
     """
-    arg.path("path", path)
+    arguments.path("path", path)
     return read_product(path, "spectrum", "make one with spinsail spectrum")
 
 
@@ -556,15 +556,15 @@ class PeakParams:
     modal_f_max_hz: float | None = None  # matrix pencil band; default 1.25 x the highest peak
 
     def __post_init__(self) -> None:
-        arg.optional(arg.choice, "axis", self.axis, choices=SPECTRUM_AXES)
+        arguments.optional(arguments.choice, "axis", self.axis, choices=SPECTRUM_AXES)
         # A band that holds no bins (f_min_hz >= f_max_hz) is refused against the spectrum, naming it.
-        arg.optional(arg.non_negative, "f_min_hz", self.f_min_hz, unit="Hz")
-        arg.optional(arg.positive, "f_max_hz", self.f_max_hz, unit="Hz")
-        arg.non_negative("floor_factor", self.floor_factor, unit="(times the noise floor)")
-        arg.fraction("rel_prominence", self.rel_prominence)
-        arg.non_negative("min_prominence", self.min_prominence, unit="(the spectrum's unit)")
-        arg.integer("max_peaks", self.max_peaks, min=1, max=arg.MAX_COUNT)
-        arg.optional(arg.positive, "modal_f_max_hz", self.modal_f_max_hz, unit="Hz")
+        arguments.optional(arguments.non_negative, "f_min_hz", self.f_min_hz, unit="Hz")
+        arguments.optional(arguments.positive, "f_max_hz", self.f_max_hz, unit="Hz")
+        arguments.non_negative("floor_factor", self.floor_factor, unit="(times the noise floor)")
+        arguments.fraction("rel_prominence", self.rel_prominence)
+        arguments.non_negative("min_prominence", self.min_prominence, unit="(the spectrum's unit)")
+        arguments.integer("max_peaks", self.max_peaks, min=1, max=arguments.MAX_COUNT)
+        arguments.optional(arguments.positive, "modal_f_max_hz", self.modal_f_max_hz, unit="Hz")
 
 
 def record_gaps(smeta: dict[str, Any]) -> tuple[float | None, np.ndarray | None]:
@@ -690,18 +690,18 @@ def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakPar
     >>> doc["product"], doc["columns"]["f_hz"]
     ('peaks', 'Hz')
     """
-    arg.data_frame("spectrum", spectrum, ("f_hz",))
-    arg.mapping("smeta", smeta, "the spectrum's metadata (a dict, as read_spectrum returns it)")
-    arg.instance("params", params, PeakParams, "a spinsail.PeakParams")
+    arguments.data_frame("spectrum", spectrum, ("f_hz",))
+    arguments.mapping("smeta", smeta, "the spectrum's metadata (a dict, as read_spectrum returns it)")
+    arguments.instance("params", params, PeakParams, "a spinsail.PeakParams")
     if window is not None:
-        arg.instance("window", window, tuple, "(window frame, window metadata), as read_window returns it")
+        arguments.instance("window", window, tuple, "(window frame, window metadata), as read_window returns it")
         if len(window) != 2:
-            raise arg.BadValue(f"window: a tuple of {len(window)} items; give (window frame, window metadata), "
+            raise arguments.BadValue(f"window: a tuple of {len(window)} items; give (window frame, window metadata), "
                                "as read_window returns it")
-        arg.data_frame("window[0]", window[0], SPECTRUM_AXES)
-        arg.mapping("window[1]", window[1], "the window's metadata (a dict)")
-    arg.optional(arg.text, "spectrum_file", spectrum_file)
-    arg.optional(arg.text, "window_file", window_file)
+        arguments.data_frame("window[0]", window[0], SPECTRUM_AXES)
+        arguments.mapping("window[1]", window[1], "the window's metadata (a dict)")
+    arguments.optional(arguments.text, "spectrum_file", spectrum_file)
+    arguments.optional(arguments.text, "window_file", window_file)
     axis = params.axis or smeta.get("axis") or "wx"
     table = peak_table(spectrum, smeta, PeakParams(**{**asdict(params), "axis": axis}))
     modes = None
@@ -773,10 +773,10 @@ def pick_peaks(spectrum_file: str | os.PathLike, out: str | os.PathLike | None =
     >>> peaks["f_norm"].round(3).tolist()  # [f / f_spin]: the surrogate's B0, B1, B2
     [0.89, 1.5, 1.99]
     """
-    arg.path("spectrum_file", spectrum_file)
-    arg.optional(arg.path, "out", out)
-    arg.instance("params", params, PeakParams, "a spinsail.PeakParams")
-    arg.optional(arg.path, "modal_window", modal_window)
+    arguments.path("spectrum_file", spectrum_file)
+    arguments.optional(arguments.path, "out", out)
+    arguments.instance("params", params, PeakParams, "a spinsail.PeakParams")
+    arguments.optional(arguments.path, "modal_window", modal_window)
     guards.output_not_input(out, "--out", [spectrum_file, modal_window])
     spectrum, smeta = read_spectrum(spectrum_file)
     window = read_window(modal_window) if modal_window is not None else None
@@ -833,7 +833,7 @@ def read_peaks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     >>> doc["product"], doc["axis"], doc["columns"]["f_unc_hz"], len(peaks)
     ('peaks', 'wx', 'Hz (1 sigma)', 3)
     """
-    path = arg.path("path", path)
+    path = arguments.path("path", path)
     doc = products.read_json(path, kind="peaks", hint=f"make it with spinsail peaks SPECTRUM --out {path.name}")
     guards.peaks_document(doc, path)
     frame = pd.DataFrame(doc["peaks"]) if doc["peaks"] else pd.DataFrame(

@@ -33,7 +33,7 @@ import pandas as pd
 from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import source_label
-from spinsail.pipeline import match as mt
+from spinsail.pipeline import match
 from spinsail.pipeline import tables
 
 CONSISTENT = "consistent"
@@ -147,7 +147,7 @@ def telemetry_source(table: pd.DataFrame) -> str:
     return names[0]
 
 
-def mpm_estimates(table: pd.DataFrame, modes: Sequence[str], strategy: str = mt.DEFAULT_STRATEGY
+def mpm_estimates(table: pd.DataFrame, modes: Sequence[str], strategy: str = match.DEFAULT_STRATEGY
                   ) -> dict[str, Estimate]:
     """Per mode, the MPM's mean, standard deviation and n from an event table's ``mpm`` rows.
 
@@ -168,8 +168,8 @@ def mpm_estimates(table: pd.DataFrame, modes: Sequence[str], strategy: str = mt.
 
 
 def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: Mapping[str, float], *,
-                  strategy: str = mt.DEFAULT_STRATEGY, tolerance: float = DEFAULT_MODEL_TOLERANCE,
-                  references: Sequence[mt.Reference] = (), mpm: Mapping[str, Estimate] | None = None
+                  strategy: str = match.DEFAULT_STRATEGY, tolerance: float = DEFAULT_MODEL_TOLERANCE,
+                  references: Sequence[match.Reference] = (), mpm: Mapping[str, Estimate] | None = None
                   ) -> pd.DataFrame:
     """The verdict table of one event: one row per mode.
 
@@ -234,9 +234,9 @@ def telemetry_sigma(peak: Mapping) -> float:
     return total / float(peak["spin_rate_hz"])
 
 
-def _published(references: Sequence[mt.Reference], table: pd.DataFrame, source: str, mode: str) -> float:
+def _published(references: Sequence[match.Reference], table: pd.DataFrame, source: str, mode: str) -> float:
     """The published f/f_spin of a source's mode: from the references, else the event table's column."""
-    want = mt.REFERENCE_SOURCE.get(source, source)
+    want = match.REFERENCE_SOURCE.get(source, source)
     for r in references:
         if r.source == want and r.mode == mode:
             return float(r.f_norm)

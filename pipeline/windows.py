@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core.errors import InputError
 
 DEFAULT_MAX_GAP_S = 30.0  # about one nutation period at the deployment spin rate (1/0.0371 Hz = 27 s)
@@ -169,10 +169,10 @@ def make_window(
     detrend_degree: int = DEFAULT_DETREND_DEGREE,
 ) -> Window:
     """Cut [start, start + duration) from canonical rates [rad/s], uniform grid, spin estimate, detrended."""
-    t = arg.one_d_array("t", t, unit="s", finite=False)
-    rates = {name: arg.one_d_array(name, x, unit="rad/s", finite=False)
+    t = arguments.one_d_array("t", t, unit="s", finite=False)
+    rates = {name: arguments.one_d_array(name, x, unit="rad/s", finite=False)
              for name, x in (("wx", wx), ("wy", wy), ("wz", wz))}
-    arg.same_length({"t": t, **rates})
+    arguments.same_length({"t": t, **rates})
     wx, wy, wz = rates["wx"], rates["wy"], rates["wz"]
     select(t, start_s, duration_s, period_s)
     grid, cols, filled, gaps = to_uniform_grid(

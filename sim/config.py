@@ -64,7 +64,7 @@ from pathlib import Path
 from types import MappingProxyType
 from typing import Any
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.schema import Table as _Table
 from spinsail.core.tomlfile import read_toml
@@ -375,6 +375,6 @@ def load_config(path: str | os.PathLike) -> Spacecraft:
     >>> craft.name, round(craft.spin_rate_hz, 4)  # [Hz]
     ('IKAROS', 0.0417)
     """
-    path = arg.path("path", path)
+    path = arguments.path("path", path)
     data = read_toml(path, "config")
     return spacecraft_from_mapping(data, source=str(path))

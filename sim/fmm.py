@@ -33,7 +33,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.optimize import least_squares
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.sim.config import Spacecraft
 from spinsail.sim.mass import mass_properties
@@ -497,8 +497,8 @@ def craft_modes(craft, *, exact: bool = False) -> Modes:
     >>> modes.stable, round(modes.b0, 4), round(modes.b1, 4), round(modes.b2, 4)
     (True, 0.8843, 1.4971, 1.9917)
     """
-    arg.instance("craft", craft, Spacecraft, "a spacecraft config: spinsail.load_config(PATH)")
-    arg.instance("exact", exact, bool, "True or False")
+    arguments.instance("craft", craft, Spacecraft, "a spacecraft config: spinsail.load_config(PATH)")
+    arguments.instance("exact", exact, bool, "True or False")
     return modes(params_from_mass(mass_properties(craft), exact=exact))
 
 
@@ -529,8 +529,8 @@ def mode_dict(m: Modes, where: str) -> dict[str, float]:
     >>> {name: round(f, 3) for name, f in spinsail.mode_dict(modes, "IKAROS").items()}
     {'B0': 0.884, 'B1': 1.497, 'B2': 1.992}
     """
-    arg.instance("m", m, Modes, "the modes of a craft, spinsail.craft_modes(config)")
-    arg.text("where", where)
+    arguments.instance("m", m, Modes, "the modes of a craft, spinsail.craft_modes(config)")
+    arguments.text("where", where)
     if not m.stable:
         raise InputError(f"{where}: the FMM of this craft is unstable ({m.reason}); no modes to match against")
     return dict(zip(MODE_NAMES, m.as_tuple(), strict=True))

@@ -14,7 +14,7 @@ import pandas as pd
 import pytest
 
 import spinsail
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.mapping import Mapping
 from spinsail.pipeline.campaign import Matching
@@ -170,14 +170,14 @@ def test_valid_arguments_still_work(products):
 
 
 @pytest.mark.parametrize("check, value, kind", [
-    (lambda v: arg.finite_number("x", v, unit="s"), True, TypeError),
-    (lambda v: arg.finite_number("x", v, min=0.0, unit="s"), -1e-300, ValueError),
-    (lambda v: arg.integer("n", v, min=1), np.int64(0), ValueError),
-    (lambda v: arg.choice("c", v, ("a", "b")), None, TypeError),
-    (lambda v: arg.one_d_array("a", v), [[1.0, 2.0]], ValueError),
-    (lambda v: arg.one_d_array("a", v), ["x"], TypeError),
-    (lambda v: arg.same_length({"t": v, "wx": [1.0]}), [1.0, 2.0], ValueError),
-    (lambda v: arg.path("p", v), b"bytes", TypeError),
+    (lambda v: arguments.finite_number("x", v, unit="s"), True, TypeError),
+    (lambda v: arguments.finite_number("x", v, min=0.0, unit="s"), -1e-300, ValueError),
+    (lambda v: arguments.integer("n", v, min=1), np.int64(0), ValueError),
+    (lambda v: arguments.choice("c", v, ("a", "b")), None, TypeError),
+    (lambda v: arguments.one_d_array("a", v), [[1.0, 2.0]], ValueError),
+    (lambda v: arguments.one_d_array("a", v), ["x"], TypeError),
+    (lambda v: arguments.same_length({"t": v, "wx": [1.0]}), [1.0, 2.0], ValueError),
+    (lambda v: arguments.path("p", v), b"bytes", TypeError),
 ])
 def test_the_checks_themselves(check, value, kind):
     with pytest.raises(kind):
@@ -185,7 +185,7 @@ def test_the_checks_themselves(check, value, kind):
 
 
 def test_the_checks_accept_numpy_numbers_and_return_plain_ones():
-    assert arg.finite_number("x", np.float32(1.5), unit="s") == 1.5
-    assert type(arg.integer("n", np.int64(3), min=1)) is int
-    assert arg.one_d_array("a", (1, 2)).dtype == np.float64
-    assert "1e-09 <= x <= 1e+12 Hz" in pytest.raises(ValueError, arg.positive, "f", 0.0, unit="Hz").value.args[0]
+    assert arguments.finite_number("x", np.float32(1.5), unit="s") == 1.5
+    assert type(arguments.integer("n", np.int64(3), min=1)) is int
+    assert arguments.one_d_array("a", (1, 2)).dtype == np.float64
+    assert "1e-09 <= x <= 1e+12 Hz" in pytest.raises(ValueError, arguments.positive, "f", 0.0, unit="Hz").value.args[0]

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli import params
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
@@ -40,7 +40,7 @@ def list_events(catalogue: Path, as_json: bool) -> None:
 @click.argument("telemetry", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), help="Write the detected events as a catalogue (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print the candidates as JSON.")
-@click.option("--half-window", "half_window_s", type=P.POSITIVE, default=ev.DEFAULT_HALF_WINDOW_S, show_default=True,
+@click.option("--half-window", "half_window_s", type=params.POSITIVE, default=ev.DEFAULT_HALF_WINDOW_S, show_default=True,
               help="Averaging span [s] before and after each instant for steps and energy rises.")
 @click.option("--flag-column",
               help="Thruster flag channel (bit k-1 = thruster k) [default: an extra column named *thruster*].")

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli import params
 from spinsail.core.errors import InputError
 from spinsail.ingest.mapping import (DELIMITERS, FORMATS, INDEX_PERIOD_MAX_S, INDEX_PERIOD_MIN_S, INDEX_START_MAX_S,
                                      RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping)
@@ -29,7 +29,7 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--mapping", "mapping_path", type=click.Path(path_type=Path),
               help="TOML mapping of the raw file onto t, wx, wy, wz (docs/ingest-mapping.md). Options below override it.")
 @click.option("--out", type=click.Path(path_type=Path),
-              help=f"Canonical Parquet to write [default: outputs/telemetry/<raw name>.parquet {P.CWD}]. "
+              help=f"Canonical Parquet to write [default: outputs/telemetry/<raw name>.parquet {params.CWD}]. "
                    "Rejected rows go beside it in <name>.quarantine.parquet.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), help="Raw file format.")
 @click.option("--delimiter", type=click.Choice(["comma", "tab", "whitespace"]), help="Field separator of text files.")
@@ -39,17 +39,17 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--time-format", type=click.Choice(TIME_FORMATS),
               help="Time column: ISO 8601 UTC strings, seconds (mission elapsed time) or spacecraft clock counts; "
                    "index: no time column, t = start + row x --sample-period-s.")
-@click.option("--sample-period-s", type=P.FiniteFloat(INDEX_PERIOD_MIN_S, INDEX_PERIOD_MAX_S),
+@click.option("--sample-period-s", type=params.FiniteFloat(INDEX_PERIOD_MIN_S, INDEX_PERIOD_MAX_S),
               help="Seconds between samples [s] (with --time-format index).")
-@click.option("--start-s", type=P.FiniteFloat(-INDEX_START_MAX_S, INDEX_START_MAX_S),
+@click.option("--start-s", type=params.FiniteFloat(-INDEX_START_MAX_S, INDEX_START_MAX_S),
               help="t of the first data row [s since the epoch] (with --time-format index) [default: 0].")
 @click.option("--epoch-utc", help="ISO 8601 UTC instant of t = 0 s (for ISO time the default is the first sample).")
-@click.option("--counts-scale-s", type=P.POSITIVE, help="Seconds per spacecraft clock count (with --time-format counts).")
+@click.option("--counts-scale-s", type=params.POSITIVE, help="Seconds per spacecraft clock count (with --time-format counts).")
 @click.option("--rate-unit", type=click.Choice(list(RATE_UNITS)), help="Unit of all three raw rate columns.")
 @click.option("--unit", "units", multiple=True, metavar="NAME=UNIT", help="Unit of one rate column, e.g. wz=rpm.")
 @click.option("--source", type=click.Choice(["flight", "surrogate", "mpm"]), help="Where the data come from.")
 @click.option("--spacecraft", help="Spacecraft name recorded in the metadata.")
-@click.option("--max-rate-rad-s", type=P.POSITIVE, help="Rates beyond this magnitude [rad/s] are quarantined.")
+@click.option("--max-rate-rad-s", type=params.POSITIVE, help="Rates beyond this magnitude [rad/s] are quarantined.")
 @click.option("--json", "as_json", is_flag=True, help="Print the row counts and output paths as JSON.")
 def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sample_period_s, start_s, epoch_utc,
            counts_scale_s, rate_unit, units, source, spacecraft, max_rate_rad_s, as_json) -> None:

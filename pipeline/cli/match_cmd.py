@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli import params
 from spinsail.core.errors import InputError
 from spinsail.pipeline import match as mt
 from spinsail.pipeline import stages, tables
@@ -27,12 +27,12 @@ from spinsail.sim.config import load_config
 @click.option("--config", type=click.Path(path_type=Path),
               help="Spacecraft config whose FMM modes the peaks are matched against [default: the campaign's].")
 @click.option("--exact", is_flag=True, help="Use the exact hinged-line FMM (flap inertia I3) instead of the paper's.")
-@click.option("--n-peaks", type=P.count(1), help="Highest peaks per source in the table [default 3].")
+@click.option("--n-peaks", type=params.count(1), help="Highest peaks per source in the table [default 3].")
 @click.option("--strategy", type=click.Choice(mt.STRATEGIES), help="Which labelled peak stands for a mode.")
-@click.option("--tolerance", type=P.FiniteFloat(0.0, 0.5, min_open=True),
+@click.option("--tolerance", type=params.FiniteFloat(0.0, 0.5, min_open=True),
               help=f"Largest relative distance |f - B| / B at which a peak is matched to mode B "
                    f"[default {mt.DEFAULT_TOLERANCE:g}].")
-@click.option("--out-dir", type=click.Path(path_type=Path), **P.cwd_default("outputs/tables"))
+@click.option("--out-dir", type=click.Path(path_type=Path), **params.cwd_default("outputs/tables"))
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON records.")
 def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_peaks, strategy, tolerance, out_dir,
           as_json) -> None:

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli import params
 from spinsail.pipeline import figures as fig
 from spinsail.pipeline import report as rep
 from spinsail.pipeline.validate import collect_products
@@ -28,10 +28,10 @@ def figures() -> None:
               help="Spectrum files of the same event (from spinsail spectrum); repeat per source.")
 @click.option("--config", type=click.Path(path_type=Path), required=True,
               help="Spacecraft config whose FMM modes are marked on the spectra.")
-@click.option("--event-time-s", type=P.ANY, help="Event time [s since the telemetry epoch], drawn as a line.")
-@click.option("--f-max-hz", type=P.POSITIVE, default=0.5, show_default=True,
+@click.option("--event-time-s", type=params.ANY, help="Event time [s since the telemetry epoch], drawn as a line.")
+@click.option("--f-max-hz", type=params.POSITIVE, default=0.5, show_default=True,
               help="Upper end of the spectra [Hz].")
-@click.option("--out-dir", type=click.Path(path_type=Path), **P.cwd_default("outputs/figures"))
+@click.option("--out-dir", type=click.Path(path_type=Path), **params.cwd_default("outputs/figures"))
 def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir) -> None:
     """Body rates through an event and the wx spectra with B0, B1, B2 marked."""
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config)), str(config))
@@ -54,7 +54,7 @@ def mesh_cmd(snapshots, out, title, count) -> None:
 @click.command()
 @click.argument("campaign", type=click.Path(path_type=Path))
 @click.option("--preset", help="The campaign preset the products were made with.")
-@click.option("--out", "out_dir", type=click.Path(path_type=Path), **P.cwd_default("outputs"),
+@click.option("--out", "out_dir", type=click.Path(path_type=Path), **params.cwd_default("outputs"),
               help="The folder spinsail validate wrote; the report goes to OUT/report.html.")
 @click.option("--note", "notes", multiple=True, help="Extra provenance lines.")
 def report(campaign, preset, out_dir, notes) -> None:

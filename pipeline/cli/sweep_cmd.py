@@ -15,7 +15,7 @@ from spinsail.core.errors import InputError
 from spinsail.pipeline import figures
 from spinsail.pipeline import sweep as sw
 from spinsail.pipeline.cli import CheckFailed
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli import params
 from spinsail.pipeline.cluster import dask_client
 
 class _SweepGroup(click.Group):
@@ -41,7 +41,7 @@ def _load(sweep_file: Path, out: Path | None) -> tuple[sw.Sweep, Path]:
 @click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
 @click.option("--scheduler", help="Address of an existing dask scheduler (tcp://HOST:PORT) "
                                   "[default: a LocalCluster on this machine].")
-@click.option("--workers", type=P.count(1, P.MAX_WORKERS), help="LocalCluster worker processes (1 thread each) [default: one per core].")
+@click.option("--workers", type=params.count(1, params.MAX_WORKERS), help="LocalCluster worker processes (1 thread each) [default: one per core].")
 @click.option("--out", type=click.Path(path_type=Path), help="Output folder [default: the sweep file's sweep.out].")
 @click.option("--retry-failed", is_flag=True, help="Run again the runs whose recorded result is a failure.")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
@@ -111,7 +111,7 @@ def _stale_note(s: sw.Sweep, out: Path) -> str:
 @click.argument("sweep_file", metavar="SWEEP.toml", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), help="Sweep output folder [default: sweep.out].")
 @click.option("--figure", type=click.Path(path_type=Path),
-              help=f"PNG to write [default: outputs/figures/sweep_NAME.png {P.CWD}].")
+              help=f"PNG to write [default: outputs/figures/sweep_NAME.png {params.CWD}].")
 def plot(sweep_file, out, figure) -> None:
     """Measured B0, B1, B2 [f / spin] against each varied parameter, the FMM prediction as lines."""
     s, out = _load(sweep_file, out)

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli import params
 from spinsail.core.errors import InputError
 from spinsail.pipeline import events as ev
 from spinsail.pipeline import examples, stages, windows
@@ -20,17 +20,17 @@ from spinsail.pipeline import examples, stages, windows
 @click.option("--catalogue", type=click.Path(path_type=Path), default=examples.ikaros_catalogue,
               show_default=examples.IKAROS_CATALOGUE_HELP,
               help="Event catalogue TOML (its format: events.toml of `spinsail example ikaros DIR`).")
-@click.option("--start", "start_s", type=P.ANY,
+@click.option("--start", "start_s", type=params.ANY,
               help="Window start [s since the telemetry epoch] (instead of --event, or overriding its window).")
-@click.option("--duration", "duration_s", type=P.POSITIVE, help="Window duration [s].")
-@click.option("--max-gap", "max_gap_s", type=P.NONNEGATIVE, default=windows.DEFAULT_MAX_GAP_S, show_default=True,
+@click.option("--duration", "duration_s", type=params.POSITIVE, help="Window duration [s].")
+@click.option("--max-gap", "max_gap_s", type=params.NONNEGATIVE, default=windows.DEFAULT_MAX_GAP_S, show_default=True,
               help="Longest telemetry gap [s] filled by linear interpolation; a longer gap in the window is refused.")
-@click.option("--max-missing", type=P.FRACTION, default=windows.DEFAULT_MAX_MISSING, show_default=True,
+@click.option("--max-missing", type=params.FRACTION, default=windows.DEFAULT_MAX_MISSING, show_default=True,
               help="Largest share of the window's samples [fraction, 0-1] that may be filled.")
-@click.option("--detrend", "detrend_degree", type=click.IntRange(-1, P.MAX_DETREND_DEGREE), default=windows.DEFAULT_DETREND_DEGREE, show_default=True,
+@click.option("--detrend", "detrend_degree", type=click.IntRange(-1, params.MAX_DETREND_DEGREE), default=windows.DEFAULT_DETREND_DEGREE, show_default=True,
               help="Degree of the polynomial trend [1] removed from each rate (-1: none; wz: at least 1).")
 @click.option("--out", type=click.Path(path_type=Path),
-              help=f"Window Parquet to write [default: outputs/windows/<event or start>.parquet {P.CWD}].")
+              help=f"Window Parquet to write [default: outputs/windows/<event or start>.parquet {params.CWD}].")
 @click.option("--json", "as_json", is_flag=True, help="Print the window's metadata as JSON.")
 def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max_missing, detrend_degree, out,
            as_json) -> None:

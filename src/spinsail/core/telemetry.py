@@ -26,7 +26,7 @@ import numpy as np
 import pandas as pd
 import pyarrow as pa
 
-from spinsail.core import arguments as arg
+from spinsail.core import arguments
 from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.products import write_parquet
@@ -198,7 +198,7 @@ def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any
     >>> meta["source"], len(frame)
     ('surrogate', 21769)
     """
-    arg.path("path", path)
+    arguments.path("path", path)
     meta = read_metadata(path)
     frame = products.read_table(path, "telemetry", "re-run spinsail ingest")
     _check(frame, meta, str(path))
