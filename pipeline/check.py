@@ -143,8 +143,13 @@ def load_tolerances(path: Path) -> dict[tuple[str, str, str, str, str], tuple[st
     # keys as text, an empty cell as "" (an ensemble table's rows have no source)
     frame = products.read_csv(path, kind="a tolerances table", hint="derive it with spinsail check --accept",
                               missing="none")
+    return tolerance_rules(frame)
+
+
+def tolerance_rules(frame: pd.DataFrame) -> dict[tuple[str, str, str, str, str], tuple[str, float]]:
+    """(table, event, source, mode, column) -> (kind, tolerance) of a tolerances frame (empty cells as "")."""
     return {(r.table, r.event, r.source, r.mode, r.column): (r.kind, float(r.tolerance))
-            for r in frame.itertuples(index=False)}
+            for r in frame.fillna("").itertuples(index=False)}
 
 
 def compare_tables(golden: pd.DataFrame, new: pd.DataFrame, name: str,

@@ -12,7 +12,7 @@ import pandas as pd
 from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.pipeline.check import (DEFAULT_TOLERANCES, compare_tables, cross_environment_scatter, derive_tolerances,
-                                     load_tolerances, widen_for_scatter)
+                                     load_tolerances, tolerance_rules, widen_for_scatter)
 from spinsail.pipeline.cli import CheckFailed
 
 TOLERANCES_FILE = "tolerances.csv"
@@ -36,12 +36,6 @@ def _table_files(folder: Path) -> list[Path]:
             continue
         keep.append(p)
     return keep
-
-
-def load_rows(tol: pd.DataFrame) -> dict:
-    """A tolerances frame as :func:`load_tolerances` returns a file."""
-    return {(r.table, r.event, r.source, r.mode, r.column): (r.kind, float(r.tolerance))
-            for r in tol.fillna("").itertuples(index=False)}
 
 
 def _scatter(tables: list[Path], other_dir: Path, tolerances: dict) -> pd.DataFrame:
@@ -99,7 +93,7 @@ def check(tables_dir, golden_dir, accept, scatter_dir, environment, as_json) -> 
                      if len(f)}
         tol = derive_tolerances([golden_dir / p.name for p in tables], ensembles)
         if scatter_dir is not None:
-            tol = widen_for_scatter(tol, _scatter(tables, scatter_dir, load_rows(tol)), environment)
+            tol = widen_for_scatter(tol, _scatter(tables, scatter_dir, tolerance_rules(tol)), environment)
         products.write_csv(golden_dir / TOLERANCES_FILE, tol, float_format=TOLERANCE_FLOAT_FORMAT)
         click.echo(f"copied {len(tables)} table(s) into {golden_dir}; {len(tol)} tolerance(s) in "
                    f"{golden_dir / TOLERANCES_FILE}")
