@@ -16,8 +16,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from spinsail.pipeline import ensemble as ens
-from spinsail.pipeline.campaign import load_campaign, scenario_of
+from spinsail.pipeline.campaign import ensemble as ens
+from spinsail.pipeline.campaign.campaign import load_campaign, scenario_of
 
 REPO = Path(__file__).resolve().parents[1]
 

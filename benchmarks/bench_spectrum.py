@@ -21,7 +21,7 @@ import time
 import numba
 import numpy as np
 
-from spinsail.pipeline import peaks, spectrum
+from spinsail.pipeline.analysis import peaks, spectrum
 
 
 def signal(n: int, dt: float, seed: int = 0) -> np.ndarray:

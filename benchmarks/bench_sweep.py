@@ -17,8 +17,8 @@ from pathlib import Path
 
 from dask.distributed import wait
 
-from spinsail.pipeline import sweep as sw
-from spinsail.pipeline.cluster import dask_client
+from spinsail.pipeline.campaign import sweep as sw
+from spinsail.pipeline.campaign.cluster import dask_client
 
 REPO = Path(__file__).resolve().parents[1]
 

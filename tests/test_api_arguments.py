@@ -17,9 +17,9 @@ import spinsail
 from spinsail.core import arguments
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.ingest.mapping import Mapping
-from spinsail.pipeline.campaign import Matching
-from spinsail.pipeline.events import Event
-from spinsail.pipeline.match import PeakSource, Reference
+from spinsail.pipeline.analysis.events import Event
+from spinsail.pipeline.campaign.campaign import Matching
+from spinsail.pipeline.compare.match import PeakSource, Reference
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "sim" / "configs" / "ikaros.toml"

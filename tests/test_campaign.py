@@ -23,7 +23,7 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.pipeline.cli import main
-from spinsail.pipeline.validate import run_campaign
+from spinsail.pipeline.validation.validate import run_campaign
 from spinsail.sim import fmm, surrogate
 from spinsail.sim.config import load_config
 
@@ -458,13 +458,13 @@ def test_a_damaged_product_is_named_by_the_plan_and_made_again(kestrel):
 def test_stamps_hold_module_names_and_product_digests_not_paths(kestrel):
     campaign, out, _ = kestrel
     stamp = json.loads((out / "windows" / ".surrogate_sail_unfurl.parquet.stamp.json").read_text(encoding="utf-8"))
-    assert "spinsail.pipeline.windows" in stamp["code"] and "spinsail.sim.mpm.kernel" not in stamp["code"]
+    assert "spinsail.pipeline.analysis.windows" in stamp["code"] and "spinsail.sim.mpm.kernel" not in stamp["code"]
     window = out / "windows" / "surrogate_sail_unfurl.parquet"
     assert stamp["products"] == [[window.name, window.stat().st_size, hashlib.sha256(window.read_bytes()).hexdigest()]]
     mpm = json.loads((out / "mpm" / ".sail_unfurl.parquet.stamp.json").read_text(encoding="utf-8"))
     assert [row[0] for row in mpm["products"]] == ["sail_unfurl.parquet", "sail_unfurl.snapshots.npz",
                                                    "sail_unfurl.diag.parquet"]  # the sidecars are its products
-    assert "spinsail.sim.mpm.kernel" in mpm["code"] and "spinsail.pipeline.report" not in mpm["code"]
+    assert "spinsail.sim.mpm.kernel" in mpm["code"] and "spinsail.pipeline.report.report" not in mpm["code"]
     for path in out.rglob(".*.stamp.json"):
         text = path.read_text(encoding="utf-8")
         assert str(campaign.parent) not in text and str(Path(__file__).resolve().parents[1]) not in text, path

@@ -19,7 +19,7 @@ import pytest
 import spinsail
 
 ROOT = Path(__file__).resolve().parents[1]
-# run_campaign is defined in pipeline/validate.py, which is being rewritten: its examples come with it.
+# run_campaign is defined in pipeline/validation/validate.py, which is being rewritten: its examples come with it.
 PENDING = {"run_campaign"}
 DOCUMENTED = [name for name in spinsail.__all__ if name not in PENDING]
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE

@@ -12,9 +12,9 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from spinsail.ingest.canonical import make_metadata, read_telemetry, write_telemetry
 from spinsail.core.errors import InputError
-from spinsail.pipeline import events as ev
+from spinsail.ingest.canonical import make_metadata, read_telemetry, write_telemetry
+from spinsail.pipeline.analysis import events as ev
 from spinsail.pipeline.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ikaros"

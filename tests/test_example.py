@@ -9,8 +9,8 @@ from pathlib import Path
 import pytest
 from click.testing import CliRunner
 
-from spinsail.pipeline import examples
-from spinsail.pipeline.campaign import load_campaign
+from spinsail.pipeline.campaign import examples
+from spinsail.pipeline.campaign.campaign import load_campaign
 from spinsail.pipeline.cli import main
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -479,7 +479,7 @@ def test_mpm_run_refuses_a_runaway_before_it_starts(files):
 
 
 def test_a_spectrum_beyond_the_memory_limit_is_refused(files, monkeypatch):
-    from spinsail.pipeline import guards
+    from spinsail.pipeline.analysis import guards
 
     # the window has 3000 samples: padded x64 they take 12 MiB, so a limit of 8 MiB refuses them
     monkeypatch.setattr(guards, "SPECTRUM_MEMORY_LIMIT_BYTES", 8 * 2**20)
@@ -1024,7 +1024,7 @@ def test_deeply_nested_peaks_json_is_exit_2_naming_the_file(files, depth):
 
 
 def test_an_fmm_table_beyond_its_row_limit_is_refused_at_once(files):
-    from spinsail.pipeline.campaign import MAX_FMM_ROWS
+    from spinsail.pipeline.campaign.campaign import MAX_FMM_ROWS
 
     d = files["dir"]
     rows = ",\n".join('{i2_over_i1 = "0.5", b0 = "0.9", b1 = "1.5", b2 = "2.0"}' for _ in range(MAX_FMM_ROWS + 1))
@@ -1038,7 +1038,7 @@ def test_an_fmm_table_beyond_its_row_limit_is_refused_at_once(files):
 def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files, monkeypatch):
     import time
 
-    from spinsail.pipeline import events as ev
+    from spinsail.pipeline.analysis import events as ev
 
     d = files["dir"]
     head = _campaign_text(files).split("[[event]]")[0]

@@ -19,9 +19,9 @@ from spinsail.core.atomic import refuse_overwrite_of_inputs
 from spinsail.core.errors import InputError
 from spinsail.ingest import Mapping, ingest_file, quarantine_path, read_telemetry
 from spinsail.ingest import run as ingest_run
-from spinsail.pipeline import peaks
-from spinsail.pipeline import spectrum as sp
-from spinsail.pipeline import windows
+from spinsail.pipeline.analysis import peaks
+from spinsail.pipeline.analysis import spectrum as sp
+from spinsail.pipeline.analysis import windows
 from spinsail.pipeline.cli import main
 
 DEG = math.pi / 180.0

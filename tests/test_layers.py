@@ -2,11 +2,14 @@
 
 Bottom to top: ``spinsail.core`` (errors, atomic files, TOML, product writers and readers, the
 schemas, canonical telemetry included) -> ``spinsail.ingest`` and ``spinsail.sim`` side by side
-(each writes canonical telemetry through core; neither imports the other) ->
-``spinsail.pipeline`` (the analysis stages, the campaign runner) -> ``spinsail.pipeline.cli``.
-A module may import its own package and the layers below it, never one above nor a package
-beside it on its own layer. Nothing
-imports the bare folder names (``sim``, ``pipeline``, ``ingest``): installed, the
+(each writes canonical telemetry through core; neither imports the other) -> the rooms of
+``spinsail.pipeline``: ``analysis`` (events, windows, spectra, peaks) -> ``compare`` (matching,
+tables, verdicts, the golden check) -> ``campaign`` (the campaign file, the stage runner, MPM
+ensembles and sweeps) and ``checks`` (the MPM's physical checks) side by side -> ``report``
+(figures, the HTML report) -> ``validation`` (a campaign's stages wired into the runner) ->
+``cli``. A module may import its own package and the layers below it, never one above nor a
+package beside it on its own layer. Every module of ``spinsail.pipeline`` lives in one of its
+rooms. Nothing imports the bare folder names (``sim``, ``pipeline``, ``ingest``): installed, the
 packages exist only under ``spinsail``.
 """
 
@@ -23,8 +26,10 @@ ROOT = Path(__file__).resolve().parents[1]
 PACKAGES = {"src/spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spinsail.sim",
             "pipeline": "spinsail.pipeline"}
 # package -> its layer, bottom (0) to top; packages of one layer may not import each other
-LAYERS = {"spinsail.core": 0, "spinsail.ingest": 1, "spinsail.sim": 1, "spinsail.pipeline": 2,
-          "spinsail.pipeline.cli": 3}
+LAYERS = {"spinsail.core": 0, "spinsail.ingest": 1, "spinsail.sim": 1,
+          "spinsail.pipeline.analysis": 2, "spinsail.pipeline.compare": 3,
+          "spinsail.pipeline.campaign": 4, "spinsail.pipeline.checks": 4,
+          "spinsail.pipeline.report": 5, "spinsail.pipeline.validation": 6, "spinsail.pipeline.cli": 7}
 BARE = {"ingest", "sim", "pipeline"}
 
 
@@ -90,6 +95,11 @@ def test_no_module_imports_a_layer_above_its_own():
     assert bad == [], "\n".join(bad)
 
 
+def test_every_pipeline_module_lives_in_a_room_of_its_layers():
+    loose = [name for name in _modules() if name.startswith("spinsail.pipeline.") and _package(name) is None]
+    assert loose == [], "modules of spinsail.pipeline outside its subpackages: " + ", ".join(loose)
+
+
 def test_nothing_imports_the_bare_folder_names():
     bad = []
     for path in _sources(*PACKAGES, "tests", "benchmarks"):
@@ -107,8 +117,8 @@ def test_sim_imports_nothing_of_ingest():
 
 
 @pytest.mark.parametrize("code, module, expected", [
-    ("from spinsail.pipeline.peaks import x\n", "spinsail.sim.mpm.analysis", 1),
-    ("import spinsail.pipeline.cli\n", "spinsail.pipeline.stages", 1),
+    ("from spinsail.pipeline.analysis.peaks import x\n", "spinsail.sim.mpm.analysis", 1),
+    ("import spinsail.pipeline.cli\n", "spinsail.pipeline.analysis.stages", 1),
     ("def f():\n    from spinsail.sim import fmm\n", "spinsail.ingest.readers", 1),
     ("from spinsail.core.errors import InputError\n", "spinsail.ingest.readers", 0),
     ("from spinsail.sim.fmm import modes\n", "spinsail.pipeline.cli.fmm_cmd", 0),
@@ -116,6 +126,14 @@ def test_sim_imports_nothing_of_ingest():
     ("import spinsail.sim.surrogate\n", "spinsail.ingest.run", 1),
     ("from spinsail.core.telemetry import write_telemetry\n", "spinsail.sim.mpm.stage", 0),
     ("from spinsail.sim.mpm import stage\n", "spinsail.sim.surrogate", 0),
+    ("from spinsail.pipeline.compare.match import assign_modes\n", "spinsail.pipeline.analysis.peaks", 1),
+    ("from spinsail.pipeline.analysis.peaks import find_spectral_peaks\n", "spinsail.pipeline.compare.match", 0),
+    ("from spinsail.pipeline.report.report import campaign_report\n", "spinsail.pipeline.campaign.runner", 1),
+    ("from spinsail.pipeline.campaign.runner import code_hash\n", "spinsail.pipeline.report.report", 0),
+    ("from spinsail.pipeline.checks.mpm_analysis import band_peak\n", "spinsail.pipeline.campaign.sweep", 1),
+    ("from spinsail.pipeline.report.report import campaign_report\n", "spinsail.pipeline.validation.validate", 0),
+    ("from spinsail.pipeline.validation.validate import run_campaign\n", "spinsail.pipeline.report.report", 1),
+    ("import spinsail.pipeline.cli\n", "spinsail.pipeline.validation.validate", 1),
 ])
 def test_the_contract_catches_a_wrong_way_import(tmp_path, code, module, expected):
     path = tmp_path / "probe.py"

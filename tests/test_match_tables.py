@@ -9,10 +9,10 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from spinsail.pipeline.campaign import load_campaign
-from spinsail.pipeline.check import compare_tables
-from spinsail.pipeline.match import UNMATCHED, assign_modes, model_rows, peak_rows
-from spinsail.pipeline.tables import TABLE_COLUMNS, to_csv_text, to_markdown
+from spinsail.pipeline.campaign.campaign import load_campaign
+from spinsail.pipeline.compare.check import compare_tables
+from spinsail.pipeline.compare.match import UNMATCHED, assign_modes, model_rows, peak_rows
+from spinsail.pipeline.compare.tables import TABLE_COLUMNS, to_csv_text, to_markdown
 
 PAPER_MODES = {"B0": 0.884, "B1": 1.50, "B2": 1.99}
 IKAROS = load_campaign(Path(__file__).resolve().parents[1] / "data" / "ikaros" / "campaign.toml")
@@ -157,7 +157,7 @@ def _ensemble(sigma_b1_norm: float, sigma_b2_norm: float) -> pd.DataFrame:
 
 
 def test_golden_check_passes_rounding_and_rank_swaps_and_fails_a_five_sigma_shift(tmp_path):
-    from spinsail.pipeline.check import derive_tolerances
+    from spinsail.pipeline.compare.check import derive_tolerances
 
     spin = SPIN_HZ["reorientation"]
     b1, b2 = 1.50 * spin, 1.97 * spin
@@ -186,7 +186,7 @@ def test_golden_check_passes_rounding_and_rank_swaps_and_fails_a_five_sigma_shif
 def test_golden_ensemble_tables_move_within_their_standard_errors_and_fail_beyond(tmp_path):
     """A summation-order change moves every member, so an ensemble's mean moves by about one
     standard error: that passes; five standard errors fail; a spread may move by its own error."""
-    from spinsail.pipeline.check import derive_tolerances, load_tolerances
+    from spinsail.pipeline.compare.check import derive_tolerances, load_tolerances
 
     sigma = 0.008
     golden = _ensemble(sigma, 0.001)
@@ -214,7 +214,7 @@ def test_a_spread_may_move_by_its_own_error_as_a_factor_and_fails_far_beyond():
     """An 8-member standard deviation is known to a factor exp(3 / sqrt(14)) = 2.2 at three of
     its own relative errors: halving passes, a tenth fails (a relative tolerance of 1 or more
     could never fail for a positive spread)."""
-    from spinsail.pipeline.check import derive_tolerances
+    from spinsail.pipeline.compare.check import derive_tolerances
 
     sigma = 0.008
     golden = _ensemble(sigma, 0.001)
@@ -238,7 +238,7 @@ def test_a_value_that_differs_between_floating_point_environments_gets_three_tim
     """The regression gate's tolerances come from the scatter measured across environments: a
     value that moved by d between two environments may move by 3 d; one that did not move keeps
     its tolerance; an uncertainty that moved by a factor r may move by r cubed."""
-    from spinsail.pipeline.check import cross_environment_scatter, derive_tolerances, widen_for_scatter
+    from spinsail.pipeline.compare.check import cross_environment_scatter, derive_tolerances, widen_for_scatter
 
     spin = SPIN_HZ["reorientation"]
     b1, b2 = 1.50 * spin, 1.97 * spin

@@ -13,10 +13,10 @@ from click.testing import CliRunner
 from spinsail.core.errors import InputError
 from spinsail.core.products import column_units, read_product
 from spinsail.core.telemetry import read_telemetry
+from spinsail.pipeline.checks import mpm_checks as checks
+from spinsail.pipeline.checks.mpm_analysis import band_peak, rigid_nutation, sine_frequency
 from spinsail.pipeline.cli import main
-from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm import forces, kernel
-from spinsail.pipeline.mpm_analysis import band_peak, rigid_nutation, sine_frequency
 from spinsail.sim.mpm.forces import make_model, pack
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.run import DIAGNOSTICS_UNITS, integrate, steps_per_sample

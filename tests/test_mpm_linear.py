@@ -10,11 +10,11 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
+from spinsail.pipeline.checks import mpm_checks as checks
+from spinsail.pipeline.checks.mpm_analysis import band_peak
 from spinsail.pipeline.cli import main
 from spinsail.sim.fmm import FmmParams, modes
-from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm import forces, linear
-from spinsail.pipeline.mpm_analysis import band_peak
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import Scenario, build_model, load_scenario, load_scenarios
 

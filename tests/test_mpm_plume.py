@@ -223,7 +223,7 @@ def test_firing_of_an_unknown_thruster_is_rejected_with_exit_2():
 
 
 def test_mode_match_takes_the_highest_peak_near_each_mode_and_its_ratio_to_the_reference():
-    from spinsail.pipeline.mpm_analysis import compare_modes
+    from spinsail.pipeline.checks.mpm_analysis import compare_modes
     run = [{"f_norm": 1.52, "amplitude": 2.0}, {"f_norm": 1.49, "amplitude": 0.5}, {"f_norm": 2.5, "amplitude": 9.0}]
     ref = [{"f_norm": 1.51, "amplitude": 1.0}]
     rows = compare_modes({"B1": 1.5, "B2": 2.0}, run, ref, tol_rel=0.03)

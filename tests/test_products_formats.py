@@ -21,8 +21,9 @@ import pytest
 
 from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.pipeline import events as ev
-from spinsail.pipeline import fmmtables, stages, tables, verdict
+from spinsail.pipeline.analysis import events as ev
+from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.compare import fmmtables, tables, verdict
 from spinsail.sim import fmm
 
 ROOT = Path(__file__).resolve().parents[1]

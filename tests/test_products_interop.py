@@ -14,9 +14,9 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.ingest import read_telemetry
-from spinsail.pipeline import sweep
+from spinsail.pipeline.analysis.stages import read_spectrum, read_window
+from spinsail.pipeline.campaign import sweep
 from spinsail.pipeline.cli import main
-from spinsail.pipeline.stages import read_spectrum, read_window
 
 
 def run_cli(*args):

@@ -23,13 +23,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from spinsail.pipeline import match as mt
-from spinsail.pipeline import report as rep
-from spinsail.pipeline import tables
-from spinsail.pipeline.campaign import load_campaign
-from spinsail.pipeline.event_products import EventProducts
-from spinsail.pipeline.steps.match import table_caption
-from spinsail.pipeline.steps.verdict import verdict_event
+from spinsail.pipeline.campaign.campaign import load_campaign
+from spinsail.pipeline.campaign.event_products import EventProducts
+from spinsail.pipeline.compare import match as mt
+from spinsail.pipeline.compare import tables
+from spinsail.pipeline.report import report as rep
+from spinsail.pipeline.validation.steps.match import table_caption
+from spinsail.pipeline.validation.steps.verdict import verdict_event
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -288,7 +288,7 @@ def _calls_it_flight(text: str) -> list[str]:
 def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
     """Verdict tables (CSV, Markdown), comparison captions, the report and figure labels say
     surrogate; "flight" appears only as the paper's published flight values, labelled so."""
-    from spinsail.pipeline import figures as fig
+    from spinsail.pipeline.report import figures as fig
 
     c, made, dest = products
     page = html.unescape(dest.read_text(encoding="utf-8"))

@@ -19,9 +19,9 @@ import pytest
 
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import make_metadata, write_telemetry
-from spinsail.pipeline import runner
-from spinsail.pipeline.runner import Runner, Stage, plan, why_stale
-from spinsail.pipeline.validate import run_campaign
+from spinsail.pipeline.campaign import runner
+from spinsail.pipeline.campaign.runner import Runner, Stage, plan, why_stale
+from spinsail.pipeline.validation.validate import run_campaign
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -40,21 +40,23 @@ def _stage(folder: Path, suffix: str = "", source: Path | None = None) -> Stage:
 
 
 def test_code_is_every_spinsail_module_reached_through_imports_function_level_ones_included():
-    reached = runner.imported_modules("spinsail.pipeline.ensemble")
+    reached = runner.imported_modules("spinsail.pipeline.campaign.ensemble")
     assert "spinsail.sim.mpm.stage" in reached  # imported inside run_member only
-    assert {"spinsail", "spinsail.pipeline", "spinsail.pipeline.match", "spinsail.core.atomic"} <= set(reached)
+    assert {"spinsail", "spinsail.pipeline", "spinsail.pipeline.campaign", "spinsail.pipeline.compare.match",
+            "spinsail.core.atomic"} <= set(reached)
     assert not any(name.split(".")[0] != "spinsail" for name in reached)  # numpy, pandas: not hashed
-    assert "spinsail.pipeline.report" not in runner.imported_modules("spinsail.pipeline.steps.mpm")
-    assert "spinsail.pipeline.figures" not in runner.imported_modules("spinsail.pipeline.steps.peaks")
+    assert "spinsail.pipeline.report.report" not in runner.imported_modules("spinsail.pipeline.validation.steps.mpm")
+    assert "spinsail.pipeline.report.figures" not in runner.imported_modules(
+        "spinsail.pipeline.validation.steps.peaks")
 
 
 def test_the_code_hash_is_keyed_by_module_name_and_source_not_by_path():
-    digests = runner.code_digests("spinsail.pipeline.steps.peaks")
+    digests = runner.code_digests("spinsail.pipeline.validation.steps.peaks")
     for name, digest in digests.items():
         origin = Path(importlib.util.find_spec(name).origin)
         assert digest == hashlib.sha256(origin.read_bytes()).hexdigest()
     expected = hashlib.sha256(json.dumps(sorted(digests.items())).encode()).hexdigest()
-    assert runner.code_hash("spinsail.pipeline.steps.peaks") == expected
+    assert runner.code_hash("spinsail.pipeline.validation.steps.peaks") == expected
 
 
 def test_a_stage_runs_when_missing_damaged_or_changed_and_not_otherwise(tmp_path):

@@ -15,9 +15,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from spinsail.ingest.canonical import make_metadata, write_telemetry
-from spinsail.pipeline import modal, peaks, spectrum, windows
+from spinsail.pipeline.analysis import modal, peaks, spectrum, windows
+from spinsail.pipeline.analysis.stages import read_spectrum, read_window
 from spinsail.pipeline.cli import main
-from spinsail.pipeline.stages import read_spectrum, read_window
 
 DT = 1.0
 N = 8000

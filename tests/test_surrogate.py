@@ -13,8 +13,8 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.ingest.canonical import read_telemetry
+from spinsail.pipeline.analysis.stages import read_window
 from spinsail.pipeline.cli import main
-from spinsail.pipeline.stages import read_window
 from spinsail.sim import surrogate
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ikaros"

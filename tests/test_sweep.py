@@ -18,7 +18,7 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline import sweep as sw
+from spinsail.pipeline.campaign import sweep as sw
 from spinsail.pipeline.cli import main
 from spinsail.sim.config import load_config, spacecraft_from_mapping
 from spinsail.sim.fmm import modes, params_from_mass

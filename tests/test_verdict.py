@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline import match as mt
-from spinsail.pipeline import verdict as vd
+from spinsail.pipeline.compare import match as mt
+from spinsail.pipeline.compare import verdict as vd
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 

@@ -73,7 +73,7 @@ def test_installed_wheel_writes_and_validates_its_example(installed, tmp_path):
     assert not (tmp_path / "outputs").exists()  # nothing written beside the user but what was asked
     # the full example too (its MPM runs are not run here: minutes even at the CI preset)
     _run([spinsail, "example", "ikaros", "full"], cwd=tmp_path)
-    _run([bin_dir / "python", "-c", "from spinsail.pipeline.campaign import load_campaign; "
+    _run([bin_dir / "python", "-c", "from spinsail.pipeline.campaign.campaign import load_campaign; "
           "load_campaign('full/campaign.toml', preset='ci')"], cwd=tmp_path)
 
 

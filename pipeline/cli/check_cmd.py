@@ -11,8 +11,8 @@ import pandas as pd
 
 from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.pipeline.check import (DEFAULT_TOLERANCES, compare_tables, cross_environment_scatter, derive_tolerances,
-                                     load_tolerances, tolerance_rules, widen_for_scatter)
+from spinsail.pipeline.compare.check import (DEFAULT_TOLERANCES, compare_tables, cross_environment_scatter,
+                                             derive_tolerances, load_tolerances, tolerance_rules, widen_for_scatter)
 from spinsail.pipeline.cli import CheckFailed
 
 TOLERANCES_FILE = "tolerances.csv"
@@ -80,7 +80,7 @@ def check(tables_dir, golden_dir, accept, scatter_dir, environment, as_json) -> 
 
     Exit 0 when every golden value is reproduced, 1 with a readable list of what moved. The tolerances
     are in GOLDEN/tolerances.csv (three sigma of the MPM ensemble, the telemetry's f_unc_hz) and, for
-    other columns, pipeline/check.py.
+    other columns, pipeline/compare/check.py.
     """
     if accept:
         tables = _table_files(tables_dir)

@@ -7,13 +7,13 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params
-from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
-from spinsail.pipeline import events as ev
-from spinsail.pipeline import examples
 from spinsail.core.products import json_safe
-from spinsail.pipeline import guards
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.pipeline.analysis import events as ev
+from spinsail.pipeline.analysis import guards
+from spinsail.pipeline.campaign import examples
+from spinsail.pipeline.cli import params
 
 
 @click.group()

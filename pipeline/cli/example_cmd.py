@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline import examples
+from spinsail.pipeline.campaign import examples
 
 
 @click.command()

@@ -12,12 +12,13 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline import figures, fmmtables
 from spinsail.pipeline.cli import CheckFailed
+from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.compare import fmmtables
+from spinsail.pipeline.report import figures
 from spinsail.sim import fmm as model
 from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
-from spinsail.pipeline.cli import params as P
 
 # relative to the current folder (--help says so)
 DEFAULT_TABLE_DIR = "outputs/tables"

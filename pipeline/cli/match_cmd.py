@@ -6,11 +6,12 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params
 from spinsail.core.errors import InputError
-from spinsail.pipeline import match as mt
-from spinsail.pipeline import stages, tables
-from spinsail.pipeline.campaign import load_campaign
+from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.campaign.campaign import load_campaign
+from spinsail.pipeline.cli import params
+from spinsail.pipeline.compare import match as mt
+from spinsail.pipeline.compare import tables
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 

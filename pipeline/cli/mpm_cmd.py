@@ -10,13 +10,14 @@ from pathlib import Path
 import click
 from tqdm import tqdm
 
-from spinsail.pipeline.cli import params as P
-from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
+from spinsail.ingest.canonical import read_telemetry
+from spinsail.pipeline.analysis import guards, stages
+from spinsail.pipeline.checks import mpm_analysis
+from spinsail.pipeline.checks import mpm_checks as checks
 from spinsail.pipeline.cli import CheckFailed
+from spinsail.pipeline.cli import params as P
 from spinsail.sim.config import load_config
-from spinsail.pipeline import guards, mpm_analysis, stages
-from spinsail.pipeline import mpm_checks as checks
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario

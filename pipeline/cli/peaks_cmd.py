@@ -10,9 +10,9 @@ import click
 import pandas as pd
 
 from spinsail.ingest.canonical import source_label
+from spinsail.pipeline.analysis import peaks as pk
+from spinsail.pipeline.analysis import stages
 from spinsail.pipeline.cli import params as P
-from spinsail.pipeline import peaks as pk
-from spinsail.pipeline import stages
 
 @click.command()
 @click.argument("spectrum_file", metavar="SPECTRUM", type=click.Path(path_type=Path))

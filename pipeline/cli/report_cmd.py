@@ -7,9 +7,9 @@ from pathlib import Path
 import click
 
 from spinsail.pipeline.cli import params
-from spinsail.pipeline import figures as fig
-from spinsail.pipeline import report as rep
-from spinsail.pipeline.validate import collect_products
+from spinsail.pipeline.report import figures as fig
+from spinsail.pipeline.report import report as rep
+from spinsail.pipeline.validation.validate import collect_products
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 

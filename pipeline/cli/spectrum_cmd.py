@@ -7,9 +7,9 @@ from pathlib import Path
 
 import click
 
+from spinsail.pipeline.analysis import spectrum as sp
+from spinsail.pipeline.analysis import stages
 from spinsail.pipeline.cli import params as P
-from spinsail.pipeline import spectrum as sp
-from spinsail.pipeline import stages
 
 @click.command()
 @click.argument("window_file", metavar="WINDOW", type=click.Path(path_type=Path))

@@ -1,4 +1,4 @@
-"""`spinsail sweep`: parameter sweeps of MPM runs on dask.distributed (see :mod:`pipeline.sweep`).
+"""`spinsail sweep`: parameter sweeps of MPM runs on dask.distributed (see :mod:`pipeline.campaign.sweep`).
 
 ``spinsail sweep SWEEP.toml`` is ``spinsail sweep run SWEEP.toml``.
 """
@@ -12,11 +12,11 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline import figures
-from spinsail.pipeline import sweep as sw
+from spinsail.pipeline.campaign import sweep as sw
+from spinsail.pipeline.campaign.cluster import dask_client
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.pipeline.cli import params
-from spinsail.pipeline.cluster import dask_client
+from spinsail.pipeline.report import figures
 
 class _SweepGroup(click.Group):
     """A group whose first argument, if it is not a subcommand, is a sweep file for `run`."""

@@ -8,10 +8,10 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline import verdict
 from spinsail.pipeline.cli import params
-from spinsail.pipeline.report import verdict_summary
-from spinsail.pipeline.validate import CampaignPlan, plan_campaign, run_campaign
+from spinsail.pipeline.compare import verdict
+from spinsail.pipeline.report.report import verdict_summary
+from spinsail.pipeline.validation.validate import CampaignPlan, plan_campaign, run_campaign
 
 
 def plan_lines(plan: CampaignPlan) -> list[str]:

@@ -7,10 +7,11 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.cli import params
 from spinsail.core.errors import InputError
-from spinsail.pipeline import events as ev
-from spinsail.pipeline import examples, stages, windows
+from spinsail.pipeline.analysis import events as ev
+from spinsail.pipeline.analysis import stages, windows
+from spinsail.pipeline.campaign import examples
+from spinsail.pipeline.cli import params
 
 
 

@@ -1,0 +1,1 @@
+"""Physical checks of the MPM simulator against the FMM and against itself (``spinsail mpm check``)."""

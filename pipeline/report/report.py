@@ -1,0 +1,462 @@
+"""One self-contained HTML report that leads with the answer.
+
+The page has three parts: **the answer** (per event, a sentence and the verdict table:
+does each model explain the telemetry's peak of each mode, with numbers rounded to their
+uncertainty), **figures** (with titles and captions in words), and **details** (the full
+peak tables, the published FMM table, the mass model, the configuration with its
+assumptions, and the provenance of every input with its SHA-256).
+
+`render` is pure: it takes already-made sections and returns the HTML text;
+`campaign_report` reads a campaign's products and writes the report.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import pandas as pd
+
+from spinsail.core.atomic import sha256_of
+from spinsail.core.products import write_html
+from spinsail.ingest.canonical import source_label
+from spinsail.pipeline.campaign.runner import code_hash
+from spinsail.pipeline.compare import tables
+from spinsail.pipeline.compare import verdict as vd
+from spinsail.sim import fmm
+from spinsail.sim.config import load_config
+from spinsail.sim.mass import mass_properties
+
+if TYPE_CHECKING:
+    from spinsail.pipeline.campaign.campaign import Campaign
+    from spinsail.pipeline.campaign.event_products import EventProducts
+
+# The page is at most 1100 px wide, so that it reads at 1280 px without horizontal scrolling;
+# tables may wrap their cells' text but not exceed the page (tests/test_report.py measures it).
+STYLE = """
+body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 1em auto; padding: 0 1em; color: #222;
+       line-height: 1.35; }
+h1 { font-size: 1.6em; margin: 0.3em 0; border-bottom: 2px solid #444; }
+h2 { margin-top: 1.6em; border-bottom: 1px solid #aaa; } h3 { margin: 1.2em 0 0.3em; }
+table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em; max-width: 100%; }
+th, td { border: 1px solid #bbb; padding: 0.25em 0.5em; text-align: right; vertical-align: top; }
+td { white-space: nowrap; } td.text { white-space: normal; }
+th { background: #eee; text-align: center; } td.text { text-align: left; }
+table.verdict { font-size: 0.88em; width: 100%; } table.verdict td { white-space: nowrap; }
+.basis { color: #555; font-weight: normal; }
+.consistent { color: #116622; font-weight: 600; } .inconsistent { color: #aa1111; font-weight: 600; }
+.no-peak, .not-enough-data { color: #885500; font-weight: 600; }
+.banner { background: #fff3cd; border: 1px solid #e0b400; padding: 0.4em 0.8em; margin: 0.5em 0; font-size: 0.9em; }
+p.summary { margin: 0.3em 0; } p.rule { font-size: 0.85em; color: #444; }
+pre { background: #f6f6f6; padding: 0.8em; font-size: 0.8em; white-space: pre-wrap; overflow-wrap: anywhere; }
+figure { margin: 0.5em 0 1.5em; } figcaption { font-size: 0.9em; color: #444; }
+img { max-width: 100%; } code, .hash { font-family: ui-monospace, monospace; font-size: 0.9em; }
+td.hash { overflow-wrap: anywhere; text-align: left; }
+"""
+
+
+@dataclass(frozen=True)
+class Table:
+    """A table section: its title, a caption (text above it) and the frame (cells as shown)."""
+
+    title: str
+    caption: str
+    frame: pd.DataFrame
+    css: str = ""  # the table's class: "verdict" for the answer's tables
+    summary: str = ""  # a sentence above the caption
+
+
+@dataclass(frozen=True)
+class Figure:
+    title: str
+    caption: str
+    png: bytes
+
+
+@dataclass(frozen=True)
+class Text:
+    title: str
+    body: str  # plain text, shown as preformatted
+    preformatted: bool = True
+
+
+@dataclass(frozen=True)
+class Part:
+    """A part of the page (the answer, figures, details): a heading and its sections."""
+
+    title: str
+    sections: Sequence[Table | Figure | Text] = field(default_factory=tuple)
+    note: str = ""  # a paragraph after the sections
+
+
+# ---- numbers rounded to their uncertainty --------------------------------------------------------
+
+def _decimals(sigma: float) -> int:
+    """Decimal places that show ``sigma`` with one significant digit (two when it starts with 1)."""
+    exp = math.floor(math.log10(sigma))
+    lead = sigma / 10.0**exp
+    return max(0, -exp + (1 if lead < 1.95 else 0))
+
+
+def with_uncertainty(value: float, sigma: float) -> str:
+    """``value ± sigma`` rounded to sigma's digits; ``value`` to 4 significant digits where sigma is unknown."""
+    if not math.isfinite(value):
+        return "—"
+    if math.isfinite(sigma) and sigma > 0:
+        d = _decimals(sigma)
+        return f"{value:.{d}f} ± {sigma:.{d}f}"
+    return significant(value, 4)
+
+
+def significant(value: float, digits: int) -> str:
+    """``value`` with ``digits`` significant digits, trailing zeros kept, no exponent."""
+    if not math.isfinite(value):
+        return "—"
+    if value == 0:
+        return "0"
+    d = max(0, digits - 1 - math.floor(math.log10(abs(value))))
+    return f"{value:.{d}f}"
+
+
+def deviation(pct: float, sigma_pct: float) -> str:
+    """A deviation [%] with its sign, rounded to its uncertainty (at most 2, unknown: 1 decimal)."""
+    if not math.isfinite(pct):
+        return "—"
+    d = min(2, _decimals(sigma_pct)) if math.isfinite(sigma_pct) and sigma_pct > 0 else 1
+    if round(pct, d) == 0:
+        return f"{0.0:.{d}f}"
+    return f"{pct:+.{d}f}".replace("-", "−")
+
+
+def _sigma_text(n_sigma: float) -> str:
+    a = abs(n_sigma)
+    return f"{a:,.0f} σ" if a >= 10 else f"{a:.1f} σ"
+
+
+# ---- the answer: verdict tables in words ---------------------------------------------------------
+
+MODEL_WORDS = {"mpm": "MPM", "fmm": "FMM", "fmm_exact": "FMM exact"}
+
+
+def _basis(row: pd.Series, model: str) -> str:
+    """Why the verdict is what it is, in a few words."""
+    v = row[f"{model}_verdict"]
+    tol = f"{100 * float(row['model_tolerance']):g} %"
+    if v == vd.NO_PEAK:
+        return "telemetry" if not math.isfinite(row["telemetry_f_norm"]) else "MPM"
+    if v == vd.NOT_ENOUGH_DATA:
+        if model == "mpm" and int(row["mpm_n"]) < 2:
+            return f"> {tol}, n = {int(row['mpm_n'])}"
+        return f"> {tol}, σ unknown"
+    if abs(row[f"{model}_dev_pct"]) <= 100 * float(row["model_tolerance"]):
+        return f"≤ {tol}"
+    return _sigma_text(row[f"{model}_dev_sigma"])
+
+
+def _mpm_cell(row: pd.Series, has_mpm: bool) -> str:
+    n = int(row["mpm_n"])
+    if not has_mpm:
+        return "no run"
+    if n == 0:
+        return "no peak"
+    if n == 1:
+        return f"{significant(row['mpm_f_norm'], 4)}\nn = 1, spread unknown"
+    return f"{with_uncertainty(row['mpm_f_norm'], row['mpm_sigma'])}\nn = {n}"
+
+
+def verdict_display(frame: pd.DataFrame, has_mpm: bool = True) -> pd.DataFrame:
+    """The verdict table as the report shows it: words, units, numbers rounded to their uncertainty.
+
+    Multi-line cells hold one line per model (MPM, FMM in the paper's form, FMM exact); the
+    Verdict column's lines are beside the Deviation column's, which name the model.
+    """
+    models = [m for m in vd.MODELS if has_mpm or m != "mpm"]
+    sources = list(dict.fromkeys(frame["telemetry_source"])) if len(frame) else []
+    telemetry_head = f"Telemetry ({', '.join(sources) or 'none'}) [f/f_spin]"
+    rows = []
+    for _, r in frame.iterrows():
+        f_t = r["telemetry_f_norm"]
+        telemetry = with_uncertainty(f_t, r["telemetry_sigma"]) if math.isfinite(f_t) else "no peak"
+        paper = [f"paper's {w} {significant(r[c], 3)}" for w, c in (("flight", "paper_flight_f_norm"),
+                                                                    ("MPM", "paper_mpm_f_norm"),
+                                                                    ("FMM", "paper_fmm_f_norm"))
+                 if math.isfinite(r[c])]
+        sig_t = 100 * r["telemetry_sigma"] / f_t if math.isfinite(f_t) else math.nan
+        devs, verdicts = [], []
+        for m in models:
+            sig_m = (100 * r["mpm_sigma"] / f_t if int(r["mpm_n"]) > 1 else math.nan) \
+                if m == "mpm" else 0.0
+            devs.append(f"{MODEL_WORDS[m]} {deviation(r[f'{m}_dev_pct'], math.hypot(sig_t, sig_m))}")
+            verdicts.append(f"{r[f'{m}_verdict']} ({_basis(r, m)})")
+        rows.append({
+            "Mode": r["mode"],
+            telemetry_head: telemetry,
+            "MPM [f/f_spin]": _mpm_cell(r, has_mpm),
+            "FMM [f/f_spin]": f"{significant(r['fmm_f_norm'], 4)} paper form\n"
+                              f"{significant(r['fmm_exact_f_norm'], 4)} exact",
+            "Paper [f/f_spin]": "\n".join(paper) or "none",
+            "Deviation from telemetry [%]": "\n".join(devs),
+            "Verdict": "\n".join(verdicts),
+        })
+    return pd.DataFrame(rows)
+
+
+def verdict_summary(frame: pd.DataFrame, has_mpm: bool = True) -> str:
+    """One or two sentences: which model agrees with the telemetry in which mode."""
+    parts = []
+    for word, verdicts in (("Consistent", (vd.CONSISTENT,)), ("Inconsistent", (vd.INCONSISTENT,)),
+                           ("Not enough data", (vd.NOT_ENOUGH_DATA,)), ("No peak", (vd.NO_PEAK,))):
+        items = []
+        for m in vd.MODELS:
+            if m == "mpm" and not has_mpm:
+                continue
+            modes = [r["mode"] for _, r in frame.iterrows() if r[f"{m}_verdict"] in verdicts]
+            if modes:
+                items.append(f"{MODEL_WORDS[m]} {', '.join(modes)}")
+        if items:
+            parts.append(f"{word}: {'; '.join(items)}.")
+    return " ".join(parts)
+
+
+def rule_text(tolerance: float) -> str:
+    return (f"Rule: a model is consistent with the telemetry's peak of a mode if they differ by at most "
+            f"{100 * tolerance:g} % (the campaign's model tolerance) or by at most {vd.N_SIGMA:g} sigma combined "
+            "(the telemetry's one sigma, its spectral and window-start terms in quadrature, and the MPM "
+            "ensemble's standard deviation; the FMM, a formula of the mass "
+            "model, has none); inconsistent if beyond both; not enough data if beyond the tolerance while a "
+            "sigma is unknown (an MPM of one run has no spread); no peak if the telemetry or the MPM has none "
+            "assigned to the mode among its highest peaks. Telemetry (its source in brackets): its peak ± 1 "
+            "sigma. Paper: the paper's published values (the paper's flight, MPM and FMM values).")
+
+
+# ---- the details: full peak tables in words ------------------------------------------------------
+
+PEAK_HEADERS = {
+    "source": "Source", "rank": "Rank", "f_hz": "f [Hz]", "f_norm": "f [f/f_spin]", "f_unc_hz": "σf [Hz]",
+    "f_start_unc_hz": "σf start [Hz]", "amplitude": "Amplitude [rad/s]", "spin_rate_hz": "Spin [Hz]", "mode": "Mode", "mode_f_norm": "Mode [f/f_spin]",
+    "dev_from_mode_pct": "From mode [%]", "paper_f_hz": "Paper [Hz]", "paper_f_norm": "Paper [f/f_spin]",
+    "dev_from_paper_pct": "From paper [%]",
+}
+
+
+def peak_display(frame: pd.DataFrame) -> pd.DataFrame:
+    """An event's comparison table with its columns in words and units and its numbers readable."""
+    out = {}
+    for col, head in PEAK_HEADERS.items():
+        v = frame[col] if col in frame else pd.Series(float("nan"), index=frame.index)
+        if col in ("source", "mode"):
+            out[head] = v.astype(str)
+        elif col == "rank":
+            out[head] = [("" if pd.isna(x) else str(int(x))) for x in v]
+        elif col.endswith("_pct"):
+            out[head] = [("" if pd.isna(x) else deviation(float(x), 0.01)) for x in v]
+        elif col in ("f_unc_hz", "f_start_unc_hz"):
+            out[head] = [("" if pd.isna(x) else f"{float(x):.1e}".replace("e-0", "e-")) for x in v]
+        else:
+            digits = 3 if col in ("amplitude", "paper_f_hz", "paper_f_norm") else 5  # published: 3 printed digits
+            out[head] = [("" if pd.isna(x) else significant(float(x), digits)) for x in v]
+    return pd.DataFrame(out)
+
+
+# ---- rendering -----------------------------------------------------------------------------------
+
+def _css_class(text: str) -> str:
+    for v in vd.VERDICTS:
+        if text == v or text.startswith(f"{v} ("):
+            return v.replace(" ", "-")
+    return ""
+
+
+def _cell_html(value, column: str) -> str:
+    text = "" if value is None or (not isinstance(value, str) and pd.isna(value)) else str(value)
+    lines = text.split("\n")
+    if column == "Verdict":
+        out = []
+        for line in lines:
+            word, _, basis = line.partition(" (")
+            basis = f' <span class="basis">({html.escape(basis)}</span>' if basis else ""
+            out.append(f'<span class="{_css_class(line)}">{html.escape(word)}{basis}</span>')
+        return "<br>".join(out)
+    return "<br>".join(html.escape(line) for line in lines)
+
+
+# Columns of the verdict table whose lines mix numbers and words: aligned left like text.
+LEFT_COLUMNS = ("MPM [f/f_spin]", "FMM [f/f_spin]", "Paper [f/f_spin]", "Verdict")
+
+
+def _is_number(v) -> bool:
+    """Whether a cell reads as a number (aligned right): not text, or text starting with a digit or sign."""
+    return not isinstance(v, str) or (v[:1].isdigit() or v[:1] in ("−", "-", "+"))
+
+
+def _table_html(frame: pd.DataFrame, css: str = "") -> str:
+    head = "".join(f"<th>{html.escape(str(c))}</th>" for c in frame.columns)
+    rows = []
+    for _, row in frame.iterrows():
+        cells = []
+        for col, v in row.items():
+            cls = ' class="text"' if col in LEFT_COLUMNS or not _is_number(v) else ""
+            if col == "SHA-256":
+                cls = ' class="hash"'
+            cells.append(f"<td{cls}>{_cell_html(v, col)}</td>")
+        rows.append("<tr>" + "".join(cells) + "</tr>")
+    klass = f' class="{css}"' if css else ""
+    return f"<table{klass}><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
+
+
+def _section_html(s: Table | Figure | Text) -> list[str]:
+    out = [f"<h3>{html.escape(s.title)}</h3>"]
+    if isinstance(s, Table):
+        if s.summary:
+            out.append(f'<p class="summary">{html.escape(s.summary)}</p>')
+        if s.caption:
+            out.append(f'<p class="caption">{html.escape(s.caption)}</p>')
+        out.append(_table_html(s.frame, s.css))
+    elif isinstance(s, Figure):
+        data = base64.b64encode(s.png).decode()
+        out.append(f'<figure><img alt="{html.escape(s.title)}" src="data:image/png;base64,{data}">'
+                   f"<figcaption>{html.escape(s.caption)}</figcaption></figure>")
+    else:
+        body = html.escape(s.body)
+        out.append(f"<pre>{body}</pre>" if s.preformatted else f"<p>{body}</p>")
+    return out
+
+
+def render(title: str, banner: str, parts: Sequence[Part]) -> str:
+    """The report as one HTML document (images inlined as data URIs), parts in the order given."""
+    out = [
+        "<!DOCTYPE html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        '<meta name="viewport" content="width=device-width, initial-scale=1">',
+        f"<title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
+        f"<h1>{html.escape(title)}</h1>",
+        f'<div class="banner">{html.escape(banner)}</div>',
+    ]
+    for part in parts:
+        pid = part.title.lower().replace(" ", "-")
+        out.append(f'<section id="{html.escape(pid)}"><h2>{html.escape(part.title)}</h2>')
+        for s in part.sections:
+            out.extend(_section_html(s))
+        if part.note:
+            out.append(f'<p class="rule">{html.escape(part.note)}</p>')
+        out.append("</section>")
+    out.append("</body></html>")
+    return "\n".join(out) + "\n"
+
+
+# ---- the campaign's report -----------------------------------------------------------------------
+
+FIGURE_WORDS = {
+    "rates": ("Body rates", "Body rates wx, wy, wz [rad/s] through the event (telemetry, and the MPM run where there "
+                            "is one); the event time is marked."),
+    "spectra": ("Spectra of wx", "Amplitude spectra of wx [rad/s] in the analysis window against f/f_spin, the FMM "
+                                 "modes B0, B1, B2 marked."),
+    "sail_mesh": ("The MPM sail", "The MPM sail mesh at a few instants of the run, coloured by out-of-plane "
+                                  "deflection [m]."),
+}
+
+
+def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None) -> pd.DataFrame:
+    files: list[tuple[str, Path]] = [("campaign", c.path), ("craft config", c.craft), ("MPM scenarios", c.scenarios)]
+    for src in c.telemetry.values():
+        files += [(f"telemetry {src.name}", p) for p in (src.raw, src.mapping, src.canonical) if p is not None]
+    for p in products:
+        files += [(f"verdict {p.event.name}", p.verdict), (f"comparison table {p.event.name}", p.table)]
+        if p.mpm is not None:
+            files.append((f"MPM run {p.event.name}", p.mpm))
+    if fmm_table is not None:
+        files.append(("published FMM table reproduced", fmm_table))
+    rows = [{"Role": role, "File": path.name, "SHA-256": sha256_of(path)}
+            for role, path in files if path is not None and Path(path).is_file()]
+    rows.append({"Role": "code of the report stage", "File": "report.py and its imports",
+                 "SHA-256": code_hash(__name__)})
+    return pd.DataFrame(rows, columns=["Role", "File", "SHA-256"])
+
+
+def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None,
+                    extra_figures: Sequence[Path], dest: Path, notes: Sequence[str] = ()) -> Path:
+    """The campaign's self-contained HTML report: the answer, the figures, the details."""
+    craft = load_config(c.craft)
+    mp = mass_properties(craft)
+    m = fmm.craft_modes(craft)
+    mx = fmm.craft_modes(craft, exact=True)
+
+    answer: list = []
+    details: list = []
+    sources: set[str] = set()
+    telemetry_of: dict[str, str] = {}  # event -> its telemetry's source in words
+    for p in products:
+        frame, caption = tables.read_table(p.table)
+        sources |= set(frame["source"])
+        telemetry_of[p.event.name] = "; ".join(source_label(s) for s in dict.fromkeys(frame["source"])
+                                               if s not in vd.MODEL_SOURCES) or "none"
+        has_mpm = p.mpm is not None
+        if p.verdict is not None and p.verdict.is_file():
+            v, _ = vd.read_verdict(p.verdict)
+            answer.append(Table(p.event.title, "", verdict_display(v, has_mpm), css="verdict",
+                                summary=verdict_summary(v, has_mpm)))
+        details.append(Table(f"{p.event.title}: all peaks compared", caption, peak_display(frame)))
+    tolerance = c.matching.model_tolerance
+
+    figures: list = []
+    for p in products:
+        for png in p.figures:
+            kind = next(k for k in FIGURE_WORDS if png.stem.startswith(k))
+            words, caption = FIGURE_WORDS[kind]
+            telemetry = f" Telemetry: {telemetry_of[p.event.name]}." if kind != "sail_mesh" else ""
+            figures.append(Figure(f"{p.event.title}: {words.lower() if kind != 'sail_mesh' else words}",
+                                  f"{caption} Event: {p.event.title.lower()}.{telemetry}", png.read_bytes()))
+    for png in extra_figures:
+        figures.append(Figure("FMM modes against the flap inertia ratio",
+                              "FMM modes B0, B1, B2 [f/f_spin] against I2/I1 for the craft's body ratios; the "
+                              "published values as crosses where the campaign has them.", png.read_bytes()))
+
+    if fmm_table is not None:
+        t2 = pd.read_csv(fmm_table)
+        fit = (f"One fitted body-inertia pair (least squares over all entries), Nsc = Iz/Ix = "
+               f"{t2['nsc'].iloc[0]:.6g} and I1/Ix = {t2['i1_over_ix'].iloc[0]:.6g}, reproduces the published "
+               f"table: worst relative error {t2['rel_err'].abs().max():.2g}; every entry within its printed "
+               f"digits: {'yes' if bool(t2['within_printed_digits'].all()) else 'no'}.")
+        shown = pd.DataFrame({
+            "I2/I1": t2["i2_over_i1"].map(lambda x: f"{x:g}"), "Mode": t2["mode"],
+            "Published [f/f_spin]": t2["printed_over_fspin"].map(lambda x: f"{x:g}"),
+            "Reproduced [f/f_spin]": t2["reproduced_over_fspin"].map(lambda x: significant(x, 4)),
+            "Relative error [%]": t2["rel_err"].map(lambda x: f"{100 * x:+.2f}".replace("-", "−")),
+            "Within printed digits": t2["within_printed_digits"].map(lambda x: "yes" if x else "no")})
+        details.append(Table(f"Published FMM modes reproduced ({c.fmm_table_citation})", fit, shown))
+    summary = "\n".join([
+        f"config: {c.craft.name}",
+        f"I1 = {mp.i1:.6g} kg m^2, I2 = {mp.i2:.6g} kg m^2, I3 = {mp.i3:.6g} kg m^2, ra = {mp.ra_m:.6g} m",
+        f"Ix = {mp.ix:.6g} kg m^2, Iz = {mp.iz:.6g} kg m^2 (hub: body and tethers); "
+        f"I = {mp.i:.6g}, J = {mp.j:.6g} kg m^2",
+        f"I2/I1 = {mp.i2_over_i1:.6g}, Nsc = {mp.nsc:.6g}, I1/Ix = {mp.i1_over_ix:.6g}",
+        (f"FMM (paper's form): B0 = {m.b0:.5g}, B1 = {m.b1:.5g}, B2 = {m.b2:.5g} f_spin" if m.stable
+         else f"FMM: unstable ({m.reason})"),
+        (f"FMM (exact hinged line): B0 = {mx.b0:.5g}, B1 = {mx.b1:.5g}, B2 = {mx.b2:.5g} f_spin" if mx.stable
+         else f"FMM (exact hinged line): unstable ({mx.reason})"),
+        f"masses: sail {mp.sail_mass_kg:.4g} kg, body {mp.body_mass_kg:.4g} kg, tethers {mp.tether_mass_kg:.4g} kg",
+    ])
+    details.append(Text("Mass model and FMM parameters", summary))
+    details.append(Text("Configuration and its assumptions (as written, with their comments)",
+                        c.craft.read_text(encoding="utf-8")))
+    details.append(Table("Provenance", "Every input and product the answer rests on, with its SHA-256.",
+                         _provenance(c, products, fmm_table)))
+
+    telemetry = [s for s in sorted(sources) if s not in vd.MODEL_SOURCES]
+    surrogate = "surrogate" in telemetry
+    banner = (
+        f"Campaign {c.name} ({c.path.name}{', preset ' + c.preset if c.preset else ''}). "
+        + f"Telemetry: {'; '.join(source_label(s) for s in telemetry) or 'none'}. "
+        + ("It is a SURROGATE data set made by spinsail's surrogate generator: no craft measured it. "
+           if surrogate else "Telemetry as ingested. ")
+        + "MPM: spinsail's own Multi Particle Model runs of the same events. "
+        + (f"Paper: {c.citation}. " if c.citation else "")
+        + " ".join(notes))
+    parts = [Part("The answer", answer, rule_text(tolerance)), Part("Figures", figures), Part("Details", details)]
+    write_html(dest, render(f"spinsail validation report: {c.name}", banner, parts))
+    return dest
