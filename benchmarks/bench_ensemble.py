@@ -16,7 +16,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from spinsail.pipeline.campaign import ensemble as ens
+from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.campaign.campaign import load_campaign, scenario_of
 
 REPO = Path(__file__).resolve().parents[1]
@@ -32,16 +32,16 @@ def time_event(c, name: str, members: int | None, workers: int, folder: Path) ->
     print(f"{c.name} {name}: {spec.members} members of {base.name} (resolution {base.resolution}, "
           f"{base.duration_s:g} s); load average before: {os.getloadavg()[0]:.2f}", flush=True)
     # The single run, in this process after a warm-up that compiles the kernel.
-    ens.run_member(str(c.craft), with_overrides(base, duration_s=10.0), str(c.scenarios), e.mpm.plume,
-                   str(folder / f"{name}-warm.parquet"))
+    ensemble.run_member(str(c.craft), with_overrides(base, duration_s=10.0), str(c.scenarios), e.mpm.plume,
+                        str(folder / f"{name}-warm.parquet"))
     t0 = time.perf_counter()
-    ens.run_member(str(c.craft), base, str(c.scenarios), e.mpm.plume, str(folder / f"{name}-single.parquet"))
+    ensemble.run_member(str(c.craft), base, str(c.scenarios), e.mpm.plume, str(folder / f"{name}-single.parquet"))
     single = time.perf_counter() - t0
     print(f"  single run: {single:.1f} s", flush=True)
-    jobs = [(str(c.craft), ens.member_scenario(base, spec, k), str(c.scenarios), e.mpm.plume,
+    jobs = [(str(c.craft), ensemble.member_scenario(base, spec, k), str(c.scenarios), e.mpm.plume,
              str(folder / f"{name}-m{k:02d}.parquet")) for k in range(spec.members)]
     t0 = time.perf_counter()
-    ens.run_members(jobs, workers=workers, report=print)
+    ensemble.run_members(jobs, workers=workers, report=print)
     wall = time.perf_counter() - t0
     bound = 1.2 * spec.members / workers * single
     print(f"  {spec.members} members on {workers} workers: {wall:.1f} s; target at most {bound:.1f} s "

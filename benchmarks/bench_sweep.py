@@ -17,7 +17,7 @@ from pathlib import Path
 
 from dask.distributed import wait
 
-from spinsail.pipeline.campaign import sweep as sw
+from spinsail.pipeline.campaign import sweep
 from spinsail.pipeline.campaign.cluster import dask_client
 
 REPO = Path(__file__).resolve().parents[1]
@@ -41,17 +41,17 @@ values = [{radii}]
 """
 
 
-def timed_sweep(runs: list[sw.RunSpec], workers: int, folder: Path) -> tuple[float, float]:
+def timed_sweep(runs: list[sweep.RunSpec], workers: int, folder: Path) -> tuple[float, float]:
     """(wall time [s] of all ``runs``, mean CPU share of a core per run [1]) on a fresh, warmed
     LocalCluster of ``workers`` workers."""
     with dask_client(workers) as client:
         warm = [replace(runs[0], run_id=f"warm{k}", scenario=replace(runs[0].scenario, duration_s=20.0))
                 for k in range(workers)]
-        wait([client.submit(sw.execute_run, r, str(folder / "warm"), pure=False,
+        wait([client.submit(sweep.execute_run, r, str(folder / "warm"), pure=False,
                             workers=[w], allow_other_workers=False)
               for r, w in zip(warm, client.scheduler_info()["workers"])])
         t0 = time.perf_counter()
-        rows = client.gather([client.submit(sw.execute_run, r, str(folder / f"w{workers}"), pure=False)
+        rows = client.gather([client.submit(sweep.execute_run, r, str(folder / f"w{workers}"), pure=False)
                               for r in runs])
         wall = time.perf_counter() - t0
     failed = [r["error"] for r in rows if r["status"] != "done"]
@@ -70,7 +70,7 @@ def main() -> None:
         folder = Path(tmp)
         path = folder / "bench.toml"
         path.write_text(sweep_text(args.runs, args.resolution, args.duration_s), encoding="utf-8")
-        runs = sw.plan_runs(sw.load_sweep(path))
+        runs = sweep.plan_runs(sweep.load_sweep(path))
         print(f"{len(runs)} runs: resolution {args.resolution}, {args.duration_s:g} s simulated each; "
               f"load average before: {os.getloadavg()[0]:.2f}")
         one, share_one = timed_sweep(runs, 1, folder)

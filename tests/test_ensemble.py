@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 from spinsail.ingest.canonical import make_metadata, write_telemetry
-from spinsail.pipeline.campaign import ensemble as ens
+from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.campaign.runner import stamp_path
 from spinsail.pipeline.validation.validate import run_campaign
 from spinsail.sim.mpm.stage import sidecar_paths
@@ -95,26 +95,26 @@ def campaign(tmp_path):
 
 
 def _member_runs(out: Path) -> list[Path]:
-    return [ens.member_path(out / "mpm" / "release.parquet", k) for k in range(3)]
+    return [ensemble.member_path(out / "mpm" / "release.parquet", k) for k in range(3)]
 
 
 def test_members_done_before_an_interrupt_are_kept_and_only_the_others_run(campaign, monkeypatch):
     out = campaign.parent / "out"
-    real = ens.run_member
+    real = ensemble.run_member
 
     def stopped_at_the_last(config, scenario, scenarios, plume, dest, **hooks):
         if dest.endswith("member02.parquet"):
             raise KeyboardInterrupt  # as Ctrl-C before the third member finished
         return real(config, scenario, scenarios, plume, dest, **hooks)
 
-    monkeypatch.setattr(ens, "run_member", stopped_at_the_last)
+    monkeypatch.setattr(ensemble, "run_member", stopped_at_the_last)
     with pytest.raises(KeyboardInterrupt):
         run_campaign(campaign, out, workers=1)
     runs = _member_runs(out)
     assert all(stamp_path(run).is_file() for run in runs[:2]) and not stamp_path(runs[2]).exists()
     kept = [run.read_bytes() for run in runs[:2]]
 
-    monkeypatch.setattr(ens, "run_member", real)
+    monkeypatch.setattr(ensemble, "run_member", real)
     again = run_campaign(campaign, out, workers=1)
     ran_mpm = [label for label in again.runner.ran if label.startswith("MPM run")]
     assert len(ran_mpm) == 1 and ran_mpm[0].endswith("member 2)")

@@ -14,7 +14,7 @@ from click.testing import CliRunner
 
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import make_metadata, read_telemetry, write_telemetry
-from spinsail.pipeline.analysis import events as ev
+from spinsail.pipeline.analysis.events import _uniform, detect_events, parse_catalogue, spin_steps
 from spinsail.pipeline.cli import main
 
 DATA = Path(__file__).resolve().parents[1] / "data" / "ikaros"
@@ -55,8 +55,8 @@ def test_detect_finds_the_surrogate_event_within_60_s_with_its_kind(telemetry, n
 
 def test_reorientation_found_from_transverse_energy_without_the_thruster_flag(telemetry):
     frame, meta = read_telemetry(telemetry["reorientation"])
-    found = ev.detect_events(frame.t.to_numpy(), frame.wx.to_numpy(), frame.wy.to_numpy(), frame.wz.to_numpy(),
-                             meta["sample_period_s"], flag=None)
+    found = detect_events(frame.t.to_numpy(), frame.wx.to_numpy(), frame.wy.to_numpy(), frame.wz.to_numpy(),
+                          meta["sample_period_s"], flag=None)
     assert len(found) == 1
     assert abs(found[0].t_s - truth("reorientation")["event"]["t_s"]) <= 60.0
     assert found[0].kind == "other"  # without thrusters or a spin step there is no telling what it was
@@ -64,8 +64,8 @@ def test_reorientation_found_from_transverse_energy_without_the_thruster_flag(te
 
 def test_spin_step_alone_times_the_deployment_and_measures_the_drop(telemetry):
     frame, meta = read_telemetry(telemetry["deployment"])
-    grid, valid, (wz,) = ev._uniform(frame.t.to_numpy(), meta["sample_period_s"], frame.wz.to_numpy())
-    steps = ev.spin_steps(grid, valid, wz, meta["sample_period_s"])
+    grid, valid, (wz,) = _uniform(frame.t.to_numpy(), meta["sample_period_s"], frame.wz.to_numpy())
+    steps = spin_steps(grid, valid, wz, meta["sample_period_s"])
     tr = truth("deployment")
     assert len(steps) == 1
     assert abs(steps[0][0] - tr["event"]["t_s"]) <= 60.0
@@ -90,14 +90,14 @@ def test_detected_catalogue_is_a_catalogue_the_window_stage_reads(telemetry, tmp
     r = run("events", "detect", telemetry["deployment"], "--out", cat)
     assert r.exit_code == 0, r.output
     assert "deployment" in r.output and "t [s]" in r.output
-    (event,) = ev.parse_catalogue(cat.read_text(), str(cat))
+    (event,) = parse_catalogue(cat.read_text(), str(cat))
     assert event.kind == "deployment" and event.telemetry == "surrogate_deployment.csv"
     w = run("window", telemetry["deployment"], "--event", event.name, "--catalogue", cat, "--out", tmp_path / "w.parquet")
     assert w.exit_code == 0, w.output
 
 
 def test_bundled_catalogue_matches_the_surrogate_truth():
-    events = ev.parse_catalogue((DATA / "events.toml").read_text(), "events.toml")
+    events = parse_catalogue((DATA / "events.toml").read_text(), "events.toml")
     assert {e.kind for e in events} == {"deployment", "reorientation"}
     for name in NAMES:
         tr = truth(name)
@@ -119,7 +119,7 @@ def test_bundled_catalogue_matches_the_surrogate_truth():
 ])
 def test_malformed_catalogue_is_bad_input(tmp_path, body, words):
     with pytest.raises(InputError, match=words.replace("[", r"\[")):
-        ev.parse_catalogue(body, "cat.toml")
+        parse_catalogue(body, "cat.toml")
     (tmp_path / "cat.toml").write_text(body)
     r = run("events", "list", tmp_path / "cat.toml")
     assert r.exit_code == 2 and words in r.output

@@ -276,7 +276,7 @@ def test_cli_table2_writes_tables_and_passes(tmp_path):
 def test_cli_table2_exits_1_when_an_entry_misses(tmp_path, monkeypatch):
     wrong = tuple((q, ("0.884", "1.60", "1.99")) if q == "0.78" else (q, row) for q, row in fmm.TABLE2_PRINTED)
     real = fmm.fit_table2
-    monkeypatch.setattr(fmm_cmd.model, "fit_table2", lambda: real(wrong))
+    monkeypatch.setattr(fmm_cmd.fmm_model, "fit_table2", lambda: real(wrong))
     r = _run(["fmm", "table2", "--out-dir", str(tmp_path)])
     assert r.exit_code == 1 and "B1 at I2/I1 = 0.78" in r.output
     assert (tmp_path / "table2_fmm.csv").exists()  # the evidence is still written

@@ -1038,7 +1038,8 @@ def test_an_fmm_table_beyond_its_row_limit_is_refused_at_once(files):
 def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files, monkeypatch):
     import time
 
-    from spinsail.pipeline.analysis import events as ev
+    from spinsail.pipeline.analysis import events
+    from spinsail.pipeline.campaign import campaign
 
     d = files["dir"]
     head = _campaign_text(files).split("[[event]]")[0]
@@ -1051,7 +1052,8 @@ def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files,
     assert time.perf_counter() - start < 10.0  # was 28 s: a duplicate check over the events read so far
     catalogue = d / f"{next(_counter)}_events.toml"
     catalogue.write_text("".join(f'[[event]]\nname = "e{i}"\nt = {i}.0\n' for i in range(6)), encoding="utf-8")
-    monkeypatch.setattr(ev, "MAX_EVENTS", 5)
+    monkeypatch.setattr(events, "MAX_EVENTS", 5)  # a catalogue's limit
+    monkeypatch.setattr(campaign, "MAX_EVENTS", 5)  # a campaign's, the same constant
     for p in (path, catalogue):
         r = invoke(["events", "list", p] if p == catalogue else ["report", p, "--out", d / "none"], inputs=[p],
                    codes=(2,))

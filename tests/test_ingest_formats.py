@@ -20,7 +20,7 @@ from spinsail.core.errors import InputError
 from spinsail.ingest import Mapping, ingest_file, quarantine_path, read_telemetry
 from spinsail.ingest import run as ingest_run
 from spinsail.pipeline.analysis import peaks
-from spinsail.pipeline.analysis import spectrum as sp
+from spinsail.pipeline.analysis import spectrum
 from spinsail.pipeline.analysis import windows
 from spinsail.pipeline.cli import main
 
@@ -84,7 +84,7 @@ def test_index_timed_counts_ingest_in_one_command_and_the_spectrum_shows_the_pro
 
     w = windows.make_window(frame["t"].to_numpy(), frame["wx"].to_numpy(), frame["wy"].to_numpy(),
                             frame["wz"].to_numpy(), 0.0, n * period, period)
-    f, spec, info = sp.amplitude_spectrum(w.rates["wx"], period)
+    f, spec, info = spectrum.amplitude_spectrum(w.rates["wx"], period)
     found = peaks.find_spectral_peaks(f, np.abs(spec), info.bin_hz, info.resolution_hz, info.noise_spread_s,
                                    phase=np.angle(spec), taper=info.taper, f_min_hz=5 * info.resolution_hz)
     top = int(np.argmax(found["amplitude"]))

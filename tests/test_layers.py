@@ -109,6 +109,24 @@ def test_nothing_imports_the_bare_folder_names():
     assert bad == [], "\n".join(bad)
 
 
+def test_spinsail_modules_are_imported_under_their_own_names():
+    """``from spinsail.pipeline.compare import verdict as vd`` costs every reader a lookup: an alias of
+    a spinsail module must keep the module's name in it (``detect as detect_step``)."""
+    modules = set(_modules())
+    bad = []
+    for path in _sources(*PACKAGES, "tests", "benchmarks"):
+        for node in ast.walk(ast.parse(path.read_text(encoding="utf-8"), filename=str(path))):
+            if isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
+                named = [(f"{node.module}.{a.name}", a.name, a.asname) for a in node.names]
+            elif isinstance(node, ast.Import):
+                named = [(a.name, a.name.rsplit(".", 1)[-1], a.asname) for a in node.names]
+            else:
+                continue
+            bad += [f"{path.relative_to(ROOT)}:{node.lineno}: {module} as {alias}" for module, name, alias in named
+                    if alias and module in modules and name not in alias]
+    assert bad == [], "\n".join(bad)
+
+
 def test_sim_imports_nothing_of_ingest():
     """The MPM and the surrogate write canonical telemetry through spinsail.core.telemetry alone."""
     bad = [f"{p.relative_to(ROOT)}:{line}: {name}" for p in _sources("sim") for line, name in _imports(p)

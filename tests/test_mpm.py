@@ -13,7 +13,7 @@ from click.testing import CliRunner
 from spinsail.core.errors import InputError
 from spinsail.core.products import column_units, read_product
 from spinsail.core.telemetry import read_telemetry
-from spinsail.pipeline.checks import mpm_checks as checks
+from spinsail.pipeline.checks import mpm_checks
 from spinsail.pipeline.checks.mpm_analysis import band_peak, rigid_nutation, sine_frequency
 from spinsail.pipeline.cli import main
 from spinsail.sim.mpm import forces, kernel
@@ -133,7 +133,7 @@ def test_rk_gill_is_fourth_order_on_a_spring():
 
 
 def test_numba_kernel_matches_numpy_over_many_steps(geom, craft):
-    r = checks.check_kernel_agreement(geom, craft.spin_rate_hz, nsteps=400)
+    r = mpm_checks.check_kernel_agreement(geom, craft.spin_rate_hz, nsteps=400)
     assert r.passed, r
 
 
@@ -155,7 +155,7 @@ def test_kernel_gives_the_same_bits_on_one_thread_or_two(geom, craft, resolution
     b = kernel.advance(y0, dt, 300, model, ext, parallel=True)
     assert np.array_equal(a, b)
     ref = forces.advance(y0, dt, 300, model, ext)
-    assert np.max(np.abs(a - ref)) <= checks.KERNEL_AGREEMENT_TOL * np.max(np.abs(ref))
+    assert np.max(np.abs(a - ref)) <= mpm_checks.KERNEL_AGREEMENT_TOL * np.max(np.abs(ref))
 
 
 @pytest.mark.parametrize("split", [False, True])
@@ -194,10 +194,10 @@ def test_kernel_layout_round_trips_the_state(geom):
 
 
 def test_angular_momentum_conserved_and_energy_bounded_without_damping(geom, craft):
-    t, h, e = checks.conservation_run(geom, craft.spin_rate_hz, duration_s=60.0)
+    t, h, e = mpm_checks.conservation_run(geom, craft.spin_rate_hz, duration_s=60.0)
     dh = np.max(np.linalg.norm(h - h[0], axis=1)) / np.linalg.norm(h[0])
-    assert dh < checks.ANGULAR_MOMENTUM_TOL
-    assert np.max(np.abs(e - e[0])) / e[0] < checks.ENERGY_BOUND_TOL
+    assert dh < mpm_checks.ANGULAR_MOMENTUM_TOL
+    assert np.max(np.abs(e - e[0])) / e[0] < mpm_checks.ENERGY_BOUND_TOL
 
 
 def test_damping_dissipates_energy_but_keeps_angular_momentum(geom, craft):
@@ -236,7 +236,7 @@ def test_external_body_force_changes_linear_momentum_by_impulse(geom, craft):
 def test_rigid_limit_nutation_rate(geom, craft):
     sc = replace(load_scenario("rigid_check"), resolution=4, duration_s=300.0, stiffness_scale=0.03,
                  tether_stiffness_scale=0.03)
-    r = checks.check_rigid_nutation(geom, sc, craft.spin_rate_hz)
+    r = mpm_checks.check_rigid_nutation(geom, sc, craft.spin_rate_hz)
     assert r.passed, r
 
 
@@ -434,7 +434,7 @@ def test_step_bound_covers_the_stiffest_mode_of_the_mesh(geom):
 
 def test_convergence_check_flags_a_mode_that_moves_with_stiffness():
     sweep = [(0.01, (0.8826, 1.5156, 1.9660)), (1.0, (0.8848, 1.4567, 1.9793))]
-    res = {r.name: r for r in checks.check_stiffness_convergence(sweep)}
+    res = {r.name: r for r in mpm_checks.check_stiffness_convergence(sweep)}
     assert res["stiffness_convergence_B0"].passed and res["stiffness_convergence_B2"].passed
     assert not res["stiffness_convergence_B1"].passed
     assert res["stiffness_convergence_B1"].value == pytest.approx(1.5156 / 1.4567 - 1)

@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from spinsail.pipeline.checks import mpm_checks as checks
+from spinsail.pipeline.checks import mpm_checks
 from spinsail.pipeline.checks.mpm_analysis import band_peak
 from spinsail.pipeline.cli import main
 from spinsail.sim.fmm import FmmParams, modes
@@ -126,9 +126,9 @@ def test_linear_modes_predict_a_continuous_sheet_run(geom, craft):
     # linear model's (every particle's height free) to well under 1 %.
     sc = Scenario(name="t", resolution=4, split_quadrants=False, stiffness_scale=0.01, tether_stiffness_scale=0.01,
                   damping_ratio=0.02, duration_s=300.0, deflection_rad=0.001, transverse_rate_rad_s=0.0003)
-    pred = checks.linear_prediction(geom, sc, craft.spin_rate_hz, full=True)
+    pred = mpm_checks.linear_prediction(geom, sc, craft.spin_rate_hz, full=True)
     assert pred.mpm_linear[0] < 0.95 * pred.fmm[0]  # far from the FMM: the test can tell them apart
-    _, _, t, w, _ = checks._simulate(geom, sc, craft.spin_rate_hz)
+    _, _, t, w, _ = mpm_checks._simulate(geom, sc, craft.spin_rate_hz)
     keep = t >= 50.0
     spin = float(np.mean(w[keep, 2])) / (2 * math.pi)
     for b in pred.mpm_linear[:2]:
@@ -138,11 +138,11 @@ def test_linear_modes_predict_a_continuous_sheet_run(geom, craft):
 
 
 def test_continuous_check_fails_beyond_the_bar():
-    pred = checks.LinearPrediction(fmm=(0.884, 1.50, 2.0), kappa=0.88, tether_share=0.3,
-                                   reduced=(0.766, 1.112, 1.469), mpm_linear=None)
-    ok = checks.check_continuous_membrane(pred, (0.7648, 1.1110), "t")
+    pred = mpm_checks.LinearPrediction(fmm=(0.884, 1.50, 2.0), kappa=0.88, tether_share=0.3,
+                                       reduced=(0.766, 1.112, 1.469), mpm_linear=None)
+    ok = mpm_checks.check_continuous_membrane(pred, (0.7648, 1.1110), "t")
     assert all(r.passed for r in ok)
-    bad = checks.check_continuous_membrane(pred, (0.7875, 1.1110), "t")
+    bad = mpm_checks.check_continuous_membrane(pred, (0.7875, 1.1110), "t")
     assert not bad[0].passed and bad[1].passed
     assert bad[0].value == pytest.approx(0.7875 / 0.766 - 1)
 

@@ -21,8 +21,8 @@ import pytest
 
 from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.pipeline.analysis import events as ev
 from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.analysis.events import Event, load_catalogue, render_catalogue, write_catalogue
 from spinsail.pipeline.compare import fmmtables, tables, verdict
 from spinsail.sim import fmm
 
@@ -139,15 +139,15 @@ def test_fmm_mode_sweep_with_unstable_rows_is_written_as_before(tmp_path, spin_h
 
 
 def test_catalogues_are_written_as_before(tmp_path):
-    events = ev.load_catalogue(ROOT / "data" / "ikaros" / "events.toml")
-    events.append(ev.Event(name="detected_1", kind="other", utc=None, t_s=6120.5, window_start_s=-60.0,
-                           window_duration_s=3600.0, axis="wy", telemetry=None))
+    events = load_catalogue(ROOT / "data" / "ikaros" / "events.toml")
+    events.append(Event(name="detected_1", kind="other", utc=None, t_s=6120.5, window_start_s=-60.0,
+                        window_duration_s=3600.0, axis="wy", telemetry=None))
     header = "Events detected by spinsail events detect in t.parquet (source surrogate).\nWindow: start offset."
     for chosen in (events, []):
-        path = ev.write_catalogue(tmp_path / "cat.toml", chosen, header)
+        path = write_catalogue(tmp_path / "cat.toml", chosen, header)
         assert path.read_text(encoding="utf-8") == old_render_catalogue(chosen, header)
-        assert ev.render_catalogue(chosen, header) == old_render_catalogue(chosen, header)
-    assert [e.name for e in ev.load_catalogue(ev.write_catalogue(tmp_path / "c.toml", events, header))] == \
+        assert render_catalogue(chosen, header) == old_render_catalogue(chosen, header)
+    assert [e.name for e in load_catalogue(write_catalogue(tmp_path / "c.toml", events, header))] == \
         [e.name for e in events]
 
 

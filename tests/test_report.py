@@ -25,9 +25,8 @@ import pytest
 
 from spinsail.pipeline.campaign.campaign import load_campaign
 from spinsail.pipeline.campaign.event_products import EventProducts
-from spinsail.pipeline.compare import match as mt
-from spinsail.pipeline.compare import tables
-from spinsail.pipeline.report import report as rep
+from spinsail.pipeline.compare import match, tables, verdict
+from spinsail.pipeline.report import report
 from spinsail.pipeline.validation.steps.match import table_caption
 from spinsail.pipeline.validation.steps.verdict import verdict_event
 from spinsail.sim import fmm
@@ -86,12 +85,12 @@ def _png(width: int = 40, height: int = 20) -> bytes:
             + chunk(b"IDAT", zlib.compress(raw)) + chunk(b"IEND", b""))
 
 
-def _peaks(source: str, f_norm, f_unc_norm: float) -> mt.PeakSource:
+def _peaks(source: str, f_norm, f_unc_norm: float) -> match.PeakSource:
     """One source's peaks as the peaks stage makes them (ranked as given)."""
     f = np.asarray(f_norm, dtype=float)
     frame = pd.DataFrame({"rank": np.arange(1, f.size + 1), "f_hz": f * SPIN_HZ, "f_norm": f,
                           "f_unc_hz": f_unc_norm * SPIN_HZ, "amplitude": np.linspace(1e-3, 2e-4, f.size)})
-    return mt.PeakSource(source, frame, SPIN_HZ)
+    return match.PeakSource(source, frame, SPIN_HZ)
 
 
 @pytest.fixture(scope="module")
@@ -120,7 +119,7 @@ def products(tmp_path_factory):
             p.mpm = out / "mpm.parquet"
             p.mpm.write_bytes(b"stand-in")
             sources.append(_peaks("mpm", [modes["B0"] * 0.997, modes["B1"] * 1.03, modes["B2"]], 1e-5))
-        frame = mt.event_table(e.name, sources, modes, e.references, n_peaks=3)
+        frame = match.event_table(e.name, sources, modes, e.references, n_peaks=3)
         tables.write_table(frame, p.table.with_suffix(""), table_caption(c, e, "surrogate", e.mpm is not None))
         verdict_event(c, e, p.table, modes, exact, p.verdict)
         p.figures = [out / "figures" / f"{k}_{e.name}.png" for k in ("rates", "spectra")]
@@ -128,7 +127,7 @@ def products(tmp_path_factory):
             png.write_bytes(_png())
         made.append(p)
     dest = out / "report.html"
-    rep.campaign_report(c, made, None, [], dest)
+    report.campaign_report(c, made, None, [], dest)
     return c, made, dest
 
 
@@ -203,8 +202,8 @@ def test_the_answer_says_what_agrees_and_what_is_unknown(products):
     assert "no run" in answer  # the trim has no MPM run
     assert not re.search(r"\d\.\d{6,}", answer) and not re.search(r"\de[-+]?\d", answer)  # no 7 digits, no exponents
     for p in made:
-        v, _ = rep.vd.read_verdict(p.verdict)
-        assert rep.verdict_summary(v, p.mpm is not None) in answer
+        v, _ = verdict.read_verdict(p.verdict)
+        assert report.verdict_summary(v, p.mpm is not None) in answer
 
 
 @pytest.mark.parametrize("seed", range(3))
@@ -213,7 +212,7 @@ def test_numbers_are_rounded_to_their_uncertainty(seed):
     for _ in range(200):
         value = rng.uniform(0.1, 30.0)
         sigma = 10 ** rng.uniform(-6, -1)
-        text = rep.with_uncertainty(value, sigma)
+        text = report.with_uncertainty(value, sigma)
         shown, shown_sigma = (float(x) for x in text.split(" ± "))
         decimals = len(text.split(" ± ")[1].split(".")[1]) if "." in text.split(" ± ")[1] else 0
         digits = shown_sigma * 10**decimals
@@ -221,7 +220,7 @@ def test_numbers_are_rounded_to_their_uncertainty(seed):
         assert abs(shown - value) <= 0.5 * 10**-decimals + 1e-12, text
         assert abs(shown_sigma - sigma) <= 0.5 * 10**-decimals + 1e-12, text
     for value in rng.uniform(0.01, 30.0, 50):  # sigma unknown: four significant digits
-        assert len(rep.with_uncertainty(value, math.nan).replace(".", "").lstrip("0")) == 4
+        assert len(report.with_uncertainty(value, math.nan).replace(".", "").lstrip("0")) == 4
 
 
 # ---- the page in a real browser -----------------------------------------------------------------
@@ -271,7 +270,7 @@ def test_no_table_is_wider_than_the_page_at_1280_px(products, tmp_path):
                                                      "chromium); the page's width is not checked")
 def test_the_width_check_sees_a_table_that_is_too_wide(tmp_path):
     wide = pd.DataFrame({f"column_{k}": ["a_long_unbreakable_cell_text"] for k in range(12)})
-    page = rep.render("wide", "a table too wide for the page", [rep.Part("The answer", [rep.Table("t", "", wide)])])
+    page = report.render("wide", "a table too wide for the page", [report.Part("The answer", [report.Table("t", "", wide)])])
     assert overflowing(measure_in_chromium(page, tmp_path))
 
 
@@ -288,7 +287,10 @@ def _calls_it_flight(text: str) -> list[str]:
 def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
     """Verdict tables (CSV, Markdown), comparison captions, the report and figure labels say
     surrogate; "flight" appears only as the paper's published flight values, labelled so."""
-    from spinsail.pipeline.report import figures as fig
+    import matplotlib.pyplot as plt
+    from matplotlib.text import Text
+
+    from spinsail.pipeline.report.figures import body_rates, source_label, spectra
 
     c, made, dest = products
     page = html.unescape(dest.read_text(encoding="utf-8"))
@@ -304,13 +306,13 @@ def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
     assert "Telemetry: SURROGATE" in page and "paper's flight 0.730" in page
     captions = [text for tag, _, text in outline(page) if tag == "figcaption"]
     assert captions and all("Telemetry: SURROGATE" in x for x in captions), captions  # rates and spectra
-    label = fig.source_label({"source": "surrogate"})
+    label = source_label({"source": "surrogate"})
     t = np.linspace(0.0, 10.0, 11)
-    figures = [fig.body_rates([(label, t, t, t, t)], "After the sail unfurls"),
-               fig.spectra([(label, t, t + 1.0)], {"B0": 1.0}, "After the sail unfurls")]
-    texts["figures"] = "\n".join(x.get_text() for f in figures for x in f.findobj(fig.matplotlib.text.Text))
+    figures = [body_rates([(label, t, t, t, t)], "After the sail unfurls"),
+               spectra([(label, t, t + 1.0)], {"B0": 1.0}, "After the sail unfurls")]
+    texts["figures"] = "\n".join(x.get_text() for f in figures for x in f.findobj(Text))
     for f in figures:
-        fig.plt.close(f)
+        plt.close(f)
     assert "SURROGATE" in texts["figures"]
     for name, text in texts.items():
         assert _calls_it_flight(text) == [], name

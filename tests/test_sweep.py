@@ -18,7 +18,9 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline.campaign import sweep as sw
+from spinsail.pipeline.campaign.sweep import (LOCK_NAME, execute_run, folder_lock, load_sweep, measured_modes,
+                                              parameter_points, partition_path, plan_runs, read_results, result_path,
+                                              run_id)
 from spinsail.pipeline.cli import main
 from spinsail.sim.config import load_config, spacecraft_from_mapping
 from spinsail.sim.fmm import modes, params_from_mass
@@ -67,13 +69,13 @@ def _wait_for(predicate, timeout_s: float) -> None:
 
 
 def _results(out: Path) -> dict[str, dict]:
-    return sw.read_results(out)
+    return read_results(out)
 
 
 def test_killed_sweep_resumes_with_every_run_done_exactly_once(tmp_path):
     path = _write(tmp_path, SMALL_SWEEP)
     out = tmp_path / "out"
-    runs = sw.plan_runs(sw.load_sweep(path))
+    runs = plan_runs(load_sweep(path))
     assert len(runs) == 10
     cmd = [str(SPINSAIL), "sweep", str(path), "--workers", "2", "--no-progress"]
     proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -88,7 +90,7 @@ def test_killed_sweep_resumes_with_every_run_done_exactly_once(tmp_path):
         # Then kill the whole sweep (scheduler, nannies, workers) part way.
         os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()
-    before = {rid: (sw.result_path(out, rid).read_bytes()) for rid in _results(out)}
+    before = {rid: (result_path(out, rid).read_bytes()) for rid in _results(out)}
     assert 3 <= len(before) < len(runs), "the sweep must be killed part way"
     status = json.loads(CliRunner().invoke(main, ["sweep", "status", str(path), "--json"]).output)
     assert status["pending"] == len(runs) - len(before) and status["done"] + status["failed"] == len(before)
@@ -103,7 +105,7 @@ def test_killed_sweep_resumes_with_every_run_done_exactly_once(tmp_path):
     after = _results(out)
     assert set(after) == {r.run_id for r in runs}
     for rid, text in before.items():  # runs finished before the kill were not run again
-        assert sw.result_path(out, rid).read_bytes() == text
+        assert result_path(out, rid).read_bytes() == text
     telemetry = ds.dataset(out / "runs", format="parquet", partitioning="hive").to_table().to_pandas()
     partitions = sorted(p.parent.name for p in (out / "runs").glob("run_id=*/*.parquet"))
     done_ids = sorted(f"run_id={rid}" for rid, r in after.items() if r["status"] == "done")
@@ -118,49 +120,49 @@ def test_killed_sweep_resumes_with_every_run_done_exactly_once(tmp_path):
 
 
 def test_failed_run_records_its_error_and_writes_no_partition(tmp_path):
-    sweep = sw.load_sweep(_write(tmp_path, SMALL_SWEEP))
-    bad = next(r for r in sw.plan_runs(sweep) if r.params["sail.attachment_radius_m"] == 0.5)
-    row = sw.execute_run(bad, tmp_path / "out")
+    sweep = load_sweep(_write(tmp_path, SMALL_SWEEP))
+    bad = next(r for r in plan_runs(sweep) if r.params["sail.attachment_radius_m"] == 0.5)
+    row = execute_run(bad, tmp_path / "out")
     assert row["status"] == "failed"
     assert "sail.attachment_radius_m: must be >= body.radius_m" in row["error"]
-    assert json.loads(sw.result_path(tmp_path / "out", bad.run_id).read_text())["error"] == row["error"]
-    assert not sw.partition_path(tmp_path / "out", "runs", bad.run_id).exists()
+    assert json.loads(result_path(tmp_path / "out", bad.run_id).read_text())["error"] == row["error"]
+    assert not partition_path(tmp_path / "out", "runs", bad.run_id).exists()
 
 
 def test_run_ids_are_a_function_of_the_parameters_and_the_scenario(tmp_path):
-    sweep = sw.load_sweep(_write(tmp_path, SMALL_SWEEP))
-    a, b = sw.plan_runs(sweep), sw.plan_runs(sw.load_sweep(tmp_path / "sweep.toml"))
+    sweep = load_sweep(_write(tmp_path, SMALL_SWEEP))
+    a, b = plan_runs(sweep), plan_runs(load_sweep(tmp_path / "sweep.toml"))
     assert [r.run_id for r in a] == [r.run_id for r in b]
     assert len({r.run_id for r in a}) == len(a)
-    longer = sw.load_sweep(_write(tmp_path, SMALL_SWEEP.replace("duration_s = 60.0", "duration_s = 61.0"), "b.toml"))
-    assert not {r.run_id for r in a} & {r.run_id for r in sw.plan_runs(longer)}
+    longer = load_sweep(_write(tmp_path, SMALL_SWEEP.replace("duration_s = 60.0", "duration_s = 61.0"), "b.toml"))
+    assert not {r.run_id for r in a} & {r.run_id for r in plan_runs(longer)}
 
 
 def test_grid_times_seeded_random_draws(tmp_path):
     text = SMALL_SWEEP.replace('values = [0.4, 0.6]', 'random = {low = 0.3, high = 0.9, log = true}').replace(
         "settle_s = 5.0", "settle_s = 5.0\nsamples = 3\nseed = 7")
-    s = sw.load_sweep(_write(tmp_path, text))
-    points = sw.parameter_points(s.parameters, s.samples, s.seed)
+    s = load_sweep(_write(tmp_path, text))
+    points = parameter_points(s.parameters, s.samples, s.seed)
     assert len(points) == 5 * 3
     tips = [p["sail.tip_mass_kg"] for p in points]
     assert all(0.3 <= v <= 0.9 for v in tips)
     assert tips[:3] == tips[3:6]  # the same draws crossed with every grid value
-    assert sw.parameter_points(s.parameters, s.samples, s.seed) == points
-    assert sw.parameter_points(s.parameters, s.samples, s.seed + 1) != points
+    assert parameter_points(s.parameters, s.samples, s.seed) == points
+    assert parameter_points(s.parameters, s.samples, s.seed + 1) != points
 
 
 def test_range_includes_both_ends(tmp_path):
     text = SMALL_SWEEP.replace("values = [0.5, 1.5, 1.7, 1.9, 2.1]", "range = {start = 1.5, stop = 2.1, num = 4}")
-    s = sw.load_sweep(_write(tmp_path, text))
+    s = load_sweep(_write(tmp_path, text))
     assert s.parameters[0].values == pytest.approx((1.5, 1.7, 1.9, 2.1))
 
 
 def test_longer_tethers_lower_i2_over_i1_and_raise_every_fmm_mode(tmp_path):
     # sim/configs/ikaros.toml: a hinge line at the body rim would give I2/I1 = 0.92, the
     # paper's 0.78 needs it further out. The sweep's varied configs must show that trend.
-    s = sw.load_sweep(_write(tmp_path, SMALL_SWEEP))
+    s = load_sweep(_write(tmp_path, SMALL_SWEEP))
     by_ra = {}
-    for r in sw.plan_runs(s):
+    for r in plan_runs(s):
         if r.params["sail.tip_mass_kg"] == 0.4 and r.params["sail.attachment_radius_m"] > 0.8:
             craft = spacecraft_from_mapping(r.config, r.config_source)
             assert craft.sail.attachment_radius_m == r.params["sail.attachment_radius_m"]
@@ -180,7 +182,7 @@ def test_measured_mode_is_the_highest_peak_near_each_fmm_mode():
 
     f_norm = np.array([0.88, 0.90, 1.40, 3.0])
     amp = np.array([1.0, 2.0, 5.0, 9.0])
-    got = sw.measured_modes(f_norm, amp, (0.89, 1.38, 1.9))
+    got = measured_modes(f_norm, amp, (0.89, 1.38, 1.9))
     assert got[:2] == [0.90, 1.40] and math.isnan(got[2])
 
 
@@ -231,7 +233,7 @@ def test_sweep_runs_on_an_existing_scheduler(tmp_path):
 def test_second_sweep_on_a_folder_in_use_is_refused(tmp_path):
     path = _write(tmp_path, SMALL_SWEEP)
     out = tmp_path / "out"
-    with sw.folder_lock(out) as lock:  # this process holds the folder, as a running sweep would
+    with folder_lock(out) as lock:  # this process holds the folder, as a running sweep would
         result = CliRunner().invoke(main, ["sweep", "run", str(path), "--workers", "1", "--no-progress"])
         assert result.exit_code == 2, result.output
         assert f"pid {os.getpid()}" in result.output and "another sweep" in result.output
@@ -244,8 +246,8 @@ def test_lock_of_a_killed_sweep_is_taken_over(tmp_path):
     dead.wait()
     out = tmp_path / "out"
     out.mkdir()
-    (out / sw.LOCK_NAME).write_text(f"{dead.pid} {socket.gethostname()}\n", encoding="utf-8")
-    with sw.folder_lock(out) as lock:
+    (out / LOCK_NAME).write_text(f"{dead.pid} {socket.gethostname()}\n", encoding="utf-8")
+    with folder_lock(out) as lock:
         assert lock.read_text(encoding="utf-8").split()[0] == str(os.getpid())
     assert not lock.exists()
 
@@ -294,11 +296,11 @@ values = [{load_config(CONFIG).sail.tip_mass_kg!r}]
 
 def test_sweep_run_of_a_firing_scenario_is_the_mpm_run_of_it_bit_for_bit(tmp_path):
     _write(tmp_path, KICK_SCENARIOS, "scenarios.toml")
-    sweep = sw.load_sweep(_write(tmp_path, KICK_SWEEP))
-    [run] = sw.plan_runs(sweep)
-    row = sw.execute_run(run, tmp_path / "out")
+    sweep = load_sweep(_write(tmp_path, KICK_SWEEP))
+    [run] = plan_runs(sweep)
+    row = execute_run(run, tmp_path / "out")
     assert row["status"] == "done", row["error"]
-    swept = pd.read_parquet(sw.partition_path(tmp_path / "out", "runs", run.run_id))[["t", "wx", "wy", "wz"]]
+    swept = pd.read_parquet(partition_path(tmp_path / "out", "runs", run.run_id))[["t", "wx", "wy", "wz"]]
 
     single = tmp_path / "single.parquet"
     res = CliRunner().invoke(main, ["mpm", "run", str(CONFIG), "--scenario", "kick", "--scenarios",
@@ -312,10 +314,10 @@ def test_sweep_run_of_a_firing_scenario_is_the_mpm_run_of_it_bit_for_bit(tmp_pat
 
 def test_a_firing_enters_the_run_id_and_a_scenario_without_one_keeps_its_id(tmp_path):
     _write(tmp_path, KICK_SCENARIOS, "scenarios.toml")
-    with_firing = sw.load_sweep(_write(tmp_path, KICK_SWEEP))
+    with_firing = load_sweep(_write(tmp_path, KICK_SWEEP))
     _write(tmp_path, KICK_SCENARIOS.split("[firing.kick]")[0], "scenarios.toml")
-    without = sw.load_sweep(tmp_path / "sweep.toml")
+    without = load_sweep(tmp_path / "sweep.toml")
     assert with_firing.firing.pulses and not without.firing.pulses
-    [a], [b] = sw.plan_runs(with_firing), sw.plan_runs(without)
+    [a], [b] = plan_runs(with_firing), plan_runs(without)
     assert a.run_id != b.run_id
-    assert b.run_id == sw.run_id(b.params, without.config_sha256, without.scenario)
+    assert b.run_id == run_id(b.params, without.config_sha256, without.scenario)

@@ -15,8 +15,8 @@ import pandas as pd
 import pytest
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline.compare import match as mt
-from spinsail.pipeline.compare import verdict as vd
+from spinsail.pipeline.compare import match
+from spinsail.pipeline.compare import verdict
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -41,35 +41,35 @@ def peaks(f_norm, f_unc_norm=2e-4, amplitude=None) -> pd.DataFrame:
 
 
 def table(modes, telemetry, mpm=None, references=(), strategy="nearest"):
-    sources = [mt.PeakSource("surrogate", telemetry, SPIN_HZ)]
+    sources = [match.PeakSource("surrogate", telemetry, SPIN_HZ)]
     if mpm is not None:
-        sources.append(mt.PeakSource("mpm", mpm, SPIN_HZ))
-    return mt.event_table("ev", sources, modes, references, n_peaks=4, strategy=strategy)
+        sources.append(match.PeakSource("mpm", mpm, SPIN_HZ))
+    return match.event_table("ev", sources, modes, references, n_peaks=4, strategy=strategy)
 
 
 def test_the_rule_consistent_within_tolerance_or_three_sigma_and_inconsistent_beyond_both():
     f_t = 1.5
     # within the tolerance: consistent whatever the sigmas
-    assert vd.compare(f_t * 1.015, 0.0, f_t, 1e-6, TOL).verdict == vd.CONSISTENT
+    assert verdict.compare(f_t * 1.015, 0.0, f_t, 1e-6, TOL).verdict == verdict.CONSISTENT
     # beyond the tolerance, inside 3 sigma combined (telemetry 0.01, model 0.02: sigma_c = 0.0224)
-    c = vd.compare(f_t + 0.06, 0.02, f_t, 0.01, TOL)
-    assert c.verdict == vd.CONSISTENT
+    c = verdict.compare(f_t + 0.06, 0.02, f_t, 0.01, TOL)
+    assert c.verdict == verdict.CONSISTENT
     assert c.dev_sigma == pytest.approx(0.06 / math.hypot(0.01, 0.02))
     assert c.dev_pct == pytest.approx(100 * 0.06 / f_t)
     # beyond both
-    assert vd.compare(f_t + 0.08, 0.02, f_t, 0.01, TOL).verdict == vd.INCONSISTENT
+    assert verdict.compare(f_t + 0.08, 0.02, f_t, 0.01, TOL).verdict == verdict.INCONSISTENT
     # beyond the tolerance with a model spread unknown: a spread might explain it
-    assert vd.compare(f_t + 0.08, math.nan, f_t, 0.01, TOL).verdict == vd.NOT_ENOUGH_DATA
-    assert vd.compare(math.nan, 0.0, f_t, 0.01, TOL).verdict == vd.NO_PEAK
+    assert verdict.compare(f_t + 0.08, math.nan, f_t, 0.01, TOL).verdict == verdict.NOT_ENOUGH_DATA
+    assert verdict.compare(math.nan, 0.0, f_t, 0.01, TOL).verdict == verdict.NO_PEAK
 
 
 def test_fmm_verdicts_follow_the_telemetry_offsets(modes):
     paper, exact = modes
     offsets = {"B0": 0.004, "B1": -0.05, "B2": 0.0}  # relative offsets of the telemetry from the paper form
     tel = peaks([paper[m] * (1 + offsets[m]) for m in paper])
-    v = vd.verdict_table(table(paper, tel), paper, exact, tolerance=TOL).set_index("mode")
-    assert v.loc["B0", "fmm_verdict"] == vd.CONSISTENT  # 0.4 % < 2 %
-    assert v.loc["B1", "fmm_verdict"] == vd.INCONSISTENT  # 5 %, and thousands of the peaks' sigma
+    v = verdict.verdict_table(table(paper, tel), paper, exact, tolerance=TOL).set_index("mode")
+    assert v.loc["B0", "fmm_verdict"] == verdict.CONSISTENT  # 0.4 % < 2 %
+    assert v.loc["B1", "fmm_verdict"] == verdict.INCONSISTENT  # 5 %, and thousands of the peaks' sigma
     for m, d in offsets.items():
         f_t = paper[m] * (1 + d)
         assert v.loc[m, "fmm_dev_pct"] == pytest.approx(100 * (paper[m] - f_t) / f_t)
@@ -82,11 +82,11 @@ def test_one_mpm_run_never_makes_a_deviation_inconsistent_and_says_n_1(modes):
     paper, exact = modes
     tel = peaks(list(paper.values()))
     mpm = peaks([paper["B0"] * 1.001, paper["B1"] * 1.05, paper["B2"] * 0.97], f_unc_norm=1e-5)
-    v = vd.verdict_table(table(paper, tel, mpm), paper, exact, tolerance=TOL).set_index("mode")
+    v = verdict.verdict_table(table(paper, tel, mpm), paper, exact, tolerance=TOL).set_index("mode")
     assert (v["mpm_n"] == 1).all() and v["mpm_sigma"].isna().all()
-    assert v.loc["B0", "mpm_verdict"] == vd.CONSISTENT  # within the tolerance: true whatever the spread
+    assert v.loc["B0", "mpm_verdict"] == verdict.CONSISTENT  # within the tolerance: true whatever the spread
     # 5 % and 3 % off: the spectral bin's f_unc is not the model's spread, so no verdict either way
-    assert v.loc["B1", "mpm_verdict"] == v.loc["B2", "mpm_verdict"] == vd.NOT_ENOUGH_DATA
+    assert v.loc["B1", "mpm_verdict"] == v.loc["B2", "mpm_verdict"] == verdict.NOT_ENOUGH_DATA
     assert v["mpm_dev_sigma"].isna().all()
 
 
@@ -96,7 +96,7 @@ def test_an_ensemble_gives_mean_sigma_n_and_a_verdict_by_its_spread(modes):
     scatter = np.array([-1.5, -0.9, -0.3, 0.3, 0.9, 1.5])  # sample standard deviation 1.12
     # B1 of the runs 4 % above the telemetry on average; a wide ensemble (2.8 % spread: 4 % is inside
     # 3 sigma) and a narrow one (0.11 %); every run's B1 stays within the 8 % assignment tolerance
-    for spread, expected in ((0.025, vd.CONSISTENT), (0.001, vd.INCONSISTENT)):
+    for spread, expected in ((0.025, verdict.CONSISTENT), (0.001, verdict.INCONSISTENT)):
         runs = []
         for k in range(6):
             f = [paper["B0"], paper["B1"] * (1.04 + spread * scatter[k]), paper["B2"]]
@@ -104,7 +104,7 @@ def test_an_ensemble_gives_mean_sigma_n_and_a_verdict_by_its_spread(modes):
         frame = pd.concat(runs, ignore_index=True)
         frame = frame[(frame["run"] == 0) | (frame["source"] == "mpm")]  # telemetry and FMM rows once
         b1 = frame[(frame["source"] == "mpm") & (frame["mode"] == "B1")].groupby("run")["f_norm"].first()
-        v = vd.verdict_table(frame, paper, exact, tolerance=TOL).set_index("mode")
+        v = verdict.verdict_table(frame, paper, exact, tolerance=TOL).set_index("mode")
         assert v.loc["B1", "mpm_n"] == 6
         assert v.loc["B1", "mpm_f_norm"] == pytest.approx(b1.mean())
         assert v.loc["B1", "mpm_sigma"] == pytest.approx(b1.std(ddof=1))
@@ -116,10 +116,10 @@ def test_an_ensemble_gives_mean_sigma_n_and_a_verdict_by_its_spread(modes):
 def test_a_mode_without_a_telemetry_peak_is_no_peak_for_every_model(modes):
     paper, exact = modes
     tel = peaks([paper["B0"], paper["B2"]])
-    v = vd.verdict_table(table(paper, tel, peaks(list(paper.values()))), paper, exact).set_index("mode")
-    assert [v.loc["B1", f"{m}_verdict"] for m in vd.MODELS] == [vd.NO_PEAK] * 3
+    v = verdict.verdict_table(table(paper, tel, peaks(list(paper.values()))), paper, exact).set_index("mode")
+    assert [v.loc["B1", f"{m}_verdict"] for m in verdict.MODELS] == [verdict.NO_PEAK] * 3
     assert math.isnan(v.loc["B1", "telemetry_f_norm"])
-    assert v.loc["B0", "fmm_verdict"] == vd.CONSISTENT
+    assert v.loc["B0", "fmm_verdict"] == verdict.CONSISTENT
 
 
 def test_the_matching_strategy_chooses_which_peak_stands_for_a_mode(modes):
@@ -127,16 +127,16 @@ def test_the_matching_strategy_chooses_which_peak_stands_for_a_mode(modes):
     near, far = paper["B1"] * 1.001, paper["B1"] * 1.04  # both within the 8 % assignment tolerance
     tel = peaks([paper["B0"], far, near, paper["B2"]], amplitude=[1.0, 0.9, 0.2, 0.5])
     for strategy, expected in (("nearest", near), ("highest", far)):
-        v = vd.verdict_table(table(paper, tel, strategy=strategy), paper, exact, strategy=strategy)
+        v = verdict.verdict_table(table(paper, tel, strategy=strategy), paper, exact, strategy=strategy)
         assert v.set_index("mode").loc["B1", "telemetry_f_norm"] == pytest.approx(expected)
 
 
 def test_published_values_come_from_the_references_of_the_same_source(modes):
     paper, exact = modes
-    refs = (mt.Reference("flight", "B0", 0.73), mt.Reference("mpm", "B0", 0.72), mt.Reference("fmm", "B1", 1.15))
+    refs = (match.Reference("flight", "B0", 0.73), match.Reference("mpm", "B0", 0.72), match.Reference("fmm", "B1", 1.15))
     tel = peaks(list(paper.values()))
-    v = vd.verdict_table(table(paper, tel, peaks(list(paper.values())), refs), paper, exact,
-                         references=refs).set_index("mode")
+    v = verdict.verdict_table(table(paper, tel, peaks(list(paper.values())), refs), paper, exact,
+                              references=refs).set_index("mode")
     assert v.loc["B0", "paper_flight_f_norm"] == 0.73  # surrogate telemetry is compared with flight
     assert v.loc["B0", "paper_mpm_f_norm"] == 0.72 and math.isnan(v.loc["B0", "paper_fmm_f_norm"])
     assert v.loc["B1", "paper_fmm_f_norm"] == 1.15
@@ -146,12 +146,12 @@ def test_published_values_come_from_the_references_of_the_same_source(modes):
 
 def test_writer_and_reader_round_trip_and_a_bad_file_is_refused(modes, tmp_path):
     paper, exact = modes
-    v = vd.verdict_table(table(paper, peaks([paper["B0"], paper["B2"]])), paper, exact)
-    csv_path, md_path = vd.write_verdict(v, tmp_path / "verdict_ev", "a caption")
-    back, caption = vd.read_verdict(csv_path)
-    assert caption == "a caption" and list(back.columns) == list(vd.VERDICT_COLUMNS)
+    v = verdict.verdict_table(table(paper, peaks([paper["B0"], paper["B2"]])), paper, exact)
+    csv_path, md_path = verdict.write_verdict(v, tmp_path / "verdict_ev", "a caption")
+    back, caption = verdict.read_verdict(csv_path)
+    assert caption == "a caption" and list(back.columns) == list(verdict.VERDICT_COLUMNS)
     pd.testing.assert_frame_equal(back, v, check_dtype=False, rtol=1e-9)
     assert "no peak" in md_path.read_text(encoding="utf-8")
     csv_path.write_text(csv_path.read_text(encoding="utf-8").replace("consistent", "agrees"), encoding="utf-8")
     with pytest.raises(InputError, match=r"verdict_ev\.csv: column \w+_verdict: 'agrees' is not a verdict"):
-        vd.read_verdict(csv_path)
+        verdict.read_verdict(csv_path)

@@ -36,7 +36,7 @@ import numpy as np
 import scipy.signal
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline.analysis import spectrum as sp
+from spinsail.pipeline.analysis.spectrum import COSINE_TAPERS, DEFAULT_PAD, TAPERS, amplitude_spectrum
 
 DEFAULT_FLOOR_FACTOR = 10.0  # noise peaks exceed 10 x the median amplitude with probability ~exp(-139)
 DEFAULT_REL_PROMINENCE = 1.0e-3  # peaks below 0.1 % of the highest one are not reported
@@ -141,9 +141,9 @@ ALPHA_MAX_T = 60.0  # the fastest decay (or growth) a line is given: its amplitu
 
 def taper_exponentials(taper: str) -> tuple[np.ndarray, np.ndarray]:
     """(b_k, k): the periodic cosine taper of N samples as w_n = sum_k b_k exp(2 pi i k n / N), k = -J..J."""
-    coef = sp.COSINE_TAPERS.get(taper)
+    coef = COSINE_TAPERS.get(taper)
     if coef is None:
-        raise InputError(f"taper {taper!r}: choose one of {', '.join(sp.TAPERS)}")
+        raise InputError(f"taper {taper!r}: choose one of {', '.join(TAPERS)}")
     k = np.arange(-(len(coef) - 1), len(coef))
     b = np.array([coef[abs(j)] * (1.0 if j == 0 else 0.5 * (-1) ** abs(j)) for j in k])
     return b, k
@@ -440,7 +440,7 @@ DEFAULT_START_SPAN = 0.2  # the starts span this fraction of the record; each su
 
 
 def window_start_spread(x: np.ndarray, dt: float, f_peaks_hz: np.ndarray, tol_hz: np.ndarray, *,
-                        taper: str = "hann", pad: float = sp.DEFAULT_PAD, n_starts: int = DEFAULT_START_SHIFTS,
+                        taper: str = "hann", pad: float = DEFAULT_PAD, n_starts: int = DEFAULT_START_SHIFTS,
                         span: float = DEFAULT_START_SPAN, f_min_bins: float = 5.0,
                         floor_factor: float = DEFAULT_FLOOR_FACTOR, rel_prominence: float = DEFAULT_REL_PROMINENCE,
                         max_peaks: int = DEFAULT_MAX_PEAKS) -> np.ndarray:
@@ -469,7 +469,7 @@ def window_start_spread(x: np.ndarray, dt: float, f_peaks_hz: np.ndarray, tol_hz
         start = int(round(k * (x.size - length) / (n_starts - 1)))
         sub = x[start:start + length]
         sub = sub - np.polyval(np.polyfit(t, sub, 1), t)
-        f, spec, info = sp.amplitude_spectrum(sub, dt, taper, pad)
+        f, spec, info = amplitude_spectrum(sub, dt, taper, pad)
         try:
             peaks = find_spectral_peaks(f, np.abs(spec), info.bin_hz, info.resolution_hz, info.noise_spread_s,
                                         phase=np.angle(spec), taper=taper, f_min_hz=f_min_bins * info.resolution_hz,

@@ -32,9 +32,11 @@ from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
 from spinsail.ingest.canonical import read_telemetry, source_label
 from spinsail.pipeline.analysis import guards, modal, windows
-from spinsail.pipeline.analysis import peaks as pk
-from spinsail.pipeline.analysis import spectrum as sp
 from spinsail.pipeline.analysis.events import Event
+from spinsail.pipeline.analysis.peaks import (DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE,
+                                              find_spectral_peaks, window_start_spread)
+from spinsail.pipeline.analysis.spectrum import (DEFAULT_PAD, DEFAULT_WELCH_SEGMENT_FRACTION, TAPERS,
+                                                 amplitude_spectrum, check_resolution, welch_psd)
 
 DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
 METHODS = ("fft", "welch")
@@ -327,14 +329,14 @@ class SpectrumParams:
 
     method: str = "fft"
     taper: str = "hann"
-    pad: float = sp.DEFAULT_PAD  # zero padding factor [1]
+    pad: float = DEFAULT_PAD  # zero padding factor [1]
     segment_s: float | None = None  # Welch segment [s]; default a quarter of the window
     resolution_hz: float | None = None  # required resolution [Hz]; a shorter record is refused
     spin_hz: float | None = None  # spin rate [Hz] to normalise by instead of the window's estimate
 
     def __post_init__(self) -> None:
         arguments.choice("method", self.method, METHODS)
-        arguments.choice("taper", self.taper, sp.TAPERS)
+        arguments.choice("taper", self.taper, TAPERS)
         arguments.finite_number("pad", self.pad, min=1.0, max=arguments.MAX_PAD, unit="(zero padding factor)")
         arguments.optional(arguments.positive, "segment_s", self.segment_s, unit="s")
         arguments.optional(arguments.positive, "resolution_hz", self.resolution_hz, unit="Hz")
@@ -404,16 +406,16 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
     data: dict[str, np.ndarray] = {}
     if params.method == "fft":
         guards.spectrum_memory(len(frame), params.pad, window_file or "window")
-        sp.check_resolution(duration, params.resolution_hz, params.taper, where)
+        check_resolution(duration, params.resolution_hz, params.taper, where)
         for axis in SPECTRUM_AXES:
-            f, spec, info = sp.amplitude_spectrum(frame[axis].to_numpy(), dt, params.taper, params.pad)
+            f, spec, info = amplitude_spectrum(frame[axis].to_numpy(), dt, params.taper, params.pad)
             data[f"amp_{axis}"] = np.abs(spec)
             data[f"phase_{axis}"] = np.angle(spec)
     else:
-        seg = params.segment_s if params.segment_s is not None else sp.DEFAULT_WELCH_SEGMENT_FRACTION * duration
-        sp.check_resolution(seg, params.resolution_hz, params.taper, f"Welch segment of {where}")
+        seg = params.segment_s if params.segment_s is not None else DEFAULT_WELCH_SEGMENT_FRACTION * duration
+        check_resolution(seg, params.resolution_hz, params.taper, f"Welch segment of {where}")
         for axis in SPECTRUM_AXES:
-            f, psd, info = sp.welch_psd(frame[axis].to_numpy(), dt, seg, params.taper)
+            f, psd, info = welch_psd(frame[axis].to_numpy(), dt, seg, params.taper)
             data[f"psd_{axis}"] = psd
     table = pd.DataFrame({"f_hz": f, "f_norm": f / spin, **data})
     meta = json_safe({
@@ -550,10 +552,10 @@ class PeakParams:
     axis: str | None = None  # wx or wy; default the event's axis, else wx
     f_min_hz: float | None = None  # default DEFAULT_F_MIN_BINS / T
     f_max_hz: float | None = None  # default Nyquist
-    floor_factor: float = pk.DEFAULT_FLOOR_FACTOR
-    rel_prominence: float = pk.DEFAULT_REL_PROMINENCE
+    floor_factor: float = DEFAULT_FLOOR_FACTOR
+    rel_prominence: float = DEFAULT_REL_PROMINENCE
     min_prominence: float = 0.0
-    max_peaks: int = pk.DEFAULT_MAX_PEAKS
+    max_peaks: int = DEFAULT_MAX_PEAKS
     modal_f_max_hz: float | None = None  # matrix pencil band; default 1.25 x the highest peak
 
     def __post_init__(self) -> None:
@@ -600,7 +602,7 @@ def peak_table(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams
     phase = spectrum[f"phase_{axis}"].to_numpy() if f"phase_{axis}" in spectrum.columns else None
     resolution = float(smeta["resolution_hz"])
     dt, gaps = record_gaps(smeta)
-    result = pk.find_spectral_peaks(
+    result = find_spectral_peaks(
         spectrum["f_hz"].to_numpy(), spectrum[column].to_numpy(), float(smeta["bin_hz"]), resolution,
         float(smeta["noise_spread_s"]), phase=phase, taper=smeta["taper"], power=power,
         f_min_hz=DEFAULT_F_MIN_BINS * resolution if params.f_min_hz is None else params.f_min_hz,
@@ -640,10 +642,10 @@ def start_sensitivity(window: pd.DataFrame, wmeta: dict[str, Any], smeta: dict[s
     """
     dt = float(wmeta["sample_period_s"])
     tol = np.maximum(3.0 * table["f_unc_hz"].to_numpy(), float(smeta["resolution_hz"]))
-    return pk.window_start_spread(window[axis].to_numpy(), dt, table["f_hz"].to_numpy(), tol,
-                                  taper=smeta["taper"], pad=float(smeta.get("pad") or sp.DEFAULT_PAD),
-                                  f_min_bins=DEFAULT_F_MIN_BINS, floor_factor=params.floor_factor,
-                                  rel_prominence=params.rel_prominence, max_peaks=params.max_peaks)
+    return window_start_spread(window[axis].to_numpy(), dt, table["f_hz"].to_numpy(), tol,
+                               taper=smeta["taper"], pad=float(smeta.get("pad") or DEFAULT_PAD),
+                               f_min_bins=DEFAULT_F_MIN_BINS, floor_factor=params.floor_factor,
+                               rel_prominence=params.rel_prominence, max_peaks=params.max_peaks)
 
 
 def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakParams = PeakParams(), *,

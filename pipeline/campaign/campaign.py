@@ -21,8 +21,9 @@ from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
 from spinsail.core.schema import Table, unknown_key
 from spinsail.core.tomlfile import read_toml
-from spinsail.pipeline.analysis import events as ev
 from spinsail.pipeline.analysis import windows
+from spinsail.pipeline.analysis.events import (AXES, DEFAULT_WINDOW_DURATION_S, DEFAULT_WINDOW_OFFSET_S, KINDS,
+                                               MAX_EVENTS, Event, parse_utc)
 from spinsail.pipeline.campaign.ensemble import EnsembleSpec
 from spinsail.pipeline.compare import match
 from spinsail.pipeline.compare import verdict
@@ -73,14 +74,14 @@ class EventSpec:
     mpm: MpmSpec | None = None
     references: tuple[match.Reference, ...] = ()
 
-    def as_event(self, t_s: float | None = None, utc: str | None = None) -> ev.Event:
+    def as_event(self, t_s: float | None = None, utc: str | None = None) -> Event:
         """The pipeline's event (time in s since the telemetry epoch or UTC)."""
         if t_s is None and utc is None:
             if isinstance(self.time, str):
                 utc = self.time
             else:
                 t_s = float(self.time)
-        return ev.Event(self.name, self.kind, t_s, utc, self.window_start_s, self.window_duration_s, self.axis)
+        return Event(self.name, self.kind, t_s, utc, self.window_start_s, self.window_duration_s, self.axis)
 
 
 @dataclass(frozen=True)
@@ -187,14 +188,14 @@ def _reference(t: Table, citation: str) -> match.Reference:
 
 def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, Any], citation: str) -> EventSpec:
     name = t.string("name", nonempty=True)
-    kind = t.string("kind", "other", choices=ev.KINDS)
+    kind = t.string("kind", "other", choices=KINDS)
     telemetry = t.string("telemetry", choices=list(sources))
     if not t.has("time"):
         raise t.fail("time", 'missing: give a UTC time, seconds since the telemetry epoch, or "detect"')
     time = t.raw("time")
     if isinstance(time, str):
         if time != DETECT:
-            ev.parse_utc(time, f"{t.source}: {t.key('time')}")
+            parse_utc(time, f"{t.source}: {t.key('time')}")
     else:
         time = t.number("time")
     mpm = None
@@ -207,9 +208,9 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
     refs = tuple(_reference(r, citation) for r in t.tables("reference", maximum=MAX_REFERENCES))
     spec = EventSpec(
         name=name, kind=kind, telemetry=telemetry, time=time,
-        window_start_s=t.number("window_start_s", ev.DEFAULT_WINDOW_OFFSET_S),
-        window_duration_s=t.number("window_duration_s", ev.DEFAULT_WINDOW_DURATION_S, positive=True),
-        axis=t.string("axis", "wx", choices=ev.AXES), table=t.string("table", name, nonempty=True),
+        window_start_s=t.number("window_start_s", DEFAULT_WINDOW_OFFSET_S),
+        window_duration_s=t.number("window_duration_s", DEFAULT_WINDOW_DURATION_S, positive=True),
+        axis=t.string("axis", "wx", choices=AXES), table=t.string("table", name, nonempty=True),
         title=t.string("title", name, nonempty=True),
         max_gap_s=t.number("max_gap_s", windows.DEFAULT_MAX_GAP_S, positive=True),
         max_missing=t.number("max_missing", windows.DEFAULT_MAX_MISSING, min=0.0, max=1.0),
@@ -285,7 +286,7 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
         raise top.fail("telemetry", "names no source; add [telemetry.NAME] with raw + mapping")
 
     scenario_doc = (read_toml(scenarios, "scenarios").get("scenario") or {})
-    entries = top.tables("event", maximum=ev.MAX_EVENTS)
+    entries = top.tables("event", maximum=MAX_EVENTS)
     if not entries:
         raise top.fail("event", "no [[event]] tables; a campaign needs at least one event")
     events: list[EventSpec] = []

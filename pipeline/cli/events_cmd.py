@@ -10,8 +10,9 @@ import click
 from spinsail.core.errors import InputError
 from spinsail.core.products import json_safe
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline.analysis import events as ev
 from spinsail.pipeline.analysis import guards
+from spinsail.pipeline.analysis.events import (DEFAULT_HALF_WINDOW_S, candidates_to_events, detect_events,
+                                               load_catalogue, utc_after, write_catalogue)
 from spinsail.pipeline.campaign import examples
 from spinsail.pipeline.cli import params
 
@@ -26,7 +27,7 @@ def events() -> None:
 @click.option("--json", "as_json", is_flag=True, help="Print the catalogue as JSON.")
 def list_events(catalogue: Path, as_json: bool) -> None:
     """Print the events of CATALOGUE (TOML) [default: the bundled IKAROS catalogue, events.toml of `spinsail example ikaros`]."""
-    items = ev.load_catalogue(catalogue)
+    items = load_catalogue(catalogue)
     if as_json:
         click.echo(json.dumps([e.__dict__ for e in items], indent=2))
         return
@@ -40,7 +41,7 @@ def list_events(catalogue: Path, as_json: bool) -> None:
 @click.argument("telemetry", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), help="Write the detected events as a catalogue (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print the candidates as JSON.")
-@click.option("--half-window", "half_window_s", type=params.POSITIVE, default=ev.DEFAULT_HALF_WINDOW_S, show_default=True,
+@click.option("--half-window", "half_window_s", type=params.POSITIVE, default=DEFAULT_HALF_WINDOW_S, show_default=True,
               help="Averaging span [s] before and after each instant for steps and energy rises.")
 @click.option("--flag-column",
               help="Thruster flag channel (bit k-1 = thruster k) [default: an extra column named *thruster*].")
@@ -58,27 +59,27 @@ def detect(telemetry: Path, out: Path | None, as_json: bool, half_window_s: floa
         raise InputError(f"--half-window {half_window_s:g}: give a positive span in seconds")
     flag = frame[flag_column].to_numpy() if flag_column else None
     t = frame["t"].to_numpy()
-    found = ev.detect_events(t, frame["wx"].to_numpy(), frame["wy"].to_numpy(), frame["wz"].to_numpy(),
-                             float(meta["sample_period_s"]), flag, half_window_s)
+    found = detect_events(t, frame["wx"].to_numpy(), frame["wy"].to_numpy(), frame["wz"].to_numpy(),
+                          float(meta["sample_period_s"]), flag, half_window_s)
     epoch = meta.get("epoch_utc")
     if as_json:
         click.echo(json.dumps(json_safe({
             "source": meta["source"], "telemetry": str(telemetry), "epoch_utc": epoch,
             "units": {"t_s": "s since epoch_utc", "spin_step_hz": "Hz", "energy_ratio": "1", "burst_end_s": "s"},
-            "candidates": [{**c.__dict__, "utc": ev.utc_after(epoch, c.t_s) if epoch else None} for c in found],
+            "candidates": [{**c.__dict__, "utc": utc_after(epoch, c.t_s) if epoch else None} for c in found],
         }), indent=2))
     else:
         label = " [SURROGATE telemetry]" if meta["source"] == "surrogate" else ""
         rows = [("t [s]", "utc", "kind", "evidence")]
-        rows += [(f"{c.t_s:.0f}", ev.utc_after(epoch, c.t_s) if epoch else "-", c.kind, "; ".join(c.evidence))
+        rows += [(f"{c.t_s:.0f}", utc_after(epoch, c.t_s) if epoch else "-", c.kind, "; ".join(c.evidence))
                  for c in found]
         click.echo(f"{len(found)} candidate event(s) in {telemetry}{label}")
         click.echo(_table(rows))
     if out is not None:
-        catalogue = ev.candidates_to_events(found, float(t[-1]), meta.get("raw_file"), epoch)
+        catalogue = candidates_to_events(found, float(t[-1]), meta.get("raw_file"), epoch)
         header = (f"Events detected by spinsail events detect in {telemetry} (source {meta['source']}).\n"
                   "Window: start offset from the event [s] and duration [s].")
-        ev.write_catalogue(out, catalogue, header)
+        write_catalogue(out, catalogue, header)
         if not as_json:
             click.echo(f"  -> {out}")
 

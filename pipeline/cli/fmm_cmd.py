@@ -13,10 +13,10 @@ import click
 
 from spinsail.core.errors import InputError
 from spinsail.pipeline.cli import CheckFailed
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli.params import INERTIA_RATIO, NSC, POSITIVE, FiniteFloat, cwd_default
 from spinsail.pipeline.compare import fmmtables
 from spinsail.pipeline.report import figures
-from spinsail.sim import fmm as model
+from spinsail.sim import fmm as fmm_model  # `fmm` is the command group's name here
 from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
 
@@ -40,8 +40,8 @@ def _ratios_from_options(config, i2_i1, nsc, i1_ix, i3_i2, exact):
             raise InputError("fmm: give either --config or --i2-i1/--nsc/--i1-ix, not both")
         craft = load_config(config)
         mp = mass_properties(craft)
-        paper = model.params_from_mass(mp)
-        params = model.params_from_mass(mp, exact=True) if exact else paper
+        paper = fmm_model.params_from_mass(mp)
+        params = fmm_model.params_from_mass(mp, exact=True) if exact else paper
         return params, paper, craft.spin_rate_hz, str(config), mp
     if not all(explicit):
         raise InputError("fmm: give --config, or all three of --i2-i1, --nsc and --i1-ix")
@@ -49,12 +49,12 @@ def _ratios_from_options(config, i2_i1, nsc, i1_ix, i3_i2, exact):
         raise InputError("fmm: --exact with explicit ratios needs --i3-i2 (I3/I2, exact flap inertia ratio)")
     if i3_i2 is not None and not exact:
         raise InputError("fmm: --i3-i2 is used only with --exact")
-    paper = model.FmmParams(i2_i1, nsc, i1_ix)
-    params = model.FmmParams(i2_i1, nsc, i1_ix, i3_i2) if exact else paper
+    paper = fmm_model.FmmParams(i2_i1, nsc, i1_ix)
+    params = fmm_model.FmmParams(i2_i1, nsc, i1_ix, i3_i2) if exact else paper
     return params, paper, None, "command line", None
 
 
-def _params_dict(p: model.FmmParams) -> dict:
+def _params_dict(p: fmm_model.FmmParams) -> dict:
     return {"i2_over_i1": p.i2_over_i1, "nsc": p.nsc, "i1_over_ix": p.i1_over_ix,
             "variant": p.variant, "flap_over_i2": p.flap_ratio}
 
@@ -62,28 +62,28 @@ def _params_dict(p: model.FmmParams) -> dict:
 @fmm.command("modes")
 @click.option("--config", type=click.Path(path_type=Path), help="Spacecraft TOML (sim/configs/ikaros.toml); "
               "the ratios come from its mass model and the spin rate from [spin].")
-@click.option("--i2-i1", type=P.FiniteFloat(0.0, 1.0, min_open=True), help="I2/I1 (dimensionless), in (0, 1].")
-@click.option("--nsc", type=P.NSC, help="Nsc = Iz/Ix of the main body (dimensionless), in (0, 2].")
-@click.option("--i1-ix", type=P.INERTIA_RATIO, help="I1/Ix: sail over main-body inertia (dimensionless), > 0.")
-@click.option("--spin-hz", type=P.POSITIVE, help="Spin rate [Hz] for mode frequencies in Hz [default: the config's].")
+@click.option("--i2-i1", type=FiniteFloat(0.0, 1.0, min_open=True), help="I2/I1 (dimensionless), in (0, 1].")
+@click.option("--nsc", type=NSC, help="Nsc = Iz/Ix of the main body (dimensionless), in (0, 2].")
+@click.option("--i1-ix", type=INERTIA_RATIO, help="I1/Ix: sail over main-body inertia (dimensionless), > 0.")
+@click.option("--spin-hz", type=POSITIVE, help="Spin rate [Hz] for mode frequencies in Hz [default: the config's].")
 @click.option("--exact", is_flag=True, help="Exact hinged-line flap inertia I3 = sum m (r - ra)^2 instead of the "
               "paper's I2^2/I1; reports the difference from the paper's form.")
-@click.option("--i3-i2", type=P.FiniteFloat(0.0, 1.0, min_open=True), help="I3/I2 (dimensionless) for --exact with explicit ratios.")
+@click.option("--i3-i2", type=FiniteFloat(0.0, 1.0, min_open=True), help="I3/I2 (dimensionless) for --exact with explicit ratios.")
 @click.option("--json", "as_json", is_flag=True, help="Print JSON: B0, B1, B2 [f/f_spin], f_hz [Hz], params.")
 def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None:
     """B0, B1, B2 [f / f_spin] and, with a spin rate, in Hz. Unstable configurations say so."""
     params, paper, config_spin, source, mp = _ratios_from_options(config, i2_i1, nsc, i1_ix, i3_i2, exact)
     spin = spin_hz if spin_hz is not None else config_spin
-    m = model.modes(params)
-    f_hz = model.mode_frequencies_hz(m, spin) if spin is not None else None
+    m = fmm_model.modes(params)
+    f_hz = fmm_model.mode_frequencies_hz(m, spin) if spin is not None else None
     out = {"B0": m.b0, "B1": m.b1, "B2": m.b2, "stable": m.stable, "unstable_reason": m.reason or None,
            "f_hz": list(f_hz) if f_hz else None,
            "params": {**_params_dict(params), "spin_rate_hz": spin, "source": source}}
     if exact:
-        pm = model.modes(paper)
+        pm = fmm_model.modes(paper)
         out["paper_form"] = {"B0": pm.b0, "B1": pm.b1, "B2": pm.b2, "stable": pm.stable}
         if m.stable and pm.stable:
-            out["exact_minus_paper"] = {k: a - b for k, a, b in zip(model.MODE_NAMES, m.as_tuple(), pm.as_tuple())}
+            out["exact_minus_paper"] = {k: a - b for k, a, b in zip(fmm_model.MODE_NAMES, m.as_tuple(), pm.as_tuple())}
     if mp is not None:
         out["params"]["inertia_kg_m2"] = {"Ix": mp.ix, "Iz": mp.iz, "I1": mp.i1, "I2": mp.i2, "I3": mp.i3,
                                          "I": mp.i, "J": mp.j}
@@ -97,7 +97,7 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
     if not m.stable:
         click.echo(f"unstable: {m.reason}; no B0, B1, B2")
         return
-    for i, name in enumerate(model.MODE_NAMES):
+    for i, name in enumerate(fmm_model.MODE_NAMES):
         hz = f"  = {f_hz[i]:.6g} Hz at {spin:g} Hz spin" if f_hz else ""
         line = f"{name} = {m.as_tuple()[i]:.6g} f_spin{hz}"
         if exact and "exact_minus_paper" in out:
@@ -108,12 +108,12 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
 
 
 @fmm.command("table2")
-@click.option("--out-dir", type=click.Path(path_type=Path), **P.cwd_default(DEFAULT_TABLE_DIR),
+@click.option("--out-dir", type=click.Path(path_type=Path), **cwd_default(DEFAULT_TABLE_DIR),
               help="Folder for table2_fmm.csv and table2_fmm.md.")
 @click.option("--json", "as_json", is_flag=True, help="Print the fit and every entry as JSON.")
 def table2_cmd(out_dir, as_json) -> None:
     """Fit one (Nsc, I1/Ix) pair to the paper's Table 2; exit 1 if an entry misses its printed digits."""
-    fit = model.fit_table2()
+    fit = fmm_model.fit_table2()
     rows = fmmtables.table2_rows(fit)
     fmmtables.write_table2(fit, out_dir)
     if as_json:
@@ -139,27 +139,27 @@ def _body_ratios(config, nsc, i1_ix):
     if config is not None:
         if nsc is not None or i1_ix is not None:
             raise InputError("fmm: give either --config or --nsc/--i1-ix, not both")
-        p = model.params_from_mass(mass_properties(load_config(config)))
+        p = fmm_model.params_from_mass(mass_properties(load_config(config)))
         return p.nsc, p.i1_over_ix, str(config)
     if (nsc is None) != (i1_ix is None):
         raise InputError("fmm: give both --nsc and --i1-ix, or neither (then the Table 2 fit is used)")
     if nsc is not None:
-        model.validate_params(0.5, nsc, i1_ix)
+        fmm_model.validate_params(0.5, nsc, i1_ix)
         return nsc, i1_ix, "command line"
-    fit = model.fit_table2()
+    fit = fmm_model.fit_table2()
     return fit.nsc, fit.i1_over_ix, "Table 2 fit"
 
 
 @fmm.command("sweep")
 @click.option("--config", type=click.Path(path_type=Path), help="Take Nsc and I1/Ix from this spacecraft TOML.")
-@click.option("--nsc", type=P.NSC, help="Nsc = Iz/Ix (dimensionless) [default: the Table 2 fit].")
-@click.option("--i1-ix", type=P.INERTIA_RATIO, help="I1/Ix (dimensionless) [default: the Table 2 fit].")
+@click.option("--nsc", type=NSC, help="Nsc = Iz/Ix (dimensionless) [default: the Table 2 fit].")
+@click.option("--i1-ix", type=INERTIA_RATIO, help="I1/Ix (dimensionless) [default: the Table 2 fit].")
 @click.option("--points", type=click.IntRange(3, 100000), default=197, show_default=True,
               help="Number of I2/I1 values, evenly spaced strictly inside (0, 1).")
-@click.option("--spin-hz", type=P.POSITIVE, help="Also give the modes in Hz at this spin rate [Hz].")
-@click.option("--csv", "csv_path", type=click.Path(path_type=Path), **P.cwd_default(DEFAULT_SWEEP_CSV),
+@click.option("--spin-hz", type=POSITIVE, help="Also give the modes in Hz at this spin rate [Hz].")
+@click.option("--csv", "csv_path", type=click.Path(path_type=Path), **cwd_default(DEFAULT_SWEEP_CSV),
               help="CSV to write.")
-@click.option("--png", "png_path", type=click.Path(path_type=Path), **P.cwd_default(DEFAULT_SWEEP_PNG),
+@click.option("--png", "png_path", type=click.Path(path_type=Path), **cwd_default(DEFAULT_SWEEP_PNG),
               help="Mode diagram PNG to write.")
 def sweep_cmd(config, nsc, i1_ix, points, spin_hz, csv_path, png_path) -> None:
     """B0, B1, B2 [f / f_spin] over I2/I1 in (0, 1): a CSV and a mode diagram."""
@@ -168,25 +168,25 @@ def sweep_cmd(config, nsc, i1_ix, points, spin_hz, csv_path, png_path) -> None:
         raise InputError(f"--spin-hz: must be > 0 Hz; got {spin_hz!r}")
     rows = fmmtables.mode_sweep(nsc, i1_ix, points, spin_hz)
     fmmtables.write_mode_sweep(rows, csv_path)
-    figures.save(figures.mode_diagram(rows, nsc, i1_ix, source, model.TABLE2_PRINTED), png_path, dpi=120)
+    figures.save(figures.mode_diagram(rows, nsc, i1_ix, source, fmm_model.TABLE2_PRINTED), png_path, dpi=120)
     n_unstable = sum(not r["stable"] for r in rows)
     click.echo(f"Nsc = {nsc:.6g}, I1/Ix = {i1_ix:.6g} ({source}): {points} values of I2/I1, "
                f"{n_unstable} unstable; wrote {csv_path}, {png_path}")
 
 
 @fmm.command("invert")
-@click.option("--b0", type=P.POSITIVE, help="Measured B0 peak [f / f_spin].")
-@click.option("--b0-sigma", type=P.POSITIVE, help="1-sigma of --b0 [f / f_spin].")
-@click.option("--b1", type=P.POSITIVE, help="Measured B1 peak [f / f_spin].")
-@click.option("--b1-sigma", type=P.POSITIVE, help="1-sigma of --b1 [f / f_spin].")
-@click.option("--b2", type=P.POSITIVE, help="Measured B2 peak [f / f_spin].")
-@click.option("--b2-sigma", type=P.POSITIVE, help="1-sigma of --b2 [f / f_spin].")
+@click.option("--b0", type=POSITIVE, help="Measured B0 peak [f / f_spin].")
+@click.option("--b0-sigma", type=POSITIVE, help="1-sigma of --b0 [f / f_spin].")
+@click.option("--b1", type=POSITIVE, help="Measured B1 peak [f / f_spin].")
+@click.option("--b1-sigma", type=POSITIVE, help="1-sigma of --b1 [f / f_spin].")
+@click.option("--b2", type=POSITIVE, help="Measured B2 peak [f / f_spin].")
+@click.option("--b2-sigma", type=POSITIVE, help="1-sigma of --b2 [f / f_spin].")
 @click.option("--config", type=click.Path(path_type=Path), help="Fix Nsc and I1/Ix from this spacecraft TOML.")
-@click.option("--nsc", type=P.NSC, help="Fix Nsc = Iz/Ix (dimensionless).")
-@click.option("--i1-ix", type=P.INERTIA_RATIO, help="Fix I1/Ix (dimensionless).")
+@click.option("--nsc", type=NSC, help="Fix Nsc = Iz/Ix (dimensionless).")
+@click.option("--i1-ix", type=INERTIA_RATIO, help="Fix I1/Ix (dimensionless).")
 @click.option("--fit-body", is_flag=True, help="Fit Nsc and I1/Ix too (needs all three peaks), or the one of "
               "them not fixed by --nsc / --i1-ix (needs two).")
-@click.option("--max-sigma", type=P.POSITIVE, default=3.0, show_default=True,
+@click.option("--max-sigma", type=POSITIVE, default=3.0, show_default=True,
               help="Refuse if the best FMM misses a peak by more than this many sigma.")
 @click.option("--json", "as_json", is_flag=True, help="Print the estimate as JSON.")
 def invert_cmd(b0, b0_sigma, b1, b1_sigma, b2, b2_sigma, config, nsc, i1_ix, fit_body, max_sigma, as_json) -> None:
@@ -215,8 +215,8 @@ def invert_cmd(b0, b0_sigma, b1, b1_sigma, b2, b2_sigma, config, nsc, i1_ix, fit
     else:
         fixed_nsc, fixed_a, source = _body_ratios(config, nsc, i1_ix)
     try:
-        inv = model.invert(peaks, nsc=fixed_nsc, i1_over_ix=fixed_a, max_sigma=max_sigma)
-    except model.NoFmmFit as exc:
+        inv = fmm_model.invert(peaks, nsc=fixed_nsc, i1_over_ix=fixed_a, max_sigma=max_sigma)
+    except fmm_model.NoFmmFit as exc:
         raise CheckFailed(str(exc)) from None
     p = inv.params
     out = {"i2_over_i1": p.i2_over_i1, "nsc": p.nsc, "i1_over_ix": p.i1_over_ix, "sigma": dict(inv.sigma),

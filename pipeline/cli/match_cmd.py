@@ -10,8 +10,8 @@ from spinsail.core.errors import InputError
 from spinsail.pipeline.analysis import stages
 from spinsail.pipeline.campaign.campaign import load_campaign
 from spinsail.pipeline.cli import params
-from spinsail.pipeline.compare import match as mt
 from spinsail.pipeline.compare import tables
+from spinsail.pipeline.compare.match import DEFAULT_STRATEGY, DEFAULT_TOLERANCE, STRATEGIES, PeakSource, event_table
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -29,10 +29,10 @@ from spinsail.sim.config import load_config
               help="Spacecraft config whose FMM modes the peaks are matched against [default: the campaign's].")
 @click.option("--exact", is_flag=True, help="Use the exact hinged-line FMM (flap inertia I3) instead of the paper's.")
 @click.option("--n-peaks", type=params.count(1), help="Highest peaks per source in the table [default 3].")
-@click.option("--strategy", type=click.Choice(mt.STRATEGIES), help="Which labelled peak stands for a mode.")
+@click.option("--strategy", type=click.Choice(STRATEGIES), help="Which labelled peak stands for a mode.")
 @click.option("--tolerance", type=params.FiniteFloat(0.0, 0.5, min_open=True),
               help=f"Largest relative distance |f - B| / B at which a peak is matched to mode B "
-                   f"[default {mt.DEFAULT_TOLERANCE:g}].")
+                   f"[default {DEFAULT_TOLERANCE:g}].")
 @click.option("--out-dir", type=click.Path(path_type=Path), **params.cwd_default("outputs/tables"))
 @click.option("--json", "as_json", is_flag=True, help="Print the table as JSON records.")
 def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_peaks, strategy, tolerance, out_dir,
@@ -42,7 +42,7 @@ def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_pea
     The table is named after the event (or the campaign event's `table`).
     """
     references, stem, title = (), event_name, event_name
-    rule = mt.DEFAULT_STRATEGY, mt.DEFAULT_TOLERANCE, 3
+    rule = DEFAULT_STRATEGY, DEFAULT_TOLERANCE, 3
     if campaign is not None:
         c = load_campaign(campaign)
         e = c.event(event_name)
@@ -53,13 +53,13 @@ def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_pea
         raise InputError("give --config (a spacecraft TOML) or --campaign")
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config), exact=exact), str(config))
     tel, tel_doc = stages.read_peaks(telemetry_peaks)
-    sources = [mt.PeakSource(tel_doc.get("source", "flight"), tel, float(tel_doc["spin_rate_hz"]))]
+    sources = [PeakSource(tel_doc.get("source", "flight"), tel, float(tel_doc["spin_rate_hz"]))]
     if mpm_peaks is not None:
         mpm, mpm_doc = stages.read_peaks(mpm_peaks)
-        sources.append(mt.PeakSource("mpm", mpm, float(mpm_doc["spin_rate_hz"])))
+        sources.append(PeakSource("mpm", mpm, float(mpm_doc["spin_rate_hz"])))
     strategy, tolerance, n_peaks = strategy or rule[0], tolerance or rule[1], n_peaks or rule[2]
-    table = mt.event_table(event_name, sources, modes, references, n_peaks=n_peaks, strategy=strategy,
-                           tolerance=tolerance)
+    table = event_table(event_name, sources, modes, references, n_peaks=n_peaks, strategy=strategy,
+                        tolerance=tolerance)
     caption = (f"{title}: telemetry {sources[0].source}{', MPM' if mpm_peaks else ''}; FMM of {Path(config).name}"
                f"{' (exact hinged-line form)' if exact else ''}; peaks matched to the {strategy} mode within "
                f"{100 * tolerance:g} %." + (" paper_* columns: published values." if references else ""))

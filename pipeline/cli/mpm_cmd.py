@@ -14,9 +14,10 @@ from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline.analysis import guards, stages
 from spinsail.pipeline.checks import mpm_analysis
-from spinsail.pipeline.checks import mpm_checks as checks
+from spinsail.pipeline.checks import mpm_checks
 from spinsail.pipeline.cli import CheckFailed
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.cli.params import (DEFAULT_MIN_POSITIVE, NONNEGATIVE, OPEN_FRACTION, POSITIVE, RESOLUTION,
+                                          FiniteFloat)
 from spinsail.sim.config import load_config
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
@@ -40,14 +41,14 @@ def mpm() -> None:
 @click.option("--out", type=click.Path(path_type=Path), required=True,
               help="Canonical telemetry Parquet to write (t [s], wx, wy, wz [rad/s], body frame); "
                    "sidecars RUN.diag.parquet and RUN.snapshots.npz go beside it.")
-@click.option("--resolution", type=P.RESOLUTION, help="Override: radial lines per quarter panel (even).")
-@click.option("--duration-s", type=P.POSITIVE, help="Override: simulated span [s].")
-@click.option("--stiffness-scale", type=P.POSITIVE, help="Override: factor on the membrane's E h [1].")
-@click.option("--tether-stiffness-scale", type=P.POSITIVE,
+@click.option("--resolution", type=RESOLUTION, help="Override: radial lines per quarter panel (even).")
+@click.option("--duration-s", type=POSITIVE, help="Override: simulated span [s].")
+@click.option("--stiffness-scale", type=POSITIVE, help="Override: factor on the membrane's E h [1].")
+@click.option("--tether-stiffness-scale", type=POSITIVE,
               help="Override: factor on the tethers' EA [1] (1: the config's EA; independent of --stiffness-scale).")
 @click.option("--split-quadrants/--one-membrane", "split_quadrants", default=None,
               help="Override: four separate quarter panels, or one continuous membrane.")
-@click.option("--sample-rate-hz", type=P.FiniteFloat(P.DEFAULT_MIN_POSITIVE, 100.0), help="Override: telemetry sample rate [Hz].")
+@click.option("--sample-rate-hz", type=FiniteFloat(DEFAULT_MIN_POSITIVE, 100.0), help="Override: telemetry sample rate [Hz].")
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
@@ -98,7 +99,7 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
         click.echo(f"wrote {out} ({sc.duration_s:g} s simulated in {wall:.1f} s wall)")
 
 
-def _print(results: list[checks.CheckResult], as_json: bool) -> None:
+def _print(results: list[mpm_checks.CheckResult], as_json: bool) -> None:
     if as_json:
         click.echo(json.dumps([asdict(r) for r in results]))
         return
@@ -118,13 +119,13 @@ def _print(results: list[checks.CheckResult], as_json: bool) -> None:
               help="Also run the stiffness convergence sweep of free_oscillation (minutes).")
 @click.option("--scales", default="0.01,0.03,0.1", show_default=True,
               help="Stiffness scales [1] of the convergence sweep, comma separated.")
-@click.option("--sweep-resolution", type=P.RESOLUTION, default=8, show_default=True,
+@click.option("--sweep-resolution", type=RESOLUTION, default=8, show_default=True,
               help="Mesh resolution of the convergence sweep (radial lines per quarter).")
 @click.option("--run", "run_path", type=click.Path(path_type=Path),
               help="A deployment run's telemetry: check its B0 against the FMM's.")
 @click.option("--refined", "refined_path", type=click.Path(path_type=Path),
               help="The same deployment on a finer mesh: check B0 moves < 1 %.")
-@click.option("--settle-s", type=P.NONNEGATIVE, default=500.0, show_default=True,
+@click.option("--settle-s", type=NONNEGATIVE, default=500.0, show_default=True,
               help="Deployment spectra start this long after release [s].")
 @click.option("--continuous/--no-continuous", default=True, show_default=True,
               help="Run free_oscillation_continuous (one membrane) at each --continuous-tethers scale and check "
@@ -140,32 +141,32 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
     craft = load_config(config)
     geom = geometry_from_spacecraft(craft)
     spin = craft.spin_rate_hz
-    results = [checks.check_kernel_agreement(geom, spin)]
-    results += checks.check_conservation(geom, spin)
-    results.append(checks.check_rigid_nutation(geom, load_scenario("rigid_check", scenarios_path), spin))
+    results = [mpm_checks.check_kernel_agreement(geom, spin)]
+    results += mpm_checks.check_conservation(geom, spin)
+    results.append(mpm_checks.check_rigid_nutation(geom, load_scenario("rigid_check", scenarios_path), spin))
     if convergence:
         sc = with_overrides(load_scenario("free_oscillation", scenarios_path), resolution=sweep_resolution)
-        results += checks.check_stiffness_convergence(checks.stiffness_sweep(geom, sc, spin, sweep_scales))
+        results += mpm_checks.check_stiffness_convergence(mpm_checks.stiffness_sweep(geom, sc, spin, sweep_scales))
     if continuous:
         base = load_scenario("free_oscillation_continuous", scenarios_path)
         for ts in tether_scales:
-            pred, measured, _ = checks.continuous_membrane_run(
+            pred, measured, _ = mpm_checks.continuous_membrane_run(
                 geom, with_overrides(base, tether_stiffness_scale=ts), spin)
-            results += checks.check_continuous_membrane(pred, measured, f"tethers_{ts:g}")
+            results += mpm_checks.check_continuous_membrane(pred, measured, f"tethers_{ts:g}")
     if run_path is not None:
-        fmm = checks.fmm_of_config(craft)
+        fmm = mpm_checks.fmm_of_config(craft)
         b0 = {}
         for label, path in (("default", run_path), ("refined", refined_path)):
             if path is None:
                 continue
             frame, _ = read_telemetry(path)
-            b0[label], f_spin = checks.deployment_b0(frame["t"].to_numpy(), frame["wx"].to_numpy(),
+            b0[label], f_spin = mpm_checks.deployment_b0(frame["t"].to_numpy(), frame["wx"].to_numpy(),
                                                       frame["wz"].to_numpy(), fmm["paper"][0], settle_s)
-        res = checks.check_deployment(b0["default"], fmm["paper"][0])
-        results.append(checks.CheckResult(res.name, res.value, res.bar, res.unit, res.passed,
-                                          res.detail + f"; exact hinged-line FMM B0 {fmm['exact'][0]:.4f}"))
+        res = mpm_checks.check_deployment(b0["default"], fmm["paper"][0])
+        results.append(mpm_checks.CheckResult(res.name, res.value, res.bar, res.unit, res.passed,
+                                              res.detail + f"; exact hinged-line FMM B0 {fmm['exact'][0]:.4f}"))
         if "refined" in b0:
-            results.append(checks.check_refinement(b0["default"], b0["refined"]))
+            results.append(mpm_checks.check_refinement(b0["default"], b0["refined"]))
     _print(results, as_json)
     failed = [r.name for r in results if not r.passed]
     if failed:
@@ -180,7 +181,7 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
               help="Scenario whose sail mesh (resolution, quarter panels) is used, flat and undeformed.")
 @click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
               show_default=True, help="Scenario TOML file.")
-@click.option("--resolution", type=P.RESOLUTION, help="Override: radial lines per quarter panel (even).")
+@click.option("--resolution", type=RESOLUTION, help="Override: radial lines per quarter panel (even).")
 @click.option("--no-plume", is_flag=True, help="Reaction only (plume rows zero).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the summary as JSON: one record per source, force [N] and torque [N m].")
@@ -254,7 +255,7 @@ def _any_params() -> PlumeParams:
 @click.option("--tether-stiffness-scale", type=float, help="Override: factor on the tethers' EA [1].")
 @click.option("--split-quadrants/--one-membrane", "split_quadrants", default=None,
               help="Override: four separate quarter panels, or one continuous membrane.")
-@click.option("--shapes", type=int, default=checks.REDUCED_MODEL_SHAPES, show_default=True,
+@click.option("--shapes", type=int, default=mpm_checks.REDUCED_MODEL_SHAPES, show_default=True,
               help="Radial shapes (r - ra)^k, k = 1..SHAPES, of the prestressed FMM.")
 @click.option("--full", is_flag=True,
               help="Also solve the MPM's own small out-of-plane modes, every particle's height free "
@@ -276,7 +277,7 @@ def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, te
                         stiffness_scale=stiffness_scale, tether_stiffness_scale=tether_stiffness_scale,
                         split_quadrants=split_quadrants)
     spin = sc.spin_rate_hz or craft.spin_rate_hz
-    pred = checks.linear_prediction(geometry_from_spacecraft(craft), sc, spin, shapes=shapes, full=full)
+    pred = mpm_checks.linear_prediction(geometry_from_spacecraft(craft), sc, spin, shapes=shapes, full=full)
     out = {"scenario": sc.name, "resolution": sc.resolution, "split_quadrants": sc.split_quadrants,
            "stiffness_scale": sc.stiffness_scale, "tether_stiffness_scale": sc.tether_stiffness_scale,
            "spin_rate_hz": spin, "kappa": pred.kappa, "tether_share": pred.tether_share,
@@ -306,12 +307,12 @@ def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, te
               help="Spacecraft TOML whose FMM modes (paper form) are the targets.")
 @click.option("--modes", "mode_names", default="B1,B2", show_default=True,
               help="FMM modes to look for, comma separated (B0, B1, B2).")
-@click.option("--tol", type=P.OPEN_FRACTION, default=0.03, show_default=True,
+@click.option("--tol", type=OPEN_FRACTION, default=0.03, show_default=True,
               help="Largest relative error of a peak against its mode [1]; exit 1 beyond it.")
 @click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
 def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> None:
     """Peaks of PEAKS_PATH (a `spinsail peaks` JSON) near the FMM's modes [f / spin rate]; exit 1 if one misses."""
-    fmm = checks.fmm_of_config(load_config(config))
+    fmm = mpm_checks.fmm_of_config(load_config(config))
     index = {"B0": 0, "B1": 1, "B2": 2}
     names = [m.strip() for m in mode_names.split(",") if m.strip()]
     bad = [m for m in names if m not in index]

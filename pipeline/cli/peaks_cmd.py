@@ -10,28 +10,28 @@ import click
 import pandas as pd
 
 from spinsail.ingest.canonical import source_label
-from spinsail.pipeline.analysis import peaks as pk
 from spinsail.pipeline.analysis import stages
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.analysis.peaks import DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE
+from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count
 
 @click.command()
 @click.argument("spectrum_file", metavar="SPECTRUM", type=click.Path(path_type=Path))
 @click.option("--axis", type=click.Choice(["wx", "wy"]), help="Rate axis [default: the event's axis, else wx].")
 @click.option("--out", type=click.Path(path_type=Path), help="Write the peaks: CSV, or JSON when the name ends .json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the peaks as JSON instead of a table.")
-@click.option("--f-min", "f_min_hz", type=P.NONNEGATIVE, help=f"Lowest frequency searched [Hz] [default: {stages.DEFAULT_F_MIN_BINS:g}/T].")
-@click.option("--f-max", "f_max_hz", type=P.POSITIVE, help="Highest frequency searched [Hz] [default: Nyquist].")
-@click.option("--floor-factor", type=P.NONNEGATIVE, default=pk.DEFAULT_FLOOR_FACTOR, show_default=True,
+@click.option("--f-min", "f_min_hz", type=NONNEGATIVE, help=f"Lowest frequency searched [Hz] [default: {stages.DEFAULT_F_MIN_BINS:g}/T].")
+@click.option("--f-max", "f_max_hz", type=POSITIVE, help="Highest frequency searched [Hz] [default: Nyquist].")
+@click.option("--floor-factor", type=NONNEGATIVE, default=DEFAULT_FLOOR_FACTOR, show_default=True,
               help="Prominence threshold as a multiple of the noise floor (median of the spectrum) [1].")
-@click.option("--rel-prominence", type=P.FRACTION, default=pk.DEFAULT_REL_PROMINENCE, show_default=True,
+@click.option("--rel-prominence", type=FRACTION, default=DEFAULT_REL_PROMINENCE, show_default=True,
               help="Prominence threshold as a fraction of the highest peak [1].")
-@click.option("--min-prominence", type=P.NONNEGATIVE, default=0.0, show_default=True,
+@click.option("--min-prominence", type=NONNEGATIVE, default=0.0, show_default=True,
               help="Absolute prominence threshold [rad/s, or (rad/s)^2/Hz for a PSD].")
-@click.option("--max-peaks", type=P.count(1), default=pk.DEFAULT_MAX_PEAKS, show_default=True, help="Peaks reported at most.")
+@click.option("--max-peaks", type=count(1), default=DEFAULT_MAX_PEAKS, show_default=True, help="Peaks reported at most.")
 @click.option("--modal", "modal_window", type=click.Path(path_type=Path),
               help="Window file the spectrum was taken from: also estimate modes by matrix pencil and put each "
                    "mode's frequency [Hz] and damping ratio [1] beside its FFT peak.")
-@click.option("--modal-f-max", type=P.POSITIVE,
+@click.option("--modal-f-max", type=POSITIVE,
               help="Highest mode frequency [Hz] for the matrix pencil [default: 1.25 x the highest peak].")
 def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, rel_prominence, min_prominence,
           max_peaks, modal_window, modal_f_max) -> None:

@@ -7,8 +7,8 @@ from pathlib import Path
 import click
 
 from spinsail.pipeline.cli import params
-from spinsail.pipeline.report import figures as fig
-from spinsail.pipeline.report import report as rep
+from spinsail.pipeline.report.figures import event_figures, mesh_figure
+from spinsail.pipeline.report.report import campaign_report
 from spinsail.pipeline.validation.validate import collect_products
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
@@ -35,8 +35,8 @@ def figures() -> None:
 def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir) -> None:
     """Body rates through an event and the wx spectra with B0, B1, B2 marked."""
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config)), str(config))
-    rates, specs = fig.event_figures(title or name, telemetry, spectra, modes, out_dir / f"rates_{name}.png",
-                                     out_dir / f"spectra_{name}.png", event_time_s, f_max_hz)
+    rates, specs = event_figures(title or name, telemetry, spectra, modes, out_dir / f"rates_{name}.png",
+                                 out_dir / f"spectra_{name}.png", event_time_s, f_max_hz)
     click.echo(f"wrote {rates}, {specs}")
 
 
@@ -48,7 +48,7 @@ def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, o
               help="How many snapshots to draw, evenly spread.")
 def mesh_cmd(snapshots, out, title, count) -> None:
     """The sail mesh at a few instants of an MPM run (snapshots .npz from spinsail mpm run)."""
-    click.echo(f"wrote {fig.mesh_figure(snapshots, out, title, count)}")
+    click.echo(f"wrote {mesh_figure(snapshots, out, title, count)}")
 
 
 @click.command()
@@ -60,5 +60,5 @@ def mesh_cmd(snapshots, out, title, count) -> None:
 def report(campaign, preset, out_dir, notes) -> None:
     """One self-contained HTML report of a campaign's products: tables, figures, configuration, provenance."""
     c, products, fmm_table, extra = collect_products(campaign, out_dir, preset)
-    dest = rep.campaign_report(c, products, fmm_table, extra, out_dir / "report.html", notes)
+    dest = campaign_report(c, products, fmm_table, extra, out_dir / "report.html", notes)
     click.echo(f"wrote {dest}")

@@ -7,24 +7,24 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.analysis import spectrum as sp
 from spinsail.pipeline.analysis import stages
-from spinsail.pipeline.cli import params as P
+from spinsail.pipeline.analysis.spectrum import DEFAULT_PAD, TAPERS
+from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat
 
 @click.command()
 @click.argument("window_file", metavar="WINDOW", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path),
-              help=f"Spectrum Parquet to write [default: outputs/spectra/<window name>.parquet {P.CWD}].")
+              help=f"Spectrum Parquet to write [default: outputs/spectra/<window name>.parquet {CWD}].")
 @click.option("--method", type=click.Choice(["fft", "welch"]), default="fft", show_default=True,
               help="fft: amplitude spectrum [rad/s]; welch: power spectral density [(rad/s)^2/Hz].")
-@click.option("--taper", type=click.Choice(sp.TAPERS), default="hann", show_default=True, help="Taper (window function).")
-@click.option("--pad", type=P.FiniteFloat(1.0, P.MAX_PAD), default=sp.DEFAULT_PAD, show_default=True,
+@click.option("--taper", type=click.Choice(TAPERS), default="hann", show_default=True, help="Taper (window function).")
+@click.option("--pad", type=FiniteFloat(1.0, MAX_PAD), default=DEFAULT_PAD, show_default=True,
               help="Zero padding factor [1]: the FFT length is at least pad x the samples.")
-@click.option("--segment", "segment_s", type=P.POSITIVE,
+@click.option("--segment", "segment_s", type=POSITIVE,
               help="Welch segment length [s] [default: a quarter of the window].")
-@click.option("--resolution", "resolution_hz", type=P.POSITIVE,
+@click.option("--resolution", "resolution_hz", type=POSITIVE,
               help="Frequency resolution [Hz] the analysis must reach; a shorter window (or segment) is refused.")
-@click.option("--spin-hz", type=P.POSITIVE,
+@click.option("--spin-hz", type=POSITIVE,
               help="Spin rate [Hz] to normalise by, instead of the window's estimate (mean wz).")
 @click.option("--json", "as_json", is_flag=True, help="Print the spectrum's metadata as JSON.")
 def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spin_hz, as_json) -> None:

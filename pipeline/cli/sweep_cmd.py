@@ -12,8 +12,9 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline.campaign import sweep as sw
 from spinsail.pipeline.campaign.cluster import dask_client
+from spinsail.pipeline.campaign.sweep import (MODE_NAMES, Sweep, folder_lock, load_sweep, pending_runs, plan_runs,
+                                              read_results, run_pending, write_summary)
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.pipeline.cli import params
 from spinsail.pipeline.report import figures
@@ -32,8 +33,8 @@ def sweep() -> None:
     """Parameter sweeps of MPM runs: `spinsail sweep SWEEP.toml`, `sweep status`, `sweep plot`."""
 
 
-def _load(sweep_file: Path, out: Path | None) -> tuple[sw.Sweep, Path]:
-    s = sw.load_sweep(sweep_file)
+def _load(sweep_file: Path, out: Path | None) -> tuple[Sweep, Path]:
+    s = load_sweep(sweep_file)
     return s, (out if out is not None else s.out)
 
 
@@ -51,14 +52,14 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
     s, out = _load(sweep_file, out)
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: give at least 1")
-    runs = sw.plan_runs(s)
-    with sw.folder_lock(out):
-        todo = sw.pending_runs(runs, sw.read_results(out), retry_failed)
+    runs = plan_runs(s)
+    with folder_lock(out):
+        todo = pending_runs(runs, read_results(out), retry_failed)
         start = time.perf_counter()
         if todo:
             with dask_client(workers, scheduler or None) as client:
-                sw.run_pending(client, todo, out, progress=not (no_progress or as_json))
-        frame = sw.write_summary(s, out)
+                run_pending(client, todo, out, progress=not (no_progress or as_json))
+        frame = write_summary(s, out)
     counts = {"sweep": s.name, "out": str(out), "runs": len(runs), "ran": len(todo),
               "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),
               "wall_s": time.perf_counter() - start}
@@ -79,8 +80,8 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
 def status(sweep_file, out, as_json) -> None:
     """How many runs of SWEEP.toml are done, failed (with the error) or still pending."""
     s, out = _load(sweep_file, out)
-    runs = sw.plan_runs(s)
-    results = sw.read_results(out)
+    runs = plan_runs(s)
+    results = read_results(out)
     rows = []
     for r in runs:
         res = results.get(r.run_id)
@@ -99,10 +100,10 @@ def status(sweep_file, out, as_json) -> None:
         click.echo(f"  {row['run_id']}  {values}  {row['status']:<8} {wall}  {row['error']}")
 
 
-def _stale_note(s: sw.Sweep, out: Path) -> str:
+def _stale_note(s: Sweep, out: Path) -> str:
     """A note on results in ``out`` that belong to no run of ``s`` (its config or scenario changed)."""
-    ids = {r.run_id for r in sw.plan_runs(s)}
-    stale = [rid for rid in sw.read_results(out) if rid not in ids]
+    ids = {r.run_id for r in plan_runs(s)}
+    stale = [rid for rid in read_results(out) if rid not in ids]
     return (f" ({len(stale)} results there are of an earlier base config or scenario: run ids hash both)"
             if stale else "")
 
@@ -115,10 +116,10 @@ def _stale_note(s: sw.Sweep, out: Path) -> str:
 def plot(sweep_file, out, figure) -> None:
     """Measured B0, B1, B2 [f / spin] against each varied parameter, the FMM prediction as lines."""
     s, out = _load(sweep_file, out)
-    frame = sw.write_summary(s, out)
+    frame = write_summary(s, out)
     if not (frame["status"] == "done").any():
         raise InputError(f"{out}: no finished runs of sweep {s.name}{_stale_note(s, out)}; "
                          f"run `spinsail sweep {sweep_file}` first")
     figure = figure or Path("outputs") / "figures" / f"sweep_{s.name}.png"
-    figures.save(figures.sweep_modes(frame, [p.key for p in s.parameters], s.name, sw.MODE_NAMES), figure, dpi=120)
+    figures.save(figures.sweep_modes(frame, [p.key for p in s.parameters], s.name, MODE_NAMES), figure, dpi=120)
     click.echo(f"wrote {figure}")

@@ -8,8 +8,8 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline.analysis import events as ev
 from spinsail.pipeline.analysis import stages, windows
+from spinsail.pipeline.analysis.events import find_event, load_catalogue
 from spinsail.pipeline.campaign import examples
 from spinsail.pipeline.cli import params
 
@@ -42,7 +42,7 @@ def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max
     """
     event = None
     if event_name:
-        event = ev.find_event(ev.load_catalogue(catalogue), event_name, str(catalogue))
+        event = find_event(load_catalogue(catalogue), event_name, str(catalogue))
     elif start_s is None or duration_s is None:
         raise InputError("give --event NAME (from the catalogue) or both --start and --duration [s]")
     out = out or Path("outputs/windows") / f"{event_name or f'window_{start_s:g}s'}.parquet"

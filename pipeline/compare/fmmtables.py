@@ -12,14 +12,14 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core import products
-from spinsail.sim import fmm as model
+from spinsail.sim import fmm
 
 
-def table2_rows(fit: model.Table2Fit) -> list[dict]:
+def table2_rows(fit: fmm.Table2Fit) -> list[dict]:
     """One row per (I2/I1, mode) of a Table 2 fit: printed [f/f_spin], reproduced, relative error."""
     rows = []
     for i, q in enumerate(fit.i2_over_i1):
-        for j, name in enumerate(model.MODE_NAMES):
+        for j, name in enumerate(fmm.MODE_NAMES):
             rows.append({"i2_over_i1": q, "mode": name, "printed_over_fspin": fit.printed_text[i][j],
                          "reproduced_over_fspin": fit.reproduced[i][j], "rel_err": fit.rel_err[i][j],
                          "within_printed_digits": fit.within_printed_digits[i][j],
@@ -27,7 +27,7 @@ def table2_rows(fit: model.Table2Fit) -> list[dict]:
     return rows
 
 
-def table2_markdown(fit: model.Table2Fit, citation: str = "the paper") -> str:
+def table2_markdown(fit: fmm.Table2Fit, citation: str = "the paper") -> str:
     lines = ["# Table 2 reproduced by the FMM", "",
              f"{citation}, Table 2, against the FMM with one pair of body-inertia",
              f"ratios fitted to all twelve entries (least squares of relative errors): "
@@ -53,7 +53,7 @@ def write_rows(path: Path, rows: Sequence[dict]) -> Path:
     return products.write_csv(path, rows_frame(rows), float_format=products.exact_float)
 
 
-def write_table2(fit: model.Table2Fit, out_dir: Path, citation: str = "the paper") -> tuple[Path, Path]:
+def write_table2(fit: fmm.Table2Fit, out_dir: Path, citation: str = "the paper") -> tuple[Path, Path]:
     """Write ``table2_fmm.csv`` and ``table2_fmm.md`` into ``out_dir``."""
     csv_path, md_path = Path(out_dir) / "table2_fmm.csv", Path(out_dir) / "table2_fmm.md"
     write_rows(csv_path, table2_rows(fit))
@@ -65,11 +65,11 @@ def mode_sweep(nsc: float, i1_over_ix: float, points: int, spin_hz: float | None
     """B0, B1, B2 [f / f_spin] (and [Hz] at ``spin_hz``) at ``points`` values of I2/I1 inside (0, 1)."""
     rows = []
     for q in np.linspace(0.0, 1.0, points + 2)[1:-1]:
-        m = model.modes(model.FmmParams(float(q), nsc, i1_over_ix))
+        m = fmm.modes(fmm.FmmParams(float(q), nsc, i1_over_ix))
         row = {"i2_over_i1": float(q), "nsc": nsc, "i1_over_ix": i1_over_ix, "stable": m.stable,
                "b0_over_fspin": m.b0, "b1_over_fspin": m.b1, "b2_over_fspin": m.b2}
         if spin_hz is not None:
-            f = model.mode_frequencies_hz(m, spin_hz) or (None, None, None)
+            f = fmm.mode_frequencies_hz(m, spin_hz) or (None, None, None)
             row.update({"b0_hz": f[0], "b1_hz": f[1], "b2_hz": f[2]})
         rows.append(row)
     return rows

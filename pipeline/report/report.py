@@ -27,7 +27,8 @@ from spinsail.core.products import write_html
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.campaign.runner import code_hash
 from spinsail.pipeline.compare import tables
-from spinsail.pipeline.compare import verdict as vd
+from spinsail.pipeline.compare.verdict import (CONSISTENT, INCONSISTENT, MODELS, MODEL_SOURCES, NOT_ENOUGH_DATA,
+                                               NO_PEAK, N_SIGMA, VERDICTS, read_verdict)
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 from spinsail.sim.mass import mass_properties
@@ -147,9 +148,9 @@ def _basis(row: pd.Series, model: str) -> str:
     """Why the verdict is what it is, in a few words."""
     v = row[f"{model}_verdict"]
     tol = f"{100 * float(row['model_tolerance']):g} %"
-    if v == vd.NO_PEAK:
+    if v == NO_PEAK:
         return "telemetry" if not math.isfinite(row["telemetry_f_norm"]) else "MPM"
-    if v == vd.NOT_ENOUGH_DATA:
+    if v == NOT_ENOUGH_DATA:
         if model == "mpm" and int(row["mpm_n"]) < 2:
             return f"> {tol}, n = {int(row['mpm_n'])}"
         return f"> {tol}, σ unknown"
@@ -175,7 +176,7 @@ def verdict_display(frame: pd.DataFrame, has_mpm: bool = True) -> pd.DataFrame:
     Multi-line cells hold one line per model (MPM, FMM in the paper's form, FMM exact); the
     Verdict column's lines are beside the Deviation column's, which name the model.
     """
-    models = [m for m in vd.MODELS if has_mpm or m != "mpm"]
+    models = [m for m in MODELS if has_mpm or m != "mpm"]
     sources = list(dict.fromkeys(frame["telemetry_source"])) if len(frame) else []
     telemetry_head = f"Telemetry ({', '.join(sources) or 'none'}) [f/f_spin]"
     rows = []
@@ -209,10 +210,10 @@ def verdict_display(frame: pd.DataFrame, has_mpm: bool = True) -> pd.DataFrame:
 def verdict_summary(frame: pd.DataFrame, has_mpm: bool = True) -> str:
     """One or two sentences: which model agrees with the telemetry in which mode."""
     parts = []
-    for word, verdicts in (("Consistent", (vd.CONSISTENT,)), ("Inconsistent", (vd.INCONSISTENT,)),
-                           ("Not enough data", (vd.NOT_ENOUGH_DATA,)), ("No peak", (vd.NO_PEAK,))):
+    for word, verdicts in (("Consistent", (CONSISTENT,)), ("Inconsistent", (INCONSISTENT,)),
+                           ("Not enough data", (NOT_ENOUGH_DATA,)), ("No peak", (NO_PEAK,))):
         items = []
-        for m in vd.MODELS:
+        for m in MODELS:
             if m == "mpm" and not has_mpm:
                 continue
             modes = [r["mode"] for _, r in frame.iterrows() if r[f"{m}_verdict"] in verdicts]
@@ -225,7 +226,7 @@ def verdict_summary(frame: pd.DataFrame, has_mpm: bool = True) -> str:
 
 def rule_text(tolerance: float) -> str:
     return (f"Rule: a model is consistent with the telemetry's peak of a mode if they differ by at most "
-            f"{100 * tolerance:g} % (the campaign's model tolerance) or by at most {vd.N_SIGMA:g} sigma combined "
+            f"{100 * tolerance:g} % (the campaign's model tolerance) or by at most {N_SIGMA:g} sigma combined "
             "(the telemetry's one sigma, its spectral and window-start terms in quadrature, and the MPM "
             "ensemble's standard deviation; the FMM, a formula of the mass "
             "model, has none); inconsistent if beyond both; not enough data if beyond the tolerance while a "
@@ -266,7 +267,7 @@ def peak_display(frame: pd.DataFrame) -> pd.DataFrame:
 # ---- rendering -----------------------------------------------------------------------------------
 
 def _css_class(text: str) -> str:
-    for v in vd.VERDICTS:
+    for v in VERDICTS:
         if text == v or text.startswith(f"{v} ("):
             return v.replace(" ", "-")
     return ""
@@ -394,10 +395,10 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         frame, caption = tables.read_table(p.table)
         sources |= set(frame["source"])
         telemetry_of[p.event.name] = "; ".join(source_label(s) for s in dict.fromkeys(frame["source"])
-                                               if s not in vd.MODEL_SOURCES) or "none"
+                                               if s not in MODEL_SOURCES) or "none"
         has_mpm = p.mpm is not None
         if p.verdict is not None and p.verdict.is_file():
-            v, _ = vd.read_verdict(p.verdict)
+            v, _ = read_verdict(p.verdict)
             answer.append(Table(p.event.title, "", verdict_display(v, has_mpm), css="verdict",
                                 summary=verdict_summary(v, has_mpm)))
         details.append(Table(f"{p.event.title}: all peaks compared", caption, peak_display(frame)))
@@ -447,7 +448,7 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
     details.append(Table("Provenance", "Every input and product the answer rests on, with its SHA-256.",
                          _provenance(c, products, fmm_table)))
 
-    telemetry = [s for s in sorted(sources) if s not in vd.MODEL_SOURCES]
+    telemetry = [s for s in sorted(sources) if s not in MODEL_SOURCES]
     surrogate = "surrogate" in telemetry
     banner = (
         f"Campaign {c.name} ({c.path.name}{', preset ' + c.preset if c.preset else ''}). "
