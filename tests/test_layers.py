@@ -136,7 +136,7 @@ def test_sim_imports_nothing_of_ingest():
 
 @pytest.mark.parametrize("code, module, expected", [
     ("from spinsail.pipeline.analysis.peaks import x\n", "spinsail.sim.mpm.analysis", 1),
-    ("import spinsail.pipeline.cli\n", "spinsail.pipeline.analysis.stages", 1),
+    ("import spinsail.pipeline.cli\n", "spinsail.pipeline.analysis.chain", 1),
     ("def f():\n    from spinsail.sim import fmm\n", "spinsail.ingest.readers", 1),
     ("from spinsail.core.errors import InputError\n", "spinsail.ingest.readers", 0),
     ("from spinsail.sim.fmm import modes\n", "spinsail.pipeline.cli.fmm_cmd", 0),

@@ -14,7 +14,7 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.ingest import read_telemetry
-from spinsail.pipeline.analysis.stages import read_spectrum, read_window
+from spinsail.pipeline.analysis.chain import read_spectrum, read_window
 from spinsail.pipeline.campaign import sweep
 from spinsail.pipeline.cli import main
 

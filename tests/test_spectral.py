@@ -16,7 +16,7 @@ from hypothesis import strategies as st
 
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.pipeline.analysis import modal, peaks, spectrum, windows
-from spinsail.pipeline.analysis.stages import read_spectrum, read_window
+from spinsail.pipeline.analysis.chain import read_spectrum, read_window
 from spinsail.pipeline.cli import main
 
 DT = 1.0

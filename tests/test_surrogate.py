@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline.analysis.stages import read_window
+from spinsail.pipeline.analysis.chain import read_window
 from spinsail.pipeline.cli import main
 from spinsail.sim import surrogate
 

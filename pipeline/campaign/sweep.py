@@ -72,7 +72,7 @@ from spinsail.core.products import write_parquet
 from spinsail.core.schema import suggest
 from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare.match import assign_modes
 from spinsail.sim.config import spacecraft_from_mapping
 from spinsail.sim.fmm import craft_modes
@@ -503,13 +503,13 @@ def spectral_summary(frame: pd.DataFrame, meta: Mapping[str, Any], settle_s: flo
     t = frame["t"].to_numpy()
     dt = float(meta["sample_period_s"])
     after = t >= settle_s - 1e-9 * dt
-    params = stages.WindowParams(start_s=float(t[after][0]), duration_s=int(np.count_nonzero(after)) * dt)
-    window, wmeta, _ = stages.window_product(frame, dict(meta), params)
-    spectrum, smeta = stages.spectrum_product(window, wmeta)
+    params = chain.WindowParams(start_s=float(t[after][0]), duration_s=int(np.count_nonzero(after)) * dt)
+    window, wmeta, _ = chain.window_product(frame, dict(meta), params)
+    spectrum, smeta = chain.spectrum_product(window, wmeta)
     numbers = {"spin_rate_hz": float(wmeta["spin_rate_hz"])}
     if not with_peaks:
         return spectrum, numbers, None
-    found, _ = stages.peaks_product(spectrum, smeta)
+    found, _ = chain.peaks_product(spectrum, smeta)
     return spectrum, numbers, found
 
 

@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.campaign.campaign import load_campaign
 from spinsail.pipeline.cli import params
 from spinsail.pipeline.compare import tables
@@ -52,10 +52,10 @@ def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_pea
     if config is None:
         raise InputError("give --config (a spacecraft TOML) or --campaign")
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config), exact=exact), str(config))
-    tel, tel_doc = stages.read_peaks(telemetry_peaks)
+    tel, tel_doc = chain.read_peaks(telemetry_peaks)
     sources = [PeakSource(tel_doc.get("source", "flight"), tel, float(tel_doc["spin_rate_hz"]))]
     if mpm_peaks is not None:
-        mpm, mpm_doc = stages.read_peaks(mpm_peaks)
+        mpm, mpm_doc = chain.read_peaks(mpm_peaks)
         sources.append(PeakSource("mpm", mpm, float(mpm_doc["spin_rate_hz"])))
     strategy, tolerance, n_peaks = strategy or rule[0], tolerance or rule[1], n_peaks or rule[2]
     table = event_table(event_name, sources, modes, references, n_peaks=n_peaks, strategy=strategy,

@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline.analysis import guards, stages
+from spinsail.pipeline.analysis import chain, guards
 from spinsail.pipeline.checks import mpm_analysis
 from spinsail.pipeline.checks import mpm_checks
 from spinsail.pipeline.cli import CheckFailed
@@ -344,4 +344,4 @@ def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> N
 
 
 def _peaks(path: Path) -> list[dict]:
-    return stages.read_peaks(path)[0].to_dict(orient="records")
+    return chain.read_peaks(path)[0].to_dict(orient="records")

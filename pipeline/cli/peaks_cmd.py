@@ -10,7 +10,7 @@ import click
 import pandas as pd
 
 from spinsail.ingest.canonical import source_label
-from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.peaks import DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE
 from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count
 
@@ -19,7 +19,7 @@ from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count
 @click.option("--axis", type=click.Choice(["wx", "wy"]), help="Rate axis [default: the event's axis, else wx].")
 @click.option("--out", type=click.Path(path_type=Path), help="Write the peaks: CSV, or JSON when the name ends .json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the peaks as JSON instead of a table.")
-@click.option("--f-min", "f_min_hz", type=NONNEGATIVE, help=f"Lowest frequency searched [Hz] [default: {stages.DEFAULT_F_MIN_BINS:g}/T].")
+@click.option("--f-min", "f_min_hz", type=NONNEGATIVE, help=f"Lowest frequency searched [Hz] [default: {chain.DEFAULT_F_MIN_BINS:g}/T].")
 @click.option("--f-max", "f_max_hz", type=POSITIVE, help="Highest frequency searched [Hz] [default: Nyquist].")
 @click.option("--floor-factor", type=NONNEGATIVE, default=DEFAULT_FLOOR_FACTOR, show_default=True,
               help="Prominence threshold as a multiple of the noise floor (median of the spectrum) [1].")
@@ -41,9 +41,9 @@ def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, r
     f_unc_hz [Hz, 1 sigma: noise, interpolation bias, leakage, gaps]; with --modal also f_start_unc_hz
     [Hz, the spread over window starts], mode_f_hz [Hz], mode_f_norm, mode_zeta [1].
     """
-    params = stages.PeakParams(axis, f_min_hz, f_max_hz, floor_factor, rel_prominence, min_prominence, max_peaks,
+    params = chain.PeakParams(axis, f_min_hz, f_max_hz, floor_factor, rel_prominence, min_prominence, max_peaks,
                                modal_f_max)
-    table, doc = stages.pick_peaks(spectrum_file, out, params, modal_window=modal_window)
+    table, doc = chain.pick_peaks(spectrum_file, out, params, modal_window=modal_window)
     if as_json:
         click.echo(json.dumps(doc, indent=2, sort_keys=True))
         return

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.spectrum import DEFAULT_PAD, TAPERS
 from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat
 
@@ -30,8 +30,8 @@ from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat
 def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spin_hz, as_json) -> None:
     """Spectrum of wx and wy in WINDOW (a file from spinsail window): frequency in Hz and in units of the spin rate."""
     out = out or Path("outputs/spectra") / Path(window_file).name
-    params = stages.SpectrumParams(method, taper, pad, segment_s, resolution_hz, spin_hz)
-    table, meta = stages.take_spectrum(window_file, out, params)
+    params = chain.SpectrumParams(method, taper, pad, segment_s, resolution_hz, spin_hz)
+    table, meta = chain.take_spectrum(window_file, out, params)
     f, spin = table["f_hz"].to_numpy(), meta["spin_rate_hz"]
     if as_json:
         click.echo(json.dumps(meta, indent=2, sort_keys=True))

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline.analysis import stages, windows
+from spinsail.pipeline.analysis import chain, windows
 from spinsail.pipeline.analysis.events import find_event, load_catalogue
 from spinsail.pipeline.campaign import examples
 from spinsail.pipeline.cli import params
@@ -46,7 +46,7 @@ def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max
     elif start_s is None or duration_s is None:
         raise InputError("give --event NAME (from the catalogue) or both --start and --duration [s]")
     out = out or Path("outputs/windows") / f"{event_name or f'window_{start_s:g}s'}.parquet"
-    _, wmeta, w = stages.cut_window(telemetry, out, event=event, start_s=start_s, duration_s=duration_s,
+    _, wmeta, w = chain.cut_window(telemetry, out, event=event, start_s=start_s, duration_s=duration_s,
                                     max_gap_s=max_gap_s, max_missing=max_missing, detrend_degree=detrend_degree,
                                     catalogue=str(catalogue) if event else None)
     period = wmeta["sample_period_s"]

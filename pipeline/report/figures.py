@@ -24,7 +24,7 @@ from spinsail.core.inputs import input_file  # noqa: E402
 from spinsail.ingest.canonical import read_telemetry  # noqa: E402
 from spinsail.ingest.canonical import source_label as canonical_label  # noqa: E402
 from spinsail.pipeline.analysis import guards  # noqa: E402
-from spinsail.pipeline.analysis.stages import read_spectrum  # noqa: E402
+from spinsail.pipeline.analysis.chain import read_spectrum  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
 MODE_COLOURS = {"B0": "tab:red", "B1": "tab:green", "B2": "tab:purple"}

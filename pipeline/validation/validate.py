@@ -28,7 +28,7 @@ from pathlib import Path
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
-from spinsail.pipeline.analysis import events, stages
+from spinsail.pipeline.analysis import chain, events
 from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.campaign.campaign import DETECT, Campaign, EventSpec, load_campaign, scenario_of
 from spinsail.pipeline.campaign.event_products import EventProducts, event_products, member_files, telemetry_path
@@ -214,7 +214,7 @@ def telemetry_stages(c: Campaign, out: Path, name: str) -> tuple[Stage | None, S
 
 
 def spectrum_and_peaks(event: str, what: str, window: Path, spectrum: Path, peaks: Path, modal: bool) -> list[Stage]:
-    return [Stage("spectrum", f"spectrum {event} ({what})", stages.take_spectrum,
+    return [Stage("spectrum", f"spectrum {event} ({what})", chain.take_spectrum,
                   {"window_file": window, "out": spectrum}, (window,), (spectrum,)),
             Stage("peaks", f"peaks {event} ({what})", peaks_step.peaks,
                   {"spectrum": spectrum, "dest": peaks, "modal_window": window if modal else None},
@@ -243,7 +243,7 @@ def mpm_stages(c: Campaign, e: EventSpec, out: Path, p: EventProducts, modes: di
              "perturbation": [scenario.perturbation_seed, scenario.perturbation_rate_rad_s,
                               scenario.perturbation_deflection_rad, scenario.perturbation_asymmetry_rel]}))
         what = "MPM" + (f" member {k}" if k else "")
-        result.append(Stage("window", f"window {e.name} ({what})", stages.cut_window,
+        result.append(Stage("window", f"window {e.name} ({what})", chain.cut_window,
                             {"telemetry": run, "out": window, "start_s": e.mpm.window_start_s,
                              "duration_s": e.mpm.window_duration_s}, (run,), (window,),
                             {"start_s": e.mpm.window_start_s, "duration_s": e.mpm.window_duration_s}))
@@ -268,7 +268,7 @@ def event_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | N
     window_params = ({"start_s": timing.start_s, "duration_s": e.window_duration_s, "max_gap_s": e.max_gap_s,
                       "max_missing": e.max_missing, "axis": e.axis, "event": [e.name, e.kind, t_event]}
                      if timing is not None else {"event": "not resolved yet"})
-    result = [Stage("window", f"window {e.name}", stages.cut_window,
+    result = [Stage("window", f"window {e.name}", chain.cut_window,
                     {"telemetry": p.telemetry, "out": p.window, "event": timing.event if timing else None,
                      "max_gap_s": e.max_gap_s, "max_missing": e.max_missing, "catalogue": str(c.path)},
                     (p.telemetry,) + catalogue, (p.window,), window_params)]

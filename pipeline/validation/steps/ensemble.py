@@ -5,14 +5,14 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.campaign import ensemble
 
 
 def ensemble_table(event: str, member_peaks: Sequence[Path], modes: dict[str, float], tolerance: float,
                    spec: ensemble.EnsembleSpec, dest: Path) -> None:
     """The ensemble table of ``event`` from its members' peaks files, into ``dest``."""
-    read = [stages.read_peaks(path) for path in member_peaks]
+    read = [chain.read_peaks(path) for path in member_peaks]
     frame = ensemble.ensemble_stats(event, [f for f, _ in read], [float(d["spin_rate_hz"]) for _, d in read],
                                     modes, tolerance)
     ensemble.write_ensemble(frame, dest, spec)

@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from spinsail.ingest.canonical import source_label
-from spinsail.pipeline.analysis import stages
+from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.campaign.campaign import Campaign, EventSpec
 from spinsail.pipeline.compare import match, tables
 
@@ -13,10 +13,10 @@ from spinsail.pipeline.compare import match, tables
 def match_event(c: Campaign, e: EventSpec, telemetry_peaks: Path, mpm_peaks: Path | None,
                 modes: dict[str, float], dest: Path) -> tuple[Path, Path]:
     """Write the comparison table of one event (CSV and Markdown) from its peaks files."""
-    tel, tel_doc = stages.read_peaks(telemetry_peaks)
+    tel, tel_doc = chain.read_peaks(telemetry_peaks)
     sources = [match.PeakSource(tel_doc.get("source", "flight"), tel, float(tel_doc["spin_rate_hz"]))]
     if mpm_peaks is not None:
-        mpm, mpm_doc = stages.read_peaks(mpm_peaks)
+        mpm, mpm_doc = chain.read_peaks(mpm_peaks)
         sources.append(match.PeakSource("mpm", mpm, float(mpm_doc["spin_rate_hz"])))
     table = match.event_table(e.name, sources, modes, e.references, n_peaks=c.matching.n_peaks,
                               strategy=c.matching.strategy, tolerance=c.matching.tolerance)

@@ -1,4 +1,4 @@
-"""The analysis stages as library functions: window -> spectrum -> peaks.
+"""The analysis chain as library functions: window -> spectrum -> peaks.
 
 Each stage has an in-memory form (``*_product``: frames and metadata in, a frame and
 its metadata out) and a file form (``cut_window``, ``take_spectrum``,
