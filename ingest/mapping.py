@@ -17,7 +17,7 @@ from typing import Any
 from spinsail.ingest.canonical import SOURCES
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
-from spinsail.core.schema import Table
+from spinsail.core.tomltable import Table
 from spinsail.core.tomlfile import read_toml
 from spinsail.ingest import timescales
 

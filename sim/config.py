@@ -66,7 +66,7 @@ from typing import Any
 
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
-from spinsail.core.schema import Table as _Table
+from spinsail.core.tomltable import Table as _Table
 from spinsail.core.tomlfile import read_toml
 
 PATCH_KINDS = ("solar_cell", "steering_device", "other")

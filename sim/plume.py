@@ -81,7 +81,7 @@ import pandas as pd
 from scipy import integrate
 
 from spinsail.core.errors import InputError
-from spinsail.core.schema import suggest
+from spinsail.core.tomltable import suggest
 
 # CODATA 2018 exact SI values.
 BOLTZMANN_J_K = 1.380649e-23

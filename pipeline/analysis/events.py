@@ -37,8 +37,8 @@ import scipy.signal
 from spinsail.core import arguments
 from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.core.schema import Table, check_keys
 from spinsail.core.tomlfile import parse_toml, read_toml
+from spinsail.core.tomltable import Table, check_keys
 
 KINDS = ("deployment", "reorientation", "other")
 AXES = ("wx", "wy")

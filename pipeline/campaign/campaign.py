@@ -19,8 +19,8 @@ from typing import Any
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
-from spinsail.core.schema import Table, unknown_key
 from spinsail.core.tomlfile import read_toml
+from spinsail.core.tomltable import Table, unknown_key
 from spinsail.pipeline.analysis import windows
 from spinsail.pipeline.analysis.events import (AXES, DEFAULT_WINDOW_DURATION_S, DEFAULT_WINDOW_OFFSET_S, KINDS,
                                                MAX_EVENTS, Event, parse_utc)
@@ -120,7 +120,7 @@ class Campaign:
         raise InputError(f"{self.path}: no event named {name!r}; events: {', '.join(e.name for e in self.events)}")
 
 
-# ---- strict reading (spinsail.core.schema: the one validator of every TOML input) ---------------
+# ---- strict reading (spinsail.core.tomltable: the one validator of every TOML input) ---------------
 
 CAMPAIGN_KEYS = ("name", "craft", "scenarios", "citation")
 TELEMETRY_KEYS = ("raw", "mapping", "canonical")

@@ -69,8 +69,8 @@ from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import read_input
 from spinsail.core.products import write_parquet
-from spinsail.core.schema import suggest
 from spinsail.core.tomlfile import parse_toml, read_toml
+from spinsail.core.tomltable import suggest
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare.match import assign_modes

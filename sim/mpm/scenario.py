@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from spinsail.core.errors import InputError
-from spinsail.core.schema import check_keys, check_magnitude, suggest
+from spinsail.core.tomltable import check_keys, check_magnitude, suggest
 from spinsail.core.tomlfile import read_toml
 from spinsail.sim.mpm.forces import Model, make_model, pack
 from spinsail.sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry

@@ -45,7 +45,7 @@ from pathlib import Path
 import numpy as np
 
 from spinsail.core.errors import InputError
-from spinsail.core.schema import suggest
+from spinsail.core.tomltable import suggest
 from spinsail.core.tomlfile import read_toml
 from spinsail.sim.mpm.forces import rotation_matrix, unpack
 from spinsail.sim.plume import (PlumeParams, PulseTrain, body_plume_load, cylinder_panels, sail_particle_forces,
