@@ -56,7 +56,7 @@ class MpmSpec:
 
 
 @dataclass(frozen=True)
-class EventSpec:
+class CampaignEvent:
     """One event of a campaign."""
 
     name: str
@@ -106,14 +106,14 @@ class Campaign:
     scenarios: Path
     citation: str
     telemetry: dict[str, TelemetrySource]
-    events: tuple[EventSpec, ...]
+    events: tuple[CampaignEvent, ...]
     matching: Matching
     fmm_table: tuple[tuple[str, tuple[str, str, str]], ...]  # published (I2/I1, (B0, B1, B2)) as printed
     fmm_table_citation: str
     preset: str
     presets: tuple[str, ...]
 
-    def event(self, name: str) -> EventSpec:
+    def event(self, name: str) -> CampaignEvent:
         for e in self.events:
             if e.name == name:
                 return e
@@ -186,7 +186,7 @@ def _reference(t: Table, citation: str) -> match.Reference:
     return ref
 
 
-def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, Any], citation: str) -> EventSpec:
+def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, Any], citation: str) -> CampaignEvent:
     name = t.string("name", nonempty=True)
     kind = t.string("kind", "other", choices=KINDS)
     telemetry = t.string("telemetry", choices=list(sources))
@@ -206,7 +206,7 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
                       _overrides(m.table("overrides", {})), m.boolean("plume", True), _ensemble(m))
         m.done(MPM_KEYS)
     refs = tuple(_reference(r, citation) for r in t.tables("reference", maximum=MAX_REFERENCES))
-    spec = EventSpec(
+    spec = CampaignEvent(
         name=name, kind=kind, telemetry=telemetry, time=time,
         window_start_s=t.number("window_start_s", DEFAULT_WINDOW_OFFSET_S),
         window_duration_s=t.number("window_duration_s", DEFAULT_WINDOW_DURATION_S, positive=True),
@@ -289,7 +289,7 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     entries = top.tables("event", maximum=MAX_EVENTS)
     if not entries:
         raise top.fail("event", "no [[event]] tables; a campaign needs at least one event")
-    events: list[EventSpec] = []
+    events: list[CampaignEvent] = []
     names: set[str] = set()
     table_names: set[str] = set()
     for t in entries:
@@ -377,7 +377,7 @@ def _apply_preset(c: Campaign, p: Table) -> Campaign:
     return replace(c, events=tuple(events))
 
 
-def scenario_of(c: Campaign, e: EventSpec):
+def scenario_of(c: Campaign, e: CampaignEvent):
     """The MPM scenario of an event with the campaign's overrides applied (bad overrides: exit 2)."""
     base = load_scenario(e.mpm.scenario, c.scenarios)
     try:

@@ -10,13 +10,13 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from spinsail.ingest.canonical import read_metadata
-from spinsail.pipeline.campaign.campaign import Campaign, EventSpec
+from spinsail.pipeline.campaign.campaign import Campaign, CampaignEvent
 from spinsail.pipeline.campaign.ensemble import member_path
 
 
 @dataclass
 class EventProducts:
-    event: EventSpec
+    event: CampaignEvent
     telemetry: Path
     window: Path
     spectrum: Path
@@ -31,7 +31,7 @@ class EventProducts:
     figures: list[Path] = field(default_factory=list)
 
 
-def event_products(c: Campaign, e: EventSpec, out: Path, telemetry: Path, source: str | None = None
+def event_products(c: Campaign, e: CampaignEvent, out: Path, telemetry: Path, source: str | None = None
                    ) -> EventProducts:
     """Where the products of one event go (the telemetry's source names its files; default: from its metadata)."""
     source = source if source is not None else read_metadata(telemetry)["source"]

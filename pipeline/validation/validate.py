@@ -30,7 +30,7 @@ from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
 from spinsail.pipeline.analysis import chain, events
 from spinsail.pipeline.campaign import ensemble
-from spinsail.pipeline.campaign.campaign import DETECT, Campaign, EventSpec, load_campaign, scenario_of
+from spinsail.pipeline.campaign.campaign import DETECT, Campaign, CampaignEvent, load_campaign, scenario_of
 from spinsail.pipeline.campaign.event_products import EventProducts, event_products, member_files, telemetry_path
 from spinsail.pipeline.campaign.runner import (Decision, Runner, Stage, plan, refuse_writing_inputs, stamp_path,
                                               why_stale)
@@ -143,7 +143,7 @@ def campaign_variants(campaign: Campaign | Path, chosen: Campaign) -> list[Campa
 
 # ---- events against their telemetry -------------------------------------------------------------
 
-def resolve_event(c: Campaign, e: EventSpec, detected: Sequence[events.Event]) -> events.Event:
+def resolve_event(c: Campaign, e: CampaignEvent, detected: Sequence[events.Event]) -> events.Event:
     """The event with its time: as written, or the first detected event of its kind (none: exit 2)."""
     if e.time != DETECT:
         return e.as_event()
@@ -155,7 +155,7 @@ def resolve_event(c: Campaign, e: EventSpec, detected: Sequence[events.Event]) -
     return e.as_event(t_s=same_kind[0].t_s) if same_kind[0].t_s is not None else e.as_event(utc=same_kind[0].utc)
 
 
-def event_time(c: Campaign, e: EventSpec, event: events.Event, telemetry: Path) -> EventTime:
+def event_time(c: Campaign, e: CampaignEvent, event: events.Event, telemetry: Path) -> EventTime:
     """The event's time and window start in its telemetry's seconds; a window outside the telemetry: exit 2."""
     frame, meta = read_telemetry(telemetry)
     t_event = event.time_s(meta.get("epoch_utc"))
@@ -221,7 +221,7 @@ def spectrum_and_peaks(event: str, what: str, window: Path, spectrum: Path, peak
                   (spectrum,) + ((window,) if modal else ()), (peaks, peaks.with_suffix(".csv")), {"modal": modal})]
 
 
-def mpm_stages(c: Campaign, e: EventSpec, out: Path, p: EventProducts, modes: dict[str, float],
+def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes: dict[str, float],
                progress: bool) -> list[Stage]:
     """An event's MPM members (member 0 as written, the others perturbed), their windows, spectra and
     peaks, and the table of each mode's spread across them."""

@@ -6,11 +6,11 @@ from pathlib import Path
 
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.analysis import chain
-from spinsail.pipeline.campaign.campaign import Campaign, EventSpec
+from spinsail.pipeline.campaign.campaign import Campaign, CampaignEvent
 from spinsail.pipeline.compare import match, tables
 
 
-def match_event(c: Campaign, e: EventSpec, telemetry_peaks: Path, mpm_peaks: Path | None,
+def match_event(c: Campaign, e: CampaignEvent, telemetry_peaks: Path, mpm_peaks: Path | None,
                 modes: dict[str, float], dest: Path) -> tuple[Path, Path]:
     """Write the comparison table of one event (CSV and Markdown) from its peaks files."""
     tel, tel_doc = chain.read_peaks(telemetry_peaks)
@@ -24,7 +24,7 @@ def match_event(c: Campaign, e: EventSpec, telemetry_peaks: Path, mpm_peaks: Pat
                                                                          mpm_peaks is not None))
 
 
-def table_caption(c: Campaign, e: EventSpec, telemetry_source: str, with_mpm: bool) -> str:
+def table_caption(c: Campaign, e: CampaignEvent, telemetry_source: str, with_mpm: bool) -> str:
     label = source_label(telemetry_source)
     cited = sorted({r.citation for r in e.references if r.citation})
     refs = (f"paper_* columns: the published value of the same mode from the same source, for the telemetry "

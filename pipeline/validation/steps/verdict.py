@@ -7,11 +7,11 @@ from pathlib import Path
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.campaign import ensemble
-from spinsail.pipeline.campaign.campaign import Campaign, EventSpec
+from spinsail.pipeline.campaign.campaign import Campaign, CampaignEvent
 from spinsail.pipeline.compare import tables, verdict
 
 
-def verdict_event(c: Campaign, e: EventSpec, table: Path, modes: dict[str, float], exact_modes: dict[str, float],
+def verdict_event(c: Campaign, e: CampaignEvent, table: Path, modes: dict[str, float], exact_modes: dict[str, float],
                   dest: Path, ensemble_table: Path | None = None) -> tuple[Path, Path]:
     """Write the verdict table of one event (CSV and Markdown) from its comparison table.
 
