@@ -24,7 +24,38 @@ from spinsail.ingest import timescales
 RATE_COLUMNS = ("wx", "wy", "wz")
 FORMATS = ("delimited", "ccsds", "parquet", "arrow", "ccsds-aem")
 TIME_FORMATS = ("iso8601", "seconds", "counts", "index")
-DELIMITERS = {",": ",", "comma": ",", "\t": "\t", "tab": "\t", "whitespace": None, "space": None}
+# Names the delimiter key accepts beside a literal one-character delimiter; None: any run of white space.
+DELIMITERS = {"comma": ",", "tab": "\t", "space": None, "whitespace": None}
+# One-character delimiters that cannot separate fields: line breaks end records, the double quote
+# quotes fields, and digits, letters, '.', '+' and '-' are parts of numbers and column names.
+_NOT_DELIMITERS = {"\n": "a line break", "\r": "a line break", '"': "the quote character", "\0": "a NUL byte"}
+
+
+def parse_delimiter(value: object, where: str) -> str | None:
+    """The field separator that ``value`` (a mapping's [file] delimiter, --delimiter) names.
+
+    A name of :data:`DELIMITERS` or any one character that can separate fields; a literal space
+    means any run of white space, as the name ``space`` does. ``where`` names the key in the error.
+    """
+    names = ", ".join(DELIMITERS)
+    fix = f'give one character (e.g. ";" or "|") or one of the names {names}'
+    if not isinstance(value, str):
+        raise InputError(f"{where}: expected a string; got {value!r}; {fix}")
+    if value in DELIMITERS:
+        return DELIMITERS[value]
+    shown = repr(value)
+    if len(value) != 1:
+        what = "empty" if not value else f"{len(value)} characters long"
+        raise InputError(f"{where}: {shown} is {what}; {fix}")
+    if value == " ":
+        return None
+    if value in _NOT_DELIMITERS:
+        raise InputError(f"{where}: {shown} is {_NOT_DELIMITERS[value]}, which cannot separate fields; {fix}")
+    if value.isalnum() or value in ".+-":
+        raise InputError(f"{where}: {shown} is part of numbers or column names, so it cannot separate fields; {fix}")
+    if not value.isprintable() and value != "\t":
+        raise InputError(f"{where}: {shown} is a control character; {fix}")
+    return value
 # Conversion factors to rad/s.
 RATE_UNITS = {
     "rad/s": 1.0,
@@ -153,6 +184,7 @@ class Mapping:
                     raise InputError(f"{where}: ccsds field {f.name!r} has data_type {f.data_type!r}; use {CCSDS_TYPES}")
                 if f.bit_length <= 0:
                     raise InputError(f"{where}: ccsds field {f.name!r} needs a positive bit_length")
+        self._check_delimiter()
         self._check_distinct()
         if not self.header and self.format == "delimited":
             bad = [k for k, v in self._all_columns().items() if not isinstance(v, int)]
@@ -179,6 +211,24 @@ class Mapping:
                              f"a float rounds t there by {math.ulp(abs(start)):.2g} s, more than "
                              f"{INDEX_ROUNDING_SHARE:g} of a period; count from a later epoch (epoch_utc) "
                              "so that start_s is smaller")
+
+    def _check_delimiter(self) -> None:
+        """A delimiter that can separate this mapping's fields (a Mapping built in Python included)."""
+        where = f"{self.origin}: [file] delimiter"
+        if self.delimiter is None:
+            return
+        if self.delimiter == " ":
+            raise InputError(f"{where}: ' ' here is one space exactly; give None for any run of white space, "
+                             "as the names space and whitespace do")
+        if parse_delimiter(self.delimiter, where) != self.delimiter:  # a name: the character itself is meant
+            raise InputError(f"{where}: {self.delimiter!r} is a name; a Mapping holds the character itself "
+                             f"({parse_delimiter(self.delimiter, where)!r})")
+        if self.comment and self.comment.startswith(self.delimiter):
+            raise InputError(f"{where}: {self.delimiter!r} also starts the comment marker {self.comment!r}, so "
+                             "lines would be taken for comments; choose another delimiter or comment")
+        if self.delimiter == ":" and self.time_format == "iso8601":
+            raise InputError(f"{where}: ':' also separates the hours, minutes and seconds of ISO 8601 time tags; "
+                             "choose another delimiter")
 
     def _check_distinct(self) -> None:
         seen: dict = {}
@@ -257,8 +307,7 @@ def load_mapping(path: str | Path) -> Mapping:
     if f.has("format"):
         kwargs["format"] = f.string("format", choices=FORMATS)
     if f.has("delimiter"):
-        kwargs["delimiter"] = DELIMITERS[f.string("delimiter", choices=[",", "\t", "tab", "comma", "whitespace",
-                                                                         "space"])]
+        kwargs["delimiter"] = parse_delimiter(f.raw("delimiter"), f"{where}: {f.key('delimiter')}")
     if f.has("header"):
         kwargs["header"] = f.boolean("header")
     if f.has("comment"):

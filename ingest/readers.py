@@ -249,7 +249,8 @@ def read_delimited(path: Path, mapping: Mapping) -> RawTable:
     table = None
     # Blank lines after the leading ones send the file to the row-level parser, which numbers
     # lines exactly and holds only real records (Arrow would hold a null row per blank line).
-    if mapping.delimiter is not None and scan.blank_lines <= skipped:
+    # Arrow's parser takes a one-byte delimiter; a non-ASCII one (a UTF-8 sequence) goes row by row.
+    if mapping.delimiter is not None and len(mapping.delimiter.encode()) == 1 and scan.blank_lines <= skipped:
         table = _read_delimited_arrow(path, mapping, names, index, skipped)
     if table is None:
         table = _read_delimited_lines(path, mapping, index, len(names))

@@ -657,3 +657,47 @@ def test_aem_xml_without_the_aem_xml_extra_names_it(tmp_path, monkeypatch):
     assert not (tmp_path / "x.parquet").exists()
     # KVN needs no extra
     ingest_file(tmp_path / "a.aem", Mapping(format="ccsds-aem"), tmp_path / "k.parquet")
+
+
+# ---- delimiters ------------------------------------------------------------------------------------
+
+
+@pytest.mark.parametrize("delimiter, sep", [(";", ";"), ("|", "|"), ("§", "§"), ("tab", "\t"), ("comma", ","),
+                                            ("space", "  ")])
+def test_any_one_character_delimiter_reads_the_export(tmp_path, delimiter, sep):
+    rows = [("t", "wx", "wy", "wz"), ("0", "0.1", "0", "0.26"), ("1", "x", "0", "0.26"), ("2", "0.3", "0", "0.26")]
+    raw = tmp_path / "g.txt"
+    raw.write_text("\n".join(sep.join(r) for r in rows) + "\n", encoding="utf-8")
+    mapping = write(tmp_path / "m.toml", f"[file]\ndelimiter = {delimiter!r}\n".replace("'", '"'))
+    result = run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet")
+    assert result.exit_code == 0, result.output
+    frame, _ = read_telemetry(tmp_path / "o.parquet")
+    np.testing.assert_array_equal(frame["wx"], [0.1, 0.3])
+    q = pd.read_parquet(quarantine_path(tmp_path / "o.parquet"))
+    assert q["raw_row"].tolist() == [3] and "not a number" in q["reason"].iloc[0]
+    # the command line takes the same
+    result = run_cli("ingest", raw, "--delimiter", delimiter, "--out", tmp_path / "c.parquet")
+    assert result.exit_code == 0, result.output
+
+
+@pytest.mark.parametrize("value, needle", [('""', "is empty"), ('";;"', "2 characters long"),
+                                           ('"\\n"', "line break"), ("'\"'", "quote character"),
+                                           ('"5"', "part of numbers"), ('"\\u0001"', "control character"),
+                                           ("1", "expected a string")])
+def test_a_delimiter_that_cannot_separate_fields_exits_2_naming_the_key(tmp_path, value, needle):
+    raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,0,0,0.2\n")
+    mapping = write(tmp_path / "m.toml", f"[file]\ndelimiter = {value}\n")
+    line = one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet"),
+                          "m.toml", "file.delimiter", needle, "tab, space")
+    assert 'give one character (e.g. ";"' in line
+    one_line_error(run_cli("ingest", raw, "--delimiter", ";;", "--out", tmp_path / "o.parquet"),
+                   "--delimiter", "2 characters long")
+
+
+def test_a_delimiter_that_is_the_comment_marker_or_splits_iso_time_is_refused(tmp_path):
+    raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,0,0,0.2\n")
+    mapping = write(tmp_path / "m.toml", '[file]\ndelimiter = ";"\ncomment = ";"\n')
+    one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet"),
+                   "m.toml", "comment marker")
+    one_line_error(run_cli("ingest", raw, "--delimiter", ":", "--time-format", "iso8601",
+                           "--out", tmp_path / "o.parquet"), "ISO 8601")

@@ -10,7 +10,8 @@ import click
 from spinsail.pipeline.cli import params
 from spinsail.core.errors import InputError
 from spinsail.ingest.mapping import (DELIMITERS, FORMATS, INDEX_PERIOD_MAX_S, INDEX_PERIOD_MIN_S, INDEX_START_MAX_S,
-                                     RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping)
+                                     RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping,
+                                     parse_delimiter)
 from spinsail.ingest.run import ingest_file
 
 
@@ -32,7 +33,8 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
               help=f"Canonical Parquet to write [default: outputs/telemetry/<raw name>.parquet {params.CWD}]. "
                    "Rejected rows go beside it in <name>.quarantine.parquet.")
 @click.option("--format", "fmt", type=click.Choice(FORMATS), help="Raw file format.")
-@click.option("--delimiter", type=click.Choice(["comma", "tab", "whitespace"]), help="Field separator of text files.")
+@click.option("--delimiter", metavar="CHAR|NAME",
+              help=f"Field separator of text files: one character (e.g. ';') or one of {', '.join(DELIMITERS)}.")
 @click.option("--header/--no-header", default=None, help="Whether the first row names the columns.")
 @click.option("--col", "cols", multiple=True, metavar="NAME=RAW",
               help="Map a canonical column (t, wx, wy, wz) to a raw column name, or a 0-based index with --no-header.")
@@ -63,7 +65,7 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sa
     if fmt:
         changes["format"] = fmt
     if delimiter:
-        changes["delimiter"] = DELIMITERS[delimiter]
+        changes["delimiter"] = parse_delimiter(delimiter, "--delimiter")
     if header is not None:
         changes["header"] = header
     if cols:
