@@ -2,7 +2,7 @@
 
 A mapping is read from a small TOML file (docs/ingest-mapping.md) and may be
 overridden field by field from the command line. It says what the file is
-(delimited text, CCSDS packets, Parquet/Arrow), which raw column is which
+(delimited text, CCSDS packets, Parquet/Arrow, HDF5, NetCDF, CDF), which raw column (or variable) is which
 canonical quantity, how time is encoded and which unit each rate is in.
 """
 
@@ -22,7 +22,9 @@ from spinsail.core.tomlfile import read_toml
 from spinsail.ingest import timescales
 
 RATE_COLUMNS = ("wx", "wy", "wz")
-FORMATS = ("delimited", "ccsds", "parquet", "arrow", "ccsds-aem")
+FORMATS = ("delimited", "ccsds", "parquet", "arrow", "ccsds-aem", "hdf5", "netcdf", "cdf")
+# Formats whose columns are variables named in the file (ingest.arrays).
+ARRAY_FORMATS = ("hdf5", "netcdf", "cdf")
 TIME_FORMATS = ("iso8601", "seconds", "counts", "index")
 # Names the delimiter key accepts beside a literal one-character delimiter; None: any run of white space.
 DELIMITERS = {"comma": ",", "tab": "\t", "space": None, "whitespace": None}
@@ -186,6 +188,11 @@ class Mapping:
                     raise InputError(f"{where}: ccsds field {f.name!r} needs a positive bit_length")
         self._check_delimiter()
         self._check_distinct()
+        if self.format in ARRAY_FORMATS:
+            bad = [k for k, v in self._all_columns().items() if not isinstance(v, str)]
+            if bad:
+                raise InputError(f"{where}: format {self.format} names its variables: columns {', '.join(bad)} "
+                                 "must be variable names (strings), not field indices")
         if not self.header and self.format == "delimited":
             bad = [k for k, v in self._all_columns().items() if not isinstance(v, int)]
             if bad:
@@ -215,7 +222,7 @@ class Mapping:
     def _check_delimiter(self) -> None:
         """A delimiter that can separate this mapping's fields (a Mapping built in Python included)."""
         where = f"{self.origin}: [file] delimiter"
-        if self.delimiter is None:
+        if self.delimiter is None or self.format != "delimited":
             return
         if self.delimiter == " ":
             raise InputError(f"{where}: ' ' here is one space exactly; give None for any run of white space, "

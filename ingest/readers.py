@@ -66,6 +66,7 @@ class RawTable:
     sha256: str | None = None  # of the whole file, when the reader read it all
     epoch_utc: str | None = None  # set by readers whose format carries its own time scale (AEM)
     metadata: dict | None = None  # format metadata for the canonical file (AEM segments)
+    time_format: str | None = None  # set by readers whose file fixes how t is written (CDF epochs, CF units)
 
     def __len__(self) -> int:
         return int(self.raw_row.size)

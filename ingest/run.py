@@ -15,6 +15,8 @@ from spinsail.core.inputs import input_file
 from spinsail.core.products import write_parquet
 from spinsail.ingest.mapping import RATE_COLUMNS, Mapping
 from spinsail.ingest.aem import read_aem
+from spinsail.ingest.arrays import read_array_file
+from spinsail.ingest.mapping import ARRAY_FORMATS
 from spinsail.ingest.readers import RawTable, read_ccsds, read_columnar, read_delimited
 
 
@@ -42,6 +44,8 @@ def read_raw(path: Path, mapping: Mapping) -> RawTable:
         return read_ccsds(path, mapping)
     if mapping.format == "ccsds-aem":
         return read_aem(path, mapping)
+    if mapping.format in ARRAY_FORMATS:
+        return read_array_file(path, mapping)
     return read_columnar(path, mapping)
 
 
@@ -86,7 +90,7 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
     ----------
     raw_path : str or pathlib.Path
         The raw file, of the format the mapping names: delimited text, CCSDS (``ccsds``, ``ccsds-aem``),
-        Parquet or Arrow.
+        Parquet, Arrow, HDF5, NetCDF or CDF.
     mapping : spinsail.ingest.mapping.Mapping
         What the raw file is and how its columns, time and units become canonical ones
         (:func:`load_mapping`; docs/ingest-mapping.md).
@@ -136,6 +140,8 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
         raise InputError(f"{raw_path}: cannot be read ({exc.strerror or exc}); check the file") from None
     if len(raw) == 0:
         raise InputError(f"{raw_path}: no data rows after the header; give a file with telemetry rows")
+    if raw.time_format is not None:
+        mapping = mapping.replace(time_format=raw.time_format)
     if raw.epoch_utc is not None:
         mapping = mapping.replace(epoch_utc=raw.epoch_utc)
     result = clean(raw, mapping, str(raw_path))

@@ -43,6 +43,13 @@ INPUT_LIMITS_BYTES: dict[str, int | None] = {
     "sweep result": 4 * MIB,
     # an AEM in XML is parsed whole (ccsds-ndm builds its tree in memory); KVN is streamed
     "AEM XML": 512 * MIB,
+    # HDF5 and NetCDF are read by variable, never whole: the guard is on the records of the mapped
+    # variables (ingest.arrays.MAX_ARRAY_RECORDS), checked from their shapes before a value is read.
+    "HDF5": None,
+    "NetCDF": None,
+    # cdflib inflates a whole-file compressed CDF in memory: this limit holds for the file and for
+    # the uncompressed size a compressed one declares.
+    "CDF": 2048 * MIB,
     "telemetry": None,
     "product": None,
 }

@@ -1,0 +1,415 @@
+"""HDF5, NetCDF and CDF telemetry: each file is written here by the format's own library, read back
+through the mapping, and its hostile forms (a missing variable, a wrong shape, NaN and fill values,
+times out of order, wrong units) are refused or quarantined as the other readers do."""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+import textwrap
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+from spinsail.core.errors import InputError
+from spinsail.ingest import Mapping, ingest_file, quarantine_path, read_telemetry
+from spinsail.ingest.arrays import rate_unit_of
+from spinsail.pipeline.cli import main
+
+h5py = pytest.importorskip("h5py")
+h5netcdf = pytest.importorskip("h5netcdf")
+cdflib = pytest.importorskip("cdflib")
+
+DEG = math.pi / 180.0
+EPOCH = "2010-06-09T00:00:00Z"
+N = 6
+
+
+def run_cli(*args):
+    return CliRunner().invoke(main, [str(a) for a in args])
+
+
+def one_line_error(result, *needles: str) -> str:
+    assert result.exit_code == 2, result.output
+    lines = [ln for ln in result.output.splitlines() if ln.strip()]
+    assert len(lines) == 1 and lines[0].startswith("spinsail: error:"), result.output
+    for needle in needles:
+        assert needle in lines[0], lines[0]
+    return lines[0]
+
+
+def _rates(n: int = N) -> dict[str, np.ndarray]:
+    """Body rates in deg/s: a 0.03 Hz nutation on wx, wy about a 15 deg/s spin."""
+    t = np.arange(n, dtype=np.float64)
+    return {"wx": 0.5 * np.sin(2 * np.pi * 0.03 * t), "wy": 0.5 * np.cos(2 * np.pi * 0.03 * t),
+            "wz": np.full(n, 15.0)}
+
+
+def write_hdf5(path: Path, t=None, rates=None, units="deg/s", time_units="s", vector=False) -> Path:
+    rates = _rates() if rates is None else rates
+    t = np.arange(len(rates["wx"]), dtype=np.float64) if t is None else t
+    with h5py.File(path, "w") as f:
+        g = f.create_group("adcs")
+        g.create_dataset("time", data=t).attrs["units"] = time_units
+        if vector:
+            g.create_dataset("omega", data=np.column_stack([rates[c] for c in ("wx", "wy", "wz")]))
+            g["omega"].attrs["units"] = units
+        else:
+            for c, v in rates.items():
+                g.create_dataset(f"g{c[1]}", data=v).attrs["units"] = units
+    return path
+
+
+def write_netcdf4(path: Path, t=None, rates=None, time_units=f"seconds since {EPOCH}", fill=None) -> Path:
+    rates = _rates() if rates is None else rates
+    t = np.arange(len(rates["wx"]), dtype=np.float64) if t is None else t
+    with h5netcdf.File(path, "w") as f:
+        f.dimensions = {"time": len(t)}
+        time = f.create_variable("time", ("time",), "f8")
+        time[...] = t
+        time.attrs["units"] = time_units
+        for c, v in rates.items():
+            var = f.create_variable(c.upper(), ("time",), "f8", fillvalue=fill)
+            var[...] = v
+            var.attrs["units"] = "degrees/s"
+    return path
+
+
+def write_netcdf3(path: Path, rates=None, time_units=f"seconds since {EPOCH}") -> Path:
+    from scipy.io import netcdf_file
+
+    rates = _rates() if rates is None else rates
+    n = len(rates["wx"])
+    with netcdf_file(path, "w") as f:
+        f.createDimension("time", n)
+        time = f.createVariable("time", "d", ("time",))
+        time[:] = np.arange(n, dtype=np.float64)
+        time.units = time_units
+        for c, v in rates.items():
+            # packed as CF does: 0.001 deg/s per count
+            var = f.createVariable(c.upper(), "i", ("time",))
+            var[:] = np.round(v / 0.001).astype(np.int32)
+            var.scale_factor = 0.001
+            var.units = "deg s-1"
+            var._FillValue = np.int32(-99999)
+    return path
+
+
+def write_cdf(path: Path, epochs, rates=None, epoch_type=33, units="deg/s", fill=-1e31) -> Path:
+    from cdflib.cdfwrite import CDF
+
+    rates = _rates(len(epochs)) if rates is None else rates
+    cdf = CDF(str(path), cdf_spec={"Compressed": False}, delete=True)
+    cdf.write_var({"Variable": "Epoch", "Data_Type": epoch_type, "Num_Elements": 1, "Rec_Vary": True,
+                   "Dim_Sizes": []}, var_attrs={"FILLVAL": [-9223372036854775808, "CDF_TIME_TT2000"]}
+                  if epoch_type == 33 else None, var_data=np.asarray(epochs))
+    omega = np.column_stack([rates[c] for c in ("wx", "wy", "wz")])
+    cdf.write_var({"Variable": "omega_body", "Data_Type": 45, "Num_Elements": 1, "Rec_Vary": True,
+                   "Dim_Sizes": [3]}, var_attrs={"UNITS": units, "FILLVAL": fill}, var_data=omega)
+    cdf.close()
+    return path
+
+
+def tt2000(*stamps: list[int]) -> np.ndarray:
+    return np.atleast_1d(np.asarray(cdflib.cdfepoch.compute_tt2000([list(s) for s in stamps]), dtype=np.int64))
+
+
+def mapping_file(path: Path, text: str) -> Path:
+    path.write_text(textwrap.dedent(text).lstrip("\n"), encoding="utf-8")
+    return path
+
+
+HDF5_MAPPING = """
+    [file]
+    format = "hdf5"
+    [columns]
+    t = "adcs/time"
+    wx = "adcs/gx"
+    wy = "adcs/gy"
+    wz = "adcs/gz"
+    [units]
+    wx = "deg/s"
+    wy = "deg/s"
+    wz = "deg/s"
+    [time]
+    epoch_utc = "2010-06-09T00:00:00Z"
+    """
+
+DEG_UNITS = {c: "deg/s" for c in ("wx", "wy", "wz")}
+
+
+# ---- what each reader accepts ------------------------------------------------------------------
+
+
+def test_hdf5_datasets_by_path_give_the_rates_in_rad_per_s(tmp_path):
+    raw = write_hdf5(tmp_path / "adcs.h5")
+    mapping = mapping_file(tmp_path / "m.toml", HDF5_MAPPING)
+    result = run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet")
+    assert result.exit_code == 0, result.output
+    frame, meta = read_telemetry(tmp_path / "o.parquet")
+    np.testing.assert_array_equal(frame["t"], np.arange(N))
+    np.testing.assert_allclose(frame["wx"], _rates()["wx"] * DEG, rtol=1e-15)
+    assert meta["epoch_utc"] == EPOCH and meta["raw_variables"]["format"] == "hdf5"
+    assert meta["raw_variables"]["columns"]["wx"] == "adcs/gx"
+
+
+def test_hdf5_components_of_a_vector_dataset(tmp_path):
+    raw = write_hdf5(tmp_path / "adcs.h5", vector=True)
+    mapping = Mapping(format="hdf5", units=DEG_UNITS,
+                      columns={"t": "adcs/time", "wx": "adcs/omega[0]", "wy": "adcs/omega[1]", "wz": "adcs/omega[2]"})
+    frame, _ = read_telemetry(ingest_file(raw, mapping, tmp_path / "o.parquet").out)
+    np.testing.assert_allclose(frame["wz"], 15.0 * DEG)
+    np.testing.assert_allclose(frame["wy"], _rates()["wy"] * DEG, rtol=1e-15)
+
+
+@pytest.mark.parametrize("writer", [write_netcdf4, write_netcdf3], ids=["netcdf4", "netcdf3-classic"])
+def test_netcdf_cf_time_places_the_records_in_utc(tmp_path, writer):
+    raw = writer(tmp_path / "adcs.nc")
+    mapping = Mapping(format="netcdf", units=DEG_UNITS, columns={"t": "time", "wx": "WX", "wy": "WY", "wz": "WZ"})
+    frame, meta = read_telemetry(ingest_file(raw, mapping, tmp_path / "o.parquet").out)
+    assert meta["epoch_utc"] == EPOCH and meta["raw_variables"]["time"] == f"seconds since {EPOCH}"
+    np.testing.assert_array_equal(frame["t"], np.arange(N))
+    # the classic file is packed in counts of 0.001 deg/s (scale_factor): unpacked to within a count
+    np.testing.assert_allclose(frame["wx"], _rates()["wx"] * DEG, rtol=0, atol=0.0006 * DEG)
+
+
+def test_netcdf_time_in_days_since_an_epoch(tmp_path):
+    raw = write_netcdf4(tmp_path / "a.nc", t=np.arange(N) / 86400.0, time_units="days since 2010-06-09 00:00:00")
+    mapping = Mapping(format="netcdf", units=DEG_UNITS, columns={"t": "time", "wx": "WX", "wy": "WY", "wz": "WZ"},
+                      epoch_utc="2010-06-08T23:59:58Z")
+    frame, meta = read_telemetry(ingest_file(raw, mapping, tmp_path / "o.parquet").out)
+    assert meta["epoch_utc"] == "2010-06-08T23:59:58Z"
+    np.testing.assert_allclose(frame["t"], np.arange(N) + 2.0, atol=1e-6)
+
+
+def test_cdf_tt2000_across_a_leap_second_counts_it(tmp_path):
+    epochs = tt2000([2016, 12, 31, 23, 59, 58, 0, 0, 0], [2016, 12, 31, 23, 59, 59, 0, 0, 0],
+                    [2016, 12, 31, 23, 59, 60, 0, 0, 0], [2017, 1, 1, 0, 0, 0, 0, 0, 0])
+    raw = write_cdf(tmp_path / "a.cdf", epochs)
+    mapping = Mapping(format="cdf", units=DEG_UNITS,
+                      columns={"t": "Epoch", "wx": "omega_body[0]", "wy": "omega_body[1]", "wz": "omega_body[2]"})
+    frame, meta = read_telemetry(ingest_file(raw, mapping, tmp_path / "o.parquet").out)
+    assert meta["epoch_utc"] == "2016-12-31T23:59:58Z" and meta["raw_variables"]["time"] == "CDF_TIME_TT2000"
+    np.testing.assert_array_equal(frame["t"], [0.0, 1.0, 2.0, 3.0])
+    np.testing.assert_allclose(frame["wz"], 15.0 * DEG)
+
+
+def test_cdf_epoch16_seconds_and_picoseconds_are_utc_instants():
+    # cdflib's writer splits EPOCH16 records in two, so this converts values as its reader returns them.
+    from spinsail.ingest import arrays
+
+    ep = np.asarray(cdflib.cdfepoch.compute_epoch16([[2010, 6, 9, 0, 0, s, 250, 0, 0, 0] for s in range(3)]))
+    stamps, time_format, epoch = arrays._cdf_times("e.cdf", ep, arrays.CDF_EPOCH16, np.ones(3, bool), Mapping())
+    assert time_format == "iso8601" and epoch is None
+    assert stamps.astype(str).tolist() == [f"2010-06-09T00:00:0{s}.250000000" for s in range(3)]
+
+
+def test_cdf_epoch_milliseconds_with_the_mapping_epoch(tmp_path):
+    epochs = np.asarray(cdflib.cdfepoch.compute_epoch([[2010, 6, 9, 0, 0, s, 500] for s in range(N)]))
+    raw = write_cdf(tmp_path / "a.cdf", epochs, epoch_type=31)
+    mapping = Mapping(format="cdf", units=DEG_UNITS, epoch_utc=EPOCH,
+                      columns={"t": "Epoch", "wx": "omega_body[0]", "wy": "omega_body[1]", "wz": "omega_body[2]"})
+    frame, meta = read_telemetry(ingest_file(raw, mapping, tmp_path / "o.parquet").out)
+    assert meta["epoch_utc"] == EPOCH
+    np.testing.assert_allclose(frame["t"], np.arange(N) + 0.5, atol=1e-9)
+
+
+# ---- hostile files ---------------------------------------------------------------------------------
+
+
+def test_a_missing_variable_exits_2_listing_what_the_file_holds(tmp_path):
+    raw = write_hdf5(tmp_path / "adcs.h5")
+    mapping = mapping_file(tmp_path / "m.toml", HDF5_MAPPING.replace("adcs/gz", "adcs/gyro_z"))
+    one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet"),
+                   "adcs.h5", "wz maps to 'adcs/gyro_z'", "adcs/gz", "fix [columns] wz")
+    assert not (tmp_path / "o.parquet").exists()
+
+
+@pytest.mark.parametrize("columns, needles", [
+    ({"wx": "adcs/omega"}, ["shape (6, 3)", "adcs/omega[k]"]),
+    ({"wx": "adcs/omega[3]"}, ["component 3", "components 0 to 2"]),
+    ({"wx": "adcs/time[0]"}, ["two-dimensional", "shape (6,)"]),
+    ({"wx": "adcs/short"}, ["differ in length", "4"]),
+    ({"wx": "adcs/label"}, ["text, not numbers"]),
+])
+def test_a_variable_of_the_wrong_shape_or_type_exits_2(tmp_path, columns, needles):
+    raw = write_hdf5(tmp_path / "adcs.h5", vector=True)
+    with h5py.File(raw, "a") as f:
+        f["adcs/short"] = np.zeros(4)
+        f["adcs/label"] = np.array([b"a"] * N)
+        f["adcs/gy"] = np.zeros(N)
+        f["adcs/gz"] = np.zeros(N)
+    mapping = Mapping(format="hdf5", units=DEG_UNITS,
+                      columns={"t": "adcs/time", "wy": "adcs/gy", "wz": "adcs/gz", **columns})
+    with pytest.raises(InputError) as err:
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+    for needle in needles:
+        assert needle in str(err.value), err.value
+
+
+def test_nan_and_fill_values_are_quarantined_with_the_record(tmp_path):
+    rates = _rates()
+    rates["wx"][1] = np.nan
+    rates["wy"][3] = -1e30  # the fill value
+    t = np.arange(N, dtype=np.float64)
+    t[5] = np.nan
+    raw = write_netcdf4(tmp_path / "a.nc", t=t, rates=rates, fill=-1e30)
+    mapping = Mapping(format="netcdf", units=DEG_UNITS, columns={"t": "time", "wx": "WX", "wy": "WY", "wz": "WZ"})
+    result = ingest_file(raw, mapping, tmp_path / "o.parquet")
+    assert (result.rows_read, result.rows_kept, result.rows_quarantined) == (N, N - 3, 3)
+    q = pd.read_parquet(quarantine_path(tmp_path / "o.parquet"))
+    assert q["raw_row"].tolist() == [1, 3, 5]
+    assert q["reason"].tolist() == ["non-finite wx (nan)", "field wy is the fill value (-1e+30)", "non-finite t (nan)"]
+    assert json.loads(q["raw_text"].iloc[1]) == {"time": 3.0, "WX": rates["wx"][3], "WY": -1e30, "WZ": 15.0}
+
+
+def test_cdf_fill_epochs_and_rates_are_quarantined(tmp_path):
+    epochs = tt2000(*[[2010, 6, 9, 0, 0, s, 0, 0, 0] for s in range(N)])
+    epochs[2] = -9223372036854775808
+    rates = _rates()
+    rates["wz"][4] = -1e31
+    raw = write_cdf(tmp_path / "a.cdf", epochs, rates=rates)
+    mapping = Mapping(format="cdf", units=DEG_UNITS,
+                      columns={"t": "Epoch", "wx": "omega_body[0]", "wy": "omega_body[1]", "wz": "omega_body[2]"})
+    result = ingest_file(raw, mapping, tmp_path / "o.parquet")
+    q = pd.read_parquet(result.quarantine)
+    assert q["raw_row"].tolist() == [2, 4]
+    assert q["reason"].str.contains("fill value").all()
+    frame, _ = read_telemetry(result.out)
+    np.testing.assert_array_equal(frame["t"], [0.0, 1.0, 3.0, 5.0])
+
+
+def test_times_out_of_order_are_sorted_and_conflicting_duplicates_quarantined(tmp_path):
+    t = np.array([0.0, 2.0, 1.0, 3.0, 3.0, 4.0])
+    rates = _rates()
+    rates["wx"][4] = 0.25  # a second record at t = 3 s with another value
+    raw = write_hdf5(tmp_path / "adcs.h5", t=t, rates=rates)
+    mapping = mapping_file(tmp_path / "m.toml", HDF5_MAPPING)
+    result = ingest_file(raw, __import__("spinsail").load_mapping(mapping), tmp_path / "o.parquet")
+    frame, _ = read_telemetry(result.out)
+    np.testing.assert_array_equal(frame["t"], [0.0, 1.0, 2.0, 4.0])
+    q = pd.read_parquet(result.quarantine)
+    assert q["raw_row"].tolist() == [3, 4] and q["reason"].str.startswith("conflicting duplicate").all()
+
+
+@pytest.mark.parametrize("units, mapping_units, needles", [
+    ("rad/s", "deg/s", ["'rad/s' (rad/s)", "mapping as deg/s", 'set [units] wx = "rad/s"']),
+    ("m/s", "deg/s", ["'m/s' are not an angular rate", "[scale] wx"]),
+])
+def test_rates_in_units_other_than_the_mapping_says_exit_2(tmp_path, units, mapping_units, needles):
+    raw = write_hdf5(tmp_path / "adcs.h5", units=units)
+    mapping = mapping_file(tmp_path / "m.toml", HDF5_MAPPING)
+    one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet"), *needles)
+
+
+def test_rates_in_counts_are_taken_when_the_mapping_scales_them(tmp_path):
+    raw = write_hdf5(tmp_path / "adcs.h5", units="counts")
+    mapping = Mapping(format="hdf5", units=DEG_UNITS, scale={c: 1.0 for c in ("wx", "wy", "wz")},
+                      columns={"t": "adcs/time", "wx": "adcs/gx", "wy": "adcs/gy", "wz": "adcs/gz"})
+    assert ingest_file(raw, mapping, tmp_path / "o.parquet").rows_kept == N
+
+
+@pytest.mark.parametrize("time_units, mapping_changes, needle", [
+    ("ms", {}, "'ms' are not seconds"),
+    ("seconds since 2010-06-09", {"time_format": "counts"}, "[time] format counts"),
+    ("seconds since 2010-06-09", {"scale": {"t": 2.0}}, "[scale] t"),
+    ("days since 2010-06-09", {}, None),
+    ("seconds since 2010-06-09", {"time_format": "iso8601"}, None),
+])
+def test_time_units_the_mapping_cannot_apply_exit_2(tmp_path, time_units, mapping_changes, needle):
+    raw = write_hdf5(tmp_path / "adcs.h5", time_units=time_units)
+    mapping = Mapping(format="hdf5", units=DEG_UNITS,
+                      columns={"t": "adcs/time", "wx": "adcs/gx", "wy": "adcs/gy", "wz": "adcs/gz"}).replace(
+        **mapping_changes)
+    if needle is None:
+        assert ingest_file(raw, mapping, tmp_path / "o.parquet").rows_kept == N
+        return
+    with pytest.raises(InputError, match=None) as err:
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+    assert needle in str(err.value), err.value
+
+
+def test_a_model_calendar_is_not_telemetry_time(tmp_path):
+    raw = write_netcdf4(tmp_path / "a.nc")
+    with h5netcdf.File(raw, "a") as f:
+        f.variables["time"].attrs["calendar"] = "360_day"
+    mapping = Mapping(format="netcdf", units=DEG_UNITS, columns={"t": "time", "wx": "WX", "wy": "WY", "wz": "WZ"})
+    with pytest.raises(InputError, match="calendar '360_day' is a model calendar"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+
+
+@pytest.mark.parametrize("fmt, content, needle", [
+    ("hdf5", b"t,wx,wy,wz\n0,0,0,0\n", "cannot be read as HDF5"),
+    ("netcdf", b"t,wx,wy,wz\n0,0,0,0\n", "not a NetCDF file"),
+    ("netcdf", b"CDF\x05" + bytes(60), "CDF-5"),
+    ("cdf", b"t,wx,wy,wz\n0,0,0,0\n", "cannot be read as CDF"),
+])
+def test_a_file_not_of_its_format_exits_2_naming_the_format(tmp_path, fmt, content, needle):
+    (tmp_path / "x.bin").write_bytes(content)
+    one_line_error(run_cli("ingest", tmp_path / "x.bin", "--format", fmt, "--out", tmp_path / "o.parquet"),
+                   "x.bin", needle)
+
+
+def test_a_variable_beyond_the_record_limit_is_refused_before_it_is_read(tmp_path, monkeypatch):
+    from spinsail.ingest import arrays
+
+    raw = write_hdf5(tmp_path / "adcs.h5")
+    monkeypatch.setattr(arrays, "MAX_ARRAY_RECORDS", N - 1)
+    mapping = mapping_file(tmp_path / "m.toml", HDF5_MAPPING)
+    one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet"),
+                   "6 records, more than the 5", "split the file")
+
+
+def test_a_compressed_cdf_that_would_inflate_beyond_the_limit_is_refused(tmp_path, monkeypatch):
+    from spinsail.core import inputs
+
+    from cdflib.cdfwrite import CDF
+
+    epochs = np.full(5000, tt2000([2010, 6, 9, 0, 0, 0, 0, 0, 0])[0])
+
+    cdf = CDF(str(tmp_path / "z.cdf"), cdf_spec={"Compressed": 6}, delete=True)
+    cdf.write_var({"Variable": "Epoch", "Data_Type": 33, "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": []},
+                  var_data=epochs)
+    cdf.close()
+    size = (tmp_path / "z.cdf").stat().st_size
+    assert size < 5000 * 8  # compressed
+    monkeypatch.setitem(inputs.INPUT_LIMITS_BYTES, "CDF", size)
+    mapping = Mapping(format="cdf", columns={"t": "Epoch", "wx": "a", "wy": "b", "wz": "c"})
+    with pytest.raises(InputError, match="a compressed CDF of .* bytes uncompressed, beyond the limit"):
+        ingest_file(tmp_path / "z.cdf", mapping, tmp_path / "o.parquet")
+
+
+@pytest.mark.parametrize("fmt, module, extra", [("hdf5", "h5py", "hdf5"), ("netcdf", "h5netcdf", "netcdf"),
+                                                ("cdf", "cdflib", "cdf")])
+def test_without_its_extra_a_format_names_the_extra_to_install(tmp_path, monkeypatch, fmt, module, extra):
+    raw = {"hdf5": lambda p: write_hdf5(p), "netcdf": lambda p: write_netcdf4(p),
+           "cdf": lambda p: write_cdf(p, tt2000([2010, 6, 9, 0, 0, 0, 0, 0, 0]))}[fmt](tmp_path / f"x.{fmt}")  # cdflib's writer names its file .cdf
+    for name in [m for m in list(sys.modules) if m == module or m.startswith(module + ".")]:
+        monkeypatch.delitem(sys.modules, name)
+    monkeypatch.setitem(sys.modules, module, None)
+    one_line_error(run_cli("ingest", raw, "--format", fmt, "--out", tmp_path / "o.parquet"),
+                   f"x.{fmt}", module, f"pip install 'spinsail[{extra}]'")
+
+
+def test_netcdf_classic_needs_no_extra(tmp_path, monkeypatch):
+    raw = write_netcdf3(tmp_path / "a.nc")
+    monkeypatch.setitem(sys.modules, "h5netcdf", None)
+    mapping = Mapping(format="netcdf", units=DEG_UNITS, columns={"t": "time", "wx": "WX", "wy": "WY", "wz": "WZ"})
+    assert ingest_file(raw, mapping, tmp_path / "o.parquet").rows_kept == N
+
+
+def test_array_formats_name_their_variables_not_indices():
+    with pytest.raises(InputError, match="must be variable names"):
+        Mapping(format="hdf5", columns={"t": 0, "wx": "a", "wy": "b", "wz": "c"})
+
+
+@pytest.mark.parametrize("text, unit", [("rad/s", "rad/s"), ("rad s-1", "rad/s"), ("radians per second", "rad/s"),
+                                        ("deg/s", "deg/s"), ("degrees/second", "deg/s"), ("deg s^-1", "deg/s"),
+                                        ("°/s", "deg/s"), ("rpm", "rpm"), ("rev/min", "rpm"), ("m/s", None),
+                                        ("counts", None)])
+def test_unit_attributes_spelled_as_cf_and_istp_files_spell_them(text, unit):
+    assert rate_unit_of(text) == unit
