@@ -94,6 +94,13 @@ KINK_BAND = 0.0
 # Springs whose branch differs from the Jacobian's are corrected by a low-rank (Woodbury) update of
 # the factorisation; beyond this many, the Jacobian is rebuilt instead.
 MAX_CORRECTIONS = 80
+# Newton-Krylov (NewtonKrylov): GMRES iterations before a stage fails, the linear residual
+# GMRES stops at (a fraction of the Newton residual), the growth of a Newton update taken as
+# divergence, and the size of the difference step of J v relative to the state's scale.
+GMRES_MAX_ITER = 30
+GMRES_FORCING = 0.1
+NK_DIVERGENCE = 2.0
+FD_RELATIVE_STEP = 1e-7
 
 
 @dataclass(frozen=True)
@@ -723,53 +730,152 @@ class TRBDF2:
         return from_frame(u, n, w0, w0 * (t0 + span))
 
 
+class NewtonKrylov(TRBDF2):
+    """TR-BDF2 whose stages are solved by Newton-Krylov: GMRES on the true Newton matrix.
+
+    The product of ``I - c J(z)`` with a vector is a forward difference of f at the current
+    iterate, so every spring's branch of eq. (16) and every spring's direction is the current
+    one; the stale LU factorisation of the Newton matrix only preconditions (on the right).
+    GMRES works in the tolerance-weighted norm and stops when the linear residual is
+    ``GMRES_FORCING`` of the Newton residual (inexact Newton). A Newton iteration whose update
+    grows more than ``NK_DIVERGENCE`` times, or GMRES that does not converge in
+    ``GMRES_MAX_ITER`` iterations, fails the stage, and :meth:`TRBDF2.advance` refreshes the
+    Jacobian or cuts the step. ``failures`` counts the two kinds.
+    """
+
+    def __post_init__(self):
+        super().__post_init__()
+        self.gmres_iterations = 0
+        self.failures = {"gmres": 0, "newton": 0}
+
+    def _solve(self, r: np.ndarray) -> np.ndarray:  # the error filter: the preconditioner alone
+        return self._factor.lu.solve(r)
+
+    def _newton(self, z, rhs_const, coef, t_ext, u_scale):
+        weights = 1.0 / (self._atol + self._rtol * np.abs(u_scale))
+        prev = None
+        for _ in range(NEWTON_MAX_ITER):
+            fz = self._f(z, *t_ext)
+            delta = self._gmres(z, fz, rhs_const + coef * fz - z, coef, t_ext, weights)
+            self.stats.newton_iterations += 1
+            if delta is None:
+                self.failures["gmres"] += 1
+                return None
+            size = float(np.sqrt(np.mean((delta * weights) ** 2)))
+            if not math.isfinite(size):
+                return None
+            z = z + delta
+            if size < NEWTON_TOL:
+                return z
+            if prev is not None and size > NK_DIVERGENCE * prev:
+                self.failures["newton"] += 1
+                return None
+            prev = size
+        self.failures["newton"] += 1
+        return None
+
+    def _gmres(self, z, fz, residual, coef, t_ext, weights):
+        """d with ``(I - coef J(z)) d = residual`` to the forcing term, or None (right-preconditioned
+        GMRES without restarts, in the weighted variables ``weights * d``)."""
+        lu = self._factor.lu
+        scale = np.abs(z) + 1.0 / weights
+
+        def newton_matrix_times(v):
+            eps = FD_RELATIVE_STEP / float(np.max(np.abs(v) / scale))
+            return v - coef * (self._f(z + eps * v, *t_ext) - fz) / eps
+
+        b = residual * weights
+        beta = float(np.linalg.norm(b))
+        if beta == 0.0:
+            return np.zeros_like(residual)
+        basis = np.empty((GMRES_MAX_ITER + 1, b.size))
+        directions = np.empty((GMRES_MAX_ITER, b.size))
+        hess = np.zeros((GMRES_MAX_ITER + 1, GMRES_MAX_ITER))
+        basis[0] = b / beta
+        for j in range(GMRES_MAX_ITER):
+            directions[j] = lu.solve(basis[j] / weights)
+            w = newton_matrix_times(directions[j]) * weights
+            for i in range(j + 1):  # modified Gram-Schmidt
+                hess[i, j] = w @ basis[i]
+                w -= hess[i, j] * basis[i]
+            hess[j + 1, j] = np.linalg.norm(w)
+            self.gmres_iterations += 1
+            rhs = np.zeros(j + 2)
+            rhs[0] = beta
+            coeffs = np.linalg.lstsq(hess[:j + 2, :j + 1], rhs, rcond=None)[0]
+            if (np.linalg.norm(hess[:j + 2, :j + 1] @ coeffs - rhs) <= GMRES_FORCING * beta
+                    or hess[j + 1, j] <= 1e-14 * beta):
+                return directions[:j + 1].T @ coeffs
+            basis[j + 1] = w / hess[j + 1, j]
+        return None
+
+
 # ---- the probe ---------------------------------------------------------------------------
 
 
-def _probe_scenario(linear: bool, duration_s: float):
+def _probe_scenario(linear: bool, duration_s: float, resolution: int = 4, stiffness: float | None = None,
+                    equilibrium: bool = False):
+    """The free oscillation, small; ``equilibrium``: its in-plane positions moved to the spinning
+    relative equilibrium (:func:`sim.mpm.linear.relative_equilibrium`), so that no start-up stretch
+    rings through the membrane."""
     from dataclasses import replace
 
+    from spinsail.sim.mpm.forces import pack, unpack
+    from spinsail.sim.mpm.linear import relative_equilibrium
     from spinsail.sim.mpm.scenario import load_scenario, with_overrides
     from spinsail.sim.mpm.stage import prepare
 
-    sc = with_overrides(load_scenario("free_oscillation"), resolution=4, duration_s=duration_s,
-                        **({"compression_alpha": 1.0} if linear else {}))
-    p = prepare(CONFIG, sc)
+    scale = {} if stiffness is None else {"stiffness_scale": stiffness, "tether_stiffness_scale": stiffness}
+    sc = with_overrides(load_scenario("free_oscillation"), resolution=resolution, duration_s=duration_s,
+                        **({"compression_alpha": 1.0} if linear else {}), **scale)
+    p = prepare(CONFIG, sc, force=True)
     model = replace(p.model, link_alpha=np.ones_like(p.model.link_alpha)) if linear else p.model
-    return p, model
+    y0 = p.y0
+    if equilibrium:
+        x, _, r, vb, q, w = (np.array(a) for a in unpack(p.y0, model.n_particles))
+        x[:, :2] = relative_equilibrium(model, p.mesh.x0, p.spin0_rad_s)[:, :2]
+        y0 = pack(x, np.cross(w, x), r, vb, q, w)
+    return p, model, y0
 
 
-def compare_with_rk_gill(linear: bool, duration_s: float) -> dict[str, float]:
-    """TR-BDF2 against RK-Gill on a small free oscillation at 1 % stiffness: wall times, step
-    counts, the RMS difference of wx and wy relative to their RMS, and angular momentum drift."""
+def compare_with_rk_gill(linear: bool, duration_s: float, integrator: type = None, resolution: int = 4,
+                         stiffness: float | None = None, equilibrium: bool = False,
+                         rk_gill: bool = True) -> dict[str, float]:
+    """An implicit integrator (TR-BDF2 with modified Newton unless ``integrator`` says otherwise)
+    against RK-Gill on a free oscillation: wall times, step counts, the RMS difference of wx and
+    wy relative to their RMS, and angular momentum drift. ``rk_gill``: False skips RK-Gill."""
     import time
 
     from spinsail.sim.mpm import forces, kernel
 
-    p, model = _probe_scenario(linear, duration_s)
+    p, model, y0 = _probe_scenario(linear, duration_s, resolution, stiffness, equilibrium)
     hold = 1.0 / p.scenario.sample_rate_hz / 8
-    integ = TRBDF2(model, 2.0 * math.pi * p.spin_rate_hz, h_max_s=hold)
+    integ = (integrator or TRBDF2)(model, 2.0 * math.pi * p.spin_rate_hz, h_max_s=hold)
     start = time.perf_counter()
-    y, rates = p.y0.copy(), []
+    y, rates = y0.copy(), []
     for k in range(int(round(duration_s / hold))):
         y = integ.advance(y, k * hold, hold)
         if k % 8 == 7:
             rates.append(y[-3:].copy())
     wall_implicit = time.perf_counter() - start
-    kernel.advance(p.y0, p.dt_s, 1, model)  # compile outside the timing
+    h0 = forces.angular_momentum(y0, model)
+    drift = lambda z: float(np.linalg.norm(forces.angular_momentum(z, model) - h0) / np.linalg.norm(h0))  # noqa: E731
+    out = {"wall_s": wall_implicit, "steps": integ.stats.steps, "rejected": integ.stats.rejected,
+           "jacobians": integ.stats.jacobians, "momentum_drift_rel": drift(y),
+           **{f"{k}_failures": v for k, v in getattr(integ, "failures", {}).items()}}
+    if not rk_gill:
+        return out
+    kernel.advance(y0, p.dt_s, 1, model)  # compile outside the timing
     start = time.perf_counter()
-    yr, rates_rk = p.y0.copy(), []
+    yr, rates_rk = y0.copy(), []
     for _ in range(p.n_samples):
         yr = kernel.advance(yr, p.dt_s, p.steps_per_sample, model)
         rates_rk.append(yr[-3:].copy())
-    wall_rk = time.perf_counter() - start
+    out["wall_rk_gill_s"] = time.perf_counter() - start
     w, wr = np.array(rates)[:, :2], np.array(rates_rk)[:, :2]
-    h0 = forces.angular_momentum(p.y0, model)
-    drift = lambda z: float(np.linalg.norm(forces.angular_momentum(z, model) - h0) / np.linalg.norm(h0))  # noqa: E731
-    return {"wall_s": wall_implicit, "wall_rk_gill_s": wall_rk, "steps": integ.stats.steps,
-            "rejected": integ.stats.rejected, "jacobians": integ.stats.jacobians,
-            "rates_rms_diff_rel": float(np.sqrt(np.mean((w - wr) ** 2)) / np.sqrt(np.mean(wr ** 2))),
-            "momentum_drift_rel": drift(y), "momentum_drift_rk_gill_rel": drift(yr)}
+    out["rates_rms_diff_rel"] = float(np.sqrt(np.mean((w - wr) ** 2)) / np.sqrt(np.mean(wr ** 2)))
+    out["momentum_drift_rk_gill_rel"] = drift(yr)
+    return out
 
 
 def linear_algebra_costs(resolution: int) -> dict[str, float]:
@@ -826,6 +932,22 @@ def main() -> None:
         print(f"BENCH implicit_probe_rates_rms_diff_{label} {r['rates_rms_diff_rel']:.3g} 1")
         print(f"BENCH implicit_probe_momentum_drift_{label} {r['momentum_drift_rel']:.3g} 1")
         print(f"BENCH rk_gill_probe_momentum_drift_{label} {r['momentum_drift_rk_gill_rel']:.3g} 1")
+    # Newton-Krylov: eq. (16) at 1 % stiffness (resolution 4, then the deployment's 16), and at
+    # the real stiffness from the spinning equilibrium (resolution 12, the first 2 s).
+    for resolution, stiffness, span, rk in ((4, None, 20.0, True), (16, None, 10.0, True), (12, 1.0, 2.0, False)):
+        label = f"res{resolution}_{'real' if stiffness == 1.0 else '1pct'}"
+        r = compare_with_rk_gill(False, span, NewtonKrylov, resolution, stiffness, equilibrium=stiffness == 1.0,
+                                 rk_gill=rk)
+        print(f"Newton-Krylov, free oscillation, resolution {resolution}, {label.split('_')[1]} stiffness, "
+              f"{span:g} s: {r['steps']} steps, {r['rejected']} rejected ({r['gmres_failures']} GMRES, "
+              f"{r['newton_failures']} Newton failures), {r['jacobians']} Jacobians")
+        print(f"BENCH nk_wall_per_simulated_s_{label} {r['wall_s'] / span:.3g} s/s")
+        print(f"BENCH nk_mean_step_{label} {span / r['steps']:.3g} s")
+        if rk:
+            print(f"BENCH rk_gill_wall_per_simulated_s_{label} {r['wall_rk_gill_s'] / span:.3g} s/s")
+            print(f"BENCH nk_speedup_vs_rk_gill_{label} {r['wall_rk_gill_s'] / r['wall_s']:.3g} x")
+            print(f"BENCH nk_rates_rms_diff_{label} {r['rates_rms_diff_rel']:.3g} 1")
+        print(f"BENCH nk_momentum_drift_{label} {r['momentum_drift_rel']:.3g} 1")
 
 
 if __name__ == "__main__":
