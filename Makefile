@@ -140,12 +140,16 @@ bench-ensemble: $(STAMP)
 # ---- sweeps: MPM parameter sweeps on dask.distributed -------------------------
 # sweep-example: six tether lengths, a few minutes on two cores; restartable (runs only
 # what has no result yet). bench-sweep: N runs on 1 worker and on 2, and the ratio.
-.PHONY: sweep-example bench-sweep
+# bench-sweep-linear: 1000 points of the linear MPM (no time stepping) through `spinsail sweep`.
+.PHONY: sweep-example bench-sweep bench-sweep-linear
 sweep-example: $(STAMP)
 	$(SPINSAIL) sweep data/sweeps/tether_length.toml
 	$(SPINSAIL) sweep plot data/sweeps/tether_length.toml --figure $(OUT)/figures/sweep_tether_length.png
 
 bench-sweep: $(STAMP)
+	$(RECORD)
+
+bench-sweep-linear: $(STAMP)
 	$(RECORD)
 
 # ---- MPM: long runs, never part of the tests ----------------------------------

@@ -321,3 +321,52 @@ def test_a_firing_enters_the_run_id_and_a_scenario_without_one_keeps_its_id(tmp_
     [a], [b] = plan_runs(with_firing), plan_runs(without)
     assert a.run_id != b.run_id
     assert b.run_id == run_id(b.params, without.config_sha256, without.scenario)
+
+
+LINEAR_SWEEP = f"""
+[sweep]
+name = "linear"
+config = "{CONFIG}"
+scenario = "free_oscillation"
+out = "out"
+stages = ["linear", "fmm"]
+
+[mpm]
+resolution = 4
+
+[[parameter]]
+key = "sail.attachment_radius_m"
+values = [1.4, 1.9, 2.4]
+"""
+
+
+def test_linear_stage_alone_integrates_nothing_and_follows_the_fmm_with_the_hole_radius(tmp_path):
+    """The linear MPM's lines as a sweep stage: no time-domain run (no telemetry partition), each
+    FMM mode's line within a few per cent of it, and moving the same way as the FMM's when the
+    hole radius (the tethers' length) changes."""
+    path = _write(tmp_path, LINEAR_SWEEP)
+    runs = plan_runs(load_sweep(path))
+    rows = sorted((execute_run(r, tmp_path / "out") for r in runs), key=lambda row: row["sail.attachment_radius_m"])
+    assert [row["status"] for row in rows] == ["done"] * 3, [row["error"] for row in rows]
+    assert not (tmp_path / "out" / "runs").exists() and not (tmp_path / "out" / "work").exists()
+    for m, bound in (("b0", 0.02), ("b1", 0.03), ("b2", 0.06)):
+        linear_b = [row[f"linear_{m}"] for row in rows]
+        fmm_b = [row[f"fmm_{m}"] for row in rows]
+        assert max(abs(row[f"dev_linear_{m}"]) for row in rows) < bound, (m, linear_b, fmm_b)
+        assert all(b > a for a, b in zip(linear_b, linear_b[1:])), (m, linear_b)
+        assert all(b > a for a, b in zip(fmm_b, fmm_b[1:])), (m, fmm_b)
+
+
+def test_linear_stage_takes_the_line_near_each_fmm_mode_not_the_three_strongest(tmp_path):
+    """At a 1.4 m hole radius and a light tip mass, two strong lines sit near B0: the three
+    strongest are then not B0, B1 and B2, and the stage assigns by the FMM instead."""
+    text = LINEAR_SWEEP.replace("values = [1.4, 1.9, 2.4]", "values = [1.4]") + """
+[[parameter]]
+key = "sail.tip_mass_kg"
+values = [0.3]
+"""
+    (run,) = plan_runs(load_sweep(_write(tmp_path, text)))
+    row = execute_run(run, tmp_path / "out")
+    assert row["status"] == "done", row["error"]
+    for m in ("b0", "b1", "b2"):
+        assert abs(row[f"dev_linear_{m}"]) < 0.05, (m, row[f"linear_{m}"], row[f"fmm_{m}"])

@@ -11,7 +11,7 @@ its overrides, and the stages to run on each result::
     scenario = "free_oscillation"
     scenarios = "../../sim/configs/mpm_scenarios.toml"   # optional
     out = "../../outputs/sweeps/tether_length"           # optional; default: outputs/sweeps/NAME
-    stages = ["spectrum", "peaks", "fmm"]  # any of these; peaks needs spectrum
+    stages = ["spectrum", "peaks", "fmm"]  # any of these and "linear"; peaks needs spectrum
     settle_s = 100.0                       # spectra start this long after release [s]
     samples = 4                            # random draws (only with random parameters)
     seed = 1                               # seed of the random draws
@@ -25,6 +25,13 @@ its overrides, and the stages to run on each result::
     values = [1.6, 1.8, 2.0]               # a grid list, or
     # range = {start = 1.6, stop = 2.0, num = 3}    # evenly spaced, both ends included, or
     # random = {low = 1.6, high = 2.0, log = false} # `samples` seeded uniform draws
+
+The stage ``linear`` gives the linear MPM's small-oscillation lines without time stepping: the
+sail's relative equilibrium, its prestress, and every particle's height free, as
+`spinsail mpm modes --full`. With the ``fmm`` stage, each FMM mode takes the strongest line in
+wx within MODE_BAND of it, as the time-domain peaks do; without it, the three strongest lines. A
+sweep whose stages have ``linear`` and no ``spectrum`` runs no time-domain MPM at all, so each
+point costs the linear solve alone; with ``spectrum`` too, each point has both, side by side.
 
 Runs are the Cartesian product of the grid parameters, crossed with ``samples``
 random draws of the random ones. Each run's id is a hash of its parameter values,
@@ -76,11 +83,13 @@ from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare.match import assign_modes
 from spinsail.sim.config import spacecraft_from_mapping
 from spinsail.sim.fmm import craft_modes
-from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
+from spinsail.sim.mpm import linear
+from spinsail.sim.mpm.scenario import (DEFAULT_SCENARIOS, Scenario, geometry_from_spacecraft, load_scenario,
+                                        with_overrides)
 from spinsail.sim.mpm.stage import RunInterrupted, run_scenario
 from spinsail.sim.mpm.thrusters import Firing, load_firing
 
-STAGES = ("spectrum", "peaks", "fmm")
+STAGES = ("spectrum", "peaks", "fmm", "linear")
 MODE_NAMES = ("b0", "b1", "b2")
 # A measured mode is the highest peak assigned to an FMM mode within this fraction of it (assign_modes).
 MODE_BAND = 0.15
@@ -103,6 +112,8 @@ SUMMARY_UNITS = {
     **{f"fmm_{m}": "1 (f / spin rate)" for m in MODE_NAMES},
     **{f"mpm_{m}": "1 (f / spin rate)" for m in MODE_NAMES},
     **{f"dev_{m}": "1 (mpm / fmm - 1)" for m in MODE_NAMES},
+    **{f"linear_{m}": "1 (f / spin rate)" for m in MODE_NAMES},
+    **{f"dev_linear_{m}": "1 (linear / fmm - 1)" for m in MODE_NAMES},
     "fmm_stable": "bool", "fmm_reason": "text",
 }
 
@@ -526,8 +537,15 @@ def _write_table(frame: pd.DataFrame, params: Mapping[str, float], units: Mappin
     write_parquet(frame, dict(meta or {}), dest, columns, compression="snappy")
 
 
+def time_domain(stages: Sequence[str]) -> bool:
+    """Whether a run with these stages integrates the MPM in time: not for the linear lines alone."""
+    return "spectrum" in stages or "linear" not in stages
+
+
 def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
-    """Do one run: MPM, then the stages; write its partitions and its result row; return the row.
+    """Do one run: the FMM and the linear MPM if asked, the time-domain MPM and its stages unless
+    the linear lines are all it asks for (:func:`time_domain`); write its partitions and its
+    result row; return the row.
 
     Never raises for a failed run: the error goes into the row (status "failed"). A Ctrl-C is no
     failure of the run: it raises KeyboardInterrupt and records nothing, so the run is pending again.
@@ -545,36 +563,52 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
             row["fmm_reason"] = m.reason
             for name, b in zip(MODE_NAMES, (m.b0, m.b1, m.b2)):
                 row[f"fmm_{name}"] = math.nan if b is None else float(b)
-        if work.exists():
-            shutil.rmtree(work)  # left by a run that was killed: start it afresh
-        work.mkdir(parents=True)
-        config_file = work / "config.toml"
-        products.write_toml(config_file, run.config)
-        scenarios_file = work / "scenarios.toml"
-        scenarios_file.write_text(run.scenarios_toml, encoding="utf-8")
-        telemetry = work / "run.parquet"
-        run_scenario(config_file, run.scenario, scenarios_file, telemetry)
-        frame, meta = read_telemetry(telemetry)
-        _write_table(frame, run.params, meta["columns"], partition_path(out, "runs", run.run_id))
-        if "spectrum" in run.stages:
-            spectrum, numbers, found = spectral_summary(frame, meta, run.settle_s, "peaks" in run.stages)
-            row.update(numbers)
-            spectrum = spectrum[["f_hz", "amp_wx"]]
-            _write_table(spectrum, run.params, {"f_hz": "Hz", "amp_wx": "rad/s"},
-                         partition_path(out, "spectra", run.run_id))
-            if found is not None:
-                for k in range(SUMMARY_PEAKS):
-                    has = k < len(found)
-                    row[f"peak_{k + 1}_f_hz"] = float(found["f_hz"].iloc[k]) if has else math.nan
-                    row[f"peak_{k + 1}_f_norm"] = float(found["f_norm"].iloc[k]) if has else math.nan
-                    row[f"peak_{k + 1}_amplitude"] = float(found["amplitude"].iloc[k]) if has else math.nan
-                if "fmm" in run.stages and row["fmm_stable"]:
-                    fmm = [row[f"fmm_{n}"] for n in MODE_NAMES]
-                    for name, b_mpm, b_fmm in zip(MODE_NAMES, measured_modes(found["f_norm"].to_numpy(),
-                                                                              found["amplitude"].to_numpy(), fmm),
-                                                  fmm):
-                        row[f"mpm_{name}"] = b_mpm
-                        row[f"dev_{name}"] = b_mpm / b_fmm - 1.0
+        if "linear" in run.stages:
+            spin = run.scenario.spin_rate_hz or craft.spin_rate_hz
+            row["spin_rate_hz"] = spin  # the time-domain stages replace it by the run's mean spin
+            sail = linear.spinning_sail(geometry_from_spacecraft(craft), run.scenario, spin)
+            lines = linear.out_of_plane_modes(sail.prestress)
+            if "fmm" in run.stages and row["fmm_stable"]:
+                # As for the time-domain peaks: each FMM mode takes the strongest line near it
+                # (two strong lines can sit near B0, and the three strongest are then not B0-B2).
+                fmm = [row[f"fmm_{n}"] for n in MODE_NAMES]
+                for name, b, b_fmm in zip(MODE_NAMES, measured_modes(lines.nu, lines.wx_response, fmm), fmm):
+                    row[f"linear_{name}"] = b
+                    row[f"dev_linear_{name}"] = b / b_fmm - 1.0
+            else:
+                row.update({f"linear_{name}": float(b)
+                            for name, b in zip(MODE_NAMES, lines.strongest(len(MODE_NAMES)))})
+        if time_domain(run.stages):
+            if work.exists():
+                shutil.rmtree(work)  # left by a run that was killed: start it afresh
+            work.mkdir(parents=True)
+            config_file = work / "config.toml"
+            products.write_toml(config_file, run.config)
+            scenarios_file = work / "scenarios.toml"
+            scenarios_file.write_text(run.scenarios_toml, encoding="utf-8")
+            telemetry = work / "run.parquet"
+            run_scenario(config_file, run.scenario, scenarios_file, telemetry)
+            frame, meta = read_telemetry(telemetry)
+            _write_table(frame, run.params, meta["columns"], partition_path(out, "runs", run.run_id))
+            if "spectrum" in run.stages:
+                spectrum, numbers, found = spectral_summary(frame, meta, run.settle_s, "peaks" in run.stages)
+                row.update(numbers)
+                spectrum = spectrum[["f_hz", "amp_wx"]]
+                _write_table(spectrum, run.params, {"f_hz": "Hz", "amp_wx": "rad/s"},
+                             partition_path(out, "spectra", run.run_id))
+                if found is not None:
+                    for k in range(SUMMARY_PEAKS):
+                        has = k < len(found)
+                        row[f"peak_{k + 1}_f_hz"] = float(found["f_hz"].iloc[k]) if has else math.nan
+                        row[f"peak_{k + 1}_f_norm"] = float(found["f_norm"].iloc[k]) if has else math.nan
+                        row[f"peak_{k + 1}_amplitude"] = float(found["amplitude"].iloc[k]) if has else math.nan
+                    if "fmm" in run.stages and row["fmm_stable"]:
+                        fmm = [row[f"fmm_{n}"] for n in MODE_NAMES]
+                        for name, b_mpm, b_fmm in zip(MODE_NAMES, measured_modes(found["f_norm"].to_numpy(),
+                                                                                  found["amplitude"].to_numpy(), fmm),
+                                                      fmm):
+                            row[f"mpm_{name}"] = b_mpm
+                            row[f"dev_{name}"] = b_mpm / b_fmm - 1.0
         row["status"] = "done"
         shutil.rmtree(work, ignore_errors=True)
     except RunInterrupted:

@@ -207,15 +207,12 @@ class LinearPrediction:
 def linear_prediction(geom: SailGeometry, sc: Scenario, spin_rate_hz: float, shapes: int = REDUCED_MODEL_SHAPES,
                       full: bool = False) -> LinearPrediction:
     """Equilibrium, prestress and modes of ``sc``'s mesh; ``full`` also solves every particle's height."""
-    mesh = build_mesh(geom, sc.resolution, split_quadrants=sc.split_quadrants)
-    model = build_model(mesh, sc)
-    om = 2 * math.pi * spin_rate_hz
-    x = linear.relative_equilibrium(model, mesh.x0, om)
-    ps = linear.prestress(model, x, om)
-    ra = mesh.attachment_radius_m
-    pull, load = linear.load_split(model, x, om)
+    sail = linear.spinning_sail(geom, sc, spin_rate_hz)
+    ps = sail.prestress
+    ra = sail.mesh.attachment_radius_m
+    pull, load = linear.load_split(sail.model, sail.x, ps.spin_rad_s)
     own = tuple(float(v) for v in linear.out_of_plane_modes(ps).strongest(3)) if full else None
-    return LinearPrediction(fmm_modes_of_mesh(mesh, x), linear.flap_stiffness_ratio(ps, ra), pull / load,
+    return LinearPrediction(fmm_modes_of_mesh(sail.mesh, sail.x), linear.flap_stiffness_ratio(ps, ra), pull / load,
                             linear.prestressed_fmm(ps, ra, shapes), own)
 
 

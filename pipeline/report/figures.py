@@ -138,7 +138,8 @@ def mode_diagram(rows: Sequence[Mapping], nsc: float, i1_over_ix: float, source:
 
 
 def sweep_modes(frame, keys: Sequence[str], name: str, mode_names: Sequence[str] = ("b0", "b1", "b2")):
-    """A sweep's measured MPM modes (points) and FMM modes (lines) [f / f_spin] against each varied key."""
+    """A sweep's measured MPM modes (dots), linear MPM lines (squares) and FMM modes (lines) [f / f_spin]
+    against each varied key."""
     done = frame[frame["status"] == "done"]
     fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4.2), squeeze=False)
     colors = {"b0": "C0", "b1": "C1", "b2": "C2"}
@@ -152,8 +153,13 @@ def sweep_modes(frame, keys: Sequence[str], name: str, mode_names: Sequence[str]
                     ax.plot(g[key], g[f"fmm_{m}"], "-", color=colors[m], lw=1.2, alpha=0.8)
                 if f"mpm_{m}" in g and g[f"mpm_{m}"].notna().any():
                     ax.plot(g[key], g[f"mpm_{m}"], "o", color=colors[m], ms=5)
+                if f"linear_{m}" in g and g[f"linear_{m}"].notna().any():
+                    ax.plot(g[key], g[f"linear_{m}"], "s", mfc="none", color=colors[m], ms=5)
+        kinds = [label for column, label in (("mpm", "MPM peak (o)"), ("linear", "linear MPM (squares)"),
+                                             ("fmm", "FMM (line)"))
+                 if any(f"{column}_{m}" in done for m in mode_names)]
         for m in mode_names:
-            ax.plot([], [], "-o", color=colors[m], label=f"{m.upper()}: MPM peak (o), FMM (line)")
+            ax.plot([], [], "-o", color=colors[m], label=f"{m.upper()}: " + ", ".join(kinds))
         ax.set_xlabel(key)
         ax.set_ylabel("peak frequency / spin rate [1]")
         ax.grid(alpha=0.3)

@@ -30,6 +30,7 @@ all three modes move down (docs/mpm-continuous-membrane.md).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -37,6 +38,8 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from spinsail.sim.mpm.forces import Model
+from spinsail.sim.mpm.mesh import Mesh, SailGeometry, build_mesh
+from spinsail.sim.mpm.scenario import Scenario, build_model
 
 # Newton on the in-plane equilibrium stops when every particle's force residual is below this
 # fraction of the largest centrifugal load on one particle.
@@ -199,6 +202,26 @@ def flap_stiffness_ratio(ps: Prestress, ra_m: float) -> float:
     k = _stiffness_matrix(ps, s[None, :])[0, 0]
     ref = ps.spin_rad_s**2 * float(np.sum(ps.mass * r * (r - ra_m) * (x[:, 1] / r) ** 2))
     return float(k / ref)
+
+
+@dataclass(frozen=True)
+class SpinningSail:
+    """A scenario's sail spinning steadily: its mesh, model, equilibrium and prestress."""
+
+    mesh: Mesh
+    model: Model
+    x: np.ndarray  # (N, 3) equilibrium positions [m]
+    prestress: Prestress
+
+
+def spinning_sail(geom: SailGeometry, scenario: Scenario, spin_rate_hz: float) -> SpinningSail:
+    """The mesh and model of ``scenario`` (resolution, panels, stiffness scales) for the sail
+    ``geom``, at its relative equilibrium spinning at ``spin_rate_hz`` [Hz], with its prestress."""
+    mesh = build_mesh(geom, scenario.resolution, split_quadrants=scenario.split_quadrants)
+    model = build_model(mesh, scenario)
+    om = 2.0 * math.pi * spin_rate_hz
+    x = relative_equilibrium(model, mesh.x0, om)
+    return SpinningSail(mesh, model, x, prestress(model, x, om))
 
 
 def _stiffness_matrix(ps: Prestress, shapes: np.ndarray) -> np.ndarray:
