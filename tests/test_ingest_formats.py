@@ -18,7 +18,7 @@ from click.testing import CliRunner
 from spinsail.core.atomic import refuse_overwrite_of_inputs
 from spinsail.core.errors import InputError
 from spinsail.ingest import Mapping, ingest_file, quarantine_path, read_telemetry
-from spinsail.ingest import run as ingest_run
+from spinsail.ingest import raw_to_canonical
 from spinsail.pipeline.analysis import peaks
 from spinsail.pipeline.analysis import spectrum
 from spinsail.pipeline.analysis import windows
@@ -636,7 +636,7 @@ def test_a_failed_reingest_leaves_the_previous_pair_intact(tmp_path, monkeypatch
     def broken(*args, **kwargs):
         raise OSError("disk full")
 
-    monkeypatch.setattr(ingest_run, "_write_quarantine", broken)
+    monkeypatch.setattr(raw_to_canonical, "_write_quarantine", broken)
     with pytest.raises(InputError, match="cannot be written .disk full.; nothing was written"):
         ingest_file(other, Mapping(), out)
     assert (out.read_bytes(), quarantine_path(out).read_bytes()) == pair

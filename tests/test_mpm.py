@@ -19,7 +19,7 @@ from spinsail.pipeline.cli import main
 from spinsail.sim.mpm import forces, kernel
 from spinsail.sim.mpm.forces import make_model, pack
 from spinsail.sim.mpm.mesh import build_mesh
-from spinsail.sim.mpm.run import DIAGNOSTICS_UNITS, integrate, steps_per_sample
+from spinsail.sim.mpm.integrate import DIAGNOSTICS_UNITS, integrate, steps_per_sample
 from spinsail.sim.mpm.scenario import (Scenario, build_model, fold_factors, gathered_positions, initial_state,
                               load_scenario, load_scenarios, scenario_from_mapping, spin_axis_inertia)
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths

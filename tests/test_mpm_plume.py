@@ -13,7 +13,7 @@ from click.testing import CliRunner
 
 from spinsail.pipeline.cli import main
 from spinsail.sim.mpm.forces import angular_momentum, rotation_matrix, unpack
-from spinsail.sim.mpm.run import hold_interval, integrate_sampled
+from spinsail.sim.mpm.integrate import hold_interval, integrate_sampled
 from spinsail.sim.mpm.scenario import Scenario, thrust_factors
 from spinsail.sim.mpm.stage import prepare
 from spinsail.sim.mpm.thrusters import Firing, firing_loads, load_firing, make_external, on_fraction, thruster_weights

@@ -24,7 +24,7 @@ from spinsail.pipeline.checks.mpm_analysis import (band_peak, fmm_modes_of_mesh,
 from spinsail.sim.fmm import craft_modes
 from spinsail.sim.mpm import forces, kernel, linear
 from spinsail.sim.mpm.mesh import SailGeometry, build_mesh
-from spinsail.sim.mpm.run import integrate, integrate_sampled, steps_per_sample
+from spinsail.sim.mpm.integrate import integrate, integrate_sampled, steps_per_sample
 from spinsail.sim.mpm.scenario import Scenario, build_model, initial_state
 
 KERNEL_AGREEMENT_TOL = 1e-10  # max |y_numba - y_numpy| / max |y|

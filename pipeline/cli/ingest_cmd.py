@@ -12,7 +12,7 @@ from spinsail.core.errors import InputError
 from spinsail.ingest.mapping import (DELIMITERS, FORMATS, INDEX_PERIOD_MAX_S, INDEX_PERIOD_MIN_S, INDEX_START_MAX_S,
                                      RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping,
                                      parse_delimiter)
-from spinsail.ingest.run import ingest_file
+from spinsail.ingest.raw_to_canonical import ingest_file
 
 
 def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:

@@ -42,7 +42,7 @@ from spinsail.sim.config import Spacecraft, load_config
 from spinsail.sim.mpm import forces, kernel
 from spinsail.sim.mpm.forces import Model
 from spinsail.sim.mpm.mesh import Mesh, build_mesh
-from spinsail.sim.mpm.run import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate_sampled, steps_per_sample
+from spinsail.sim.mpm.integrate import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate_sampled, steps_per_sample
 from spinsail.sim.mpm.scenario import Scenario, build_model, geometry_from_spacecraft, initial_state
 
 CHECKPOINT_VERSION = 1
@@ -354,7 +354,7 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
         SIGINT, so that Ctrl-C never lands inside the compiled kernel; a KeyboardInterrupt is
         handled the same way.
     external : callable, optional
-        The force callback of :func:`sim.mpm.run.integrate_sampled` (thrusters and plume).
+        The force callback of :func:`sim.mpm.integrate.integrate_sampled` (thrusters and plume).
     forcing : str
         What ``external`` applies, in words (e.g. plume on or off); recorded in the telemetry
         notes, the diagnostics and the checkpoint.
@@ -427,7 +427,7 @@ def prepare_forced(config_path: str | Path, scenario: Scenario, scenarios_path: 
     ``plume`` False applies the firing's reaction only (no plume on sail or body); ``force`` runs
     beyond the resource limits (see :func:`prepare`).
     """
-    from spinsail.sim.mpm.run import hold_interval
+    from spinsail.sim.mpm.integrate import hold_interval
     from spinsail.sim.mpm.scenario import thrust_factors
     from spinsail.sim.mpm.thrusters import describe_firing, load_firing, make_external
 

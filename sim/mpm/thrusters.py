@@ -20,8 +20,8 @@ origin, the cylinder about Z, as :func:`sim.plume.shadowed_by_cylinder`
 expects) and the particle and body forces are rotated to the inertial frame
 the MPM integrates in; the body torque stays in the body frame.
 
-**Pulse timing.** :func:`sim.mpm.run.integrate_sampled` evaluates the external
-callback at the start of each hold interval (:func:`sim.mpm.run.hold_interval`,
+**Pulse timing.** :func:`sim.mpm.integrate.integrate_sampled` evaluates the external
+callback at the start of each hold interval (:func:`sim.mpm.integrate.hold_interval`,
 an eighth of a telemetry sample) and holds it. Each thruster's thrust is
 weighted by the fraction of the hold interval its pulse train is on
 (:func:`on_fraction`), so a pulse's impulse is exact whatever its edges; a
@@ -223,7 +223,7 @@ def make_external(craft, triangles: np.ndarray, n_particles: int, firing: Firing
                   *, plume: bool | None = None, thrust_factors: Mapping[int, float] | None = None,
                   record: Callable[[float, np.ndarray, Loads], None] | None = None
                   ) -> Callable[[float, np.ndarray], tuple]:
-    """The ``external(t, y)`` callback of :func:`sim.mpm.run.integrate_sampled` for a schedule.
+    """The ``external(t, y)`` callback of :func:`sim.mpm.integrate.integrate_sampled` for a schedule.
 
     Each call covers the hold interval [t, t + hold_s) [s]; thrusts are weighted by
     their on-fraction in it. ``plume`` overrides ``firing.plume``; ``thrust_factors``

@@ -29,7 +29,7 @@ except PackageNotFoundError:  # a checkout on sys.path that was never installed:
 _API = {
     "InputError": "spinsail.core.errors",
     "read_telemetry": "spinsail.core.telemetry",
-    "ingest_file": "spinsail.ingest.run",
+    "ingest_file": "spinsail.ingest.raw_to_canonical",
     "load_mapping": "spinsail.ingest.mapping",
     "cut_window": "spinsail.pipeline.analysis.chain",
     "take_spectrum": "spinsail.pipeline.analysis.chain",
