@@ -38,7 +38,10 @@ from spinsail.core.errors import InputError
 from spinsail.sim.config import Spacecraft
 from spinsail.sim.mass import mass_properties
 
+# The FMM's modes in increasing frequency (eq. 15): B0 the nutation, B1 and B2 the sail's flap modes.
+# The one place that names them; everything downstream iterates over a model's modes.
 MODE_NAMES = ("B0", "B1", "B2")
+NUTATION = MODE_NAMES[0]  # the mode that is the rigid craft's nutation in the I2 -> 0 limit
 
 # Paper, Table 2: "Three modes of oscillation analyzed by FMM", as printed (strings
 # keep the printed digits, which set the precision the reproduction must meet).
@@ -142,22 +145,52 @@ def cubic_roots(p: FmmParams) -> np.ndarray:
 
 
 @dataclass(frozen=True)
+class Mode:
+    """One named line a model or a campaign expects: its frequency as a multiple of the spin rate."""
+
+    name: str
+    f_norm: float  # f / f_spin [1]
+
+
+@dataclass(frozen=True)
 class Modes:
-    """Normalised modes (multiples of the spin rate), or ``stable=False``, a reason and no numbers."""
+    """The FMM's named modes (multiples of the spin rate), or ``stable=False``, a reason and none.
+
+    ``modes`` lists :data:`MODE_NAMES` in order with their values; everything downstream
+    iterates over it (or over :meth:`as_dict`) rather than naming the modes.
+    """
 
     params: FmmParams
     stable: bool
-    b0: float | None
-    b1: float | None
-    b2: float | None
-    # Signed real roots nu (positive: forward whirl in the body frame), same order.
+    modes: tuple[Mode, ...]
+    # Signed real roots nu (positive: forward whirl in the body frame), in the order of ``modes``.
     signed_roots: tuple[float, float, float] | None
     reason: str = ""
 
-    def as_tuple(self) -> tuple[float, float, float]:
+    @property
+    def names(self) -> tuple[str, ...]:
+        """The model's mode names, whether or not this configuration is stable."""
+        return MODE_NAMES
+
+    def __getitem__(self, name: str) -> float:
+        """The f / f_spin of the mode called ``name``; KeyError for another name or an unstable craft."""
+        for m in self.modes:
+            if m.name == name:
+                return m.f_norm
+        raise KeyError(name)
+
+    def get(self, name: str) -> float | None:
+        """The f / f_spin of the mode called ``name``, or None (an unstable craft has no modes)."""
+        return self[name] if self.stable else None
+
+    def as_tuple(self) -> tuple[float, ...]:
         if not self.stable:
             raise ValueError("unstable FMM configuration has no modes")
-        return (self.b0, self.b1, self.b2)
+        return tuple(m.f_norm for m in self.modes)
+
+    def as_dict(self) -> dict[str, float]:
+        """Mode name -> f / f_spin, in the model's order; ValueError for an unstable configuration."""
+        return dict(zip(MODE_NAMES, self.as_tuple(), strict=True))
 
 
 def real_roots(coefficients: np.ndarray) -> np.ndarray | None:
@@ -181,13 +214,14 @@ def modes(p: FmmParams) -> Modes:
     """
     r = real_roots(cubic_coefficients(p))
     if r is None:
-        return Modes(p, False, None, None, None, None,
+        return Modes(p, False, (), None,
                      "the characteristic cubic has complex roots (growing oscillation)")
     if not rigid_nutation_rate(p.nsc, p.i1_over_ix) > 0:
-        return Modes(p, False, None, None, None, tuple(float(v) for v in r),
+        return Modes(p, False, (), tuple(float(v) for v in r),
                      "spin about the minor axis (J <= I): unstable once any energy is dissipated")
     b = np.abs(r)
-    return Modes(p, True, float(b[0]), float(b[1]), float(b[2]), tuple(float(v) for v in r))
+    return Modes(p, True, tuple(Mode(n, float(v)) for n, v in zip(MODE_NAMES, b, strict=True)),
+                 tuple(float(v) for v in r))
 
 
 def mode_frequencies_hz(m: Modes, spin_rate_hz: float) -> tuple[float, float, float] | None:
@@ -487,15 +521,16 @@ def craft_modes(craft, *, exact: bool = False) -> Modes:
     Returns
     -------
     Modes
-        ``b0``, ``b1``, ``b2`` [f / f_spin, multiples of the spin rate] and ``stable``; an
-        unstable craft has ``stable=False``, a ``reason`` and no numbers.
+        ``modes``, the named modes B0, B1, B2 [f / f_spin, multiples of the spin rate]
+        (``modes["B0"]``), and ``stable``; an unstable craft has ``stable=False``, a
+        ``reason`` and no modes.
 
     Examples
     --------
     >>> import spinsail
     >>> modes = spinsail.craft_modes(spinsail.load_config("sim/configs/ikaros.toml"))
-    >>> modes.stable, round(modes.b0, 4), round(modes.b1, 4), round(modes.b2, 4)
-    (True, 0.8843, 1.4971, 1.9917)
+    >>> modes.stable, [(m.name, round(m.f_norm, 4)) for m in modes.modes]
+    (True, [('B0', 0.8843), ('B1', 1.4971), ('B2', 1.9917)])
     """
     arguments.instance("craft", craft, Spacecraft, "a spacecraft config: spinsail.load_config(PATH)")
     arguments.instance("exact", exact, bool, "True or False")
@@ -533,4 +568,4 @@ def mode_dict(m: Modes, where: str) -> dict[str, float]:
     arguments.text("where", where)
     if not m.stable:
         raise InputError(f"{where}: the FMM of this craft is unstable ({m.reason}); no modes to match against")
-    return dict(zip(MODE_NAMES, m.as_tuple(), strict=True))
+    return m.as_dict()

@@ -40,11 +40,11 @@ def test_rigid_limit_nutation_rate(ix, iz, i1):
     big_i, big_j = ix + i1 / 2, iz + i1
     for i2 in (1e-6 * i1, 1e-9 * i1):
         m = fmm.modes(fmm.FmmParams.from_inertia(ix, iz, i1, i2, ra_m=1.0))
-        assert m.b0 == pytest.approx((big_j - big_i) / big_i, rel=10 * i2 / i1)
+        assert m["B0"] == pytest.approx((big_j - big_i) / big_i, rel=10 * i2 / i1)
         # the sail roots go to infinity as +-sqrt((I/Ix) (I1/I2)): the flap's centrifugal
         # stiffness over its inertia, raised by the body's reaction (cubic's leading terms)
-        assert m.b1 == pytest.approx(math.sqrt(big_i / ix * i1 / i2), rel=1e-2)
-        assert m.b2 == pytest.approx(math.sqrt(big_i / ix * i1 / i2), rel=1e-2)
+        assert m["B1"] == pytest.approx(math.sqrt(big_i / ix * i1 / i2), rel=1e-2)
+        assert m["B2"] == pytest.approx(math.sqrt(big_i / ix * i1 / i2), rel=1e-2)
 
 
 @pytest.mark.parametrize("q, nsc, a", CASES)
@@ -91,7 +91,7 @@ def test_complex_roots_detected():
 def test_minor_axis_spin_reported_unstable_without_numbers():
     p = fmm.FmmParams(0.5, 0.2, 0.1)  # J - I = Ix (Nsc - 1 + a/2) < 0
     m = fmm.modes(p)
-    assert not m.stable and m.b0 is None and m.b1 is None and m.b2 is None
+    assert not m.stable and m.modes == () and all(m.get(n) is None for n in fmm.MODE_NAMES)
     assert "minor axis" in m.reason
     assert fmm.mode_frequencies_hz(m, 0.0417) is None
     with pytest.raises(ValueError):
@@ -161,7 +161,7 @@ def test_exact_hinged_line_lowers_ikaros_sail_modes():
     mp = mass_properties(load_config(IKAROS))
     paper = fmm.modes(fmm.params_from_mass(mp))
     exact = fmm.modes(fmm.params_from_mass(mp, exact=True))
-    assert exact.b1 < paper.b1 and exact.b2 < paper.b2
+    assert exact["B1"] < paper["B1"] and exact["B2"] < paper["B2"]
     p = fmm.params_from_mass(mp)
     same = fmm.modes(fmm.FmmParams(p.i2_over_i1, p.nsc, p.i1_over_ix, p.i2_over_i1))
     assert same.as_tuple() == pytest.approx(paper.as_tuple(), rel=1e-13)
@@ -194,7 +194,7 @@ def test_invert_uncertainty_is_sigma_over_mode_slope():
     q, nsc, a, h = 0.5, 1.39, 15.15, 1e-6
 
     def b1(x):
-        return fmm.modes(fmm.FmmParams(x, nsc, a)).b1
+        return fmm.modes(fmm.FmmParams(x, nsc, a))["B1"]
 
     slope = (b1(q + h) - b1(q - h)) / (2 * h)
     for sigma in (0.01, 0.02):

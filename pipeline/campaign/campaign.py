@@ -27,6 +27,7 @@ from spinsail.pipeline.analysis.events import (AXES, DEFAULT_WINDOW_DURATION_S, 
 from spinsail.pipeline.campaign.ensemble import EnsembleSpec
 from spinsail.pipeline.compare import match
 from spinsail.pipeline.compare import verdict
+from spinsail.sim import fmm
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, MAX_ASYMMETRY_REL, Scenario, load_scenario, with_overrides
 
 DETECT = "detect"
@@ -73,6 +74,12 @@ class CampaignEvent:
     modal: bool = True  # matrix-pencil modes beside the FFT peaks of the telemetry
     mpm: MpmSpec | None = None
     references: tuple[match.Reference, ...] = ()
+    # Lines the event's spectra are expected to show besides the FMM's modes ([[event.expected_line]]).
+    expected_lines: tuple[fmm.Mode, ...] = ()
+
+    def line_values(self) -> dict[str, float]:
+        """The expected lines as a mode name -> f / f_spin mapping, in the campaign's order."""
+        return {line.name: line.f_norm for line in self.expected_lines}
 
     def as_event(self, t_s: float | None = None, utc: str | None = None) -> Event:
         """The pipeline's event (time in s since the telemetry epoch or UTC)."""
@@ -108,7 +115,7 @@ class Campaign:
     telemetry: dict[str, TelemetrySource]
     events: tuple[CampaignEvent, ...]
     matching: Matching
-    fmm_table: tuple[tuple[str, tuple[str, str, str]], ...]  # published (I2/I1, (B0, B1, B2)) as printed
+    fmm_table: tuple[tuple[str, tuple[str, ...]], ...]  # published (I2/I1, (one value per FMM mode)) as printed
     fmm_table_citation: str
     preset: str
     presets: tuple[str, ...]
@@ -125,20 +132,25 @@ class Campaign:
 CAMPAIGN_KEYS = ("name", "craft", "scenarios", "citation")
 TELEMETRY_KEYS = ("raw", "mapping", "canonical")
 EVENT_KEYS = ("name", "kind", "telemetry", "time", "window_start_s", "window_duration_s", "axis", "table", "title",
-              "max_gap_s", "max_missing", "modal", "mpm", "reference")
+              "max_gap_s", "max_missing", "modal", "mpm", "reference", "expected_line")
 MPM_KEYS = ("scenario", "window_start_s", "window_duration_s", "overrides", "plume", "members",
             "perturbation_rate_rad_s", "perturbation_deflection_rad", "perturbation_asymmetry_rel", "seed")
 REFERENCE_KEYS = ("source", "mode", "f_norm", "f_hz", "rank", "citation")
+LINE_KEYS = ("name", "f_norm")
 MATCHING_KEYS = ("strategy", "tolerance", "n_peaks", "model_tolerance")
-FMM_ROW_KEYS = ("i2_over_i1", "b0", "b1", "b2")
+FMM_MODE_KEYS = tuple(name.lower() for name in fmm.MODE_NAMES)  # a row's key of each FMM mode: b0, b1, b2
+FMM_ROW_KEYS = ("i2_over_i1", *FMM_MODE_KEYS)
 # Most rows of a published FMM table (docs/errors.md, input limits): the paper's Table 2 has a
 # dozen; the fit's cost grows with the rows, and beyond this it would run for minutes.
 MAX_FMM_ROWS = 1000
 # Most published values of one event: three sources times three modes, with room for more ranks.
 MAX_REFERENCES = 100
+# Most expected lines of one event: a handful in practice, each one more mode to match against.
+MAX_LINES = 100
+# Largest f / f_spin of an expected line: well beyond any body or sail line of a spinning craft.
+MAX_LINE_F_NORM = 1000.0
 TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
 REFERENCE_SOURCES = match.REFERENCE_SOURCES
-MODE_NAMES = ("B0", "B1", "B2")
 OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
 
 
@@ -178,12 +190,28 @@ def _ensemble(t: Table, default: EnsembleSpec = EnsembleSpec()) -> EnsembleSpec:
     return spec
 
 
-def _reference(t: Table, citation: str) -> match.Reference:
-    ref = match.Reference(t.string("source", choices=REFERENCE_SOURCES), t.string("mode", choices=MODE_NAMES),
+def _reference(t: Table, citation: str, modes: tuple[str, ...]) -> match.Reference:
+    ref = match.Reference(t.string("source", choices=REFERENCE_SOURCES), t.string("mode", choices=modes),
                        t.number("f_norm", positive=True), t.number("f_hz", None, positive=True),
                        t.integer("rank", None, minimum=1), t.string("citation", citation))
     t.done(REFERENCE_KEYS)
     return ref
+
+
+def _expected_lines(t: Table) -> tuple[fmm.Mode, ...]:
+    """An event's ``[[event.expected_line]]`` tables: each a name that is not taken and its f / f_spin."""
+    lines: list[fmm.Mode] = []
+    taken = {*fmm.MODE_NAMES, match.UNMATCHED}
+    for lt in t.tables("expected_line", maximum=MAX_LINES):
+        name = lt.string("name", nonempty=True)
+        if name in taken:
+            what = "the FMM names its modes so" if name in fmm.MODE_NAMES else "it is taken"
+            raise lt.fail("name", f"{name!r}: {what}; give the line a name of its own "
+                                  f"(not {', '.join(sorted(taken))}, nor another line's)")
+        lines.append(fmm.Mode(name, lt.number("f_norm", positive=True, max=MAX_LINE_F_NORM)))
+        lt.done(LINE_KEYS)
+        taken.add(name)
+    return tuple(lines)
 
 
 def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, Any], citation: str) -> CampaignEvent:
@@ -205,7 +233,9 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
         mpm = MpmSpec(scenario, m.number("window_start_s", nonneg=True), m.number("window_duration_s", positive=True),
                       _overrides(m.table("overrides", {})), m.boolean("plume", True), _ensemble(m))
         m.done(MPM_KEYS)
-    refs = tuple(_reference(r, citation) for r in t.tables("reference", maximum=MAX_REFERENCES))
+    lines = _expected_lines(t)
+    modes = fmm.MODE_NAMES + tuple(line.name for line in lines)
+    refs = tuple(_reference(r, citation, modes) for r in t.tables("reference", maximum=MAX_REFERENCES))
     spec = CampaignEvent(
         name=name, kind=kind, telemetry=telemetry, time=time,
         window_start_s=t.number("window_start_s", DEFAULT_WINDOW_OFFSET_S),
@@ -214,7 +244,7 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
         title=t.string("title", name, nonempty=True),
         max_gap_s=t.number("max_gap_s", windows.DEFAULT_MAX_GAP_S, positive=True),
         max_missing=t.number("max_missing", windows.DEFAULT_MAX_MISSING, min=0.0, max=1.0),
-        modal=t.boolean("modal", True), mpm=mpm, references=refs)
+        modal=t.boolean("modal", True), mpm=mpm, references=refs, expected_lines=lines)
     t.done(EVENT_KEYS)
     return spec
 
@@ -309,7 +339,7 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
         fmm_citation = ft.string("citation", citation or "published", nonempty=True)
         rows = ft.tables("rows", maximum=MAX_FMM_ROWS)
         if len(rows) < 2:
-            raise ft.fail("rows", "give at least two rows {i2_over_i1, b0, b1, b2}")
+            raise ft.fail("rows", f"give at least two rows {{{', '.join(FMM_ROW_KEYS)}}}")
         parsed = []
         for r in rows:
             values = {k: r.string(k, nonempty=True) for k in FMM_ROW_KEYS}  # strings keep the printed digits
@@ -319,7 +349,7 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
                 except ValueError:
                     raise r.fail(k, f"{text!r} is not a number written as a string") from None
             r.done(FMM_ROW_KEYS)
-            parsed.append((values["i2_over_i1"], (values["b0"], values["b1"], values["b2"])))
+            parsed.append((values["i2_over_i1"], tuple(values[k] for k in FMM_MODE_KEYS)))
         ft.done(("citation", "rows"))
         fmm_rows = tuple(parsed)
 

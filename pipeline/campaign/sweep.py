@@ -75,13 +75,14 @@ from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare.match import assign_modes
 from spinsail.sim.config import spacecraft_from_mapping
-from spinsail.sim.fmm import craft_modes
+from spinsail.sim.fmm import MODE_NAMES, craft_modes
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, Scenario, load_scenario, with_overrides
 from spinsail.sim.mpm.stage import RunInterrupted, run_scenario
 from spinsail.sim.mpm.thrusters import Firing, load_firing
 
 STAGES = ("spectrum", "peaks", "fmm")
-MODE_NAMES = ("b0", "b1", "b2")
+# The FMM's modes as the summary's column keys: fmm_b0, mpm_b0, dev_b0, ...
+MODE_KEYS = tuple(name.lower() for name in MODE_NAMES)
 # A measured mode is the highest peak assigned to an FMM mode within this fraction of it (assign_modes).
 MODE_BAND = 0.15
 # Peaks below 5/T are the residue of detrending (as `spinsail peaks` defaults).
@@ -100,9 +101,9 @@ SUMMARY_UNITS = {
     **{f"peak_{k}_f_hz": "Hz" for k in range(1, SUMMARY_PEAKS + 1)},
     **{f"peak_{k}_f_norm": "1 (f / spin rate)" for k in range(1, SUMMARY_PEAKS + 1)},
     **{f"peak_{k}_amplitude": "rad/s" for k in range(1, SUMMARY_PEAKS + 1)},
-    **{f"fmm_{m}": "1 (f / spin rate)" for m in MODE_NAMES},
-    **{f"mpm_{m}": "1 (f / spin rate)" for m in MODE_NAMES},
-    **{f"dev_{m}": "1 (mpm / fmm - 1)" for m in MODE_NAMES},
+    **{f"fmm_{m}": "1 (f / spin rate)" for m in MODE_KEYS},
+    **{f"mpm_{m}": "1 (f / spin rate)" for m in MODE_KEYS},
+    **{f"dev_{m}": "1 (mpm / fmm - 1)" for m in MODE_KEYS},
     "fmm_stable": "bool", "fmm_reason": "text",
 }
 
@@ -489,7 +490,7 @@ def pending_runs(runs: Sequence[RunSpec], results: Mapping[str, dict], retry_fai
 
 def measured_modes(f_norm: np.ndarray, amplitude: np.ndarray, fmm: Sequence[float]) -> list[float]:
     """Each FMM mode's measured counterpart: the highest peak assigned to it within MODE_BAND (nan if none)."""
-    a = assign_modes(np.asarray(f_norm), dict(zip(MODE_NAMES, fmm, strict=True)), amplitude=np.asarray(amplitude),
+    a = assign_modes(np.asarray(f_norm), dict(zip(MODE_KEYS, fmm, strict=True)), amplitude=np.asarray(amplitude),
                      strategy="highest", tolerance=MODE_BAND)
     return list(a.mode_f_norm(f_norm).values())
 
@@ -543,8 +544,9 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
             m = craft_modes(craft)
             row["fmm_stable"] = bool(m.stable)
             row["fmm_reason"] = m.reason
-            for name, b in zip(MODE_NAMES, (m.b0, m.b1, m.b2)):
-                row[f"fmm_{name}"] = math.nan if b is None else float(b)
+            for name, key in zip(MODE_NAMES, MODE_KEYS, strict=True):
+                b = m.get(name)
+                row[f"fmm_{key}"] = math.nan if b is None else float(b)
         if work.exists():
             shutil.rmtree(work)  # left by a run that was killed: start it afresh
         work.mkdir(parents=True)
@@ -569,8 +571,8 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
                     row[f"peak_{k + 1}_f_norm"] = float(found["f_norm"].iloc[k]) if has else math.nan
                     row[f"peak_{k + 1}_amplitude"] = float(found["amplitude"].iloc[k]) if has else math.nan
                 if "fmm" in run.stages and row["fmm_stable"]:
-                    fmm = [row[f"fmm_{n}"] for n in MODE_NAMES]
-                    for name, b_mpm, b_fmm in zip(MODE_NAMES, measured_modes(found["f_norm"].to_numpy(),
+                    fmm = [row[f"fmm_{n}"] for n in MODE_KEYS]
+                    for name, b_mpm, b_fmm in zip(MODE_KEYS, measured_modes(found["f_norm"].to_numpy(),
                                                                               found["amplitude"].to_numpy(), fmm),
                                                   fmm):
                         row[f"mpm_{name}"] = b_mpm

@@ -21,7 +21,7 @@ import numpy as np
 
 from spinsail.pipeline.checks.mpm_analysis import (band_peak, fmm_modes_of_mesh, mode_peaks_of, relative_drift,
                                                    rigid_nutation, sine_frequency)
-from spinsail.sim.fmm import craft_modes
+from spinsail.sim.fmm import MODE_NAMES, NUTATION, craft_modes
 from spinsail.sim.mpm import forces, kernel, linear
 from spinsail.sim.mpm.mesh import SailGeometry, build_mesh
 from spinsail.sim.mpm.integrate import integrate, integrate_sampled, steps_per_sample
@@ -139,7 +139,7 @@ def check_rigid_nutation(geom: SailGeometry, sc: Scenario, spin_rate_hz: float) 
 def mode_peaks(t: np.ndarray, wx: np.ndarray, spin_hz: float, fmm: tuple[float, float, float]
                ) -> tuple[float, float, float]:
     """B0, B1, B2 [multiples of the spin] measured as the highest wx peak assigned to each FMM mode."""
-    return mode_peaks_of(t, wx, spin_hz, dict(zip(("B0", "B1", "B2"), fmm, strict=True)), MODE_BAND)
+    return mode_peaks_of(t, wx, spin_hz, dict(zip(MODE_NAMES, fmm, strict=True)), MODE_BAND)
 
 
 def stiffness_sweep(geom: SailGeometry, sc: Scenario, spin_rate_hz: float, scales: tuple[float, ...]
@@ -159,7 +159,7 @@ def check_stiffness_convergence(sweep: list[tuple[float, tuple[float, float, flo
     """Largest relative move of each mode against the stiffest run of the sweep."""
     ref_scale, ref = max(sweep, key=lambda r: r[0])
     results = []
-    for k, name in enumerate(("B0", "B1", "B2")):
+    for k, name in enumerate(MODE_NAMES):
         moves = [abs(b[k] / ref[k] - 1.0) for s, b in sweep]
         worst = max(moves)
         detail = ", ".join(f"scale {s:g}: {b[k]:.4f}" for s, b in sweep)
@@ -173,7 +173,7 @@ def deployment_b0(t: np.ndarray, wx: np.ndarray, wz: np.ndarray, b0_fmm: float, 
     """(B0 [multiples of the spin], spin [Hz]) of a deployment run after ``settle_s``."""
     keep = t >= settle_s
     spin = float(np.mean(wz[keep])) / (2 * math.pi)
-    return mode_peaks_of(t[keep], wx[keep], spin, {"B0": b0_fmm}, MODE_BAND)[0], spin
+    return mode_peaks_of(t[keep], wx[keep], spin, {NUTATION: b0_fmm}, MODE_BAND)[0], spin
 
 
 def fmm_of_config(craft) -> dict[str, tuple[float, float, float]]:
@@ -241,7 +241,7 @@ def check_continuous_membrane(pred: LinearPrediction, measured: tuple[float, flo
                               ) -> list[CheckResult]:
     """B0 and B1 of a one-sheet MPM run against the prestressed FMM (bar CONTINUOUS_TOL)."""
     results = []
-    for k, name in enumerate(("B0", "B1")):
+    for k, name in enumerate(MODE_NAMES[:2]):
         err = abs(measured[k] / pred.reduced[k] - 1.0)
         results.append(CheckResult(
             f"continuous_membrane_{name}_{label}", err, CONTINUOUS_TOL, "relative", err <= CONTINUOUS_TOL,

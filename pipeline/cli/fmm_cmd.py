@@ -76,14 +76,14 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
     spin = spin_hz if spin_hz is not None else config_spin
     m = fmm_model.modes(params)
     f_hz = fmm_model.mode_frequencies_hz(m, spin) if spin is not None else None
-    out = {"B0": m.b0, "B1": m.b1, "B2": m.b2, "stable": m.stable, "unstable_reason": m.reason or None,
+    out = {**{n: m.get(n) for n in m.names}, "stable": m.stable, "unstable_reason": m.reason or None,
            "f_hz": list(f_hz) if f_hz else None,
            "params": {**_params_dict(params), "spin_rate_hz": spin, "source": source}}
     if exact:
         pm = fmm_model.modes(paper)
-        out["paper_form"] = {"B0": pm.b0, "B1": pm.b1, "B2": pm.b2, "stable": pm.stable}
+        out["paper_form"] = {**{n: pm.get(n) for n in pm.names}, "stable": pm.stable}
         if m.stable and pm.stable:
-            out["exact_minus_paper"] = {k: a - b for k, a, b in zip(fmm_model.MODE_NAMES, m.as_tuple(), pm.as_tuple())}
+            out["exact_minus_paper"] = {k: m[k] - pm[k] for k in m.names}
     if mp is not None:
         out["params"]["inertia_kg_m2"] = {"Ix": mp.ix, "Iz": mp.iz, "I1": mp.i1, "I2": mp.i2, "I3": mp.i3,
                                          "I": mp.i, "J": mp.j}
@@ -95,11 +95,11 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
     click.echo(f"FMM ({p.variant}): I2/I1 = {p.i2_over_i1:.6g}, Nsc = Iz/Ix = {p.nsc:.6g}, "
                f"I1/Ix = {p.i1_over_ix:.6g}" + (f", I3/I2 = {p.flap_ratio:.6g}" if exact else ""))
     if not m.stable:
-        click.echo(f"unstable: {m.reason}; no B0, B1, B2")
+        click.echo(f"unstable: {m.reason}; no {', '.join(m.names)}")
         return
-    for i, name in enumerate(fmm_model.MODE_NAMES):
+    for i, name in enumerate(m.names):
         hz = f"  = {f_hz[i]:.6g} Hz at {spin:g} Hz spin" if f_hz else ""
-        line = f"{name} = {m.as_tuple()[i]:.6g} f_spin{hz}"
+        line = f"{name} = {m[name]:.6g} f_spin{hz}"
         if exact and "exact_minus_paper" in out:
             d = out["exact_minus_paper"][name]
             ref = out["paper_form"][name]
@@ -174,13 +174,17 @@ def sweep_cmd(config, nsc, i1_ix, points, spin_hz, csv_path, png_path) -> None:
                f"{n_unstable} unstable; wrote {csv_path}, {png_path}")
 
 
+def peak_options(command):
+    """``--NAME`` and ``--NAME-sigma`` [f / f_spin] for each of the FMM's modes (``--b0``, ``--b0-sigma``, ...)."""
+    for name in reversed(fmm_model.MODE_NAMES):
+        option = name.lower()
+        command = click.option(f"--{option}-sigma", type=POSITIVE, help=f"1-sigma of --{option} [f / f_spin].")(command)
+        command = click.option(f"--{option}", type=POSITIVE, help=f"Measured {name} peak [f / f_spin].")(command)
+    return command
+
+
 @fmm.command("invert")
-@click.option("--b0", type=POSITIVE, help="Measured B0 peak [f / f_spin].")
-@click.option("--b0-sigma", type=POSITIVE, help="1-sigma of --b0 [f / f_spin].")
-@click.option("--b1", type=POSITIVE, help="Measured B1 peak [f / f_spin].")
-@click.option("--b1-sigma", type=POSITIVE, help="1-sigma of --b1 [f / f_spin].")
-@click.option("--b2", type=POSITIVE, help="Measured B2 peak [f / f_spin].")
-@click.option("--b2-sigma", type=POSITIVE, help="1-sigma of --b2 [f / f_spin].")
+@peak_options
 @click.option("--config", type=click.Path(path_type=Path), help="Fix Nsc and I1/Ix from this spacecraft TOML.")
 @click.option("--nsc", type=NSC, help="Fix Nsc = Iz/Ix (dimensionless).")
 @click.option("--i1-ix", type=INERTIA_RATIO, help="Fix I1/Ix (dimensionless).")
@@ -189,20 +193,22 @@ def sweep_cmd(config, nsc, i1_ix, points, spin_hz, csv_path, png_path) -> None:
 @click.option("--max-sigma", type=POSITIVE, default=3.0, show_default=True,
               help="Refuse if the best FMM misses a peak by more than this many sigma.")
 @click.option("--json", "as_json", is_flag=True, help="Print the estimate as JSON.")
-def invert_cmd(b0, b0_sigma, b1, b1_sigma, b2, b2_sigma, config, nsc, i1_ix, fit_body, max_sigma, as_json) -> None:
+def invert_cmd(config, nsc, i1_ix, fit_body, max_sigma, as_json, **measured) -> None:
     """I2/I1 (and optionally Nsc, I1/Ix) from measured normalised peaks, with 1-sigma uncertainties.
 
     Body ratios default to the Table 2 fit unless --config, --nsc/--i1-ix or --fit-body.
     Exit 1 if the peaks cannot come from any FMM.
     """
     peaks = {}
-    for name, v, s in (("B0", b0, b0_sigma), ("B1", b1, b1_sigma), ("B2", b2, b2_sigma)):
+    for name in fmm_model.MODE_NAMES:
+        v, s = measured[name.lower()], measured[f"{name.lower()}_sigma"]
         if (v is None) != (s is None):
             raise InputError(f"--{name.lower()}: give the peak and its --{name.lower()}-sigma together")
         if v is not None:
             peaks[name] = (v, s)
     if not peaks:
-        raise InputError("fmm invert: give at least one peak, e.g. --b0 0.890 --b0-sigma 0.01")
+        first = fmm_model.MODE_NAMES[0].lower()
+        raise InputError(f"fmm invert: give at least one peak, e.g. --{first} 0.890 --{first}-sigma 0.01")
     if not (math.isfinite(max_sigma) and max_sigma > 0):
         raise InputError(f"--max-sigma: must be > 0; got {max_sigma!r}")
     if fit_body:

@@ -19,6 +19,7 @@ from spinsail.pipeline.cli import CheckFailed
 from spinsail.pipeline.cli.params import (DEFAULT_MIN_POSITIVE, NONNEGATIVE, OPEN_FRACTION, POSITIVE, RESOLUTION,
                                           FiniteFloat)
 from spinsail.sim.config import load_config
+from spinsail.sim.fmm import MODE_NAMES
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario
@@ -294,7 +295,7 @@ def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, te
     rows = [("FMM (mesh masses)", pred.fmm), (f"prestressed FMM ({shapes} shapes)", pred.reduced)]
     if pred.mpm_linear is not None:
         rows.append(("MPM, small oscillation", pred.mpm_linear))
-    click.echo(f"{'model':<28} {'B0':>7} {'B1':>7} {'B2':>7}   [f / f_spin]")
+    click.echo(f"{'model':<28} " + " ".join(f"{n:>7}" for n in MODE_NAMES) + "   [f / f_spin]")
     for name, b in rows:
         click.echo(f"{name:<28} " + " ".join(f"{v:7.4f}" for v in b))
 
@@ -305,19 +306,19 @@ def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, te
               help="Another run's peaks JSON (e.g. plume off): amplitude ratio per mode [1].")
 @click.option("--config", type=click.Path(path_type=Path), default=DEFAULT_CONFIG, show_default=True,
               help="Spacecraft TOML whose FMM modes (paper form) are the targets.")
-@click.option("--modes", "mode_names", default="B1,B2", show_default=True,
-              help="FMM modes to look for, comma separated (B0, B1, B2).")
+@click.option("--modes", "mode_names", default=",".join(MODE_NAMES[1:]), show_default=True,
+              help=f"FMM modes to look for, comma separated ({', '.join(MODE_NAMES)}).")
 @click.option("--tol", type=OPEN_FRACTION, default=0.03, show_default=True,
               help="Largest relative error of a peak against its mode [1]; exit 1 beyond it.")
 @click.option("--json", "as_json", is_flag=True, help="Print the rows as JSON.")
 def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> None:
     """Peaks of PEAKS_PATH (a `spinsail peaks` JSON) near the FMM's modes [f / spin rate]; exit 1 if one misses."""
     fmm = mpm_checks.fmm_of_config(load_config(config))
-    index = {"B0": 0, "B1": 1, "B2": 2}
+    index = {name: k for k, name in enumerate(MODE_NAMES)}
     names = [m.strip() for m in mode_names.split(",") if m.strip()]
     bad = [m for m in names if m not in index]
     if bad or not names:
-        raise InputError(f"--modes: expected names from B0, B1, B2; got {mode_names!r}")
+        raise InputError(f"--modes: expected names from {', '.join(MODE_NAMES)}; got {mode_names!r}")
     modes = {m: fmm["paper"][index[m]] for m in names}
     rows = mpm_analysis.compare_modes(modes, _peaks(peaks_path),
                                    None if reference_path is None else _peaks(reference_path), tol)

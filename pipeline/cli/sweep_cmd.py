@@ -13,7 +13,7 @@ import click
 
 from spinsail.core.errors import InputError
 from spinsail.pipeline.campaign.cluster import dask_client
-from spinsail.pipeline.campaign.sweep import (MODE_NAMES, Sweep, folder_lock, load_sweep, pending_runs, plan_runs,
+from spinsail.pipeline.campaign.sweep import (MODE_KEYS, Sweep, folder_lock, load_sweep, pending_runs, plan_runs,
                                               read_results, run_pending, write_summary)
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.pipeline.cli import params
@@ -121,5 +121,5 @@ def plot(sweep_file, out, figure) -> None:
         raise InputError(f"{out}: no finished runs of sweep {s.name}{_stale_note(s, out)}; "
                          f"run `spinsail sweep {sweep_file}` first")
     figure = figure or Path("outputs") / "figures" / f"sweep_{s.name}.png"
-    figures.save(figures.sweep_modes(frame, [p.key for p in s.parameters], s.name, MODE_NAMES), figure, dpi=120)
+    figures.save(figures.sweep_modes(frame, [p.key for p in s.parameters], s.name, MODE_KEYS), figure, dpi=120)
     click.echo(f"wrote {figure}")

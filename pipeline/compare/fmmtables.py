@@ -61,16 +61,24 @@ def write_table2(fit: fmm.Table2Fit, out_dir: Path, citation: str = "the paper")
     return csv_path, md_path
 
 
+def sweep_column(mode: str, unit: str) -> str:
+    """The column of a mode sweep that holds ``mode`` in ``unit`` (``over_fspin`` or ``hz``)."""
+    return f"{mode.lower()}_{unit}"
+
+
 def mode_sweep(nsc: float, i1_over_ix: float, points: int, spin_hz: float | None = None) -> list[dict]:
-    """B0, B1, B2 [f / f_spin] (and [Hz] at ``spin_hz``) at ``points`` values of I2/I1 inside (0, 1)."""
+    """The FMM's modes [f / f_spin] (and [Hz] at ``spin_hz``) at ``points`` values of I2/I1 inside (0, 1).
+
+    One column per mode and unit, named by :func:`sweep_column` (``b0_over_fspin``, ``b0_hz``, ...).
+    """
     rows = []
     for q in np.linspace(0.0, 1.0, points + 2)[1:-1]:
         m = fmm.modes(fmm.FmmParams(float(q), nsc, i1_over_ix))
         row = {"i2_over_i1": float(q), "nsc": nsc, "i1_over_ix": i1_over_ix, "stable": m.stable,
-               "b0_over_fspin": m.b0, "b1_over_fspin": m.b1, "b2_over_fspin": m.b2}
+               **{sweep_column(n, "over_fspin"): m.get(n) for n in m.names}}
         if spin_hz is not None:
-            f = fmm.mode_frequencies_hz(m, spin_hz) or (None, None, None)
-            row.update({"b0_hz": f[0], "b1_hz": f[1], "b2_hz": f[2]})
+            f = fmm.mode_frequencies_hz(m, spin_hz) or (None,) * len(m.names)
+            row.update({sweep_column(n, "hz"): v for n, v in zip(m.names, f, strict=True)})
         rows.append(row)
     return rows
 

@@ -1,4 +1,4 @@
-"""Assign spectral peaks to model modes (B0, B1, B2), and build an event's comparison table.
+"""Assign spectral peaks to model modes (the FMM's, and lines a campaign expects), and build an event's comparison table.
 
 :func:`assign_modes` is the one rule that says which peak belongs to which mode; every
 stage that needs it (tables, sweeps, MPM checks) calls it with its strategy and tolerance.
@@ -15,6 +15,8 @@ import pandas as pd
 from spinsail.core import arguments
 
 UNMATCHED = "unmatched"
+# The source of a comparison table's rows for lines the campaign expects (not a model's modes).
+EXPECTED_SOURCE = "expected"
 STRATEGIES = ("nearest", "highest")
 # A peak further than this from every mode (relative to the mode) is left unmatched.
 # The paper itself attributes flight's 1.58 to B1 = 1.50 (5.3 % off, its Table 4), so
@@ -220,10 +222,11 @@ PEAK_TABLE_COLUMNS = ("rank", "f_hz", "f_norm", "f_unc_hz", "amplitude")
 
 def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, float],
                 references: Sequence[Reference] = (), *, n_peaks: int = 3, strategy: str = DEFAULT_STRATEGY,
-                tolerance: float = DEFAULT_TOLERANCE) -> pd.DataFrame:
-    """The comparison table of one event: each source's highest peaks, then the model's modes.
+                tolerance: float = DEFAULT_TOLERANCE, lines: Mapping[str, float] | None = None) -> pd.DataFrame:
+    """The comparison table of one event: each source's highest peaks, then the model's modes and the expected lines.
 
-    The model rows are evaluated at the first source's spin rate (the telemetry's).
+    The model rows are evaluated at the first source's spin rate (the telemetry's). Peaks are
+    matched against the modes and the expected lines alike.
 
     Parameters
     ----------
@@ -240,6 +243,9 @@ def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, f
         The highest peaks of each source that get a row.
     strategy, tolerance
         As in :func:`assign_modes`: which peak stands for a mode, largest relative deviation [1].
+    lines : mapping of str to float, optional
+        Lines the event is expected to show besides the model's modes, name -> f / f_spin [1]
+        (a campaign's ``[[event.expected_line]]``); their rows have source ``"expected"``.
 
     Returns
     -------
@@ -271,9 +277,23 @@ def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, f
     for i, s in enumerate(sources):
         arguments.instance(f"sources[{i}]", s, PeakSource, "a spinsail.pipeline.compare.match.PeakSource")
     modes = arguments.mode_values("modes", modes)
+    lines = expected_lines(modes, lines)
     for i, r in enumerate(arguments.instance("references", references, (list, tuple), "a list of Reference")):
         arguments.instance(f"references[{i}]", r, Reference, "a spinsail.pipeline.compare.match.Reference")
-    parts = [peak_rows(event, s.source, s.peaks, s.spin_rate_hz, modes, references, n_peaks,
+    parts = [peak_rows(event, s.source, s.peaks, s.spin_rate_hz, {**modes, **lines}, references, n_peaks,
                        strategy=strategy, tolerance=tolerance) for s in sources]
     parts.append(model_rows(event, modes, sources[0].spin_rate_hz, references))
+    if lines:
+        parts.append(model_rows(event, lines, sources[0].spin_rate_hz, references, source=EXPECTED_SOURCE))
     return pd.concat(parts, ignore_index=True)
+
+
+def expected_lines(modes: Mapping[str, float], lines: Mapping[str, float] | None) -> dict[str, float]:
+    """``lines`` checked (name -> f / f_spin, no name of a mode's); empty for None."""
+    if lines is None:
+        return {}
+    lines = arguments.mode_values("lines", lines) if lines else {}
+    clash = [name for name in lines if name in modes or name == UNMATCHED]
+    if clash:
+        raise arguments.BadValue(f"lines: {clash[0]!r} is already a mode's name; give the line a name of its own")
+    return lines

@@ -1,6 +1,6 @@
 """A verdict per event and mode: does each model explain the telemetry's peak?
 
-One row per mode (B0, B1, B2) of one event, built from the event's comparison table
+One row per mode of one event (the FMM's modes, then any line the campaign expects), built from the event's comparison table
 (:func:`spinsail.pipeline.compare.match.event_table`'s frame): the telemetry's peak with its
 one-sigma uncertainty, the MPM's mean, standard deviation and number of runs, the FMM in
 the paper's form and in the exact hinged-line form, the published values the campaign
@@ -44,7 +44,7 @@ VERDICTS = (CONSISTENT, INCONSISTENT, NO_PEAK, NOT_ENOUGH_DATA)
 N_SIGMA = 3.0  # |Delta| within this many combined sigmas is consistent
 DEFAULT_MODEL_TOLERANCE = 0.02  # [1] relative; see docs/validation.md for why 2 %
 MODELS = ("mpm", "fmm", "fmm_exact")  # the compared models, as column prefixes
-MODEL_SOURCES = ("mpm", "fmm")  # event-table sources that are not telemetry
+MODEL_SOURCES = ("mpm", "fmm", match.EXPECTED_SOURCE)  # event-table sources that are not telemetry
 
 # Columns of a verdict table and their units ("" for text and counts).
 VERDICT_COLUMNS = {
@@ -57,8 +57,8 @@ VERDICT_COLUMNS = {
     "mpm_f_norm": "f/f_spin",  # mean over the MPM runs
     "mpm_sigma": "f/f_spin",  # standard deviation over the runs (empty for n < 2)
     "mpm_n": "",  # number of MPM runs with a peak for the mode
-    "fmm_f_norm": "f/f_spin",  # FMM, the paper's form
-    "fmm_exact_f_norm": "f/f_spin",  # FMM, exact hinged-line flap inertia
+    "fmm_f_norm": "f/f_spin",  # FMM, the paper's form (an expected line: the campaign's value)
+    "fmm_exact_f_norm": "f/f_spin",  # FMM, exact hinged-line flap inertia (an expected line: the same value)
     "paper_flight_f_norm": "f/f_spin",  # published values the campaign gives: the paper's flight, MPM, FMM
     "paper_mpm_f_norm": "f/f_spin",
     "paper_fmm_f_norm": "f/f_spin",
@@ -143,7 +143,7 @@ def telemetry_source(table: pd.DataFrame) -> str:
     """The name of the event table's telemetry source (the first source that is not a model)."""
     names = [s for s in dict.fromkeys(table["source"]) if s not in MODEL_SOURCES]
     if not names:
-        raise InputError("the event table has no telemetry rows (only sources mpm and fmm)")
+        raise InputError(f"the event table has no telemetry rows (only sources {', '.join(MODEL_SOURCES)})")
     return names[0]
 
 
@@ -169,9 +169,9 @@ def mpm_estimates(table: pd.DataFrame, modes: Sequence[str], strategy: str = mat
 
 def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: Mapping[str, float], *,
                   strategy: str = match.DEFAULT_STRATEGY, tolerance: float = DEFAULT_MODEL_TOLERANCE,
-                  references: Sequence[match.Reference] = (), mpm: Mapping[str, Estimate] | None = None
-                  ) -> pd.DataFrame:
-    """The verdict table of one event: one row per mode.
+                  references: Sequence[match.Reference] = (), mpm: Mapping[str, Estimate] | None = None,
+                  lines: Mapping[str, float] | None = None) -> pd.DataFrame:
+    """The verdict table of one event: one row per mode, then one per expected line.
 
     Parameters
     ----------
@@ -182,6 +182,8 @@ def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: 
     tolerance : the model tolerance tau [1], relative.
     references : published values; where empty, the table's ``paper_f_norm`` column is used.
     mpm : per mode, the MPM ensemble's estimate; default: from the table's ``mpm`` rows.
+    lines : lines the event is expected to show, name -> f/f_spin [1] (:func:`match.event_table`'s ``lines``):
+        judged like modes, the line's own value standing in both FMM columns.
 
     Returns
     -------
@@ -195,7 +197,9 @@ def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: 
     tel_name = telemetry_source(table)
     tel = table[table["source"] == tel_name]
     spin = float(tel["spin_rate_hz"].iloc[0]) if len(tel) else math.nan
-    names = list(modes)
+    lines = match.expected_lines(modes, lines)
+    model, exact = {**modes, **lines}, {**exact_modes, **lines}
+    names = list(model)
     est = dict(mpm) if mpm is not None else mpm_estimates(table, names, strategy)
     rows = []
     for m in names:
@@ -206,11 +210,11 @@ def verdict_table(table: pd.DataFrame, modes: Mapping[str, float], exact_modes: 
         paper = {src: _published(references, table, tel_name if src == "flight" else src, m)
                  for src in ("flight", "mpm", "fmm")}
         cmp = {"mpm": compare(e.mean, e.sigma if e.n > 1 else math.nan, f_t, s_t, tolerance),
-               "fmm": compare(float(modes[m]), 0.0, f_t, s_t, tolerance),
-               "fmm_exact": compare(float(exact_modes[m]), 0.0, f_t, s_t, tolerance)}
+               "fmm": compare(float(model[m]), 0.0, f_t, s_t, tolerance),
+               "fmm_exact": compare(float(exact[m]), 0.0, f_t, s_t, tolerance)}
         row = {"event": events[0], "mode": m, "telemetry_source": tel_name, "spin_rate_hz": spin,
                "telemetry_f_norm": f_t, "telemetry_sigma": s_t, "mpm_f_norm": e.mean, "mpm_sigma": e.sigma,
-               "mpm_n": e.n, "fmm_f_norm": float(modes[m]), "fmm_exact_f_norm": float(exact_modes[m]),
+               "mpm_n": e.n, "fmm_f_norm": float(model[m]), "fmm_exact_f_norm": float(exact[m]),
                "paper_flight_f_norm": paper["flight"], "paper_mpm_f_norm": paper["mpm"],
                "paper_fmm_f_norm": paper["fmm"]}
         for k, c in cmp.items():

@@ -25,9 +25,14 @@ from spinsail.ingest.canonical import read_telemetry  # noqa: E402
 from spinsail.ingest.canonical import source_label as canonical_label  # noqa: E402
 from spinsail.pipeline.analysis import guards  # noqa: E402
 from spinsail.pipeline.analysis.chain import read_spectrum  # noqa: E402
+from spinsail.pipeline.compare import fmmtables  # noqa: E402
+from spinsail.sim import fmm  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
-MODE_COLOURS = {"B0": "tab:red", "B1": "tab:green", "B2": "tab:purple"}
+# A model's modes in its order (the FMM's B0, B1, B2); further modes are drawn in OTHER_MODE_COLOUR.
+MODE_COLOURS = ("tab:red", "tab:green", "tab:purple")
+OTHER_MODE_COLOUR = "tab:blue"
+SWEEP_COLOURS = ("C0", "C1", "C2")
 
 
 def save(fig, path: Path, dpi: int = 110) -> Path:
@@ -76,8 +81,8 @@ def spectra(series: Sequence[tuple[str, np.ndarray, np.ndarray]], modes_hz: Mapp
         positive = amp[keep][amp[keep] > 0]
         if positive.size:
             ax.set_ylim(max(positive.min(), positive.max() * 1e-7), positive.max() * 3)
-        for name, fm in modes_hz.items():
-            ax.axvline(fm, color=MODE_COLOURS.get(name, "tab:blue"), ls="--", lw=1, label=f"FMM {name} {fm:.4f} Hz")
+        for i, (name, fm) in enumerate(modes_hz.items()):
+            ax.axvline(fm, color=_mode_colour(i, MODE_COLOURS), ls="--", lw=1, label=f"FMM {name} {fm:.4f} Hz")
         ax.set_xlim(0, f_max_hz)
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("|wx| amplitude [rad/s]")
@@ -111,19 +116,25 @@ def sail_mesh(positions_m: np.ndarray, triangles: np.ndarray, title: str, snapsh
     return fig
 
 
+def _mode_colour(index: int, palette: Sequence[str]) -> str:
+    """The colour of a model's ``index``-th mode."""
+    return palette[index] if index < len(palette) else OTHER_MODE_COLOUR
+
+
 def mode_diagram(rows: Sequence[Mapping], nsc: float, i1_over_ix: float, source: str,
                  printed: Sequence[tuple[str, Sequence[str]]] = ()):
-    """FMM modes B0, B1, B2 [f / f_spin] against I2/I1 (rows of a mode sweep), published values as crosses.
+    """The FMM's modes [f / f_spin] against I2/I1 (rows of a mode sweep), published values as crosses.
 
-    printed: (I2/I1, (B0, B1, B2)) as printed in a publication (e.g. the paper's Table 2).
+    printed: (I2/I1, (one value per mode)) as printed in a publication (e.g. the paper's Table 2).
     """
     q = np.array([r["i2_over_i1"] for r in rows])
     fig, ax = plt.subplots(figsize=(7, 4.5), dpi=120)
-    for key, label in (("b0_over_fspin", "B0 (nutation)"), ("b1_over_fspin", "B1"), ("b2_over_fspin", "B2")):
+    for name in fmm.MODE_NAMES:
+        key = fmmtables.sweep_column(name, "over_fspin")
         y = np.array([np.nan if r[key] is None else r[key] for r in rows], dtype=float)
-        ax.plot(q, y, label=label)
+        ax.plot(q, y, label=f"{name} (nutation)" if name == fmm.NUTATION else name)
     for qs, row in printed:
-        ax.plot([float(qs)] * 3, [float(v) for v in row], "kx", ms=6)
+        ax.plot([float(qs)] * len(row), [float(v) for v in row], "kx", ms=6)
     if printed:
         ax.plot([], [], "kx", label="published (Table 2)")
     ax.set_yscale("log")
@@ -137,11 +148,14 @@ def mode_diagram(rows: Sequence[Mapping], nsc: float, i1_over_ix: float, source:
     return fig
 
 
-def sweep_modes(frame, keys: Sequence[str], name: str, mode_names: Sequence[str] = ("b0", "b1", "b2")):
-    """A sweep's measured MPM modes (points) and FMM modes (lines) [f / f_spin] against each varied key."""
+def sweep_modes(frame, keys: Sequence[str], name: str, mode_names: Sequence[str]):
+    """A sweep's measured MPM modes (points) and FMM modes (lines) [f / f_spin] against each varied key.
+
+    mode_names: the modes' column keys (``fmm_KEY``, ``mpm_KEY``), as the sweep writes them.
+    """
     done = frame[frame["status"] == "done"]
     fig, axes = plt.subplots(1, len(keys), figsize=(5.5 * len(keys), 4.2), squeeze=False)
-    colors = {"b0": "C0", "b1": "C1", "b2": "C2"}
+    colors = {m: _mode_colour(i, SWEEP_COLOURS) for i, m in enumerate(mode_names)}
     for ax, key in zip(axes[0], keys):
         others = [k for k in keys if k != key]
         groups = done.groupby(others, dropna=False) if others else [((), done)]

@@ -356,7 +356,7 @@ FIGURE_WORDS = {
     "rates": ("Body rates", "Body rates wx, wy, wz [rad/s] through the event (telemetry, and the MPM run where there "
                             "is one); the event time is marked."),
     "spectra": ("Spectra of wx", "Amplitude spectra of wx [rad/s] in the analysis window against f/f_spin, the FMM "
-                                 "modes B0, B1, B2 marked."),
+                                 f"modes {', '.join(fmm.MODE_NAMES)} marked."),
     "sail_mesh": ("The MPM sail", "The MPM sail mesh at a few instants of the run, coloured by out-of-plane "
                                   "deflection [m]."),
 }
@@ -377,6 +377,11 @@ def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path 
     rows.append({"Role": "code of the report stage", "File": "report.py and its imports",
                  "SHA-256": code_hash(__name__)})
     return pd.DataFrame(rows, columns=["Role", "File", "SHA-256"])
+
+
+def _mode_values(m: fmm.Modes) -> str:
+    """``B0 = 0.88431, B1 = ...``: a stable craft's modes as the report's summary prints them."""
+    return ", ".join(f"{mode.name} = {mode.f_norm:.5g}" for mode in m.modes)
 
 
 def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None,
@@ -414,7 +419,7 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
                                   f"{caption} Event: {p.event.title.lower()}.{telemetry}", png.read_bytes()))
     for png in extra_figures:
         figures.append(Figure("FMM modes against the flap inertia ratio",
-                              "FMM modes B0, B1, B2 [f/f_spin] against I2/I1 for the craft's body ratios; the "
+                              f"FMM modes {', '.join(fmm.MODE_NAMES)} [f/f_spin] against I2/I1 for the craft's body ratios; the "
                               "published values as crosses where the campaign has them.", png.read_bytes()))
 
     if fmm_table is not None:
@@ -436,9 +441,8 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         f"Ix = {mp.ix:.6g} kg m^2, Iz = {mp.iz:.6g} kg m^2 (hub: body and tethers); "
         f"I = {mp.i:.6g}, J = {mp.j:.6g} kg m^2",
         f"I2/I1 = {mp.i2_over_i1:.6g}, Nsc = {mp.nsc:.6g}, I1/Ix = {mp.i1_over_ix:.6g}",
-        (f"FMM (paper's form): B0 = {m.b0:.5g}, B1 = {m.b1:.5g}, B2 = {m.b2:.5g} f_spin" if m.stable
-         else f"FMM: unstable ({m.reason})"),
-        (f"FMM (exact hinged line): B0 = {mx.b0:.5g}, B1 = {mx.b1:.5g}, B2 = {mx.b2:.5g} f_spin" if mx.stable
+        (f"FMM (paper's form): {_mode_values(m)} f_spin" if m.stable else f"FMM: unstable ({m.reason})"),
+        (f"FMM (exact hinged line): {_mode_values(mx)} f_spin" if mx.stable
          else f"FMM (exact hinged line): unstable ({mx.reason})"),
         f"masses: sail {mp.sail_mass_kg:.4g} kg, body {mp.body_mass_kg:.4g} kg, tethers {mp.tether_mass_kg:.4g} kg",
     ])

@@ -250,10 +250,10 @@ def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes
         result += spectrum_and_peaks(e.name, what, window, spectrum, peaks, modal=False)
         member_peaks.append(peaks)
     result.append(Stage("ensemble", f"ensemble {e.name} ({spec.members} member(s))", ensemble_step.ensemble_table,
-                        {"event": e.name, "member_peaks": member_peaks, "modes": modes,
+                        {"event": e.name, "member_peaks": member_peaks, "modes": {**modes, **e.line_values()},
                          "tolerance": c.matching.tolerance, "spec": spec, "dest": p.ensemble},
                         tuple(member_peaks), (p.ensemble,),
-                        {"tolerance": c.matching.tolerance,
+                        {"tolerance": c.matching.tolerance, "expected_lines": e.line_values(),
                          "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad, spec.seed,
                                   spec.asymmetry_rel]}))  # the table's header states them all
     return result
@@ -282,13 +282,14 @@ def event_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | N
                         (p.peaks,) + ((p.mpm_peaks,) if p.mpm_peaks else ()) + (c.craft,),
                         (p.table, p.table.with_suffix(".md")),
                         {"matching": [c.matching.strategy, c.matching.tolerance, c.matching.n_peaks],
-                         "references": references, "event": e.name}))
+                         "references": references, "event": e.name, "expected_lines": e.line_values()}))
     result.append(Stage("verdict", f"verdict {e.name}", verdict_step.verdict_event,
                         {"c": c, "e": e, "table": p.table, "modes": modes, "exact_modes": exact_modes,
                          "dest": p.verdict, "ensemble_table": p.ensemble},
                         (p.table,) + ((p.ensemble,) if p.ensemble else ()), (p.verdict, p.verdict.with_suffix(".md")),
                         {"modes": modes, "exact_modes": exact_modes, "strategy": c.matching.strategy,
-                         "model_tolerance": c.matching.model_tolerance, "references": references}))
+                         "model_tolerance": c.matching.model_tolerance, "references": references,
+                         "expected_lines": e.line_values()}))
     rates, spectra = p.figures[:2]
     telemetry_files = [p.telemetry] + ([p.mpm] if p.mpm else [])
     spectrum_files = [p.spectrum] + ([p.mpm_spectrum] if p.mpm_spectrum else [])

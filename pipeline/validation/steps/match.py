@@ -19,7 +19,8 @@ def match_event(c: Campaign, e: CampaignEvent, telemetry_peaks: Path, mpm_peaks:
         mpm, mpm_doc = chain.read_peaks(mpm_peaks)
         sources.append(match.PeakSource("mpm", mpm, float(mpm_doc["spin_rate_hz"])))
     table = match.event_table(e.name, sources, modes, e.references, n_peaks=c.matching.n_peaks,
-                              strategy=c.matching.strategy, tolerance=c.matching.tolerance)
+                              strategy=c.matching.strategy, tolerance=c.matching.tolerance,
+                              lines=e.line_values())
     return tables.write_table(table, dest.with_suffix(""), table_caption(c, e, sources[0].source,
                                                                          mpm_peaks is not None))
 
@@ -33,4 +34,12 @@ def table_caption(c: Campaign, e: CampaignEvent, telemetry_source: str, with_mpm
     return (f"{c.name}, {e.title}: peaks of {e.axis}. Telemetry: {label}; "
             f"{'MPM run of the same event; ' if with_mpm else 'no MPM run; '}"
             f"FMM of {c.craft.name}. Peaks ranked by height; matched to the {c.matching.strategy} mode within "
-            f"{100 * c.matching.tolerance:g} %. {refs}")
+            f"{100 * c.matching.tolerance:g} %. {refs}{lines_caption(e)}")
+
+
+def lines_caption(e: CampaignEvent) -> str:
+    """The words of a table's caption on the event's expected lines (none: no words)."""
+    if not e.expected_lines:
+        return ""
+    named = ", ".join(f"{line.name} at {line.f_norm:g} f_spin" for line in e.expected_lines)
+    return f" Expected lines (source {match.EXPECTED_SOURCE}, from the campaign): {named}."

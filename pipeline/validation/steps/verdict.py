@@ -9,6 +9,7 @@ from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.campaign.campaign import Campaign, CampaignEvent
 from spinsail.pipeline.compare import tables, verdict
+from spinsail.pipeline.validation.steps.match import lines_caption
 
 
 def verdict_event(c: Campaign, e: CampaignEvent, table: Path, modes: dict[str, float], exact_modes: dict[str, float],
@@ -24,7 +25,8 @@ def verdict_event(c: Campaign, e: CampaignEvent, table: Path, modes: dict[str, f
                for _, r in ensemble.read_ensemble(ensemble_table).iterrows()}
     try:
         v = verdict.verdict_table(frame, modes, exact_modes, strategy=c.matching.strategy,
-                                  tolerance=c.matching.model_tolerance, references=e.references, mpm=mpm)
+                                  tolerance=c.matching.model_tolerance, references=e.references, mpm=mpm,
+                                  lines=e.line_values())
     except InputError as exc:
         raise InputError(f"{table}: {exc}; rerun spinsail validate {c.path}") from None
     n = int(v["mpm_n"].max())
@@ -34,5 +36,7 @@ def verdict_event(c: Campaign, e: CampaignEvent, table: Path, modes: dict[str, f
                f"(telemetry_*), {mpm}, "
                f"FMM (paper form and exact hinged line) [f/f_spin]; consistent "
                f"if |model - telemetry| <= {100 * c.matching.model_tolerance:g} % or <= {verdict.N_SIGMA:g} sigma "
-               "combined (docs/validation.md); paper_flight_f_norm: the paper's published flight value.")
+               "combined (docs/validation.md); paper_flight_f_norm: the paper's published flight value."
+               + (" An expected line's value stands in both FMM columns." if e.expected_lines else "")
+               + lines_caption(e))
     return verdict.write_verdict(v, dest.with_suffix(""), caption)
