@@ -19,8 +19,8 @@ import pytest
 import spinsail
 
 ROOT = Path(__file__).resolve().parents[1]
-# run_campaign is defined in pipeline/validation/validate.py, which is being rewritten: its examples come with it.
-PENDING = {"run_campaign"}
+# Public names whose examples are still to come (none now): the tests of the others run theirs.
+PENDING: set[str] = set()
 DOCUMENTED = [name for name in spinsail.__all__ if name not in PENDING]
 FLAGS = doctest.ELLIPSIS | doctest.NORMALIZE_WHITESPACE
 

@@ -389,7 +389,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
                  report: Callable[[str], None] = lambda line: None, progress: bool = False,
                  force: bool = False, notes: Sequence[str] = (), workers: int | None = None,
                  scheduler: str | None = None) -> ValidationResult:
-    """Run every stage of a campaign into ``out``; returns what was made and what ran.
+    r"""Run every stage of a campaign into ``out``; returns what was made and what ran.
 
     Parameters
     ----------
@@ -401,6 +401,44 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     workers, scheduler : where the stages run: one worker runs them in this process in order; more,
         a LocalCluster of that many one-thread processes (None: one per core); ``scheduler``, an
         existing dask scheduler (tcp://HOST:PORT).
+
+    Returns
+    -------
+    ValidationResult
+        ``campaign``, ``out``, ``runner`` (``runner.ran``: the labels of the stages that ran),
+        ``events`` (each event's products: ``table``, ``verdict``, ...), ``fmm_table`` and ``report``.
+
+    Examples
+    --------
+    A campaign of one event on canonical telemetry (no MPM run), made in a temporary folder:
+    three tones at the FMM modes of IKAROS [f / f_spin] at a spin of 0.04 Hz.
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np, pandas as pd
+    >>> import spinsail
+    >>> from spinsail.core.telemetry import make_metadata, write_telemetry
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> t = np.arange(0.0, 2500.0)  # [s]
+    >>> wx = sum(np.cos(2 * np.pi * b * 0.04 * t) for b in (0.8843, 1.4971, 1.9917))  # [rad/s] scaled
+    >>> frame = pd.DataFrame({"t": t, "wx": 1e-3 * wx, "wy": 0.0, "wz": 2 * np.pi * 0.04})
+    >>> _ = write_telemetry(frame, make_metadata(frame, source="surrogate", spacecraft="IKAROS",
+    ...                     epoch_utc=None, notes="SURROGATE: three tones"), folder / "tones.parquet")
+    >>> craft = Path("sim/configs/ikaros.toml").resolve().as_posix()
+    >>> _ = (folder / "campaign.toml").write_text("\n".join([
+    ...     '[campaign]', 'name = "TONES"', f'craft = "{craft}"',
+    ...     '[telemetry.tones]', 'canonical = "tones.parquet"',
+    ...     '[[event]]', 'name = "tones"', 'telemetry = "tones"', 'time = 0.0',
+    ...     'window_start_s = 0.0', 'window_duration_s = 2000.0', 'modal = false']))
+    >>> result = spinsail.run_campaign(folder / "campaign.toml", folder / "out", workers=1)
+    >>> result.runner.ran[:3]
+    ['events detect tones', 'window tones', 'spectrum tones (telemetry)']
+    >>> verdict = pd.read_csv(result.events[0].verdict, comment="#")
+    >>> verdict[["mode", "telemetry_f_norm", "fmm_verdict"]].round(3)
+      mode  telemetry_f_norm fmm_verdict
+    0   B0             0.884  consistent
+    1   B1             1.497  consistent
+    2   B2             1.992  consistent
     """
     arguments.function("report", report)
     arguments.instance("progress", progress, bool, "True or False")
