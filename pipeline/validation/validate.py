@@ -250,10 +250,10 @@ def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes
         result += spectrum_and_peaks(e.name, what, window, spectrum, peaks, modal=False)
         member_peaks.append(peaks)
     result.append(Stage("ensemble", f"ensemble {e.name} ({spec.members} member(s))", ensemble_step.ensemble_table,
-                        {"event": e.name, "member_peaks": member_peaks, "modes": modes,
+                        {"event": e.name, "member_peaks": member_peaks, "modes": {**modes, **e.line_values()},
                          "tolerance": c.matching.tolerance, "spec": spec, "dest": p.ensemble},
                         tuple(member_peaks), (p.ensemble,),
-                        {"tolerance": c.matching.tolerance,
+                        {"tolerance": c.matching.tolerance, "expected_lines": e.line_values(),
                          "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad, spec.seed,
                                   spec.asymmetry_rel]}))  # the table's header states them all
     return result
@@ -282,13 +282,14 @@ def event_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | N
                         (p.peaks,) + ((p.mpm_peaks,) if p.mpm_peaks else ()) + (c.craft,),
                         (p.table, p.table.with_suffix(".md")),
                         {"matching": [c.matching.strategy, c.matching.tolerance, c.matching.n_peaks],
-                         "references": references, "event": e.name}))
+                         "references": references, "event": e.name, "expected_lines": e.line_values()}))
     result.append(Stage("verdict", f"verdict {e.name}", verdict_step.verdict_event,
                         {"c": c, "e": e, "table": p.table, "modes": modes, "exact_modes": exact_modes,
                          "dest": p.verdict, "ensemble_table": p.ensemble},
                         (p.table,) + ((p.ensemble,) if p.ensemble else ()), (p.verdict, p.verdict.with_suffix(".md")),
                         {"modes": modes, "exact_modes": exact_modes, "strategy": c.matching.strategy,
-                         "model_tolerance": c.matching.model_tolerance, "references": references}))
+                         "model_tolerance": c.matching.model_tolerance, "references": references,
+                         "expected_lines": e.line_values()}))
     rates, spectra = p.figures[:2]
     telemetry_files = [p.telemetry] + ([p.mpm] if p.mpm else [])
     spectrum_files = [p.spectrum] + ([p.mpm_spectrum] if p.mpm_spectrum else [])
@@ -388,7 +389,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
                  report: Callable[[str], None] = lambda line: None, progress: bool = False,
                  force: bool = False, notes: Sequence[str] = (), workers: int | None = None,
                  scheduler: str | None = None) -> ValidationResult:
-    """Run every stage of a campaign into ``out``; returns what was made and what ran.
+    r"""Run every stage of a campaign into ``out``; returns what was made and what ran.
 
     Parameters
     ----------
@@ -400,6 +401,44 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     workers, scheduler : where the stages run: one worker runs them in this process in order; more,
         a LocalCluster of that many one-thread processes (None: one per core); ``scheduler``, an
         existing dask scheduler (tcp://HOST:PORT).
+
+    Returns
+    -------
+    ValidationResult
+        ``campaign``, ``out``, ``runner`` (``runner.ran``: the labels of the stages that ran),
+        ``events`` (each event's products: ``table``, ``verdict``, ...), ``fmm_table`` and ``report``.
+
+    Examples
+    --------
+    A campaign of one event on canonical telemetry (no MPM run), made in a temporary folder:
+    three tones at the FMM modes of IKAROS [f / f_spin] at a spin of 0.04 Hz.
+
+    >>> import tempfile
+    >>> from pathlib import Path
+    >>> import numpy as np, pandas as pd
+    >>> import spinsail
+    >>> from spinsail.core.telemetry import make_metadata, write_telemetry
+    >>> folder = Path(tempfile.mkdtemp())
+    >>> t = np.arange(0.0, 2500.0)  # [s]
+    >>> wx = sum(np.cos(2 * np.pi * b * 0.04 * t) for b in (0.8843, 1.4971, 1.9917))  # [rad/s] scaled
+    >>> frame = pd.DataFrame({"t": t, "wx": 1e-3 * wx, "wy": 0.0, "wz": 2 * np.pi * 0.04})
+    >>> _ = write_telemetry(frame, make_metadata(frame, source="surrogate", spacecraft="IKAROS",
+    ...                     epoch_utc=None, notes="SURROGATE: three tones"), folder / "tones.parquet")
+    >>> craft = Path("sim/configs/ikaros.toml").resolve().as_posix()
+    >>> _ = (folder / "campaign.toml").write_text("\n".join([
+    ...     '[campaign]', 'name = "TONES"', f'craft = "{craft}"',
+    ...     '[telemetry.tones]', 'canonical = "tones.parquet"',
+    ...     '[[event]]', 'name = "tones"', 'telemetry = "tones"', 'time = 0.0',
+    ...     'window_start_s = 0.0', 'window_duration_s = 2000.0', 'modal = false']))
+    >>> result = spinsail.run_campaign(folder / "campaign.toml", folder / "out", workers=1)
+    >>> result.runner.ran[:3]
+    ['events detect tones', 'window tones', 'spectrum tones (telemetry)']
+    >>> verdict = pd.read_csv(result.events[0].verdict, comment="#")
+    >>> verdict[["mode", "telemetry_f_norm", "fmm_verdict"]].round(3)
+      mode  telemetry_f_norm fmm_verdict
+    0   B0             0.884  consistent
+    1   B1             1.497  consistent
+    2   B2             1.992  consistent
     """
     arguments.function("report", report)
     arguments.instance("progress", progress, bool, "True or False")
