@@ -126,11 +126,7 @@ def _attrs(items) -> dict[str, object]:
 @contextmanager
 def _hdf5(path: Path) -> Iterator[tuple[Callable[[str], Variable | None], Callable[[], list[str]]]]:
     h5py = _import("hdf5", path)
-    try:
-        f = h5py.File(path, "r")
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: cannot be read as HDF5 ({_detail(exc)}); check [file] format") from None
-    with f:
+    with _open_file(h5py, path, "HDF5") as f:
         def lookup(name: str) -> Variable | None:
             try:
                 ds = f.get(name)
@@ -199,12 +195,7 @@ def _netcdf_classic(path: Path):
 
 @contextmanager
 def _netcdf4(path: Path):
-    h5netcdf = _import("netcdf", path)
-    try:
-        f = h5netcdf.File(path, "r")
-    except (OSError, ValueError) as exc:
-        raise InputError(f"{path}: cannot be read as NetCDF-4 ({_detail(exc)}); check [file] format") from None
-    with f:
+    with _open_file(_import("netcdf", path), path, "NetCDF-4") as f:
         def lookup(name: str) -> Variable | None:
             group, *rest = f, *name.strip("/").split("/")
             for part in rest[:-1]:
@@ -281,6 +272,14 @@ def _check_cdf_compression(path: Path) -> None:
 
 
 _OPENERS = {"hdf5": _hdf5, "netcdf": _netcdf, "cdf": _cdf}
+
+
+def _open_file(library, path: Path, what: str):
+    """``library.File(path, "r")`` (h5py, h5netcdf); a file that is not of the format is an InputError."""
+    try:
+        return library.File(path, "r")
+    except (OSError, ValueError) as exc:
+        raise InputError(f"{path}: cannot be read as {what} ({_detail(exc)}); check [file] format") from None
 
 
 def _detail(exc: BaseException) -> str:
