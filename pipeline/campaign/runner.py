@@ -7,7 +7,8 @@ outputs it reads) and runs it in this process in the order declared, or on dask 
 independent stages side by side.
 
 A stage is up to date when its stamp (``.NAME.stamp.json`` beside its first output) holds
-what it would hold now: the SHA-256 of every input, the parameters, the SHA-256 of the
+what it would hold now: the SHA-256 of every input's content (a product's provenance block
+left out, so that the day or machine it was written on does not make its readers stale), the parameters, the SHA-256 of the
 source of every spinsail module its function reaches through imports (keyed by module
 name, so a checkout and an installed package agree), and the size and SHA-256 of every
 output, so that a product damaged after it was made is made again.
@@ -159,11 +160,22 @@ def product_record(path: Path) -> list:
     return [path.name, path.stat().st_size, sha256_of(path)]
 
 
+def input_records(stage: Stage) -> list[list[str]]:
+    """[file name, digest of its content] of each input, in order (names may repeat).
+
+    The digest leaves a product's provenance block out (:func:`spinsail.core.products.content_digest`):
+    an input written again on another day, with the same content, leaves the stage up to date.
+    """
+    from spinsail.core.products import content_digest  # pyarrow, only once a stage is judged
+
+    return [[p.name, content_digest(p)] for p in stage.inputs]
+
+
 def stamp_of(stage: Stage) -> dict[str, Any]:
     """What the stage's stamp holds once its outputs are made (all of them must exist)."""
     return {"version": STAMP_VERSION, "kind": stage.kind, "code": code_digests(stage.module),
             "params": _plain(stage.params),
-            "inputs": [[p.name, sha256_of(p)] for p in stage.inputs],  # in order: names may repeat
+            "inputs": input_records(stage),
             "products": [product_record(p) for p in stage.outputs]}
 
 
@@ -202,7 +214,7 @@ def why_stale(stage: Stage, force: bool = False) -> str | None:
         size, digest = (recorded.get(p.name) or [None, None])[:2]
         if size != p.stat().st_size or digest != sha256_of(p):
             return f"damaged: {p} (its size or SHA-256 is not the one stamped)"
-    inputs = [[p.name, sha256_of(p)] for p in stage.inputs]
+    inputs = input_records(stage)
     if stamp.get("inputs") != inputs:
         changed = [p.name for p, row in zip(stage.inputs, inputs, strict=True) if row not in (stamp.get("inputs") or [])]
         return "input changed: " + (", ".join(changed) or "the list of inputs")
@@ -273,10 +285,16 @@ def plan(stages: Sequence[Stage], force: bool = False) -> list[Decision]:
 
 # ---- running ------------------------------------------------------------------------------------
 
-def call_stage(function: Callable[..., object], arguments: Mapping[str, Any]) -> float:
-    """Run one stage's function (in this process or on a dask worker); returns its wall time [s]."""
+def call_stage(function: Callable[..., object], arguments: Mapping[str, Any], preset: str | None = None) -> float:
+    """Run one stage's function (in this process or on a dask worker); returns its wall time [s].
+
+    The products it writes record ``preset`` in their provenance (:func:`spinsail.core.provenance.run_preset`).
+    """
+    from spinsail.core.provenance import run_preset
+
     start = time.perf_counter()
-    function(**arguments)
+    with run_preset(preset):
+        function(**arguments)
     return time.perf_counter() - start
 
 
@@ -298,6 +316,7 @@ class Runner:
     report: Callable[[str], None] = lambda line: None
     force: bool = False
     protected: Sequence[Path] = ()  # files no stage may write (the campaign's inputs)
+    preset: str | None = None  # the campaign preset, recorded in the products' provenance
     records: list[StageRecord] = field(default_factory=list)
 
     @property
@@ -346,7 +365,7 @@ class Runner:
                 self._up_to_date(index, stage)
                 continue
             self._start(stage)
-            self._finish(index, stage, reason, call_stage(stage.function, stage.arguments))
+            self._finish(index, stage, reason, call_stage(stage.function, stage.arguments, self.preset))
 
     def _run_on_dask(self, stages: Sequence[Stage], deps: list[set[int]], client) -> None:
         # as_completed waits on a thread queue, where a Ctrl-C lands cleanly; a blocking
@@ -369,7 +388,7 @@ class Runner:
                         done.add(index)
                         continue
                     self._start(stage)
-                    future = client.submit(call_stage, stage.function, stage.arguments,
+                    future = client.submit(call_stage, stage.function, stage.arguments, self.preset,
                                            key=f"stage-{index}-{stage.kind}", pure=False)
                     running[future] = (index, reason)
                     completed.add(future)

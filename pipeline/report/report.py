@@ -4,7 +4,8 @@ The page has three parts: **the answer** (per event, a sentence and the verdict 
 does each model explain the telemetry's peak of each mode, with numbers rounded to their
 uncertainty), **figures** (with titles and captions in words), and **details** (the full
 peak tables, the published FMM table, the mass model, the configuration with its
-assumptions, and the provenance of every input with its SHA-256).
+assumptions, the provenance of every input with its SHA-256, and the software versions, run
+day, machine and preset the report was made with).
 
 `render` is pure: it takes already-made sections and returns the HTML text;
 `campaign_report` reads a campaign's products and writes the report.
@@ -24,6 +25,7 @@ import pandas as pd
 
 from spinsail.core.atomic import sha256_of
 from spinsail.core.products import write_html
+from spinsail.core.provenance import provenance, provenance_lines
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.campaign.runner import code_hash
 from spinsail.pipeline.compare import tables
@@ -447,6 +449,11 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
                         c.craft.read_text(encoding="utf-8")))
     details.append(Table("Provenance", "Every input and product the answer rests on, with its SHA-256.",
                          _provenance(c, products, fmm_table)))
+    details.append(Table("How this report was made",
+                         "The software, the day (UTC), the machine and the preset of this report; every Parquet "
+                         "product and peaks file carries the same block of its own stage under 'provenance' in "
+                         "its metadata.",
+                         pd.DataFrame(provenance_lines(provenance(c.preset)), columns=["What", "Value"])))
 
     telemetry = [s for s in sorted(sources) if s not in MODEL_SOURCES]
     surrogate = "surrogate" in telemetry

@@ -407,7 +407,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     arguments.optional(arguments.integer, "workers", workers, min=1, max=arguments.MAX_WORKERS)
     arguments.optional(arguments.text, "scheduler", scheduler)
     c, out = _checked(campaign, out, preset, notes)
-    runner = Runner(report, force, protected=campaign_inputs(c))
+    runner = Runner(report, force, protected=campaign_inputs(c), preset=c.preset)
     with tempfile.TemporaryDirectory(prefix="spinsail-check-") as scratch:
         times = resolve_times(c, out, Path(scratch))  # before any stage runs: a bad event writes nothing
     in_process = scheduler is None and (workers or os.cpu_count() or 1) == 1
