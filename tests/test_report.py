@@ -290,7 +290,7 @@ def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
     import matplotlib.pyplot as plt
     from matplotlib.text import Text
 
-    from spinsail.pipeline.report.figures import body_rates, source_label, spectra
+    from spinsail.pipeline.report.figures import RateSeries, SpectrumSeries, body_rates, source_label, spectra
 
     c, made, dest = products
     page = html.unescape(dest.read_text(encoding="utf-8"))
@@ -308,8 +308,8 @@ def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
     assert captions and all("Telemetry: SURROGATE" in x for x in captions), captions  # rates and spectra
     label = source_label({"source": "surrogate"})
     t = np.linspace(0.0, 10.0, 11)
-    figures = [body_rates([(label, t, t, t, t)], "After the sail unfurls"),
-               spectra([(label, t, t + 1.0)], {"B0": 1.0}, "After the sail unfurls")]
+    figures = [body_rates([RateSeries(label, t, t, t, t)], "After the sail unfurls"),
+               spectra([SpectrumSeries(label, t, t + 1.0, 1.0)], {"B0": 1.0}, "After the sail unfurls")]
     texts["figures"] = "\n".join(x.get_text() for f in figures for x in f.findobj(Text))
     for f in figures:
         plt.close(f)

@@ -39,7 +39,8 @@ def event_products(c: Campaign, e: CampaignEvent, out: Path, telemetry: Path, so
     p = EventProducts(e, telemetry, out / "windows" / f"{stem}.parquet", out / "spectra" / f"{stem}.parquet",
                       out / "tables" / f"peaks_{stem}.json", table=out / "tables" / f"{e.table}.csv",
                       verdict=out / "tables" / f"verdict_{e.name}.csv")
-    p.figures = [out / "figures" / f"rates_{e.name}.png", out / "figures" / f"spectra_{e.name}.png"]
+    p.figures = [out / "figures" / f"rates_{e.name}.png", out / "figures" / f"spectra_{e.name}.png",
+                 out / "figures" / f"spectrogram_{e.name}.png"]
     if e.mpm is not None:
         p.mpm = out / "mpm" / f"{e.name}.parquet"
         p.mpm_window = out / "windows" / f"mpm_{e.name}.parquet"

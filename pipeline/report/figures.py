@@ -1,4 +1,4 @@
-"""Figures like the paper's Figs. 7, 8, 14 and 15, the mode diagram and the sail mesh.
+"""Figures like the paper's Figs. 7, 8, 14 and 15, spectrograms, the mode diagram and the sail mesh.
 
 The plotting functions take arrays and return a matplotlib Figure; `save` writes it
 atomically as PNG. `event_figures` and `mesh_figure` read products (telemetry, spectra,
@@ -7,9 +7,9 @@ MPM snapshots) and save the figures of one event.
 
 from __future__ import annotations
 
-import math
 import zipfile
 from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import matplotlib
@@ -17,6 +17,7 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
+from scipy import signal  # noqa: E402
 
 from spinsail.core.atomic import atomic_path  # noqa: E402
 from spinsail.core.errors import InputError  # noqa: E402
@@ -24,7 +25,8 @@ from spinsail.core.inputs import input_file  # noqa: E402
 from spinsail.ingest.canonical import read_telemetry  # noqa: E402
 from spinsail.ingest.canonical import source_label as canonical_label  # noqa: E402
 from spinsail.pipeline.analysis import guards  # noqa: E402
-from spinsail.pipeline.analysis.chain import read_spectrum  # noqa: E402
+from spinsail.pipeline.analysis.chain import read_peaks, read_spectrum  # noqa: E402
+from spinsail.pipeline.report import bands  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
 MODE_COLOURS = {"B0": "tab:red", "B1": "tab:green", "B2": "tab:purple"}
@@ -38,76 +40,251 @@ def save(fig, path: Path, dpi: int = 110) -> Path:
     return path
 
 
-def body_rates(series: Sequence[tuple[str, np.ndarray, np.ndarray, np.ndarray, np.ndarray]],
-               title: str, event_t_s: float | None = None):
-    """Body rates through an event (Figs. 7, 14): spin on top, transverse rates below, in deg/s.
+@dataclass(frozen=True)
+class RateSeries:
+    """One source's body rates through an event, on the time axis of the event.
 
-    series: (label, t [s], wx, wy, wz [rad/s]) per source.
+    t_s: time since the event [s] (t = 0 at the event); wx, wy, wz: body rates [rad/s];
+    window_s: the analysis window (start, end) [s since the event], or None.
     """
-    fig, axes = plt.subplots(2 * len(series), 1, figsize=(9, 2.6 * 2 * len(series)), sharex=False)
-    for k, (label, t, wx, wy, wz) in enumerate(series):
-        ax_z, ax_xy = axes[2 * k], axes[2 * k + 1]
-        ax_z.plot(t, wz * RAD_TO_DEG, color="k", lw=0.8, label="ωz")
-        ax_z.set_ylabel("spin rate ωz [deg/s]")
-        ax_z.set_title(f"{title}: {label}")
-        ax_xy.plot(t, wx * RAD_TO_DEG, lw=0.5, label="ωx")
-        ax_xy.plot(t, wy * RAD_TO_DEG, lw=0.5, label="ωy", alpha=0.8)
+
+    label: str
+    t_s: np.ndarray
+    wx: np.ndarray
+    wy: np.ndarray
+    wz: np.ndarray
+    window_s: tuple[float, float] | None = None
+
+
+@dataclass(frozen=True)
+class SpectrumSeries:
+    """One source's amplitude spectrum of wx with its detected peaks and, for an MPM ensemble, its spread.
+
+    f_hz [Hz], amp [rad/s]; spin_hz: the spin rate the spectrum is normalised by [Hz];
+    peaks_f_hz [Hz], peaks_amp [rad/s], peaks_rank: the detected peaks; spread: (f [Hz], lowest,
+    highest amplitude [rad/s] across the ensemble's members), or None.
+    """
+
+    label: str
+    f_hz: np.ndarray
+    amp: np.ndarray
+    spin_hz: float
+    peaks_f_hz: np.ndarray = field(default_factory=lambda: np.empty(0))
+    peaks_amp: np.ndarray = field(default_factory=lambda: np.empty(0))
+    peaks_rank: np.ndarray = field(default_factory=lambda: np.empty(0, dtype=int))
+    spread: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+
+def envelope(t: np.ndarray, y: np.ndarray, bins: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(bin centre, lowest, highest ``y``) in ``bins`` equal spans of ``t``; the samples themselves if fewer than 2 per bin.
+
+    Over a span much longer than an oscillation's period a line plot fills its whole band with
+    ink; the envelope shows what is readable at that scale, the amplitude against time.
+    """
+    if t.size < 2 * bins:
+        return t, y, y
+    edges = np.linspace(t[0], t[-1], bins + 1)
+    index = np.clip(np.searchsorted(edges, t, side="right") - 1, 0, bins - 1)
+    lo = np.full(bins, np.inf)
+    hi = np.full(bins, -np.inf)
+    np.minimum.at(lo, index, y)
+    np.maximum.at(hi, index, y)
+    keep = np.isfinite(lo)
+    centre = 0.5 * (edges[:-1] + edges[1:])
+    return centre[keep], lo[keep], hi[keep]
+
+
+ENVELOPE_BINS = 600  # about one bin per pixel column of the panel
+ZOOM_SPIN_PERIODS = 8.0  # the zoom panel spans this many spin periods from the window's start
+
+
+def _zoom_span(r: RateSeries) -> tuple[float, float]:
+    spin_rad_s = float(np.nanmedian(np.abs(r.wz))) if r.wz.size else 0.0
+    start = r.window_s[0] if r.window_s is not None else (0.0 if r.t_s.size and r.t_s[0] <= 0 <= r.t_s[-1]
+                                                         else float(r.t_s[0]) if r.t_s.size else 0.0)
+    length = ZOOM_SPIN_PERIODS * 2 * np.pi / spin_rad_s if spin_rad_s > 0 else 0.05 * float(np.ptp(r.t_s) or 1.0)
+    if r.window_s is not None:
+        length = min(length, r.window_s[1] - r.window_s[0])
+    return start, start + length
+
+
+def body_rates(series: Sequence[RateSeries], title: str):
+    """Body rates through an event (Figs. 7, 14), against time since the event, in deg/s.
+
+    Per source: the spin rate wz on top; below, wx and wy over the whole span as their envelope
+    (lowest and highest per bin), and beside it a zoom of a few spin periods from the analysis
+    window's start, where the oscillation itself is seen. The analysis window is shaded.
+    """
+    fig = plt.figure(figsize=(9.5, 5.4 * len(series)))
+    grid = fig.add_gridspec(2 * len(series), 3, hspace=0.55, wspace=0.3)
+    for k, r in enumerate(series):
+        ax_z = fig.add_subplot(grid[2 * k, :])
+        ax_xy = fig.add_subplot(grid[2 * k + 1, :2], sharex=ax_z)
+        ax_zoom = fig.add_subplot(grid[2 * k + 1, 2])
+        ax_z.plot(r.t_s, r.wz * RAD_TO_DEG, color="k", lw=0.8)
+        ax_z.set_ylabel("ωz [deg/s]")
+        ax_z.set_title(f"{title}: {r.label}", fontsize=11)
+        for name, y, colour in (("ωx", r.wx, "tab:blue"), ("ωy", r.wy, "tab:orange")):
+            tc, lo, hi = envelope(r.t_s, y * RAD_TO_DEG, ENVELOPE_BINS)
+            if tc is r.t_s:
+                ax_xy.plot(tc, lo, lw=0.6, color=colour, label=name)
+            else:
+                ax_xy.fill_between(tc, lo, hi, color=colour, alpha=0.45, lw=0, label=f"{name} (envelope)")
+        z0, z1 = _zoom_span(r)
+        inside = (r.t_s >= z0) & (r.t_s <= z1)
+        ax_zoom.plot(r.t_s[inside], r.wx[inside] * RAD_TO_DEG, lw=0.9, color="tab:blue", label="ωx")
+        ax_zoom.plot(r.t_s[inside], r.wy[inside] * RAD_TO_DEG, lw=0.9, color="tab:orange", label="ωy")
+        ax_zoom.set_title("zoom: window start", fontsize=9)
+        ax_zoom.set_xlabel("time since the event [s]")
         ax_xy.set_ylabel("ωx, ωy [deg/s]")
-        ax_xy.set_xlabel("time since epoch [s]")
-        ax_xy.legend(loc="upper right")
-        for ax in (ax_z, ax_xy):
+        ax_xy.set_xlabel("time since the event [s]")
+        for ax in (ax_z, ax_xy, ax_zoom):
             ax.grid(alpha=0.3)
-            if event_t_s is not None and t.size and t[0] <= event_t_s <= t[-1]:
-                ax.axvline(event_t_s, color="tab:orange", ls="--", lw=1)
-    fig.tight_layout()
+            if r.window_s is not None:
+                ax.axvspan(*r.window_s, color="tab:green", alpha=0.12, lw=0,
+                           label="analysis window" if ax is ax_xy else None)
+            if r.t_s.size and r.t_s[0] <= 0 <= r.t_s[-1]:
+                ax.axvline(0.0, color="tab:red", ls="--", lw=1, label="event" if ax is ax_xy else None)
+        ax_zoom.set_xlim(z0, z1)
+        ax_xy.legend(loc="upper right", fontsize=8, ncol=2)
+    fig.subplots_adjust(top=1 - 0.35 / fig.get_figheight(), bottom=0.55 / fig.get_figheight(), left=0.09, right=0.98)
     return fig
 
 
-def spectra(series: Sequence[tuple[str, np.ndarray, np.ndarray]], modes_hz: Mapping[str, float],
-            title: str, f_max_hz: float = 0.5):
-    """Amplitude spectra of wx on log axes (Figs. 8, 15), with the FMM modes marked.
+def spectra(series: Sequence[SpectrumSeries], modes_f_norm: Mapping[str, float], title: str,
+            band_f_norm: float | None = None, f_max_hz: float | None = None):
+    """Amplitude spectra of wx on a log axis (Figs. 8, 15): the FMM modes, the detected peaks, the MPM spread.
 
-    series: (label, f [Hz], amplitude [rad/s]) per source; modes_hz: mode -> frequency [Hz].
+    The x axis is in Hz, with f / f_spin above it (each source's own spin rate); it runs to
+    ``band_f_norm`` [f / f_spin] or, if given, ``f_max_hz`` [Hz]. ``modes_f_norm``: mode ->
+    frequency [f / f_spin].
     """
-    fig, axes = plt.subplots(len(series), 1, figsize=(9, 3.2 * len(series)), squeeze=False)
-    for ax, (label, f, amp) in zip(axes[:, 0], series):
-        keep = (f > 0) & (f <= f_max_hz)
-        ax.semilogy(f[keep], np.maximum(amp[keep], 1e-30), lw=0.7, color="k")
-        positive = amp[keep][amp[keep] > 0]
+    fig, axes = plt.subplots(len(series), 1, figsize=(9.5, 3.9 * len(series)), squeeze=False)
+    for ax, s in zip(axes[:, 0], series):
+        f_max = f_max_hz if f_max_hz is not None else (band_f_norm or bands.DEFAULT_BAND_F_NORM) * s.spin_hz
+        keep = (s.f_hz > 0) & (s.f_hz <= f_max)
+        if s.spread is not None:
+            fs, lo, hi = s.spread
+            inside = (fs > 0) & (fs <= f_max)
+            ax.fill_between(fs[inside], np.maximum(lo[inside], 1e-30), np.maximum(hi[inside], 1e-30),
+                            color="0.6", alpha=0.45, lw=0, label="MPM ensemble: lowest to highest")
+        ax.semilogy(s.f_hz[keep], np.maximum(s.amp[keep], 1e-30), lw=0.8, color="k", label="|wx|")
+        positive = s.amp[keep][s.amp[keep] > 0]
         if positive.size:
-            ax.set_ylim(max(positive.min(), positive.max() * 1e-7), positive.max() * 3)
-        for name, fm in modes_hz.items():
-            ax.axvline(fm, color=MODE_COLOURS.get(name, "tab:blue"), ls="--", lw=1, label=f"FMM {name} {fm:.4f} Hz")
-        ax.set_xlim(0, f_max_hz)
+            ax.set_ylim(max(positive.min(), positive.max() * 1e-6), positive.max() * 12)
+        for name, fm in modes_f_norm.items():
+            ax.axvline(fm * s.spin_hz, color=MODE_COLOURS.get(name, "tab:blue"), ls="--", lw=1.2,
+                       label=f"FMM {name} = {fm:.3f} f_spin")
+        shown = (s.peaks_f_hz > 0) & (s.peaks_f_hz <= f_max)
+        if shown.any():
+            ax.plot(s.peaks_f_hz[shown], s.peaks_amp[shown] * 1.6, "v", color="tab:orange", ms=7,
+                    label="detected peaks (rank)")
+            for f, a, rank in zip(s.peaks_f_hz[shown], s.peaks_amp[shown], s.peaks_rank[shown]):
+                ax.annotate(str(int(rank)), (f, a * 3.2), ha="center", fontsize=8, color="tab:orange")
+        ax.set_xlim(0, f_max)
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("|wx| amplitude [rad/s]")
-        ax.set_title(f"{title}: {label}")
+        spin = s.spin_hz
+        top = ax.secondary_xaxis("top", functions=(lambda f, spin=spin: f / spin, lambda x, spin=spin: x * spin))
+        top.set_xlabel("frequency / spin rate [f/f_spin]")
+        ax.set_title(f"{title}: {s.label}, spin {s.spin_hz:.4f} Hz", fontsize=11)
         ax.grid(alpha=0.3, which="both")
         ax.legend(loc="upper right", fontsize=8)
     fig.tight_layout()
     return fig
 
 
+SPECTROGRAM_SPIN_PERIODS = 16.0  # segment length: resolves modes half a spin rate apart
+SPECTROGRAM_DYNAMIC_DB = 60.0  # colour range below the strongest bin
+
+
+def spectrogram_data(t_s: np.ndarray, x: np.ndarray, wz: np.ndarray, band_f_norm: float, n_rows: int = 240
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """A spectrogram of ``x`` against f / f_spin, each segment normalised by its own mean spin rate.
+
+    t_s [s], x [rad/s] (resampled onto a uniform grid at the median sample spacing), wz [rad/s].
+    Returns (segment centres [s], f / f_spin rows, amplitude [rad/s] of shape (rows, segments)).
+    """
+    dt = float(np.median(np.diff(t_s)))
+    grid = np.arange(t_s[0], t_s[-1], dt)
+    xs = np.interp(grid, t_s, x)
+    zs = np.interp(grid, t_s, wz)
+    spin_hz = float(np.nanmedian(np.abs(zs))) / (2 * np.pi)
+    per = int(round(SPECTROGRAM_SPIN_PERIODS / spin_hz / dt)) if spin_hz > 0 else grid.size // 8
+    per = max(16, min(per, grid.size // 4))
+    f, tc, mag = signal.spectrogram(xs, fs=1.0 / dt, window="hann", nperseg=per, noverlap=3 * per // 4,
+                                    detrend="linear", scaling="spectrum", mode="magnitude")
+    # each segment's own spin: the spin rate changes through an event (a deployment slows it)
+    cum = np.concatenate(([0.0], np.cumsum(np.abs(zs))))
+    i0 = np.clip(np.round(tc / dt - per / 2).astype(int), 0, grid.size)
+    i1 = np.clip(i0 + per, 0, grid.size)
+    seg_spin_hz = (cum[i1] - cum[i0]) / np.maximum(i1 - i0, 1) / (2 * np.pi)
+    rows = np.linspace(0.0, band_f_norm, n_rows)
+    out = np.full((n_rows, tc.size), np.nan)
+    for k, spin in enumerate(seg_spin_hz):
+        if spin > 0:
+            out[:, k] = np.interp(rows, f / spin, mag[:, k], right=np.nan)
+    return grid[0] + tc, rows, out
+
+
+def spectrogram(series: Sequence[RateSeries], modes_f_norm: Mapping[str, float], title: str, band_f_norm: float):
+    """Spectrograms of wx (f / f_spin against time since the event), the FMM modes as horizontal lines."""
+    fig, axes = plt.subplots(len(series), 1, figsize=(9.5, 3.6 * len(series)), squeeze=False)
+    for ax, r in zip(axes[:, 0], series):
+        tc, rows, amp = spectrogram_data(r.t_s, r.wx, r.wz, band_f_norm)
+        db = 20 * np.log10(np.maximum(amp, 1e-30))
+        top = float(np.nanmax(db)) if np.isfinite(db).any() else 0.0
+        mesh = ax.pcolormesh(tc, rows, db, shading="nearest", cmap="viridis", vmin=top - SPECTROGRAM_DYNAMIC_DB,
+                             vmax=top, rasterized=True)
+        for name, fm in modes_f_norm.items():
+            ax.axhline(fm, color=MODE_COLOURS.get(name, "w"), ls="--", lw=1.3, label=f"FMM {name} = {fm:.3f}")
+        if r.window_s is not None:
+            for edge in r.window_s:
+                ax.axvline(edge, color="w", ls=":", lw=1.2)
+        if r.t_s[0] <= 0 <= r.t_s[-1]:
+            ax.axvline(0.0, color="tab:red", ls="--", lw=1)
+        ax.set_ylim(0, band_f_norm)
+        ax.set_xlim(r.t_s[0], r.t_s[-1])
+        ax.set_xlabel("time since the event [s]")
+        ax.set_ylabel("frequency / spin rate [f/f_spin]")
+        ax.set_title(f"{title}: {r.label}", fontsize=11)
+        ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
+        fig.colorbar(mesh, ax=ax, label="|wx| amplitude [dB re 1 rad/s]", pad=0.01)
+    fig.tight_layout()
+    return fig
+
+
 def sail_mesh(positions_m: np.ndarray, triangles: np.ndarray, title: str, snapshots: Sequence[str] = ()):
-    """The sail mesh: plan view and out-of-plane deflection, coloured by z [m]."""
+    """The sail mesh: plan view and out-of-plane deflection, coloured by z [m].
+
+    Two snapshots a row, so that the figure keeps its fonts readable at the report's width.
+    """
     frames = positions_m if positions_m.ndim == 3 else positions_m[None]
     labels = list(snapshots) or [f"snapshot {i}" for i in range(len(frames))]
-    fig, axes = plt.subplots(1, len(frames), figsize=(4.2 * len(frames), 4.2), squeeze=False)
+    ncols = min(2, len(frames))
+    nrows = -(-len(frames) // ncols)
+    fig, axes = plt.subplots(nrows, ncols, figsize=(4.6 * ncols + 1.2, 4.4 * nrows), squeeze=False)
     zmax = max(float(np.abs(p[:, 2]).max()) for p in frames) or 1.0
     # One scale for every snapshot, so that the sail's spreading is seen as it is.
     half = 1.05 * max(float(np.abs(p[:, :2]).max()) for p in frames)
-    for ax, p, label in zip(axes[0], frames, labels):
+    for ax in axes.flat[len(frames):]:
+        ax.set_visible(False)
+    for k, (ax, p, label) in enumerate(zip(axes.flat, frames, labels)):
         tpc = ax.tripcolor(p[:, 0], p[:, 1], triangles, p[:, 2], cmap="coolwarm", vmin=-zmax, vmax=zmax,
                            shading="gouraud")
         ax.triplot(p[:, 0], p[:, 1], triangles, lw=0.15, color="k", alpha=0.4)
         ax.set_aspect("equal")
         ax.set_xlim(-half, half)
         ax.set_ylim(-half, half)
-        ax.set_xlabel("x [m] (inertial)")
-        ax.set_ylabel("y [m]")
-        ax.set_title(label, fontsize=9)
-    fig.colorbar(tpc, ax=axes[0].tolist(), label="out-of-plane z [m]", shrink=0.8)
-    fig.suptitle(title)
+        ax.set_xlabel("x (inertial) [m]", fontsize=11)
+        if k % ncols == 0:
+            ax.set_ylabel("y (inertial) [m]", fontsize=11)
+        ax.tick_params(labelsize=10)
+        ax.set_title(label, fontsize=12)
+    bar = fig.colorbar(tpc, ax=axes.ravel().tolist(), shrink=0.8)
+    bar.set_label("out-of-plane z [m]", fontsize=11)
+    bar.ax.tick_params(labelsize=10)
+    fig.suptitle(title, fontsize=13)
     return fig
 
 
@@ -128,8 +305,8 @@ def mode_diagram(rows: Sequence[Mapping], nsc: float, i1_over_ix: float, source:
         ax.plot([], [], "kx", label="published (Table 2)")
     ax.set_yscale("log")
     ax.set_xlim(0.0, 1.0)
-    ax.set_xlabel("I2 / I1 (dimensionless)")
-    ax.set_ylabel("mode frequency / spin rate, f / f_spin (dimensionless)")
+    ax.set_xlabel("flap inertia ratio I2 / I1 [1]")
+    ax.set_ylabel("mode frequency / spin rate [f/f_spin]")
     ax.set_title(f"FMM modes, Nsc = {nsc:.4g}, I1/Ix = {i1_over_ix:.4g} ({source})", fontsize=10)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend()
@@ -169,28 +346,73 @@ def source_label(meta: dict) -> str:
     return canonical_label(meta.get("source"))
 
 
+def _times(event_t_s: float | Sequence[float | None] | None, n: int) -> list[float | None]:
+    if event_t_s is None or isinstance(event_t_s, (int, float)):
+        return [event_t_s] * n
+    times = list(event_t_s)
+    if len(times) != n:
+        raise ValueError(f"{len(times)} event times for {n} telemetry files; give one per file, or one for all")
+    return times
+
+
+def _ensemble_spread(member_spectra: Sequence[Path], spin_hz: float) -> tuple[np.ndarray, ...] | None:
+    """(f [Hz], lowest, highest |wx| [rad/s]) across an ensemble's members, compared at equal f / f_spin."""
+    if len(member_spectra) < 2:
+        return None
+    curves = [read_spectrum(path) for path in member_spectra]
+    f_norm = curves[0][0]["f_norm"].to_numpy()
+    amps = np.array([np.interp(f_norm, frame["f_norm"].to_numpy(), frame["amp_wx"].to_numpy())
+                     for frame, _ in curves if "amp_wx" in frame])
+    return f_norm * spin_hz, amps.min(axis=0), amps.max(axis=0)
+
+
 def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequence[Path], modes: dict[str, float],
-                  rates_png: Path, spectra_png: Path, event_t_s: float | None = None,
-                  f_max_hz: float = 0.5) -> tuple[Path, Path]:
-    """Body rates through an event and the wx spectra with the model's modes marked (two PNGs)."""
-    series = []
-    for path in telemetry:
-        frame, meta = read_telemetry(path)
-        series.append((source_label(meta), frame["t"].to_numpy(), frame["wx"].to_numpy(), frame["wy"].to_numpy(),
-                       frame["wz"].to_numpy()))
-    save(body_rates(series, title, event_t_s), rates_png)
-    spec_series, spin = [], None
-    for path in spectrum_files:
+                  rates_png: Path, spectra_png: Path, event_t_s: float | Sequence[float | None] | None = None,
+                  f_max_hz: float | None = None, *, spectrogram_png: Path | None = None,
+                  peak_files: Sequence[Path] = (), member_spectra: Sequence[Path] = ()) -> tuple[Path, ...]:
+    """An event's body rates, wx spectra and (with ``spectrogram_png``) wx spectrograms, as PNGs.
+
+    ``telemetry`` and ``spectrum_files`` pair up in order (the telemetry, then the MPM run);
+    ``event_t_s``: the event's time in each telemetry file's own time [s], one per file or one
+    for all (None: t = 0 is the event). ``modes``: the FMM modes [f / f_spin]. ``peak_files``:
+    the peaks JSON of each spectrum, in the same order, marked on the spectra. ``member_spectra``:
+    the spectra of an MPM ensemble's members, drawn as a band on the MPM spectrum. The spectra
+    run to ``f_max_hz`` [Hz] if given, else over :func:`spinsail.pipeline.report.bands.band_f_norm`.
+    """
+    if peak_files and len(peak_files) != len(spectrum_files):
+        raise ValueError(f"{len(peak_files)} peaks files for {len(spectrum_files)} spectra; give one per spectrum")
+    band = bands.band_f_norm(modes)
+    metas = []
+    spec_series = []
+    for k, path in enumerate(spectrum_files):
         frame, meta = read_spectrum(path)
         if "amp_wx" not in frame:
             raise InputError(f"{path}: no amp_wx column; make an amplitude spectrum with spinsail spectrum")
-        spin = spin or meta.get("spin_rate_hz")
-        spec_series.append((f"{source_label(meta)}, spin {meta.get('spin_rate_hz', math.nan):.4f} Hz",
-                            frame["f_hz"].to_numpy(), frame["amp_wx"].to_numpy()))
-    if spin is None:
-        raise InputError(f"{spectrum_files[0]}: no spin_rate_hz in its metadata; rerun spinsail spectrum")
-    save(spectra(spec_series, {n: b * spin for n, b in modes.items()}, title, f_max_hz), spectra_png)
-    return rates_png, spectra_png
+        spin = meta.get("spin_rate_hz")
+        if spin is None:
+            raise InputError(f"{path}: no spin_rate_hz in its metadata; rerun spinsail spectrum")
+        metas.append(meta)
+        peaks = read_peaks(peak_files[k])[0] if peak_files else None
+        spread = _ensemble_spread(member_spectra, spin) if meta.get("source") == "mpm" else None
+        spec_series.append(SpectrumSeries(
+            source_label(meta), frame["f_hz"].to_numpy(), frame["amp_wx"].to_numpy(), float(spin),
+            *((peaks["f_hz"].to_numpy(), peaks["amplitude"].to_numpy(), peaks["rank"].to_numpy())
+              if peaks is not None else ()), spread=spread))
+    series = []
+    for k, (path, t0) in enumerate(zip(telemetry, _times(event_t_s, len(telemetry)))):
+        frame, meta = read_telemetry(path)
+        t0 = 0.0 if t0 is None else float(t0)
+        window = (metas[k].get("window") or {}) if k < len(metas) else {}
+        span = ((window["start_s"] - t0, window["start_s"] + window["duration_s"] - t0)
+                if window.get("start_s") is not None and window.get("duration_s") is not None else None)
+        series.append(RateSeries(source_label(meta), frame["t"].to_numpy() - t0, frame["wx"].to_numpy(),
+                                 frame["wy"].to_numpy(), frame["wz"].to_numpy(), span))
+    save(body_rates(series, title), rates_png)
+    save(spectra(spec_series, modes, title, band, f_max_hz), spectra_png)
+    if spectrogram_png is None:
+        return rates_png, spectra_png
+    save(spectrogram(series, modes, title, band), spectrogram_png)
+    return rates_png, spectra_png, spectrogram_png
 
 
 def mesh_figure(snapshots: Path, dest: Path, title: str, count: int = 4) -> Path:

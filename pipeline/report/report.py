@@ -29,6 +29,7 @@ from spinsail.core.provenance import provenance, provenance_lines
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.campaign.runner import code_hash
 from spinsail.pipeline.compare import tables
+from spinsail.pipeline.report import bands
 from spinsail.pipeline.compare.verdict import (CONSISTENT, INCONSISTENT, MODELS, MODEL_SOURCES, NOT_ENOUGH_DATA,
                                                NO_PEAK, N_SIGMA, VERDICTS, read_verdict)
 from spinsail.sim import fmm
@@ -355,13 +356,24 @@ def render(title: str, banner: str, parts: Sequence[Part]) -> str:
 # ---- the campaign's report -----------------------------------------------------------------------
 
 FIGURE_WORDS = {
-    "rates": ("Body rates", "Body rates wx, wy, wz [rad/s] through the event (telemetry, and the MPM run where there "
-                            "is one); the event time is marked."),
-    "spectra": ("Spectra of wx", "Amplitude spectra of wx [rad/s] in the analysis window against f/f_spin, the FMM "
-                                 "modes B0, B1, B2 marked."),
-    "sail_mesh": ("The MPM sail", "The MPM sail mesh at a few instants of the run, coloured by out-of-plane "
-                                  "deflection [m]."),
+    "rates": ("Body rates", "Body rates ωz (top) and ωx, ωy [deg/s] against time since the event [s] (t = 0 at the "
+                            "event, for the telemetry and the MPM run alike), the analysis window shaded; ωx, ωy as "
+                            "their envelope (lowest and highest per bin) over the whole span, and beside it a zoom of "
+                            "a few spin periods from the window's start."),
+    "spectrogram": ("Spectrograms of wx", "Spectrograms of wx: frequency / spin rate [f/f_spin] (each segment "
+                                          "normalised by its own spin rate) against time since the event [s], colour "
+                                          "the amplitude [dB re 1 rad/s], the FMM modes B0, B1, B2 as dashed lines and "
+                                          "the analysis window's edges dotted."),
+    "spectra": ("Spectra of wx", "Amplitude spectra of wx [rad/s] in the analysis window against frequency [Hz], "
+                                 "with frequency / spin rate [f/f_spin] on the top axis; the band shown runs from "
+                                 f"{bands.band_words()}. The FMM modes B0, B1, B2 dashed, the detected peaks marked "
+                                 "with their rank, and the MPM ensemble's lowest to highest amplitude shaded."),
+    "sail_mesh": ("The MPM sail", "The MPM sail mesh at a few instants of the run, in the inertial plane x, y [m], "
+                                  "coloured by out-of-plane deflection z [m]."),
 }
+MODE_DIAGRAM_WORDS = ("FMM modes against the flap inertia ratio",
+                      "FMM modes B0, B1, B2 [f/f_spin] against the flap inertia ratio I2/I1 [1] for the craft's body "
+                      "ratios; the published values as crosses where the campaign has them.")
 
 
 def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None) -> pd.DataFrame:
@@ -408,16 +420,15 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
 
     figures: list = []
     for p in products:
-        for png in p.figures:
+        order = list(FIGURE_WORDS)
+        for png in sorted(p.figures, key=lambda f: order.index(next(k for k in order if f.stem.startswith(k)))):
             kind = next(k for k in FIGURE_WORDS if png.stem.startswith(k))
             words, caption = FIGURE_WORDS[kind]
             telemetry = f" Telemetry: {telemetry_of[p.event.name]}." if kind != "sail_mesh" else ""
             figures.append(Figure(f"{p.event.title}: {words.lower() if kind != 'sail_mesh' else words}",
                                   f"{caption} Event: {p.event.title.lower()}.{telemetry}", png.read_bytes()))
     for png in extra_figures:
-        figures.append(Figure("FMM modes against the flap inertia ratio",
-                              "FMM modes B0, B1, B2 [f/f_spin] against I2/I1 for the craft's body ratios; the "
-                              "published values as crosses where the campaign has them.", png.read_bytes()))
+        figures.append(Figure(*MODE_DIAGRAM_WORDS, png.read_bytes()))
 
     if fmm_table is not None:
         t2 = pd.read_csv(fmm_table)

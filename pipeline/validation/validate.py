@@ -47,6 +47,7 @@ from spinsail.pipeline.validation.steps import verdict as verdict_step
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 from spinsail.sim.mpm.stage import sidecar_paths
+from spinsail.sim.mpm.thrusters import load_firing
 
 __all__ = ["CampaignPlan", "EventProducts", "EventTime", "ValidationResult", "campaign_inputs", "campaign_stages",
            "collect_products", "plan_campaign", "run_campaign", "stamp_path"]
@@ -259,6 +260,12 @@ def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes
     return result
 
 
+def mpm_event_time(c: Campaign, e: CampaignEvent) -> float:
+    """The event's time in its MPM run [s since the run's start]: the first thruster pulse, else the release (0)."""
+    firing = load_firing(scenario_of(c, e).name, c.scenarios)
+    return min((train.start_s for train in firing.pulses), default=0.0)
+
+
 def event_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | None, modes: dict[str, float],
                  exact_modes: dict[str, float], progress: bool) -> list[Stage]:
     """Every stage of one event. ``timing`` None: the event is not resolved yet (a dry run before ingest)."""
@@ -289,19 +296,24 @@ def event_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | N
                         (p.table,) + ((p.ensemble,) if p.ensemble else ()), (p.verdict, p.verdict.with_suffix(".md")),
                         {"modes": modes, "exact_modes": exact_modes, "strategy": c.matching.strategy,
                          "model_tolerance": c.matching.model_tolerance, "references": references}))
-    rates, spectra = p.figures[:2]
+    rates, spectra, spectrograms = p.figures[:3]
     telemetry_files = [p.telemetry] + ([p.mpm] if p.mpm else [])
     spectrum_files = [p.spectrum] + ([p.mpm_spectrum] if p.mpm_spectrum else [])
+    peak_files = [p.peaks] + ([p.mpm_peaks] if p.mpm_peaks else [])
+    members = ([member_files(out, p, k)[2] for k in range(e.mpm.ensemble.members)] if p.mpm else [])
+    event_times = [t_event] + ([mpm_event_time(c, e)] if p.mpm else [])
     result.append(Stage("figures", f"figures {e.name}", figures_step.event_figures,
                         {"title": e.title, "telemetry": telemetry_files, "spectrum_files": spectrum_files,
-                         "modes": modes, "rates_png": rates, "spectra_png": spectra, "event_t_s": t_event},
-                        tuple(telemetry_files[:1] + spectrum_files[:1] + telemetry_files[1:] + spectrum_files[1:])
-                        + (c.craft,), (rates, spectra), {"title": e.title, "t_event": t_event}))
+                         "modes": modes, "rates_png": rates, "spectra_png": spectra, "spectrogram_png": spectrograms,
+                         "event_t_s": event_times, "peak_files": peak_files, "member_spectra": members},
+                        tuple(telemetry_files[:1] + spectrum_files[:1] + telemetry_files[1:] + spectrum_files[1:]
+                              + peak_files + members[1:]) + (c.craft,),
+                        (rates, spectra, spectrograms), {"title": e.title, "t_event": event_times}))
     if p.mpm is not None:
         snapshots = sidecar_paths(p.mpm)["snapshots"]
         result.append(Stage("figures", f"figure sail mesh {e.name}", figures_step.mesh_figure,
-                            {"snapshots": snapshots, "dest": p.figures[2], "title": f"MPM sail: {e.title}"},
-                            (snapshots,), (p.figures[2],), {"title": e.title}))
+                            {"snapshots": snapshots, "dest": p.figures[3], "title": f"MPM sail: {e.title}"},
+                            (snapshots,), (p.figures[3],), {"title": e.title}))
     return result
 
 
