@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from spinsail.pipeline.cli import params
+from spinsail.pipeline.report.bands import BAND_OVER_HIGHEST_MODE
 from spinsail.pipeline.report.figures import event_figures, mesh_figure
 from spinsail.pipeline.report.report import campaign_report
 from spinsail.pipeline.validation.validate import collect_products
@@ -29,8 +30,8 @@ def figures() -> None:
 @click.option("--config", type=click.Path(path_type=Path), required=True,
               help="Spacecraft config whose FMM modes are marked on the spectra.")
 @click.option("--event-time-s", type=params.ANY, help="Event time [s since the telemetry epoch], drawn as a line.")
-@click.option("--f-max-hz", type=params.POSITIVE, default=0.5, show_default=True,
-              help="Upper end of the spectra [Hz].")
+@click.option("--f-max-hz", type=params.POSITIVE, default=None,
+              help=f"Upper end of the spectra [Hz] [default: {BAND_OVER_HIGHEST_MODE:g} times the highest FMM mode].")
 @click.option("--out-dir", type=click.Path(path_type=Path), **params.cwd_default("outputs/figures"))
 def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir) -> None:
     """Body rates through an event and the wx spectra with B0, B1, B2 marked."""
