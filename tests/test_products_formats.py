@@ -21,6 +21,7 @@ import pytest
 
 from spinsail.core import products
 from spinsail.core.errors import InputError
+from spinsail.core.provenance import provenance
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.events import Event, load_catalogue, render_catalogue, write_catalogue
 from spinsail.pipeline.compare import fmmtables, tables, verdict
@@ -110,10 +111,11 @@ def test_peaks_csv_and_json_are_written_as_before(tmp_path):
                "# units: " + ", ".join(f"{k} [{v}]" for k, v in doc["columns"].items()) + "\n"
                + table.to_csv(index=False, float_format="%.9g", lineterminator="\n"))
     assert chain.write_peaks(table, doc, tmp_path / "p.csv").read_text(encoding="utf-8") == old_csv
-    old_json = json.dumps(doc, indent=2, sort_keys=True) + "\n"
+    # as before, with the provenance block beside the other keys
+    old_json = json.dumps({**doc, "provenance": provenance()}, indent=2, sort_keys=True) + "\n"
     assert chain.write_peaks(table, doc, tmp_path / "p.json").read_text(encoding="utf-8") == old_json
     frame, back = chain.read_peaks(tmp_path / "p.json")
-    assert back == doc and list(frame["rank"]) == [1, 2, 3]
+    assert {k: v for k, v in back.items() if k != "provenance"} == doc and list(frame["rank"]) == [1, 2, 3]
 
 
 def test_verdict_csv_is_written_as_before():

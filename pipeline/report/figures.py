@@ -95,7 +95,14 @@ def envelope(t: np.ndarray, y: np.ndarray, bins: int) -> tuple[np.ndarray, np.nd
 
 
 ENVELOPE_BINS = 600  # about one bin per pixel column of the panel
+# Up to this many spin periods across the panel, wx and wy are drawn as lines; beyond, as their envelope.
+MAX_LINE_PERIODS = 120.0
 ZOOM_SPIN_PERIODS = 8.0  # the zoom panel spans this many spin periods from the window's start
+
+
+def _shows_event(t_s: np.ndarray) -> bool:
+    """Whether t = 0 (the event) is within the span, or at its start (an MPM run starts at its event)."""
+    return bool(t_s.size) and t_s[0] - 0.01 * float(np.ptp(t_s)) <= 0 <= t_s[-1]
 
 
 def _zoom_span(r: RateSeries) -> tuple[float, float]:
@@ -124,8 +131,11 @@ def body_rates(series: Sequence[RateSeries], title: str):
         ax_z.plot(r.t_s, r.wz * RAD_TO_DEG, color="k", lw=0.8)
         ax_z.set_ylabel("ωz [deg/s]")
         ax_z.set_title(f"{title}: {r.label}", fontsize=11)
+        spin_hz = float(np.nanmedian(np.abs(r.wz))) / (2 * np.pi) if r.wz.size else 0.0
+        periods = spin_hz * float(np.ptp(r.t_s)) if r.t_s.size else 0.0
         for name, y, colour in (("ωx", r.wx, "tab:blue"), ("ωy", r.wy, "tab:orange")):
-            tc, lo, hi = envelope(r.t_s, y * RAD_TO_DEG, ENVELOPE_BINS)
+            tc, lo, hi = (envelope(r.t_s, y * RAD_TO_DEG, ENVELOPE_BINS) if periods > MAX_LINE_PERIODS
+                          else (r.t_s, y * RAD_TO_DEG, y * RAD_TO_DEG))
             if tc is r.t_s:
                 ax_xy.plot(tc, lo, lw=0.6, color=colour, label=name)
             else:
@@ -143,7 +153,7 @@ def body_rates(series: Sequence[RateSeries], title: str):
             if r.window_s is not None:
                 ax.axvspan(*r.window_s, color="tab:green", alpha=0.12, lw=0,
                            label="analysis window" if ax is ax_xy else None)
-            if r.t_s.size and r.t_s[0] <= 0 <= r.t_s[-1]:
+            if _shows_event(r.t_s):
                 ax.axvline(0.0, color="tab:red", ls="--", lw=1, label="event" if ax is ax_xy else None)
         ax_zoom.set_xlim(z0, z1)
         ax_xy.legend(loc="upper right", fontsize=8, ncol=2)
@@ -171,7 +181,7 @@ def spectra(series: Sequence[SpectrumSeries], modes_f_norm: Mapping[str, float],
         ax.semilogy(s.f_hz[keep], np.maximum(s.amp[keep], 1e-30), lw=0.8, color="k", label="|wx|")
         positive = s.amp[keep][s.amp[keep] > 0]
         if positive.size:
-            ax.set_ylim(max(positive.min(), positive.max() * 1e-6), positive.max() * 12)
+            ax.set_ylim(max(positive.min(), positive.max() * 1e-6), positive.max() * 8)
         for name, fm in modes_f_norm.items():
             ax.axvline(fm * s.spin_hz, color=MODE_COLOURS.get(name, "tab:blue"), ls="--", lw=1.2,
                        label=f"FMM {name} = {fm:.3f} f_spin")
@@ -180,7 +190,8 @@ def spectra(series: Sequence[SpectrumSeries], modes_f_norm: Mapping[str, float],
             ax.plot(s.peaks_f_hz[shown], s.peaks_amp[shown] * 1.6, "v", color="tab:orange", ms=7,
                     label="detected peaks (rank)")
             for f, a, rank in zip(s.peaks_f_hz[shown], s.peaks_amp[shown], s.peaks_rank[shown]):
-                ax.annotate(str(int(rank)), (f, a * 3.2), ha="center", fontsize=8, color="tab:orange")
+                ax.annotate(str(int(rank)), (f, a * 1.6), xytext=(5, 2), textcoords="offset points", ha="left",
+                            fontsize=9, color="tab:orange", fontweight="bold")
         ax.set_xlim(0, f_max)
         ax.set_xlabel("frequency [Hz]")
         ax.set_ylabel("|wx| amplitude [rad/s]")
@@ -241,7 +252,7 @@ def spectrogram(series: Sequence[RateSeries], modes_f_norm: Mapping[str, float],
         if r.window_s is not None:
             for edge in r.window_s:
                 ax.axvline(edge, color="w", ls=":", lw=1.2)
-        if r.t_s[0] <= 0 <= r.t_s[-1]:
+        if _shows_event(r.t_s):
             ax.axvline(0.0, color="tab:red", ls="--", lw=1)
         ax.set_ylim(0, band_f_norm)
         ax.set_xlim(r.t_s[0], r.t_s[-1])
