@@ -1,8 +1,11 @@
 """The analysis chain as library functions: window -> spectrum -> peaks.
 
 Each stage has an in-memory form (``*_product``: frames and metadata in, a frame and
-its metadata out) and a file form (``cut_window``, ``take_spectrum``,
-``pick_peaks``: paths in, the product written, the same result returned). The CLI,
+its metadata out), and the spectrum and peaks an array form besides (:func:`spectrum`,
+:func:`peaks`: arrays or DataFrames in, a :class:`~spinsail.pipeline.analysis.results.Spectrum`
+or :class:`~spinsail.pipeline.analysis.results.Peaks` out, numpy arrays with their units). The
+file forms (``cut_window``, ``take_spectrum``, ``pick_peaks``: paths in, the product written,
+the same result returned) are thin wrappers over them. The CLI,
 the campaign runner and the sweep workers all call these, so a window, a spectrum or
 a peaks table means the same thing wherever it is made.
 
@@ -30,9 +33,11 @@ from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
+from spinsail.core.telemetry import SOURCES, make_metadata
 from spinsail.ingest.canonical import read_telemetry, source_label
 from spinsail.pipeline.analysis import guards, modal, windows
 from spinsail.pipeline.analysis.events import Event
+from spinsail.pipeline.analysis.results import Peaks, Spectrum
 from spinsail.pipeline.analysis.peaks import (DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE,
                                               find_spectral_peaks, window_start_spread)
 from spinsail.pipeline.analysis.spectrum import (DEFAULT_PAD, DEFAULT_WELCH_SEGMENT_FRACTION, TAPERS,
@@ -194,19 +199,19 @@ def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowPara
     return table, wmeta, w
 
 
-def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: Event | None = None,
+def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike | None = None, *, event: Event | None = None,
                start_s: float | None = None, duration_s: float | None = None,
                max_gap_s: float = windows.DEFAULT_MAX_GAP_S, max_missing: float = windows.DEFAULT_MAX_MISSING,
                detrend_degree: int = windows.DEFAULT_DETREND_DEGREE, catalogue: str | None = None
                ) -> tuple[pd.DataFrame, dict[str, Any], windows.Window]:
-    """Cut a window from a canonical telemetry file and write it to ``out`` (Parquet).
+    """Cut a window from a canonical telemetry file; write it to ``out`` (Parquet) if given.
 
     Parameters
     ----------
     telemetry : str or os.PathLike
         Canonical telemetry file (``t`` [s], rates [rad/s]).
-    out : str or os.PathLike
-        Window file to write (the product "window", docs/data-products.md).
+    out : str or os.PathLike, optional
+        Window file to write (the product "window", docs/data-products.md); None: nothing is written.
     event : spinsail.pipeline.analysis.events.Event, optional
         The event whose time and window are used; ``start_s`` / ``duration_s`` override them.
     start_s, duration_s : float, optional
@@ -235,13 +240,18 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
     >>> window, wmeta, _ = spinsail.cut_window(tel, tmp / "w.parquet", start_s=6120.0, duration_s=10000.0)
     >>> len(window), round(wmeta["spin_rate_hz"], 4), wmeta["n_interpolated"]
     (10000, 0.0417, 30)
+    >>> window, wmeta, _ = spinsail.cut_window(tel, start_s=6120.0, duration_s=10000.0)  # in memory only
+    >>> wmeta["start_s"], wmeta["duration_s"]
+    (6120.0, 10000.0)
     """
     arguments.path("telemetry", telemetry)
-    arguments.path("out", out)
+    arguments.optional(arguments.path, "out", out)
     arguments.optional(arguments.instance, "event", event, kind=Event,
                        what="a spinsail.pipeline.analysis.events.Event (from its catalogue)")
     arguments.optional(arguments.path, "catalogue", catalogue)
-    guards.output_not_input(out, "--out", [telemetry, catalogue if catalogue and Path(catalogue).is_file() else None])
+    if out is not None:
+        guards.output_not_input(out, "--out",
+                                [telemetry, catalogue if catalogue and Path(catalogue).is_file() else None])
     frame, meta = read_telemetry(telemetry)
     event_meta, axis = None, "wx"
     if event is not None:
@@ -258,7 +268,8 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike, *, event: E
         raise InputError("give an event (from the catalogue) or both the window start and duration [s]")
     params = WindowParams(start_s, duration_s, max_gap_s, max_missing, detrend_degree)
     table, wmeta, w = window_product(frame, meta, params, axis=axis, event=event_meta, telemetry=str(telemetry))
-    write_parquet(table, wmeta, out, WINDOW_COLUMNS)
+    if out is not None:
+        write_parquet(table, wmeta, out, WINDOW_COLUMNS)
     return table, wmeta, w
 
 
@@ -438,6 +449,101 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
     return table, meta
 
 
+def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start_s: float | None,
+                      duration_s: float | None, source: str) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """(window frame, window metadata) of ``data``: a window already cut (``meta`` a window's), or telemetry
+    (a DataFrame, or arrays t, wx, wy, wz) cut here over [start_s, start_s + duration_s), by default all of it."""
+    if isinstance(data, pd.DataFrame):
+        if any(x is not None for x in (wx, wy, wz)):
+            raise arguments.BadValue("give a DataFrame or the arrays t, wx, wy, wz, not both")
+        if meta is not None and meta.get("product") == "window":
+            if start_s is not None or duration_s is not None:
+                raise arguments.BadValue("start_s, duration_s: the window is cut already; they apply to telemetry")
+            arguments.data_frame("data", data, SPECTRUM_AXES)
+            return data, meta
+        arguments.data_frame("data", data, TELEMETRY_COLUMNS)
+        frame = data
+    else:
+        if wx is None or wy is None or wz is None:
+            raise arguments.BadValue("give t [s] and the rates wx, wy, wz [rad/s] as arrays, or a DataFrame")
+        columns = {"t": arguments.one_d_array("t", data, unit="s")}
+        for name, x in (("wx", wx), ("wy", wy), ("wz", wz)):
+            columns[name] = arguments.one_d_array(name, x, unit="rad/s")
+        arguments.same_length(columns)
+        frame = pd.DataFrame(columns)
+    if meta is None:
+        arguments.choice("source", source, SOURCES)
+        meta = make_metadata(frame[list(TELEMETRY_COLUMNS)], source=source, spacecraft=None, epoch_utc=None)
+    arguments.mapping("meta", meta, "the telemetry's metadata (a dict, as read_telemetry returns it)")
+    t = frame["t"].to_numpy()
+    if t.size < 2:
+        raise InputError(f"{t.size} samples: a window needs at least 8")
+    period = float(meta.get("sample_period_s") or math.nan)
+    start = float(t[0]) if start_s is None else start_s
+    duration = float(t[-1]) - start + period if duration_s is None else duration_s
+    table, wmeta, _ = window_product(frame, meta, WindowParams(start, duration), telemetry=meta.get("telemetry"))
+    return table, wmeta
+
+
+def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: dict[str, Any] | None = None,
+             start_s: float | None = None, duration_s: float | None = None,
+             params: SpectrumParams = SpectrumParams(), source: str = "flight",
+             window_file: str | None = None) -> Spectrum:
+    """Spectrum of wx and wy, from arrays or DataFrames held in memory.
+
+    Telemetry (arrays, or a DataFrame with ``t``, ``wx``, ``wy``, ``wz``) is first cut into a
+    window as :func:`window_product` cuts it: on a uniform grid, short gaps filled, the spin rate
+    estimated from wz and the trends removed. A window already cut (the frame and metadata of
+    :func:`read_window` or :func:`window_product`) is used as it is.
+
+    Parameters
+    ----------
+    t : array_like or pandas.DataFrame
+        Time [s, strictly increasing, near-uniform], or a DataFrame of telemetry (``t`` [s],
+        ``wx``, ``wy``, ``wz`` [rad/s]) or of a window (with ``meta`` the window's metadata).
+    wx, wy, wz : array_like, optional
+        Body rates [rad/s], with ``t`` given as an array; wz is the spin axis.
+    meta : dict, optional
+        The metadata of the DataFrame: a window's (``product == "window"``) or the telemetry's
+        (as :func:`read_telemetry` returns it). Default: measured from ``t``, with ``source``.
+    start_s, duration_s : float, optional
+        The span of telemetry to cut [s, as ``t``]; default all of it.
+    params : SpectrumParams
+        Method (``fft``: amplitude [rad/s]; ``welch``: PSD [(rad/s)^2/Hz]), taper, padding.
+    source : str
+        What the arrays are, when ``meta`` is not given: ``"flight"``, ``"surrogate"`` or ``"mpm"``.
+    window_file : str, optional
+        The window's file name, recorded in the metadata.
+
+    Returns
+    -------
+    Spectrum
+        ``frequency_hz`` [Hz], ``f_norm`` [1, f / f_spin], ``amplitude`` per axis in ``amplitude_unit``
+        (``"rad/s"``, or ``"(rad/s)^2/Hz"`` for a PSD), ``phase_rad`` [rad], ``spin_rate_hz`` [Hz],
+        ``resolution_hz`` [Hz], ``metadata``; ``to_frame()`` is the spectrum product's table,
+        ``to_xarray()`` a Dataset with CF ``units``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import spinsail
+    >>> t = np.arange(4000.0)  # [s], one sample a second
+    >>> mode = 2 * np.pi * 0.0356 * t  # a mode at 0.0356 Hz
+    >>> wz = np.full(t.size, 2 * np.pi * 0.04)  # [rad/s], spin 0.04 Hz
+    >>> s = spinsail.spectrum(t, 1e-3 * np.sin(mode), 1e-3 * np.cos(mode), wz)
+    >>> s.amplitude_unit, s.resolution_hz, round(s.spin_rate_hz, 6)
+    ('rad/s', 0.00025, 0.04)
+    >>> k = int(s.amplitude["wx"].argmax())
+    >>> round(float(s.frequency_hz[k]), 4), round(float(s.f_norm[k]), 2), round(float(s.amplitude["wx"][k]), 4)
+    (0.0356, 0.89, 0.001)
+    """
+    arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
+    arguments.optional(arguments.text, "window_file", window_file)
+    frame, wmeta = _in_memory_window(t, wx, wy, wz, meta, start_s, duration_s, source)
+    table, smeta = spectrum_product(frame, wmeta, params, window_file=window_file)
+    return Spectrum.from_product(table, smeta, window=(frame, wmeta))
+
+
 def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
                   params: SpectrumParams = SpectrumParams()) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Spectrum of a window file, written to ``out`` (Parquet).
@@ -477,9 +583,10 @@ def take_spectrum(window_file: str | os.PathLike, out: str | os.PathLike,
     arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
     guards.output_not_input(out, "--out", [window_file])
     frame, wmeta = read_window(window_file)
-    table, meta = spectrum_product(frame, wmeta, params, window_file=str(window_file))
-    write_parquet(table, meta, out, spectrum_columns(params.method))
-    return table, meta
+    result = spectrum(frame, meta=wmeta, params=params, window_file=str(window_file))
+    table = result.to_frame()
+    write_parquet(table, result.metadata, out, spectrum_columns(params.method))
+    return table, result.metadata
 
 
 def read_spectrum(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -740,6 +847,89 @@ def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakPar
     return table[columns], doc
 
 
+def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: dict[str, Any] | None = None,
+          params: PeakParams = PeakParams(), modal: bool = False,
+          window: tuple[pd.DataFrame, dict[str, Any]] | None = None, start_s: float | None = None,
+          duration_s: float | None = None, spectrum_params: SpectrumParams = SpectrumParams(),
+          source: str = "flight", spectrum_file: str | None = None, window_file: str | None = None) -> Peaks:
+    """Ranked peaks of a spectrum, or of telemetry held in memory (its spectrum taken first).
+
+    Parameters
+    ----------
+    data : Spectrum, pandas.DataFrame or array_like
+        A :class:`Spectrum` (from :func:`spectrum`); a spectrum DataFrame (``f_hz`` [Hz] ..., with
+        ``meta`` its metadata, as :func:`read_spectrum` returns them); or anything
+        :func:`spectrum` takes: time ``t`` [s] with ``wx``, ``wy``, ``wz`` [rad/s], or a
+        telemetry or window DataFrame.
+    wx, wy, wz : array_like, optional
+        Body rates [rad/s], with ``data`` the time [s] as an array.
+    meta : dict, optional
+        The metadata of a DataFrame ``data`` (a spectrum's, a window's or the telemetry's).
+    params : PeakParams
+        How peaks are picked (band [Hz], thresholds, axis).
+    modal : bool
+        Also estimate the window's modes by matrix pencil (``mode_f_hz`` [Hz], ``mode_zeta`` [1]) and
+        the window-start sensitivity ``f_start_unc_hz`` [Hz]; needs the window, which a Spectrum made
+        in memory carries.
+    window : tuple of (pandas.DataFrame, dict), optional
+        The window the spectrum was taken of (as :func:`read_window` returns it): implies ``modal``.
+    start_s, duration_s : float, optional
+        The span of telemetry to cut [s]; default all of it.
+    spectrum_params : SpectrumParams
+        How the spectrum of telemetry or a window is taken.
+    source : str
+        What arrays are, when no metadata is given: ``"flight"``, ``"surrogate"`` or ``"mpm"``.
+    spectrum_file, window_file : str, optional
+        File names, recorded in the document.
+
+    Returns
+    -------
+    Peaks
+        Highest first: ``rank``, ``frequency_hz`` [Hz], ``f_norm`` [1, f / f_spin], ``amplitude`` and
+        ``prominence`` in ``amplitude_unit``, ``f_unc_hz`` [Hz, 1 sigma], ``spin_rate_hz`` [Hz],
+        ``columns`` (all columns by name) and ``metadata`` (the peaks document); ``to_frame()`` is the
+        peaks table, ``to_xarray()`` a Dataset with CF ``units``.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> import spinsail
+    >>> t = np.arange(4000.0)  # [s], one sample a second
+    >>> mode = 2 * np.pi * 0.0356 * t  # a mode at 0.0356 Hz
+    >>> wz = np.full(t.size, 2 * np.pi * 0.04)  # [rad/s], spin 0.04 Hz
+    >>> p = spinsail.peaks(t, 1e-3 * np.sin(mode), 1e-3 * np.cos(mode), wz)
+    >>> p.frequency_hz.round(4).tolist(), p.f_norm.round(3).tolist(), p.amplitude.round(4).tolist(), p.amplitude_unit
+    ([0.0356], [0.89], [0.001], 'rad/s')
+    >>> p.to_frame().columns.tolist()
+    ['rank', 'f_hz', 'f_norm', 'amplitude', 'prominence', 'f_unc_hz']
+    """
+    arguments.instance("params", params, PeakParams, "a spinsail.PeakParams")
+    arguments.instance("modal", modal, bool, "True or False")
+    made = None
+    if isinstance(data, Spectrum):
+        if any(x is not None for x in (wx, wy, wz, meta)):
+            raise arguments.BadValue("a Spectrum carries its own metadata: give no wx, wy, wz or meta with it")
+        made = data
+    elif isinstance(data, pd.DataFrame) and "f_hz" in data.columns:
+        if meta is None:
+            raise arguments.BadValue("a spectrum DataFrame needs its metadata: meta=smeta, as read_spectrum "
+                                     "returns it")
+        table, smeta = data, meta
+    else:
+        made = spectrum(data, wx, wy, wz, meta=meta, start_s=start_s, duration_s=duration_s, params=spectrum_params,
+                        source=source)
+    if made is not None:
+        table, smeta = made.to_frame(), made.metadata
+    if modal and window is None:
+        window = made.window if made is not None else None
+        if window is None:
+            raise arguments.BadValue("modal=True needs the window the spectrum was taken of: give "
+                                     "window=(frame, wmeta), as read_window returns it")
+    frame, doc = peaks_product(table, smeta, params, window=window, spectrum_file=spectrum_file,
+                               window_file=window_file)
+    return Peaks.from_product(frame, doc)
+
+
 def pick_peaks(spectrum_file: str | os.PathLike, out: str | os.PathLike | None = None,
                params: PeakParams = PeakParams(), *, modal_window: str | os.PathLike | None = None
                ) -> tuple[pd.DataFrame, dict[str, Any]]:
@@ -782,10 +972,11 @@ def pick_peaks(spectrum_file: str | os.PathLike, out: str | os.PathLike | None =
     arguments.instance("params", params, PeakParams, "a spinsail.PeakParams")
     arguments.optional(arguments.path, "modal_window", modal_window)
     guards.output_not_input(out, "--out", [spectrum_file, modal_window])
-    spectrum, smeta = read_spectrum(spectrum_file)
+    table, smeta = read_spectrum(spectrum_file)
     window = read_window(modal_window) if modal_window is not None else None
-    table, doc = peaks_product(spectrum, smeta, params, window=window, spectrum_file=str(spectrum_file),
-                               window_file=None if modal_window is None else str(modal_window))
+    result = peaks(table, meta=smeta, params=params, window=window, spectrum_file=str(spectrum_file),
+                   window_file=None if modal_window is None else str(modal_window))
+    table, doc = result.to_frame(), result.metadata
     if out is not None:
         write_peaks(table, doc, out)
     return table, doc

@@ -1,10 +1,17 @@
 """spinsail: flight-data analysis and validation for spinning solar sails.
 
-The Python API, the same functions the ``spinsail`` command calls::
+The Python API, the same functions the ``spinsail`` command calls. On arrays or DataFrames
+held in memory (time [s], rates [rad/s]), :func:`spectrum` and :func:`peaks` return objects of
+numpy arrays with their units::
 
     import spinsail
-    frame, meta = spinsail.read_telemetry("outputs/telemetry/surrogate_deployment.parquet")
-    window, wmeta, _ = spinsail.cut_window("outputs/telemetry/surrogate_deployment.parquet",
+    frame, meta = spinsail.read_telemetry("outputs/ci/telemetry/surrogate_deployment.parquet")
+    s = spinsail.spectrum(frame, meta=meta, start_s=6120.0, duration_s=10000.0)  # s.frequency_hz [Hz]
+    p = spinsail.peaks(s)  # p.frequency_hz [Hz], p.f_norm [1], p.amplitude [p.amplitude_unit]
+
+and file to file, each product written with its metadata::
+
+    window, wmeta, _ = spinsail.cut_window("outputs/ci/telemetry/surrogate_deployment.parquet",
                                            "w.parquet", start_s=6120.0, duration_s=10000.0)
     spectrum, smeta = spinsail.take_spectrum("w.parquet", "s.parquet")
     peaks, doc = spinsail.pick_peaks("s.parquet")
@@ -31,6 +38,10 @@ _API = {
     "read_telemetry": "spinsail.core.telemetry",
     "ingest_file": "spinsail.ingest.run",
     "load_mapping": "spinsail.ingest.mapping",
+    "spectrum": "spinsail.pipeline.analysis.chain",
+    "peaks": "spinsail.pipeline.analysis.chain",
+    "Spectrum": "spinsail.pipeline.analysis.results",
+    "Peaks": "spinsail.pipeline.analysis.results",
     "cut_window": "spinsail.pipeline.analysis.chain",
     "take_spectrum": "spinsail.pipeline.analysis.chain",
     "pick_peaks": "spinsail.pipeline.analysis.chain",
