@@ -187,10 +187,12 @@ def test_readme_python_example_runs(tmp_path, monkeypatch, capsys):
         (tmp_path / name).symlink_to(ROOT / name)
     ingest_file(ROOT / "data/ikaros/surrogate_deployment.csv",
                 load_mapping(ROOT / "data/ikaros/surrogate_deployment.mapping.toml"),
-                tmp_path / "outputs/telemetry/surrogate_deployment.parquet")
+                tmp_path / "outputs/ci/telemetry/surrogate_deployment.parquet")
     monkeypatch.chdir(tmp_path)
+    before = set(tmp_path.iterdir())
     exec(compile(block.group(1), "README.md", "exec"), {})
     assert capsys.readouterr().out.strip(), "the README example prints nothing"
+    assert set(tmp_path.iterdir()) == before, "the README example writes into the repository's root"
 
 
 def test_no_reference_to_notes_outside_the_repository():
