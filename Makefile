@@ -169,7 +169,7 @@ mpm-validate: validate $(MPM_RUNS)/deployment_fine.parquet
 # campaign's plume-on run; the reorientation's wx peaks of the free motion after the firing
 # against the FMM's B1 and B2 (exit 1 beyond 3 %), and the torques of one firing.
 MPM_CI_OPTS := $(if $(filter ci,$(PRESET)),--resolution 8 --duration-s 2000,)
-MPM_CI_WINDOW := $(if $(filter ci,$(PRESET)),--start 400 --duration 1600,--start 400 --duration 2600)
+MPM_CI_WINDOW := $(if $(filter ci,$(PRESET)),--start-s 400 --duration-s 1600,--start-s 400 --duration-s 2600)
 $(OUT)/mpm/reorientation_noplume.parquet: $(MPM_SOURCES) $(STAMP)
 	$(SPINSAIL) mpm run $(CONFIG) --scenario reorientation --no-plume $(MPM_CI_OPTS) $(MPM_PROGRESS) --out $@
 

@@ -277,7 +277,7 @@ def files(tmp_path_factory):
     sweep = d / "sweep.toml"
     sweep.write_text(_sweep_text(CONFIG, scenarios), encoding="utf-8")
     window, spectrum, peaks = d / "w.parquet", d / "s.parquet", d / "p.json"
-    for args in (["window", tel, "--start", 200, "--duration", 3000, "--out", window],
+    for args in (["window", tel, "--start-s", 200, "--duration-s", 3000, "--out", window],
                  ["spectrum", window, "--out", spectrum],
                  ["peaks", spectrum, "--out", peaks]):
         result = CliRunner().invoke(main, [str(a) for a in args])
@@ -383,27 +383,27 @@ def test_every_catalogue_key(files):
 
 def _option_cases(f):
     tel, win, spec, peaks = f["tel"], f["window"], f["spectrum"], f["peaks"]
-    window = ["window", tel, "--start", 200, "--duration", 3000]
+    window = ["window", tel, "--start-s", 200, "--duration-s", 3000]
     fmm = ["fmm", "modes", "--i2-i1", 0.5, "--nsc", 1.0, "--i1-ix", 5.0]
     return [
         # (argument list without the option, option, output suffix or None, allowed exit codes)
-        (window, "--start", ".parquet", (0, 2)),
-        (["window", tel, "--start", 200], "--duration", ".parquet", (0, 2)),
-        (window, "--max-gap", ".parquet", (0, 2)),
+        (window, "--start-s", ".parquet", (0, 2)),
+        (["window", tel, "--start-s", 200], "--duration-s", ".parquet", (0, 2)),
+        (window, "--max-gap-s", ".parquet", (0, 2)),
         (window, "--max-missing", ".parquet", (0, 2)),
         (window, "--detrend", ".parquet", (0, 2)),
         (["spectrum", win], "--pad", ".parquet", (0, 2)),
-        (["spectrum", win, "--method", "welch"], "--segment", ".parquet", (0, 2)),
-        (["spectrum", win], "--resolution", ".parquet", (0, 2)),
+        (["spectrum", win, "--method", "welch"], "--segment-s", ".parquet", (0, 2)),
+        (["spectrum", win], "--resolution-hz", ".parquet", (0, 2)),
         (["spectrum", win], "--spin-hz", ".parquet", (0, 2)),
-        (["peaks", spec], "--f-min", ".json", (0, 2)),
-        (["peaks", spec], "--f-max", ".json", (0, 2)),
+        (["peaks", spec], "--f-min-hz", ".json", (0, 2)),
+        (["peaks", spec], "--f-max-hz", ".json", (0, 2)),
         (["peaks", spec], "--floor-factor", ".json", (0, 2)),
         (["peaks", spec], "--rel-prominence", ".json", (0, 2)),
         (["peaks", spec], "--min-prominence", ".json", (0, 2)),
         (["peaks", spec], "--max-peaks", ".json", (0, 2)),
-        (["peaks", spec, "--modal", win], "--modal-f-max", ".json", (0, 2)),
-        (["events", "detect", tel], "--half-window", ".toml", (0, 2)),
+        (["peaks", spec, "--modal", win], "--modal-f-max-hz", ".json", (0, 2)),
+        (["events", "detect", tel], "--half-window-s", ".toml", (0, 2)),
         (["fmm", "modes", "--nsc", 1.0, "--i1-ix", 5.0], "--i2-i1", None, (0, 2)),
         (["fmm", "modes", "--i2-i1", 0.5, "--i1-ix", 5.0], "--nsc", None, (0, 2)),
         (["fmm", "modes", "--i2-i1", 0.5, "--nsc", 1.0], "--i1-ix", None, (0, 2)),
@@ -495,10 +495,10 @@ def test_a_spectrum_beyond_the_memory_limit_is_refused(files, monkeypatch):
 def _writers(f):
     d = f["dir"]
     return [
-        ["window", f["tel"], "--start", 200, "--duration", 3000, "--out"],
+        ["window", f["tel"], "--start-s", 200, "--duration-s", 3000, "--out"],
         ["spectrum", f["window"], "--out"],
         ["peaks", f["spectrum"], "--out"],
-        ["events", "detect", f["tel"], "--half-window", 100, "--out"],
+        ["events", "detect", f["tel"], "--half-window-s", 100, "--out"],
         ["fmm", "sweep", "--points", 5, "--png", d / "x.png", "--csv"],
         ["fmm", "table2", "--out-dir"],
         ["match", "--event", "deployment", "--telemetry", f["peaks"], "--config", CONFIG, "--out-dir"],
@@ -544,11 +544,11 @@ def test_an_output_that_is_the_input_is_refused(files):
     hard = d / "hard.parquet"
     if not hard.exists():
         os.link(files["spectrum"], hard)
-    for args in (["window", files["tel"], "--start", 200, "--duration", 3000, "--out", files["tel"]],
+    for args in (["window", files["tel"], "--start-s", 200, "--duration-s", 3000, "--out", files["tel"]],
                  ["spectrum", files["window"], "--out", files["window"]],
                  ["spectrum", link, "--out", files["window"]],
                  ["peaks", files["spectrum"], "--out", hard],
-                 ["events", "detect", files["tel"], "--half-window", 100, "--out", files["tel"]],
+                 ["events", "detect", files["tel"], "--half-window-s", 100, "--out", files["tel"]],
                  ["mpm", "run", CONFIG, "--scenarios", files["scenarios"], "--scenario", "blip", "--out",
                   files["scenarios"]]):
         r = invoke(args, inputs=[files["tel"], files["window"], files["spectrum"], files["scenarios"]], codes=(2,))

@@ -35,7 +35,7 @@ def products(tmp_path_factory) -> dict[str, Path]:
     raw = folder / "g.csv"
     raw.write_text("t,wx,wy,wz\n" + "".join(f"{a!r},{b!r},{c!r},0.26\n" for a, b, c in zip(t.tolist(), wx.tolist(), wy.tolist())))
     run_cli("ingest", raw, "--out", folder / "tel.parquet")
-    run_cli("window", folder / "tel.parquet", "--start", 100, "--duration", 1000, "--out", folder / "win.parquet")
+    run_cli("window", folder / "tel.parquet", "--start-s", 100, "--duration-s", 1000, "--out", folder / "win.parquet")
     run_cli("spectrum", folder / "win.parquet", "--out", folder / "spec.parquet")
     return {"telemetry": folder / "tel.parquet", "window": folder / "win.parquet", "spectrum": folder / "spec.parquet"}
 

@@ -472,14 +472,14 @@ def telemetry(tmp_path):
 
 
 def test_window_outside_the_data_is_refused(telemetry, tmp_path):
-    r = run("window", telemetry, "--start", 5000, "--duration", 3000, "--out", tmp_path / "w.parquet")
+    r = run("window", telemetry, "--start-s", 5000, "--duration-s", 3000, "--out", tmp_path / "w.parquet")
     assert_bad_input(r, "outside the data")
     assert not (tmp_path / "w.parquet").exists()
 
 
 def test_window_too_short_for_the_resolution_says_the_length_needed(telemetry, tmp_path):
-    assert run("window", telemetry, "--start", 0, "--duration", 1000, "--out", tmp_path / "w.parquet").exit_code == 0
-    r = run("spectrum", tmp_path / "w.parquet", "--resolution", 0.001, "--out", tmp_path / "s.parquet")
+    assert run("window", telemetry, "--start-s", 0, "--duration-s", 1000, "--out", tmp_path / "w.parquet").exit_code == 0
+    r = run("spectrum", tmp_path / "w.parquet", "--resolution-hz", 0.001, "--out", tmp_path / "s.parquet")
     assert_bad_input(r, "needs at least 2000 s")
     assert not (tmp_path / "s.parquet").exists()
 
@@ -490,22 +490,22 @@ def test_too_much_missing_data_is_refused(tmp_path):
     for start in range(100, 5900, 100):  # 20 s missing in every 100 s: 20 % of the window
         keep[(t >= start) & (t < start + 20)] = False
     tel = canonical(tmp_path / "holey.parquet", t[keep])
-    r = run("window", tel, "--start", 0, "--duration", 5000, "--out", tmp_path / "w.parquet")
+    r = run("window", tel, "--start-s", 0, "--duration-s", 5000, "--out", tmp_path / "w.parquet")
     assert_bad_input(r, "missing", "--max-missing")
 
 
 def test_gap_longer_than_the_limit_is_refused(tmp_path):
     t = np.arange(0.0, 6000.0)
     tel = canonical(tmp_path / "gap.parquet", t[(t < 2000) | (t >= 2100)])
-    r = run("window", tel, "--start", 1000, "--duration", 3000, "--out", tmp_path / "w.parquet")
-    assert_bad_input(r, "gap of 100 s", "--max-gap")
-    assert run("window", tel, "--start", 1000, "--duration", 3000, "--max-gap", 150, "--max-missing", 0.05,
+    r = run("window", tel, "--start-s", 1000, "--duration-s", 3000, "--out", tmp_path / "w.parquet")
+    assert_bad_input(r, "gap of 100 s", "--max-gap-s")
+    assert run("window", tel, "--start-s", 1000, "--duration-s", 3000, "--max-gap-s", 150, "--max-missing", 0.05,
                "--out", tmp_path / "w.parquet").exit_code == 0
 
 
 def test_no_spin_to_normalise_by_is_refused(tmp_path):
     tel = canonical(tmp_path / "still.parquet", np.arange(0.0, 6000.0), spin_hz=0.0)
-    assert run("window", tel, "--start", 0, "--duration", 5000, "--out", tmp_path / "w.parquet").exit_code == 0
+    assert run("window", tel, "--start-s", 0, "--duration-s", 5000, "--out", tmp_path / "w.parquet").exit_code == 0
     r = run("spectrum", tmp_path / "w.parquet", "--out", tmp_path / "s.parquet")
     assert_bad_input(r, "no spin to normalise by", "--spin-hz")
     ok = run("spectrum", tmp_path / "w.parquet", "--spin-hz", 0.0417, "--out", tmp_path / "s.parquet")
@@ -521,7 +521,7 @@ def test_unknown_event_and_non_window_input_are_bad_input(telemetry, tmp_path):
 
 
 def test_cli_chain_writes_declared_schemas_with_units(telemetry, tmp_path):
-    assert run("window", telemetry, "--start", 0, "--duration", 5000, "--out", tmp_path / "w.parquet").exit_code == 0
+    assert run("window", telemetry, "--start-s", 0, "--duration-s", 5000, "--out", tmp_path / "w.parquet").exit_code == 0
     frame, wmeta = read_window(tmp_path / "w.parquet")
     assert list(frame.columns) == ["t", "wx", "wy", "wz", "interpolated"]
     assert wmeta["columns"]["wx"] == "rad/s" and wmeta["source"] == "surrogate"

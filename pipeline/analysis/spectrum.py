@@ -54,13 +54,13 @@ def check_resolution(duration_s: float, resolution_hz: float | None, taper: str,
     if resolution_hz is None:
         return
     if resolution_hz <= 0:
-        raise InputError(f"--resolution {resolution_hz:g} Hz: give a positive frequency resolution")
+        raise InputError(f"--resolution-hz {resolution_hz:g} Hz: give a positive frequency resolution")
     need = required_duration_s(resolution_hz, taper)
     if duration_s < need * (1.0 - 1e-9):
         raise InputError(
             f"{what} is {duration_s:g} s long, too short to resolve {resolution_hz:g} Hz with a {taper} taper: "
             f"it needs at least {need:g} s ({MAIN_LOBE_HALF_WIDTH[taper]:g} / resolution); "
-            "take a longer window or ask for a coarser --resolution"
+            "take a longer window or ask for a coarser --resolution-hz"
         )
 
 

@@ -102,7 +102,7 @@ def to_uniform_grid(
         if b - a - period_s > max_gap_s:
             raise InputError(
                 f"telemetry gap of {b - a - period_s:g} s (no samples between t = {a:g} and {b:g} s) inside the "
-                f"window exceeds the limit of {max_gap_s:g} s; move the window off the gap or raise --max-gap"
+                f"window exceeds the limit of {max_gap_s:g} s; move the window off the gap or raise --max-gap-s"
             )
         gaps.append([a, b])
     if grid[0] < ts[0] - ON_GRID_TOLERANCE * period_s or grid[-1] > ts[-1] + ON_GRID_TOLERANCE * period_s:

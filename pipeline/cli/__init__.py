@@ -17,6 +17,7 @@ import atexit
 import datetime
 import errno
 import importlib
+import logging
 import os
 import sys
 import tempfile
@@ -237,13 +238,40 @@ def _exit_codes_help() -> str:
 @click.group(name="spinsail", cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, epilog=_exit_codes_help())
 @click.version_option(__version__, prog_name="spinsail")
 @click.option("--debug", is_flag=True, help="On an error, print the Python traceback as well.")
-def main(debug: bool) -> None:
+@click.option("-q", "--quiet", is_flag=True, help="No progress bars nor informational messages; errors still print.")
+@click.option("-v", "--verbose", is_flag=True, help="Debugging messages as well.")
+def main(debug: bool, quiet: bool, verbose: bool) -> None:
     """spinsail: flight-data analysis and validation for spinning solar sails.
 
     Stages meet only through files: ingest raw telemetry to canonical Parquet,
     cut event windows, take spectra, pick peaks, match them to the First Mode
     Model (FMM) modes B0, B1, B2 and to Multi Particle Model (MPM) runs.
     """
+    if quiet and verbose:
+        raise click.UsageError("--quiet and --verbose: give one of them")
+    configure_logging(logging.WARNING if quiet else logging.DEBUG if verbose else logging.INFO)
+
+
+class _EchoHandler(logging.Handler):
+    """Log records as click prints: informational ones on stdout, warnings and worse on stderr."""
+
+    def emit(self, record: logging.LogRecord) -> None:
+        try:
+            click.echo(self.format(record), err=record.levelno >= logging.WARNING)
+        except Exception:  # noqa: BLE001 - logging's rule: a failing handler reports, never raises
+            self.handleError(record)
+
+
+_HANDLER = _EchoHandler()
+
+
+def configure_logging(level: int) -> None:
+    """Send the ``spinsail`` logger's messages of ``level`` and above through click (one handler, however often)."""
+    log = logging.getLogger("spinsail")
+    if _HANDLER not in log.handlers:
+        log.addHandler(_HANDLER)
+    log.propagate = False
+    log.setLevel(level)
 
 
 def entry() -> None:

@@ -41,7 +41,7 @@ def list_events(catalogue: Path, as_json: bool) -> None:
 @click.argument("telemetry", type=click.Path(path_type=Path))
 @click.option("--out", type=click.Path(path_type=Path), help="Write the detected events as a catalogue (TOML).")
 @click.option("--json", "as_json", is_flag=True, help="Print the candidates as JSON.")
-@click.option("--half-window", "half_window_s", type=params.POSITIVE, default=DEFAULT_HALF_WINDOW_S, show_default=True,
+@params.option("--half-window-s", "half_window_s", old="--half-window", type=params.POSITIVE, default=DEFAULT_HALF_WINDOW_S, show_default=True,
               help="Averaging span [s] before and after each instant for steps and energy rises.")
 @click.option("--flag-column",
               help="Thruster flag channel (bit k-1 = thruster k) [default: an extra column named *thruster*].")
@@ -56,7 +56,7 @@ def detect(telemetry: Path, out: Path | None, as_json: bool, half_window_s: floa
     elif flag_column not in frame.columns:
         raise InputError(f"{telemetry}: no column {flag_column!r}; channels: {', '.join(frame.columns)}")
     if not half_window_s > 0:
-        raise InputError(f"--half-window {half_window_s:g}: give a positive span in seconds")
+        raise InputError(f"--half-window-s {half_window_s:g}: give a positive span in seconds")
     flag = frame[flag_column].to_numpy() if flag_column else None
     t = frame["t"].to_numpy()
     found = detect_events(t, frame["wx"].to_numpy(), frame["wy"].to_numpy(), frame["wz"].to_numpy(),

@@ -11,11 +11,12 @@ import click
 from tqdm import tqdm
 
 from spinsail.core.errors import InputError
+from spinsail.core.tomlfile import read_toml
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline.analysis import chain, guards
 from spinsail.pipeline.checks import mpm_analysis
 from spinsail.pipeline.checks import mpm_checks
-from spinsail.pipeline.cli import CheckFailed
+from spinsail.pipeline.cli import CheckFailed, params
 from spinsail.pipeline.cli.params import (DEFAULT_MIN_POSITIVE, NONNEGATIVE, OPEN_FRACTION, POSITIVE, RESOLUTION,
                                           FiniteFloat)
 from spinsail.sim.config import load_config
@@ -27,6 +28,20 @@ from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
 DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
 
 
+def scenario_names(path: Path = DEFAULT_SCENARIOS) -> list[str]:
+    """The names of the scenarios of a scenario file, in the file's order (for --help: no check of their tables)."""
+    try:
+        tables = read_toml(path, "scenario").get("scenario")
+    except (InputError, OSError):  # the help must show even when the bundled file cannot be read
+        return []
+    return list(tables) if isinstance(tables, dict) else []
+
+
+def _scenario_help() -> str:
+    names = scenario_names()
+    return ("Scenario name in the scenario file" + (f" (the bundled file's: {', '.join(names)})." if names else "."))
+
+
 @click.group()
 def mpm() -> None:
     """Multi Particle Model: mass-spring sail, rigid main body, Runge-Kutta-Gill (paper section 2.3)."""
@@ -35,7 +50,7 @@ def mpm() -> None:
 @mpm.command()
 @click.argument("config", type=click.Path(path_type=Path))
 @click.option("--scenario", "scenario_name", required=True,
-              help="Scenario name in the scenario file (rigid_check, deployment, free_oscillation).")
+              help=_scenario_help())
 @click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
               show_default=True, help="Scenario TOML file.")
 @click.option("--out", type=click.Path(path_type=Path), required=True,
@@ -70,7 +85,8 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
 
     def on_sample(t: float) -> None:
         if not bars:
-            bars.append(tqdm(total=sc.duration_s, unit="sim s", disable=no_progress or as_json, dynamic_ncols=True,
+            bars.append(tqdm(total=sc.duration_s, unit="sim s", disable=no_progress or as_json or params.quiet(),
+                             dynamic_ncols=True,
                              bar_format="{l_bar}{bar}| {n:.0f}/{total:.0f} s sim [{elapsed}<{remaining}, {rate_fmt}]"))
         bars[0].update(t - bars[0].n)
 
@@ -80,7 +96,7 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
 
     try:
         forced = run_scenario(config, sc, scenarios_path, out, plume=not no_plume, force=force, resume=resume,
-                              on_sample=on_sample, report=None if as_json else click.echo)
+                              on_sample=on_sample, report=None if as_json else params.LOG.info)
     except RunInterrupted as exc:
         close_bar()
         click.echo(f"spinsail mpm: {exc}", err=True)
@@ -96,7 +112,7 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
     if as_json:
         click.echo(json.dumps(summary))
     else:
-        click.echo(f"wrote {out} ({sc.duration_s:g} s simulated in {wall:.1f} s wall)")
+        params.LOG.info(f"wrote {out} ({sc.duration_s:g} s simulated in {wall:.1f} s wall)")
 
 
 def _print(results: list[mpm_checks.CheckResult], as_json: bool) -> None:

@@ -7,6 +7,7 @@ option's name in the one-line error (exit 2), before any file is read.
 
 from __future__ import annotations
 
+import logging
 import math
 from pathlib import Path
 
@@ -18,6 +19,16 @@ from spinsail.core import arguments
 # Python API checks the same bounds (spinsail.core.arguments, which says why).
 DEFAULT_MAX = arguments.LARGEST
 DEFAULT_MIN_POSITIVE = arguments.SMALLEST_POSITIVE
+
+
+# Informational messages of the commands (what ran, what was written) and whether progress bars
+# show: the top-level --quiet and --verbose set this logger's level. Errors never go through it.
+LOG = logging.getLogger("spinsail")
+
+
+def quiet() -> bool:
+    """Whether informational messages and progress bars are off (``spinsail --quiet``)."""
+    return not LOG.isEnabledFor(logging.INFO)
 
 
 # A default path relative to the current folder says so in --help: the commands run from anywhere,
@@ -116,3 +127,28 @@ INERTIA_RATIO = FiniteFloat(0.0, 1e6, min_open=True)
 # MPM mesh resolution (radial lines per quarter panel); the run's memory and time estimate
 # refuses what this machine cannot do (docs/errors.md), so the bound here is only a sanity one.
 RESOLUTION = click.IntRange(2, 100_000)
+
+
+class RenamedOption(click.Option):
+    """An option whose earlier spellings (``old``) still parse, hidden from ``--help`` and completion.
+
+    Seconds end in ``-s`` and frequencies in ``-hz`` on every command; the names an option had
+    before it followed that rule stay accepted, so that scripts written against them keep working.
+    """
+
+    def __init__(self, *args, old: tuple[str, ...] = (), **kwargs):
+        super().__init__(*args, **kwargs)
+        self.old = tuple(old)
+
+    def add_to_parser(self, parser, ctx) -> None:
+        shown = self.opts
+        self.opts = [*shown, *self.old]
+        try:
+            super().add_to_parser(parser, ctx)
+        finally:
+            self.opts = shown
+
+
+def option(*decls: str, old: str | tuple[str, ...] = (), **kwargs):
+    """``click.option`` with earlier spellings ``old`` that still parse but are not shown (:class:`RenamedOption`)."""
+    return click.option(*decls, cls=RenamedOption, old=(old,) if isinstance(old, str) else tuple(old), **kwargs)

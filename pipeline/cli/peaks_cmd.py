@@ -12,15 +12,15 @@ import pandas as pd
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.peaks import DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE
-from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count
+from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count, option
 
 @click.command()
 @click.argument("spectrum_file", metavar="SPECTRUM", type=click.Path(path_type=Path))
 @click.option("--axis", type=click.Choice(["wx", "wy"]), help="Rate axis [default: the event's axis, else wx].")
 @click.option("--out", type=click.Path(path_type=Path), help="Write the peaks: CSV, or JSON when the name ends .json.")
 @click.option("--json", "as_json", is_flag=True, help="Print the peaks as JSON instead of a table.")
-@click.option("--f-min", "f_min_hz", type=NONNEGATIVE, help=f"Lowest frequency searched [Hz] [default: {chain.DEFAULT_F_MIN_BINS:g}/T].")
-@click.option("--f-max", "f_max_hz", type=POSITIVE, help="Highest frequency searched [Hz] [default: Nyquist].")
+@option("--f-min-hz", "f_min_hz", old="--f-min", type=NONNEGATIVE, help=f"Lowest frequency searched [Hz] [default: {chain.DEFAULT_F_MIN_BINS:g}/T].")
+@option("--f-max-hz", "f_max_hz", old="--f-max", type=POSITIVE, help="Highest frequency searched [Hz] [default: Nyquist].")
 @click.option("--floor-factor", type=NONNEGATIVE, default=DEFAULT_FLOOR_FACTOR, show_default=True,
               help="Prominence threshold as a multiple of the noise floor (median of the spectrum) [1].")
 @click.option("--rel-prominence", type=FRACTION, default=DEFAULT_REL_PROMINENCE, show_default=True,
@@ -31,7 +31,7 @@ from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count
 @click.option("--modal", "modal_window", type=click.Path(path_type=Path),
               help="Window file the spectrum was taken from: also estimate modes by matrix pencil and put each "
                    "mode's frequency [Hz] and damping ratio [1] beside its FFT peak.")
-@click.option("--modal-f-max", type=POSITIVE,
+@option("--modal-f-max-hz", "modal_f_max", old="--modal-f-max", type=POSITIVE,
               help="Highest mode frequency [Hz] for the matrix pencil [default: 1.25 x the highest peak].")
 def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, rel_prominence, min_prominence,
           max_peaks, modal_window, modal_f_max) -> None:

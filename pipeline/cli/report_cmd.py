@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import click
@@ -32,12 +33,21 @@ def figures() -> None:
 @click.option("--f-max-hz", type=params.POSITIVE, default=0.5, show_default=True,
               help="Upper end of the spectra [Hz].")
 @click.option("--out-dir", type=click.Path(path_type=Path), **params.cwd_default("outputs/figures"))
-def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print the figures written as JSON.")
+def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir, as_json) -> None:
     """Body rates through an event and the wx spectra with B0, B1, B2 marked."""
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config)), str(config))
     rates, specs = event_figures(title or name, telemetry, spectra, modes, out_dir / f"rates_{name}.png",
                                  out_dir / f"spectra_{name}.png", event_time_s, f_max_hz)
-    click.echo(f"wrote {rates}, {specs}")
+    _written({"event": name, "rates": str(rates), "spectra": str(specs)}, as_json)
+
+
+def _written(doc: dict, as_json: bool) -> None:
+    """What a command wrote: a JSON object of name -> path, or a line ``wrote PATH, ...`` (informational)."""
+    if as_json:
+        click.echo(json.dumps(doc, indent=2, sort_keys=True))
+    else:
+        params.LOG.info("wrote " + ", ".join(v for k, v in doc.items() if k not in ("event", "campaign")))
 
 
 @figures.command("mesh")
@@ -46,9 +56,10 @@ def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, o
 @click.option("--title", default="MPM sail", show_default=True, help="Figure title.")
 @click.option("--count", type=click.IntRange(1, 12), default=4, show_default=True,
               help="How many snapshots to draw, evenly spread.")
-def mesh_cmd(snapshots, out, title, count) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print the figure written as JSON.")
+def mesh_cmd(snapshots, out, title, count, as_json) -> None:
     """The sail mesh at a few instants of an MPM run (snapshots .npz from spinsail mpm run)."""
-    click.echo(f"wrote {mesh_figure(snapshots, out, title, count)}")
+    _written({"mesh": str(mesh_figure(snapshots, out, title, count))}, as_json)
 
 
 @click.command()
@@ -57,8 +68,9 @@ def mesh_cmd(snapshots, out, title, count) -> None:
 @click.option("--out", "out_dir", type=click.Path(path_type=Path), **params.cwd_default("outputs"),
               help="The folder spinsail validate wrote; the report goes to OUT/report.html.")
 @click.option("--note", "notes", multiple=True, help="Extra provenance lines.")
-def report(campaign, preset, out_dir, notes) -> None:
+@click.option("--json", "as_json", is_flag=True, help="Print the report written as JSON.")
+def report(campaign, preset, out_dir, notes, as_json) -> None:
     """One self-contained HTML report of a campaign's products: tables, figures, configuration, provenance."""
     c, products, fmm_table, extra = collect_products(campaign, out_dir, preset)
     dest = campaign_report(c, products, fmm_table, extra, out_dir / "report.html", notes)
-    click.echo(f"wrote {dest}")
+    _written({"campaign": c.name, "report": str(dest)}, as_json)

@@ -9,7 +9,7 @@ import click
 
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.spectrum import DEFAULT_PAD, TAPERS
-from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat
+from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat, option
 
 @click.command()
 @click.argument("window_file", metavar="WINDOW", type=click.Path(path_type=Path))
@@ -20,9 +20,9 @@ from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat
 @click.option("--taper", type=click.Choice(TAPERS), default="hann", show_default=True, help="Taper (window function).")
 @click.option("--pad", type=FiniteFloat(1.0, MAX_PAD), default=DEFAULT_PAD, show_default=True,
               help="Zero padding factor [1]: the FFT length is at least pad x the samples.")
-@click.option("--segment", "segment_s", type=POSITIVE,
+@option("--segment-s", "segment_s", old="--segment", type=POSITIVE,
               help="Welch segment length [s] [default: a quarter of the window].")
-@click.option("--resolution", "resolution_hz", type=POSITIVE,
+@option("--resolution-hz", "resolution_hz", old="--resolution", type=POSITIVE,
               help="Frequency resolution [Hz] the analysis must reach; a shorter window (or segment) is refused.")
 @click.option("--spin-hz", type=POSITIVE,
               help="Spin rate [Hz] to normalise by, instead of the window's estimate (mean wz).")

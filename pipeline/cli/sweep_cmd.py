@@ -58,7 +58,7 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
         start = time.perf_counter()
         if todo:
             with dask_client(workers, scheduler or None) as client:
-                run_pending(client, todo, out, progress=not (no_progress or as_json))
+                run_pending(client, todo, out, progress=not (no_progress or as_json or params.quiet()))
         frame = write_summary(s, out)
     counts = {"sweep": s.name, "out": str(out), "runs": len(runs), "ran": len(todo),
               "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),

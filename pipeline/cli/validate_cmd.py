@@ -58,8 +58,8 @@ def validate(campaign, preset, out, force, dry_run, no_progress, workers, schedu
         plan = plan_campaign(campaign, out, preset=preset, force=force, notes=notes)
         click.echo(plan_json(plan) if as_json else "\n".join(plan_lines(plan)))
         return
-    progress = not no_progress and not as_json and not os.environ.get("CI")
-    result = run_campaign(campaign, out, preset=preset, report=(lambda line: None) if as_json else click.echo,
+    progress = not no_progress and not as_json and not os.environ.get("CI") and not params.quiet()
+    result = run_campaign(campaign, out, preset=preset, report=(lambda line: None) if as_json else params.LOG.info,
                           progress=progress, force=force, notes=notes, workers=workers, scheduler=scheduler)
     ran = result.runner.ran
     if as_json:

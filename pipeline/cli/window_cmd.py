@@ -21,10 +21,10 @@ from spinsail.pipeline.cli import params
 @click.option("--catalogue", type=click.Path(path_type=Path), default=examples.ikaros_catalogue,
               show_default=examples.IKAROS_CATALOGUE_HELP,
               help="Event catalogue TOML (its format: events.toml of `spinsail example ikaros DIR`).")
-@click.option("--start", "start_s", type=params.ANY,
+@params.option("--start-s", "start_s", old="--start", type=params.ANY,
               help="Window start [s since the telemetry epoch] (instead of --event, or overriding its window).")
-@click.option("--duration", "duration_s", type=params.POSITIVE, help="Window duration [s].")
-@click.option("--max-gap", "max_gap_s", type=params.NONNEGATIVE, default=windows.DEFAULT_MAX_GAP_S, show_default=True,
+@params.option("--duration-s", "duration_s", old="--duration", type=params.POSITIVE, help="Window duration [s].")
+@params.option("--max-gap-s", "max_gap_s", old="--max-gap", type=params.NONNEGATIVE, default=windows.DEFAULT_MAX_GAP_S, show_default=True,
               help="Longest telemetry gap [s] filled by linear interpolation; a longer gap in the window is refused.")
 @click.option("--max-missing", type=params.FRACTION, default=windows.DEFAULT_MAX_MISSING, show_default=True,
               help="Largest share of the window's samples [fraction, 0-1] that may be filled.")
@@ -44,7 +44,7 @@ def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max
     if event_name:
         event = find_event(load_catalogue(catalogue), event_name, str(catalogue))
     elif start_s is None or duration_s is None:
-        raise InputError("give --event NAME (from the catalogue) or both --start and --duration [s]")
+        raise InputError("give --event NAME (from the catalogue) or both --start-s and --duration-s [s]")
     out = out or Path("outputs/windows") / f"{event_name or f'window_{start_s:g}s'}.parquet"
     _, wmeta, w = chain.cut_window(telemetry, out, event=event, start_s=start_s, duration_s=duration_s,
                                     max_gap_s=max_gap_s, max_missing=max_missing, detrend_degree=detrend_degree,
