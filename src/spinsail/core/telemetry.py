@@ -7,9 +7,15 @@ takes it from one place (``spinsail.ingest.canonical`` re-exports it). A canonic
 - columns ``t`` (float64, seconds since the dataset's epoch, strictly
   increasing) and ``wx``, ``wy``, ``wz`` (float64, rad/s, body frame), plus any
   extra channels under their own names with their units recorded;
+- where the epoch is known (``epoch_utc``), a column ``utc`` beside ``t``: the same instants
+  as UTC timestamps (Arrow ``timestamp[ns, tz=UTC]``, epoch + t), for readers that want
+  calendar time; spinsail itself computes with ``t``;
 - file metadata under the key ``spinsail``: a JSON object with the fields of
   :data:`METADATA_FIELDS` (``columns``: the unit of every column, also on each Arrow
-  field as its ``unit``), written by :func:`spinsail.core.products.write_parquet`.
+  field as its ``unit``), built by :func:`spinsail.core.products.to_arrow`;
+- the same units in the form astropy reads from Parquet (``astropy.table.QTable.read``):
+  the file metadata key ``table_meta_yaml``, a YAML header with a ``datatype`` list of
+  ``{name, datatype, unit}`` per column (:func:`astropy_header`).
 
 Writers build the metadata with :func:`make_metadata` and call
 :func:`write_telemetry`; readers call :func:`read_telemetry`.
@@ -17,6 +23,7 @@ Writers build the metadata with :func:`make_metadata` and call
 
 from __future__ import annotations
 
+import json
 import math
 import os
 from pathlib import Path
@@ -25,14 +32,19 @@ from typing import Any
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.parquet as pq
 
 from spinsail.core import arguments
 from spinsail.core import products
+from spinsail.core.atomic import atomic_path
 from spinsail.core.errors import InputError
-from spinsail.core.products import write_parquet
 from spinsail.core.schemas import TELEMETRY_UNITS
 
 SCHEMA_VERSION = 2  # 2: column units under "columns" and on each field
+# The UTC instants of the samples, written where the epoch is known; not a data channel.
+UTC_COLUMN = "utc"
+# The key under which astropy's Parquet reader finds its YAML table header (astropy.io.misc.parquet).
+ASTROPY_METADATA_KEY = b"table_meta_yaml"
 REQUIRED_COLUMNS = ("t", "wx", "wy", "wz")
 REQUIRED_UNITS = TELEMETRY_UNITS
 SOURCES = ("flight", "surrogate", "mpm")
@@ -119,11 +131,37 @@ def make_metadata(
     }
 
 
+def utc_column(t: np.ndarray, epoch_utc: str) -> pd.Series:
+    """The instants ``epoch_utc + t`` [t in s] as UTC timestamps (nanoseconds)."""
+    epoch = pd.Timestamp(epoch_utc)
+    epoch = epoch.tz_localize("UTC") if epoch.tzinfo is None else epoch.tz_convert("UTC")
+    return pd.Series(epoch + pd.to_timedelta(np.asarray(t, dtype=np.float64), unit="s"), name=UTC_COLUMN)
+
+
+def astropy_header(columns: dict[str, tuple[pa.DataType, str]]) -> bytes:
+    """The YAML table header astropy reads from a Parquet file: each column's name, datatype and unit.
+
+    Written as JSON, which YAML reads; a dimensionless "1" is left without a unit, and
+    ``utc`` (a timestamp, which astropy reads as datetime64) carries none.
+    """
+    datatype = []
+    for name, (typ, unit) in columns.items():
+        entry = {"name": name, "datatype": "float64" if pa.types.is_floating(typ) else "string"}
+        if pa.types.is_timestamp(typ):
+            entry["datatype"] = "object"
+        elif unit and unit != "1":
+            entry["unit"] = unit
+        datatype.append(entry)
+    return json.dumps({"datatype": datatype}).encode()
+
+
 def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
     missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
     if missing:
         raise InputError(f"{where}: missing column(s) {', '.join(missing)}; a canonical file needs t, wx, wy, wz")
     for c in frame.columns:
+        if c == UTC_COLUMN:
+            continue
         if frame[c].dtype != np.float64:
             raise InputError(f"{where}: column {c!r} is {frame[c].dtype}, expected float64")
     t = frame["t"].to_numpy()
@@ -149,12 +187,22 @@ def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
 
 
 def write_telemetry(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike) -> Path:
-    """Validate and atomically write a canonical telemetry file; returns its path."""
+    """Validate and atomically write a canonical telemetry file; returns its path.
+
+    With ``meta["epoch_utc"]`` set, the column ``utc`` (epoch + t) is written after ``t``.
+    """
     path = Path(path)
-    frame = frame.reset_index(drop=True)
+    frame = frame.reset_index(drop=True).drop(columns=[UTC_COLUMN], errors="ignore")
     _check(frame, meta, str(path))
     columns = {c: (pa.float64(), meta["columns"].get(c, "1")) for c in frame.columns}
-    return write_parquet(frame, meta, path, columns)
+    if meta.get("epoch_utc"):
+        frame.insert(1, UTC_COLUMN, utc_column(frame["t"].to_numpy(), meta["epoch_utc"]))
+        columns = {"t": columns.pop("t"), UTC_COLUMN: (pa.timestamp("ns", tz="UTC"), "UTC"), **columns}
+    table = products.to_arrow(frame, {**meta, "columns": {c: u for c, (_t, u) in columns.items()}}, columns)
+    table = table.replace_schema_metadata({**table.schema.metadata, ASTROPY_METADATA_KEY: astropy_header(columns)})
+    with atomic_path(path) as tmp:
+        pq.write_table(table, tmp, compression="zstd")
+    return path
 
 
 def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
@@ -162,7 +210,7 @@ def read_metadata(path: str | os.PathLike) -> dict[str, Any]:
     return products.read_metadata(path, "telemetry", "give a file written by spinsail ingest")
 
 
-def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
+def read_telemetry(path: str | os.PathLike, *, utc: bool = False) -> tuple[pd.DataFrame, dict[str, Any]]:
     """Read a canonical telemetry file, rejecting one that breaks the contract.
 
     Parameters
@@ -170,6 +218,9 @@ def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any
     path : str or os.PathLike
         A canonical telemetry Parquet file (written by ``spinsail ingest``, ``spinsail mpm run``
         or :func:`write_telemetry`).
+    utc : bool
+        Keep the column ``utc`` (UTC timestamps, epoch + t) where the file has one; by default
+        the frame holds ``t`` and the data channels only.
 
     Returns
     -------
@@ -197,9 +248,15 @@ def read_telemetry(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any
     (['t', 'wx', 'wy', 'wz', 'thruster_flag'], 'rad/s', 1.0)
     >>> meta["source"], len(frame)
     ('surrogate', 21769)
+    >>> frame, meta = spinsail.read_telemetry(tmp / "tel.parquet", utc=True)
+    >>> meta["epoch_utc"], str(frame["utc"].iloc[0]), meta["columns"]["utc"]
+    ('2010-06-09T06:00:00Z', '2010-06-09 06:00:00+00:00', 'UTC')
     """
     arguments.path("path", path)
+    arguments.instance("utc", utc, bool, "True or False")
     meta = read_metadata(path)
     frame = products.read_table(path, "telemetry", "re-run spinsail ingest")
     _check(frame, meta, str(path))
+    if not utc:
+        frame = frame.drop(columns=[UTC_COLUMN], errors="ignore")
     return frame, meta
