@@ -10,6 +10,8 @@ from spinsail.core import arguments
 from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha256_of
 from spinsail.ingest.canonical import make_metadata, source_label, write_telemetry
 from spinsail.ingest.clean import clean
+from spinsail.ingest.timescales import utc_stamps
+from spinsail.core.telemetry import UTC_COLUMN
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
 from spinsail.core.products import write_parquet
@@ -186,9 +188,13 @@ def ingest_file(raw_path: str | Path, mapping: Mapping, out: str | Path) -> Inge
                                "gaps_detectable": False}
     if raw.metadata:
         meta.update(raw.metadata)
+    frame = result.frame
+    if result.epoch_utc is not None:
+        frame = frame.copy()
+        frame.insert(1, UTC_COLUMN, utc_stamps(frame["t"].to_numpy(), result.epoch_utc).array)
     try:
         with atomic_paths(out, qpath) as (tmp_out, tmp_q):
-            write_telemetry(result.frame, meta, tmp_out)
+            write_telemetry(frame, meta, tmp_out)
             _write_quarantine(result.quarantine, qmeta, tmp_q, qunits)
     except OSError as exc:
         raise InputError(f"--out {out}: cannot be written ({exc.strerror or exc}); nothing was written, "

@@ -68,6 +68,28 @@ def posix_to_tai_ns(posix_ns: np.ndarray) -> np.ndarray:
     return posix_ns + tai_minus_utc_ns(posix_ns)
 
 
+def tai_to_posix_ns(tai_ns: np.ndarray) -> np.ndarray:
+    """The TAI-like count of this module back to POSIX nanoseconds.
+
+    Inside a leap second there is no POSIX instant: such a sample gets the POSIX second that
+    follows it, the one the clock repeats.
+    """
+    tai_ns = np.asarray(tai_ns, dtype=np.int64)
+    guess = tai_ns - tai_minus_utc_ns(tai_ns)
+    return tai_ns - tai_minus_utc_ns(guess)
+
+
+def utc_stamps(t_s: np.ndarray, epoch_utc: str) -> pd.Series:
+    """UTC timestamps (datetime64[ns, UTC]) of the instants ``t_s`` [elapsed SI s] after ``epoch_utc``.
+
+    Leap seconds between the epoch and a sample are counted (``t`` is elapsed time); the
+    timestamps are POSIX, as pandas and Arrow hold them.
+    """
+    epoch_tai, _ = parse_utc_epoch(epoch_utc)
+    tai = epoch_tai + np.round(np.asarray(t_s, dtype=np.float64) * NS_PER_S).astype(np.int64)
+    return pd.Series(pd.to_datetime(tai_to_posix_ns(tai), unit="ns", utc=True), name="utc")
+
+
 def leap_second_tai_ns(text: str) -> tuple[int, str] | None:
     """(tai_ns, normalised ISO text) of a UTC tag inside a leap second, or None if it is not one.
 

@@ -93,7 +93,7 @@ CASES = [
      "start_s"),
     ("cut telemetry", lambda p: spinsail.cut_window(42, p["dir"] / "x.parquet", start_s=0.0, duration_s=3.0),
      "telemetry"),
-    ("cut out", lambda p: spinsail.cut_window(p["tel"], None, start_s=0.0, duration_s=3.0), "out"),
+    ("cut out", lambda p: spinsail.cut_window(p["tel"], 42, start_s=0.0, duration_s=3.0), "out"),
     ("cut event", lambda p: spinsail.cut_window(p["tel"], p["dir"] / "x.parquet", event="deployment"), "event"),
     ("window frame", lambda p: spinsail.window_product(p["frame"].to_dict(), p["meta"],
                                                        spinsail.WindowParams(200.0, 3000.0)), "frame"),

@@ -45,7 +45,6 @@ def test_no_utc_column_without_an_epoch(tmp_path):
 
 
 def test_astropy_reads_the_units_of_canonical_telemetry(surrogate):
-    pytest.importorskip("astropy", reason="astropy is not installed (it is in the test extra)")
     import astropy.units as u
     from astropy.table import QTable
 
@@ -54,3 +53,13 @@ def test_astropy_reads_the_units_of_canonical_telemetry(surrogate):
     for axis in ("wx", "wy", "wz"):
         assert table[axis].unit == u.rad / u.s
     assert str(table["utc"][0]).startswith("2010-06-09T06:00:00")
+
+
+def test_utc_counts_the_leap_seconds_since_the_epoch():
+    from spinsail.ingest.timescales import utc_stamps
+
+    # 2016-12-31 ended with a leap second: 2 s of elapsed time from 23:59:59 reach 00:00:00 only.
+    stamps = utc_stamps(np.array([0.0, 1.0, 2.0]), "2016-12-31T23:59:59Z")
+    assert [str(s) for s in stamps] == ["2016-12-31 23:59:59+00:00", "2017-01-01 00:00:00+00:00",
+                                        "2017-01-01 00:00:00+00:00"]
+    assert str(utc_stamps(np.array([0.5]), "2016-12-31T23:59:60Z")[0]) == "2017-01-01 00:00:00.500000+00:00"

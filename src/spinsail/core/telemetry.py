@@ -8,8 +8,10 @@ takes it from one place (``spinsail.ingest.canonical`` re-exports it). A canonic
   increasing) and ``wx``, ``wy``, ``wz`` (float64, rad/s, body frame), plus any
   extra channels under their own names with their units recorded;
 - where the epoch is known (``epoch_utc``), a column ``utc`` beside ``t``: the same instants
-  as UTC timestamps (Arrow ``timestamp[ns, tz=UTC]``, epoch + t), for readers that want
-  calendar time; spinsail itself computes with ``t``;
+  as UTC timestamps (Arrow ``timestamp[ns, tz=UTC]``, POSIX nanoseconds, so a sample inside a
+  leap second shows the second the clock repeats), for readers that want calendar time;
+  spinsail itself computes with ``t``. The writer that knows the time scale makes it
+  (ingest: :func:`spinsail.ingest.timescales.utc_stamps`) and :func:`write_telemetry` writes it;
 - file metadata under the key ``spinsail``: a JSON object with the fields of
   :data:`METADATA_FIELDS` (``columns``: the unit of every column, also on each Arrow
   field as its ``unit``), built by :func:`spinsail.core.products.to_arrow`;
@@ -131,13 +133,6 @@ def make_metadata(
     }
 
 
-def utc_column(t: np.ndarray, epoch_utc: str) -> pd.Series:
-    """The instants ``epoch_utc + t`` [t in s] as UTC timestamps (nanoseconds)."""
-    epoch = pd.Timestamp(epoch_utc)
-    epoch = epoch.tz_localize("UTC") if epoch.tzinfo is None else epoch.tz_convert("UTC")
-    return pd.Series(epoch + pd.to_timedelta(np.asarray(t, dtype=np.float64), unit="s"), name=UTC_COLUMN)
-
-
 def astropy_header(columns: dict[str, tuple[pa.DataType, str]]) -> bytes:
     """The YAML table header astropy reads from a Parquet file: each column's name, datatype and unit.
 
@@ -161,6 +156,8 @@ def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
         raise InputError(f"{where}: missing column(s) {', '.join(missing)}; a canonical file needs t, wx, wy, wz")
     for c in frame.columns:
         if c == UTC_COLUMN:
+            if str(frame[c].dtype) != "datetime64[ns, UTC]":
+                raise InputError(f"{where}: column 'utc' is {frame[c].dtype}, expected datetime64[ns, UTC]")
             continue
         if frame[c].dtype != np.float64:
             raise InputError(f"{where}: column {c!r} is {frame[c].dtype}, expected float64")
@@ -189,14 +186,16 @@ def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
 def write_telemetry(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike) -> Path:
     """Validate and atomically write a canonical telemetry file; returns its path.
 
-    With ``meta["epoch_utc"]`` set, the column ``utc`` (epoch + t) is written after ``t``.
+    A column ``utc`` of ``frame`` (UTC timestamps of the samples, datetime64[ns, UTC]) is
+    written right after ``t``; it needs ``meta["epoch_utc"]``.
     """
     path = Path(path)
-    frame = frame.reset_index(drop=True).drop(columns=[UTC_COLUMN], errors="ignore")
+    frame = frame.reset_index(drop=True)
     _check(frame, meta, str(path))
-    columns = {c: (pa.float64(), meta["columns"].get(c, "1")) for c in frame.columns}
-    if meta.get("epoch_utc"):
-        frame.insert(1, UTC_COLUMN, utc_column(frame["t"].to_numpy(), meta["epoch_utc"]))
+    if UTC_COLUMN in frame.columns and not meta.get("epoch_utc"):
+        raise InputError(f"{path}: a utc column needs the epoch (epoch_utc) in the metadata")
+    columns = {c: (pa.float64(), meta["columns"].get(c, "1")) for c in frame.columns if c != UTC_COLUMN}
+    if UTC_COLUMN in frame.columns:
         columns = {"t": columns.pop("t"), UTC_COLUMN: (pa.timestamp("ns", tz="UTC"), "UTC"), **columns}
     table = products.to_arrow(frame, {**meta, "columns": {c: u for c, (_t, u) in columns.items()}}, columns)
     table = table.replace_schema_metadata({**table.schema.metadata, ASTROPY_METADATA_KEY: astropy_header(columns)})
