@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import time
 from dataclasses import asdict
+from importlib import resources
 from pathlib import Path
 
 import click
@@ -26,7 +27,7 @@ from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraf
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario
 from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
 
-DEFAULT_CONFIG = Path(__file__).resolve().parents[2] / "sim" / "configs" / "ikaros.toml"
+DEFAULT_CONFIG = Path(str(resources.files("spinsail.sim.configs") / "ikaros.toml"))  # the bundled craft
 
 
 def scenario_names(path: Path = DEFAULT_SCENARIOS) -> list[str]:

@@ -11,6 +11,7 @@ from __future__ import annotations
 import math
 import os
 from dataclasses import dataclass, fields, replace
+from importlib import resources
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,8 @@ from spinsail.core.tomlfile import read_toml
 from spinsail.sim.mpm.forces import Model, make_model, pack
 from spinsail.sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
 
-DEFAULT_SCENARIOS = Path(__file__).resolve().parent.parent / "configs" / "mpm_scenarios.toml"
+# The bundled scenarios: package data of spinsail.sim.configs (the repository's sim/configs/).
+DEFAULT_SCENARIOS = Path(str(resources.files("spinsail.sim.configs") / "mpm_scenarios.toml"))
 START_KINDS = ("flat", "gathered")
 # The initial first-mode slope is a small-angle shape (w = (r - ra) phi sin theta): beyond this it is not one.
 MAX_DEFLECTION_RAD = 0.5
