@@ -19,7 +19,7 @@ from spinsail.pipeline.cli import main
 from spinsail.sim.mpm import forces, kernel
 from spinsail.sim.mpm.forces import make_model, pack
 from spinsail.sim.mpm.mesh import build_mesh
-from spinsail.sim.mpm.integrate import DIAGNOSTICS_UNITS, integrate, steps_per_sample
+from spinsail.sim.mpm.integrate import DIAGNOSTICS_UNITS, INTEGRATORS, integrate, stable_step, steps_per_sample
 from spinsail.sim.mpm.scenario import (Scenario, build_model, fold_factors, gathered_positions, initial_state,
                               load_scenario, load_scenarios, scenario_from_mapping, spin_axis_inertia)
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, prepare, run_to_files, sidecar_paths
@@ -200,22 +200,28 @@ def test_angular_momentum_conserved_and_energy_bounded_without_damping(geom, cra
     assert np.max(np.abs(e - e[0])) / e[0] < mpm_checks.ENERGY_BOUND_TOL
 
 
-def test_damping_dissipates_energy_but_keeps_angular_momentum(geom, craft):
+def _sample_step(model, y0, sc, safety=0.8):
+    return steps_per_sample(stable_step(model, y0, safety, integrator=sc.integrator,
+                                        damping_ratio=sc.damping_ratio), 1.0)
+
+
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_damping_dissipates_energy_but_keeps_angular_momentum(geom, craft, integrator):
     sc = Scenario(name="t", resolution=4, stiffness_scale=0.01, tether_stiffness_scale=0.01, damping_ratio=0.1,
-                  deflection_rad=0.02,
-                  transverse_rate_rad_s=0.005)
+                  deflection_rad=0.02, transverse_rate_rad_s=0.005, integrator=integrator)
     mesh = build_mesh(geom, 4)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
-    nsps, dt = steps_per_sample(forces.stable_step(model, 0.8), 1.0)
-    *_, (t, y) = integrate(model, y0, dt, nsps, 60)
+    nsps, dt = _sample_step(model, y0, sc)
+    *_, (t, y) = integrate(model, y0, dt, nsps, 60, integrator=integrator)
     h0, h1 = forces.angular_momentum(y0, model), forces.angular_momentum(y, model)
     assert np.linalg.norm(h1 - h0) / np.linalg.norm(h0) < 1e-9
     assert sum(forces.energy(y, model)) < sum(forces.energy(y0, model)) * (1 - 1e-4)
 
 
-def test_external_body_force_changes_linear_momentum_by_impulse(geom, craft):
-    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01, tether_stiffness_scale=0.01)
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_external_body_force_changes_linear_momentum_by_impulse(geom, craft, integrator):
+    sc = Scenario(name="t", resolution=4, stiffness_scale=0.01, tether_stiffness_scale=0.01, integrator=integrator)
     mesh = build_mesh(geom, 4)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
@@ -228,8 +234,9 @@ def test_external_body_force_changes_linear_momentum_by_impulse(geom, craft):
         v = y[3 * n:6 * n].reshape(n, 3)
         return (mesh.mass[:, None] * v).sum(axis=0) + model.body_mass_kg * y[6 * n + 3:6 * n + 6]
 
-    nsps, dt = steps_per_sample(forces.stable_step(model, 0.8), 1.0)
-    *_, (t, y) = integrate(model, y0, dt, nsps, 10, external=lambda t, y: (f_part, f_body, None))
+    nsps, dt = _sample_step(model, y0, sc)
+    *_, (t, y) = integrate(model, y0, dt, nsps, 10, external=lambda t, y: (f_part, f_body, None),
+                           integrator=integrator)
     np.testing.assert_allclose(momentum(y) - momentum(y0), (f_body + f_part.sum(axis=0)) * t, atol=1e-12)
 
 
@@ -240,14 +247,15 @@ def test_rigid_limit_nutation_rate(geom, craft):
     assert r.passed, r
 
 
-def test_spin_drops_with_angular_momentum_conserved_as_the_cross_spreads(geom, craft):
-    sc = replace(load_scenario("deployment"), resolution=4, duration_s=120.0)
+@pytest.mark.parametrize("integrator", INTEGRATORS)
+def test_spin_drops_with_angular_momentum_conserved_as_the_cross_spreads(geom, craft, integrator):
+    sc = replace(load_scenario("deployment"), resolution=4, duration_s=120.0, integrator=integrator)
     mesh = build_mesh(geom, 4, split_quadrants=True)
     model = build_model(mesh, sc)
     y0, spin0 = initial_state(mesh, sc, craft.spin_rate_hz)
-    nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0)
+    nsps, dt = _sample_step(model, y0, sc, sc.safety_factor)
     ts, wz, tip = [], [], []
-    for t, y in integrate(model, y0, dt, nsps, 120):
+    for t, y in integrate(model, y0, dt, nsps, 120, integrator=integrator):
         ts.append(t)
         wz.append(y[-1])
         x = y[:3 * model.n_particles].reshape(-1, 3)

@@ -56,7 +56,7 @@ def _fire(p, firing, *, plume=True):
         starts[round(t / hold)] = y.copy()
         return ext(t, y)
 
-    *_, (_, y_end, _) = integrate_sampled(p.model, p.y0, p.dt_s, p.steps_per_sample, p.n_samples,
+    *_, (_, y_end, _, _) = integrate_sampled(p.model, p.y0, p.dt_s, p.steps_per_sample, p.n_samples,
                                           external=external)
     starts[max(starts) + 1] = y_end
     holds = [(k * hold, y, starts[k + 1], loads) for k, (y, loads) in sorted(fired.items())]

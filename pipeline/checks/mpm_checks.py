@@ -24,7 +24,7 @@ from spinsail.pipeline.checks.mpm_analysis import (band_peak, fmm_modes_of_mesh,
 from spinsail.sim.fmm import MODE_NAMES, NUTATION, craft_modes
 from spinsail.sim.mpm import forces, kernel, linear
 from spinsail.sim.mpm.mesh import SailGeometry, build_mesh
-from spinsail.sim.mpm.integrate import integrate, integrate_sampled, steps_per_sample
+from spinsail.sim.mpm.integrate import integrate, integrate_sampled, stable_step, steps_per_sample
 from spinsail.sim.mpm.scenario import Scenario, build_model, initial_state
 
 KERNEL_AGREEMENT_TOL = 1e-10  # max |y_numba - y_numpy| / max |y|
@@ -83,6 +83,10 @@ def check_kernel_agreement(geom: SailGeometry, spin_rate_hz: float, nsteps: int 
                        f"{nsteps} steps of {dt * 1e3:.3g} ms, {model.n_particles} particles")
 
 
+def _step(model, y0, sc: Scenario) -> float:
+    return stable_step(model, y0, sc.safety_factor, integrator=sc.integrator, damping_ratio=sc.damping_ratio)
+
+
 def conservation_run(geom: SailGeometry, spin_rate_hz: float, duration_s: float = 200.0,
                      resolution: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, H (n, 3), E (n,)) of an undamped small mesh released with deflection and nutation."""
@@ -90,9 +94,9 @@ def conservation_run(geom: SailGeometry, spin_rate_hz: float, duration_s: float 
     mesh = build_mesh(geom, sc.resolution)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, spin_rate_hz)
-    nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0)
+    nsps, dt = steps_per_sample(_step(model, y0, sc), 1.0)
     ts, hs, es = [0.0], [forces.angular_momentum(y0, model)], [sum(forces.energy(y0, model))]
-    for t, y in integrate(model, y0, dt, nsps, int(duration_s)):
+    for t, y in integrate(model, y0, dt, nsps, int(duration_s), integrator=sc.integrator):
         ts.append(t)
         hs.append(forces.angular_momentum(y, model))
         es.append(sum(forces.energy(y, model)))
@@ -113,10 +117,11 @@ def _simulate(geom: SailGeometry, sc: Scenario, spin_rate_hz: float):
     mesh = build_mesh(geom, sc.resolution, split_quadrants=sc.split_quadrants)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, spin_rate_hz)
-    nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0 / sc.sample_rate_hz)
+    nsps, dt = steps_per_sample(_step(model, y0, sc), 1.0 / sc.sample_rate_hz)
     ts, ws = [], []
     y = y0
-    for t, y, w_mean in integrate_sampled(model, y0, dt, nsps, int(round(sc.duration_s * sc.sample_rate_hz))):
+    for t, y, w_mean, _ in integrate_sampled(model, y0, dt, nsps, int(round(sc.duration_s * sc.sample_rate_hz)),
+                                             integrator=sc.integrator):
         ts.append(t)
         ws.append(w_mean)
     return mesh, model, np.asarray(ts), np.asarray(ws), y

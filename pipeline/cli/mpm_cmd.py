@@ -24,6 +24,7 @@ from spinsail.sim.config import load_config
 from spinsail.sim.fmm import MODE_NAMES
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
+from spinsail.sim.mpm.integrate import INTEGRATORS
 from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario
 from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
 
@@ -66,6 +67,8 @@ def mpm() -> None:
 @click.option("--split-quadrants/--one-membrane", "split_quadrants", default=None,
               help="Override: four separate quarter panels, or one continuous membrane.")
 @click.option("--sample-rate-hz", type=FiniteFloat(DEFAULT_MIN_POSITIVE, 100.0), help="Override: telemetry sample rate [Hz].")
+@click.option("--integrator", type=click.Choice(INTEGRATORS),
+              help="Override: velocity Verlet (verlet, the default) or Runge-Kutta-Gill (rkg, the paper's method).")
 @click.option("--no-plume", is_flag=True,
               help="Thruster firings (the scenario's [firing] table) apply the reaction only, no plume.")
 @click.option("--resume", is_flag=True, help="Continue from RUN.checkpoint.npz (written on Ctrl-C).")
@@ -73,13 +76,13 @@ def mpm() -> None:
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the run summary as JSON.")
 def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stiffness_scale, tether_stiffness_scale,
-        split_quadrants, sample_rate_hz, no_plume, resume, force, no_progress, as_json) -> None:
+        split_quadrants, sample_rate_hz, integrator, no_plume, resume, force, no_progress, as_json) -> None:
     """Integrate SCENARIO for the craft in CONFIG and write canonical telemetry (source = "mpm")."""
     guards.writable_output(out, "--out")  # before the run, not after hours of it
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         duration_s=duration_s, stiffness_scale=stiffness_scale,
                         tether_stiffness_scale=tether_stiffness_scale, split_quadrants=split_quadrants,
-                        sample_rate_hz=sample_rate_hz)
+                        sample_rate_hz=sample_rate_hz, integrator=integrator)
     guards.output_not_input(out, "--out", [config, scenarios_path])
     start_wall = time.perf_counter()
     # The bar starts with the first sample, so that it comes after the run's header lines.

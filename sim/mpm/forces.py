@@ -198,6 +198,12 @@ def energy(y: np.ndarray, model: Model) -> tuple[float, float]:
     return kinetic, elastic
 
 
+def pair_frequencies(model: Model) -> np.ndarray:
+    """Each spring's spring-mass pair frequency sqrt(k (1/m_i + 1/m_j)) [rad/s]."""
+    m = model.mass
+    return np.sqrt(model.spring_k * (1.0 / m[model.spring_i] + 1.0 / m[model.spring_j]))
+
+
 def stability_omega(model: Model) -> tuple[float, float]:
     """(stiffest spring-mass pair, Gershgorin bound) on the highest angular frequency [rad/s].
 
@@ -223,3 +229,74 @@ def stability_omega(model: Model) -> tuple[float, float]:
 def stable_step(model: Model, safety: float) -> float:
     """Fixed RK-Gill step [s]: ``safety * 2 sqrt(2) / omega_max`` with the Gershgorin bound."""
     return safety * RK4_IMAGINARY_LIMIT / stability_omega(model)[1]
+
+
+
+def tangent_stiffness(y: np.ndarray, model: Model):
+    """The tangent stiffness [N/m] of the particles at state ``y``, a sparse (3N, 3N) matrix, with
+    every spring on its tension branch and the body held fixed.
+
+    A spring contributes ``k e e^T + (T / L) (I - e e^T)`` (its axial stiffness and the geometric
+    stiffness of its tension T >= 0); a tether or stay ``k e e^T`` at its particle. The tension
+    branch is taken whatever a spring's present strain: a slack spring that comes taut is what an
+    explicit step must still resolve. The body is some thousand times heavier than a particle, so
+    holding it fixed moves the highest frequencies by a negligible amount.
+    """
+    import scipy.sparse as sp
+
+    n = model.n_particles
+    x, _, r, _, q, _ = unpack(np.asarray(y, dtype=np.float64), n)
+    i, j = model.spring_i, model.spring_j
+    d = x[j] - x[i]
+    length = np.linalg.norm(d, axis=1)
+    e = d / length[:, None]
+    g = np.maximum(model.spring_k * (length - model.spring_l0), 0.0) / length
+    blocks = (model.spring_k - g)[:, None, None] * e[:, :, None] * e[:, None, :] + g[:, None, None] * np.eye(3)
+    d = r + model.link_attach_b @ rotation_matrix(q).T - x[model.link_p]
+    e = d / np.linalg.norm(d, axis=1)[:, None]
+    link_blocks = model.link_k[:, None, None] * e[:, :, None] * e[:, None, :]
+    r3, c3 = np.meshgrid(np.arange(3), np.arange(3), indexing="ij")
+    rows, cols, vals = [], [], []
+    for a, b, blk in ((i, i, blocks), (j, j, blocks), (i, j, -blocks), (j, i, -blocks),
+                      (model.link_p, model.link_p, link_blocks)):
+        rows.append((3 * a[:, None, None] + r3).ravel())
+        cols.append((3 * b[:, None, None] + c3).ravel())
+        vals.append(blk.ravel())
+    return sp.csr_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))), shape=(3 * n, 3 * n))
+
+
+# Relative tolerance of the Lanczos estimate of the largest eigenvalue.
+LANCZOS_TOL = 1e-6
+
+
+def max_frequency(y: np.ndarray, model: Model) -> float:
+    """The highest angular frequency [rad/s] of the particles' small oscillations about state ``y``:
+    the square root of the largest eigenvalue of M^-1/2 K M^-1/2, K from :func:`tangent_stiffness`
+    (Lanczos, scipy's ``eigsh``)."""
+    from scipy.sparse import diags
+    from scipy.sparse.linalg import eigsh
+
+    w = diags(np.repeat(1.0 / np.sqrt(model.mass), 3))
+    a = (w @ tangent_stiffness(y, model) @ w).tocsr()
+    # A fixed start vector: the estimate, and so the step, is the same on every run.
+    v0 = np.random.default_rng(0).standard_normal(a.shape[0])
+    lam = eigsh(a, k=1, which="LA", tol=LANCZOS_TOL, v0=v0, return_eigenvectors=False)
+    return math.sqrt(float(lam[0]))
+
+
+# Velocity Verlet's stability limit on omega dt for an undamped linear oscillator.
+VERLET_LIMIT = 2.0
+# On the nonlinear sail, undamped Verlet pumps energy into its fast modes well below that limit,
+# at its nonlinear resonances (3:1 at omega dt = sqrt(3), 4:1 at sqrt(2)); the springs' damping
+# removes them. Without damping the limit is the 4:1 resonance, and it rises to the linear limit
+# as the damping ratio reaches VERLET_RESONANCE_DAMPING (measured: docs/validation.md).
+VERLET_RESONANCE_LIMIT = math.sqrt(2.0)
+VERLET_RESONANCE_DAMPING = 0.02
+
+
+def verlet_limit(damping_ratio: float) -> float:
+    """The largest omega dt velocity Verlet is given at ``damping_ratio``: the damped oscillator's
+    2 (sqrt(1 + zeta^2) - zeta), capped below VERLET_RESONANCE_DAMPING by the nonlinear resonances."""
+    linear = VERLET_LIMIT * (math.sqrt(1.0 + damping_ratio**2) - damping_ratio)
+    ramp = min(1.0, damping_ratio / VERLET_RESONANCE_DAMPING)
+    return min(linear, VERLET_RESONANCE_LIMIT + (VERLET_LIMIT - VERLET_RESONANCE_LIMIT) * ramp)

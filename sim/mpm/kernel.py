@@ -541,3 +541,277 @@ def advance(y: np.ndarray, dt: float, nsteps: int, model: Model, ext_f=None, ext
                  lay.link_prm, lay.inv_m, model.body_mass_kg, model.body_inertia_kg_m2,
                  *_ext(model, ext_f, ext_body_f, ext_body_torque_b), bool(parallel))
     return from_kernel(u, n)
+
+
+# ---- velocity Verlet ------------------------------------------------------------------
+#
+# One force evaluation per step: kick half a step with the force at the step's start, drift
+# a whole step, evaluate the force at the new positions, kick the second half. Damping needs
+# a velocity where the force is evaluated; it is taken at the predicted v + dt a (second
+# order, the scheme stays explicit). The body's rotation is a free-rigid-body flow split into
+# rotations about its principal axes (symmetric, so second order and exactly orthogonal),
+# between half kicks of its body-frame angular momentum by the tether and thruster torques.
+#
+# The internal forces at the state's time (springs and tethers, without the external ones)
+# are carried from call to call in ``carry`` (3 N particle forces component by component,
+# then the body's force [N, inertial] and torque [N m, body frame]): the external forces may
+# change between calls, at the edges of their holds, and each kick adds the held value, so an
+# impulse is the hold's force times its length exactly. A checkpoint keeps ``carry`` with the
+# state, which makes a resumed run the same bit for bit.
+#
+# Each step runs the two parts side by side as the Runge-Kutta stages do: a part evaluates
+# its particles' forces from the evaluation state ``z`` (positions and predicted velocities
+# of every particle, the body's predicted state), finishes their step, and starts the next
+# one into the other buffer. The body follows on one thread.
+
+VERLET_PRE, VERLET_MID, VERLET_LAST = 0, 1, 2
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _verlet_particles(mode, n, p0, p1, z_out, u, force, carry, inv_m, ext_f, dt):
+    """Particles p0..p1: finish the step with the new internal ``force`` (unless ``mode`` is
+    VERLET_PRE, where ``carry`` already holds it), keep it in ``carry``, and unless VERLET_LAST
+    kick and drift into the next step, writing its evaluation state into ``z_out``.
+
+    ``u`` holds the positions and, between steps, the half-step velocities."""
+    h = 0.5 * dt
+    for c in range(3):
+        fc = force[c * n:(c + 1) * n]
+        cc = carry[c * n:(c + 1) * n]
+        ec = ext_f[c]
+        xs = u[c * n:(c + 1) * n]
+        vs = u[(c + 3) * n:(c + 4) * n]
+        zx = z_out[c * n:(c + 1) * n]
+        zv = z_out[(c + 3) * n:(c + 4) * n]
+        if mode != VERLET_PRE:
+            for s in range(p0, p1):
+                i = nb.uint64(s)
+                cc[i] = fc[i]
+        if mode == VERLET_LAST:
+            for s in range(p0, p1):
+                i = nb.uint64(s)
+                vs[i] = vs[i] + h * ((cc[i] + ec[i]) * inv_m[i])
+        else:
+            for s in range(p0, p1):
+                i = nb.uint64(s)
+                a = (cc[i] + ec[i]) * inv_m[i]
+                v = vs[i] if mode == VERLET_PRE else vs[i] + h * a
+                vh = v + h * a
+                x = xs[i] + dt * vh
+                vs[i] = vh
+                xs[i] = x
+                zx[i] = x
+                zv[i] = vh + h * a
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _verlet_part(t, mode, z, z_out, u, force, carry, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base,
+                 tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach,
+                 link_prm, inv_m, ext_f, zero_f, body_part):
+    p0 = part_ptr[t]
+    p1 = part_ptr[t + 1]
+    if mode != VERLET_PRE:
+        _band_forces(t, z, n, p0, p1, band_offset, band_lo, band_hi, band_prm, base, tb)
+        _collect(t, n, p0, p1, band_offset, base, tb, zero_f, force)
+        _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm)
+        _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part)
+    _verlet_particles(mode, n, p0, p1, z_out, u, force, carry, inv_m, ext_f, dt)
+
+
+@nb.njit(parallel=True, cache=True, error_model="numpy")
+def _verlet_parts_parallel(mode, z, z_out, u, force, carry, dt, n, part_ptr, band_offset, band_lo, band_hi,
+                           band_prm, base, tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm,
+                           link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, zero_f, body_part):
+    for t in nb.prange(part_ptr.size - 1):
+        _verlet_part(t, mode, z, z_out, u, force, carry, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm,
+                     base, tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p,
+                     link_attach, link_prm, inv_m, ext_f, zero_f, body_part)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _free_rotation(q, pi, axis, tau, inertia):
+    """The free rigid body's flow about principal ``axis`` for ``tau`` [s]: the body-frame angular
+    momentum ``pi`` turns by -theta about the axis and the attitude by +theta, theta = tau pi_a / I_a."""
+    theta = tau * pi[axis] / inertia[axis]
+    c = math.cos(theta)
+    s = math.sin(theta)
+    j = (axis + 1) % 3
+    k = (axis + 2) % 3
+    pj = pi[j]
+    pk = pi[k]
+    pi[j] = c * pj + s * pk
+    pi[k] = c * pk - s * pj
+    # q <- q (x) (cos theta/2, sin theta/2 e_axis)
+    ch = math.cos(0.5 * theta)
+    sh = math.sin(0.5 * theta)
+    w, x, y, zq = q[0], q[1], q[2], q[3]
+    if axis == 0:
+        q[0] = w * ch - x * sh
+        q[1] = x * ch + w * sh
+        q[2] = y * ch + zq * sh
+        q[3] = zq * ch - y * sh
+    elif axis == 1:
+        q[0] = w * ch - y * sh
+        q[1] = x * ch - zq * sh
+        q[2] = y * ch + w * sh
+        q[3] = zq * ch + x * sh
+    else:
+        q[0] = w * ch - zq * sh
+        q[1] = x * ch + y * sh
+        q[2] = y * ch - x * sh
+        q[3] = zq * ch + w * sh
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _verlet_body(mode, z_out, u, carry, dt, n, body_mass, inertia, ext_fb, ext_tb, body_part):
+    """The body as :func:`_verlet_particles` does the particles: its internal force and torque are
+    the parts' tether forces summed in part order; between steps ``u`` holds its half-step
+    velocity and angular velocity (the angular momentum after the free rotation, over I)."""
+    o = 6 * n
+    cb = 3 * n
+    h = 0.5 * dt
+    if mode != VERLET_PRE:
+        for c in range(6):
+            acc = 0.0
+            for t in range(body_part.shape[0]):
+                acc += body_part[t, c]
+            carry[cb + c] = acc
+    f = np.empty(3)
+    tq = np.empty(3)
+    for c in range(3):
+        f[c] = carry[cb + c] + ext_fb[c]
+        tq[c] = carry[cb + 3 + c] + ext_tb[c]
+    if mode == VERLET_LAST:
+        for c in range(3):
+            u[o + 3 + c] += h * f[c] / body_mass
+            u[o + 10 + c] += h * tq[c] / inertia[c]
+        return
+    pi = np.empty(3)
+    for c in range(3):
+        v = u[o + 3 + c] if mode == VERLET_PRE else u[o + 3 + c] + h * f[c] / body_mass
+        vh = v + h * f[c] / body_mass
+        u[o + 3 + c] = vh
+        u[o + c] += dt * vh
+        w = u[o + 10 + c] if mode == VERLET_PRE else u[o + 10 + c] + h * tq[c] / inertia[c]
+        pi[c] = inertia[c] * w + h * tq[c]
+    q = u[o + 6:o + 10]
+    _free_rotation(q, pi, 0, h, inertia)
+    _free_rotation(q, pi, 1, h, inertia)
+    _free_rotation(q, pi, 2, dt, inertia)
+    _free_rotation(q, pi, 1, h, inertia)
+    _free_rotation(q, pi, 0, h, inertia)
+    qn = 1.0 / math.sqrt(q[0] * q[0] + q[1] * q[1] + q[2] * q[2] + q[3] * q[3])
+    for c in range(4):
+        q[c] *= qn
+        z_out[o + 6 + c] = q[c]
+    for c in range(3):
+        u[o + 10 + c] = pi[c] / inertia[c]
+        z_out[o + c] = u[o + c]
+        z_out[o + 3 + c] = u[o + 3 + c] + h * f[c] / body_mass
+        z_out[o + 10 + c] = u[o + 10 + c] + h * tq[c] / inertia[c]
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _advance_verlet(u, carry, nsteps, dt, part_ptr, band_offset, band_lo, band_hi, band_prm, inner_ptr, inner_ab,
+                    inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m,
+                    body_mass, inertia, ext_f, ext_fb, ext_tb, parallel):
+    n = inv_m.size
+    size = u.size
+    n_parts = part_ptr.size - 1
+    force = np.empty(3 * n)
+    zero_f = np.zeros((3, n))
+    base = 0
+    for b in range(band_offset.size):
+        base = max(base, band_offset[b])
+    tb = np.zeros((n_parts, band_offset.size, 3, n + base))
+    za = np.empty(size)
+    zb = np.empty(size)
+    body_part = np.zeros((n_parts, 6))
+    for step in range(nsteps + 1):
+        mode = VERLET_PRE if step == 0 else (VERLET_LAST if step == nsteps else VERLET_MID)
+        # Evaluation states alternate between two buffers: a part never writes the one it reads.
+        z = za if step % 2 == 1 else zb
+        z_out = zb if step % 2 == 1 else za
+        if parallel:
+            _verlet_parts_parallel(mode, z, z_out, u, force, carry, dt, n, part_ptr, band_offset, band_lo, band_hi,
+                                   band_prm, base, tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab,
+                                   cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, zero_f,
+                                   body_part)
+        else:
+            for t in range(n_parts):
+                _verlet_part(t, mode, z, z_out, u, force, carry, dt, n, part_ptr, band_offset, band_lo, band_hi,
+                             band_prm, base, tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm,
+                             link_ptr, link_p, link_attach, link_prm, inv_m, ext_f, zero_f, body_part)
+        _verlet_body(mode, z_out, u, carry, dt, n, body_mass, inertia, ext_fb, ext_tb, body_part)
+    return u, carry
+
+
+def _kernel_args(model: Model):
+    lay = layout(model)
+    return (lay.part_ptr, lay.band_offset, lay.band_lo, lay.band_hi, lay.band_prm, lay.inner_ptr, lay.inner_ab,
+            lay.inner_prm, lay.cross_ptr, lay.cross_ab, lay.cross_prm, lay.link_ptr, lay.link_p, lay.link_attach_b,
+            lay.link_prm, lay.inv_m, model.body_mass_kg, model.body_inertia_kg_m2)
+
+
+def internal_forces(y: np.ndarray, model: Model) -> np.ndarray:
+    """The ``carry`` of :func:`advance_verlet` at state ``y``: springs' and tethers' forces on the
+    particles [N] (component by component), the body's force [N, inertial] and torque [N m, body frame],
+    with the velocities of ``y`` in the damping."""
+    n = model.n_particles
+    carry = np.zeros(3 * n + 6)
+    u = to_kernel(np.asarray(y, dtype=np.float64), n)
+    # Zero steps: the force at u is evaluated into carry (the evaluation state is u itself).
+    _forces_into(u, carry, model)
+    return carry
+
+
+def _forces_into(u: np.ndarray, carry: np.ndarray, model: Model) -> None:
+    args = _kernel_args(model)
+    _internal_forces(u, carry, *args[:16])
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _internal_forces(z, carry, part_ptr, band_offset, band_lo, band_hi, band_prm, inner_ptr, inner_ab, inner_prm,
+                     cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m):
+    n = inv_m.size
+    n_parts = part_ptr.size - 1
+    zero_f = np.zeros((3, n))
+    base = 0
+    for b in range(band_offset.size):
+        base = max(base, band_offset[b])
+    tb = np.zeros((n_parts, band_offset.size, 3, n + base))
+    body_part = np.zeros((n_parts, 6))
+    force = np.empty(3 * n)
+    for t in range(n_parts):
+        p0 = part_ptr[t]
+        p1 = part_ptr[t + 1]
+        _band_forces(t, z, n, p0, p1, band_offset, band_lo, band_hi, band_prm, base, tb)
+        _collect(t, n, p0, p1, band_offset, base, tb, zero_f, force)
+        _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm)
+        _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part)
+        for s in range(p0, p1):
+            for c in range(3):
+                carry[c * n + s] = force[c * n + s]
+    for c in range(6):
+        acc = 0.0
+        for t in range(n_parts):
+            acc += body_part[t, c]
+        carry[3 * n + c] = acc
+
+
+def advance_verlet(y: np.ndarray, carry: np.ndarray, dt: float, nsteps: int, model: Model, ext_f=None,
+                   ext_body_f=None, ext_body_torque_b=None, *, parallel: bool | None = None
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """``nsteps`` velocity-Verlet steps of ``dt`` [s] (compiled) from state ``y`` with its internal
+    forces ``carry`` (:func:`internal_forces`); returns the new state and its ``carry`` (new arrays).
+
+    External forces as :func:`advance`, held over the call; the result is the same bit for bit on
+    one thread or two.
+    """
+    n = model.n_particles
+    if parallel is None:
+        parallel = default_parallel(model)
+    u, c = _advance_verlet(to_kernel(np.asarray(y, dtype=np.float64), n), np.array(carry, dtype=np.float64),
+                           int(nsteps), float(dt), *_kernel_args(model),
+                           *_ext(model, ext_f, ext_body_f, ext_body_torque_b), bool(parallel))
+    return from_kernel(u, n), c

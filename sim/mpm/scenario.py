@@ -20,6 +20,7 @@ from spinsail.core.errors import InputError
 from spinsail.core.tomltable import check_keys, check_magnitude, suggest
 from spinsail.core.tomlfile import read_toml
 from spinsail.sim.mpm.forces import Model, make_model, pack
+from spinsail.sim.mpm.integrate import INTEGRATORS
 from spinsail.sim.mpm.mesh import Mesh, PatchGeometry, SailGeometry
 
 # The bundled scenarios: package data of spinsail.sim.configs (the repository's sim/configs/).
@@ -57,7 +58,12 @@ class Scenario:
     tether_stiffness_scale: float = 1.0
     compression_alpha: float = 0.01  # eq. (16) alpha
     damping_ratio: float = 0.0  # per spring: c = 2 zeta sqrt(k m_reduced)
-    safety_factor: float = 0.5  # dt = safety * 2 sqrt(2) / omega_max
+    # The time integrator: "verlet" (velocity Verlet, the default) or "rkg" (Runge-Kutta-Gill,
+    # the paper's method). sim/mpm/integrate.py.
+    integrator: str = "verlet"
+    # The step as a fraction of the integrator's stability limit: Verlet 2 (sqrt(1 + zeta^2) - zeta)
+    # over the tangent's highest frequency, RK-Gill 2 sqrt(2) over the Gershgorin bound.
+    safety_factor: float = 0.5
     duration_s: float = 100.0
     sample_rate_hz: float = 1.0
     diagnostics_interval_s: float = 10.0
@@ -117,6 +123,8 @@ def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
             raise InputError(f"{where}.{key}: must be > 0; got {getattr(sc, key)!r}")
     if sc.resolution < 2 or sc.resolution % 2:
         raise InputError(f"{where}.resolution: must be an even integer >= 2; got {sc.resolution}")
+    if sc.integrator not in INTEGRATORS:
+        raise InputError(f"{where}.integrator: must be one of {', '.join(INTEGRATORS)}; got {sc.integrator!r}")
     if sc.start not in START_KINDS:
         raise InputError(f"{where}.start: must be one of {', '.join(START_KINDS)}; got {sc.start!r}")
     if sc.start == "gathered" and not sc.split_quadrants:

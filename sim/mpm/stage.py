@@ -42,10 +42,12 @@ from spinsail.sim.config import Spacecraft, load_config
 from spinsail.sim.mpm import forces, kernel
 from spinsail.sim.mpm.forces import Model
 from spinsail.sim.mpm.mesh import Mesh, build_mesh
-from spinsail.sim.mpm.integrate import DIAGNOSTICS_UNITS, NonFiniteState, diagnostics_row, integrate_sampled, steps_per_sample
+from spinsail.sim.mpm.integrate import (DIAGNOSTICS_UNITS, NonFiniteState, StabilityMonitor, UnstableStep,
+                                        diagnostics_row, integrate_sampled, stable_step, start_carry,
+                                        steps_per_sample)
 from spinsail.sim.mpm.scenario import Scenario, build_model, geometry_from_spacecraft, initial_state
 
-CHECKPOINT_VERSION = 1
+CHECKPOINT_VERSION = 2
 
 # Resource limits of one run (docs/errors.md). The machine has 24 GiB shared by several users,
 # so one run may take a third of it; a run longer than half a day is a mistake more often than not.
@@ -140,7 +142,9 @@ class Prepared:
     spin0_rad_s: float
     spin_rate_hz: float
     omega_pair_rad_s: float  # stiffest spring-mass pair
-    omega_bound_rad_s: float  # Gershgorin bound used for the step
+    omega_bound_rad_s: float  # Gershgorin bound (RK-Gill's step)
+    omega_max_rad_s: float  # the tangent's highest frequency, at the start and deployed (Verlet's step)
+    stability_limit: float  # the integrator's limit on omega dt (with the model's damping)
     dt_stable_s: float
     dt_s: float
     steps_per_sample: int
@@ -163,15 +167,27 @@ def prepare(config_path: str | Path, scenario: Scenario, *, force: bool = False)
     spin_hz = scenario.spin_rate_hz or craft.spin_rate_hz
     y0, spin0 = initial_state(mesh, scenario, spin_hz)
     w_pair, w_bound = forces.stability_omega(model)
-    dt_stable = scenario.safety_factor * forces.RK4_IMAGINARY_LIMIT / w_bound
+    w_max = max_frequency_over_deployment(model, mesh, y0)
+    limit = (forces.verlet_limit(scenario.damping_ratio) if scenario.integrator == "verlet"
+             else forces.RK4_IMAGINARY_LIMIT)
+    dt_stable = stable_step(model, y0, scenario.safety_factor, integrator=scenario.integrator,
+                            damping_ratio=scenario.damping_ratio, omega_max=w_max)
     sample = 1.0 / scenario.sample_rate_hz
     nsps, dt = steps_per_sample(dt_stable, sample)
     n_samples = int(round(scenario.duration_s * scenario.sample_rate_hz))
     sha = hashlib.sha256(Path(config_path).read_bytes()).hexdigest()
     resources = estimate_resources(scenario, dt, nsps)
     check_resources(resources, scenario, force)
-    return Prepared(craft, scenario, mesh, model, y0, spin0, spin_hz, w_pair, w_bound, dt_stable, dt, nsps,
-                    n_samples, sha, resources)
+    return Prepared(craft, scenario, mesh, model, y0, spin0, spin_hz, w_pair, w_bound, w_max, limit, dt_stable, dt,
+                    nsps, n_samples, sha, resources)
+
+
+def max_frequency_over_deployment(model: Model, mesh: Mesh, y0: np.ndarray) -> float:
+    """The tangent's highest frequency [rad/s]: the larger at the start state and at the deployed
+    flat sail (where a gathered start unfolds to, its springs all taut)."""
+    flat = y0.copy()
+    flat[:3 * model.n_particles] = mesh.x0.ravel()
+    return max(forces.max_frequency(y0, model), forces.max_frequency(flat, model))
 
 
 def describe(p: Prepared) -> list[str]:
@@ -184,9 +200,11 @@ def describe(p: Prepared) -> list[str]:
         f"stiffness scale {s.stiffness_scale:g} on the membrane's E h, {s.tether_stiffness_scale:g} on the tethers' EA; "
         f"{'quarter panels' if s.split_quadrants else 'one continuous membrane'}; compression alpha {s.compression_alpha:g}; "
         f"damping ratio {s.damping_ratio:g}",
-        f"stability: stiffest spring-mass pair {p.omega_pair_rad_s:.4g} rad/s, Gershgorin bound "
-        f"{p.omega_bound_rad_s:.4g} rad/s; RK-Gill limit 2*sqrt(2)/omega = "
-        f"{forces.RK4_IMAGINARY_LIMIT / p.omega_bound_rad_s * 1e3:.4g} ms",
+        f"stability: highest frequency of the tangent {p.omega_max_rad_s:.4g} rad/s (Lanczos; start and deployed), "
+        f"Gershgorin bound {p.omega_bound_rad_s:.4g} rad/s, stiffest spring-mass pair {p.omega_pair_rad_s:.4g} rad/s",
+        f"integrator: {INTEGRATOR_NAMES[s.integrator]}; limit omega dt <= {p.stability_limit:.4g} "
+        + (f"(damping ratio {s.damping_ratio:g}) on the tangent's frequency" if s.integrator == "verlet"
+           else "on the Gershgorin bound"),
         f"step: safety factor {s.safety_factor:g} -> {p.dt_stable_s * 1e3:.4g} ms; used {p.dt_s * 1e3:.4g} ms "
         f"({p.steps_per_sample} steps per {1.0 / s.sample_rate_hz:g} s sample)",
         f"spin: start {p.spin0_rad_s / (2 * math.pi):.5g} Hz, target after start-up {p.spin_rate_hz:.5g} Hz; "
@@ -214,24 +232,32 @@ class Records:
     snap_x: list
 
 
-def _new_records(p: Prepared) -> Records:
+INTEGRATOR_NAMES = {"verlet": "velocity Verlet", "rkg": "Runge-Kutta-Gill"}
+
+
+def _new_records(p: Prepared, monitor: StabilityMonitor) -> Records:
     rec = Records([], [], [], [], [])
-    rec.diag.append(diagnostics_row(0.0, p.y0, p.model, p.mesh.corner_nodes))
+    rec.diag.append(diagnostics_row(0.0, p.y0, p.model, p.mesh.corner_nodes) | monitor.values(p.y0))
     rec.snap_t.append(0.0)
     rec.snap_x.append(p.y0[:3 * p.model.n_particles].reshape(-1, 3).astype(np.float32))
     return rec
 
 
-def write_checkpoint(path: Path, p: Prepared, t: float, y: np.ndarray, rec: Records, forcing: str = "none") -> None:
+def write_checkpoint(path: Path, p: Prepared, t: float, y: np.ndarray, rec: Records, forcing: str = "none",
+                     carry: np.ndarray | None = None) -> None:
+    """The run at ``t``: state, what the integrator carries (``carry``), and the records so far."""
     meta = {"version": CHECKPOINT_VERSION, "scenario": asdict(p.scenario), "config_sha256": p.config_sha256,
             "t": t, "dt": p.dt_s, "forcing": forcing}
     with atomic_path(path) as tmp:
         with open(tmp, "wb") as fh:
-            np.savez(fh, meta=json.dumps(meta), y=y, t=np.asarray(rec.t), w=np.asarray(rec.w).reshape(-1, 3),
+            np.savez(fh, meta=json.dumps(meta), y=y, carry=np.zeros(0) if carry is None else carry,
+                     t=np.asarray(rec.t), w=np.asarray(rec.w).reshape(-1, 3),
                      diag=json.dumps(rec.diag), snap_t=np.asarray(rec.snap_t), snap_x=np.asarray(rec.snap_x))
 
 
-def read_checkpoint(path: Path, p: Prepared, forcing: str = "none") -> tuple[float, np.ndarray, Records]:
+def read_checkpoint(path: Path, p: Prepared, forcing: str = "none"
+                    ) -> tuple[float, np.ndarray, Records, np.ndarray | None]:
+    """(t, state, records, carry) of a checkpoint of this run; InputError for another run or a damaged file."""
     if not path.is_file():
         raise InputError(f"{path}: no checkpoint to resume from; run without --resume")
     corrupt = f"{path}: not a readable checkpoint (truncated or corrupt); delete it and run without --resume"
@@ -250,6 +276,7 @@ def read_checkpoint(path: Path, p: Prepared, forcing: str = "none") -> tuple[flo
                                  f"has {forcing!r} (e.g. --no-plume differs); resume with the same options or run "
                                  "without --resume")
             y = np.array(z["y"], dtype=np.float64)
+            carry = np.array(z["carry"], dtype=np.float64)
             t_rec, w_rec = np.asarray(z["t"], dtype=np.float64), np.asarray(z["w"], dtype=np.float64)
             snap_t, snap_x = np.asarray(z["snap_t"], dtype=np.float64), np.asarray(z["snap_x"])
             diag = json.loads(str(z["diag"]))
@@ -264,8 +291,11 @@ def read_checkpoint(path: Path, p: Prepared, forcing: str = "none") -> tuple[flo
             or snap_x.ndim != 3 or snap_x.shape[1:] != (n, 3) or snap_x.shape[0] != snap_t.size
             or (t_rec.size and not math.isclose(float(t_rec[-1]), t, rel_tol=1e-9, abs_tol=1e-9))):
         raise InputError(corrupt)
+    expected = start_carry(p.scenario.integrator, p.y0, p.model)
+    if (0 if expected is None else expected.size) != carry.size or not np.all(np.isfinite(carry)):
+        raise InputError(corrupt)
     rec = Records(list(t_rec), [row for row in w_rec], diag, list(snap_t), [x for x in snap_x])
-    return t, y, rec
+    return t, y, rec, (carry if carry.size else None)
 
 
 DIAGNOSTICS_PRODUCT = "mpm diagnostics"
@@ -275,7 +305,7 @@ DIAGNOSTICS_COLUMNS = {name: (pa.float64(), unit) for name, unit in DIAGNOSTICS_
 def write_diagnostics(dest: Path, p: Prepared, rec: Records, status: str, forcing: str) -> Path:
     """Write the run's diagnostics rows as ``RUN.diag.parquet`` (or the diverged one) through the one writer.
 
-    ``status`` is complete, interrupted or non-finite. The metadata keeps ``units`` (column ->
+    ``status`` is complete, interrupted, non-finite or unstable. The metadata keeps ``units`` (column ->
     unit, as files written before this writer had it) beside the writer's own ``columns``.
     """
     frame = pd.DataFrame(rec.diag) if rec.diag else pd.DataFrame({c: [] for c in DIAGNOSTICS_UNITS}, dtype=float)
@@ -297,7 +327,7 @@ def _telemetry(p: Prepared, rec: Records, forcing: str) -> tuple[pd.DataFrame, d
     s = p.scenario
     notes = (f"MPM scenario {s.name!r}: {p.model.n_particles} particles, stiffness scale {s.stiffness_scale:g} "
              f"(membrane), {s.tether_stiffness_scale:g} (tethers), "
-             f"RK-Gill step {p.dt_s:.6g} s; t = 0 at release; body-frame rates, each the mean over its "
+             f"{INTEGRATOR_NAMES[s.integrator]} step {p.dt_s:.6g} s; t = 0 at release; body-frame rates, each the mean over its "
              f"sample interval (t - T, t]; forcing: {forcing}")
     meta = make_metadata(frame, source="mpm", spacecraft=p.craft.name, epoch_utc=None, notes=notes)
     return frame, meta
@@ -327,6 +357,16 @@ class RunDiverged(Exception):
     def __init__(self, t: float, diag: Path):
         super().__init__(f"the state became non-finite after t = {t:.6g} s (step too large or the model "
                          f"blew up); diagnostics so far are in {diag}; try a smaller safety_factor")
+        self.t = t
+
+
+class RunUnstable(RunDiverged):
+    """The step proved too long for the state the run reached (a kind of divergence, caught before
+    the state goes non-finite or while the compression kink keeps it finite); diagnostics up to
+    ``t`` were written."""
+
+    def __init__(self, t: float, why: str, diag: Path):
+        Exception.__init__(self, f"{why}; diagnostics so far are in {diag}")
         self.t = t
 
 
@@ -377,21 +417,23 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
     sample = 1.0 / s.sample_rate_hz
     diag_every = max(1, int(round(s.diagnostics_interval_s / sample)))
     snap_every = max(1, int(round(s.snapshot_interval_s / sample)))
+    monitor = StabilityMonitor(p.model, p.dt_s, p.stability_limit if s.integrator == "verlet" else None)
     if resume:
-        t, y, rec = read_checkpoint(paths["checkpoint"], p, forcing)
+        t, y, rec, carry = read_checkpoint(paths["checkpoint"], p, forcing)
     else:
-        t, y, rec = 0.0, p.y0, _new_records(p)
+        t, y, rec, carry = 0.0, p.y0, _new_records(p, monitor), None
     done = int(round(t / sample))
     n = p.model.n_particles
     try:
-        for t, y_new, w_mean in integrate_sampled(p.model, y, p.dt_s, p.steps_per_sample, p.n_samples - done,
-                                                  t0=t, external=external):
+        for t, y_new, w_mean, carry in integrate_sampled(p.model, y, p.dt_s, p.steps_per_sample,
+                                                         p.n_samples - done, t0=t, external=external,
+                                                         integrator=s.integrator, carry=carry):
             y = y_new
             done += 1
             rec.t.append(t)
             rec.w.append(w_mean)
             if done % diag_every == 0:
-                rec.diag.append(diagnostics_row(t, y, p.model, p.mesh.corner_nodes))
+                rec.diag.append(diagnostics_row(t, y, p.model, p.mesh.corner_nodes) | monitor.check(t, y))
             if done % snap_every == 0:
                 rec.snap_t.append(t)
                 rec.snap_x.append(y[:3 * n].reshape(-1, 3).astype(np.float32))
@@ -400,8 +442,11 @@ def run_to_files(p: Prepared, out: Path, *, resume: bool = False,
             if should_stop is not None and should_stop() and done < p.n_samples:
                 raise KeyboardInterrupt
     except KeyboardInterrupt:
-        write_checkpoint(paths["checkpoint"], p, t, y, rec, forcing)
+        write_checkpoint(paths["checkpoint"], p, t, y, rec, forcing, carry)
         raise RunInterrupted(t, paths["checkpoint"]) from None
+    except UnstableStep as exc:
+        write_diagnostics(paths["diverged_diag"], p, rec, "unstable", forcing)
+        raise RunUnstable(exc.t, str(exc), paths["diverged_diag"]) from None
     except NonFiniteState as exc:
         write_diagnostics(paths["diverged_diag"], p, rec, "non-finite", forcing)
         raise RunDiverged(exc.t, paths["diverged_diag"]) from None
