@@ -196,3 +196,32 @@ def test_a_kink_capped_step_shows_as_fast_strain_while_the_state_stays_finite(ge
         ratios[factor] = max(seen[2:])
     assert ratios[0.8] < 0.1 * FAST_STRAIN_LIMIT
     assert ratios[1.1] > FAST_STRAIN_LIMIT
+
+
+def test_integrator_is_a_checked_scenario_key_and_an_mpm_run_option(tmp_path):
+    from click.testing import CliRunner
+
+    from spinsail.core.errors import InputError
+    from spinsail.core.telemetry import read_telemetry
+    from spinsail.pipeline.cli import main
+    from spinsail.sim.mpm.scenario import scenario_from_mapping, with_overrides
+
+    with pytest.raises(InputError, match="integrator: must be one of verlet, rkg"):
+        scenario_from_mapping("x", {"integrator": "euler"}, "s.toml: scenario.x")
+    assert with_overrides(load_scenario("deployment"), integrator="rkg").integrator == "rkg"
+    (tmp_path / "s.toml").write_text('[scenario.tiny]\nresolution = 4\nstiffness_scale = 0.01\n'
+                                     'tether_stiffness_scale = 0.01\ndamping_ratio = 0.02\nduration_s = 20.0\n'
+                                     'safety_factor = 0.8\ntransverse_rate_rad_s = 0.005\n')
+    rates = {}
+    for integrator in ("verlet", "rkg"):
+        out = tmp_path / f"{integrator}.parquet"
+        res = CliRunner().invoke(main, ["mpm", "run", str(CONFIG), "--scenario", "tiny", "--scenarios",
+                                        str(tmp_path / "s.toml"), "--out", str(out), "--no-progress",
+                                        "--integrator", integrator])
+        assert res.exit_code == 0, res.output
+        assert ("velocity Verlet" if integrator == "verlet" else "Runge-Kutta-Gill") in res.output
+        frame, meta = read_telemetry(out)
+        assert ("velocity Verlet step" if integrator == "verlet" else "Runge-Kutta-Gill step") in meta["notes"]
+        rates[integrator] = frame[["wx", "wy"]].to_numpy()
+    rms = np.sqrt(np.mean(rates["rkg"] ** 2))
+    assert np.sqrt(np.mean((rates["verlet"] - rates["rkg"]) ** 2)) < 2e-3 * rms
