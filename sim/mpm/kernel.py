@@ -413,16 +413,26 @@ def _rk_particles(stage, n, p0, p1, z, force, inv_m, y, z_out, k, dt):
 
 
 @nb.njit(cache=True, error_model="numpy")
-def _part_stage(t, stage, z, z_out, y, k, force, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base,
-                tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach,
-                link_prm, inv_m, ext_f, body_part):
+def _part_forces(t, z, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base, tb, inner_ptr, inner_ab, inner_prm,
+                 cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, ext_f, force, body_part):
+    """Force [N] on part t's particles at state z (external + springs + tethers), into ``force``;
+    the part's tether force and torque on the body into ``body_part[t]``."""
     p0 = part_ptr[t]
     p1 = part_ptr[t + 1]
     _band_forces(t, z, n, p0, p1, band_offset, band_lo, band_hi, band_prm, base, tb)
     _collect(t, n, p0, p1, band_offset, base, tb, ext_f, force)
     _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm)
     _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part)
-    _rk_particles(stage, n, p0, p1, z, force, inv_m, y, z_out, k, dt)
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _part_stage(t, stage, z, z_out, y, k, force, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base,
+                tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach,
+                link_prm, inv_m, ext_f, body_part):
+    _part_forces(t, z, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base, tb, inner_ptr, inner_ab,
+                 inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, ext_f, force,
+                 body_part)
+    _rk_particles(stage, n, part_ptr[t], part_ptr[t + 1], z, force, inv_m, y, z_out, k, dt)
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
@@ -608,14 +618,11 @@ def _verlet_particles(mode, n, p0, p1, z_out, u, force, carry, inv_m, ext_f, dt)
 def _verlet_part(t, mode, z, z_out, u, force, carry, dt, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base,
                  tb, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach,
                  link_prm, inv_m, ext_f, zero_f, body_part):
-    p0 = part_ptr[t]
-    p1 = part_ptr[t + 1]
     if mode != VERLET_PRE:
-        _band_forces(t, z, n, p0, p1, band_offset, band_lo, band_hi, band_prm, base, tb)
-        _collect(t, n, p0, p1, band_offset, base, tb, zero_f, force)
-        _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm)
-        _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part)
-    _verlet_particles(mode, n, p0, p1, z_out, u, force, carry, inv_m, ext_f, dt)
+        _part_forces(t, z, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base, tb, inner_ptr, inner_ab,
+                     inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, zero_f,
+                     force, body_part)
+    _verlet_particles(mode, n, part_ptr[t], part_ptr[t + 1], z_out, u, force, carry, inv_m, ext_f, dt)
 
 
 @nb.njit(parallel=True, cache=True, error_model="numpy")
@@ -783,15 +790,10 @@ def _internal_forces(z, carry, part_ptr, band_offset, band_lo, band_hi, band_prm
     body_part = np.zeros((n_parts, 6))
     force = np.empty(3 * n)
     for t in range(n_parts):
-        p0 = part_ptr[t]
-        p1 = part_ptr[t + 1]
-        _band_forces(t, z, n, p0, p1, band_offset, band_lo, band_hi, band_prm, base, tb)
-        _collect(t, n, p0, p1, band_offset, base, tb, zero_f, force)
-        _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr, cross_ab, cross_prm)
-        _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part)
-        for s in range(p0, p1):
-            for c in range(3):
-                carry[c * n + s] = force[c * n + s]
+        _part_forces(t, z, n, part_ptr, band_offset, band_lo, band_hi, band_prm, base, tb, inner_ptr, inner_ab,
+                     inner_prm, cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, zero_f,
+                     force, body_part)
+    carry[:3 * n] = force
     for c in range(6):
         acc = 0.0
         for t in range(n_parts):
