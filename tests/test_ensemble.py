@@ -6,11 +6,13 @@ surrogate telemetry, and an event whose MPM run has three members on a coarse me
 
 from __future__ import annotations
 
+import math
 import os
 import signal
 import subprocess
 import sys
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -117,7 +119,8 @@ def test_members_done_before_an_interrupt_are_kept_and_only_the_others_run(campa
     monkeypatch.setattr(ensemble, "run_member", real)
     again = run_campaign(campaign, out, workers=1)
     ran_mpm = [label for label in again.runner.ran if label.startswith("MPM run")]
-    assert len(ran_mpm) == 1 and ran_mpm[0].endswith("member 2)")
+    # member 2 and, queued after it, member 0 at the members' stiffness (the stiffness shift's reference)
+    assert len(ran_mpm) == 2 and ran_mpm[0].endswith("member 2)") and "members' stiffness" in ran_mpm[1]
     assert [run.read_bytes() for run in runs[:2]] == kept
     assert runs[2].is_file() and stamp_path(runs[2]).is_file()
 
@@ -125,7 +128,7 @@ def test_members_done_before_an_interrupt_are_kept_and_only_the_others_run(campa
     scenarios = campaign.parent / "scenarios.toml"
     scenarios.write_text(scenarios.read_text(encoding="utf-8") + "\n# edited\n", encoding="utf-8")
     edited = run_campaign(campaign, out, workers=1)
-    assert len([label for label in edited.runner.ran if label.startswith("MPM run")]) == 3
+    assert len([label for label in edited.runner.ran if label.startswith("MPM run")]) == 4  # 3 members, 1 reference
 
 
 @pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix",
@@ -202,3 +205,43 @@ def test_a_local_worker_logs_nothing_once_it_shuts_down_and_no_heartbeat_failure
     for status in (Status.closing, Status.closing_gracefully, Status.closed):
         worker.status = status
         assert not quiet.filter(record("Connection to tcp://127.0.0.1:1 has been closed."))
+
+
+def test_member0_at_the_real_stiffness_moves_the_ensemble_by_the_measured_shift():
+    # Members at a reduced stiffness, member 0 at the real one: the spread is that of the runs at one
+    # stiffness (the reference in member 0's place), the shift member 0 minus its reference, the mean
+    # moved by it and sigma the spread and the shift in quadrature.
+    import pandas as pd
+
+    def peaks(f_b0: float, f_b1: float):
+        return pd.DataFrame({"f_norm": [f_b0, f_b1], "amplitude": [1e-3, 5e-4]})
+
+    modes = {"B0": 0.88, "B1": 1.50}
+    members = [peaks(0.8830, 1.4930), peaks(0.8800, 1.5010), peaks(0.8804, 1.5000)]
+    reference = (peaks(0.8802, 1.5020), 0.04)
+    t = ensemble.ensemble_stats("e", members, [0.04] * 3, modes, 0.08, reference).set_index("mode")
+    soft = {"B0": [0.8802, 0.8800, 0.8804], "B1": [1.5020, 1.5010, 1.5000]}
+    for mode, nominal, ref in (("B0", 0.8830, 0.8802), ("B1", 1.4930, 1.5020)):
+        spread = float(np.std(soft[mode], ddof=1))
+        assert t.loc[mode, "f_norm_stiffness_shift"] == pytest.approx(nominal - ref)
+        assert t.loc[mode, "f_norm_spread"] == pytest.approx(spread)
+        assert t.loc[mode, "f_norm_mean"] == pytest.approx(np.mean(soft[mode]) + nominal - ref)
+        assert t.loc[mode, "f_norm_std"] == pytest.approx(math.hypot(spread, nominal - ref))
+        assert t.loc[mode, "f_norm_nominal"] == pytest.approx(nominal)
+    # without a reference nothing moves: the spread of all members
+    plain = ensemble.ensemble_stats("e", members, [0.04] * 3, modes, 0.08).set_index("mode")
+    assert plain.loc["B0", "f_norm_stiffness_shift"] == 0.0
+    assert plain.loc["B0", "f_norm_std"] == pytest.approx(float(np.std([0.8830, 0.8800, 0.8804], ddof=1)))
+
+
+def test_member0_runs_at_the_real_stiffness_and_its_reference_at_the_members():
+    from spinsail.sim.mpm.scenario import load_scenario
+
+    base = load_scenario("deployment")  # 1 % of the membrane's and tethers' stiffness
+    spec = ensemble.EnsembleSpec(members=3, rate_rad_s=1e-4, seed=1)
+    m0, ref, m1 = (ensemble.member_scenario(base, spec, k) for k in (0, ensemble.REFERENCE, 1))
+    assert (m0.stiffness_scale, m0.tether_stiffness_scale) == (1.0, 1.0)
+    assert (ref.stiffness_scale, m1.stiffness_scale) == (base.stiffness_scale, base.stiffness_scale)
+    assert ref.perturbation_seed < 0 and m1.perturbation_seed == 2
+    assert ensemble.needs_reference(base, spec)
+    assert not ensemble.needs_reference(base, replace(spec, real_stiffness=False))

@@ -53,7 +53,7 @@ class MpmSpec:
     window_duration_s: float
     overrides: dict[str, Any] = field(default_factory=dict)
     plume: bool = True
-    ensemble: EnsembleSpec = EnsembleSpec()  # members and their perturbations (member 0: as written)
+    ensemble: EnsembleSpec = EnsembleSpec()  # members and their perturbations (member 0: at the real stiffness)
 
 
 @dataclass(frozen=True)
@@ -134,7 +134,8 @@ TELEMETRY_KEYS = ("raw", "mapping", "canonical")
 EVENT_KEYS = ("name", "kind", "telemetry", "time", "window_start_s", "window_duration_s", "axis", "table", "title",
               "max_gap_s", "max_missing", "modal", "mpm", "reference", "expected_line")
 MPM_KEYS = ("scenario", "window_start_s", "window_duration_s", "overrides", "plume", "members",
-            "perturbation_rate_rad_s", "perturbation_deflection_rad", "perturbation_asymmetry_rel", "seed")
+            "perturbation_rate_rad_s", "perturbation_deflection_rad", "perturbation_asymmetry_rel", "seed",
+            "member0_real_stiffness")
 REFERENCE_KEYS = ("source", "mode", "f_norm", "f_hz", "rank", "citation")
 LINE_KEYS = ("name", "f_norm")
 MATCHING_KEYS = ("strategy", "tolerance", "n_peaks", "model_tolerance")
@@ -183,7 +184,8 @@ def _ensemble(t: Table, default: EnsembleSpec = EnsembleSpec()) -> EnsembleSpec:
                         t.number("perturbation_deflection_rad", default.deflection_rad, nonneg=True, max=0.1),
                         t.integer("seed", default.seed, minimum=0),
                         t.number("perturbation_asymmetry_rel", default.asymmetry_rel, nonneg=True,
-                                 max=MAX_ASYMMETRY_REL))
+                                 max=MAX_ASYMMETRY_REL),
+                        t.boolean("member0_real_stiffness", default.real_stiffness))
     if spec.members > 1 and not spec.perturbed:
         raise t.fail("members", f"{spec.members} members but no perturbation; give perturbation_rate_rad_s, "
                                 "perturbation_deflection_rad and/or perturbation_asymmetry_rel (1 sigma)")

@@ -11,7 +11,7 @@ from pathlib import Path
 
 from spinsail.ingest.canonical import read_metadata
 from spinsail.pipeline.campaign.campaign import Campaign, CampaignEvent
-from spinsail.pipeline.campaign.ensemble import member_path
+from spinsail.pipeline.campaign.ensemble import REFERENCE, member_path
 
 
 @dataclass
@@ -52,11 +52,12 @@ def event_products(c: Campaign, e: CampaignEvent, out: Path, telemetry: Path, so
 
 
 def member_files(out: Path, p: EventProducts, k: int) -> tuple[Path, Path, Path, Path]:
-    """(MPM run, window, spectrum, peaks JSON) of MPM ensemble member ``k`` of an event (member 0: the event's own)."""
+    """(MPM run, window, spectrum, peaks JSON) of MPM ensemble member ``k`` of an event (member 0: the event's own;
+    ``ensemble.REFERENCE``: member 0 at the members' stiffness)."""
     run = member_path(p.mpm, k)
     if k == 0:
         return run, p.mpm_window, p.mpm_spectrum, p.mpm_peaks
-    stem = f"mpm_{p.event.name}.member{k:02d}"
+    stem = f"mpm_{p.event.name}." + ("reference" if k == REFERENCE else f"member{k:02d}")
     return (run, out / "windows" / f"{stem}.parquet", out / "spectra" / f"{stem}.parquet",
             out / "tables" / f"peaks_{stem}.json")
 

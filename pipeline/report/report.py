@@ -27,6 +27,7 @@ from spinsail.core.atomic import sha256_of
 from spinsail.core.products import write_html
 from spinsail.core.provenance import provenance, provenance_lines
 from spinsail.ingest.canonical import source_label
+from spinsail.pipeline.campaign.ensemble import read_ensemble
 from spinsail.pipeline.campaign.runner import code_hash
 from spinsail.pipeline.compare import tables
 from spinsail.pipeline.report import bands
@@ -227,11 +228,30 @@ def verdict_summary(frame: pd.DataFrame, has_mpm: bool = True) -> str:
     return " ".join(parts)
 
 
+def ensemble_section(title: str, frame: pd.DataFrame, spec) -> Table:
+    """An event's MPM ensemble: each mode's mean and sigma, the members' spread and the stiffness shift."""
+    if spec.real_stiffness:
+        caption = (f"{spec.members} MPM run(s). Member 0, the run the tables show, is at the real stiffness of the "
+                   "membrane and tethers; the perturbed members run at the scenario's stiffness, and so does a "
+                   "reference run of member 0. The stiffness shift of a mode (member 0 minus its reference) is "
+                   "added to the members' mean, and in quadrature to their spread: sigma is both.")
+    else:
+        caption = f"{spec.members} MPM run(s), all at the scenario's stiffness; sigma is the members' spread."
+    shown = pd.DataFrame({
+        "Mode": frame["mode"], "Runs with a peak": frame["n"].astype(int),
+        "Mean ± sigma [f/f_spin]": [with_uncertainty(m, s) for m, s in zip(frame["f_norm_mean"], frame["f_norm_std"])],
+        "Members' spread [f/f_spin]": frame["f_norm_spread"].map(lambda x: significant(x, 2)),
+        "Stiffness shift [f/f_spin]": frame["f_norm_stiffness_shift"].map(lambda x: significant(x, 2)),
+        "Member 0 [f/f_spin]": frame["f_norm_nominal"].map(lambda x: significant(x, 5))})
+    return Table(f"{title}: the MPM ensemble", caption, shown)
+
+
 def rule_text(tolerance: float) -> str:
     return (f"Rule: a model is consistent with the telemetry's peak of a mode if they differ by at most "
             f"{100 * tolerance:g} % (the campaign's model tolerance) or by at most {N_SIGMA:g} sigma combined "
             "(the telemetry's one sigma, its spectral and window-start terms in quadrature, and the MPM "
-            "ensemble's standard deviation; the FMM, a formula of the mass "
+            "ensemble's standard deviation, with the measured shift from the members' stiffness to member 0's "
+            "real one in quadrature; the FMM, a formula of the mass "
             "model, has none); inconsistent if beyond both; not enough data if beyond the tolerance while a "
             "sigma is unknown (an MPM of one run has no spread); no peak if the telemetry or the MPM has none "
             "assigned to the mode among its highest peaks. Telemetry (its source in brackets): its peak ± 1 "
@@ -423,6 +443,8 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
             answer.append(Table(p.event.title, "", verdict_display(v, has_mpm), css="verdict",
                                 summary=verdict_summary(v, has_mpm)))
         details.append(Table(f"{p.event.title}: all peaks compared", caption, peak_display(frame)))
+        if p.ensemble is not None and p.ensemble.is_file():
+            details.append(ensemble_section(p.event.title, read_ensemble(p.ensemble), p.event.mpm.ensemble))
     tolerance = c.matching.model_tolerance
 
     figures: list = []

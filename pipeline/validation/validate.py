@@ -127,7 +127,7 @@ def check_scenarios(c: Campaign) -> None:
     for e in c.events:
         if e.mpm is not None:
             base = scenario_of(c, e)
-            for k in range(1, e.mpm.ensemble.members):
+            for k in range(e.mpm.ensemble.members):
                 try:
                     ensemble.member_scenario(base, e.mpm.ensemble, k)
                 except (TypeError, ValueError) as exc:
@@ -230,33 +230,38 @@ def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes
     spec = e.mpm.ensemble
     result: list[Stage] = []
     member_peaks = []
-    for k in range(spec.members):
+    reference = ensemble.needs_reference(base, spec)
+    for k in range(spec.members) if not reference else [*range(spec.members), ensemble.REFERENCE]:
         scenario = ensemble.member_scenario(base, spec, k)
         run, window, spectrum, peaks = member_files(out, p, k)
         side = sidecar_paths(run)
-        label = (f"MPM run {e.name} ({scenario.name}, resolution {scenario.resolution}, {scenario.duration_s:g} s"
-                 + (f", member {k})" if k else ")"))
+        which = {0: "", ensemble.REFERENCE: ", member 0 at the members' stiffness"}.get(k, f", member {k}")
+        label = (f"MPM run {e.name} ({scenario.name}, resolution {scenario.resolution}, {scenario.duration_s:g} s, "
+                 f"stiffness {scenario.stiffness_scale:g}{which})")
         result.append(Stage(
             "mpm", label, mpm_step.mpm_run,
             {"config": c.craft, "scenario": scenario, "scenarios": c.scenarios, "plume": e.mpm.plume, "dest": run,
              "progress": progress}, (c.craft, c.scenarios), (run, side["snapshots"], side["diag"]),
             {"scenario": scenario.name, "overrides": e.mpm.overrides, "plume": e.mpm.plume,
+             "stiffness": [scenario.stiffness_scale, scenario.tether_stiffness_scale],
              "perturbation": [scenario.perturbation_seed, scenario.perturbation_rate_rad_s,
                               scenario.perturbation_deflection_rad, scenario.perturbation_asymmetry_rel]}))
-        what = "MPM" + (f" member {k}" if k else "")
+        what = "MPM" + {0: "", ensemble.REFERENCE: " reference"}.get(k, f" member {k}")
         result.append(Stage("window", f"window {e.name} ({what})", chain.cut_window,
                             {"telemetry": run, "out": window, "start_s": e.mpm.window_start_s,
                              "duration_s": e.mpm.window_duration_s}, (run,), (window,),
                             {"start_s": e.mpm.window_start_s, "duration_s": e.mpm.window_duration_s}))
         result += spectrum_and_peaks(e.name, what, window, spectrum, peaks, modal=False)
         member_peaks.append(peaks)
+    reference_peaks = member_peaks.pop() if reference else None
     result.append(Stage("ensemble", f"ensemble {e.name} ({spec.members} member(s))", ensemble_step.ensemble_table,
                         {"event": e.name, "member_peaks": member_peaks, "modes": {**modes, **e.line_values()},
-                         "tolerance": c.matching.tolerance, "spec": spec, "dest": p.ensemble},
-                        tuple(member_peaks), (p.ensemble,),
+                         "tolerance": c.matching.tolerance, "spec": spec, "dest": p.ensemble,
+                         "reference_peaks": reference_peaks},
+                        tuple(member_peaks) + ((reference_peaks,) if reference_peaks else ()), (p.ensemble,),
                         {"tolerance": c.matching.tolerance, "expected_lines": e.line_values(),
                          "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad, spec.seed,
-                                  spec.asymmetry_rel]}))  # the table's header states them all
+                                  spec.asymmetry_rel, spec.real_stiffness]}))  # the table's header states them all
     return result
 
 
@@ -335,7 +340,7 @@ def closing_stages(c: Campaign, out: Path, products: Sequence[EventProducts], no
                         {"craft": c.craft, "printed": c.fmm_table, "png": diagram, "csv_path": sweep},
                         (c.craft,), (diagram, sweep), {"printed": c.fmm_table}))
     report_path = out / "report.html"
-    inputs = [path for p in products for path in [p.verdict, p.table, *p.figures] if path is not None]
+    inputs = [path for p in products for path in [p.verdict, p.table, p.ensemble, *p.figures] if path is not None]
     inputs += [diagram] + ([fmm_table] if fmm_table else []) + [c.craft]
     result.append(Stage("report", "report", campaign_report,
                         {"c": c, "products": list(products), "fmm_table": fmm_table, "extra_figures": [diagram],

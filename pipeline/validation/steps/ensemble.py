@@ -10,9 +10,14 @@ from spinsail.pipeline.campaign import ensemble
 
 
 def ensemble_table(event: str, member_peaks: Sequence[Path], modes: dict[str, float], tolerance: float,
-                   spec: ensemble.EnsembleSpec, dest: Path) -> None:
-    """The ensemble table of ``event`` from its members' peaks files, into ``dest``."""
+                   spec: ensemble.EnsembleSpec, dest: Path, reference_peaks: Path | None = None) -> None:
+    """The ensemble table of ``event`` from its members' peaks files (and member 0's at the members'
+    stiffness, ``reference_peaks``), into ``dest``."""
     read = [chain.read_peaks(path) for path in member_peaks]
+    ref = None
+    if reference_peaks is not None:
+        frame, meta = chain.read_peaks(reference_peaks)
+        ref = (frame, float(meta["spin_rate_hz"]))
     frame = ensemble.ensemble_stats(event, [f for f, _ in read], [float(d["spin_rate_hz"]) for _, d in read],
-                                    modes, tolerance)
+                                    modes, tolerance, ref)
     ensemble.write_ensemble(frame, dest, spec)
