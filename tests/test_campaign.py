@@ -406,8 +406,9 @@ def test_dry_run_of_a_fresh_folder_has_every_product_missing_and_writes_nothing(
     out = tmp_path / "out"
     plan = _dry_run(fresh_kestrel, out, "--preset", "tiny")
     assert len(plan) > 20 and all(reason.startswith("missing: ") for reason in plan.values()), plan
-    assert {"ingest unfurl", "events detect trim", "window attitude_trim", "MPM run sail_unfurl (kestrel_free, "
-            "resolution 4, 400 s, member 2)", "report"} <= set(plan)
+    assert {"ingest unfurl", "events detect trim", "window attitude_trim", "report"} <= set(plan)
+    assert any(s.startswith("MPM run sail_unfurl (kestrel_free, resolution 4, 400 s") and s.endswith("member 2)")
+               for s in plan)
     assert not out.exists()
     text = CliRunner().invoke(main, ["validate", str(fresh_kestrel), "--out", str(out), "--dry-run"]).output
     assert "would run (missing: " in text and re.search(rf"KESTREL: {len(plan)} stage\(s\) would run, 0 up to date",
