@@ -96,7 +96,7 @@ check: validate
 golden: validate
 	$(MAKE) validate FPENV=alt PRESET=$(PRESET)
 	$(SPINSAIL) check --tables $(OUT)/tables --golden $(GOLDEN) --accept --scatter $(ALT_OUT)/tables \
-		--environment "native against FPENV=alt: $(ALT_ENV)"
+		--environment 'native against FPENV=alt: $(ALT_ENV)'
 
 # The measured differences between the two environments beside their tolerances (docs/validation.md).
 scatter: validate
