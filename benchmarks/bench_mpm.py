@@ -44,7 +44,7 @@ def kernel_rates(resolution: int, numpy_steps: int, numba_steps: int, split: boo
     # The deployment scenario's model (quarter panels; split=False: one continuous sheet) at
     # this resolution, started flat.
     sc = replace(load_scenario("free_oscillation"), resolution=resolution, split_quadrants=split)
-    mesh = build_mesh(geometry_from_spacecraft(craft), resolution, split_quadrants=split)
+    mesh = build_mesh(geometry_from_spacecraft(craft), resolution, split_quadrants=split, hub_grading=sc.hub_grading)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, craft.spin_rate_hz)
     dt = forces.stable_step(model, sc.safety_factor)

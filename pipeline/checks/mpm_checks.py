@@ -71,7 +71,7 @@ def _small_scenario(**kw) -> Scenario:
 def check_kernel_agreement(geom: SailGeometry, spin_rate_hz: float, nsteps: int = 400) -> CheckResult:
     """numba kernel vs numpy reference over ``nsteps`` RK-Gill steps of a small damped mesh."""
     sc = _small_scenario(damping_ratio=0.05)
-    mesh = build_mesh(geom, sc.resolution)
+    mesh = build_mesh(geom, sc.resolution, hub_grading=sc.hub_grading)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, spin_rate_hz)
     dt = forces.stable_step(model, sc.safety_factor)
@@ -87,7 +87,7 @@ def conservation_run(geom: SailGeometry, spin_rate_hz: float, duration_s: float 
                      resolution: int = 4) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(t, H (n, 3), E (n,)) of an undamped small mesh released with deflection and nutation."""
     sc = _small_scenario(resolution=resolution)
-    mesh = build_mesh(geom, sc.resolution)
+    mesh = build_mesh(geom, sc.resolution, hub_grading=sc.hub_grading)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, spin_rate_hz)
     nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0)
@@ -110,7 +110,7 @@ def check_conservation(geom: SailGeometry, spin_rate_hz: float, duration_s: floa
 
 
 def _simulate(geom: SailGeometry, sc: Scenario, spin_rate_hz: float):
-    mesh = build_mesh(geom, sc.resolution, split_quadrants=sc.split_quadrants)
+    mesh = build_mesh(geom, sc.resolution, split_quadrants=sc.split_quadrants, hub_grading=sc.hub_grading)
     model = build_model(mesh, sc)
     y0, _ = initial_state(mesh, sc, spin_rate_hz)
     nsps, dt = steps_per_sample(forces.stable_step(model, sc.safety_factor), 1.0 / sc.sample_rate_hz)

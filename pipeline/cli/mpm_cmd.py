@@ -218,7 +218,8 @@ def firing(config, thruster_ids, scenario_name, scenarios_path, resolution, no_p
     thrusters = [craft.thruster(i) for i in ids]
     params = None if no_plume else _plume_params(craft)
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution)
-    mesh = build_mesh(geometry_from_spacecraft(craft), sc.resolution, split_quadrants=sc.split_quadrants)
+    mesh = build_mesh(geometry_from_spacecraft(craft), sc.resolution, split_quadrants=sc.split_quadrants,
+                      hub_grading=sc.hub_grading)
     com = (mesh.mass[:, None] * mesh.x0).sum(axis=0) / (mesh.mass.sum() + mesh.body_mass_kg)
     panels = cylinder_panels(craft.body.radius_m, craft.body.height_m)
     frame = firing_summary(thrusters, mesh.x0, mesh.triangles, panels, com, params or _any_params(),

@@ -217,7 +217,8 @@ class SpinningSail:
 def spinning_sail(geom: SailGeometry, scenario: Scenario, spin_rate_hz: float) -> SpinningSail:
     """The mesh and model of ``scenario`` (resolution, panels, stiffness scales) for the sail
     ``geom``, at its relative equilibrium spinning at ``spin_rate_hz`` [Hz], with its prestress."""
-    mesh = build_mesh(geom, scenario.resolution, split_quadrants=scenario.split_quadrants)
+    mesh = build_mesh(geom, scenario.resolution, split_quadrants=scenario.split_quadrants,
+                      hub_grading=scenario.hub_grading)
     model = build_model(mesh, scenario)
     om = 2.0 * math.pi * spin_rate_hz
     x = relative_equilibrium(model, mesh.x0, om)

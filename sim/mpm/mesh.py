@@ -8,6 +8,18 @@ hinged lines, docs/model.md section 1), the corners are nodes and the hole's edg
 is a circle. Each grid cell is split into two triangles; the springs are the
 triangles' edges.
 
+With ``hub_grading`` (the default) the rings near the hole carry fewer radial
+lines. A triangle's highest frequency goes as sqrt(E / rho) / L_min, so the
+uniform grid's step is set by the short circumferential edges of its innermost
+ring (2 pi ra / (4 n) against radial edges of (r_edge - ra) / n). The rule
+(:func:`ring_strides`): ring i keeps every 2^k-th radial line, k the smallest
+integer that makes its circumferential spacing at least the grid's shortest
+radial spacing; k never grows outward, steps by at most one between rings (2:1
+transitions), and leaves an even number of columns per quarter panel so each
+panel stays mirror-symmetric about its centre line. A transition cell between a
+coarse pair a, b and the fine c, m, d outside it is cut into (a, c, m), (a, m, b),
+(b, m, d). Every node still lies on a radial line of the uniform grid.
+
 With ``split_quadrants`` the membrane is four quarter panels, each carrying
 one corner and its tip mass, with the seams between them (the radial lines to
 the edge midpoints) duplicated and not joined: the second-stage deployment
@@ -15,8 +27,8 @@ needs panels that can be gathered into the first stage's cross independently.
 
 Masses are lumped: each triangle gives a third of its membrane mass to each
 vertex; patches (solar cells, steering devices) are sampled on a fine grid of
-points whose mass is shared bilinearly among the four nodes of the grid cell
-holding the point; tip masses sit on the corner nodes; each tether is a
+points whose mass is shared among the three nodes of the triangle holding the
+point by its barycentric weights (which keep each point's first moment exactly); tip masses sit on the corner nodes; each tether is a
 four-legged bridle (see ``build_mesh``) and half of each leg's mass goes to
 its membrane node, half to the main body.
 
@@ -109,13 +121,53 @@ def _grid_point(g: SailGeometry, s: np.ndarray, theta: np.ndarray) -> np.ndarray
     return np.stack([r * np.cos(theta), r * np.sin(theta), np.zeros_like(r)], axis=-1)
 
 
-def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = False) -> Mesh:
+def ring_strides(resolution: int, attachment_radius_m: float, half_diagonal_m: float,
+                 hub_grading: bool = True) -> np.ndarray:
+    """(resolution + 1,) column stride of each ring: ring i carries every ``strides[i]``-th radial line.
+
+    All ones without ``hub_grading``. With it, the rule of the module docstring: the stride
+    is the smallest power of two whose circumferential spacing on the ring is at least the
+    shortest radial spacing of the grid. Both are taken on the edge-midpoint ray, where the
+    ring is closest to the hole and the radial lines are shortest (the stiffest place).
+    """
+    n = resolution
+    out = np.ones(n + 1, dtype=np.int64)
+    if not hub_grading:
+        return out
+    r_mid = half_diagonal_m / math.sqrt(2.0)  # the square's edge midpoint: its closest point
+    radial = (r_mid - attachment_radius_m) / n
+    r_ring = attachment_radius_m + np.arange(n + 1) / n * (r_mid - attachment_radius_m)
+    circ = 2.0 * r_ring * math.sin(math.pi / (4 * n))  # chord between neighbouring radial lines
+    k = np.maximum(np.ceil(np.log2(radial / circ) - 1e-12), 0).astype(np.int64)
+    # An even number of columns per panel (mirror symmetry): 2^k must divide n / 2.
+    k_max = 0
+    while (n // 2) % (2 ** (k_max + 1)) == 0:
+        k_max += 1
+    k = np.minimum(k, k_max)
+    k = np.minimum.accumulate(k)  # never coarser outward
+    k[n] = 0  # the outer ring holds the corners (tip masses) and the edge: always the full grid
+    for i in range(n - 1, -1, -1):  # 2:1 transitions: at most one level per ring
+        k[i] = min(k[i], k[i + 1] + 1)
+    out[:] = 2**k
+    return out
+
+
+def node_count(strides: np.ndarray, split_quadrants: bool) -> int:
+    """Particles of a mesh with these ring strides (see :func:`ring_strides`)."""
+    n = strides.size - 1
+    per_panel = n // strides  # columns per quarter panel on each ring
+    return int(np.sum(4 * per_panel + (4 if split_quadrants else 0)))
+
+
+def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = False,
+               hub_grading: bool = True) -> Mesh:
     """Mesh the sail of ``g`` with ``4 * resolution`` radial lines and ``resolution`` rings of cells.
 
     ``resolution`` must be even (>= 2) so that the edge midpoints, where the
-    quarter panels meet, are radial lines of the grid. The particle count is
-    ``(resolution + 1) * 4 * resolution`` (plus ``4 * (resolution + 1)`` seam
-    duplicates with ``split_quadrants``).
+    quarter panels meet, are radial lines of the grid. Without ``hub_grading`` the
+    particle count is ``(resolution + 1) * 4 * resolution`` (plus ``4 * (resolution + 1)``
+    seam duplicates with ``split_quadrants``); with it the rings near the hole carry
+    fewer lines (:func:`ring_strides`, :func:`node_count`).
     """
     if resolution < 2 or resolution % 2:
         raise ValueError(f"resolution must be an even integer >= 2; got {resolution}")
@@ -123,6 +175,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
     n_theta = 4 * n
     n_ring = n + 1
     half = n // 2
+    stride = ring_strides(n, g.attachment_radius_m, g.half_diagonal_m, hub_grading)
     # Node keys: (ring i, global column j in [0, n_theta)) for a continuous membrane;
     # split panels own their seam columns, so the key carries the panel as well.
     ids: dict[tuple[int, int, int], int] = {}
@@ -147,24 +200,18 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
     # while triangulating.
     for q in range(4) if split_quadrants else ():
         for i in range(n_ring):
-            for jl in range(n + 1):
+            for jl in range(0, n + 1, stride[i]):
                 node(q, i, jl)
     for i in range(n_ring) if not split_quadrants else ():
-        for jw in range(n_theta):
+        # n / 2 is a multiple of every stride, so a panel's local columns keep the ring's stride.
+        for jw in range(0, n_theta, stride[i]):
             q = next(q for q in range(4) if (jw - q * n + half) % n_theta <= n)
             node(q, i, (jw - q * n + half) % n_theta)
 
     tris = []
     for q in range(4):
         for i in range(n):
-            for jl in range(n):
-                a, b = node(q, i, jl), node(q, i, jl + 1)
-                c, d = node(q, i + 1, jl), node(q, i + 1, jl + 1)
-                # Mirror the cell diagonal about the panel's centre line so each panel is symmetric.
-                if jl < half:
-                    tris += [(a, b, c), (b, d, c)]
-                else:
-                    tris += [(a, b, d), (a, d, c)]
+            tris += _band_triangles(lambda ii, jl, q=q: node(q, ii, jl), i, n, int(stride[i]), int(stride[i + 1]))
     s = np.asarray(s_list)
     theta = np.asarray(th_list)
     x0 = _grid_point(g, s, theta)
@@ -187,7 +234,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
     np.add.at(k, inverse, 2.0 * g.membrane_eh_n_m * edge_area / (3.0 * (1.0 - g.poisson_ratio)))
     k /= l0**2
 
-    # Patches: bilinear lumping of sample points on the (s, theta) grid.
+    # Patches: sample points lumped onto the nodes of the triangle holding each.
     for p in g.patches:
         m = PATCH_SAMPLES_PER_SIDE
         u = (np.arange(m) + 0.5) / m
@@ -197,7 +244,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
         px = aa * math.cos(p.azimuth_rad) - cc * math.sin(p.azimuth_rad)
         py = aa * math.sin(p.azimuth_rad) + cc * math.cos(p.azimuth_rad)
         dm = p.areal_density_kg_m2 * p.width_m * (p.r_out_m - p.r_in_m) / px.size
-        _lump_points(g, n, px.ravel(), py.ravel(), dm, ids, split_quadrants, mass)
+        _lump_points(x0, triangles, px.ravel(), py.ravel(), dm, mass)
 
     quadrant = np.asarray(quad_list, dtype=np.int64)
     ring = np.asarray(ring_list, dtype=np.int64)
@@ -216,8 +263,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
         phi = g.corner_azimuth_rad + 2 * math.pi * t / g.tether_count
         for side in (-1, 1):
             target = phi + side * spread * 2 * math.pi / n_theta
-            dphi = np.abs(np.angle(np.exp(1j * (theta[inner] - target))))
-            node_id = int(inner[np.argmin(dphi)])
+            node_id = int(inner[_nearest_azimuth(theta[inner], target, phi)])
             for z in (0.5 * g.body_height_m, -0.5 * g.body_height_m):
                 t_node.append(node_id)
                 t_att.append((g.body_radius_m * math.cos(phi), g.body_radius_m * math.sin(phi), z))
@@ -240,29 +286,69 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
                 attachment_radius_m=g.attachment_radius_m)
 
 
-def _lump_points(g: SailGeometry, n: int, px: np.ndarray, py: np.ndarray, dm: float,
-                 ids: dict, split: bool, mass: np.ndarray) -> None:
-    """Add mass ``dm`` at each point, shared bilinearly among its grid cell's four nodes."""
-    n_theta = 4 * n
+def _band_triangles(node, i: int, n: int, f_in: int, f_out: int) -> list[tuple[int, int, int]]:
+    """Triangles of one panel between rings i and i + 1 of strides ``f_in`` and ``f_out``.
+
+    ``node(ring, local column)`` gives a particle; a panel's local columns run 0..n.
+    """
     half = n // 2
-    theta = np.arctan2(py, px)
-    r = np.hypot(px, py)
-    r_edge = square_edge_radius(theta, g.half_diagonal_m, g.corner_azimuth_rad)
-    s = np.clip((r - g.attachment_radius_m) / (r_edge - g.attachment_radius_m), 0.0, 1.0) * n
-    jf = np.mod(theta - g.corner_azimuth_rad, 2 * math.pi) / (2 * math.pi) * n_theta
-    for si, ji in zip(s, jf):
-        i0 = min(int(si), n - 1)
-        j0 = int(ji) % n_theta
-        fs, fj = si - i0, ji - int(ji)
-        # The panel owning column j0's cell: cells j0..j0+1 lie within one panel.
-        q = ((j0 + half) // n) % 4
-        jl0 = (j0 + half) % n
-        for di, wi in ((0, 1 - fs), (1, fs)):
-            for dj, wj in ((0, 1 - fj), (1, fj)):
-                key = _key(q, i0 + di, jl0 + dj, n, split)
-                mass[ids[key]] += dm * wi * wj
+    tris = []
+    if f_in == f_out:
+        for jl in range(0, n, f_in):
+            a, b = node(i, jl), node(i, jl + f_in)
+            c, d = node(i + 1, jl), node(i + 1, jl + f_in)
+            # Mirror the cell diagonal about the panel's centre line so each panel is symmetric.
+            if jl < half:
+                tris += [(a, b, c), (b, d, c)]
+            else:
+                tris += [(a, b, d), (a, d, c)]
+        return tris
+    if f_in != 2 * f_out:
+        raise ValueError(f"ring {i}: strides {f_in} -> {f_out}; only 2:1 transitions are meshed")
+    for jl in range(0, n, f_in):
+        # A coarse pair a, b and the fine c, m, d outside it: a fan about m, symmetric about
+        # the cell's own centre line, so the panel stays mirror-symmetric whatever the column.
+        a, b = node(i, jl), node(i, jl + f_in)
+        c, m, d = node(i + 1, jl), node(i + 1, jl + f_out), node(i + 1, jl + f_in)
+        tris += [(a, c, m), (a, m, b), (b, m, d)]
+    return tris
 
 
-def _key(q: int, i: int, jl: int, n: int, split: bool) -> tuple[int, int, int]:
-    """The node key of ``build_mesh`` for panel q's local column jl on ring i."""
-    return (q if split else -1, i, (q * n - n // 2 + jl) % (4 * n))
+def _nearest_azimuth(theta: np.ndarray, target: float, away_from: float) -> int:
+    """Index of the azimuth in ``theta`` nearest ``target``; of two equally near, the one
+    farther from ``away_from`` (a tether's own azimuth), so that a bridle's two legs never
+    meet on one node when the target falls half-way between two coarse hub nodes."""
+    wrap = lambda a: np.abs(np.angle(np.exp(1j * a)))  # noqa: E731
+    d = wrap(theta - target)
+    # Ties within rounding: the azimuths are multiples of one column, computed in floating point.
+    near = np.flatnonzero(d <= d.min() + 1e-9)
+    return int(near[np.argmax(wrap(theta[near] - away_from))])
+
+
+def _lump_points(x0: np.ndarray, triangles: np.ndarray, px: np.ndarray, py: np.ndarray, dm: float,
+                 mass: np.ndarray) -> None:
+    """Add mass ``dm`` at each point (px, py), shared among the three nodes of the triangle
+    holding it by its barycentric weights.
+
+    A point just outside every triangle (inside a chord of the hole's polygon edge, or past
+    the square's edge by rounding) goes to the triangle it is least outside of, with its
+    weights clipped to [0, 1] and renormalised: its mass stays on the membrane.
+    """
+    a, b, c = (x0[triangles[:, k], :2] for k in range(3))
+    lo = np.minimum(np.minimum(a, b), c)
+    hi = np.maximum(np.maximum(a, b), c)
+    v0, v1 = b - a, c - a
+    det = v0[:, 0] * v1[:, 1] - v0[:, 1] * v1[:, 0]
+    pts = np.stack([px, py], axis=1)
+    for p in pts:
+        # Candidates: triangles whose box holds the point (all of them if none does).
+        cand = np.flatnonzero(np.all((lo <= p + 1e-9) & (p - 1e-9 <= hi), axis=1))
+        if cand.size == 0:
+            cand = np.arange(triangles.shape[0])
+        d = p - a[cand]
+        w1 = (d[:, 0] * v1[cand, 1] - d[:, 1] * v1[cand, 0]) / det[cand]
+        w2 = (v0[cand, 0] * d[:, 1] - v0[cand, 1] * d[:, 0]) / det[cand]
+        w = np.stack([1.0 - w1 - w2, w1, w2], axis=1)
+        best = int(np.argmax(w.min(axis=1)))
+        wb = np.clip(w[best], 0.0, 1.0)
+        np.add.at(mass, triangles[cand[best]], dm * wb / wb.sum())

@@ -49,6 +49,9 @@ class Scenario:
     description: str = ""
     resolution: int = 16  # radial lines per quarter; (resolution + 1) * 4 * resolution particles
     split_quadrants: bool = False
+    # Fewer radial lines on the rings near the hole (sim/mpm/mesh.py ring_strides): the short
+    # hub-ring springs no longer set the explicit step. false: the uniform grid, for comparison.
+    hub_grading: bool = True
     # In-plane stiffness factor on the membrane's E h (docs/model.md section 2: legitimate
     # only with the stiffness convergence check of `spinsail mpm check`).
     stiffness_scale: float = 1.0

@@ -91,16 +91,34 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def particle_count(resolution: int, split_quadrants: bool) -> int:
-    """Sail particles of a mesh of ``resolution`` (see :func:`sim.mpm.mesh.build_mesh`)."""
-    return (resolution + 1) * 4 * resolution + (4 * (resolution + 1) if split_quadrants else 0)
+def particle_count(resolution: int, split_quadrants: bool, hub_grading: bool = True,
+                   geometry=None) -> int:
+    """Sail particles of a mesh of ``resolution`` (see :func:`sim.mpm.mesh.build_mesh`) of the
+    sail ``geometry`` (a :class:`sim.mpm.mesh.SailGeometry`).
+
+    The hub grading depends on the hole's radius over the square's size; without
+    ``geometry`` those of the bundled craft (sim/configs/ikaros.toml) are assumed, since the
+    estimate runs before any craft's mesh is built (another craft's count then differs by
+    the few hub-ring particles the grading removes or keeps, well inside the estimate's margins).
+    """
+    from importlib import resources  # noqa: PLC0415  (kept inside: this function alone needs it)
+
+    from spinsail.sim.mpm.mesh import node_count, ring_strides  # noqa: PLC0415
+    if not hub_grading:
+        strides = ring_strides(resolution, 0.0, 1.0, hub_grading=False)  # uniform: no geometry involved
+    else:
+        if geometry is None:
+            geometry = geometry_from_spacecraft(load_config(Path(str(resources.files("spinsail.sim.configs")
+                                                                     / "ikaros.toml"))))
+        strides = ring_strides(resolution, geometry.attachment_radius_m, geometry.half_diagonal_m)
+    return node_count(strides, split_quadrants)
 
 
 def estimate_resources(scenario: Scenario, dt_s: float | None = None, steps_per_sample: int | None = None
                        ) -> Resources:
     """Memory (and, given the step, wall time) of running ``scenario``; cheap: builds nothing."""
     s = scenario
-    n = particle_count(s.resolution, s.split_quadrants)
+    n = particle_count(s.resolution, s.split_quadrants, s.hub_grading)
     samples = int(round(s.duration_s * s.sample_rate_hz))
     snaps = 1 + int(s.duration_s // max(s.snapshot_interval_s, 1.0 / s.sample_rate_hz))
     diags = 1 + int(s.duration_s // max(s.diagnostics_interval_s, 1.0 / s.sample_rate_hz))
@@ -158,7 +176,7 @@ def prepare(config_path: str | Path, scenario: Scenario, *, force: bool = False)
     craft = load_config(config_path)
     check_resources(estimate_resources(scenario), scenario, force)
     mesh = build_mesh(geometry_from_spacecraft(craft), scenario.resolution,
-                      split_quadrants=scenario.split_quadrants)
+                      split_quadrants=scenario.split_quadrants, hub_grading=scenario.hub_grading)
     model = build_model(mesh, scenario)
     spin_hz = scenario.spin_rate_hz or craft.spin_rate_hz
     y0, spin0 = initial_state(mesh, scenario, spin_hz)
