@@ -45,7 +45,7 @@ MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 # Keep every intermediate file (windows, spectra): they are products a user may want to read.
 .SECONDARY:
 
-.PHONY: all venv test wheel-test validate tables check golden scatter data clean bench bench-cli bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-implicit-probe mpm-check mpm-validate
+.PHONY: all venv test wheel-test validate tables check golden scatter data clean bench bench-cli bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-mesh bench-implicit-probe mpm-check mpm-validate
 
 all: test
 
@@ -109,7 +109,7 @@ scatter: validate
 # conditions. `make bench` runs them all (the MPM and sweep benches take many minutes).
 RECORD = set -o pipefail; $(PY) -u benchmarks/$(subst -,_,$@).py | $(PY) benchmarks/record.py --bench $@
 
-bench: bench-cli bench-ingest bench-plume bench-spectrum bench-mpm bench-sweep bench-ensemble
+bench: bench-cli bench-ingest bench-plume bench-spectrum bench-mpm bench-mesh bench-sweep bench-ensemble
 
 bench-ingest: $(STAMP)
 	$(RECORD)
@@ -125,6 +125,11 @@ bench-spectrum: $(STAMP)
 	$(RECORD)
 
 bench-mpm: $(STAMP)
+	$(RECORD)
+
+# The hub grading of the MPM mesh against the uniform grid (benchmarks/bench_mesh.py, docs/validation.md):
+# largest tangent frequency, spring critical steps, band fill and the linear modes; a few minutes.
+bench-mesh: $(STAMP)
 	$(RECORD)
 
 # The implicit-integrator probe (benchmarks/probe_implicit.py, docs/decisions.md): what TR-BDF2 meets on the

@@ -15,8 +15,9 @@ ring (2 pi ra / (4 n) against radial edges of (r_edge - ra) / n). The rule
 (:func:`ring_strides`): ring i keeps every 2^k-th radial line, k the smallest
 integer that makes its circumferential spacing at least the grid's shortest
 radial spacing; k never grows outward, steps by at most one between rings (2:1
-transitions), and leaves an even number of columns per quarter panel so each
-panel stays mirror-symmetric about its centre line. A transition cell between a
+transitions), and leaves an even number of columns per quarter panel, at least
+``MIN_HUB_COLUMNS``, so each panel stays mirror-symmetric about its centre line
+and its hinge ring keeps room for the tethers' bridles. A transition cell between a
 coarse pair a, b and the fine c, m, d outside it is cut into (a, c, m), (a, m, b),
 (b, m, d). Every node still lies on a radial line of the uniform grid.
 
@@ -50,6 +51,11 @@ import numpy as np
 # Patches are sampled on this many points per side to lump their mass; fine
 # enough that the lumped first and second moments do not depend on it.
 PATCH_SAMPLES_PER_SIDE = 24
+# The hub grading leaves every ring at least this many columns per quarter panel: the hole's
+# ring is the panel's hinge line, held by its tethers' bridles (8 tethers per panel for IKAROS);
+# with 2 columns a panel's hinge has one node between its seams, the bridles pile onto it and the
+# load path to the tethers changes (docs/validation.md, "Mesh: the hub grading").
+MIN_HUB_COLUMNS = 4
 
 
 @dataclass(frozen=True)
@@ -139,9 +145,10 @@ def ring_strides(resolution: int, attachment_radius_m: float, half_diagonal_m: f
     r_ring = attachment_radius_m + np.arange(n + 1) / n * (r_mid - attachment_radius_m)
     circ = 2.0 * r_ring * math.sin(math.pi / (4 * n))  # chord between neighbouring radial lines
     k = np.maximum(np.ceil(np.log2(radial / circ) - 1e-12), 0).astype(np.int64)
-    # An even number of columns per panel (mirror symmetry): 2^k must divide n / 2.
+    # An even number of columns per panel (mirror symmetry): 2^k must divide n / 2; and at
+    # least MIN_HUB_COLUMNS of them, so the hinge ring keeps its bridle points apart.
     k_max = 0
-    while (n // 2) % (2 ** (k_max + 1)) == 0:
+    while (n // 2) % (2 ** (k_max + 1)) == 0 and n // 2 ** (k_max + 1) >= MIN_HUB_COLUMNS:
         k_max += 1
     k = np.minimum(k, k_max)
     k = np.minimum.accumulate(k)  # never coarser outward
@@ -308,9 +315,10 @@ def _band_triangles(node, i: int, n: int, f_in: int, f_out: int) -> list[tuple[i
     for jl in range(0, n, f_in):
         # A coarse pair a, b and the fine c, m, d outside it: a fan about m, symmetric about
         # the cell's own centre line, so the panel stays mirror-symmetric whatever the column.
+        # Vertices in the uniform cells' order (one orientation: the triangles' normals agree).
         a, b = node(i, jl), node(i, jl + f_in)
         c, m, d = node(i + 1, jl), node(i + 1, jl + f_out), node(i + 1, jl + f_in)
-        tris += [(a, c, m), (a, m, b), (b, m, d)]
+        tris += [(a, m, c), (a, b, m), (b, d, m)]
     return tris
 
 
@@ -335,20 +343,23 @@ def _lump_points(x0: np.ndarray, triangles: np.ndarray, px: np.ndarray, py: np.n
     weights clipped to [0, 1] and renormalised: its mass stays on the membrane.
     """
     a, b, c = (x0[triangles[:, k], :2] for k in range(3))
+    # Candidates: the triangles whose box meets the points' box (all, should none).
     lo = np.minimum(np.minimum(a, b), c)
     hi = np.maximum(np.maximum(a, b), c)
-    v0, v1 = b - a, c - a
+    pad = 1e-9  # [m] rounding of points on a triangle's edge
+    cand = np.flatnonzero((lo[:, 0] <= px.max() + pad) & (hi[:, 0] >= px.min() - pad)
+                          & (lo[:, 1] <= py.max() + pad) & (hi[:, 1] >= py.min() - pad))
+    if cand.size == 0:
+        cand = np.arange(triangles.shape[0])
+    v0, v1, a = b[cand] - a[cand], c[cand] - a[cand], a[cand]
     det = v0[:, 0] * v1[:, 1] - v0[:, 1] * v1[:, 0]
-    pts = np.stack([px, py], axis=1)
-    for p in pts:
-        # Candidates: triangles whose box holds the point (all of them if none does).
-        cand = np.flatnonzero(np.all((lo <= p + 1e-9) & (p - 1e-9 <= hi), axis=1))
-        if cand.size == 0:
-            cand = np.arange(triangles.shape[0])
-        d = p - a[cand]
-        w1 = (d[:, 0] * v1[cand, 1] - d[:, 1] * v1[cand, 0]) / det[cand]
-        w2 = (v0[cand, 0] * d[:, 1] - v0[cand, 1] * d[:, 0]) / det[cand]
-        w = np.stack([1.0 - w1 - w2, w1, w2], axis=1)
-        best = int(np.argmax(w.min(axis=1)))
-        wb = np.clip(w[best], 0.0, 1.0)
-        np.add.at(mass, triangles[cand[best]], dm * wb / wb.sum())
+    dx = px[:, None] - a[None, :, 0]  # (points, candidates)
+    dy = py[:, None] - a[None, :, 1]
+    w1 = (dx * v1[None, :, 1] - dy * v1[None, :, 0]) / det
+    w2 = (v0[None, :, 0] * dy - v0[None, :, 1] * dx) / det
+    w0 = 1.0 - w1 - w2
+    best = np.argmax(np.minimum(np.minimum(w0, w1), w2), axis=1)  # the holder, or the least-outside one
+    rows = np.arange(px.size)
+    w = np.clip(np.stack([w0[rows, best], w1[rows, best], w2[rows, best]], axis=1), 0.0, 1.0)
+    w /= w.sum(axis=1, keepdims=True)
+    np.add.at(mass, triangles[cand[best]].ravel(), (dm * w).ravel())
