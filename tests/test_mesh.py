@@ -52,7 +52,7 @@ def test_graded_sail_has_the_uniform_sails_spin_axis_inertia(geom, resolution):
 
 @pytest.mark.parametrize("split", [False, True])
 def test_graded_triangles_and_springs_are_not_degenerate(geom, split):
-    mesh = build_mesh(geom, 16, split_quadrants=split)
+    mesh = build_mesh(geom, 16, split_quadrants=split, hub_grading=True)
     area = _area(mesh)
     assert np.all(np.abs(area) > 0)
     assert np.all(np.sign(area) == np.sign(area[0]))  # one orientation: no triangle folded over another
@@ -62,7 +62,7 @@ def test_graded_triangles_and_springs_are_not_degenerate(geom, split):
 @pytest.mark.parametrize("split", [False, True])
 def test_every_graded_node_is_a_node_of_the_uniform_grid(geom, split):
     # On a radial line of the uniform grid and on its ring: the gathered start turns lines about their hinges.
-    graded = build_mesh(geom, 16, split_quadrants=split)
+    graded = build_mesh(geom, 16, split_quadrants=split, hub_grading=True)
     uniform = build_mesh(geom, 16, split_quadrants=split, hub_grading=False)
     dist, idx = cKDTree(uniform.x0).query(graded.x0)
     assert dist.max() < 1e-12
@@ -151,17 +151,17 @@ def test_graded_linear_modes_are_the_uniform_ones(geom, craft):
 def test_graded_mesh_keeps_most_springs_in_the_kernels_bands(geom, split):
     # Ring-by-ring numbering still holds; only the 2:1 transition rows change the index offset
     # from one column to the next (their springs: bands of their own, or one by one).
-    mesh = build_mesh(geom, 16, split_quadrants=split)
+    mesh = build_mesh(geom, 16, split_quadrants=split, hub_grading=True)
     lay = kernel.layout(build_model(mesh, Scenario(name="t", resolution=16, split_quadrants=split)))
     assert lay.band_springs >= 0.8 * mesh.springs.shape[0]
 
 
 def test_hub_grading_is_a_scenario_key(tmp_path):
-    assert Scenario(name="t").hub_grading is True
+    assert Scenario(name="t").hub_grading is False  # off by default: it moves B1 and B2 (docs/validation.md)
     p = tmp_path / "s.toml"
-    p.write_text("[scenario.a]\nhub_grading = false\n[scenario.b]\n")
+    p.write_text("[scenario.a]\nhub_grading = true\n[scenario.b]\n")
     got = load_scenarios(p)
-    assert got["a"].hub_grading is False and got["b"].hub_grading is True
+    assert got["a"].hub_grading is True and got["b"].hub_grading is False
     p.write_text('[scenario.a]\nhub_grading = "no"\n')
     with pytest.raises(InputError, match="hub_grading"):
         load_scenarios(p)

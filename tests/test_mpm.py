@@ -148,10 +148,8 @@ def test_kernel_gives_the_same_bits_on_one_thread_or_two(geom, craft, resolution
     dt = forces.stable_step(model, sc.safety_factor)
     lay = kernel.layout(model)
     assert 0 < lay.part_ptr[1] < model.n_particles and lay.cross_ab.shape[0] > 0  # both parts and crossings
-    # Band slots on both sides of the split, so the slots below part 1 are evaluated by both parts
-    # (the grid's four bands do; the hub grading's transition rows add short bands on one side).
-    spans = (lay.band_lo < lay.part_ptr[1]) & (lay.band_hi > lay.part_ptr[1])
-    assert np.count_nonzero(spans) >= 4
+    # Band slots on both sides of the split, so the slots below part 1 are evaluated by both parts.
+    assert np.all(lay.band_lo < lay.part_ptr[1]) and np.all(lay.band_hi > lay.part_ptr[1])
     ext = np.random.default_rng(1).normal(0.0, 1e-4, (model.n_particles, 3))
     a = kernel.advance(y0, dt, 300, model, ext, parallel=False)
     b = kernel.advance(y0, dt, 300, model, ext, parallel=True)
@@ -163,9 +161,8 @@ def test_kernel_gives_the_same_bits_on_one_thread_or_two(geom, craft, resolution
 @pytest.mark.parametrize("split", [False, True])
 def test_mesh_numbering_puts_the_springs_in_bands_of_fixed_index_offset(geom, split):
     # Ring by ring numbering: along a ring (offset 1), across rings (the ring's length) and the two
-    # diagonals; only the wrap of a continuous ring is left to the kernel's one-by-one loop. The
-    # uniform grid's claim: the hub grading's transition rows are tests/test_mesh.py's.
-    mesh = build_mesh(geom, 8, split_quadrants=split, hub_grading=False)
+    # diagonals; only the wrap of a continuous ring is left to the kernel's one-by-one loop.
+    mesh = build_mesh(geom, 8, split_quadrants=split)
     lay = kernel.layout(build_model(mesh, load_scenario("free_oscillation")))
     ring = 9 if split else 32
     assert sorted(lay.band_offset.tolist()) == [1, ring - 1, ring, ring + 1]

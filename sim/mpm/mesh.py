@@ -8,7 +8,7 @@ hinged lines, docs/model.md section 1), the corners are nodes and the hole's edg
 is a circle. Each grid cell is split into two triangles; the springs are the
 triangles' edges.
 
-With ``hub_grading`` (the default) the rings near the hole carry fewer radial
+With ``hub_grading`` (off by default: docs/validation.md) the rings near the hole carry fewer radial
 lines. A triangle's highest frequency goes as sqrt(E / rho) / L_min, so the
 uniform grid's step is set by the short circumferential edges of its innermost
 ring (2 pi ra / (4 n) against radial edges of (r_edge - ra) / n). The rule
@@ -28,8 +28,9 @@ needs panels that can be gathered into the first stage's cross independently.
 
 Masses are lumped: each triangle gives a third of its membrane mass to each
 vertex; patches (solar cells, steering devices) are sampled on a fine grid of
-points whose mass is shared among the three nodes of the triangle holding the
-point by its barycentric weights (which keep each point's first moment exactly); tip masses sit on the corner nodes; each tether is a
+points whose mass is shared bilinearly among the four nodes of the uniform grid's
+cell holding the point (on a graded ring, a node the ring lacks passes its share
+to the ring's nodes either side); tip masses sit on the corner nodes; each tether is a
 four-legged bridle (see ``build_mesh``) and half of each leg's mass goes to
 its membrane node, half to the main body.
 
@@ -167,7 +168,7 @@ def node_count(strides: np.ndarray, split_quadrants: bool) -> int:
 
 
 def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = False,
-               hub_grading: bool = True) -> Mesh:
+               hub_grading: bool = False) -> Mesh:
     """Mesh the sail of ``g`` with ``4 * resolution`` radial lines and ``resolution`` rings of cells.
 
     ``resolution`` must be even (>= 2) so that the edge midpoints, where the
@@ -241,7 +242,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
     np.add.at(k, inverse, 2.0 * g.membrane_eh_n_m * edge_area / (3.0 * (1.0 - g.poisson_ratio)))
     k /= l0**2
 
-    # Patches: sample points lumped onto the nodes of the triangle holding each.
+    # Patches: bilinear lumping of sample points on the (s, theta) grid.
     for p in g.patches:
         m = PATCH_SAMPLES_PER_SIDE
         u = (np.arange(m) + 0.5) / m
@@ -251,7 +252,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
         px = aa * math.cos(p.azimuth_rad) - cc * math.sin(p.azimuth_rad)
         py = aa * math.sin(p.azimuth_rad) + cc * math.cos(p.azimuth_rad)
         dm = p.areal_density_kg_m2 * p.width_m * (p.r_out_m - p.r_in_m) / px.size
-        _lump_points(x0, triangles, px.ravel(), py.ravel(), dm, mass)
+        _lump_points(g, n, stride, px.ravel(), py.ravel(), dm, ids, split_quadrants, mass)
 
     quadrant = np.asarray(quad_list, dtype=np.int64)
     ring = np.asarray(ring_list, dtype=np.int64)
@@ -270,7 +271,8 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
         phi = g.corner_azimuth_rad + 2 * math.pi * t / g.tether_count
         for side in (-1, 1):
             target = phi + side * spread * 2 * math.pi / n_theta
-            node_id = int(inner[_nearest_azimuth(theta[inner], target, phi)])
+            # The uniform grid keeps its nodes as they always were (ties fall by rounding).
+            node_id = int(inner[_nearest_azimuth(theta[inner], target, phi if hub_grading else None)])
             for z in (0.5 * g.body_height_m, -0.5 * g.body_height_m):
                 t_node.append(node_id)
                 t_att.append((g.body_radius_m * math.cos(phi), g.body_radius_m * math.sin(phi), z))
@@ -322,44 +324,60 @@ def _band_triangles(node, i: int, n: int, f_in: int, f_out: int) -> list[tuple[i
     return tris
 
 
-def _nearest_azimuth(theta: np.ndarray, target: float, away_from: float) -> int:
-    """Index of the azimuth in ``theta`` nearest ``target``; of two equally near, the one
-    farther from ``away_from`` (a tether's own azimuth), so that a bridle's two legs never
-    meet on one node when the target falls half-way between two coarse hub nodes."""
+def _nearest_azimuth(theta: np.ndarray, target: float, away_from: float | None) -> int:
+    """Index of the azimuth in ``theta`` nearest ``target`` (the first of coincident ones); of two
+    places equally near, either side of the target, the one farther from ``away_from`` (a
+    tether's own azimuth), so that a bridle's two legs never meet on one node when the target
+    falls half-way between two coarse hub nodes. ``away_from=None``: the first nearest, ties
+    decided by rounding."""
     wrap = lambda a: np.abs(np.angle(np.exp(1j * a)))  # noqa: E731
     d = wrap(theta - target)
-    # Ties within rounding: the azimuths are multiples of one column, computed in floating point.
-    near = np.flatnonzero(d <= d.min() + 1e-9)
-    return int(near[np.argmax(wrap(theta[near] - away_from))])
+    best = int(np.argmin(d))
+    if away_from is None:
+        return best
+    # Ties within rounding (azimuths are multiples of one column, computed in floating point),
+    # at another place than the nearest: the target is half-way between two nodes.
+    other = np.flatnonzero((d <= d[best] + 1e-9) & (wrap(theta - theta[best]) > 1e-9))
+    if other.size and wrap(theta[other[0]] - away_from) > wrap(theta[best] - away_from):
+        return int(other[0])
+    return best
 
 
-def _lump_points(x0: np.ndarray, triangles: np.ndarray, px: np.ndarray, py: np.ndarray, dm: float,
-                 mass: np.ndarray) -> None:
-    """Add mass ``dm`` at each point (px, py), shared among the three nodes of the triangle
-    holding it by its barycentric weights.
+def _lump_points(g: SailGeometry, n: int, stride: np.ndarray, px: np.ndarray, py: np.ndarray, dm: float,
+                 ids: dict, split: bool, mass: np.ndarray) -> None:
+    """Add mass ``dm`` at each point, shared bilinearly among the four nodes of its cell of the
+    uniform grid; on a ring of stride > 1 the share of a grid node the ring does not carry goes
+    to the ring's two nodes either side of it, linearly in the column (as the ring's springs
+    interpolate it). On the uniform grid this is plain bilinear lumping."""
+    n_theta = 4 * n
+    half = n // 2
+    theta = np.arctan2(py, px)
+    r = np.hypot(px, py)
+    r_edge = square_edge_radius(theta, g.half_diagonal_m, g.corner_azimuth_rad)
+    s = np.clip((r - g.attachment_radius_m) / (r_edge - g.attachment_radius_m), 0.0, 1.0) * n
+    jf = np.mod(theta - g.corner_azimuth_rad, 2 * math.pi) / (2 * math.pi) * n_theta
+    for si, ji in zip(s, jf):
+        i0 = min(int(si), n - 1)
+        j0 = int(ji) % n_theta
+        fs, fj = si - i0, ji - int(ji)
+        # The panel owning column j0's cell: cells j0..j0+1 lie within one panel.
+        q = ((j0 + half) // n) % 4
+        jl0 = (j0 + half) % n
+        for di, wi in ((0, 1 - fs), (1, fs)):
+            f = int(stride[i0 + di])
+            for dj, wj in ((0, 1 - fj), (1, fj)):
+                jl = jl0 + dj
+                lo, rest = divmod(jl, f)
+                if rest == 0:
+                    mass[ids[_key(q, i0 + di, jl, n, split)]] += dm * wi * wj
+                    continue
+                # Not on this ring: shared by the ring's nodes at lo f and (lo + 1) f, which lie
+                # in the same panel (n / 2 is a multiple of every stride).
+                u = rest / f
+                mass[ids[_key(q, i0 + di, lo * f, n, split)]] += dm * wi * wj * (1 - u)
+                mass[ids[_key(q, i0 + di, (lo + 1) * f, n, split)]] += dm * wi * wj * u
 
-    A point just outside every triangle (inside a chord of the hole's polygon edge, or past
-    the square's edge by rounding) goes to the triangle it is least outside of, with its
-    weights clipped to [0, 1] and renormalised: its mass stays on the membrane.
-    """
-    a, b, c = (x0[triangles[:, k], :2] for k in range(3))
-    # Candidates: the triangles whose box meets the points' box (all, should none).
-    lo = np.minimum(np.minimum(a, b), c)
-    hi = np.maximum(np.maximum(a, b), c)
-    pad = 1e-9  # [m] rounding of points on a triangle's edge
-    cand = np.flatnonzero((lo[:, 0] <= px.max() + pad) & (hi[:, 0] >= px.min() - pad)
-                          & (lo[:, 1] <= py.max() + pad) & (hi[:, 1] >= py.min() - pad))
-    if cand.size == 0:
-        cand = np.arange(triangles.shape[0])
-    v0, v1, a = b[cand] - a[cand], c[cand] - a[cand], a[cand]
-    det = v0[:, 0] * v1[:, 1] - v0[:, 1] * v1[:, 0]
-    dx = px[:, None] - a[None, :, 0]  # (points, candidates)
-    dy = py[:, None] - a[None, :, 1]
-    w1 = (dx * v1[None, :, 1] - dy * v1[None, :, 0]) / det
-    w2 = (v0[None, :, 0] * dy - v0[None, :, 1] * dx) / det
-    w0 = 1.0 - w1 - w2
-    best = np.argmax(np.minimum(np.minimum(w0, w1), w2), axis=1)  # the holder, or the least-outside one
-    rows = np.arange(px.size)
-    w = np.clip(np.stack([w0[rows, best], w1[rows, best], w2[rows, best]], axis=1), 0.0, 1.0)
-    w /= w.sum(axis=1, keepdims=True)
-    np.add.at(mass, triangles[cand[best]].ravel(), (dm * w).ravel())
+
+def _key(q: int, i: int, jl: int, n: int, split: bool) -> tuple[int, int, int]:
+    """The node key of ``build_mesh`` for panel q's local column jl on ring i."""
+    return (q if split else -1, i, (q * n - n // 2 + jl) % (4 * n))

@@ -47,11 +47,12 @@ class Scenario:
 
     name: str
     description: str = ""
-    resolution: int = 16  # radial lines per quarter; (resolution + 1) * 4 * resolution particles
+    resolution: int = 16  # radial lines per quarter; (resolution + 1) * 4 * resolution particles uniform
     split_quadrants: bool = False
-    # Fewer radial lines on the rings near the hole (sim/mpm/mesh.py ring_strides): the short
-    # hub-ring springs no longer set the explicit step. false: the uniform grid, for comparison.
-    hub_grading: bool = True
+    # true: fewer radial lines on the rings near the hole (sim/mpm/mesh.py ring_strides), so the
+    # short hub-ring springs no longer set the explicit step. Off by default: it moves B1 and B2
+    # by more than the mesh tolerance (docs/validation.md, "Mesh: the hub grading").
+    hub_grading: bool = False
     # In-plane stiffness factor on the membrane's E h (docs/model.md section 2: legitimate
     # only with the stiffness convergence check of `spinsail mpm check`).
     stiffness_scale: float = 1.0

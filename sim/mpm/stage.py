@@ -91,7 +91,7 @@ def _duration(seconds: float) -> str:
     return f"{seconds / 3600:.1f} h"
 
 
-def particle_count(resolution: int, split_quadrants: bool, hub_grading: bool = True,
+def particle_count(resolution: int, split_quadrants: bool, hub_grading: bool = False,
                    geometry=None) -> int:
     """Sail particles of a mesh of ``resolution`` (see :func:`sim.mpm.mesh.build_mesh`) of the
     sail ``geometry`` (a :class:`sim.mpm.mesh.SailGeometry`).
