@@ -12,8 +12,8 @@ For each resolution and stiffness scale (membrane and tethers alike), uniform ag
 - B0, B1, B2 [f / f_spin] of the linear MPM (sim/mpm/linear.py, every particle's height free) for
   the deployment scenario's quarter panels: each the strongest wx line within the sweep's band of
   the FMM's mode, as the sweep's ``linear`` stage takes it, with that line's wx response
-  (resolutions up to 16: the model is a dense eigenproblem of about three times the particle
-  count, several minutes at resolution 24 on the 2-core machine), and the prestressed FMM in the
+  (resolutions up to 16: the model is a dense eigenproblem of about twice the particle count,
+  beyond the bench's budget at resolution 24, docs/validation.md), and the prestressed FMM in the
   checks' radial shapes (linear.prestressed_fmm, every resolution), which sees the mesh only
   through its masses and prestress.
 

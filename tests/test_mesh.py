@@ -18,7 +18,7 @@ from spinsail.sim.mpm.scenario import (Scenario, build_model, load_scenario, loa
 from spinsail.sim.mpm.stage import particle_count
 
 # The graded mesh's hole is a polygon of fewer chords, which changes the membrane's area and
-# inertia by a few 1e-4 at resolution 8 (docs/validation.md, "Mesh: the hub grading").
+# inertia a little; this bar is above the shift measured at resolution 8, the coarsest graded.
 INERTIA_RTOL = 5e-4
 # The linear model's B0, B1, B2 at resolution 8, graded against uniform: the measured shifts
 # (docs/validation.md) are below this; B1 and B2 are the lines the mesh moves most.
@@ -125,7 +125,7 @@ def _omega_max(model, x: np.ndarray) -> float:
 
 def test_graded_mesh_lowers_the_largest_tangent_frequency(geom):
     # The physics behind the longer step: the stiffest mode is no longer on the hub ring
-    # (measured 1.79x lower at resolution 16: docs/validation.md).
+    # (the measured gain per resolution: docs/validation.md).
     sc = Scenario(name="t", resolution=16, split_quadrants=True)
     omega = {}
     for graded in (False, True):

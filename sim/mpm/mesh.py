@@ -8,8 +8,8 @@ hinged lines, docs/model.md section 1), the corners are nodes and the hole's edg
 is a circle. Each grid cell is split into two triangles; the springs are the
 triangles' edges.
 
-With ``hub_grading`` (off by default: docs/validation.md) the rings near the hole carry fewer radial
-lines. A triangle's highest frequency goes as sqrt(E / rho) / L_min, so the
+With ``hub_grading`` (off by default: docs/validation.md) the rings near the
+hole carry fewer radial lines. A triangle's highest frequency goes as sqrt(E / rho) / L_min, so the
 uniform grid's step is set by the short circumferential edges of its innermost
 ring (2 pi ra / (4 n) against radial edges of (r_edge - ra) / n). The rule
 (:func:`ring_strides`): ring i keeps every 2^k-th radial line, k the smallest
@@ -18,8 +18,8 @@ radial spacing; k never grows outward, steps by at most one between rings (2:1
 transitions), and leaves an even number of columns per quarter panel, at least
 ``MIN_HUB_COLUMNS``, so each panel stays mirror-symmetric about its centre line
 and its hinge ring keeps room for the tethers' bridles. A transition cell between a
-coarse pair a, b and the fine c, m, d outside it is cut into (a, c, m), (a, m, b),
-(b, m, d). Every node still lies on a radial line of the uniform grid.
+coarse pair a, b and the fine c, m, d outside it is cut into (a, m, c), (a, b, m),
+(b, d, m). Every node still lies on a radial line of the uniform grid.
 
 With ``split_quadrants`` the membrane is four quarter panels, each carrying
 one corner and its tip mass, with the seams between them (the radial lines to
@@ -145,6 +145,7 @@ def ring_strides(resolution: int, attachment_radius_m: float, half_diagonal_m: f
     radial = (r_mid - attachment_radius_m) / n
     r_ring = attachment_radius_m + np.arange(n + 1) / n * (r_mid - attachment_radius_m)
     circ = 2.0 * r_ring * math.sin(math.pi / (4 * n))  # chord between neighbouring radial lines
+    # (A spacing equal to the radial one within rounding counts as reaching it.)
     k = np.maximum(np.ceil(np.log2(radial / circ) - 1e-12), 0).astype(np.int64)
     # An even number of columns per panel (mirror symmetry): 2^k must divide n / 2; and at
     # least MIN_HUB_COLUMNS of them, so the hinge ring keeps its bridle points apart.
