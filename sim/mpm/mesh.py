@@ -8,6 +8,19 @@ hinged lines, docs/model.md section 1), the corners are nodes and the hole's edg
 is a circle. Each grid cell is split into two triangles; the springs are the
 triangles' edges.
 
+With ``hub_grading`` (off by default: docs/validation.md) the rings near the
+hole carry fewer radial lines. A triangle's highest frequency goes as sqrt(E / rho) / L_min, so the
+uniform grid's step is set by the short circumferential edges of its innermost
+ring (2 pi ra / (4 n) against radial edges of (r_edge - ra) / n). The rule
+(:func:`ring_strides`): ring i keeps every 2^k-th radial line, k the smallest
+integer that makes its circumferential spacing at least the grid's shortest
+radial spacing; k never grows outward, steps by at most one between rings (2:1
+transitions), and leaves an even number of columns per quarter panel, at least
+``MIN_HUB_COLUMNS``, so each panel stays mirror-symmetric about its centre line
+and its hinge ring keeps room for the tethers' bridles. A transition cell between a
+coarse pair a, b and the fine c, m, d outside it is cut into (a, m, c), (a, b, m),
+(b, d, m). Every node still lies on a radial line of the uniform grid.
+
 With ``split_quadrants`` the membrane is four quarter panels, each carrying
 one corner and its tip mass, with the seams between them (the radial lines to
 the edge midpoints) duplicated and not joined: the second-stage deployment
@@ -15,8 +28,9 @@ needs panels that can be gathered into the first stage's cross independently.
 
 Masses are lumped: each triangle gives a third of its membrane mass to each
 vertex; patches (solar cells, steering devices) are sampled on a fine grid of
-points whose mass is shared bilinearly among the four nodes of the grid cell
-holding the point; tip masses sit on the corner nodes; each tether is a
+points whose mass is shared bilinearly among the four nodes of the uniform grid's
+cell holding the point (on a graded ring, a node the ring lacks passes its share
+to the ring's nodes either side); tip masses sit on the corner nodes; each tether is a
 four-legged bridle (see ``build_mesh``) and half of each leg's mass goes to
 its membrane node, half to the main body.
 
@@ -38,6 +52,11 @@ import numpy as np
 # Patches are sampled on this many points per side to lump their mass; fine
 # enough that the lumped first and second moments do not depend on it.
 PATCH_SAMPLES_PER_SIDE = 24
+# The hub grading leaves every ring at least this many columns per quarter panel: the hole's
+# ring is the panel's hinge line, held by its tethers' bridles (8 tethers per panel for IKAROS);
+# with 2 columns a panel's hinge has one node between its seams, the bridles pile onto it and the
+# load path to the tethers changes (docs/validation.md, "Mesh: the hub grading").
+MIN_HUB_COLUMNS = 4
 
 
 @dataclass(frozen=True)
@@ -109,13 +128,55 @@ def _grid_point(g: SailGeometry, s: np.ndarray, theta: np.ndarray) -> np.ndarray
     return np.stack([r * np.cos(theta), r * np.sin(theta), np.zeros_like(r)], axis=-1)
 
 
-def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = False) -> Mesh:
+def ring_strides(resolution: int, attachment_radius_m: float, half_diagonal_m: float,
+                 hub_grading: bool = True) -> np.ndarray:
+    """(resolution + 1,) column stride of each ring: ring i carries every ``strides[i]``-th radial line.
+
+    All ones without ``hub_grading``. With it, the rule of the module docstring: the stride
+    is the smallest power of two whose circumferential spacing on the ring is at least the
+    shortest radial spacing of the grid. Both are taken on the edge-midpoint ray, where the
+    ring is closest to the hole and the radial lines are shortest (the stiffest place).
+    """
+    n = resolution
+    out = np.ones(n + 1, dtype=np.int64)
+    if not hub_grading:
+        return out
+    r_mid = half_diagonal_m / math.sqrt(2.0)  # the square's edge midpoint: its closest point
+    radial = (r_mid - attachment_radius_m) / n
+    r_ring = attachment_radius_m + np.arange(n + 1) / n * (r_mid - attachment_radius_m)
+    circ = 2.0 * r_ring * math.sin(math.pi / (4 * n))  # chord between neighbouring radial lines
+    # (A spacing equal to the radial one within rounding counts as reaching it.)
+    k = np.maximum(np.ceil(np.log2(radial / circ) - 1e-12), 0).astype(np.int64)
+    # An even number of columns per panel (mirror symmetry): 2^k must divide n / 2; and at
+    # least MIN_HUB_COLUMNS of them, so the hinge ring keeps its bridle points apart.
+    k_max = 0
+    while (n // 2) % (2 ** (k_max + 1)) == 0 and n // 2 ** (k_max + 1) >= MIN_HUB_COLUMNS:
+        k_max += 1
+    k = np.minimum(k, k_max)
+    k = np.minimum.accumulate(k)  # never coarser outward
+    k[n] = 0  # the outer ring holds the corners (tip masses) and the edge: always the full grid
+    for i in range(n - 1, -1, -1):  # 2:1 transitions: at most one level per ring
+        k[i] = min(k[i], k[i + 1] + 1)
+    out[:] = 2**k
+    return out
+
+
+def node_count(strides: np.ndarray, split_quadrants: bool) -> int:
+    """Particles of a mesh with these ring strides (see :func:`ring_strides`)."""
+    n = strides.size - 1
+    per_panel = n // strides  # columns per quarter panel on each ring
+    return int(np.sum(4 * per_panel + (4 if split_quadrants else 0)))
+
+
+def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = False,
+               hub_grading: bool = False) -> Mesh:
     """Mesh the sail of ``g`` with ``4 * resolution`` radial lines and ``resolution`` rings of cells.
 
     ``resolution`` must be even (>= 2) so that the edge midpoints, where the
-    quarter panels meet, are radial lines of the grid. The particle count is
-    ``(resolution + 1) * 4 * resolution`` (plus ``4 * (resolution + 1)`` seam
-    duplicates with ``split_quadrants``).
+    quarter panels meet, are radial lines of the grid. Without ``hub_grading`` the
+    particle count is ``(resolution + 1) * 4 * resolution`` (plus ``4 * (resolution + 1)``
+    seam duplicates with ``split_quadrants``); with it the rings near the hole carry
+    fewer lines (:func:`ring_strides`, :func:`node_count`).
     """
     if resolution < 2 or resolution % 2:
         raise ValueError(f"resolution must be an even integer >= 2; got {resolution}")
@@ -123,6 +184,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
     n_theta = 4 * n
     n_ring = n + 1
     half = n // 2
+    stride = ring_strides(n, g.attachment_radius_m, g.half_diagonal_m, hub_grading)
     # Node keys: (ring i, global column j in [0, n_theta)) for a continuous membrane;
     # split panels own their seam columns, so the key carries the panel as well.
     ids: dict[tuple[int, int, int], int] = {}
@@ -147,24 +209,18 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
     # while triangulating.
     for q in range(4) if split_quadrants else ():
         for i in range(n_ring):
-            for jl in range(n + 1):
+            for jl in range(0, n + 1, stride[i]):
                 node(q, i, jl)
     for i in range(n_ring) if not split_quadrants else ():
-        for jw in range(n_theta):
+        # n / 2 is a multiple of every stride, so a panel's local columns keep the ring's stride.
+        for jw in range(0, n_theta, stride[i]):
             q = next(q for q in range(4) if (jw - q * n + half) % n_theta <= n)
             node(q, i, (jw - q * n + half) % n_theta)
 
     tris = []
     for q in range(4):
         for i in range(n):
-            for jl in range(n):
-                a, b = node(q, i, jl), node(q, i, jl + 1)
-                c, d = node(q, i + 1, jl), node(q, i + 1, jl + 1)
-                # Mirror the cell diagonal about the panel's centre line so each panel is symmetric.
-                if jl < half:
-                    tris += [(a, b, c), (b, d, c)]
-                else:
-                    tris += [(a, b, d), (a, d, c)]
+            tris += _band_triangles(lambda ii, jl, q=q: node(q, ii, jl), i, n, int(stride[i]), int(stride[i + 1]))
     s = np.asarray(s_list)
     theta = np.asarray(th_list)
     x0 = _grid_point(g, s, theta)
@@ -197,7 +253,7 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
         px = aa * math.cos(p.azimuth_rad) - cc * math.sin(p.azimuth_rad)
         py = aa * math.sin(p.azimuth_rad) + cc * math.cos(p.azimuth_rad)
         dm = p.areal_density_kg_m2 * p.width_m * (p.r_out_m - p.r_in_m) / px.size
-        _lump_points(g, n, px.ravel(), py.ravel(), dm, ids, split_quadrants, mass)
+        _lump_points(g, n, stride, px.ravel(), py.ravel(), dm, ids, split_quadrants, mass)
 
     quadrant = np.asarray(quad_list, dtype=np.int64)
     ring = np.asarray(ring_list, dtype=np.int64)
@@ -216,8 +272,8 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
         phi = g.corner_azimuth_rad + 2 * math.pi * t / g.tether_count
         for side in (-1, 1):
             target = phi + side * spread * 2 * math.pi / n_theta
-            dphi = np.abs(np.angle(np.exp(1j * (theta[inner] - target))))
-            node_id = int(inner[np.argmin(dphi)])
+            # The uniform grid keeps its nodes as they always were (ties fall by rounding).
+            node_id = int(inner[_nearest_azimuth(theta[inner], target, phi if hub_grading else None)])
             for z in (0.5 * g.body_height_m, -0.5 * g.body_height_m):
                 t_node.append(node_id)
                 t_att.append((g.body_radius_m * math.cos(phi), g.body_radius_m * math.sin(phi), z))
@@ -240,9 +296,60 @@ def build_mesh(g: SailGeometry, resolution: int, *, split_quadrants: bool = Fals
                 attachment_radius_m=g.attachment_radius_m)
 
 
-def _lump_points(g: SailGeometry, n: int, px: np.ndarray, py: np.ndarray, dm: float,
+def _band_triangles(node, i: int, n: int, f_in: int, f_out: int) -> list[tuple[int, int, int]]:
+    """Triangles of one panel between rings i and i + 1 of strides ``f_in`` and ``f_out``.
+
+    ``node(ring, local column)`` gives a particle; a panel's local columns run 0..n.
+    """
+    half = n // 2
+    tris = []
+    if f_in == f_out:
+        for jl in range(0, n, f_in):
+            a, b = node(i, jl), node(i, jl + f_in)
+            c, d = node(i + 1, jl), node(i + 1, jl + f_in)
+            # Mirror the cell diagonal about the panel's centre line so each panel is symmetric.
+            if jl < half:
+                tris += [(a, b, c), (b, d, c)]
+            else:
+                tris += [(a, b, d), (a, d, c)]
+        return tris
+    if f_in != 2 * f_out:
+        raise ValueError(f"ring {i}: strides {f_in} -> {f_out}; only 2:1 transitions are meshed")
+    for jl in range(0, n, f_in):
+        # A coarse pair a, b and the fine c, m, d outside it: a fan about m, symmetric about
+        # the cell's own centre line, so the panel stays mirror-symmetric whatever the column.
+        # Vertices in the uniform cells' order (one orientation: the triangles' normals agree).
+        a, b = node(i, jl), node(i, jl + f_in)
+        c, m, d = node(i + 1, jl), node(i + 1, jl + f_out), node(i + 1, jl + f_in)
+        tris += [(a, m, c), (a, b, m), (b, d, m)]
+    return tris
+
+
+def _nearest_azimuth(theta: np.ndarray, target: float, away_from: float | None) -> int:
+    """Index of the azimuth in ``theta`` nearest ``target`` (the first of coincident ones); of two
+    places equally near, either side of the target, the one farther from ``away_from`` (a
+    tether's own azimuth), so that a bridle's two legs never meet on one node when the target
+    falls half-way between two coarse hub nodes. ``away_from=None``: the first nearest, ties
+    decided by rounding."""
+    wrap = lambda a: np.abs(np.angle(np.exp(1j * a)))  # noqa: E731
+    d = wrap(theta - target)
+    best = int(np.argmin(d))
+    if away_from is None:
+        return best
+    # Ties within rounding (azimuths are multiples of one column, computed in floating point),
+    # at another place than the nearest: the target is half-way between two nodes.
+    other = np.flatnonzero((d <= d[best] + 1e-9) & (wrap(theta - theta[best]) > 1e-9))
+    if other.size and wrap(theta[other[0]] - away_from) > wrap(theta[best] - away_from):
+        return int(other[0])
+    return best
+
+
+def _lump_points(g: SailGeometry, n: int, stride: np.ndarray, px: np.ndarray, py: np.ndarray, dm: float,
                  ids: dict, split: bool, mass: np.ndarray) -> None:
-    """Add mass ``dm`` at each point, shared bilinearly among its grid cell's four nodes."""
+    """Add mass ``dm`` at each point, shared bilinearly among the four nodes of its cell of the
+    uniform grid; on a ring of stride > 1 the share of a grid node the ring does not carry goes
+    to the ring's two nodes either side of it, linearly in the column (as the ring's springs
+    interpolate it). On the uniform grid this is plain bilinear lumping."""
     n_theta = 4 * n
     half = n // 2
     theta = np.arctan2(py, px)
@@ -258,9 +365,18 @@ def _lump_points(g: SailGeometry, n: int, px: np.ndarray, py: np.ndarray, dm: fl
         q = ((j0 + half) // n) % 4
         jl0 = (j0 + half) % n
         for di, wi in ((0, 1 - fs), (1, fs)):
+            f = int(stride[i0 + di])
             for dj, wj in ((0, 1 - fj), (1, fj)):
-                key = _key(q, i0 + di, jl0 + dj, n, split)
-                mass[ids[key]] += dm * wi * wj
+                jl = jl0 + dj
+                lo, rest = divmod(jl, f)
+                if rest == 0:
+                    mass[ids[_key(q, i0 + di, jl, n, split)]] += dm * wi * wj
+                    continue
+                # Not on this ring: shared by the ring's nodes at lo f and (lo + 1) f, which lie
+                # in the same panel (n / 2 is a multiple of every stride).
+                u = rest / f
+                mass[ids[_key(q, i0 + di, lo * f, n, split)]] += dm * wi * wj * (1 - u)
+                mass[ids[_key(q, i0 + di, (lo + 1) * f, n, split)]] += dm * wi * wj * u
 
 
 def _key(q: int, i: int, jl: int, n: int, split: bool) -> tuple[int, int, int]:
