@@ -405,7 +405,12 @@ def _dry_run(campaign: Path, out: Path, *options: str) -> dict[str, str | None]:
 def test_dry_run_of_a_fresh_folder_has_every_product_missing_and_writes_nothing(fresh_kestrel, tmp_path):
     out = tmp_path / "out"
     plan = _dry_run(fresh_kestrel, out, "--preset", "tiny")
-    assert len(plan) > 20 and all(reason.startswith("missing: ") for reason in plan.values()), plan
+    first = {label for label in plan if "(first, while the MPM runs)" in label or label.startswith("first report")}
+    assert first == {"table sail_unfurl (first, while the MPM runs)", "verdict sail_unfurl (first, while the MPM runs)",
+                     "first report (while the MPM runs)"}
+    assert all(re.match(r"a first answer while [1-3] heavy stage\(s\) run", plan[label]) for label in first), plan
+    assert len(plan) > 20 and all(reason.startswith("missing: ") for label, reason in plan.items()
+                                  if label not in first), plan
     assert {"ingest unfurl", "events detect trim", "window attitude_trim", "MPM run sail_unfurl (kestrel_free, "
             "resolution 4, 400 s, member 2)", "report"} <= set(plan)
     assert not out.exists()
@@ -438,7 +443,7 @@ def test_dry_run_after_a_window_edit_names_that_window_and_what_reads_it(kestrel
     to_run = [label for label, reason in plan.items() if reason]
     assert to_run == ["window attitude_trim", "spectrum attitude_trim (telemetry)", "peaks attitude_trim (telemetry)",
                       "table attitude_trim", "verdict attitude_trim", "figures attitude_trim", "report"]
-    assert plan["window attitude_trim"] == "parameters changed: duration_s"
+    assert plan["window attitude_trim"] == "parameters changed: event.window_duration_s"
     assert plan["spectrum attitude_trim (telemetry)"].startswith("input made again: ")
 
 
@@ -468,3 +473,93 @@ def test_stamps_hold_module_names_and_product_digests_not_paths(kestrel):
     for path in out.rglob(".*.stamp.json"):
         text = path.read_text(encoding="utf-8")
         assert str(campaign.parent) not in text and str(Path(__file__).resolve().parents[1]) not in text, path
+
+
+# ---- stamps of the real call: what a product prints is what its stage is called with -------------
+
+@pytest.fixture(scope="module")
+def ikaros_example(tmp_path_factory):
+    """The bundled IKAROS campaign without its MPM runs (`spinsail example ikaros --no-mpm`), run at preset ci."""
+    folder = tmp_path_factory.mktemp("ikaros")
+    res = CliRunner().invoke(main, ["example", "ikaros", str(folder), "--no-mpm"])
+    assert res.exit_code == 0, res.output
+    run_campaign(folder / "campaign.toml", folder / "out", preset="ci", workers=1)
+    return folder
+
+
+# edit of the campaign file -> (the stages that must run, the old text no product may carry, the new text)
+TABLES = {"table table3_deployment", "table table4_reorientation", "verdict deployment", "verdict reorientation"}
+EDITS = {
+    "campaign renamed": (('name = "IKAROS"', 'name = "SAIL-ONE"'), TABLES | {"report"},
+                         ["IKAROS, After", "Campaign IKAROS (", "report: IKAROS"], "SAIL-ONE, After"),
+    "event retitled": (('title = "After the second-stage deployment"', 'title = "Once the petals were out"'),
+                       {"table table3_deployment", "verdict deployment", "figures deployment", "report"},
+                       ["After the second-stage deployment"], "Once the petals were out"),
+    # the verdicts do not print the matching tolerance: their input table comes back the same, so they stay
+    "tolerance changed": (("tolerance = 0.08 ", "tolerance = 0.09 "),
+                          {"table table3_deployment", "table table4_reorientation", "report"},
+                          ["within 8 %"], "within 9 %"),
+    "reference value changed": (("f_hz = 0.0371\nf_norm = 0.890", "f_hz = 0.0371\nf_norm = 0.893"),
+                                {"table table3_deployment", "verdict deployment", "report"}, [], None),
+}
+
+
+@pytest.mark.parametrize("case", sorted(EDITS))
+def test_an_edit_of_what_a_product_prints_reruns_exactly_its_stages_and_leaves_no_old_text(ikaros_example,
+                                                                                             tmp_path, case):
+    from spinsail.pipeline.validation.validate import plan_campaign
+
+    (old, new), expected, old_texts, new_text = EDITS[case]
+    folder = tmp_path / "copy"
+    shutil.copytree(ikaros_example, folder)
+    campaign, out = folder / "campaign.toml", folder / "out"
+    text = campaign.read_text(encoding="utf-8")
+    assert old in text, old
+    campaign.write_text(text.replace(old, new, 1), encoding="utf-8")
+    planned = {d.stage.label: d.reason for d in plan_campaign(campaign, out, preset="ci").to_run}
+    ran = run_campaign(campaign, out, preset="ci", workers=1).runner.ran
+    assert set(ran) == expected, ran
+    # the plan names them, and what reads them as "would run": they may come back the same
+    assert set(planned) >= expected and all(reason.startswith("input made again: ")
+                                            for label, reason in planned.items() if label not in expected), planned
+    products = {p: p.read_text(encoding="utf-8") for p in [*(out / "tables").glob("*.md"),
+                                                           *(out / "tables").glob("*.csv"), out / "report.html"]}
+    for path, content in products.items():
+        for old_text in old_texts:
+            assert old_text not in content, (path, old_text)
+    if new_text is not None:
+        assert any(new_text in content for content in products.values())
+    if case == "reference value changed":
+        table = pd.read_csv(out / "tables" / "table3_deployment.csv")
+        assert 0.893 in set(table["paper_f_norm"]) and 0.890 not in set(table["paper_f_norm"])
+    assert run_campaign(campaign, out, preset="ci", workers=1).runner.ran == []
+
+
+def test_the_tables_and_verdicts_code_does_not_reach_the_mpm():
+    """Editing the MPM's kernel makes its members stale, not the tables, verdicts or report of any event."""
+    from spinsail.pipeline.campaign import runner
+
+    for module in ("spinsail.pipeline.validation.steps.match", "spinsail.pipeline.validation.steps.verdict",
+                   "spinsail.pipeline.validation.steps.ensemble", "spinsail.pipeline.report.report"):
+        reached = runner.imported_modules(module)
+        assert not [m for m in reached if m.startswith("spinsail.sim.mpm")], (module, reached)
+    assert "spinsail.sim.mpm.kernel" in runner.imported_modules("spinsail.pipeline.validation.steps.mpm")
+
+
+def test_the_first_answers_are_written_before_the_first_mpm_member_finishes(kestrel):
+    """Order of events in the run's own lines (two workers, three tiny MPM members), not wall time."""
+    _, out, output = kestrel
+    lines = output.splitlines()
+
+    def done(label: str) -> int:
+        return next(i for i, line in enumerate(lines) if re.match(rf"\[done \d+/\d+\] {re.escape(label)}: done in", line))
+
+    first_member = min(i for i, line in enumerate(lines) if re.match(r"\[done \d+/\d+\] MPM run ", line))
+    for label in ("window sail_unfurl", "spectrum sail_unfurl (telemetry)", "peaks sail_unfurl (telemetry)",
+                  "table sail_unfurl (first, while the MPM runs)", "verdict sail_unfurl (first, while the MPM runs)",
+                  "table attitude_trim", "verdict attitude_trim", "figures attitude_trim", "FMM mode diagram",
+                  "first report (while the MPM runs)"):
+        assert done(label) < first_member, label
+    assert done("report") > done("ensemble sail_unfurl (3 member(s))")
+    assert "FIRST REPORT" not in (out / "report.html").read_text(encoding="utf-8")  # written again at the end
+    assert re.search(r"\[started \d+/\d+\] MPM run sail_unfurl", output)

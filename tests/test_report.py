@@ -29,6 +29,7 @@ from spinsail.pipeline.compare import match, tables, verdict
 from spinsail.pipeline.report import report
 from spinsail.pipeline.validation.steps.match import table_caption
 from spinsail.pipeline.validation.steps.verdict import verdict_event
+from spinsail.pipeline.validation.validate import match_arguments, verdict_arguments
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -120,8 +121,11 @@ def products(tmp_path_factory):
             p.mpm.write_bytes(b"stand-in")
             sources.append(_peaks("mpm", [modes["B0"] * 0.997, modes["B1"] * 1.03, modes["B2"]], 1e-5))
         frame = match.event_table(e.name, sources, modes, e.references, n_peaks=3)
-        tables.write_table(frame, p.table.with_suffix(""), table_caption(c, e, "surrogate", e.mpm is not None))
-        verdict_event(c, e, p.table, modes, exact, p.verdict)
+        words = match_arguments(c, e)
+        tables.write_table(frame, p.table.with_suffix(""), table_caption(
+            words["campaign_name"], words["title"], words["axis"], words["craft_name"], words["strategy"],
+            words["tolerance"], words["references"], words["lines"], "surrogate", e.mpm is not None))
+        verdict_event(**verdict_arguments(c, e), table=p.table, modes=modes, exact_modes=exact, dest=p.verdict)
         p.figures = [out / "figures" / f"{k}_{e.name}.png" for k in ("rates", "spectra")]
         for png in p.figures:
             png.write_bytes(_png())

@@ -36,7 +36,7 @@ def upper_case(source: Path, dest: Path, suffix: str = "") -> None:
 def _stage(folder: Path, suffix: str = "", source: Path | None = None) -> Stage:
     source = source or folder / "in.txt"
     return Stage("upper", "upper in.txt", upper_case, {"source": source, "dest": folder / "out.txt", "suffix": suffix},
-                 (source,), (folder / "out.txt",), {"suffix": suffix})
+                 (source,), (folder / "out.txt",))
 
 
 def test_code_is_every_spinsail_module_reached_through_imports_function_level_ones_included():
@@ -168,3 +168,97 @@ def test_an_existing_scheduler_runs_the_stages(tmp_path):
         result = run_campaign(campaign, out, scheduler=cluster.scheduler_address)
     assert len(result.runner.ran) == len(result.runner.records) == 6 * 2 + 3
     assert run_campaign(campaign, out, workers=1).runner.ran == []
+
+
+# ---- answers first, and progress from the heavy stages ---------------------------------------------
+
+def log_and_write(log: Path, name: str, dest: Path, total_s: float = 0.0) -> None:
+    """A stage function for the tests: notes its start and end in ``log``; with ``total_s``, reports a
+    simulated time of 0 .. total_s as an MPM member does."""
+    from spinsail.pipeline.campaign import reporting
+
+    with log.open("a", encoding="utf-8") as f:
+        f.write(f"start {name}\n")
+    if total_s:
+        on_sample = reporting.sample_reporter(total_s)
+        for t in range(1, int(total_s) + 1):
+            on_sample(float(t))
+    dest.write_text(name, encoding="utf-8")
+    with log.open("a", encoding="utf-8") as f:
+        f.write(f"end {name}\n")
+
+
+def _answers_first_stages(folder: Path) -> list[Stage]:
+    """telemetry -> peaks -> (first table | heavy member -> table) -> report, declared member first."""
+    log = folder / "log.txt"
+
+    def stage(name, inputs=(), output=None, **flags):
+        dest = folder / (output or f"{name}.txt")
+        return Stage(name.split()[0], name, log_and_write, {"log": log, "name": name, "dest": dest,
+                                                            "total_s": 10.0 if flags.get("heavy") else 0.0},
+                     tuple(folder / i for i in inputs), (dest,), **flags)
+
+    return [stage("member", heavy=True, output="member.txt"),
+            stage("peaks"),
+            stage("table first", ["peaks.txt"], "table.txt", provisional=True),
+            stage("table", ["peaks.txt", "member.txt"], "table.txt"),
+            stage("report", ["table.txt"])]
+
+
+def test_the_cheap_stages_and_a_first_answer_come_before_a_heavy_stage_and_its_readers_after(tmp_path,
+                                                                                               monkeypatch):
+    from spinsail.pipeline.campaign import reporting
+
+    monkeypatch.setattr(reporting, "SEND_PERIOD_S", 0.0)  # every sample reported: the lines do not depend on speed
+    stages = _answers_first_stages(tmp_path)
+    lines: list[str] = []
+    Runner(report=lines.append).run(stages, workers=1)
+    log = (tmp_path / "log.txt").read_text(encoding="utf-8").splitlines()
+    # the member is declared first, but waits until the stages that do not need it are done
+    assert log.index("end peaks") < log.index("end table first") < log.index("start member")
+    assert log.index("end member") < log.index("start table") < log.index("start report")
+    assert (tmp_path / "table.txt").read_text() == "table"  # the final table over the first one
+    assert why_stale(stages[3]) is None  # the stamp is the final table's (a first answer stamps nothing)
+    # a [k/N] counter of started and of finished stages, and the member's progress with percent and ETA
+    assert "[started 1/5] peaks ..." in lines and any(line.startswith("[done 5/5] report: done in") for line in lines)
+    progress = [line for line in lines if line.startswith("    member: ")]
+    assert progress[0].startswith("    member: 10 % (1 of 10 s simulated), ETA ") and "100 %" in progress[-1]
+    again: list[str] = []
+    r = Runner(report=again.append)
+    r.run(_answers_first_stages(tmp_path), workers=1)
+    assert r.ran == [] and "[done 3/5] table first: not needed (nothing it would wait for runs)" in again
+
+
+def test_a_first_answer_runs_only_when_a_heavy_stage_it_would_wait_for_runs(tmp_path):
+    stages = _answers_first_stages(tmp_path)
+    decisions = plan(stages)
+    assert decisions[2].reason == "a first answer while 1 heavy stage(s) run"
+    order, held, front = runner.schedule(stages, decisions)
+    assert held == {0} and front == {1, 2} and order[:2] == [1, 2]
+    Runner().run(stages, workers=1)
+    (tmp_path / "peaks.txt").write_text("changed", encoding="utf-8")  # the member is up to date: no first answer
+    assert [d.reason is not None for d in plan(stages)] == [False, True, False, True, True]
+
+
+def test_a_stamp_holds_every_argument_and_refuses_what_it_cannot_record(tmp_path):
+    (tmp_path / "in.txt").write_text("sail", encoding="utf-8")
+    assert runner.call_record({"b": [1.5, tmp_path / "in.txt"], "a": {"nan": float("nan")}}) == {
+        "a": {"nan": "nan"}, "b": [1.5, "in.txt"]}  # a path by its name: the folder may move
+    with pytest.raises(TypeError, match=r"arguments\.source: a object is not a value a stamp can record"):
+        runner.call_record({"source": object()})
+    assert runner.changed_keys({"event": {"t_s": 1.0, "axis": "wx"}}, {"event": {"t_s": 2.0, "axis": "wx"}}) == [
+        "event.t_s"]
+
+
+def test_a_heavy_stage_on_a_dask_worker_reports_its_progress_to_the_driver(tmp_path, monkeypatch):
+    from dask.distributed import LocalCluster
+
+    from spinsail.pipeline.campaign import reporting
+
+    monkeypatch.setattr(reporting, "SEND_PERIOD_S", 0.0)
+    lines: list[str] = []
+    with LocalCluster(n_workers=1, threads_per_worker=2, processes=False, dashboard_address=":0") as cluster:
+        Runner(report=lines.append).run(_answers_first_stages(tmp_path), scheduler=cluster.scheduler_address)
+    log = (tmp_path / "log.txt").read_text(encoding="utf-8").splitlines()
+    assert log.index("end table first") < log.index("start member") < log.index("end member") < log.index("start table")
+    assert any(line.startswith("    member: ") and "s simulated), ETA " in line for line in lines), lines

@@ -17,9 +17,11 @@ output, so that a product damaged after it was made is made again.
 from __future__ import annotations
 
 import ast
+import dataclasses
 import hashlib
 import importlib.util
 import json
+import math
 import os
 import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
@@ -67,11 +69,25 @@ def _with_parents(name: str) -> list[str]:
     return [".".join(parts[:i]) for i in range(1, len(parts) + 1)]
 
 
+def _type_checking_only(tree: ast.AST) -> set[int]:
+    """ids of the import nodes inside ``if TYPE_CHECKING:`` blocks: annotations, never run."""
+    skipped: set[int] = set()
+    for node in ast.walk(tree):
+        if isinstance(node, ast.If) and "TYPE_CHECKING" in ast.unparse(node.test):
+            skipped |= {id(inner) for part in node.body for inner in ast.walk(part)}
+    return skipped
+
+
 def direct_imports(name: str) -> set[str]:
-    """The spinsail modules that module ``name`` imports, anywhere in its source (functions included)."""
+    """The spinsail modules that module ``name`` imports, anywhere in its source (functions included),
+    except under ``if TYPE_CHECKING:``: a module named only for type hints is not code the stage runs."""
     package = name if _is_package(name) else name.rpartition(".")[0]
     found: set[str] = set()
-    for node in ast.walk(ast.parse(_source(name), filename=name)):
+    tree = ast.parse(_source(name), filename=name)
+    skipped = _type_checking_only(tree)
+    for node in ast.walk(tree):
+        if id(node) in skipped:
+            continue
         if isinstance(node, ast.Import):
             candidates = [alias.name for alias in node.names]
         elif isinstance(node, ast.ImportFrom):
@@ -124,9 +140,15 @@ def code_hash(module: str) -> str:
 class Stage:
     """One stage: ``function(**arguments)`` reads ``inputs`` and writes ``outputs``.
 
-    ``params`` are what the stamp records of the stage's settings (JSON-able); ``kind`` names
-    the stage in its stamp and ``label`` in what the runner prints. ``function`` must be a
-    module-level function of a spinsail module: its module's imports are the stage's code.
+    The stamp records ``arguments`` themselves (:func:`call_record`): what reaches the function
+    is what decides whether it runs again, so an argument can not change without a rerun.
+    ``kind`` names the stage in its stamp and ``label`` in what the runner prints. ``function``
+    must be a module-level function of a spinsail module: its module's imports are the stage's code.
+
+    ``heavy``: a stage of minutes (an MPM member); the cheap stages that do not wait on a heavy
+    one that runs are run first. ``provisional``: a first answer made before the heavy stages
+    that its final stage (declared after it, writing the same outputs) waits on; it stamps
+    nothing and runs only when such a heavy stage runs.
     """
 
     kind: str
@@ -135,7 +157,8 @@ class Stage:
     arguments: Mapping[str, Any]
     inputs: tuple[Path, ...]
     outputs: tuple[Path, ...]
-    params: Mapping[str, Any] = field(default_factory=dict)
+    heavy: bool = False
+    provisional: bool = False
 
     @property
     def stamp(self) -> Path:
@@ -150,9 +173,33 @@ def stamp_path(product: Path) -> Path:
     return Path(product).with_name(f".{Path(product).name}.stamp.json")
 
 
-def _plain(params: Mapping[str, Any]) -> Any:
-    """Parameters as their stamp holds them (JSON types; anything else as its text)."""
-    return json.loads(json.dumps(params, sort_keys=True, default=str))
+def plain(value: Any, where: str = "arguments") -> Any:
+    """An argument as its stamp holds it: JSON values, a dataclass as its fields, a path as its name.
+
+    A path is recorded by its name only: what the file holds is the inputs' digests' business, and
+    a folder moved or copied with its products stays up to date. Anything else is refused
+    (TypeError naming the argument): a stamp must hold every value the function receives.
+    """
+    if value is None or isinstance(value, (bool, int, str)):
+        return value
+    if isinstance(value, float):
+        return value if math.isfinite(value) else repr(value)  # NaN != NaN: the stamp would never match
+    if isinstance(value, os.PathLike):
+        return Path(value).name
+    if isinstance(value, Mapping):
+        return {str(k): plain(v, f"{where}.{k}") for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [plain(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if dataclasses.is_dataclass(value) and not isinstance(value, type):
+        return {f.name: plain(getattr(value, f.name), f"{where}.{f.name}") for f in dataclasses.fields(value)}
+    if type(value).__module__ == "numpy" and hasattr(value, "item"):
+        return plain(value.item(), where)
+    raise TypeError(f"{where}: a {type(value).__name__} is not a value a stamp can record; pass its plain values")
+
+
+def call_record(arguments: Mapping[str, Any]) -> Any:
+    """The arguments of a stage's call as its stamp holds them (key order does not matter)."""
+    return json.loads(json.dumps(plain(arguments), sort_keys=True))
 
 
 def product_record(path: Path) -> list:
@@ -174,7 +221,7 @@ def input_records(stage: Stage) -> list[list[str]]:
 def stamp_of(stage: Stage) -> dict[str, Any]:
     """What the stage's stamp holds once its outputs are made (all of them must exist)."""
     return {"version": STAMP_VERSION, "kind": stage.kind, "code": code_digests(stage.module),
-            "params": _plain(stage.params),
+            "params": call_record(stage.arguments),
             "inputs": input_records(stage),
             "products": [product_record(p) for p in stage.outputs]}
 
@@ -187,10 +234,19 @@ def read_stamp(stage: Stage) -> dict[str, Any] | None:
     return stamp if isinstance(stamp, dict) and stamp.get("version") == STAMP_VERSION else None
 
 
-def _changed_keys(old: Any, new: Any) -> list[str]:
+def changed_keys(old: Any, new: Any, prefix: str = "") -> list[str]:
+    """The dotted keys at which two stamp records differ, as deep as both go (``event.window_duration_s``)."""
     if isinstance(old, dict) and isinstance(new, dict):
-        return sorted(k for k in set(old) | set(new) if old.get(k) != new.get(k))
-    return []
+        pairs = [(f"{prefix}.{k}" if prefix else str(k), old.get(k), new.get(k)) for k in sorted(set(old) | set(new))]
+    elif isinstance(old, list) and isinstance(new, list) and len(old) == len(new) and prefix:
+        pairs = [(f"{prefix}[{i}]", a, b) for i, (a, b) in enumerate(zip(old, new))]
+    else:
+        return []
+    keys: list[str] = []
+    for name, a, b in pairs:
+        if a != b:
+            keys += changed_keys(a, b, name) or [name]
+    return keys
 
 
 def why_stale(stage: Stage, force: bool = False) -> str | None:
@@ -218,12 +274,12 @@ def why_stale(stage: Stage, force: bool = False) -> str | None:
     if stamp.get("inputs") != inputs:
         changed = [p.name for p, row in zip(stage.inputs, inputs, strict=True) if row not in (stamp.get("inputs") or [])]
         return "input changed: " + (", ".join(changed) or "the list of inputs")
-    params = _plain(stage.params)
+    params = call_record(stage.arguments)
     if stamp.get("params") != params:
-        return "parameters changed: " + (", ".join(_changed_keys(stamp.get("params"), params)) or "all")
+        return "parameters changed: " + (", ".join(changed_keys(stamp.get("params"), params)) or "all")
     code = code_digests(stage.module)
     if stamp.get("code") != code:
-        return "code changed: " + (", ".join(_changed_keys(stamp.get("code"), code)) or "all")
+        return "code changed: " + (", ".join(changed_keys(stamp.get("code"), code)) or "all")
     if stamp.get("kind") != stage.kind:
         return "stage kind changed"
     return None
@@ -232,26 +288,55 @@ def why_stale(stage: Stage, force: bool = False) -> str | None:
 # ---- the graph ----------------------------------------------------------------------------------
 
 def producers(stages: Sequence[Stage]) -> dict[Path, int]:
-    """{output path: index of the stage that writes it}; two stages may not write one file."""
+    """{output path: index of the final stage that writes it}; two final stages may not write one file
+    (a provisional stage writes what its final stage writes again)."""
     made: dict[Path, int] = {}
     for i, stage in enumerate(stages):
         for p in stage.outputs:
-            if p in made:
+            if p in made and not stages[made[p]].provisional:
                 raise RuntimeError(f"{p}: written by both {stages[made[p]].label!r} and {stage.label!r}")
             made[p] = i
     return made
 
 
 def dependencies(stages: Sequence[Stage]) -> list[set[int]]:
-    """For each stage, the stages whose outputs it reads; they must come before it in ``stages``."""
-    made = producers(stages)
+    """For each stage, the stages it waits for: the last one before it that writes each of its inputs,
+    and a provisional stage that writes its outputs first. A writer must come before its readers."""
+    producers(stages)  # two final writers of one file: refused
+    writers: dict[Path, list[int]] = {}
+    for i, stage in enumerate(stages):
+        for p in stage.outputs:
+            writers.setdefault(p, []).append(i)
     deps = []
     for i, stage in enumerate(stages):
-        before = {made[p] for p in stage.inputs if p in made}
-        if any(j >= i for j in before):
-            raise RuntimeError(f"{stage.label!r} is declared before a stage whose output it reads")
+        before: set[int] = set()
+        for p in stage.inputs:
+            earlier = [j for j in writers.get(p, []) if j < i]
+            if writers.get(p) and not earlier:
+                raise RuntimeError(f"{stage.label!r} is declared before a stage whose output it reads")
+            if earlier:
+                before.add(earlier[-1])
+        before |= {j for p in stage.outputs for j in writers[p] if j < i}
         deps.append(before)
     return deps
+
+
+def upstream(deps: Sequence[set[int]], index: int) -> set[int]:
+    """Every stage that stage ``index`` waits for, directly or through others."""
+    seen: set[int] = set()
+    todo = list(deps[index])
+    while todo:
+        j = todo.pop()
+        if j not in seen:
+            seen.add(j)
+            todo.extend(deps[j])
+    return seen
+
+
+def final_of(stages: Sequence[Stage], index: int) -> int:
+    """The final stage that writes again what provisional stage ``index`` writes."""
+    return next(j for j in range(index + 1, len(stages))
+                if not stages[j].provisional and stages[index].outputs[0] in stages[j].outputs)
 
 
 @dataclass(frozen=True)
@@ -267,33 +352,57 @@ def plan(stages: Sequence[Stage], force: bool = False) -> list[Decision]:
 
     A stage that reads an output of a stage that runs would run too (its input is made
     again); in a run it may yet turn out up to date, when that output comes back the same.
+    A provisional stage runs when its final stage runs and waits on a heavy stage that runs.
     """
     deps = dependencies(stages)
-    decisions: list[Decision] = []
+    reasons: list[str | None] = []
     for i, stage in enumerate(stages):
+        if stage.provisional:
+            reasons.append(None)  # decided below, once its final stage is
+            continue
         missing = [p for p in stage.outputs if not p.exists()]
-        remade = [p for p in stage.inputs if any(decisions[j].reason and p in stages[j].outputs for j in deps[i])]
+        remade = [p for p in stage.inputs if any(reasons[j] and p in stages[j].outputs for j in deps[i])]
         if missing:
             reason = f"missing: {missing[0]}"
         elif remade:
             reason = f"input made again: {remade[0]}"
         else:
             reason = why_stale(stage, force)
-        decisions.append(Decision(stage, reason))
-    return decisions
+        reasons.append(reason)
+    for i, stage in enumerate(stages):
+        if stage.provisional:
+            final = final_of(stages, i)
+            heavy = [j for j in upstream(deps, final) if stages[j].heavy and reasons[j]]
+            if reasons[final] and heavy:
+                reasons[i] = f"a first answer while {len(heavy)} heavy stage(s) run"
+    return [Decision(stage, reason) for stage, reason in zip(stages, reasons, strict=True)]
+
+
+def schedule(stages: Sequence[Stage], decisions: Sequence[Decision]) -> tuple[list[int], set[int], set[int]]:
+    """(the order to judge the stages in, the heavy stages that run, the front: the stages that wait
+    on none of them). The front comes first, so that its answers are written within seconds."""
+    deps = dependencies(stages)
+    held = {i for i, d in enumerate(decisions) if stages[i].heavy and d.reason}
+    front = {i for i in range(len(stages)) if i not in held and not (upstream(deps, i) & held)}
+    order = sorted(range(len(stages)), key=lambda i: (i not in front, i))
+    return order, held, front
 
 
 # ---- running ------------------------------------------------------------------------------------
 
-def call_stage(function: Callable[..., object], arguments: Mapping[str, Any], preset: str | None = None) -> float:
+def call_stage(function: Callable[..., object], arguments: Mapping[str, Any], preset: str | None = None,
+               label: str = "") -> float:
     """Run one stage's function (in this process or on a dask worker); returns its wall time [s].
 
-    The products it writes record ``preset`` in their provenance (:func:`spinsail.core.provenance.run_preset`).
+    The products it writes record ``preset`` in their provenance (:func:`spinsail.core.provenance.run_preset`);
+    what it reports of its progress goes to the driver under ``label``
+    (:mod:`spinsail.pipeline.campaign.reporting`).
     """
     from spinsail.core.provenance import run_preset
+    from spinsail.pipeline.campaign.reporting import running
 
     start = time.perf_counter()
-    with run_preset(preset):
+    with run_preset(preset), running(label):
         function(**arguments)
     return time.perf_counter() - start
 
@@ -311,93 +420,148 @@ class StageRecord:
 
 @dataclass
 class Runner:
-    """Runs the stale stages of a list; records what ran and what was up to date, in plan order."""
+    """Runs the stale stages of a list; records what ran and what was up to date, in plan order.
+
+    It prints a ``[k/N]`` counter of the stages started and of those finished; the progress that
+    heavy stages report (an MPM member's simulated time) goes to ``display``
+    (:class:`spinsail.pipeline.campaign.progress.Display`: bars in a terminal, else plain lines).
+    """
 
     report: Callable[[str], None] = lambda line: None
     force: bool = False
     protected: Sequence[Path] = ()  # files no stage may write (the campaign's inputs)
     preset: str | None = None  # the campaign preset, recorded in the products' provenance
     records: list[StageRecord] = field(default_factory=list)
+    bars: bool = False  # progress bars of heavy stages (a terminal) instead of plain lines
+    _started: int = 0
+    _total: int = 0
+    _display: Any = None
 
     @property
     def ran(self) -> list[str]:
         return [r.label for r in self.records if r.ran]
 
-    def _up_to_date(self, index: int, stage: Stage) -> None:
+    def _say(self, line: str) -> None:
+        (self._display.say if self._display is not None else self.report)(line)
+
+    def _count(self, what: str) -> str:
+        return f"[{what} {len(self.records) if what == 'done' else self._started}/{self._total}]"
+
+    def _skip(self, index: int, stage: Stage, why: str = "up to date") -> None:
         self.records.append(StageRecord(index, stage.kind, stage.label, stage.outputs[0], False))
-        self.report(f"[{len(self.records)}] {stage.label}: up to date")
+        self._started += 1
+        self._say(f"{self._count('done')} {stage.label}: {why}")
 
     def _start(self, stage: Stage) -> None:
         refuse_writing_inputs(stage.outputs, self.protected)  # the plan was checked; this catches what it missed
         stage.stamp.unlink(missing_ok=True)  # stale until the outputs are complete
-        self.report(f"[{len(self.records) + 1}] {stage.label} ...")
+        self._started += 1
+        self._say(f"{self._count('started')} {stage.label} ...")
 
     def _finish(self, index: int, stage: Stage, reason: str, wall_s: float) -> None:
-        write_text(stage.stamp, json.dumps(stamp_of(stage), indent=1, sort_keys=True) + "\n")
+        if self._display is not None:
+            self._display.finished(stage.label)
+        if not stage.provisional:  # a first answer is written again by its final stage: no stamp
+            write_text(stage.stamp, json.dumps(stamp_of(stage), indent=1, sort_keys=True) + "\n")
         self.records.append(StageRecord(index, stage.kind, stage.label, stage.outputs[0], True, wall_s, reason))
-        self.report(f"[{len(self.records)}] {stage.label}: done in {wall_s:.1f} s -> {stage.outputs[0]}")
+        self._say(f"{self._count('done')} {stage.label}: done in {wall_s:.1f} s -> {stage.outputs[0]}")
 
-    def run(self, stages: Sequence[Stage], *, workers: int | None = None, scheduler: str | None = None) -> None:
-        """Run the stale ``stages``: in this process in order for one worker, else on dask.
+    def _judge(self, index: int, stage: Stage, decided: Decision) -> str | None:
+        """Why the stage runs now (None: it does not; recorded as such)."""
+        if stage.provisional:
+            if decided.reason is None:
+                self._skip(index, stage, "not needed (nothing it would wait for runs)")
+            return decided.reason
+        reason = why_stale(stage, self.force)
+        if reason is None:
+            self._skip(index, stage)
+        return reason
+
+    def run(self, stages: Sequence[Stage], *, workers: int | None = None, scheduler: str | None = None,
+            decisions: Sequence[Decision] | None = None) -> None:
+        """Run the stale ``stages``: in this process for one worker, else on dask; the front first.
 
         ``workers``: LocalCluster worker processes (None: one per core); ``scheduler``: the address
         of an existing dask scheduler. A stage is judged just before it would run, once the stages
         it reads from are done, so an output made again with the same bytes leaves its readers be.
+        ``decisions``: the plan of ``stages`` if the caller made it already.
+        The heavy stages that run wait until the front (every stage that does not wait on one of
+        them) is done: dask does not take a worker back from a task it started.
         """
-        deps = dependencies(stages)
-        first = len(self.records)
-        n_workers = workers or os.cpu_count() or 1
-        # A cluster pays off only for two stages or more; one worker runs in order, as declared.
-        may_run = 0 if scheduler is None and n_workers == 1 else sum(1 for d in plan(stages, self.force) if d.reason)
-        if scheduler is None and may_run <= 1:
-            self._run_in_order(stages)
-        else:
-            from spinsail.pipeline.campaign.cluster import dask_client
+        from spinsail.pipeline.campaign import progress
 
-            with dask_client(None if scheduler is not None else min(n_workers, may_run), scheduler) as client:
-                self._run_on_dask(stages, deps, client)
+        deps = dependencies(stages)
+        decisions = plan(stages, self.force) if decisions is None else decisions
+        order, held, front = schedule(stages, decisions)
+        first = len(self.records)
+        self._started, self._total = len(self.records), len(self.records) + len(stages)
+        n_workers = workers or os.cpu_count() or 1
+        # A cluster pays off only for two stages or more; one worker runs in order, front first.
+        may_run = 0 if scheduler is None and n_workers == 1 else sum(1 for d in decisions if d.reason)
+        with progress.Display(self.report, self.bars) as display:
+            self._display = display
+            try:
+                if scheduler is None and may_run <= 1:
+                    with progress.in_process(display):
+                        self._run_in_order(stages, decisions, order)
+                else:
+                    from spinsail.pipeline.campaign.cluster import dask_client
+
+                    with dask_client(None if scheduler is not None else min(n_workers, may_run),
+                                     scheduler) as client, progress.from_workers(client, display):
+                        self._run_on_dask(stages, decisions, deps, order, held, front, client)
+            finally:
+                self._display = None
         self.records[first:] = sorted(self.records[first:], key=lambda r: r.index)
 
-    def _run_in_order(self, stages: Sequence[Stage]) -> None:
-        for index, stage in enumerate(stages):
-            reason = why_stale(stage, self.force)
-            if reason is None:
-                self._up_to_date(index, stage)
-                continue
-            self._start(stage)
-            self._finish(index, stage, reason, call_stage(stage.function, stage.arguments, self.preset))
+    def _run_in_order(self, stages: Sequence[Stage], decisions: Sequence[Decision], order: Sequence[int]) -> None:
+        for index in order:
+            stage = stages[index]
+            reason = self._judge(index, stage, decisions[index])
+            if reason is not None:
+                self._start(stage)
+                self._finish(index, stage, reason, call_stage(stage.function, stage.arguments, self.preset,
+                                                              stage.label))
 
-    def _run_on_dask(self, stages: Sequence[Stage], deps: list[set[int]], client) -> None:
+    def _run_on_dask(self, stages: Sequence[Stage], decisions: Sequence[Decision], deps: list[set[int]],
+                     order: Sequence[int], held: set[int], front: set[int], client) -> None:
         # as_completed waits on a thread queue, where a Ctrl-C lands cleanly; a blocking
         # distributed.wait would be cut inside the client's event loop, which logs a traceback.
         from dask.distributed import as_completed
 
-        waiting = list(range(len(stages)))
+        waiting = list(order)
         done: set[int] = set()
         running: dict[Any, tuple[int, str]] = {}  # future -> (stage, why it runs)
         completed = as_completed()
+
+        def ready() -> list[int]:
+            free = front <= done  # the heavy stages wait for the front
+            return [i for i in waiting if deps[i] <= done and (free or i not in held)]
+
         while waiting or running:
-            ready = [i for i in waiting if deps[i] <= done]
-            while ready:  # a stage found up to date may make others ready at once
-                for index in ready:
+            now = ready()
+            while now:  # a stage found up to date may make others ready at once
+                for index in now:
                     waiting.remove(index)
                     stage = stages[index]
-                    reason = why_stale(stage, self.force)
+                    reason = self._judge(index, stage, decisions[index])
                     if reason is None:
-                        self._up_to_date(index, stage)
                         done.add(index)
                         continue
                     self._start(stage)
-                    future = client.submit(call_stage, stage.function, stage.arguments, self.preset,
-                                           key=f"stage-{index}-{stage.kind}", pure=False)
+                    # cheap before heavy among the tasks queued at once (dask runs higher first)
+                    future = client.submit(call_stage, stage.function, stage.arguments, self.preset, stage.label,
+                                           key=f"stage-{index}-{stage.kind}", pure=False,
+                                           priority=0 if stage.heavy else 10)
                     running[future] = (index, reason)
                     completed.add(future)
-                ready = [i for i in waiting if deps[i] <= done]
+                now = ready()
             if not running:
                 continue
             future = next(completed)
             index, reason = running.pop(future)
-            self._finish(index, stages[index], reason, future.result())
+            wall_s = future.result()
+            self._finish(index, stages[index], reason, wall_s)
             done.add(index)
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
 
 import click
@@ -39,7 +40,8 @@ def plan_json(plan: CampaignPlan) -> str:
               help="Output folder: telemetry/, windows/, spectra/, mpm/, tables/, figures/, report.html.")
 @click.option("--force", is_flag=True, help="Run every stage, even those that are up to date.")
 @click.option("--dry-run", is_flag=True, help="Print the plan (each stage: would it run, and why) and run nothing.")
-@click.option("--no-progress", is_flag=True, help="No progress bar for MPM runs (plain lines, for logs).")
+@click.option("--no-progress", is_flag=True, help="Plain lines of the MPM runs' progress instead of a bar per "
+                                                "running member (the default with CI set or no terminal).")
 @click.option("--workers", type=params.count(1, params.MAX_WORKERS),
               help="Worker processes for the stages (one thread each); 1 runs them in this process, in order "
                    "[default: one per core].")
@@ -58,7 +60,9 @@ def validate(campaign, preset, out, force, dry_run, no_progress, workers, schedu
         plan = plan_campaign(campaign, out, preset=preset, force=force, notes=notes)
         click.echo(plan_json(plan) if as_json else "\n".join(plan_lines(plan)))
         return
-    progress = not no_progress and not as_json and not os.environ.get("CI") and not params.quiet()
+    # bars for a person at a terminal; plain lines in CI logs, pipes and files
+    progress = (not no_progress and not as_json and not os.environ.get("CI") and not params.quiet()
+                and sys.stderr.isatty())
     result = run_campaign(campaign, out, preset=preset, report=(lambda line: None) if as_json else params.LOG.info,
                           progress=progress, force=force, notes=notes, workers=workers, scheduler=scheduler)
     ran = result.runner.ran

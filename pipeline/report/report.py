@@ -16,7 +16,7 @@ from __future__ import annotations
 import base64
 import html
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -400,9 +400,25 @@ def _mode_values(m: fmm.Modes) -> str:
     return ", ".join(f"{mode.name} = {mode.f_norm:.5g}" for mode in m.modes)
 
 
+def pending_text(pending: Mapping[str, Sequence[str]]) -> str:
+    """The banner's words on MPM members still running (a first report), or none."""
+    if not pending:
+        return ""
+    runs = "; ".join(f"{event}: {', '.join(labels)}" for event, labels in pending.items())
+    return (f"FIRST REPORT: the MPM members of {', '.join(pending)} are still running ({runs}); those events' "
+            "tables and verdicts compare the telemetry with the FMM only, and this page is written again when "
+            "the members finish. ")
+
+
 def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None,
-                    extra_figures: Sequence[Path], dest: Path, notes: Sequence[str] = ()) -> Path:
-    """The campaign's self-contained HTML report: the answer, the figures, the details."""
+                    extra_figures: Sequence[Path], dest: Path, notes: Sequence[str] = (),
+                    pending: Mapping[str, Sequence[str]] | None = None) -> Path:
+    """The campaign's self-contained HTML report: the answer, the figures, the details.
+
+    ``pending``: event -> the labels of its MPM members still running (a first report): those events'
+    verdicts are shown without an MPM column, and the banner names the members.
+    """
+    pending = dict(pending or {})
     craft = load_config(c.craft)
     mp = mass_properties(craft)
     m = fmm.craft_modes(craft)
@@ -417,7 +433,7 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         sources |= set(frame["source"])
         telemetry_of[p.event.name] = "; ".join(source_label(s) for s in dict.fromkeys(frame["source"])
                                                if s not in MODEL_SOURCES) or "none"
-        has_mpm = p.mpm is not None
+        has_mpm = p.mpm is not None and p.event.name not in pending
         if p.verdict is not None and p.verdict.is_file():
             v, _ = read_verdict(p.verdict)
             answer.append(Table(p.event.title, "", verdict_display(v, has_mpm), css="verdict",
@@ -475,7 +491,8 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
     telemetry = [s for s in sorted(sources) if s not in MODEL_SOURCES]
     surrogate = "surrogate" in telemetry
     banner = (
-        f"Campaign {c.name} ({c.path.name}{', preset ' + c.preset if c.preset else ''}). "
+        pending_text(pending)
+        + f"Campaign {c.name} ({c.path.name}{', preset ' + c.preset if c.preset else ''}). "
         + f"Telemetry: {'; '.join(source_label(s) for s in telemetry) or 'none'}. "
         + ("It is a SURROGATE data set made by spinsail's surrogate generator: no craft measured it. "
            if surrogate else "Telemetry as ingested. ")

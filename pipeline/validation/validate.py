@@ -18,6 +18,7 @@ is up to date (:func:`plan_campaign` says what it would run, and why, without ru
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import os
 import tempfile
@@ -44,6 +45,7 @@ from spinsail.pipeline.validation.steps import match as match_step
 from spinsail.pipeline.validation.steps import mpm as mpm_step
 from spinsail.pipeline.validation.steps import peaks as peaks_step
 from spinsail.pipeline.validation.steps import verdict as verdict_step
+from spinsail.pipeline.validation.steps import window as window_step
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 from spinsail.sim.mpm.stage import sidecar_paths
@@ -198,6 +200,8 @@ def resolve_times(c: Campaign, out: Path, scratch: Path | None) -> dict[str, Eve
 
 
 # ---- the stage records ----------------------------------------------------------------------------
+# Every stage is called with the plain values it uses (its stamp records them: runner.call_record),
+# never with the whole campaign: a stage then reruns when, and only when, what it reads changed.
 
 def telemetry_stages(c: Campaign, out: Path, name: str) -> tuple[Stage | None, Stage]:
     """(ingest or None for a canonical source, event detection) of telemetry source ``name``."""
@@ -219,13 +223,17 @@ def spectrum_and_peaks(event: str, what: str, window: Path, spectrum: Path, peak
                   {"window_file": window, "out": spectrum}, (window,), (spectrum,)),
             Stage("peaks", f"peaks {event} ({what})", peaks_step.peaks,
                   {"spectrum": spectrum, "dest": peaks, "modal_window": window if modal else None},
-                  (spectrum,) + ((window,) if modal else ()), (peaks, peaks.with_suffix(".csv")), {"modal": modal})]
+                  (spectrum,) + ((window,) if modal else ()), (peaks, peaks.with_suffix(".csv")))]
 
 
-def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes: dict[str, float],
-               progress: bool) -> list[Stage]:
-    """An event's MPM members (member 0 as written, the others perturbed), their windows, spectra and
-    peaks, and the table of each mode's spread across them."""
+def mpm_label(e: CampaignEvent, scenario, k: int) -> str:
+    return (f"MPM run {e.name} ({scenario.name}, resolution {scenario.resolution}, {scenario.duration_s:g} s"
+            + (f", member {k})" if k else ")"))
+
+
+def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes: dict[str, float]) -> list[Stage]:
+    """An event's MPM members (member 0 as written, the others perturbed; heavy stages), their windows,
+    spectra and peaks, and the table of each mode's spread across them."""
     base = scenario_of(c, e)
     spec = e.mpm.ensemble
     result: list[Stage] = []
@@ -234,29 +242,20 @@ def mpm_stages(c: Campaign, e: CampaignEvent, out: Path, p: EventProducts, modes
         scenario = ensemble.member_scenario(base, spec, k)
         run, window, spectrum, peaks = member_files(out, p, k)
         side = sidecar_paths(run)
-        label = (f"MPM run {e.name} ({scenario.name}, resolution {scenario.resolution}, {scenario.duration_s:g} s"
-                 + (f", member {k})" if k else ")"))
         result.append(Stage(
-            "mpm", label, mpm_step.mpm_run,
-            {"config": c.craft, "scenario": scenario, "scenarios": c.scenarios, "plume": e.mpm.plume, "dest": run,
-             "progress": progress}, (c.craft, c.scenarios), (run, side["snapshots"], side["diag"]),
-            {"scenario": scenario.name, "overrides": e.mpm.overrides, "plume": e.mpm.plume,
-             "perturbation": [scenario.perturbation_seed, scenario.perturbation_rate_rad_s,
-                              scenario.perturbation_deflection_rad, scenario.perturbation_asymmetry_rel]}))
+            "mpm", mpm_label(e, scenario, k), mpm_step.mpm_run,
+            {"config": c.craft, "scenario": scenario, "scenarios": c.scenarios, "plume": e.mpm.plume, "dest": run},
+            (c.craft, c.scenarios), (run, side["snapshots"], side["diag"]), heavy=True))
         what = "MPM" + (f" member {k}" if k else "")
         result.append(Stage("window", f"window {e.name} ({what})", chain.cut_window,
                             {"telemetry": run, "out": window, "start_s": e.mpm.window_start_s,
-                             "duration_s": e.mpm.window_duration_s}, (run,), (window,),
-                            {"start_s": e.mpm.window_start_s, "duration_s": e.mpm.window_duration_s}))
+                             "duration_s": e.mpm.window_duration_s}, (run,), (window,)))
         result += spectrum_and_peaks(e.name, what, window, spectrum, peaks, modal=False)
         member_peaks.append(peaks)
     result.append(Stage("ensemble", f"ensemble {e.name} ({spec.members} member(s))", ensemble_step.ensemble_table,
                         {"event": e.name, "member_peaks": member_peaks, "modes": {**modes, **e.line_values()},
                          "tolerance": c.matching.tolerance, "spec": spec, "dest": p.ensemble},
-                        tuple(member_peaks), (p.ensemble,),
-                        {"tolerance": c.matching.tolerance, "expected_lines": e.line_values(),
-                         "spec": [spec.members, spec.rate_rad_s, spec.deflection_rad, spec.seed,
-                                  spec.asymmetry_rel]}))  # the table's header states them all
+                        tuple(member_peaks), (p.ensemble,)))
     return result
 
 
@@ -266,87 +265,124 @@ def mpm_event_time(c: Campaign, e: CampaignEvent) -> float:
     return min((train.start_s for train in firing.pulses), default=0.0)
 
 
-def event_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | None, modes: dict[str, float],
-                 exact_modes: dict[str, float], progress: bool) -> list[Stage]:
-    """Every stage of one event. ``timing`` None: the event is not resolved yet (a dry run before ingest)."""
+def match_arguments(c: Campaign, e: CampaignEvent) -> dict:
+    """What an event's comparison table uses of the campaign: the matching rule, the published values,
+    the expected lines and the words of its caption."""
+    return {"campaign_name": c.name, "event": e.name, "title": e.title, "axis": e.axis, "craft_name": c.craft.name,
+            "strategy": c.matching.strategy, "tolerance": c.matching.tolerance, "n_peaks": c.matching.n_peaks,
+            "references": list(e.references), "lines": e.line_values()}
+
+
+def verdict_arguments(c: Campaign, e: CampaignEvent) -> dict:
+    """What an event's verdict uses of the campaign (see :func:`match_arguments`)."""
+    return {"campaign_name": c.name, "campaign_file": c.path, "title": e.title, "strategy": c.matching.strategy,
+            "model_tolerance": c.matching.model_tolerance, "references": list(e.references),
+            "lines": e.line_values(), "has_mpm": e.mpm is not None}
+
+
+def answer_stages(c: Campaign, p: EventProducts, modes: dict[str, float], exact_modes: dict[str, float], *,
+                  first: bool = False) -> list[Stage]:
+    """An event's comparison table and verdict; ``first``: the provisional ones of an event with an MPM
+    run, written from the telemetry and the FMM alone while its MPM members run."""
+    e = p.event
+    with_mpm = p.mpm_peaks is not None and not first
+    suffix = " (first, while the MPM runs)" if first else ""
+    table = Stage("match", f"table {e.table}{suffix}", match_step.match_event,
+                  {**match_arguments(c, e), "telemetry_peaks": p.peaks, "mpm_peaks": p.mpm_peaks if with_mpm else None,
+                   "modes": modes, "dest": p.table},
+                  (p.peaks,) + ((p.mpm_peaks,) if with_mpm else ()) + (c.craft,),
+                  (p.table, p.table.with_suffix(".md")), provisional=first)
+    ensemble_table = p.ensemble if with_mpm else None
+    verdict = Stage("verdict", f"verdict {e.name}{suffix}", verdict_step.verdict_event,
+                    {**verdict_arguments(c, e), "table": p.table, "modes": modes, "exact_modes": exact_modes,
+                     "dest": p.verdict, "ensemble_table": ensemble_table, "mpm_pending": first},
+                    (p.table,) + ((ensemble_table,) if ensemble_table else ()),
+                    (p.verdict, p.verdict.with_suffix(".md")), provisional=first)
+    return [table, verdict]
+
+
+def telemetry_part(c: Campaign, p: EventProducts, out: Path, timing: EventTime | None) -> list[Stage]:
+    """An event's window, spectrum and peaks of its telemetry. ``timing`` None: the event is not
+    resolved yet (a dry run before ingest)."""
     e = p.event
     catalogue = (out / "tables" / f"events_detected_{e.telemetry}.toml",) if e.time == DETECT else ()
+    return ([Stage("window", f"window {e.name}", window_step.event_window,
+                   {"telemetry": p.telemetry, "dest": p.window, "event": timing.event if timing else None,
+                    "max_gap_s": e.max_gap_s, "max_missing": e.max_missing, "catalogue": c.path},
+                   (p.telemetry,) + catalogue, (p.window,))]
+            + spectrum_and_peaks(e.name, "telemetry", p.window, p.spectrum, p.peaks, modal=e.modal))
+
+
+def figure_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | None,
+                  modes: dict[str, float]) -> list[Stage]:
+    """An event's figures (body rates, spectra, spectrogram; the MPM sail mesh if it has an MPM run)."""
+    e = p.event
     t_event = timing.t_event_s if timing is not None else None
-    window_params = ({"start_s": timing.start_s, "duration_s": e.window_duration_s, "max_gap_s": e.max_gap_s,
-                      "max_missing": e.max_missing, "axis": e.axis, "event": [e.name, e.kind, t_event]}
-                     if timing is not None else {"event": "not resolved yet"})
-    result = [Stage("window", f"window {e.name}", chain.cut_window,
-                    {"telemetry": p.telemetry, "out": p.window, "event": timing.event if timing else None,
-                     "max_gap_s": e.max_gap_s, "max_missing": e.max_missing, "catalogue": str(c.path)},
-                    (p.telemetry,) + catalogue, (p.window,), window_params)]
-    result += spectrum_and_peaks(e.name, "telemetry", p.window, p.spectrum, p.peaks, modal=e.modal)
-    if e.mpm is not None:
-        result += mpm_stages(c, e, out, p, modes, progress)
-    references = [ref.__dict__ for ref in e.references]
-    result.append(Stage("match", f"table {e.table}", match_step.match_event,
-                        {"c": c, "e": e, "telemetry_peaks": p.peaks, "mpm_peaks": p.mpm_peaks, "modes": modes,
-                         "dest": p.table},
-                        (p.peaks,) + ((p.mpm_peaks,) if p.mpm_peaks else ()) + (c.craft,),
-                        (p.table, p.table.with_suffix(".md")),
-                        {"matching": [c.matching.strategy, c.matching.tolerance, c.matching.n_peaks],
-                         "references": references, "event": e.name, "expected_lines": e.line_values()}))
-    result.append(Stage("verdict", f"verdict {e.name}", verdict_step.verdict_event,
-                        {"c": c, "e": e, "table": p.table, "modes": modes, "exact_modes": exact_modes,
-                         "dest": p.verdict, "ensemble_table": p.ensemble},
-                        (p.table,) + ((p.ensemble,) if p.ensemble else ()), (p.verdict, p.verdict.with_suffix(".md")),
-                        {"modes": modes, "exact_modes": exact_modes, "strategy": c.matching.strategy,
-                         "model_tolerance": c.matching.model_tolerance, "references": references,
-                         "expected_lines": e.line_values()}))
     rates, spectra, spectrograms = p.figures[:3]
     telemetry_files = [p.telemetry] + ([p.mpm] if p.mpm else [])
     spectrum_files = [p.spectrum] + ([p.mpm_spectrum] if p.mpm_spectrum else [])
     peak_files = [p.peaks] + ([p.mpm_peaks] if p.mpm_peaks else [])
     members = ([member_files(out, p, k)[2] for k in range(e.mpm.ensemble.members)] if p.mpm else [])
     event_times = [t_event] + ([mpm_event_time(c, e)] if p.mpm else [])
-    result.append(Stage("figures", f"figures {e.name}", figures_step.event_figures,
-                        {"title": e.title, "telemetry": telemetry_files, "spectrum_files": spectrum_files,
-                         "modes": modes, "rates_png": rates, "spectra_png": spectra, "spectrogram_png": spectrograms,
-                         "event_t_s": event_times, "peak_files": peak_files, "member_spectra": members},
-                        tuple(telemetry_files[:1] + spectrum_files[:1] + telemetry_files[1:] + spectrum_files[1:]
-                              + peak_files + members[1:]) + (c.craft,),
-                        (rates, spectra, spectrograms), {"title": e.title, "t_event": event_times}))
+    result = [Stage("figures", f"figures {e.name}", figures_step.event_figures,
+                    {"title": e.title, "telemetry": telemetry_files, "spectrum_files": spectrum_files,
+                     "modes": modes, "rates_png": rates, "spectra_png": spectra, "spectrogram_png": spectrograms,
+                     "event_t_s": event_times, "peak_files": peak_files, "member_spectra": members},
+                    tuple(telemetry_files[:1] + spectrum_files[:1] + telemetry_files[1:] + spectrum_files[1:]
+                          + peak_files + members[1:]) + (c.craft,),
+                    (rates, spectra, spectrograms))]
     if p.mpm is not None:
         snapshots = sidecar_paths(p.mpm)["snapshots"]
         result.append(Stage("figures", f"figure sail mesh {e.name}", figures_step.mesh_figure,
                             {"snapshots": snapshots, "dest": p.figures[3], "title": f"MPM sail: {e.title}"},
-                            (snapshots,), (p.figures[3],), {"title": e.title}))
+                            (snapshots,), (p.figures[3],)))
     return result
 
 
-def closing_stages(c: Campaign, out: Path, products: Sequence[EventProducts], notes: Sequence[str]
-                   ) -> tuple[list[Stage], Path | None, Path]:
-    """(the FMM table and diagram and the report, the FMM table's path or None, the report's path)."""
+def fmm_stages(c: Campaign, out: Path) -> tuple[list[Stage], Path | None, Path]:
+    """(the published FMM table reproduced, if the campaign has one, and the mode diagram; the table's
+    path or None; the diagram's path)."""
     result = []
     fmm_table = None
     if c.fmm_table:
         fmm_table = out / "tables" / "table2_fmm.csv"
         result.append(Stage("fmm", "FMM table of the published modes", fmm_step.published_table,
                             {"printed": c.fmm_table, "citation": c.fmm_table_citation, "folder": fmm_table.parent},
-                            (), (fmm_table, fmm_table.with_suffix(".md")),
-                            {"printed": c.fmm_table, "citation": c.fmm_table_citation}))
+                            (), (fmm_table, fmm_table.with_suffix(".md"))))
     diagram = out / "figures" / "fmm_mode_diagram.png"
     sweep = out / "tables" / "fmm_sweep.csv"
     result.append(Stage("fmm", "FMM mode diagram", fmm_step.mode_diagram,
                         {"craft": c.craft, "printed": c.fmm_table, "png": diagram, "csv_path": sweep},
-                        (c.craft,), (diagram, sweep), {"printed": c.fmm_table}))
-    report_path = out / "report.html"
+                        (c.craft,), (diagram, sweep)))
+    return result, fmm_table, diagram
+
+
+def report_stage(c: Campaign, out: Path, products: Sequence[EventProducts], fmm_table: Path | None, diagram: Path,
+                 notes: Sequence[str], pending: dict[str, list[str]] | None = None) -> Stage:
+    """The report; ``pending`` not None: the first report, of what is made while the MPM members named
+    (event -> its members' labels) run, without those events' figures. The report prints much of the
+    campaign (its name, citation, preset, inputs with their SHA-256): it is called with the campaign,
+    and reads the campaign file."""
+    if pending is not None:
+        products = [dataclasses.replace(p, figures=[]) if p.mpm is not None else p for p in products]
     inputs = [path for p in products for path in [p.verdict, p.table, *p.figures] if path is not None]
-    inputs += [diagram] + ([fmm_table] if fmm_table else []) + [c.craft]
-    result.append(Stage("report", "report", campaign_report,
-                        {"c": c, "products": list(products), "fmm_table": fmm_table, "extra_figures": [diagram],
-                         "dest": report_path, "notes": list(notes)},
-                        tuple(inputs), (report_path,), {"notes": list(notes), "preset": c.preset}))
-    return result, fmm_table, report_path
+    inputs += [diagram] + ([fmm_table] if fmm_table else []) + [c.craft, c.path]
+    label = "first report (while the MPM runs)" if pending is not None else "report"
+    return Stage("report", label, campaign_report,
+                 {"c": c, "products": list(products), "fmm_table": fmm_table, "extra_figures": [diagram],
+                  "dest": out / "report.html", "notes": list(notes), "pending": pending or {}},
+                 tuple(inputs), (out / "report.html",), provisional=pending is not None)
 
 
-def campaign_stages(c: Campaign, out: Path, times: dict[str, EventTime], *, progress: bool = False,
-                    notes: Sequence[str] = ()) -> CampaignStages:
-    """Every stage of the campaign, in order; events absent from ``times`` are planned unresolved."""
+def campaign_stages(c: Campaign, out: Path, times: dict[str, EventTime], *, notes: Sequence[str] = ()
+                    ) -> CampaignStages:
+    """Every stage of the campaign; events absent from ``times`` are planned unresolved.
+
+    Declared in two parts: what needs no MPM run (telemetry, every event's telemetry chain, the
+    tables, verdicts and figures of the events without an MPM run, a first table and verdict of
+    those with one, the FMM table and diagram, a first report), then the MPM members and what waits
+    on them, and the report. A stage reads the products of the last stage before it that writes them.
+    """
     craft = load_config(c.craft)
     modes = fmm.mode_dict(fmm.craft_modes(craft), str(c.craft))
     exact_modes = fmm.mode_dict(fmm.craft_modes(craft, exact=True), f"{c.craft} (exact hinged-line form)")
@@ -357,9 +393,38 @@ def campaign_stages(c: Campaign, out: Path, times: dict[str, EventTime], *, prog
     products = [event_products(c, e, out, telemetry_path(c, e.telemetry, out), sources[e.telemetry])
                 for e in c.events]
     for p in products:
-        result += event_stages(c, p, out, times.get(p.event.name), modes, exact_modes, progress)
-    closing, fmm_table, report_path = closing_stages(c, out, products, notes)
-    return CampaignStages(result + closing, products, fmm_table, report_path)
+        timing = times.get(p.event.name)
+        result += telemetry_part(c, p, out, timing)
+        if p.mpm is None:
+            result += answer_stages(c, p, modes, exact_modes) + figure_stages(c, p, out, timing, modes)
+        else:
+            result += answer_stages(c, p, modes, exact_modes, first=True)
+    closing, fmm_table, diagram = fmm_stages(c, out)
+    result += closing
+    members = {p.event.name: [s.label for s in mpm_stages(c, p.event, out, p, modes) if s.heavy]
+               for p in products if p.mpm is not None}
+    if members:
+        result.append(report_stage(c, out, products, fmm_table, diagram, notes, pending=members))
+    for p in products:
+        if p.mpm is not None:
+            result += (mpm_stages(c, p.event, out, p, modes) + answer_stages(c, p, modes, exact_modes)
+                       + figure_stages(c, p, out, times.get(p.event.name), modes))
+    result.append(report_stage(c, out, products, fmm_table, diagram, notes))
+    return CampaignStages(result, products, fmm_table, out / "report.html")
+
+
+def with_pending(stages: Sequence[Stage], decisions: Sequence[Decision]) -> list[Stage]:
+    """The stages with the first report naming only the MPM members that run (the others are up to date)."""
+    runs = {d.stage.label for d in decisions if d.reason is not None and d.stage.heavy}
+    result = []
+    for stage in stages:
+        if stage.kind == "report" and stage.provisional:
+            pending = {event: [label for label in labels if label in runs]
+                       for event, labels in stage.arguments["pending"].items()}
+            pending = {event: labels for event, labels in pending.items() if labels}
+            stage = dataclasses.replace(stage, arguments={**stage.arguments, "pending": pending})
+        result.append(stage)
+    return result
 
 
 # ---- checking, planning, running ----------------------------------------------------------------
@@ -408,7 +473,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     campaign : a loaded campaign, or the path of a campaign TOML (then ``preset`` applies).
     out : output folder (telemetry/, windows/, spectra/, mpm/, tables/, figures/, report.html).
     report : called with one line per stage (what runs, what is up to date).
-    progress : show a progress bar for MPM runs (those that run in this process).
+    progress : a bar per running MPM member (a terminal); else plain lines of their progress through ``report``.
     force : run every stage even when its stamp says it is up to date.
     workers, scheduler : where the stages run: one worker runs them in this process in order; more,
         a LocalCluster of that many one-thread processes (None: one per core); ``scheduler``, an
@@ -458,12 +523,12 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     arguments.optional(arguments.integer, "workers", workers, min=1, max=arguments.MAX_WORKERS)
     arguments.optional(arguments.text, "scheduler", scheduler)
     c, out = _checked(campaign, out, preset, notes)
-    runner = Runner(report, force, protected=campaign_inputs(c), preset=c.preset)
+    runner = Runner(report, force, protected=campaign_inputs(c), preset=c.preset, bars=progress)
     with tempfile.TemporaryDirectory(prefix="spinsail-check-") as scratch:
         times = resolve_times(c, out, Path(scratch))  # before any stage runs: a bad event writes nothing
-    in_process = scheduler is None and (workers or os.cpu_count() or 1) == 1
-    made = campaign_stages(c, out, times, progress=progress and in_process, notes=notes)
-    runner.run(made.stages, workers=workers, scheduler=scheduler)
+    made = campaign_stages(c, out, times, notes=notes)
+    decisions = plan(made.stages, force)
+    runner.run(with_pending(made.stages, decisions), workers=workers, scheduler=scheduler, decisions=decisions)
     return ValidationResult(c, out, runner, made.events, made.fmm_table, made.report)
 
 

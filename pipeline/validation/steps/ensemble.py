@@ -1,4 +1,8 @@
-"""The ensemble stage of a campaign: each mode's spread across an event's MPM members."""
+"""The ensemble stage of a campaign: each mode's spread across an event's MPM members.
+
+It imports the ensemble's table module only, not the MPM: a change to the MPM's code reruns the
+members (whose runs then change this stage's inputs), not this stage by itself.
+"""
 
 from __future__ import annotations
 
@@ -6,13 +10,12 @@ from collections.abc import Sequence
 from pathlib import Path
 
 from spinsail.pipeline.analysis import chain
-from spinsail.pipeline.campaign import ensemble
+from spinsail.pipeline.campaign.ensemble_table import EnsembleSpec, ensemble_stats, write_ensemble
 
 
 def ensemble_table(event: str, member_peaks: Sequence[Path], modes: dict[str, float], tolerance: float,
-                   spec: ensemble.EnsembleSpec, dest: Path) -> None:
+                   spec: EnsembleSpec, dest: Path) -> None:
     """The ensemble table of ``event`` from its members' peaks files, into ``dest``."""
     read = [chain.read_peaks(path) for path in member_peaks]
-    frame = ensemble.ensemble_stats(event, [f for f, _ in read], [float(d["spin_rate_hz"]) for _, d in read],
-                                    modes, tolerance)
-    ensemble.write_ensemble(frame, dest, spec)
+    frame = ensemble_stats(event, [f for f, _ in read], [float(d["spin_rate_hz"]) for _, d in read], modes, tolerance)
+    write_ensemble(frame, dest, spec)
