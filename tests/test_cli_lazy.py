@@ -91,3 +91,14 @@ def test_every_registered_command_runs_its_help():
 def test_an_unknown_command_is_one_line_exit_2():
     result = CliRunner().invoke(cli.main, ["valdate"])
     assert result.exit_code == 2
+
+
+def test_validate_refuses_a_missing_campaign_file_before_importing_a_heavy_library(tmp_path):
+    missing = tmp_path / "no_campaign.toml"
+    heavy, done = _heavy_imported(
+        "from spinsail.pipeline.cli import main\n"
+        f"try:\n    main.main(['validate', {str(missing)!r}, '--out', {str(tmp_path / 'out')!r}], prog_name='spinsail')\n"
+        "except SystemExit as exc:\n    print('EXIT=' + str(exc.code), file=sys.stderr)\n")
+    assert "EXIT=2" in done.stderr, done.stderr
+    assert f"{missing}: no such campaign file" in done.stderr
+    assert heavy == [], heavy

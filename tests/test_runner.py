@@ -262,3 +262,25 @@ def test_a_heavy_stage_on_a_dask_worker_reports_its_progress_to_the_driver(tmp_p
     log = (tmp_path / "log.txt").read_text(encoding="utf-8").splitlines()
     assert log.index("end table first") < log.index("start member") < log.index("end member") < log.index("start table")
     assert any(line.startswith("    member: ") and "s simulated), ETA " in line for line in lines), lines
+
+
+def test_a_run_reads_the_campaign_once_and_builds_its_graph_once(tmp_path, monkeypatch):
+    from spinsail.core import tomlfile
+    from spinsail.pipeline.validation import validate
+
+    campaign = _telemetry_only_campaign(tmp_path / "one", 2)
+    calls = {"read": 0, "graph": 0}
+    read, build = tomlfile.read_toml, validate.campaign_stages
+
+    def counting_read(path, kind):
+        calls["read"] += kind == "campaign"
+        return read(path, kind)
+
+    def counting_build(*args, **kwargs):
+        calls["graph"] += 1
+        return build(*args, **kwargs)
+
+    monkeypatch.setattr("spinsail.pipeline.campaign.campaign.read_toml", counting_read)
+    monkeypatch.setattr(validate, "campaign_stages", counting_build)
+    run_campaign(campaign, tmp_path / "one" / "out", workers=1)
+    assert calls == {"read": 1, "graph": 1}

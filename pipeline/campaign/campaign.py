@@ -280,6 +280,12 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
     >>> campaign.matching.strategy, campaign.matching.tolerance
     ('nearest', 0.08)
     """
+    return load_campaign_variants(path, preset)[0]
+
+
+def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -> tuple[Campaign, list[Campaign]]:
+    """(the campaign with ``preset`` applied, [the campaign as written, then with each of its presets]),
+    from one reading of the file: what a run checks whole (every preset, chosen or not)."""
     path = arguments.path("path", path)
     arguments.optional(arguments.text, "preset", preset)
     folder = path.parent
@@ -360,11 +366,9 @@ def load_campaign(path: str | os.PathLike, preset: str | None = None) -> Campaig
                         fmm_citation, preset or "", preset_names)
     # Every preset is checked, chosen or not: a broken one must not wait for the day it is chosen.
     applied = {name: _apply_preset(campaign, presets.table(name)) for name in preset_names}
-    if preset is None:
-        return campaign
-    if preset not in preset_names:
+    if preset is not None and preset not in preset_names:
         raise top.fail("preset", f"no preset {preset!r}; presets: {', '.join(preset_names) or 'none'}")
-    return applied[preset]
+    return (campaign if preset is None else applied[preset]), [campaign, *applied.values()]
 
 
 def _apply_preset(c: Campaign, p: Table) -> Campaign:

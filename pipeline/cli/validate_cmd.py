@@ -7,12 +7,15 @@ import os
 import sys
 from pathlib import Path
 
+from typing import TYPE_CHECKING
+
 import click
 
+from spinsail.core.inputs import input_file
 from spinsail.pipeline.cli import params
-from spinsail.pipeline.compare import verdict
-from spinsail.pipeline.report.report import verdict_summary
-from spinsail.pipeline.validation.validate import CampaignPlan, plan_campaign, run_campaign
+
+if TYPE_CHECKING:
+    from spinsail.pipeline.validation.validate import CampaignPlan
 
 
 def plan_lines(plan: CampaignPlan) -> list[str]:
@@ -56,6 +59,12 @@ def validate(campaign, preset, out, force, dry_run, no_progress, workers, schedu
     The whole campaign is checked before any stage runs. A stage runs only when its inputs, parameters
     or code changed since it last ran, or a product of it is missing or damaged.
     """
+    # A missing or unreadable campaign file is refused before pandas, numba and dask are imported.
+    input_file(campaign, "campaign")
+    from spinsail.pipeline.compare import verdict
+    from spinsail.pipeline.report.report import verdict_summary
+    from spinsail.pipeline.validation.validate import plan_campaign, run_campaign
+
     if dry_run:
         plan = plan_campaign(campaign, out, preset=preset, force=force, notes=notes)
         click.echo(plan_json(plan) if as_json else "\n".join(plan_lines(plan)))

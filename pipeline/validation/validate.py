@@ -31,7 +31,8 @@ from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
 from spinsail.pipeline.analysis import chain, events
 from spinsail.pipeline.campaign import ensemble
-from spinsail.pipeline.campaign.campaign import DETECT, Campaign, CampaignEvent, load_campaign, scenario_of
+from spinsail.pipeline.campaign.campaign import (DETECT, Campaign, CampaignEvent, load_campaign,
+                                                 load_campaign_variants, scenario_of)
 from spinsail.pipeline.campaign.event_products import EventProducts, event_products, member_files, telemetry_path
 from spinsail.pipeline.campaign.runner import (Decision, Runner, Stage, plan, refuse_writing_inputs, stamp_path,
                                               why_stale)
@@ -134,14 +135,6 @@ def check_scenarios(c: Campaign) -> None:
                     ensemble.member_scenario(base, e.mpm.ensemble, k)
                 except (TypeError, ValueError) as exc:
                     raise InputError(f"{c.path}: event {e.name!r}: MPM member {k}: {exc}") from None
-
-
-def campaign_variants(campaign: Campaign | Path, chosen: Campaign) -> list[Campaign]:
-    """The campaign as written and with each of its presets (all are checked, chosen or not);
-    only ``chosen`` for a campaign given as an object."""
-    if isinstance(campaign, Campaign):
-        return [chosen]
-    return [load_campaign(campaign)] + [load_campaign(campaign, name) for name in chosen.presets]
 
 
 # ---- events against their telemetry -------------------------------------------------------------
@@ -401,13 +394,13 @@ def campaign_stages(c: Campaign, out: Path, times: dict[str, EventTime], *, note
             result += answer_stages(c, p, modes, exact_modes, first=True)
     closing, fmm_table, diagram = fmm_stages(c, out)
     result += closing
-    members = {p.event.name: [s.label for s in mpm_stages(c, p.event, out, p, modes) if s.heavy]
-               for p in products if p.mpm is not None}
-    if members:
+    runs = {p.event.name: mpm_stages(c, p.event, out, p, modes) for p in products if p.mpm is not None}
+    if runs:
+        members = {event: [s.label for s in stages if s.heavy] for event, stages in runs.items()}
         result.append(report_stage(c, out, products, fmm_table, diagram, notes, pending=members))
     for p in products:
         if p.mpm is not None:
-            result += (mpm_stages(c, p.event, out, p, modes) + answer_stages(c, p, modes, exact_modes)
+            result += (runs[p.event.name] + answer_stages(c, p, modes, exact_modes)
                        + figure_stages(c, p, out, times.get(p.event.name), modes))
     result.append(report_stage(c, out, products, fmm_table, diagram, notes))
     return CampaignStages(result, products, fmm_table, out / "report.html")
@@ -431,22 +424,28 @@ def with_pending(stages: Sequence[Stage], decisions: Sequence[Decision]) -> list
 
 def _checked(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, preset: str | None,
              notes: Sequence[str]) -> tuple[Campaign, Path]:
-    """The campaign loaded and checked whole: every scenario of every variant, no product over an input."""
+    """The campaign read once and checked whole: every scenario of every variant (as written, each preset)."""
     if not isinstance(campaign, Campaign):
         campaign = arguments.path("campaign", campaign)
     arguments.optional(arguments.text, "preset", preset)
     out = arguments.path("out", out)
     for i, note in enumerate(arguments.instance("notes", notes, (list, tuple), "a list of strings")):
         arguments.text(f"notes[{i}]", note, nonempty=False)
-    c = campaign if isinstance(campaign, Campaign) else load_campaign(campaign, preset)
-    for variant in campaign_variants(campaign, c):
+    c, variants = (campaign, [campaign]) if isinstance(campaign, Campaign) else load_campaign_variants(campaign, preset)
+    for variant in variants:
         check_scenarios(variant)
-    outputs = [p for s in campaign_stages(c, out, {}, notes=notes).stages for p in s.outputs]
+    return c, out
+
+
+def _graph(c: Campaign, out: Path, times: dict[str, EventTime], notes: Sequence[str]) -> CampaignStages:
+    """The campaign's stages, built once per run, with no product over an input (refused: exit 2)."""
+    made = campaign_stages(c, out, times, notes=notes)
+    outputs = [p for s in made.stages for p in s.outputs]
     # an MPM run may also leave a checkpoint or a diverged run's diagnostics beside it
     outputs += [p for s in outputs if s.parent.name == "mpm" and s.suffix == ".parquet"
                 for p in sidecar_paths(s).values()]
     refuse_writing_inputs(outputs, campaign_inputs(c))
-    return c, out
+    return made
 
 
 def plan_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, *, preset: str | None = None,
@@ -459,7 +458,7 @@ def plan_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike
     arguments.instance("force", force, bool, "True or False")
     c, out = _checked(campaign, out, preset, notes)
     times = resolve_times(c, out, scratch=None)
-    return CampaignPlan(c, out, plan(campaign_stages(c, out, times, notes=notes).stages, force))
+    return CampaignPlan(c, out, plan(_graph(c, out, times, notes).stages, force))
 
 
 def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, *, preset: str | None = None,
@@ -526,7 +525,7 @@ def run_campaign(campaign: Campaign | str | os.PathLike, out: str | os.PathLike,
     runner = Runner(report, force, protected=campaign_inputs(c), preset=c.preset, bars=progress)
     with tempfile.TemporaryDirectory(prefix="spinsail-check-") as scratch:
         times = resolve_times(c, out, Path(scratch))  # before any stage runs: a bad event writes nothing
-    made = campaign_stages(c, out, times, notes=notes)
+    made = _graph(c, out, times, notes)
     decisions = plan(made.stages, force)
     runner.run(with_pending(made.stages, decisions), workers=workers, scheduler=scheduler, decisions=decisions)
     return ValidationResult(c, out, runner, made.events, made.fmm_table, made.report)
