@@ -8,6 +8,7 @@ width check renders the page in headless Chromium at 1280 px and is skipped wher
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import json
 import math
@@ -322,3 +323,16 @@ def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
         assert _calls_it_flight(text) == [], name
     # and the check itself finds the old labels
     assert _calls_it_flight("| Flight [f/f_spin] |") and _calls_it_flight("SURROGATE telemetry (not flight data)")
+
+
+def test_a_first_report_names_the_mpm_members_still_running_and_leaves_out_their_events_figures(products, tmp_path):
+    c, made, _ = products
+    with_mpm = [p for p in made if p.mpm is not None]
+    assert with_mpm
+    names = {p.event.name: [f"MPM run {p.event.name} (member {k})" for k in range(2)] for p in with_mpm}
+    dest = tmp_path / "first.html"
+    report.campaign_report(c, [dataclasses.replace(p, figures=[]) if p.mpm is not None else p for p in made],
+                           None, [], dest, pending=names)
+    page = dest.read_text(encoding="utf-8")
+    assert "FIRST REPORT" in page and all(label in html.unescape(page) for labels in names.values() for label in labels)
+    assert page.count("<figure>") == sum(len(p.figures) for p in made if p.mpm is None)
