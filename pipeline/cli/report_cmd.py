@@ -73,5 +73,7 @@ def mesh_cmd(snapshots, out, title, count, as_json) -> None:
 def report(campaign, preset, out_dir, notes, as_json) -> None:
     """One self-contained HTML report of a campaign's products: tables, figures, configuration, provenance."""
     c, products, fmm_table, extra = collect_products(campaign, out_dir, preset)
-    dest = campaign_report(c, products, fmm_table, extra, out_dir / "report.html", notes)
+    from spinsail.pipeline.campaign.catalog import report_path
+
+    dest = campaign_report(c, products, fmm_table, extra, report_path(out_dir), notes)
     _written({"campaign": c.name, "report": str(dest)}, as_json)

@@ -33,7 +33,9 @@ from spinsail.pipeline.analysis import chain, events
 from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.campaign.campaign import (DETECT, Campaign, CampaignEvent, load_campaign,
                                                  load_campaign_variants, scenario_of)
-from spinsail.pipeline.campaign.event_products import EventProducts, event_products, member_files, telemetry_path
+from spinsail.pipeline.campaign import catalog
+from spinsail.pipeline.campaign.catalog import event_products, member_files, telemetry_path
+from spinsail.pipeline.campaign.event_products import EventProducts
 from spinsail.pipeline.campaign.runner import (Decision, Runner, Stage, plan, refuse_writing_inputs, stamp_path,
                                               why_stale)
 from spinsail.pipeline.report.report import campaign_report
@@ -204,8 +206,8 @@ def telemetry_stages(c: Campaign, out: Path, name: str) -> tuple[Stage | None, S
     if src.canonical is None:
         ingest = Stage("ingest", f"ingest {name}", ingest_step.ingest,
                        {"raw": src.raw, "mapping": src.mapping, "dest": telemetry}, (src.raw, src.mapping),
-                       (telemetry, telemetry.with_name(f"{name}.quarantine.parquet")))
-    catalogue = out / "tables" / f"events_detected_{name}.toml"
+                       (telemetry, catalog.quarantine_path(telemetry)))
+    catalogue = catalog.detected_path(out, name)
     detect = Stage("detect", f"events detect {name}", detect_step.detect, {"telemetry": telemetry, "dest": catalogue},
                    (telemetry,), (catalogue,))
     return ingest, detect
@@ -298,7 +300,7 @@ def telemetry_part(c: Campaign, p: EventProducts, out: Path, timing: EventTime |
     """An event's window, spectrum and peaks of its telemetry. ``timing`` None: the event is not
     resolved yet (a dry run before ingest)."""
     e = p.event
-    catalogue = (out / "tables" / f"events_detected_{e.telemetry}.toml",) if e.time == DETECT else ()
+    catalogue = (catalog.detected_path(out, e.telemetry),) if e.time == DETECT else ()
     return ([Stage("window", f"window {e.name}", window_step.event_window,
                    {"telemetry": p.telemetry, "dest": p.window, "event": timing.event if timing else None,
                     "max_gap_s": e.max_gap_s, "max_missing": e.max_missing, "catalogue": c.path},
@@ -338,12 +340,11 @@ def fmm_stages(c: Campaign, out: Path) -> tuple[list[Stage], Path | None, Path]:
     result = []
     fmm_table = None
     if c.fmm_table:
-        fmm_table = out / "tables" / "table2_fmm.csv"
+        fmm_table = catalog.fmm_table_path(out)
         result.append(Stage("fmm", "FMM table of the published modes", fmm_step.published_table,
                             {"printed": c.fmm_table, "citation": c.fmm_table_citation, "folder": fmm_table.parent},
                             (), (fmm_table, fmm_table.with_suffix(".md"))))
-    diagram = out / "figures" / "fmm_mode_diagram.png"
-    sweep = out / "tables" / "fmm_sweep.csv"
+    diagram, sweep = catalog.fmm_diagram_path(out), catalog.fmm_sweep_path(out)
     result.append(Stage("fmm", "FMM mode diagram", fmm_step.mode_diagram,
                         {"craft": c.craft, "printed": c.fmm_table, "png": diagram, "csv_path": sweep},
                         (c.craft,), (diagram, sweep)))
@@ -363,8 +364,8 @@ def report_stage(c: Campaign, out: Path, products: Sequence[EventProducts], fmm_
     label = "first report (while the MPM runs)" if pending is not None else "report"
     return Stage("report", label, campaign_report,
                  {"c": c, "products": list(products), "fmm_table": fmm_table, "extra_figures": [diagram],
-                  "dest": out / "report.html", "notes": list(notes), "pending": pending or {}},
-                 tuple(inputs), (out / "report.html",), provisional=pending is not None)
+                  "dest": catalog.report_path(out), "notes": list(notes), "pending": pending or {}},
+                 tuple(inputs), (catalog.report_path(out),), provisional=pending is not None)
 
 
 def campaign_stages(c: Campaign, out: Path, times: dict[str, EventTime], *, notes: Sequence[str] = ()
@@ -403,7 +404,7 @@ def campaign_stages(c: Campaign, out: Path, times: dict[str, EventTime], *, note
             result += (runs[p.event.name] + answer_stages(c, p, modes, exact_modes)
                        + figure_stages(c, p, out, times.get(p.event.name), modes))
     result.append(report_stage(c, out, products, fmm_table, diagram, notes))
-    return CampaignStages(result, products, fmm_table, out / "report.html")
+    return CampaignStages(result, products, fmm_table, catalog.report_path(out))
 
 
 def with_pending(stages: Sequence[Stage], decisions: Sequence[Decision]) -> list[Stage]:
@@ -540,6 +541,5 @@ def collect_products(campaign: str | os.PathLike, out: str | os.PathLike, preset
         for path in [p.table, p.verdict, *p.figures]:
             if not path.is_file():
                 raise InputError(f"{path}: missing; run spinsail validate {c.path} --out {out} first")
-    fmm_table = out / "tables" / "table2_fmm.csv"
-    diagram = out / "figures" / "fmm_mode_diagram.png"
+    fmm_table, diagram = catalog.fmm_table_path(out), catalog.fmm_diagram_path(out)
     return c, products, fmm_table if c.fmm_table else None, [diagram] if diagram.is_file() else []
