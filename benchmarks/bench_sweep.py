@@ -18,7 +18,7 @@ from pathlib import Path
 from dask.distributed import wait
 
 from spinsail.pipeline.campaign import sweep
-from spinsail.pipeline.campaign.cluster import dask_client
+from spinsail.pipeline.orchestration.cluster import dask_client
 
 REPO = Path(__file__).resolve().parents[1]
 

@@ -537,7 +537,7 @@ def test_an_edit_of_what_a_product_prints_reruns_exactly_its_stages_and_leaves_n
 
 def test_the_tables_and_verdicts_code_does_not_reach_the_mpm():
     """Editing the MPM's kernel makes its members stale, not the tables, verdicts or report of any event."""
-    from spinsail.pipeline.campaign import runner
+    from spinsail.pipeline.orchestration import runner
 
     for module in ("spinsail.pipeline.validation.steps.match", "spinsail.pipeline.validation.steps.verdict",
                    "spinsail.pipeline.validation.steps.ensemble", "spinsail.pipeline.report.report"):

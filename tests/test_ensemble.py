@@ -19,7 +19,7 @@ import pytest
 
 from spinsail.ingest.canonical import make_metadata, write_telemetry
 from spinsail.pipeline.campaign import ensemble
-from spinsail.pipeline.campaign.runner import stamp_path
+from spinsail.pipeline.orchestration.runner import stamp_path
 from spinsail.pipeline.validation.validate import run_campaign
 from spinsail.sim.mpm.stage import sidecar_paths
 
@@ -190,7 +190,7 @@ def test_a_local_worker_logs_nothing_once_it_shuts_down_and_no_heartbeat_failure
 
     from distributed.core import Status
 
-    from spinsail.pipeline.campaign.cluster import HEARTBEAT_FAILURE, _ShutdownQuiet
+    from spinsail.pipeline.orchestration.cluster import HEARTBEAT_FAILURE, _ShutdownQuiet
 
     def record(message: str) -> logging.LogRecord:
         return logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, message, None, None)

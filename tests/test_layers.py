@@ -3,9 +3,11 @@
 Bottom to top: ``spinsail.core`` (errors, atomic files, TOML, product writers and readers, the
 schemas, canonical telemetry included) -> ``spinsail.ingest`` and ``spinsail.sim`` side by side
 (each writes canonical telemetry through core; neither imports the other) -> the rooms of
-``spinsail.pipeline``: ``analysis`` (events, windows, spectra, peaks) -> ``compare`` (matching,
-tables, verdicts, the golden check) -> ``campaign`` (the campaign file, the stage runner, MPM
-ensembles and sweeps) and ``checks`` (the MPM's physical checks) side by side -> ``report``
+``spinsail.pipeline``: ``orchestration`` (the generic stage runner, the dask cluster, progress;
+it knows nothing of campaigns) -> ``analysis`` (events, windows, spectra, peaks) -> ``compare``
+(matching, tables, verdicts, the golden check) -> ``campaign`` (the domain: the campaign file,
+the catalogue of its products, MPM ensembles and sweeps) and ``checks`` (the MPM's physical
+checks) side by side -> ``report``
 (figures, the HTML report) -> ``validation`` (a campaign's stages wired into the runner) ->
 ``cli``. A module may import its own package and the layers below it, never one above nor a
 package beside it on its own layer. Every module of ``spinsail.pipeline`` lives in one of its
@@ -27,9 +29,9 @@ PACKAGES = {"src/spinsail": "spinsail", "ingest": "spinsail.ingest", "sim": "spi
             "pipeline": "spinsail.pipeline"}
 # package -> its layer, bottom (0) to top; packages of one layer may not import each other
 LAYERS = {"spinsail.core": 0, "spinsail.ingest": 1, "spinsail.sim": 1,
-          "spinsail.pipeline.analysis": 2, "spinsail.pipeline.compare": 3,
-          "spinsail.pipeline.campaign": 4, "spinsail.pipeline.checks": 4,
-          "spinsail.pipeline.report": 5, "spinsail.pipeline.validation": 6, "spinsail.pipeline.cli": 7}
+          "spinsail.pipeline.orchestration": 2, "spinsail.pipeline.analysis": 3, "spinsail.pipeline.compare": 4,
+          "spinsail.pipeline.campaign": 5, "spinsail.pipeline.checks": 5,
+          "spinsail.pipeline.report": 6, "spinsail.pipeline.validation": 7, "spinsail.pipeline.cli": 8}
 BARE = {"ingest", "sim", "pipeline"}
 
 
@@ -146,8 +148,8 @@ def test_sim_imports_nothing_of_ingest():
     ("from spinsail.sim.mpm import stage\n", "spinsail.sim.surrogate", 0),
     ("from spinsail.pipeline.compare.match import assign_modes\n", "spinsail.pipeline.analysis.peaks", 1),
     ("from spinsail.pipeline.analysis.peaks import find_spectral_peaks\n", "spinsail.pipeline.compare.match", 0),
-    ("from spinsail.pipeline.report.report import campaign_report\n", "spinsail.pipeline.campaign.runner", 1),
-    ("from spinsail.pipeline.campaign.runner import code_hash\n", "spinsail.pipeline.report.report", 0),
+    ("from spinsail.pipeline.report.report import campaign_report\n", "spinsail.pipeline.orchestration.runner", 1),
+    ("from spinsail.pipeline.orchestration.runner import code_hash\n", "spinsail.pipeline.report.report", 0),
     ("from spinsail.pipeline.checks.mpm_analysis import band_peak\n", "spinsail.pipeline.campaign.sweep", 1),
     ("from spinsail.pipeline.report.report import campaign_report\n", "spinsail.pipeline.validation.validate", 0),
     ("from spinsail.pipeline.validation.validate import run_campaign\n", "spinsail.pipeline.report.report", 1),

@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 
 from spinsail.core import products, provenance
 from spinsail.ingest.canonical import make_metadata, write_telemetry
-from spinsail.pipeline.campaign.runner import Runner, Stage, why_stale
+from spinsail.pipeline.orchestration.runner import Runner, Stage, why_stale
 
 
 def _telemetry(path: Path) -> Path:

@@ -19,8 +19,8 @@ import pytest
 
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import make_metadata, write_telemetry
-from spinsail.pipeline.campaign import runner
-from spinsail.pipeline.campaign.runner import Runner, Stage, plan, why_stale
+from spinsail.pipeline.orchestration import runner
+from spinsail.pipeline.orchestration.runner import Runner, Stage, plan, why_stale
 from spinsail.pipeline.validation.validate import run_campaign
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
@@ -175,7 +175,7 @@ def test_an_existing_scheduler_runs_the_stages(tmp_path):
 def log_and_write(log: Path, name: str, dest: Path, total_s: float = 0.0) -> None:
     """A stage function for the tests: notes its start and end in ``log``; with ``total_s``, reports a
     simulated time of 0 .. total_s as an MPM member does."""
-    from spinsail.pipeline.campaign import reporting
+    from spinsail.pipeline.orchestration import reporting
 
     with log.open("a", encoding="utf-8") as f:
         f.write(f"start {name}\n")
@@ -207,7 +207,7 @@ def _answers_first_stages(folder: Path) -> list[Stage]:
 
 def test_the_cheap_stages_and_a_first_answer_come_before_a_heavy_stage_and_its_readers_after(tmp_path,
                                                                                                monkeypatch):
-    from spinsail.pipeline.campaign import reporting
+    from spinsail.pipeline.orchestration import reporting
 
     monkeypatch.setattr(reporting, "SEND_PERIOD_S", 0.0)  # every sample reported: the lines do not depend on speed
     stages = _answers_first_stages(tmp_path)
@@ -253,7 +253,7 @@ def test_a_stamp_holds_every_argument_and_refuses_what_it_cannot_record(tmp_path
 def test_a_heavy_stage_on_a_dask_worker_reports_its_progress_to_the_driver(tmp_path, monkeypatch):
     from dask.distributed import LocalCluster
 
-    from spinsail.pipeline.campaign import reporting
+    from spinsail.pipeline.orchestration import reporting
 
     monkeypatch.setattr(reporting, "SEND_PERIOD_S", 0.0)
     lines: list[str] = []

@@ -1,3 +1,2 @@
-"""A campaign and the machinery that runs its work: the campaign file, where each event's
-products go, the generic stage runner with its stamps, the dask cluster, MPM ensembles and
-sweeps, and the bundled example."""
+"""A campaign, the domain: the campaign file, the catalogue of where its products go, MPM
+ensembles and sweeps, and the bundled example. What runs them is ``spinsail.pipeline.orchestration``."""

@@ -93,7 +93,7 @@ def run_members(jobs: Sequence[tuple], *, workers: int | None = None, scheduler:
         return rows
     from dask.distributed import as_completed
 
-    from spinsail.pipeline.campaign.cluster import dask_client
+    from spinsail.pipeline.orchestration.cluster import dask_client
 
     with dask_client(None if scheduler is not None else min(n_workers, len(jobs)), scheduler) as client:
         index = {client.submit(run_member, *job, key=f"ensemble-{Path(job[4]).name}-{i}", pure=False): i

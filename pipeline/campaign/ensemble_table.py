@@ -2,7 +2,7 @@
 
 Nothing here imports the MPM, so that the stages that read or write the table (the ensemble
 table, the verdict) are not made stale by a change to the MPM's code
-(:func:`spinsail.pipeline.campaign.runner.code_digests` follows imports).
+(:func:`spinsail.pipeline.orchestration.runner.code_digests` follows imports).
 """
 
 from __future__ import annotations

@@ -12,7 +12,7 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.pipeline.campaign.cluster import dask_client
+from spinsail.pipeline.orchestration.cluster import dask_client
 from spinsail.pipeline.campaign.sweep import (MODE_KEYS, Sweep, folder_lock, load_sweep, pending_runs, plan_runs,
                                               read_results, run_pending, write_summary)
 from spinsail.pipeline.cli import CheckFailed

@@ -27,7 +27,7 @@ from spinsail.core.atomic import sha256_of
 from spinsail.core.products import write_html
 from spinsail.core.provenance import provenance, provenance_lines
 from spinsail.ingest.canonical import source_label
-from spinsail.pipeline.campaign.runner import code_hash
+from spinsail.pipeline.orchestration.runner import code_hash
 from spinsail.pipeline.compare import tables
 from spinsail.pipeline.report import bands
 from spinsail.pipeline.compare.verdict import (CONSISTENT, INCONSISTENT, MODELS, MODEL_SOURCES, NOT_ENOUGH_DATA,

@@ -12,7 +12,7 @@ overrides (the campaign as written and every preset), every event's time (a dete
 one against what detection finds) and window against its telemetry, and no product
 written over an input. Telemetry that is not yet ingested is ingested into a scratch
 folder for the check, so a refused campaign writes nothing. The stages then run through
-:class:`spinsail.pipeline.campaign.runner.Runner`, which decides from each stage's stamp whether it
+:class:`spinsail.pipeline.orchestration.runner.Runner`, which decides from each stage's stamp whether it
 is up to date (:func:`plan_campaign` says what it would run, and why, without running).
 """
 
@@ -36,7 +36,7 @@ from spinsail.pipeline.campaign.campaign import (DETECT, Campaign, CampaignEvent
 from spinsail.pipeline.campaign import catalog
 from spinsail.pipeline.campaign.catalog import event_products, member_files, telemetry_path
 from spinsail.pipeline.campaign.event_products import EventProducts
-from spinsail.pipeline.campaign.runner import (Decision, Runner, Stage, plan, refuse_writing_inputs, stamp_path,
+from spinsail.pipeline.orchestration.runner import (Decision, Runner, Stage, plan, refuse_writing_inputs, stamp_path,
                                               why_stale)
 from spinsail.pipeline.report.report import campaign_report
 from spinsail.pipeline.validation.steps import detect as detect_step

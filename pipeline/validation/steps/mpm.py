@@ -1,14 +1,15 @@
 """The MPM stage of a campaign: one member's run of an event (its telemetry and sidecars).
 
 Its progress (simulated time, header lines) goes to the runner's display wherever the member runs
-(:mod:`spinsail.pipeline.campaign.reporting`): how it is shown is not an argument, so not in its stamp.
+(:mod:`spinsail.pipeline.orchestration.reporting`): how it is shown is not an argument, so not in its stamp.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 
-from spinsail.pipeline.campaign import ensemble, reporting
+from spinsail.pipeline.campaign import ensemble
+from spinsail.pipeline.orchestration import reporting
 from spinsail.sim.mpm.scenario import Scenario
 
 

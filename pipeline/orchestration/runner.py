@@ -396,10 +396,10 @@ def call_stage(function: Callable[..., object], arguments: Mapping[str, Any], pr
 
     The products it writes record ``preset`` in their provenance (:func:`spinsail.core.provenance.run_preset`);
     what it reports of its progress goes to the driver under ``label``
-    (:mod:`spinsail.pipeline.campaign.reporting`).
+    (:mod:`spinsail.pipeline.orchestration.reporting`).
     """
     from spinsail.core.provenance import run_preset
-    from spinsail.pipeline.campaign.reporting import running
+    from spinsail.pipeline.orchestration.reporting import running
 
     start = time.perf_counter()
     with run_preset(preset), running(label):
@@ -424,7 +424,7 @@ class Runner:
 
     It prints a ``[k/N]`` counter of the stages started and of those finished; the progress that
     heavy stages report (an MPM member's simulated time) goes to ``display``
-    (:class:`spinsail.pipeline.campaign.progress.Display`: bars in a terminal, else plain lines).
+    (:class:`spinsail.pipeline.orchestration.progress.Display`: bars in a terminal, else plain lines).
     """
 
     report: Callable[[str], None] = lambda line: None
@@ -488,7 +488,7 @@ class Runner:
         The heavy stages that run wait until the front (every stage that does not wait on one of
         them) is done: dask does not take a worker back from a task it started.
         """
-        from spinsail.pipeline.campaign import progress
+        from spinsail.pipeline.orchestration import progress
 
         deps = dependencies(stages)
         decisions = plan(stages, self.force) if decisions is None else decisions
@@ -505,7 +505,7 @@ class Runner:
                     with progress.in_process(display):
                         self._run_in_order(stages, decisions, order)
                 else:
-                    from spinsail.pipeline.campaign.cluster import dask_client
+                    from spinsail.pipeline.orchestration.cluster import dask_client
 
                     with dask_client(None if scheduler is not None else min(n_workers, may_run),
                                      scheduler) as client, progress.from_workers(client, display):

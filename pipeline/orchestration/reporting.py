@@ -1,7 +1,7 @@
 """What a running stage reports of its progress, sent to the runner's display wherever it runs.
 
 In this process the message goes to the display directly; on a dask worker it goes as an event of
-topic :data:`TOPIC`, which the driver subscribes to (:mod:`spinsail.pipeline.campaign.progress`).
+topic :data:`TOPIC`, which the driver subscribes to (:mod:`spinsail.pipeline.orchestration.progress`).
 This module is the sending side only: a stage that reports imports it, and its code hash then
 covers these few lines, not the display.
 """

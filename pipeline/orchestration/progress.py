@@ -1,6 +1,6 @@
 """Progress of a campaign's running stages, from wherever they run, shown by the driver.
 
-A stage's function reports through :mod:`spinsail.pipeline.campaign.reporting` (the sending
+A stage's function reports through :mod:`spinsail.pipeline.orchestration.reporting` (the sending
 side, which the stage's code hash includes; this module, the driver's side, it does not). What it
 reports reaches the driver's :class:`Display`: directly when the stage runs in this process, as
 dask events when it runs on a worker. The display shows one bar per running member in a terminal,
@@ -16,7 +16,7 @@ from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass, field
 
-from spinsail.pipeline.campaign import reporting
+from spinsail.pipeline.orchestration import reporting
 
 # Plain lines: one each time a member passes another tenth of its simulated span.
 LINE_STEP_PCT = 10.0
