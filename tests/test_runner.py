@@ -284,3 +284,17 @@ def test_a_run_reads_the_campaign_once_and_builds_its_graph_once(tmp_path, monke
     monkeypatch.setattr(validate, "campaign_stages", counting_build)
     run_campaign(campaign, tmp_path / "one" / "out", workers=1)
     assert calls == {"read": 1, "graph": 1}
+
+
+def test_the_display_shows_percent_and_eta_and_ignores_reports_after_a_stage_is_done():
+    from spinsail.pipeline.orchestration.progress import Display, eta_text
+
+    lines: list[str] = []
+    display = Display(lines.append)
+    for t in (0.0, 5.0, 50.0):
+        display.receive({"label": "member", "t_s": t, "total_s": 100.0})
+    assert len(lines) == 1 and lines[0].startswith("    member: 50 % (50 of 100 s simulated), ETA ")
+    display.finished("member")
+    display.receive({"label": "member", "t_s": 100.0, "total_s": 100.0})  # late, from the worker
+    assert len(lines) == 1
+    assert [eta_text(s) for s in (45.0, 200.0, 3720.0, float("inf"))] == ["45 s", "3 min 20 s", "1 h 02 min", "?"]

@@ -81,6 +81,7 @@ class Display:
         self.report = report
         self.bars = bars
         self.members: dict[str, _Member] = {}
+        self.done: set[str] = set()  # a worker's last reports may arrive after its stage's result
         self.lock = threading.RLock()
 
     def __enter__(self) -> Display:
@@ -105,6 +106,8 @@ class Display:
         """One report of a running stage: a line of text, or its simulated time of its span."""
         with self.lock:
             label = str(message.get("label", ""))
+            if label in self.done:
+                return
             if "line" in message:
                 if not self.bars:
                     self.report(f"    {label}: {message['line']}")
@@ -133,6 +136,7 @@ class Display:
     def finished(self, label: str) -> None:
         """The stage ``label`` is done: its bar goes."""
         with self.lock:
+            self.done.add(label)
             member = self.members.pop(label, None)
             if member is not None and member.bar is not None:
                 member.bar.close()
