@@ -16,7 +16,7 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
-from spinsail.pipeline.campaign import ensemble
+from spinsail.pipeline.campaign import ensemble, ensemble_runs
 from spinsail.pipeline.campaign.campaign import load_campaign, scenario_of
 
 REPO = Path(__file__).resolve().parents[1]
@@ -41,7 +41,7 @@ def time_event(c, name: str, members: int | None, workers: int, folder: Path) ->
     jobs = [(str(c.craft), ensemble.member_scenario(base, spec, k), str(c.scenarios), e.mpm.plume,
              str(folder / f"{name}-m{k:02d}.parquet")) for k in range(spec.members)]
     t0 = time.perf_counter()
-    ensemble.run_members(jobs, workers=workers, report=print)
+    ensemble_runs.run_members(jobs, workers=workers, report=print)
     wall = time.perf_counter() - t0
     bound = 1.2 * spec.members / workers * single
     print(f"  {spec.members} members on {workers} workers: {wall:.1f} s; target at most {bound:.1f} s "

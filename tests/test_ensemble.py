@@ -202,3 +202,25 @@ def test_a_local_worker_logs_nothing_once_it_shuts_down_and_no_heartbeat_failure
     for status in (Status.closing, Status.closing_gracefully, Status.closed):
         worker.status = status
         assert not quiet.filter(record("Connection to tcp://127.0.0.1:1 has been closed."))
+
+
+def test_run_members_runs_every_member_through_the_stage_runner(tmp_path, monkeypatch):
+    from spinsail.pipeline.campaign import ensemble, ensemble_runs
+    from spinsail.pipeline.orchestration import runner
+    from spinsail.sim.mpm.scenario import Scenario
+
+    def stand_in(config, scenario, scenarios, plume, out, **_):
+        for path in (Path(out), Path(out).with_suffix(".snapshots.npz"), Path(out).with_suffix(".diag.parquet")):
+            path.write_text(scenario.name, encoding="utf-8")
+
+    monkeypatch.setattr(ensemble, "run_member", stand_in)
+    jobs = [("craft.toml", Scenario(f"s{k}"), "scenarios.toml", False, str(tmp_path / f"m{k}.parquet"))
+            for k in range(3)]
+    lines: list[str] = []
+    rows = ensemble_runs.run_members(jobs, workers=1, report=lines.append)
+    assert [row["out"] for row in rows] == [job[4] for job in jobs]
+    assert all((tmp_path / f"m{k}.parquet").read_text() == f"s{k}" for k in range(3))
+    assert any(line.startswith("[done 3/3] MPM member m2.parquet: done in") for line in lines), lines
+    assert len(ensemble_runs.run_members(jobs, workers=1)) == 3  # forced: run again, as a benchmark wants
+    assert not [m for m in runner.imported_modules("spinsail.pipeline.validation.steps.mpm")
+                if m.startswith("spinsail.pipeline.orchestration.runner")]  # the runner's code is not the MPM's

@@ -9,15 +9,16 @@ distribution of the stated standard deviation
 mode's frequency across the members is how well the MPM determines it: it includes the
 run's sensitivity to its start and to rounding, which one deterministic run cannot show.
 
-Members run as tasks on dask.distributed (a LocalCluster of one-thread workers, one per
-core, or an existing scheduler), or one after the other in this process for one worker.
+Each member is a stage of the campaign's runner (``spinsail validate``), and
+:func:`spinsail.pipeline.campaign.ensemble_runs.run_members` runs a list of them alone (the
+ensemble benchmark). Nothing here imports the runner: an MPM member's code hash (what its
+stage reaches through imports) must not change when the runner does.
 """
 
 from __future__ import annotations
 
-import os
 import time
-from collections.abc import Callable, Sequence
+from collections.abc import Callable
 from pathlib import Path
 
 from spinsail.core.errors import InputError
@@ -28,7 +29,7 @@ from spinsail.sim.mpm.scenario import Scenario, with_overrides
 # The members' table lives in ensemble_table, which imports nothing of the MPM: the stages that
 # read or write it (ensemble table, verdict) do not rerun when the MPM's code changes.
 __all__ = ["ENSEMBLE_COLUMNS", "EnsembleSpec", "ensemble_stats", "member_path", "member_scenario", "read_ensemble",
-           "run_member", "run_members", "write_ensemble"]
+           "run_member", "write_ensemble"]
 
 
 def member_scenario(base: Scenario, spec: EnsembleSpec, k: int) -> Scenario:
@@ -68,39 +69,3 @@ def run_member(config: str, scenario: Scenario, scenarios: str, plume: bool, out
     except RunInterrupted:
         raise KeyboardInterrupt from None  # a campaign reruns a member from its start: its checkpoint is not used
     return {"out": out, "wall_s": time.perf_counter() - start}
-
-
-def run_members(jobs: Sequence[tuple], *, workers: int | None = None, scheduler: str | None = None,
-                report: Callable[[str], None] = lambda line: None,
-                on_done: Callable[[int], None] = lambda index: None) -> list[dict]:
-    """Run ``run_member(*job)`` for every job: in this process for one worker, else on dask.
-
-    Parameters
-    ----------
-    jobs : argument tuples of :func:`run_member`.
-    workers : LocalCluster worker processes (one thread each); None: one per core.
-    scheduler : address of an existing dask scheduler (tcp://HOST:PORT) instead of a LocalCluster.
-    on_done : called with a job's index in ``jobs`` as soon as its member's files are complete, so that
-        a campaign stamps it then: members done before a Ctrl-C or a kill are not run again.
-    """
-    n_workers = workers or os.cpu_count() or 1
-    if scheduler is None and (n_workers == 1 or len(jobs) == 1):
-        rows = []
-        for index, job in enumerate(jobs):
-            rows.append(run_member(*job))
-            on_done(index)
-            report(f"    member done: {Path(job[4]).name} ({rows[-1]['wall_s']:.0f} s)")
-        return rows
-    from dask.distributed import as_completed
-
-    from spinsail.pipeline.orchestration.cluster import dask_client
-
-    with dask_client(None if scheduler is not None else min(n_workers, len(jobs)), scheduler) as client:
-        index = {client.submit(run_member, *job, key=f"ensemble-{Path(job[4]).name}-{i}", pure=False): i
-                 for i, job in enumerate(jobs)}
-        rows = []
-        for future in as_completed(list(index)):
-            rows.append(future.result())
-            on_done(index[future])
-            report(f"    member done: {Path(rows[-1]['out']).name} ({rows[-1]['wall_s']:.0f} s)")
-        return rows
