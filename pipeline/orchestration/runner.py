@@ -1,14 +1,15 @@
 """A generic runner of declared stages: stale ones run, the others are up to date.
 
-A :class:`Stage` is a record: what it reads (inputs), what it writes (outputs), the
-parameters its stamp records, and the module-level function that makes the outputs. The
-runner derives the graph from the records alone (a stage depends on the stages whose
-outputs it reads) and runs it in this process in the order declared, or on dask with
-independent stages side by side.
+A :class:`Stage` is a record: what it reads (inputs), what it writes (outputs), and the
+module-level function that makes the outputs with the arguments it is called with. The
+runner derives the graph from the records alone (a stage waits for the last stage before it
+that writes what it reads) and runs it in this process, or on dask with independent stages
+side by side; either way the stages that wait on no heavy stage that runs come first.
 
 A stage is up to date when its stamp (``.NAME.stamp.json`` beside its first output) holds
 what it would hold now: the SHA-256 of every input's content (a product's provenance block
-left out, so that the day or machine it was written on does not make its readers stale), the parameters, the SHA-256 of the
+left out, so that the day or machine it was written on does not make its readers stale), the
+arguments of its call (:func:`call_record`), the SHA-256 of the
 source of every spinsail module its function reaches through imports (keyed by module
 name, so a checkout and an installed package agree), and the size and SHA-256 of every
 output, so that a product damaged after it was made is made again.

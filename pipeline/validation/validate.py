@@ -13,7 +13,9 @@ one against what detection finds) and window against its telemetry, and no produ
 written over an input. Telemetry that is not yet ingested is ingested into a scratch
 folder for the check, so a refused campaign writes nothing. The stages then run through
 :class:`spinsail.pipeline.orchestration.runner.Runner`, which decides from each stage's stamp whether it
-is up to date (:func:`plan_campaign` says what it would run, and why, without running).
+is up to date (:func:`plan_campaign` says what it would run, and why, without running), and
+runs what needs no MPM member first: an event with an MPM run gets a first table and verdict,
+and the campaign a first report, before its members start (:func:`campaign_stages`).
 """
 
 from __future__ import annotations
