@@ -8,6 +8,7 @@ width check renders the page in headless Chromium at 1280 px and is skipped wher
 
 from __future__ import annotations
 
+import dataclasses
 import html
 import json
 import math
@@ -29,6 +30,7 @@ from spinsail.pipeline.compare import match, tables, verdict
 from spinsail.pipeline.report import report
 from spinsail.pipeline.validation.steps.match import table_caption
 from spinsail.pipeline.validation.steps.verdict import verdict_event
+from spinsail.pipeline.validation.validate import match_arguments, verdict_arguments
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -120,8 +122,11 @@ def products(tmp_path_factory):
             p.mpm.write_bytes(b"stand-in")
             sources.append(_peaks("mpm", [modes["B0"] * 0.997, modes["B1"] * 1.03, modes["B2"]], 1e-5))
         frame = match.event_table(e.name, sources, modes, e.references, n_peaks=3)
-        tables.write_table(frame, p.table.with_suffix(""), table_caption(c, e, "surrogate", e.mpm is not None))
-        verdict_event(c, e, p.table, modes, exact, p.verdict)
+        words = match_arguments(c, e)
+        tables.write_table(frame, p.table.with_suffix(""), table_caption(
+            words["campaign_name"], words["title"], words["axis"], words["craft_name"], words["strategy"],
+            words["tolerance"], words["references"], words["lines"], "surrogate", e.mpm is not None))
+        verdict_event(**verdict_arguments(c, e), table=p.table, modes=modes, exact_modes=exact, dest=p.verdict)
         p.figures = [out / "figures" / f"{k}_{e.name}.png" for k in ("rates", "spectra")]
         for png in p.figures:
             png.write_bytes(_png())
@@ -318,3 +323,16 @@ def test_nothing_made_from_surrogate_telemetry_calls_it_flight(products):
         assert _calls_it_flight(text) == [], name
     # and the check itself finds the old labels
     assert _calls_it_flight("| Flight [f/f_spin] |") and _calls_it_flight("SURROGATE telemetry (not flight data)")
+
+
+def test_a_first_report_names_the_mpm_members_still_running_and_leaves_out_their_events_figures(products, tmp_path):
+    c, made, _ = products
+    with_mpm = [p for p in made if p.mpm is not None]
+    assert with_mpm
+    names = {p.event.name: [f"MPM run {p.event.name} (member {k})" for k in range(2)] for p in with_mpm}
+    dest = tmp_path / "first.html"
+    report.campaign_report(c, [dataclasses.replace(p, figures=[]) if p.mpm is not None else p for p in made],
+                           None, [], dest, pending=names)
+    page = dest.read_text(encoding="utf-8")
+    assert "FIRST REPORT" in page and all(label in html.unescape(page) for labels in names.values() for label in labels)
+    assert page.count("<figure>") == sum(len(p.figures) for p in made if p.mpm is None)

@@ -4,14 +4,18 @@ from __future__ import annotations
 
 import json
 import os
+import sys
 from pathlib import Path
+
+from typing import TYPE_CHECKING
 
 import click
 
+from spinsail.core.inputs import input_file
 from spinsail.pipeline.cli import params
-from spinsail.pipeline.compare import verdict
-from spinsail.pipeline.report.report import verdict_summary
-from spinsail.pipeline.validation.validate import CampaignPlan, plan_campaign, run_campaign
+
+if TYPE_CHECKING:
+    from spinsail.pipeline.validation.validate import CampaignPlan
 
 
 def plan_lines(plan: CampaignPlan) -> list[str]:
@@ -39,7 +43,8 @@ def plan_json(plan: CampaignPlan) -> str:
               help="Output folder: telemetry/, windows/, spectra/, mpm/, tables/, figures/, report.html.")
 @click.option("--force", is_flag=True, help="Run every stage, even those that are up to date.")
 @click.option("--dry-run", is_flag=True, help="Print the plan (each stage: would it run, and why) and run nothing.")
-@click.option("--no-progress", is_flag=True, help="No progress bar for MPM runs (plain lines, for logs).")
+@click.option("--no-progress", is_flag=True, help="Plain lines of the MPM runs' progress instead of a bar per "
+                                                "running member (the default with CI set or no terminal).")
 @click.option("--workers", type=params.count(1, params.MAX_WORKERS),
               help="Worker processes for the stages (one thread each); 1 runs them in this process, in order "
                    "[default: one per core].")
@@ -54,11 +59,19 @@ def validate(campaign, preset, out, force, dry_run, no_progress, workers, schedu
     The whole campaign is checked before any stage runs. A stage runs only when its inputs, parameters
     or code changed since it last ran, or a product of it is missing or damaged.
     """
+    # A missing or unreadable campaign file is refused before pandas, numba and dask are imported.
+    input_file(campaign, "campaign")
+    from spinsail.pipeline.compare import verdict
+    from spinsail.pipeline.report.report import verdict_summary
+    from spinsail.pipeline.validation.validate import plan_campaign, run_campaign
+
     if dry_run:
         plan = plan_campaign(campaign, out, preset=preset, force=force, notes=notes)
         click.echo(plan_json(plan) if as_json else "\n".join(plan_lines(plan)))
         return
-    progress = not no_progress and not as_json and not os.environ.get("CI") and not params.quiet()
+    # bars for a person at a terminal; plain lines in CI logs, pipes and files
+    progress = (not no_progress and not as_json and not os.environ.get("CI") and not params.quiet()
+                and sys.stderr.isatty())
     result = run_campaign(campaign, out, preset=preset, report=(lambda line: None) if as_json else params.LOG.info,
                           progress=progress, force=force, notes=notes, workers=workers, scheduler=scheduler)
     ran = result.runner.ran
