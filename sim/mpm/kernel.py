@@ -479,6 +479,16 @@ def _body(stage, z, z_out, y, k, d, dt, n, body_mass, inertia, ext_fb, ext_tb, b
 
 
 @nb.njit(cache=True, error_model="numpy")
+def _band_buffers(n, n_parts, band_offset):
+    """(base, per-part band slot forces): entries [0, base) stay zero, so that slot p - offset is
+    always an index."""
+    base = 0
+    for b in range(band_offset.size):
+        base = max(base, band_offset[b])
+    return base, np.zeros((n_parts, band_offset.size, 3, n + base))
+
+
+@nb.njit(cache=True, error_model="numpy")
 def _advance(u, nsteps, dt, part_ptr, band_offset, band_lo, band_hi, band_prm, inner_ptr, inner_ab, inner_prm,
              cross_ptr, cross_ab, cross_prm, link_ptr, link_p, link_attach, link_prm, inv_m, body_mass, inertia,
              ext_f, ext_fb, ext_tb, parallel):
@@ -488,11 +498,7 @@ def _advance(u, nsteps, dt, part_ptr, band_offset, band_lo, band_hi, band_prm, i
     k = np.empty((3, size))
     d = np.empty(size)
     force = np.empty(3 * n)
-    # Band slot forces, per part; entries [0, base) stay zero so that slot p - offset is always an index.
-    base = 0
-    for b in range(band_offset.size):
-        base = max(base, band_offset[b])
-    tb = np.zeros((n_parts, band_offset.size, 3, n + base))
+    base, tb = _band_buffers(n, n_parts, band_offset)
     za = np.empty(size)
     zb = np.empty(size)
     body_part = np.zeros((n_parts, 6))
@@ -727,10 +733,7 @@ def _advance_verlet(u, carry, nsteps, dt, part_ptr, band_offset, band_lo, band_h
     n_parts = part_ptr.size - 1
     force = np.empty(3 * n)
     zero_f = np.zeros((3, n))
-    base = 0
-    for b in range(band_offset.size):
-        base = max(base, band_offset[b])
-    tb = np.zeros((n_parts, band_offset.size, 3, n + base))
+    base, tb = _band_buffers(n, n_parts, band_offset)
     za = np.empty(size)
     zb = np.empty(size)
     body_part = np.zeros((n_parts, 6))
@@ -783,10 +786,7 @@ def _internal_forces(z, carry, part_ptr, band_offset, band_lo, band_hi, band_prm
     n = inv_m.size
     n_parts = part_ptr.size - 1
     zero_f = np.zeros((3, n))
-    base = 0
-    for b in range(band_offset.size):
-        base = max(base, band_offset[b])
-    tb = np.zeros((n_parts, band_offset.size, 3, n + base))
+    base, tb = _band_buffers(n, n_parts, band_offset)
     body_part = np.zeros((n_parts, 6))
     force = np.empty(3 * n)
     for t in range(n_parts):
