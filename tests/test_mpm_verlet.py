@@ -225,3 +225,13 @@ def test_integrator_is_a_checked_scenario_key_and_an_mpm_run_option(tmp_path):
         rates[integrator] = frame[["wx", "wy"]].to_numpy()
     rms = np.sqrt(np.mean(rates["rkg"] ** 2))
     assert np.sqrt(np.mean((rates["verlet"] - rates["rkg"]) ** 2)) < 2e-3 * rms
+
+
+def test_the_wall_estimate_counts_force_evaluations_not_steps():
+    from spinsail.sim.mpm.stage import SAMPLE_OVERHEAD_S, estimate_resources
+
+    sc = load_scenario("deployment")
+    steps = {i: estimate_resources(replace(sc, integrator=i), 1e-3, 1000) for i in ("verlet", "rkg")}
+    kernel_s = {i: r.wall_s - r.samples * SAMPLE_OVERHEAD_S for i, r in steps.items()}
+    assert steps["verlet"].steps == steps["rkg"].steps
+    assert kernel_s["verlet"] == pytest.approx(kernel_s["rkg"] / 4)

@@ -53,9 +53,11 @@ CHECKPOINT_VERSION = 2
 # so one run may take a third of it; a run longer than half a day is a mistake more often than not.
 MEMORY_LIMIT_BYTES = 8 * 2**30
 WALL_LIMIT_S = 12 * 3600.0
-# Cost model, from `make bench-mpm` on the 2-core machine (README): the numba kernel does about
-# 1.1e7 particle-steps/s on one thread; each telemetry sample costs about 1 ms of Python around it.
+# Cost model, from `make bench-mpm` on the 2-core machine (docs/performance.md): the numba kernel's
+# rate in particle-steps/s of Runge-Kutta-Gill (four force evaluations a step) on one thread; a
+# Verlet step is one evaluation (FORCE_EVALUATIONS); each telemetry sample costs some Python around it.
 PARTICLE_STEPS_PER_S = 1.0e7
+FORCE_EVALUATIONS = {"rkg": 4, "verlet": 1}
 SAMPLE_OVERHEAD_S = 1.2e-3
 # Memory model [bytes]: interpreter and libraries; mesh, model and kernel state per particle
 # (about 340 measured, doubled for the kernel's work arrays and copies); one recorded sample
@@ -129,7 +131,8 @@ def estimate_resources(scenario: Scenario, dt_s: float | None = None, steps_per_
     if steps_per_sample is None:
         return Resources(n, samples, snaps, float(memory))
     steps = samples * steps_per_sample
-    wall = steps * n / PARTICLE_STEPS_PER_S + samples * SAMPLE_OVERHEAD_S
+    evaluations = steps * FORCE_EVALUATIONS[s.integrator] / FORCE_EVALUATIONS["rkg"]
+    wall = evaluations * n / PARTICLE_STEPS_PER_S + samples * SAMPLE_OVERHEAD_S
     return Resources(n, samples, snaps, float(memory), float(wall), int(steps))
 
 
