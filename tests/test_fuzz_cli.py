@@ -468,7 +468,7 @@ def test_sweep_workers_option_is_checked_before_any_cluster_starts(files):
 def test_mpm_run_refuses_a_runaway_before_it_starts(files):
     for extra, words in ((["--resolution", 10000], "GiB of memory, beyond the limit"),
                          (["--duration-s", "1e9"], "GiB of memory, beyond the limit"),
-                         (["--resolution", 16, "--stiffness-scale", 1, "--duration-s", "1e5"],
+                         (["--resolution", 16, "--stiffness-scale", 1, "--duration-s", "4e5"],
                           "of wall time, beyond the limit"),
                          (["--sample-rate-hz", "1e6"], "--sample-rate-hz"),
                          (["--duration-s", "0.001"], "0 sample(s)")):
