@@ -1046,10 +1046,13 @@ def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files,
     many = "".join(f'[[event]]\nname = "e{i}"\ntelemetry = "raw"\ntime = {i}.0\n' for i in range(20_000))
     path = d / f"{next(_counter)}_campaign.toml"
     path.write_text(head + many + '[preset.ci]\ndescription = "x"\n', encoding="utf-8")
-    start = time.perf_counter()
+    # The work, as this process's CPU time (other jobs on the machine do not count in it), not the
+    # wall time: a duplicate check over the events read so far made it quadratic, many times this.
+    start = time.process_time()
     r = _load_campaign_only(files, path)
+    cpu_s = time.process_time() - start
     assert "no such telemetry file" in r.stderr, r.stderr  # the campaign itself was read
-    assert time.perf_counter() - start < 10.0  # was 28 s: a duplicate check over the events read so far
+    assert cpu_s < 10.0, cpu_s
     catalogue = d / f"{next(_counter)}_events.toml"
     catalogue.write_text("".join(f'[[event]]\nname = "e{i}"\nt = {i}.0\n' for i in range(6)), encoding="utf-8")
     monkeypatch.setattr(events, "MAX_EVENTS", 5)  # a catalogue's limit
