@@ -323,7 +323,7 @@ _STAGES = [
     ("fmm", "spinsail.pipeline.cli.fmm_cmd",
      "First Mode Model: out-of-plane modes B0, B1, B2 [f / f_spin] of a spinning sail."),
     ("mpm", "spinsail.pipeline.cli.mpm_cmd",
-     "Multi Particle Model: mass-spring sail, rigid main body, Runge-Kutta-Gill (paper section 2.3)."),
+     "Multi Particle Model: mass-spring sail, rigid main body; velocity Verlet or the paper's Runge-Kutta-Gill."),
     ("match", "spinsail.pipeline.cli.match_cmd",
      "Match peaks to the FMM modes B0, B1, B2 and write EVENT's comparison table (CSV and Markdown)."),
     ("figures", "spinsail.pipeline.cli.report_cmd",

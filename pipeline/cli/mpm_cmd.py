@@ -47,7 +47,7 @@ def _scenario_help() -> str:
 
 @click.group()
 def mpm() -> None:
-    """Multi Particle Model: mass-spring sail, rigid main body, Runge-Kutta-Gill (paper section 2.3)."""
+    """Multi Particle Model: mass-spring sail, rigid main body; velocity Verlet or the paper's Runge-Kutta-Gill."""
 
 
 @mpm.command()
