@@ -161,18 +161,14 @@ class StabilityMonitor:
     """
 
     def __init__(self, model: Model, dt: float, limit: float | None):
-        from spinsail.sim.mpm.forces import pair_frequencies
-
         self.model, self.dt, self.limit = model, dt, limit
-        pair = pair_frequencies(model)
+        pair = forces.pair_frequencies(model)
         self.stiff = np.flatnonzero(pair >= np.quantile(pair, 1.0 - FAST_SPRING_FRACTION)) if pair.size else pair
         self.beyond = False  # the previous check's fast strain was beyond the limit
 
     def values(self, y: np.ndarray) -> dict[str, float]:
-        from spinsail.sim.mpm.forces import max_frequency
-
         m, n = self.model, self.model.n_particles
-        omega = max_frequency(y, m)
+        omega = forces.max_frequency(y, m)
         x = y[:3 * n].reshape(n, 3)
         v = y[3 * n:6 * n].reshape(n, 3)
         i, j = m.spring_i[self.stiff], m.spring_j[self.stiff]

@@ -770,14 +770,8 @@ def internal_forces(y: np.ndarray, model: Model) -> np.ndarray:
     n = model.n_particles
     carry = np.zeros(3 * n + 6)
     u = to_kernel(np.asarray(y, dtype=np.float64), n)
-    # Zero steps: the force at u is evaluated into carry (the evaluation state is u itself).
-    _forces_into(u, carry, model)
+    _internal_forces(u, carry, *_kernel_args(model)[:16])  # the evaluation state is u itself
     return carry
-
-
-def _forces_into(u: np.ndarray, carry: np.ndarray, model: Model) -> None:
-    args = _kernel_args(model)
-    _internal_forces(u, carry, *args[:16])
 
 
 @nb.njit(cache=True, error_model="numpy")
