@@ -124,8 +124,9 @@ bench-plume: $(STAMP)
 bench-spectrum: $(STAMP)
 	$(RECORD)
 
+# BENCH_MPM_OPTS=--skip-full-run: without the 4000 s real-stiffness run (its projection stays).
 bench-mpm: $(STAMP)
-	$(RECORD)
+	set -o pipefail; $(PY) -u benchmarks/bench_mpm.py $(BENCH_MPM_OPTS) | $(PY) benchmarks/record.py --bench $@
 
 # The hub grading of the MPM mesh against the uniform grid (benchmarks/bench_mesh.py, docs/validation.md):
 # largest tangent frequency, spring critical steps, band fill and the linear modes; a few minutes.

@@ -130,6 +130,53 @@ def mode_agreement(span_s: float) -> dict[str, float]:
     return {"deviation": dev}
 
 
+def step_costs(resolutions=(4, 8, 16), steps: int = 4000) -> dict[str, float]:
+    """CPU seconds per step of each integrator's kernel on one thread (deployment scenario, 1 %),
+    best of ROUNDS, at several resolutions: how the cost splits into a part fixed per step and a
+    part per spring. Then the real-stiffness deployment (resolution 16, 4000 s) projected from
+    each integrator's CPU time per step at that stiffness and its step count: the 12-minute
+    budget's figure without the full run (which the wall time of the full run then confirms).
+
+    Process CPU time, not wall time: other work on the machine then costs less of the figure."""
+    out: dict[str, float] = {}
+    for res in resolutions:
+        p = _prepared("deployment", res, 0.01, "verlet", 10.0)
+        per_step = _step_cpu(p, steps)
+        print(f"deployment resolution {res}, 1 %: {p.model.n_particles} particles, {p.model.spring_i.size} springs, "
+              f"{p.model.link_p.size} tether legs; CPU per step: Verlet {per_step['verlet'] * 1e6:.2f} us, "
+              f"RK-Gill {per_step['rkg'] * 1e6:.2f} us")
+        out[f"step_r{res}"] = per_step["verlet"]
+    for integrator in INTEGRATORS:
+        p = _prepared("deployment", 16, 1.0, integrator, 4000.0)
+        cpu = _step_cpu(p, steps // 4 if integrator == "rkg" else steps)[integrator]
+        n_steps = p.n_samples * p.steps_per_sample
+        out[f"projected_{integrator}"] = cpu * n_steps
+        print(f"deployment resolution 16 at the real stiffness, {integrator}: step {p.dt_s * 1e3:.4g} ms, "
+              f"{n_steps:.4g} steps for 4000 s, CPU per step {cpu * 1e6:.2f} us: projected {cpu * n_steps:.0f} s "
+              "on one core (target <= 720 s for Verlet)")
+    return out
+
+
+def _step_cpu(p, steps: int) -> dict[str, float]:
+    """Best-of-ROUNDS process CPU seconds per step of the kernel of ``p``'s integrator (and, when
+    that is Verlet, of RK-Gill on the same model and step too), one thread."""
+    model, y0, dt = p.model, p.y0, p.dt_s
+    carry = kernel.internal_forces(y0, model)
+    runs = {"verlet": lambda: kernel.advance_verlet(y0, carry, dt, steps, model, parallel=False),
+            "rkg": lambda: kernel.advance(y0, dt, steps, model, parallel=False)}
+    if p.scenario.integrator == "rkg":
+        runs.pop("verlet")
+    for fn in runs.values():
+        fn()  # compile or load from the cache
+    best = {k: math.inf for k in runs}
+    for _ in range(ROUNDS):
+        for k, fn in runs.items():
+            t0 = time.process_time()
+            fn()
+            best[k] = min(best[k], (time.process_time() - t0) / steps)
+    return best
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__)
     parser.add_argument("--skip-full-run", action="store_true", help="only the kernel rates and the integrators")
@@ -142,6 +189,9 @@ def main() -> None:
         tag = f"{name}_r{res}_{'real' if stiffness == 1.0 else 'soft'}"
         bench += [f"BENCH mpm_verlet_over_rkg_{tag} {r['ratio']:.2f} x",
                   f"BENCH mpm_verlet_wall_per_sim_s_{tag} {r['verlet']:.4g} s"]
+    costs = step_costs(steps=1000 if args.quick else 4000)
+    bench += [f"BENCH mpm_verlet_cpu_per_step_{k[5:]} {v * 1e6:.3g} us" for k, v in costs.items() if k.startswith("step_")]
+    bench += [f"BENCH mpm_deployment_real_stiffness_{k} {v:.0f} s" for k, v in costs.items() if k.startswith("projected_")]
     modes = mode_agreement(400.0 if args.quick else 1500.0)
     bench.append(f"BENCH mpm_verlet_rkg_mode_deviation {modes['deviation']:.3g} 1")
     for res, split, tag in (() if args.quick else ((4, True, "small"), (16, True, "default"), (16, False, "continuous"))):
