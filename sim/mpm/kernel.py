@@ -296,7 +296,10 @@ def _irregular_forces(t, z, n, force, inner_ptr, inner_ab, inner_prm, cross_ptr,
 @nb.njit(cache=True, error_model="numpy")
 def _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_part):
     """Part t's tethers: particle p to a point fixed in the body. Their force and torque on the body
-    into body_part[t]; the body's rotation matrix from its quaternion."""
+    into body_part[t]; the body's rotation matrix from its quaternion.
+
+    Two passes: each leg's force first (legs are independent, so the CPU overlaps them), then the
+    sums in leg order, many legs sharing a particle."""
     o = 6 * n
     qw, qx, qy, qz = z[o + 6], z[o + 7], z[o + 8], z[o + 9]
     qn = 1.0 / math.sqrt(qw * qw + qx * qx + qy * qy + qz * qz)
@@ -316,13 +319,10 @@ def _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_p
     wx, wy, wz = z[o + 10], z[o + 11], z[o + 12]
     rx, ry, rz = z[o], z[o + 1], z[o + 2]
     vbx, vby, vbz = z[o + 3], z[o + 4], z[o + 5]
-    fbx = 0.0
-    fby = 0.0
-    fbz = 0.0
-    tbx = 0.0
-    tby = 0.0
-    tbz = 0.0
-    for m in range(link_ptr[t], link_ptr[t + 1]):
+    m0 = link_ptr[t]
+    m1 = link_ptr[t + 1]
+    leg_f = np.empty((3, m1 - m0))
+    for m in range(m0, m1):
         a = link_p[m]
         ax, ay, az = link_attach[m, 0], link_attach[m, 1], link_attach[m, 2]
         # omega x a (body frame), then both rotated to inertial.
@@ -341,9 +341,21 @@ def _link_forces(t, z, n, force, link_ptr, link_p, link_attach, link_prm, body_p
                 + ey * (vby + c10 * ux + c11 * uy + c12 * uz - z[4 * n + a])
                 + ez * (vbz + c20 * ux + c21 * uy + c22 * uz - z[5 * n + a]))
         tension = _tension(length - link_prm[m, 0], ldot, link_prm, m)
-        flx = tension * ex
-        fly = tension * ey
-        flz = tension * ez
+        leg_f[0, m - m0] = tension * ex
+        leg_f[1, m - m0] = tension * ey
+        leg_f[2, m - m0] = tension * ez
+    fbx = 0.0
+    fby = 0.0
+    fbz = 0.0
+    tbx = 0.0
+    tby = 0.0
+    tbz = 0.0
+    for m in range(m0, m1):
+        a = link_p[m]
+        ax, ay, az = link_attach[m, 0], link_attach[m, 1], link_attach[m, 2]
+        flx = leg_f[0, m - m0]
+        fly = leg_f[1, m - m0]
+        flz = leg_f[2, m - m0]
         force[a] += flx
         force[n + a] += fly
         force[2 * n + a] += flz
