@@ -127,6 +127,46 @@ def test_quiet_silences_information_but_not_errors_and_verbose_is_accepted(tmp_p
     assert res.exit_code == 2 and "give one of them" in res.output
 
 
+def test_quiet_and_verbose_work_after_the_command_too_but_not_after_a_double_dash():
+    from spinsail.pipeline.cli.report_cmd import _written
+
+    seen = []
+
+    @click.command()
+    @click.argument("rest", nargs=-1)
+    def demo(rest):
+        seen.append(rest)
+        _written({"mesh": "m.png"}, False)
+
+    main.add_command(demo, "demo-written")
+    try:
+        assert CliRunner().invoke(main, ["demo-written", "-q"]).output == ""
+        assert CliRunner().invoke(main, ["demo-written", "a", "--quiet", "b"]).output == ""
+        assert seen[-1] == ("a", "b")
+        assert CliRunner().invoke(main, ["demo-written", "-v"]).output.strip() == "wrote m.png"
+        res = CliRunner().invoke(main, ["demo-written", "-q", "-v"])
+        assert res.exit_code == 2 and "give one of them" in res.output
+        res = CliRunner().invoke(main, ["demo-written", "--", "-q"])
+        assert res.output.strip() == "wrote m.png" and seen[-1] == ("-q",)
+    finally:
+        del main.commands["demo-written"]
+
+
+def test_no_command_has_an_option_named_like_the_groups_flags_that_may_follow_it():
+    from spinsail.pipeline.cli import GROUP_FLAGS_ANYWHERE
+
+    def every(cmd, path):  # the groups below the top one as well as the commands
+        if path:
+            yield path, cmd
+        if isinstance(cmd, click.Group):
+            for name in cmd.list_commands(None):
+                yield from every(cmd.commands[name], (*path, name))
+
+    for path, command in every(main, ()):
+        names = {opt for p in command.params if isinstance(p, click.Option) for opt in p.opts + p.secondary_opts}
+        assert not names & set(GROUP_FLAGS_ANYWHERE), f"{' '.join(path)} defines {names & set(GROUP_FLAGS_ANYWHERE)}"
+
+
 def test_figures_mesh_json_names_the_figure(tmp_path):
     res = CliRunner().invoke(main, ["figures", "mesh", str(tmp_path / "none.npz"), "--out", str(tmp_path / "m.png"),
                                     "--json"])

@@ -197,6 +197,10 @@ class _Group(click.Group):
             return rv
         sys.exit(rv if isinstance(rv, int) else EXIT_OK)
 
+    def parse_args(self, ctx: click.Context, args: list[str]) -> list[str]:
+        """As click's, with the group's flags accepted after the command too (:func:`_hoist_group_flags`)."""
+        return super().parse_args(ctx, _hoist_group_flags(args))
+
     def list_commands(self, ctx: click.Context) -> list[str]:
         """The commands in the order of :data:`_STAGES` (stage order), not alphabetically."""
         return list(self.commands)
@@ -229,6 +233,28 @@ class _Group(click.Group):
             raise _cli_error(exc, bool(ctx.params.get("debug"))) from None
         except (KeyboardInterrupt, Exception) as exc:
             raise _cli_error(exc, bool(ctx.params.get("debug"))) from None
+
+
+# The group's flags that may also follow the command (`spinsail validate CAMPAIGN -q`): no command
+# has an option of these names (tests/test_cli_conventions.py checks it).
+GROUP_FLAGS_ANYWHERE = ("-q", "--quiet", "-v", "--verbose", "--debug")
+
+
+def _hoist_group_flags(args: list[str]) -> list[str]:
+    """``args`` with each of GROUP_FLAGS_ANYWHERE found after the command moved before it; a
+    token after ``--`` stays where it is (an argument, not a flag)."""
+    args = list(args)
+    # The group's own options are flags, so the command is its first token that is not an option.
+    command = next((i for i, a in enumerate(args) if not a.startswith("-")), None)
+    if command is None:
+        return args
+    tail = args[command + 1:]
+    end = tail.index("--") if "--" in tail else len(tail)
+    moved = [a for a in tail[:end] if a in GROUP_FLAGS_ANYWHERE]
+    if not moved:
+        return args
+    kept = [a for a in tail[:end] if a not in GROUP_FLAGS_ANYWHERE] + tail[end:]
+    return moved + args[:command + 1] + kept
 
 
 def _exit_codes_help() -> str:
