@@ -134,7 +134,7 @@ def _biases(x: float, y: float, z: float) -> tuple[Bias, Bias, Bias]:
 
 _DEPLOY_SPIN_HZ = 0.0417  # Table 3
 DEPLOYMENT = EventSpec(
-    name="second_stage_deployment",
+    name="deployment",
     kind="deployment",
     stem="surrogate_deployment",
     start_utc="2010-06-09T06:00:00Z",
@@ -161,7 +161,7 @@ DEPLOYMENT = EventSpec(
 _REORIENT_SPIN_HZ = 0.0247  # Table 4, corrected (docs/model.md section 4)
 _PULSE_PERIOD_S = 1.0 / _REORIENT_SPIN_HZ  # one pulse per spin period, at the same spin phase
 REORIENTATION = EventSpec(
-    name="reorientation_thrusters_3_4",
+    name="reorientation",
     kind="reorientation",
     stem="surrogate_reorientation",
     start_utc="2010-07-13T02:00:00Z",

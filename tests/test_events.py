@@ -108,6 +108,24 @@ def test_bundled_catalogue_matches_the_surrogate_truth():
         assert e.time_s(tr["epoch_utc"]) + e.window_start_s > tr["event"]["excitation_end_t_s"] + 60
 
 
+def test_window_finds_the_campaigns_event_name_in_the_bundled_catalogue(telemetry, tmp_path):
+    w = run("window", telemetry["deployment"], "--event", "deployment", "--out", tmp_path / "w.parquet")
+    assert w.exit_code == 0, w.output
+
+
+def test_bundled_catalogue_and_campaign_name_the_same_events_at_the_same_times():
+    # `spinsail window T --event deployment` must find the event the campaign calls deployment.
+    from spinsail.pipeline.campaign.campaign import load_campaign
+
+    campaign = load_campaign(DATA / "campaign.toml")
+    events = {e.name: e for e in parse_catalogue((DATA / "events.toml").read_text(), "events.toml")}
+    assert set(events) == {e.name for e in campaign.events}
+    for ce in campaign.events:
+        e = events[ce.name]
+        assert e.kind == ce.kind
+        assert (e.window_start_s, e.window_duration_s) == (ce.window_start_s, ce.window_duration_s)
+
+
 @pytest.mark.parametrize("body, words", [
     ('[[event]]\nname = "a"\nkind = "deployment"\n', "exactly one of t"),
     ('[[event]]\nname = "a"\nt = 1.0\nutc = "2010-06-09T00:00:00Z"\n', "exactly one of t"),
@@ -126,6 +144,6 @@ def test_malformed_catalogue_is_bad_input(tmp_path, body, words):
 
 
 def test_window_refuses_an_event_of_another_telemetry_file(telemetry):
-    r = run("window", telemetry["deployment"], "--event", "reorientation_thrusters_3_4",
+    r = run("window", telemetry["deployment"], "--event", "reorientation",
             "--catalogue", DATA / "events.toml")
     assert r.exit_code == 2 and "belongs to surrogate_reorientation.csv" in r.output
