@@ -62,8 +62,10 @@ $(STAMP): pyproject.toml
 
 venv: $(STAMP)
 
+# TEST_WORKERS: processes pytest-xdist spreads the test files over (0: all in this process).
+TEST_WORKERS ?= 2
 test: $(STAMP)
-	$(PY) -m pytest
+	$(PY) -m pytest -n $(TEST_WORKERS) --dist loadfile
 
 # Builds the wheel, installs it with its dependencies (from the package index) into a new venv
 # outside the repository, writes the bundled example there and validates it without MPM runs

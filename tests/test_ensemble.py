@@ -131,13 +131,20 @@ def test_members_done_before_an_interrupt_are_kept_and_only_the_others_run(campa
     assert len([label for label in edited.runner.ran if label.startswith("MPM run")]) == 4  # 3 members, 1 reference
 
 
+def _sigint_default() -> None:
+    # A job started in the background (or a test worker) may ignore SIGINT, and a child inherits
+    # that: the CLI under test then gets SIGINT's default handling, as from a terminal.
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 @pytest.mark.skipif(not hasattr(signal, "SIGINT") or os.name != "posix",
                     reason="needs POSIX signals to send Ctrl-C to a process group")
 def test_ctrl_c_during_an_in_process_member_exits_130_with_one_line_and_no_traceback(campaign):
     out = campaign.parent / "out"
     cmd = [str(SPINSAIL), "validate", str(campaign), "--preset", "long", "--out", str(out), "--workers", "1",
            "--no-progress"]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, start_new_session=True, preexec_fn=_sigint_default, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     try:
         for line in proc.stdout:  # the ensemble's batch line: the first member starts now
             if line.startswith("[") and "MPM run" in line and line.rstrip().endswith("..."):
@@ -165,7 +172,8 @@ def test_ctrl_c_during_members_on_dask_workers_exits_130_with_one_line_and_no_tr
     out = campaign.parent / "out"
     cmd = [str(SPINSAIL), "validate", str(campaign), "--preset", "long", "--out", str(out), "--workers", "2",
            "--no-progress"]
-    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    proc = subprocess.Popen(cmd, start_new_session=True, preexec_fn=_sigint_default, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True)
     try:
         for line in proc.stdout:
             if line.startswith("[") and "MPM run" in line and line.rstrip().endswith("..."):
