@@ -48,7 +48,8 @@ def test_wheel_holds_the_package_data_and_no_bare_folders(installed):
     names = zipfile.ZipFile(wheel).namelist()
     for name in ("spinsail/__init__.py", "spinsail/__main__.py", "spinsail/data/ikaros/campaign.toml",
                  "spinsail/data/ikaros/surrogate_deployment.csv", "spinsail/data/ikaros/events.toml",
-                 "spinsail/sim/configs/ikaros.toml", "spinsail/sim/configs/mpm_scenarios.toml"):
+                 "spinsail/sim/configs/ikaros.toml", "spinsail/sim/configs/mpm_scenarios.toml",
+                 "spinsail/docs/campaigns.md", "spinsail/docs/errors.md"):
         assert name in names, name
     assert not [n for n in names if n.split("/")[0] in {"ingest", "sim", "pipeline", "data", "src", "tests"}]
     meta = Parser().parsestr(zipfile.ZipFile(wheel).read(
@@ -65,6 +66,8 @@ def test_installed_wheel_writes_and_validates_its_example(installed, tmp_path):
     _, bin_dir = installed
     spinsail = bin_dir / "spinsail"
     _run([spinsail, "--help"], cwd=tmp_path)
+    # the pages --help cites, away from the checkout
+    assert _run([spinsail, "docs", "campaigns"], cwd=tmp_path).stdout == (ROOT / "docs" / "campaigns.md").read_text()
     _run([spinsail, "example", "ikaros", "ex", "--no-mpm"], cwd=tmp_path)
     done = _run([spinsail, "validate", "ex/campaign.toml", "--preset", "ci", "--out", "ex/outputs", "--no-progress"],
                 cwd=tmp_path, timeout=900)

@@ -258,7 +258,9 @@ def _hoist_group_flags(args: list[str]) -> list[str]:
 
 
 def _exit_codes_help() -> str:
-    return "\b\nExit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EXIT_CODES.items())
+    return ("\b\nExit codes:\n" + "\n".join(f"  {code:>3}  {what}" for code, what in EXIT_CODES.items())
+            + "\n\nThe documentation pages that --help texts and messages cite (under docs/) are installed with "
+              "spinsail: `spinsail docs` lists them, `spinsail docs NAME` prints one.")
 
 
 @click.group(name="spinsail", cls=_Group, context_settings={"help_option_names": ["-h", "--help"]}, epilog=_exit_codes_help())
@@ -365,6 +367,8 @@ _STAGES = [
      "-> MPM runs -> match -> tables -> verdicts -> figures -> report."),
     ("example", "spinsail.pipeline.cli.example_cmd",
      "Write a bundled example campaign (its telemetry, configs and campaign file) into a folder."),
+    ("docs", "spinsail.pipeline.cli.docs_cmd",
+     "Print documentation page TOPIC (campaigns, errors, ingest-mapping, ...): the pages --help cites."),
 ]
 
 
