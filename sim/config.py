@@ -60,6 +60,7 @@ import math
 import os
 from collections.abc import Mapping
 from dataclasses import dataclass
+from importlib import resources
 from pathlib import Path
 from types import MappingProxyType
 from typing import Any
@@ -349,6 +350,17 @@ def spacecraft_from_mapping(data: Mapping[str, Any], source: str = "<memory>") -
     return Spacecraft(name, body, sail, tether, spin_rate, thrusters, plume, source)
 
 
+# The bundled files of sim/configs that are not craft configs.
+_NOT_CRAFTS = ("mpm_scenarios",)
+
+
+def bundled_configs() -> dict[str, Path]:
+    """The craft configs installed with spinsail: name (the file's stem) -> path."""
+    root = resources.files("spinsail.sim.configs")
+    return {Path(e.name).stem: Path(str(e)) for e in sorted(root.iterdir(), key=lambda e: e.name)
+            if e.name.endswith(".toml") and Path(e.name).stem not in _NOT_CRAFTS}
+
+
 def load_config(path: str | os.PathLike) -> Spacecraft:
     """Read a spacecraft TOML file (once) into a frozen :class:`Spacecraft`.
 
@@ -356,7 +368,9 @@ def load_config(path: str | os.PathLike) -> Spacecraft:
     ----------
     path : str or os.PathLike
         A craft config (``sim/configs/ikaros.toml`` is IKAROS's): body, sail, tethers, spin and
-        thrusters, in SI units (m, kg, s; ``spin_rate_hz`` in Hz).
+        thrusters, in SI units (m, kg, s; ``spin_rate_hz`` in Hz). A bare name that is not a
+        file, such as ``"ikaros"``, is the config of that name installed with spinsail
+        (:func:`bundled_configs`).
 
     Returns
     -------
@@ -374,7 +388,15 @@ def load_config(path: str | os.PathLike) -> Spacecraft:
     >>> craft = spinsail.load_config("sim/configs/ikaros.toml")
     >>> craft.name, round(craft.spin_rate_hz, 4)  # [Hz]
     ('IKAROS', 0.0417)
+    >>> spinsail.load_config("ikaros").name  # the installed copy, from any folder
+    'IKAROS'
     """
     path = arguments.path("path", path)
+    if not path.exists() and path.name == str(path) and not path.suffix:
+        bundled = bundled_configs()
+        if path.name not in bundled:
+            raise InputError(f"{path}: no such file, nor a config installed with spinsail "
+                             f"({', '.join(bundled)}); give a craft TOML file's path or one of those names")
+        path = bundled[path.name]
     data = read_toml(path, "config")
     return spacecraft_from_mapping(data, source=str(path))

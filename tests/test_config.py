@@ -246,3 +246,16 @@ def test_ikaros_mass_model_gives_paper_i2_over_i1_and_table2_body_ratios():
     # and so the config's FMM reproduces the IKAROS row of Table 2 to its printed digits
     b = fmm.modes(fmm.params_from_mass(mp)).as_tuple()
     assert [round(v, 3 - 1 - int(math.floor(math.log10(v)))) for v in b] == [0.884, 1.50, 1.99]
+
+
+def test_a_bare_name_is_the_installed_config_from_any_folder(tmp_path, monkeypatch):
+    from spinsail.sim.config import bundled_configs
+
+    monkeypatch.chdir(tmp_path)
+    assert "ikaros" in bundled_configs() and "mpm_scenarios" not in bundled_configs()
+    assert load_config("ikaros").name == "IKAROS"
+    with pytest.raises(InputError, match=r"nope: no such file, nor a config installed with spinsail \(ikaros\)"):
+        load_config("nope")
+    (tmp_path / "ikaros").write_text("not toml [")  # a file of that name is the file, not the bundled config
+    with pytest.raises(InputError):
+        load_config("ikaros")

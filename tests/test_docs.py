@@ -177,22 +177,24 @@ def test_readme_stays_a_front_door():
     assert n <= 200, f"README.md has {n} lines; move detail into docs/ (at most about 200)"
 
 
-def test_readme_python_example_runs(tmp_path, monkeypatch, capsys):
-    """The README's Python block runs as written, from a folder laid out like the repository."""
-    from spinsail.ingest import ingest_file, load_mapping
-
+def readme_python_block() -> str:
+    """The README's Python example."""
     block = re.search(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), re.S)
     assert block, "the README has no ```python example"
-    for name in ("data", "sim"):
-        (tmp_path / name).symlink_to(ROOT / name)
-    ingest_file(ROOT / "data/ikaros/surrogate_deployment.csv",
-                load_mapping(ROOT / "data/ikaros/surrogate_deployment.mapping.toml"),
-                tmp_path / "outputs/ci/telemetry/surrogate_deployment.parquet")
+    return block.group(1)
+
+
+def test_readme_python_example_runs(tmp_path, monkeypatch, capsys):
+    """The README's Python block runs as written, in a folder holding `spinsail example ikaros ex`
+    and nothing of the checkout (tests/test_wheel.py runs it from the installed wheel too)."""
+    from spinsail.pipeline.campaign.examples import write_example
+
+    write_example("ikaros", tmp_path / "ex", mpm=False)
     monkeypatch.chdir(tmp_path)
     before = set(tmp_path.iterdir())
-    exec(compile(block.group(1), "README.md", "exec"), {})
+    exec(compile(readme_python_block(), "README.md", "exec"), {})
     assert capsys.readouterr().out.strip(), "the README example prints nothing"
-    assert set(tmp_path.iterdir()) == before, "the README example writes into the repository's root"
+    assert set(tmp_path.iterdir()) == before, "the README example writes beside the example's folder"
 
 
 def test_no_reference_to_notes_outside_the_repository():

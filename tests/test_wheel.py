@@ -80,6 +80,16 @@ def test_installed_wheel_writes_and_validates_its_example(installed, tmp_path):
           "load_campaign('full/campaign.toml', preset='ci')"], cwd=tmp_path)
 
 
+def test_the_readmes_python_example_runs_from_the_installed_wheel(installed, tmp_path):
+    import re
+
+    _, bin_dir = installed
+    block = re.search(r"```python\n(.*?)```", (ROOT / "README.md").read_text(encoding="utf-8"), re.S).group(1)
+    _run([bin_dir / "spinsail", "example", "ikaros", "ex", "--no-mpm"], cwd=tmp_path)
+    done = _run([bin_dir / "python", "-c", block], cwd=tmp_path)
+    assert "B0" in done.stdout or "B1" in done.stdout or "B2" in done.stdout, done.stdout
+
+
 def test_python_at_the_repository_root_imports_the_installed_package(installed):
     _, bin_dir = installed
     done = _run([bin_dir / "python", "-c", "import spinsail, spinsail.pipeline.cli; print(spinsail.__file__); "
