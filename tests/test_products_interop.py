@@ -111,3 +111,61 @@ def test_sweep_hive_partitions_read_the_same_in_duckdb_and_polars(tmp_path):
         assert _duckdb_meta(part)["columns"] == _polars_meta(part)["columns"]
         assert _polars_meta(part)["columns"]["wx"] == "rad/s"
         assert _polars_meta(part)["columns"]["sail.attachment_radius_m"] == "m"
+
+
+@pytest.mark.parametrize("product", ["telemetry", "window", "spectrum"])
+def test_astropy_reads_every_unit_spinsail_records(products, product):
+    import astropy.units as u
+    from astropy.table import QTable
+
+    from spinsail.core.astropy_meta import astropy_unit
+    from spinsail.core.products import read_metadata
+
+    units = read_metadata(products[product], product, "")["columns"]
+    table = QTable.read(products[product])
+    assert sorted(table.colnames) == sorted(units)
+    for name, unit in units.items():
+        as_unit = astropy_unit(unit)
+        got = getattr(table[name], "unit", None)
+        assert (got == u.Unit(as_unit)) if as_unit else got in (None, u.dimensionless_unscaled), (name, unit, got)
+
+
+def test_astropy_reads_utc_as_a_time_and_mpm_diagnostics_with_their_units(tmp_path):
+    import astropy.units as u
+    from astropy.table import QTable
+    from astropy.time import Time
+
+    from spinsail.core.products import write_parquet
+    from spinsail.core.telemetry import make_metadata, write_telemetry
+    from spinsail.sim.mpm.stage import DIAGNOSTICS_COLUMNS
+
+    t = np.arange(5.0)
+    utc = (pd.Timestamp("2030-01-01T00:00:00Z") + pd.to_timedelta(t, unit="s")).astype("datetime64[ns, UTC]")
+    frame = pd.DataFrame({"t": t, "utc": utc, "wx": t, "wy": t, "wz": t})
+    write_telemetry(frame, make_metadata(frame, source="flight", spacecraft="x", epoch_utc="2030-01-01T00:00:00Z"),
+                    tmp_path / "tel.parquet")
+    table = QTable.read(tmp_path / "tel.parquet")
+    assert isinstance(table["utc"], Time) and table["utc"].scale == "utc"
+    np.testing.assert_allclose((table["utc"] - Time("2030-01-01T00:00:00", scale="utc")).to_value(u.s), t, atol=1e-9)
+    diag = pd.DataFrame({name: np.zeros(2) for name in DIAGNOSTICS_COLUMNS})
+    write_parquet(diag, {"product": "mpm diagnostics"}, tmp_path / "d.parquet", DIAGNOSTICS_COLUMNS)
+    assert QTable.read(tmp_path / "d.parquet")["t"].unit == u.s
+
+
+def test_every_unit_of_the_product_schemas_is_one_astropy_reads():
+    from spinsail.core import schemas
+    from spinsail.core.astropy_meta import astropy_unit
+    from spinsail.pipeline.campaign.ensemble_table import ENSEMBLE_COLUMNS
+    from spinsail.pipeline.compare.verdict import VERDICT_COLUMNS
+    from spinsail.sim.mpm.stage import DIAGNOSTICS_UNITS
+
+    units = {*schemas.TELEMETRY_UNITS.values(), *(u for _, u in schemas.WINDOW_COLUMNS.values()),
+             *(u for m in ("fft", "welch") for _, u in schemas.spectrum_columns(m).values()),
+             *schemas.peak_units("amplitude", True, True).values(), *schemas.peak_units("psd", True).values(),
+             *schemas.MATCH_COLUMNS.values(), *DIAGNOSTICS_UNITS.values(),
+             *(v if isinstance(v, str) else v[-1] for v in ENSEMBLE_COLUMNS.values()),
+             *(v if isinstance(v, str) else v[-1] for v in VERDICT_COLUMNS.values())}
+    for unit in sorted(units):
+        astropy_unit(unit)  # raises on a unit astropy would not read
+    assert astropy_unit("(rad/s)^2/Hz") == "rad2 / (Hz s2)" and astropy_unit("Hz (1 sigma)") == "Hz"
+    assert astropy_unit("1 (damping ratio)") is None and astropy_unit("f/f_spin") is None

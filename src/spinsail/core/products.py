@@ -19,6 +19,8 @@ the unit of each column twice, so that any reader finds it:
 
 - as Arrow field metadata ``unit`` on the column itself (DuckDB, polars and
   pyarrow show it with the schema);
+- in astropy's Parquet header (:mod:`spinsail.core.astropy_meta`), so that
+  ``astropy.table.QTable.read`` gives Quantity columns, and timestamps as ``Time``;
 - in the file metadata under the key ``spinsail``: a JSON object with
   ``product`` (what the file is), ``schema_version``, ``columns`` (column name
   -> unit) and the stage's own fields; where a stage's scalar fields carry
@@ -47,6 +49,7 @@ import pandas as pd
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from spinsail.core import astropy_meta
 from spinsail.core.atomic import atomic_path, write_text
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import check_nesting, input_file, nesting_error, parse_json, read_input
@@ -91,7 +94,10 @@ def to_arrow(frame: pd.DataFrame, meta: dict[str, Any], columns: Columns, *, str
     full = {**meta, "columns": {name: spec[name][1] for name in names}}
     full.setdefault(PROVENANCE_KEY, provenance())
     full.setdefault("schema_version", PRODUCT_SCHEMA_VERSION)
-    return table.replace_schema_metadata({METADATA_KEY: json.dumps(full, sort_keys=True).encode()})
+    return table.replace_schema_metadata({
+        METADATA_KEY: json.dumps(full, sort_keys=True).encode(),
+        astropy_meta.KEY: astropy_meta.header(table.schema, full["columns"]),
+    })
 
 
 def write_parquet(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike, columns: Columns,

@@ -15,9 +15,9 @@ takes it from one place (``spinsail.ingest.canonical`` re-exports it). A canonic
 - file metadata under the key ``spinsail``: a JSON object with the fields of
   :data:`METADATA_FIELDS` (``columns``: the unit of every column, also on each Arrow
   field as its ``unit``), built by :func:`spinsail.core.products.to_arrow`;
-- the same units in the form astropy reads from Parquet (``astropy.table.QTable.read``):
-  the file metadata key ``table_meta_yaml``, a YAML header with a ``datatype`` list of
-  ``{name, datatype, unit}`` per column (:func:`astropy_header`).
+- the same units in the form astropy reads from Parquet (``astropy.table.QTable.read``), and
+  ``utc`` as an astropy ``Time``: the file metadata key ``table_meta_yaml``
+  (:mod:`spinsail.core.astropy_meta`), as on every Parquet product.
 
 Writers build the metadata with :func:`make_metadata` and call
 :func:`write_telemetry`; readers call :func:`read_telemetry`.
@@ -25,7 +25,6 @@ Writers build the metadata with :func:`make_metadata` and call
 
 from __future__ import annotations
 
-import json
 import math
 import os
 from pathlib import Path
@@ -45,8 +44,6 @@ from spinsail.core.schemas import TELEMETRY_UNITS
 SCHEMA_VERSION = 2  # 2: column units under "columns" and on each field
 # The UTC instants of the samples, written where the epoch is known; not a data channel.
 UTC_COLUMN = "utc"
-# The key under which astropy's Parquet reader finds its YAML table header (astropy.io.misc.parquet).
-ASTROPY_METADATA_KEY = b"table_meta_yaml"
 REQUIRED_COLUMNS = ("t", "wx", "wy", "wz")
 REQUIRED_UNITS = TELEMETRY_UNITS
 SOURCES = ("flight", "surrogate", "mpm")
@@ -133,23 +130,6 @@ def make_metadata(
     }
 
 
-def astropy_header(columns: dict[str, tuple[pa.DataType, str]]) -> bytes:
-    """The YAML table header astropy reads from a Parquet file: each column's name, datatype and unit.
-
-    Written as JSON, which YAML reads; a dimensionless "1" is left without a unit, and
-    ``utc`` (a timestamp, which astropy reads as datetime64) carries none.
-    """
-    datatype = []
-    for name, (typ, unit) in columns.items():
-        entry = {"name": name, "datatype": "float64" if pa.types.is_floating(typ) else "string"}
-        if pa.types.is_timestamp(typ):
-            entry["datatype"] = "object"
-        elif unit and unit != "1":
-            entry["unit"] = unit
-        datatype.append(entry)
-    return json.dumps({"datatype": datatype}).encode()
-
-
 def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
     missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
     if missing:
@@ -198,7 +178,6 @@ def write_telemetry(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.Pa
     if UTC_COLUMN in frame.columns:
         columns = {"t": columns.pop("t"), UTC_COLUMN: (pa.timestamp("ns", tz="UTC"), "UTC"), **columns}
     table = products.to_arrow(frame, {**meta, "columns": {c: u for c, (_t, u) in columns.items()}}, columns)
-    table = table.replace_schema_metadata({**table.schema.metadata, ASTROPY_METADATA_KEY: astropy_header(columns)})
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
     return path
