@@ -93,3 +93,72 @@ def test_the_spectrogram_shows_a_mode_at_its_multiple_of_the_local_spin():
     tc, rows, amp = figures.spectrogram_data(r.t_s, r.wx, r.wz, bands.band_f_norm(MODES))
     after = tc > 500
     assert rows[np.nanargmax(np.nanmean(amp[:, after], axis=1))] == pytest.approx(MODES["B0"], abs=0.05)
+
+
+@pytest.mark.parametrize("unit", sorted(figures.RATE_UNITS))
+def test_rates_spectra_and_spectrograms_share_one_rate_unit(unit):
+    drawn = [figures.body_rates([_rates()], "t", rate_unit=unit),
+             figures.spectra([_spectrum()], MODES, "t", bands.band_f_norm(MODES), rate_unit=unit),
+             figures.spectrogram([_rates()], MODES, "t", bands.band_f_norm(MODES), rate_unit=unit)]
+    other = next(u for u in figures.RATE_UNITS if u != unit)
+    for fig in drawn:
+        units = _figure_units(fig)
+        assert any(unit in u for u in units) and not any(other in u for u in units), units
+        plt.close(fig)
+    # the same spectrum in the two units differs by the factor, nothing else
+    spec = [figures.spectra([_spectrum()], MODES, "t", rate_unit=u) for u in ("rad/s", "deg/s")]
+    ys = [fig.axes[0].lines[0].get_ydata() for fig in spec]
+    np.testing.assert_allclose(ys[1], ys[0] * figures.RAD_TO_DEG)
+    for fig in spec:
+        plt.close(fig)
+    with pytest.raises(ValueError, match="rate_unit 'rpm': give one of"):
+        figures.body_rates([_rates()], "t", rate_unit="rpm")
+
+
+def test_thruster_firings_are_shaded_on_the_rates_and_the_spectrogram():
+    r = _rates()
+    flag = ((r.t_s > 100) & (r.t_s < 104)) | ((r.t_s > 140) & (r.t_s < 145))
+    pulses = figures.pulse_intervals(r.t_s, flag.astype(float))
+    assert pulses == ((101.0, 104.0), (141.0, 145.0))
+    fired = figures.RateSeries(r.label, r.t_s, r.wx, r.wy, r.wz, r.window_s, pulses)
+    for fig in (figures.body_rates([fired], "t"), figures.spectrogram([fired], MODES, "t", bands.band_f_norm(MODES))):
+        labels = [t.get_text() for t in fig.findobj(Text)]
+        assert "thruster firing" in labels
+        plt.close(fig)
+
+
+def test_a_data_gap_breaks_the_lines_and_blanks_the_spectrogram_segments_that_reach_into_it():
+    r = _rates()
+    keep = (r.t_s < 2000) | (r.t_s > 2600)
+    gapped = figures.RateSeries(r.label, r.t_s[keep], r.wx[keep], r.wy[keep], r.wz[keep], r.window_s)
+    t, y = figures.gap_breaks(gapped.t_s, gapped.wx)
+    assert np.isnan(t).sum() == 1 and t[np.flatnonzero(np.isnan(t))[0] - 1] == 1999.0
+    tc, rows, amp = figures.spectrogram_data(gapped.t_s, gapped.wx, gapped.wz, bands.band_f_norm(MODES))
+    blank = np.isnan(amp).all(axis=0)
+    assert blank.any() and not blank[tc < 1000].any() and not blank[tc > 4000].any()
+    assert np.all((tc[blank] > 1000) & (tc[blank] < 3700))  # only segments around the gap
+    _, _, full = figures.spectrogram_data(r.t_s, r.wx, r.wz, bands.band_f_norm(MODES))
+    assert not np.isnan(full).all(axis=0).any()
+    _, lo, _ = figures.envelope(gapped.t_s, gapped.wx, 600)
+    assert np.isnan(lo).any()  # empty bins in the gap break the envelope band
+
+
+def test_wz_is_drawn_as_its_spin_period_mean_with_the_scale_set_by_the_spin_change():
+    t = np.arange(0.0, 8000.0, 1.0)
+    spin = 2 * np.pi * (0.05 - 0.01 * (t > 4000))  # a step down of the spin rate
+    noise = np.random.default_rng(3).choice([-1.0, 0.0, 1.0], t.size) * 2e-3  # quantisation-like
+    wz = spin + noise
+    mean = figures.spin_mean(t, wz)
+    assert np.nanstd(mean[(t > 500) & (t < 3500)]) < 0.3 * np.std(noise)  # 20 samples a period: 1/sqrt(20)
+    fig = figures.body_rates([figures.RateSeries("x", t, 0 * t, 0 * t, wz)], "t", rate_unit="rad/s")
+    lo, hi = fig.axes[0].get_ylim()
+    assert lo < 2 * np.pi * 0.04 and hi > 2 * np.pi * 0.05 and hi - lo < 1.3 * 2 * np.pi * 0.01
+    plt.close(fig)
+
+
+def test_the_spectrogram_amplitude_is_half_a_steady_sinusoids():
+    t = np.arange(0.0, 20000.0, 1.0)
+    wz = np.full(t.size, 2 * np.pi * SPIN_HZ)
+    x = 1e-3 * np.sin(2 * np.pi * 1.5 * SPIN_HZ * t)
+    tc, rows, amp = figures.spectrogram_data(t, x, wz, 3.0)
+    assert np.nanmax(amp) == pytest.approx(0.5e-3, rel=0.1)  # the rows fall between the bins

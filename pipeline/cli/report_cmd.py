@@ -9,7 +9,7 @@ import click
 
 from spinsail.pipeline.cli import params
 from spinsail.pipeline.report.bands import BAND_OVER_HIGHEST_MODE
-from spinsail.pipeline.report.figures import event_figures, mesh_figure
+from spinsail.pipeline.report.figures import DEFAULT_RATE_UNIT, RATE_UNITS, event_figures, mesh_figure
 from spinsail.pipeline.report.report import campaign_report
 from spinsail.pipeline.validation.validate import collect_products
 from spinsail.sim import fmm
@@ -33,13 +33,15 @@ def figures() -> None:
 @click.option("--event-time-s", type=params.ANY, help="Event time [s since the telemetry epoch], drawn as a line.")
 @click.option("--f-max-hz", type=params.POSITIVE, default=None,
               help=f"Upper end of the spectra [Hz] [default: {BAND_OVER_HIGHEST_MODE:g} times the highest FMM mode].")
+@click.option("--rate-unit", type=click.Choice(sorted(RATE_UNITS)), default=DEFAULT_RATE_UNIT, show_default=True,
+              help="The unit of the rates and of their spectra' amplitudes, one for both figures.")
 @click.option("--out-dir", type=click.Path(path_type=Path), **params.cwd_default("outputs/figures"))
 @click.option("--json", "as_json", is_flag=True, help="Print the figures written as JSON.")
-def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, out_dir, as_json) -> None:
+def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, rate_unit, out_dir, as_json) -> None:
     """Body rates through an event and the wx spectra with B0, B1, B2 marked."""
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config)), str(config))
     rates, specs = event_figures(title or name, telemetry, spectra, modes, out_dir / f"rates_{name}.png",
-                                 out_dir / f"spectra_{name}.png", event_time_s, f_max_hz)
+                                 out_dir / f"spectra_{name}.png", event_time_s, f_max_hz, rate_unit=rate_unit)
     _written({"event": name, "rates": str(rates), "spectra": str(specs)}, as_json)
 
 

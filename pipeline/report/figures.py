@@ -31,6 +31,22 @@ from spinsail.pipeline.report import bands  # noqa: E402
 from spinsail.sim import fmm  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
+# The unit rates and their spectra are drawn in: one unit across an event's figures.
+RATE_UNITS = {"deg/s": RAD_TO_DEG, "rad/s": 1.0}
+DEFAULT_RATE_UNIT = "deg/s"
+# A spacing beyond this multiple of the median is a data gap: lines break there.
+GAP_FACTOR = 1.5
+# A spectrogram segment that holds a data gap longer than this many spin periods is left blank:
+# a straight bridge over a good part of an oscillation's period spreads a stripe over every
+# frequency. Shorter gaps are bridged, as the spectrum stage does.
+BRIDGED_GAP_SPIN_PERIODS = 0.1
+
+
+def rate_scale(rate_unit: str) -> float:
+    """The factor from rad/s to ``rate_unit`` (one of RATE_UNITS); ValueError naming the choices."""
+    if rate_unit not in RATE_UNITS:
+        raise ValueError(f"rate_unit {rate_unit!r}: give one of {', '.join(RATE_UNITS)}")
+    return RATE_UNITS[rate_unit]
 # A model's modes in its order (the FMM's B0, B1, B2); further modes are drawn in OTHER_MODE_COLOUR.
 MODE_COLOURS = ("tab:red", "tab:green", "tab:purple")
 OTHER_MODE_COLOUR = "tab:blue"
@@ -50,7 +66,8 @@ class RateSeries:
     """One source's body rates through an event, on the time axis of the event.
 
     t_s: time since the event [s] (t = 0 at the event); wx, wy, wz: body rates [rad/s];
-    window_s: the analysis window (start, end) [s since the event], or None.
+    window_s: the analysis window (start, end) [s since the event], or None; pulses_s: the
+    thruster firings (start, end) [s since the event], shaded on the rates and spectrograms.
     """
 
     label: str
@@ -59,6 +76,43 @@ class RateSeries:
     wy: np.ndarray
     wz: np.ndarray
     window_s: tuple[float, float] | None = None
+    pulses_s: tuple[tuple[float, float], ...] = ()
+
+
+def pulse_intervals(t_s: np.ndarray, flag: np.ndarray) -> tuple[tuple[float, float], ...]:
+    """The (start, end) [s] of each run of samples with ``flag`` > 0 (a thruster_flag channel); a
+    run ends one sample spacing after its last flagged sample."""
+    on = np.asarray(flag, dtype=np.float64) > 0
+    if not on.any():
+        return ()
+    dt = float(np.median(np.diff(t_s))) if t_s.size > 1 else 0.0
+    edges = np.diff(np.concatenate(([0], on.astype(np.int8), [0])))
+    starts, ends = np.flatnonzero(edges == 1), np.flatnonzero(edges == -1) - 1
+    return tuple((float(t_s[a]), float(t_s[b]) + dt) for a, b in zip(starts, ends))
+
+
+def gap_breaks(t: np.ndarray, *ys: np.ndarray) -> tuple[np.ndarray, ...]:
+    """``t`` and ``ys`` with a NaN inserted after each sample followed by a data gap (a spacing
+    beyond GAP_FACTOR times the median), so that a line plot breaks there instead of bridging it."""
+    if t.size < 3:
+        return (t, *ys)
+    dt = np.diff(t)
+    after = np.flatnonzero(dt > GAP_FACTOR * float(np.median(dt))) + 1
+    if after.size == 0:
+        return (t, *ys)
+    return tuple(np.insert(np.asarray(a, dtype=np.float64), after, np.nan) for a in (t, *ys))
+
+
+def _shade_pulses(ax, pulses_s, label: bool, ymin: float = 0.0) -> None:
+    """Each firing shaded over its span, and a tick along the panel's top edge that stays visible
+    when a pulse is far narrower than a pixel of a long time axis."""
+    if not pulses_s:
+        return
+    for a, b in pulses_s:
+        ax.axvspan(a, b, ymin=ymin, color="tab:orange", alpha=0.35, lw=0)
+    mids = [0.5 * (a + b) for a, b in pulses_s]
+    ax.vlines(mids, 0.93, 1.0, transform=ax.get_xaxis_transform(), color="tab:orange", lw=1.5,
+              label="thruster firing" if label else None)
 
 
 @dataclass(frozen=True)
@@ -94,9 +148,11 @@ def envelope(t: np.ndarray, y: np.ndarray, bins: int) -> tuple[np.ndarray, np.nd
     hi = np.full(bins, -np.inf)
     np.minimum.at(lo, index, y)
     np.maximum.at(hi, index, y)
-    keep = np.isfinite(lo)
+    empty = ~np.isfinite(lo)  # a bin inside a data gap: NaN, so that the band breaks there
+    lo[empty] = np.nan
+    hi[empty] = np.nan
     centre = 0.5 * (edges[:-1] + edges[1:])
-    return centre[keep], lo[keep], hi[keep]
+    return centre, lo, hi
 
 
 ENVELOPE_BINS = 600  # about one bin per pixel column of the panel
@@ -120,44 +176,73 @@ def _zoom_span(r: RateSeries) -> tuple[float, float]:
     return start, start + length
 
 
-def body_rates(series: Sequence[RateSeries], title: str):
-    """Body rates through an event (Figs. 7, 14), against time since the event, in deg/s.
+def spin_mean(t: np.ndarray, wz: np.ndarray) -> np.ndarray:
+    """wz averaged over one spin period about each sample (NaN kept out): the spin rate's own
+    changes, without the sensor's quantisation and the flap modes, which fill a line plot of wz
+    over thousands of seconds with a solid band."""
+    if wz.size < 3:
+        return wz
+    spin_hz = float(np.nanmedian(np.abs(wz))) / (2 * np.pi)
+    dt = float(np.nanmedian(np.diff(t)))
+    n = int(round(1.0 / (spin_hz * dt))) if spin_hz > 0 and dt > 0 else 1
+    n = max(1, min(n, wz.size))
+    ok = np.isfinite(wz)
+    kernel = np.ones(n)
+    total = np.convolve(np.where(ok, wz, 0.0), kernel, mode="same")
+    count = np.convolve(ok.astype(np.float64), kernel, mode="same")
+    return np.where(count > 0, total / np.maximum(count, 1.0), np.nan)
 
-    Per source: the spin rate wz on top; below, wx and wy over the whole span as their envelope
-    (lowest and highest per bin), and beside it a zoom of a few spin periods from the analysis
-    window's start, where the oscillation itself is seen. The analysis window is shaded.
+
+def body_rates(series: Sequence[RateSeries], title: str, rate_unit: str = DEFAULT_RATE_UNIT):
+    """Body rates through an event (Figs. 7, 14), against time since the event, in ``rate_unit``.
+
+    Per source: the spin rate wz on top (its mean over each spin period as a line, the samples'
+    range per bin shaded); below, wx and wy over the whole span as their envelope (lowest and
+    highest per bin), and beside it a zoom of a few spin periods from the analysis window's
+    start, where the oscillation itself is seen. The analysis window and the thruster firings
+    are shaded; lines break at data gaps.
     """
+    k_unit = rate_scale(rate_unit)
     fig = plt.figure(figsize=(9.5, 5.4 * len(series)))
     grid = fig.add_gridspec(2 * len(series), 3, hspace=0.55, wspace=0.3)
     for k, r in enumerate(series):
         ax_z = fig.add_subplot(grid[2 * k, :])
         ax_xy = fig.add_subplot(grid[2 * k + 1, :2], sharex=ax_z)
         ax_zoom = fig.add_subplot(grid[2 * k + 1, 2])
-        ax_z.plot(r.t_s, r.wz * RAD_TO_DEG, color="k", lw=0.8)
-        ax_z.set_ylabel("ωz [deg/s]")
+        tz, zl, zh = envelope(r.t_s, r.wz * k_unit, ENVELOPE_BINS)
+        if tz is not r.t_s:
+            ax_z.fill_between(tz, zl, zh, color="0.75", lw=0, label="ωz, range per bin")
+        tm, zm = gap_breaks(r.t_s, spin_mean(r.t_s, r.wz) * k_unit)
+        ax_z.plot(tm, zm, color="k", lw=0.9, label="ωz, mean over a spin period")
+        if np.isfinite(zm).any():
+            lo, hi = np.nanmin(zm), np.nanmax(zm)
+            pad = max(0.1 * (hi - lo), 1e-3 * max(abs(hi), abs(lo)), 1e-12)
+            ax_z.set_ylim(lo - pad, hi + pad)  # the spin's own change, not the noise band, sets the scale
+        ax_z.set_ylabel(f"ωz [{rate_unit}]")
         ax_z.set_title(f"{title}: {r.label}", fontsize=11)
+        ax_z.legend(loc="upper right", fontsize=7)
         spin_hz = float(np.nanmedian(np.abs(r.wz))) / (2 * np.pi) if r.wz.size else 0.0
         periods = spin_hz * float(np.ptp(r.t_s)) if r.t_s.size else 0.0
         for name, y, colour in (("ωx", r.wx, "tab:blue"), ("ωy", r.wy, "tab:orange")):
-            tc, lo, hi = (envelope(r.t_s, y * RAD_TO_DEG, ENVELOPE_BINS) if periods > MAX_LINE_PERIODS
-                          else (r.t_s, y * RAD_TO_DEG, y * RAD_TO_DEG))
-            if tc is r.t_s:
-                ax_xy.plot(tc, lo, lw=0.6, color=colour, label=name)
-            else:
+            if periods > MAX_LINE_PERIODS:
+                tc, lo, hi = envelope(r.t_s, y * k_unit, ENVELOPE_BINS)
                 ax_xy.fill_between(tc, lo, hi, color=colour, alpha=0.45, lw=0, label=f"{name} (envelope)")
+            else:
+                ax_xy.plot(*gap_breaks(r.t_s, y * k_unit), lw=0.6, color=colour, label=name)
         z0, z1 = _zoom_span(r)
         inside = (r.t_s >= z0) & (r.t_s <= z1)
-        ax_zoom.plot(r.t_s[inside], r.wx[inside] * RAD_TO_DEG, lw=0.9, color="tab:blue", label="ωx")
-        ax_zoom.plot(r.t_s[inside], r.wy[inside] * RAD_TO_DEG, lw=0.9, color="tab:orange", label="ωy")
+        ax_zoom.plot(*gap_breaks(r.t_s[inside], r.wx[inside] * k_unit), lw=0.9, color="tab:blue", label="ωx")
+        ax_zoom.plot(*gap_breaks(r.t_s[inside], r.wy[inside] * k_unit), lw=0.9, color="tab:orange", label="ωy")
         ax_zoom.set_title("zoom: window start", fontsize=9)
         ax_zoom.set_xlabel("time since the event [s]")
-        ax_xy.set_ylabel("ωx, ωy [deg/s]")
+        ax_xy.set_ylabel(f"ωx, ωy [{rate_unit}]")
         ax_xy.set_xlabel("time since the event [s]")
         for ax in (ax_z, ax_xy, ax_zoom):
             ax.grid(alpha=0.3)
             if r.window_s is not None:
                 ax.axvspan(*r.window_s, color="tab:green", alpha=0.12, lw=0,
                            label="analysis window" if ax is ax_xy else None)
+            _shade_pulses(ax, r.pulses_s, ax is ax_xy)
             if _shows_event(r.t_s):
                 ax.axvline(0.0, color="tab:red", ls="--", lw=1, label="event" if ax is ax_xy else None)
         ax_zoom.set_xlim(z0, z1)
@@ -167,15 +252,19 @@ def body_rates(series: Sequence[RateSeries], title: str):
 
 
 def spectra(series: Sequence[SpectrumSeries], modes_f_norm: Mapping[str, float], title: str,
-            band_f_norm: float | None = None, f_max_hz: float | None = None):
+            band_f_norm: float | None = None, f_max_hz: float | None = None, rate_unit: str = DEFAULT_RATE_UNIT):
     """Amplitude spectra of wx on a log axis (Figs. 8, 15): the FMM modes, the detected peaks, the MPM spread.
 
     The x axis is in Hz, with f / f_spin above it (each source's own spin rate); it runs to
     ``band_f_norm`` [f / f_spin] or, if given, ``f_max_hz`` [Hz]. ``modes_f_norm``: mode ->
-    frequency [f / f_spin].
+    frequency [f / f_spin]. Amplitudes in ``rate_unit``, as the body rates.
     """
+    k_unit = rate_scale(rate_unit)
     fig, axes = plt.subplots(len(series), 1, figsize=(9.5, 3.9 * len(series)), squeeze=False)
     for ax, s in zip(axes[:, 0], series):
+        s = SpectrumSeries(s.label, s.f_hz, s.amp * k_unit, s.spin_hz, s.peaks_f_hz, s.peaks_amp * k_unit,
+                           s.peaks_rank, None if s.spread is None else (s.spread[0], s.spread[1] * k_unit,
+                                                                        s.spread[2] * k_unit))
         f_max = f_max_hz if f_max_hz is not None else (band_f_norm or bands.DEFAULT_BAND_F_NORM) * s.spin_hz
         keep = (s.f_hz > 0) & (s.f_hz <= f_max)
         if s.spread is not None:
@@ -199,7 +288,7 @@ def spectra(series: Sequence[SpectrumSeries], modes_f_norm: Mapping[str, float],
                             fontsize=9, color="tab:orange", fontweight="bold")
         ax.set_xlim(0, f_max)
         ax.set_xlabel("frequency [Hz]")
-        ax.set_ylabel("|wx| amplitude [rad/s]")
+        ax.set_ylabel(f"|ωx| amplitude [{rate_unit}]")
         spin = s.spin_hz
         top = ax.secondary_xaxis("top", functions=(lambda f, spin=spin: f / spin, lambda x, spin=spin: x * spin))
         top.set_xlabel("frequency / spin rate [f/f_spin]")
@@ -219,6 +308,10 @@ def spectrogram_data(t_s: np.ndarray, x: np.ndarray, wz: np.ndarray, band_f_norm
     """A spectrogram of ``x`` against f / f_spin, each segment normalised by its own mean spin rate.
 
     t_s [s], x [rad/s] (resampled onto a uniform grid at the median sample spacing), wz [rad/s].
+    Short-time Fourier transform (:class:`scipy.signal.ShortTimeFFT`, Hann window, 3/4 overlap,
+    each segment's linear trend removed), scaled so that a steady sinusoid of amplitude A shows
+    A / 2; only segments that lie wholly inside the record. A segment that holds a data gap
+    longer than BRIDGED_GAP_SPIN_PERIODS spin periods is NaN.
     Returns (segment centres [s], f / f_spin rows, amplitude [rad/s] of shape (rows, segments)).
     """
     dt = float(np.median(np.diff(t_s)))
@@ -228,28 +321,43 @@ def spectrogram_data(t_s: np.ndarray, x: np.ndarray, wz: np.ndarray, band_f_norm
     spin_hz = float(np.nanmedian(np.abs(zs))) / (2 * np.pi)
     per = int(round(SPECTROGRAM_SPIN_PERIODS / spin_hz / dt)) if spin_hz > 0 else grid.size // 8
     per = max(16, min(per, grid.size // 4))
-    f, tc, mag = signal.spectrogram(xs, fs=1.0 / dt, window="hann", nperseg=per, noverlap=3 * per // 4,
-                                    detrend="linear", scaling="spectrum", mode="magnitude")
+    hop = per - 3 * per // 4
+    stft = signal.ShortTimeFFT(signal.windows.hann(per, sym=False), hop=hop, fs=1.0 / dt, scale_to="magnitude")
+    p0, p1 = stft.lower_border_end[1], stft.upper_border_begin(grid.size)[1]
+    mag = np.abs(stft.stft_detrend(xs, "linear", p0=p0, p1=p1))
+    f = stft.f
+    tc = stft.t(grid.size, p0=p0, p1=p1)  # segment centres from the grid's start [s]
     # each segment's own spin: the spin rate changes through an event (a deployment slows it)
     cum = np.concatenate(([0.0], np.cumsum(np.abs(zs))))
     i0 = np.clip(np.round(tc / dt - per / 2).astype(int), 0, grid.size)
     i1 = np.clip(i0 + per, 0, grid.size)
     seg_spin_hz = (cum[i1] - cum[i0]) / np.maximum(i1 - i0, 1) / (2 * np.pi)
+    # grid points strictly between the two samples of a gap too long to bridge
+    longest = max(GAP_FACTOR * dt, BRIDGED_GAP_SPIN_PERIODS / spin_hz if spin_hz > 0 else 0.0)
+    bad = np.zeros(grid.size, dtype=bool)
+    for k in np.flatnonzero(np.diff(t_s) > longest):
+        bad[np.searchsorted(grid, t_s[k], "right"):np.searchsorted(grid, t_s[k + 1], "left")] = True
+    bad_count = np.concatenate(([0], np.cumsum(bad)))
+    gapped = bad_count[i1] - bad_count[i0] > 0
     rows = np.linspace(0.0, band_f_norm, n_rows)
     out = np.full((n_rows, tc.size), np.nan)
     for k, spin in enumerate(seg_spin_hz):
-        if spin > 0:
+        if spin > 0 and not gapped[k]:
             out[:, k] = np.interp(rows, f / spin, mag[:, k], right=np.nan)
     return grid[0] + tc, rows, out
 
 
-def spectrogram(series: Sequence[RateSeries], modes_f_norm: Mapping[str, float], title: str, band_f_norm: float):
-    """Spectrograms of wx (f / f_spin against time since the event), the FMM modes as horizontal lines."""
+def spectrogram(series: Sequence[RateSeries], modes_f_norm: Mapping[str, float], title: str, band_f_norm: float,
+                rate_unit: str = DEFAULT_RATE_UNIT):
+    """Spectrograms of wx (f / f_spin against time since the event), the FMM modes as horizontal
+    lines, the thruster firings as ticks along the top, segments holding a long data gap blank."""
+    k_unit = rate_scale(rate_unit)
     fig, axes = plt.subplots(len(series), 1, figsize=(9.5, 3.6 * len(series)), squeeze=False)
     for ax, r in zip(axes[:, 0], series):
         tc, rows, amp = spectrogram_data(r.t_s, r.wx, r.wz, band_f_norm)
-        db = 20 * np.log10(np.maximum(amp, 1e-30))
+        db = 20 * np.log10(np.maximum(amp * k_unit, 1e-30))
         top = float(np.nanmax(db)) if np.isfinite(db).any() else 0.0
+        ax.set_facecolor("0.85")  # what a blank (gap) segment shows
         mesh = ax.pcolormesh(tc, rows, db, shading="nearest", cmap="viridis", vmin=top - SPECTROGRAM_DYNAMIC_DB,
                              vmax=top, rasterized=True)
         for i, (name, fm) in enumerate(modes_f_norm.items()):
@@ -257,6 +365,9 @@ def spectrogram(series: Sequence[RateSeries], modes_f_norm: Mapping[str, float],
         if r.window_s is not None:
             for edge in r.window_s:
                 ax.axvline(edge, color="w", ls=":", lw=1.2)
+        _shade_pulses(ax, r.pulses_s, True, ymin=0.93)
+        if np.isnan(amp).all(axis=0).any():
+            ax.fill_between([], [], color="0.85", label="data gap (blank)")
         if _shows_event(r.t_s):
             ax.axvline(0.0, color="tab:red", ls="--", lw=1)
         ax.set_ylim(0, band_f_norm)
@@ -265,7 +376,7 @@ def spectrogram(series: Sequence[RateSeries], modes_f_norm: Mapping[str, float],
         ax.set_ylabel("frequency / spin rate [f/f_spin]")
         ax.set_title(f"{title}: {r.label}", fontsize=11)
         ax.legend(loc="upper right", fontsize=8, framealpha=0.8)
-        fig.colorbar(mesh, ax=ax, label="|wx| amplitude [dB re 1 rad/s]", pad=0.01)
+        fig.colorbar(mesh, ax=ax, label=f"|ωx| amplitude [dB re 1 {rate_unit}]", pad=0.01)
     fig.tight_layout()
     return fig
 
@@ -400,7 +511,8 @@ def _ensemble_spread(member_spectra: Sequence[Path], spin_hz: float) -> tuple[np
 def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequence[Path], modes: dict[str, float],
                   rates_png: Path, spectra_png: Path, event_t_s: float | Sequence[float | None] | None = None,
                   f_max_hz: float | None = None, *, spectrogram_png: Path | None = None,
-                  peak_files: Sequence[Path] = (), member_spectra: Sequence[Path] = ()) -> tuple[Path, ...]:
+                  peak_files: Sequence[Path] = (), member_spectra: Sequence[Path] = (),
+                  rate_unit: str = DEFAULT_RATE_UNIT) -> tuple[Path, ...]:
     """An event's body rates, wx spectra and (with ``spectrogram_png``) wx spectrograms, as PNGs.
 
     ``telemetry`` and ``spectrum_files`` pair up in order (the telemetry, then the MPM run);
@@ -409,7 +521,10 @@ def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequenc
     the peaks JSON of each spectrum, in the same order, marked on the spectra. ``member_spectra``:
     the spectra of an MPM ensemble's members, drawn as a band on the MPM spectrum. The spectra
     run to ``f_max_hz`` [Hz] if given, else over :func:`spinsail.pipeline.report.bands.band_f_norm`.
+    Rates and amplitudes are drawn in ``rate_unit``; a telemetry file's ``thruster_flag`` channel,
+    where it has one, gives the firings shaded on the rates and spectrograms.
     """
+    rate_scale(rate_unit)  # a wrong unit fails before anything is read
     if peak_files and len(peak_files) != len(spectrum_files):
         raise ValueError(f"{len(peak_files)} peaks files for {len(spectrum_files)} spectra; give one per spectrum")
     band = bands.band_f_norm(modes)
@@ -436,13 +551,15 @@ def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequenc
         window = (metas[k].get("window") or {}) if k < len(metas) else {}
         span = ((window["start_s"] - t0, window["start_s"] + window["duration_s"] - t0)
                 if window.get("start_s") is not None and window.get("duration_s") is not None else None)
-        series.append(RateSeries(source_label(meta), frame["t"].to_numpy() - t0, frame["wx"].to_numpy(),
-                                 frame["wy"].to_numpy(), frame["wz"].to_numpy(), span))
-    save(body_rates(series, title), rates_png)
-    save(spectra(spec_series, modes, title, band, f_max_hz), spectra_png)
+        t_event = frame["t"].to_numpy() - t0
+        pulses = pulse_intervals(t_event, frame["thruster_flag"].to_numpy()) if "thruster_flag" in frame else ()
+        series.append(RateSeries(source_label(meta), t_event, frame["wx"].to_numpy(),
+                                 frame["wy"].to_numpy(), frame["wz"].to_numpy(), span, pulses))
+    save(body_rates(series, title, rate_unit), rates_png)
+    save(spectra(spec_series, modes, title, band, f_max_hz, rate_unit), spectra_png)
     if spectrogram_png is None:
         return rates_png, spectra_png
-    save(spectrogram(series, modes, title, band), spectrogram_png)
+    save(spectrogram(series, modes, title, band, rate_unit), spectrogram_png)
     return rates_png, spectra_png, spectrogram_png
 
 

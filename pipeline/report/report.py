@@ -30,7 +30,7 @@ from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.campaign.ensemble_table import read_ensemble
 from spinsail.pipeline.orchestration.runner import code_hash
 from spinsail.pipeline.compare import tables
-from spinsail.pipeline.report import bands
+from spinsail.pipeline.report import bands, figures
 from spinsail.pipeline.compare.verdict import (CONSISTENT, INCONSISTENT, MODELS, MODEL_SOURCES, NOT_ENOUGH_DATA,
                                                NO_PEAK, N_SIGMA, VERDICTS, read_verdict)
 from spinsail.sim import fmm
@@ -375,24 +375,32 @@ def render(title: str, banner: str, parts: Sequence[Part]) -> str:
 
 # ---- the campaign's report -----------------------------------------------------------------------
 
-FIGURE_WORDS = {
-    "rates": ("Body rates", "Body rates ωz (top) and ωx, ωy [deg/s] against time since the event [s] (t = 0 at the "
-                            "event, for the telemetry and the MPM run alike), the analysis window shaded; ωx, ωy as "
-                            "their envelope (lowest and highest per bin) over the whole span, and beside it a zoom of "
-                            "a few spin periods from the window's start."),
-    "spectrogram": ("Spectrograms of wx", "Spectrograms of wx: frequency / spin rate [f/f_spin] (each segment "
-                                          "normalised by its own spin rate) against time since the event [s], colour "
-                                          "the amplitude [dB re 1 rad/s], the FMM modes "
-                                          f"{', '.join(fmm.MODE_NAMES)} as dashed lines and the analysis window's "
-                                          "edges dotted."),
-    "spectra": ("Spectra of wx", "Amplitude spectra of wx [rad/s] in the analysis window against frequency [Hz], "
-                                 "with frequency / spin rate [f/f_spin] on the top axis; the band shown runs from "
-                                 f"{bands.band_words()}. The FMM modes "
-                                 f"{', '.join(fmm.MODE_NAMES)} dashed, the detected peaks marked "
-                                 "with their rank, and the MPM ensemble's lowest to highest amplitude shaded."),
-    "sail_mesh": ("The MPM sail", "The MPM sail mesh at a few instants of the run, in the inertial plane x, y [m], "
-                                  "coloured by out-of-plane deflection z [m]."),
-}
+def figure_words(rate_unit: str = figures.DEFAULT_RATE_UNIT) -> dict[str, tuple[str, str]]:
+    """Each event figure's title and caption, its rates and amplitudes in ``rate_unit``."""
+    return {
+        "rates": ("Body rates", f"Body rates ωz (top: its mean over each spin period, the samples' range shaded) and "
+                                f"ωx, ωy [{rate_unit}] against time since the event [s] (t = 0 at the event, for the "
+                                "telemetry and the MPM run alike), the analysis window shaded green, thruster firings "
+                                "orange (shaded, and ticked along the top); ωx, ωy as their envelope (lowest and highest per bin) over the whole span, "
+                                "and beside it a zoom of a few spin periods from the window's start. Lines break at "
+                                "data gaps."),
+        "spectrogram": ("Spectrograms of wx", "Spectrograms of wx: frequency / spin rate [f/f_spin] (each segment "
+                                              "normalised by its own spin rate) against time since the event [s], "
+                                              f"colour the amplitude [dB re 1 {rate_unit}], the FMM modes "
+                                              f"{', '.join(fmm.MODE_NAMES)} as dashed lines, the analysis window's "
+                                              "edges dotted, thruster firings as orange ticks along the top; a "
+                                              "segment holding a data gap longer than a tenth of a spin period is left blank (grey)."),
+        "spectra": ("Spectra of wx", f"Amplitude spectra of wx [{rate_unit}] in the analysis window against "
+                                     "frequency [Hz], with frequency / spin rate [f/f_spin] on the top axis; the band "
+                                     f"shown runs from {bands.band_words()}. The FMM modes "
+                                     f"{', '.join(fmm.MODE_NAMES)} dashed, the detected peaks marked "
+                                     "with their rank, and the MPM ensemble's lowest to highest amplitude shaded."),
+        "sail_mesh": ("The MPM sail", "The MPM sail mesh at a few instants of the run, in the inertial plane x, y [m], "
+                                      "coloured by out-of-plane deflection z [m]."),
+    }
+
+
+FIGURE_WORDS = figure_words()
 MODE_DIAGRAM_WORDS = ("FMM modes against the flap inertia ratio",
                       f"FMM modes {', '.join(fmm.MODE_NAMES)} [f/f_spin] against the flap inertia ratio I2/I1 [1] for "
                       "the craft's body ratios; the published values as crosses where the campaign has them.")
