@@ -88,11 +88,28 @@ def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndar
     return np.asarray(values, dtype=np.float64), epoch
 
 
+def _check_utc_range(raw: RawTable, t: np.ndarray, epoch: str, reason: np.ndarray, where: str) -> None:
+    """Refuse the first row whose UTC instant (``t`` s after ``epoch``) a timestamp cannot hold.
+
+    Such a row would wrap around int64 nanoseconds in the ``utc`` column (to 1677, say) and is
+    no telemetry: a wrong epoch_utc, time format or scale is the likely cause.
+    """
+    epoch_tai = parse_epoch(epoch, where)[0]
+    bad = (reason == None) & np.isfinite(t) & timescales.outside_range(epoch_tai + t * 1e9)  # noqa: E711
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{where}: row {int(raw.raw_row[i])}, column t: {t[i]:.9g} s after the epoch {epoch} is "
+                         f"outside {timescales.RANGE_TEXT}, the instants a UTC timestamp holds "
+                         f"({int(bad.sum())} row(s) in all); check the time column, [time] format and epoch_utc")
+
+
 def clean(raw: RawTable, mapping: Mapping, where: str) -> Cleaned:
     """Convert units, judge every record, sort by time and resolve duplicates."""
     n = len(raw)
     reason = raw.reason.copy()
     t, epoch = _times(raw, mapping, reason)
+    if epoch is not None:
+        _check_utc_range(raw, t, epoch, reason, where)
     columns: dict[str, np.ndarray] = {"t": t}
     for name in RATE_COLUMNS:
         v = raw.fields[name] * mapping.scale.get(name, 1.0) + mapping.offset.get(name, 0.0)

@@ -38,6 +38,7 @@ import pyarrow.feather as feather
 import pyarrow.parquet as pq
 
 from spinsail.core.errors import InputError
+from spinsail.ingest import timescales
 from spinsail.ingest.mapping import Mapping
 
 # The longest line a text reader accepts [bytes]: a gyro record is some tens of bytes, so a
@@ -446,6 +447,22 @@ def read_ccsds(path: Path, mapping: Mapping) -> RawTable:
 # ---- Parquet / Arrow --------------------------------------------------------------------
 
 
+_NS_PER_UNIT = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
+
+
+def _timestamps_ns(path: Path, raw: str, col: pa.ChunkedArray) -> pa.ChunkedArray:
+    """A timestamp column as UTC nanoseconds; a row beyond what nanoseconds hold is refused, naming it."""
+    counts = pc.cast(col, pa.int64()).to_numpy(zero_copy_only=False).astype(np.float64)
+    ns = counts * _NS_PER_UNIT[col.type.unit]
+    outside = timescales.outside_range(ns) & ~col.is_null().to_numpy(zero_copy_only=False)
+    if outside.any():
+        i = int(np.flatnonzero(outside)[0])
+        raise InputError(f"{path}: row {i}, column {raw!r} (t): {int(counts[i])} {col.type.unit} since 1970 is "
+                         f"outside {timescales.RANGE_TEXT}, the instants a UTC timestamp holds "
+                         f"({int(outside.sum())} row(s) in all); check the column")
+    return pc.cast(col, pa.timestamp("ns", tz="UTC"))
+
+
 def read_columnar(path: Path, mapping: Mapping) -> RawTable:
     """Parquet or Arrow IPC (Feather v2) with columns named by the mapping."""
     try:
@@ -470,7 +487,7 @@ def read_columnar(path: Path, mapping: Mapping) -> RawTable:
         col = table.column(raw)
         if canon == "t" and mapping.time_format == "iso8601":
             if pa.types.is_timestamp(col.type):
-                col = pc.cast(col, pa.timestamp("ns", tz="UTC"))
+                col = _timestamps_ns(path, raw, col)
                 fields[canon] = pc.cast(col, pa.int64()).to_numpy(zero_copy_only=False).astype("datetime64[ns]")
                 # to_numpy turns nulls into arbitrary ints: mark them
                 nulls = col.is_null().to_numpy(zero_copy_only=False)

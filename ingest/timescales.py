@@ -24,6 +24,11 @@ import pandas as pd
 
 NS_PER_S = 1_000_000_000
 NS_PER_DAY = 86_400 * NS_PER_S
+# The instants a datetime64[ns] (pandas, Arrow timestamp[ns]) holds, 1677-09-21 to 2262-04-11, less a
+# day at each end: TAI - UTC, a time scale's shift and float rounding then never carry a count past int64.
+POSIX_NS_MIN = int(pd.Timestamp.min.value) + NS_PER_DAY
+POSIX_NS_MAX = int(pd.Timestamp.max.value) - NS_PER_DAY
+RANGE_TEXT = "1677-09-22 to 2262-04-10"
 _LEAP_TAG = re.compile(r"^\s*(\d{4}-\d{2}-\d{2})[T ]23:59:60(\.\d+)?(Z|[+-]00:?00)?\s*$")
 
 
@@ -79,13 +84,24 @@ def tai_to_posix_ns(tai_ns: np.ndarray) -> np.ndarray:
     return tai_ns - tai_minus_utc_ns(guess)
 
 
+def outside_range(ns: np.ndarray) -> np.ndarray:
+    """Where instants in nanoseconds (POSIX or this module's TAI-like count; float for values not yet
+    known to fit int64) fall outside POSIX_NS_MIN..POSIX_NS_MAX; NaN is outside."""
+    ns = np.asarray(ns, dtype=np.float64)
+    return ~((ns >= POSIX_NS_MIN) & (ns <= POSIX_NS_MAX))
+
+
 def utc_stamps(t_s: np.ndarray, epoch_utc: str) -> pd.Series:
     """UTC timestamps (datetime64[ns, UTC]) of the instants ``t_s`` [elapsed SI s] after ``epoch_utc``.
 
     Leap seconds between the epoch and a sample are counted (``t`` is elapsed time); the
-    timestamps are POSIX, as pandas and Arrow hold them.
+    timestamps are POSIX, as pandas and Arrow hold them. An instant outside :data:`RANGE_TEXT`
+    is a ValueError (ingest refuses such rows first, naming them: ``ingest.clean``).
     """
     epoch_tai, _ = parse_utc_epoch(epoch_utc)
+    outside = outside_range(epoch_tai + np.asarray(t_s, dtype=np.float64) * NS_PER_S)
+    if outside.any():
+        raise ValueError(f"t = {np.asarray(t_s)[outside][0]!r} s after {epoch_utc} is outside {RANGE_TEXT}")
     tai = epoch_tai + np.round(np.asarray(t_s, dtype=np.float64) * NS_PER_S).astype(np.int64)
     return pd.Series(pd.to_datetime(tai_to_posix_ns(tai), unit="ns", utc=True), name="utc")
 
