@@ -4,8 +4,14 @@ The mapping's ``[columns]`` name a variable for each of t, wx, wy, wz (an HDF5 d
 a NetCDF variable, a CDF zVariable or rVariable); ``NAME[k]`` takes component k of a
 two-dimensional variable (records x components, as a CDF vector is stored). Every mapped
 variable must be one-dimensional after that, numeric (or text for ISO 8601 time), and of one
-length: the records. Only the mapped variables are read, never the whole file, and their
-sizes are checked from their shapes before a value is read (:data:`MAX_ARRAY_RECORDS`).
+length: the records. Only the mapped variables are read, never the whole file, and of a
+two-dimensional one only the component mapped. Their sizes are checked from what the file
+declares (records, and records x bytes per value: :data:`MAX_ARRAY_RECORDS`,
+:data:`MAX_ARRAY_BYTES`) before a value is read: a compressed or unwritten variable can declare
+far more than its file holds. An HDF5 or NetCDF-4 file may name other files (external links,
+external storage, virtual datasets): :mod:`spinsail.ingest.hdf5_external` refuses or checks them.
+A file the format's library cannot read (damaged, truncated, not of its format) is an
+:class:`InputError` naming it, caught where the library is called.
 
 What the file says of its variables is used, and checked against the mapping:
 
@@ -26,10 +32,14 @@ stored values as JSON, as for Parquet. Each format's library is an optional extr
 
 from __future__ import annotations
 
+import gc
 import importlib
 import json
+import math
 import re
+import struct
 import warnings
+import zlib
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -40,16 +50,23 @@ import pandas as pd
 
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import INPUT_LIMITS_BYTES, input_file
-from spinsail.ingest import timescales
+from spinsail.ingest import hdf5_external, timescales
 from spinsail.ingest.mapping import RATE_COLUMNS, RATE_UNITS, Mapping
 from spinsail.ingest.readers import RawTable
 
 # format -> (the package that reads it, the extra that installs it)
 EXTRAS = {"hdf5": ("h5py", "hdf5"), "netcdf": ("h5netcdf", "netcdf"), "cdf": ("cdflib", "cdf")}
-# Most records read from one file: the mapped variables are held whole in memory (a few copies
-# while cleaning), and a compressed variable's size is known from its shape only. 2**27 records
-# are 15 days at 100 Hz or 4 years at 1 Hz; a longer record is split into several files.
-MAX_ARRAY_RECORDS = 1 << 27
+# Most records read from one file. Ingest holds each record several times over while it cleans
+# and writes (the stored values, float64 columns, the reason, the sort order, the utc column):
+# some 300 bytes a record with four columns, so 2**23 records take a few GiB at the peak.
+# 2**23 records are a day at 97 Hz or 97 days at 1 Hz; a longer record is split into several files.
+MAX_ARRAY_RECORDS = 1 << 23
+# Most bytes the mapped values of one file may declare (records x bytes per value, summed over the
+# mapped variables, the component read of a 2-D one), and the most one record of a 2-D variable
+# may declare: what is read before cleaning starts.
+MAX_ARRAY_BYTES = 512 * 2**20
+# A CDF variable is read by cdflib in blocks of records of about this size [bytes].
+_CDF_BLOCK_BYTES = 32 * 2**20
 _COMPONENT = re.compile(r"^(.*)\[(\d+)\]$")
 _KIND = {"hdf5": "HDF5", "netcdf": "NetCDF", "cdf": "CDF"}
 # Units of a time variable, in seconds; CF and UDUNITS spellings.
@@ -102,8 +119,10 @@ class Variable:
     shape: tuple[int, ...]
     dtype: np.dtype
     attrs: dict[str, object]  # attribute names in lower case, text decoded
-    read: Callable[[], np.ndarray]
+    read: Callable[[int | None], np.ndarray]  # every record's value, or its component k
+    itemsize: int  # bytes of one stored value, as the file declares it
     cdf_type: int | None = None  # CDF data type (epoch types are times)
+    held_bytes: int | None = None  # what reading one component holds at once, if more than its values
 
 
 def _text(value: object) -> object:
@@ -120,34 +139,79 @@ def _attrs(items) -> dict[str, object]:
     return {str(k).lower(): _text(v) for k, v in items}
 
 
+def _component(component: int | None):
+    """The selection of every record (None) or of component k of each."""
+    return np.s_[...] if component is None else np.s_[:, component]
+
+
+def _guarded(call: Callable, path: Path, what: str, errors: tuple[type[BaseException], ...]) -> Callable:
+    """``call``, with the format library's ``errors`` (a damaged, truncated or foreign file) as an InputError."""
+    def guarded(*args):
+        try:
+            return call(*args)
+        except InputError:
+            raise
+        except errors as exc:
+            raise InputError(f"{path}: cannot be read as {what} ({_detail(exc)}): the file is damaged, truncated "
+                             "or of another format; check the file and [file] format") from None
+    return guarded
+
+
+# What h5py raises for a file it cannot read: OSError (most), RuntimeError (a link it cannot
+# follow), KeyError and ValueError (a damaged object header or dimension), TypeError (a datatype
+# it cannot map).
+_HDF5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, OverflowError)
+# scipy.io's NetCDF classic reader on a damaged header: ValueError, TypeError, IndexError (fields
+# beyond its end), OverflowError and struct.error (sizes that do not fit), OSError (the mapping).
+_NETCDF3_ERRORS = (OSError, ValueError, TypeError, IndexError, KeyError, OverflowError, struct.error)
+# cdflib raises bare Exceptions besides OSError and ValueError for a file it cannot read, and
+# IndexError, struct.error or zlib.error on a truncated or damaged record.
+_CDF_ERRORS = (Exception,)
+
+
 # ---- the formats: each gives a lookup of variables by name and the names it holds ---------------
 
 
 @contextmanager
-def _hdf5(path: Path) -> Iterator[tuple[Callable[[str], Variable | None], Callable[[], list[str]]]]:
+def _hdf5(path: Path, mapping: Mapping) -> Iterator[tuple[Callable[[str], Variable | None], Callable[[], list[str]]]]:
     h5py = _import("hdf5", path)
     with _open_file(h5py, path, "HDF5") as f:
+        _guarded(hdf5_external.check_links, path, "HDF5", _HDF5_ERRORS)(h5py, f, path, mapping.allow_external, "HDF5")
+
         def lookup(name: str) -> Variable | None:
             try:
                 ds = f.get(name)
-            except (KeyError, ValueError, OSError):
+            except (KeyError, ValueError):
                 return None
+            except RuntimeError as exc:  # HDF5: "too many links"
+                raise InputError(f"{path}: {name!r} cannot be followed ({_detail(exc)}): a loop of soft links; "
+                                 "map the dataset itself") from None
             if not isinstance(ds, h5py.Dataset):
                 return None
-            text = h5py.check_string_dtype(ds.dtype) is not None
-            read = (lambda: ds.asstr()[()]) if text else (lambda: ds[()])
-            return Variable(name, tuple(ds.shape), np.dtype("O") if text else ds.dtype, _attrs(ds.attrs.items()), read)
+            return _h5_variable(h5py, ds, name, path, mapping, "HDF5", _HDF5_ERRORS)
 
         def names() -> list[str]:
             found: list[str] = []
             f.visititems(lambda n, obj: found.append(n) if isinstance(obj, h5py.Dataset) else None)
             return found
 
-        yield lookup, names
+        yield _guarded(lookup, path, "HDF5", _HDF5_ERRORS), _guarded(names, path, "HDF5", _HDF5_ERRORS)
+
+
+def _h5_variable(h5py, ds, name: str, path: Path, mapping: Mapping, what: str, errors) -> Variable:
+    """A Variable of the h5py dataset ``ds``, its storage outside the file refused or checked first."""
+    hdf5_external.check_storage(h5py, ds, path, name, mapping.allow_external, "HDF5")
+    text = h5py.check_string_dtype(ds.dtype) is not None
+
+    def read(component: int | None) -> np.ndarray:
+        return (ds.asstr() if text else ds)[_component(component)]
+
+    return Variable(name, tuple(ds.shape), np.dtype("O") if text else ds.dtype, _attrs(ds.attrs.items()),
+                    _guarded(read, path, what, errors), ds.dtype.itemsize)
 
 
 @contextmanager
-def _netcdf(path: Path) -> Iterator[tuple[Callable[[str], Variable | None], Callable[[], list[str]]]]:
+def _netcdf(path: Path, mapping: Mapping) -> Iterator[tuple[Callable[[str], Variable | None], Callable[[], list[str]]]]:
     with path.open("rb") as fh:
         magic = fh.read(8)
     if magic[:4] in (b"CDF\x01", b"CDF\x02"):
@@ -157,7 +221,7 @@ def _netcdf(path: Path) -> Iterator[tuple[Callable[[str], Variable | None], Call
         raise InputError(f"{path}: a NetCDF-3 file in the 64-bit data format (CDF-5), which spinsail does not "
                          "read; convert it to NetCDF-4 (nccopy -k nc4 IN OUT)")
     elif magic == b"\x89HDF\r\n\x1a\n":
-        with _netcdf4(path) as found:
+        with _netcdf4(path, mapping) as found:
             yield found
     else:
         raise InputError(f"{path}: not a NetCDF file (it begins with neither CDF nor the HDF5 signature); "
@@ -168,25 +232,36 @@ def _netcdf(path: Path) -> Iterator[tuple[Callable[[str], Variable | None], Call
 def _netcdf_classic(path: Path):
     from scipy.io import netcdf_file
 
-    try:  # mapped, not read: only the mapped variables are copied out
-        f = netcdf_file(path, "r", mmap=True, maskandscale=False)
-    except (OSError, ValueError, TypeError, IndexError) as exc:
-        raise InputError(f"{path}: cannot be read as NetCDF classic ({_detail(exc)}); check the file") from None
+    detail = None
+    with warnings.catch_warnings():
+        # A netcdf_file that fails half-made warns when it is collected, as its arrays still map
+        # the file: it is collected here, silently, so that stderr carries one line.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        try:  # mapped, not read: only the mapped variables are copied out
+            f = netcdf_file(path, "r", mmap=True, maskandscale=False)
+        except _NETCDF3_ERRORS as exc:
+            detail = _detail(exc)
+        if detail is not None:
+            gc.collect()
+    if detail is not None:
+        raise InputError(f"{path}: cannot be read as NetCDF classic ({detail}); check the file")
     try:
         def lookup(name: str) -> Variable | None:
             var = f.variables.get(name)
             if var is None:
                 return None
             data = var.data
+            attrs = _attrs(var._attributes.items())
             if data.dtype.kind == "S" and data.ndim == 2:  # a char array: one text per record
-                def read():
+                def read_text(component: int | None) -> np.ndarray:
                     return np.array([b"".join(row).decode("utf-8", "replace").rstrip("\0 ") for row in data.tolist()],
                                     dtype=object)
-                return Variable(name, data.shape[:1], np.dtype("O"), _attrs(var._attributes.items()), read)
-            return Variable(name, tuple(data.shape), data.dtype, _attrs(var._attributes.items()),
-                            lambda: np.array(data))
+                return Variable(name, data.shape[:1], np.dtype("O"), attrs, read_text, data.shape[1])
+            return Variable(name, tuple(data.shape), data.dtype, attrs,
+                            lambda component: np.array(data[_component(component)]), data.dtype.itemsize)
 
-        yield lookup, lambda: list(f.variables)
+        guarded = _guarded(lookup, path, "NetCDF classic", _NETCDF3_ERRORS)
+        yield guarded, lambda: list(f.variables)
     finally:
         with warnings.catch_warnings():  # the variables still map the file; what was read is copied
             warnings.simplefilter("ignore", RuntimeWarning)
@@ -194,8 +269,15 @@ def _netcdf_classic(path: Path):
 
 
 @contextmanager
-def _netcdf4(path: Path):
-    with _open_file(_import("netcdf", path), path, "NetCDF-4") as f:
+def _netcdf4(path: Path, mapping: Mapping):
+    h5py = _import("hdf5", path)
+    # h5netcdf walks every group when it opens a file, following external links: they are
+    # refused or checked first, through h5py.
+    with _open_file(h5py, path, "NetCDF-4") as f:
+        _guarded(hdf5_external.check_links, path, "NetCDF-4", _HDF5_ERRORS)(h5py, f, path, mapping.allow_external,
+                                                                           "NetCDF")
+    library = _import("netcdf", path)
+    with _guarded(_open_file, path, "NetCDF-4", _HDF5_ERRORS)(library, path, "NetCDF-4") as f:
         def lookup(name: str) -> Variable | None:
             group, *rest = f, *name.strip("/").split("/")
             for part in rest[:-1]:
@@ -205,10 +287,16 @@ def _netcdf4(path: Path):
             var = group.variables.get(rest[-1]) if rest else None
             if var is None:
                 return None
+            found = _h5_variable(h5py, var._h5ds, name, path, mapping, "NetCDF-4", _HDF5_ERRORS)
             text = var.dtype == str or np.dtype(var.dtype).kind in "OSU"
-            read = (lambda: np.asarray(var[...], dtype=object)) if text else (lambda: np.asarray(var[...]))
-            return Variable(name, tuple(var.shape), np.dtype("O") if text else np.dtype(var.dtype),
-                            _attrs(var.attrs.items()), read)
+
+            def read(component: int | None) -> np.ndarray:
+                return np.asarray(var[_component(component)], dtype=object if text else None)
+
+            found.read = _guarded(read, path, "NetCDF-4", _HDF5_ERRORS)
+            found.dtype = np.dtype("O") if text else np.dtype(var.dtype)
+            found.attrs = _attrs(var.attrs.items())
+            return found
 
         def names() -> list[str]:
             found: list[str] = []
@@ -219,17 +307,22 @@ def _netcdf4(path: Path):
                 stack += [(f"{prefix}{g}/", group.groups[g]) for g in group.groups]
             return found
 
-        yield lookup, names
+        yield _guarded(lookup, path, "NetCDF-4", _HDF5_ERRORS), _guarded(names, path, "NetCDF-4", _HDF5_ERRORS)
+
+
+# Bytes of one value of each CDF data type (CDF_CHAR and CDF_UCHAR: of one character).
+_CDF_SIZES = {1: 1, 2: 2, 4: 4, 8: 8, 11: 1, 12: 2, 14: 4, 21: 4, 22: 8, 31: 8, 32: 16, 33: 8, 41: 1, 44: 4, 45: 8,
+              51: 1, 52: 1}
 
 
 @contextmanager
-def _cdf(path: Path):
+def _cdf(path: Path, mapping: Mapping):
     cdflib = _import("cdf", path)
     _check_cdf_compression(path)
     try:
         f = cdflib.CDF(str(path))
         info = f.cdf_info()
-    except Exception as exc:  # cdflib raises OSError, ValueError and bare Exceptions for a bad file
+    except _CDF_ERRORS as exc:
         raise InputError(f"{path}: cannot be read as CDF ({_detail(exc)}); check [file] format") from None
     held = list(info.zVariables) + list(info.rVariables)
 
@@ -238,37 +331,115 @@ def _cdf(path: Path):
             return None
         inq = f.varinq(name)
         records = inq.Last_Rec + 1 if inq.Rec_Vary else 1
-        shape = (max(records, 0), *[int(d) for d in inq.Dim_Sizes])
+        dims = tuple(int(d) for d in inq.Dim_Sizes)
+        shape = (max(records, 0), *dims)
+        itemsize = _CDF_SIZES.get(inq.Data_Type, 8) * max(int(inq.Num_Elements), 1)
+        per_record = math.prod(dims) * itemsize
 
-        def read():
-            data = f.varget(name) if records > 0 else None
-            return np.zeros(shape) if data is None else np.asarray(data).reshape(shape)
+        def read(component: int | None) -> np.ndarray:
+            if records <= 0:
+                return np.zeros(shape)[_component(component)]
+            step = max(1, _CDF_BLOCK_BYTES // max(per_record, 1)) if inq.Rec_Vary else records
+            blocks = []
+            for start in range(0, records, step):
+                data = f.varget(name, startrec=start, endrec=min(start + step, records) - 1) if inq.Rec_Vary \
+                    else f.varget(name)
+                stop = min(start + step, records)
+                data = np.zeros((stop - start, *dims)) if data is None else np.asarray(data).reshape((-1, *dims))
+                blocks.append(data[_component(component)])
+            return np.concatenate(blocks)
 
         epoch = inq.Data_Type in _CDF_EPOCH_NAMES
         dtype = {CDF_EPOCH: np.float64, CDF_EPOCH16: np.complex128, CDF_TIME_TT2000: np.int64}.get(inq.Data_Type)
         if dtype is None:
             dtype = np.float64 if inq.Data_Type in (21, 22, 44, 45) else (
                 np.int64 if inq.Data_Type in (1, 2, 4, 8, 11, 12, 14, 41) else np.dtype("O"))
-        return Variable(name, shape, np.dtype(dtype), _attrs(f.varattsget(name).items()), read,
-                        cdf_type=inq.Data_Type if epoch else None)
+        # cdflib reads a variable's stored records whole (a VVR holds all components), whichever
+        # records or component are asked for: the whole variable is held while it is read.
+        return Variable(name, shape, np.dtype(dtype), _attrs(f.varattsget(name).items()),
+                        _guarded(read, path, "CDF", _CDF_ERRORS), itemsize, cdf_type=inq.Data_Type if epoch else None,
+                        held_bytes=max(records, 0) * per_record)
 
-    yield lookup, lambda: held
+    yield _guarded(lookup, path, "CDF", _CDF_ERRORS), lambda: held
 
 
 def _check_cdf_compression(path: Path) -> None:
-    """Refuse a whole-file compressed CDF that would inflate beyond the CDF limit: cdflib inflates it in memory."""
+    """Refuse a whole-file compressed CDF that inflates beyond the CDF limit: cdflib inflates it in memory.
+
+    The size the file declares is checked first; then the data are inflated here, in blocks and
+    discarded, counting the bytes, since a file may declare less than it holds.
+    """
     with path.open("rb") as fh:
-        head = fh.read(36)
+        head = fh.read(40)
     limit = INPUT_LIMITS_BYTES["CDF"]
     if len(head) < 24 or head[4:8] != b"\xcc\xcc\x00\x01" or limit is None:
         return
     # The compressed-CDF record right after the magic numbers holds the uncompressed size
-    # (8-byte fields in CDF 3, 4-byte in CDF 2).
+    # (8-byte fields in CDF 3, 4-byte in CDF 2), then the compressed data.
     v3 = head[:4] == b"\xcd\xf3\x00\x01"
     size = int.from_bytes(head[28:36] if v3 else head[20:24], "big")
     if size > limit:
         raise InputError(f"{path}: a compressed CDF of {size} bytes uncompressed, beyond the limit of "
                          f"{limit // 2**20} MiB (docs/errors.md, input limits); split it or read an uncompressed copy")
+    record = int.from_bytes(head[8:16] if v3 else head[8:12], "big")
+    cpr = int.from_bytes(head[20:28] if v3 else head[16:20], "big")
+    start = 8 + (32 if v3 else 20)
+    try:
+        with path.open("rb") as fh:
+            fh.seek(cpr + (12 if v3 else 8))
+            ctype = int.from_bytes(fh.read(4), "big")
+            fh.seek(start)
+            inflated = _inflated_size(fh, max(record - (start - 8), 0), ctype, min(size, limit))
+    except (OSError, ValueError, OverflowError) as exc:  # an offset beyond what a file can have
+        raise InputError(f"{path}: cannot be read as CDF ({_detail(exc)}): its compressed-CDF record is damaged; "
+                         "check the file") from None
+    if inflated > size:
+        raise InputError(f"{path}: a compressed CDF that inflates beyond the {size} bytes it declares; "
+                         "the file is damaged or made to exhaust memory: check it")
+
+
+def _inflated_size(fh, length: int, ctype: int, most: int) -> int:
+    """Bytes that ``length`` bytes of CDF compressed data (GZIP 5, RLE 1) inflate to, counted up to ``most`` + 1."""
+    total, left, carry = 0, length, 0
+    inflater = zlib.decompressobj(wbits=47)  # gzip or zlib header
+    while left > 0 and total <= most:
+        block = fh.read(min(left, 1 << 20))
+        if not block:
+            break
+        left -= len(block)
+        if ctype == 1:
+            counted, carry = _rle_size(block, carry)
+            total += counted
+            continue
+        if ctype != 5:
+            return 0  # cdflib reads no other compression: it refuses the file itself
+        while block and total <= most:
+            try:
+                total += len(inflater.decompress(block, most + 1 - total))
+            except zlib.error:
+                return total  # damaged data: cdflib's own inflation fails on it, and is caught
+            block = inflater.unconsumed_tail
+            if inflater.eof:  # a gzip file may hold several members, inflated one after another
+                block = inflater.unused_data + block
+                inflater = zlib.decompressobj(wbits=47)
+    return total
+
+
+def _rle_size(block: bytes, carry: int) -> tuple[int, int]:
+    """(bytes the CDF run-length code of ``block`` expands to, the state carried to the next block).
+
+    A zero byte marks a run: the byte after it is the run's length less one (of zero bytes); any
+    other byte stands for itself. ``carry`` is 1 when the previous block ended on a marker.
+    """
+    data = np.frombuffer(block, dtype=np.uint8)
+    index = np.arange(data.size)
+    nonzero = data != 0
+    last = np.maximum.accumulate(np.where(nonzero, index, -1))
+    before = np.r_[-1, last[:-1]]  # the last nonzero byte before each byte
+    state = (np.where(before < 0, carry, 0) + index - before - 1) & 1  # 1: the byte is a run length
+    size = int(data[state == 1].astype(np.int64).sum() + np.count_nonzero(state == 1)
+               + np.count_nonzero((state == 0) & nonzero))
+    return size, int(state[-1] == 0 and data[-1] == 0) if data.size else carry
 
 
 _OPENERS = {"hdf5": _hdf5, "netcdf": _netcdf, "cdf": _cdf}
@@ -318,14 +489,38 @@ def _variable(path: Path, fmt: str, canon: str, name: str, lookup, names) -> tup
     if shape[0] > MAX_ARRAY_RECORDS:
         raise InputError(f"{where}: {shape[0]} records, more than the {MAX_ARRAY_RECORDS} read from one file "
                          "(docs/errors.md, input limits); split the file")
+    record_bytes = math.prod(shape[1:]) * var.itemsize
+    if record_bytes > MAX_ARRAY_BYTES:
+        raise InputError(f"{where}: one record of shape {shape[1:]} declares {record_bytes} bytes, more than the "
+                         f"{_mib(MAX_ARRAY_BYTES)} read from one file (docs/errors.md, input limits); is it the "
+                         "right variable?")
+    if var.held_bytes is not None and var.held_bytes > MAX_ARRAY_BYTES:
+        raise InputError(f"{where}: the variable of shape {shape} declares {var.held_bytes} bytes, which its reader "
+                         f"holds whole, more than the {_mib(MAX_ARRAY_BYTES)} read from one file (docs/errors.md, "
+                         "input limits); split the file")
     if var.dtype != object and var.dtype.kind not in "iuf" and var.cdf_type is None:
         raise InputError(f"{where}: the variable is of type {var.dtype}, not numeric; map a numeric variable")
     return var, component
 
 
+def _mib(n: int) -> str:
+    return f"{n // 2**20} MiB" if n % 2**20 == 0 else f"{n} bytes"
+
+
+def _check_declared_bytes(path: Path, found: dict[str, tuple[Variable, int | None]], wanted: dict) -> None:
+    """Refuse mapped values that declare more than MAX_ARRAY_BYTES together, before any is read."""
+    sizes = {canon: var.shape[0] * var.itemsize for canon, (var, _) in found.items()}
+    if sum(sizes.values()) > MAX_ARRAY_BYTES:
+        largest = max(sizes, key=sizes.get)
+        var = found[largest][0]
+        raise InputError(f"{path}: the mapped variables declare {sum(sizes.values())} bytes, more than the "
+                         f"{_mib(MAX_ARRAY_BYTES)} read from one file (docs/errors.md, input limits); the largest is "
+                         f"{largest} -> {wanted[largest]!r}, {var.shape[0]} records of {var.itemsize} bytes: "
+                         "split the file")
+
+
 def _values(var: Variable, component: int | None) -> np.ndarray:
-    data = var.read()
-    return data[:, component] if component is not None else data
+    return var.read(component)
 
 
 def _fill_mask(stored: np.ndarray, attrs: dict[str, object]) -> tuple[np.ndarray, object]:
@@ -346,14 +541,30 @@ def _fill_mask(stored: np.ndarray, attrs: dict[str, object]) -> tuple[np.ndarray
     return np.zeros(stored.shape, dtype=bool), None
 
 
-def _unpacked(stored: np.ndarray, attrs: dict[str, object]) -> np.ndarray:
+def _packing(where: str, attrs: dict[str, object]) -> tuple[float, float]:
+    """(scale_factor, add_offset) of CF packing; a factor of 0, a non-finite one or text is refused, naming it."""
+    factors = []
+    for key, default in (("scale_factor", 1.0), ("add_offset", 0.0)):
+        value = attrs.get(key, default)
+        if isinstance(value, np.ndarray) and value.size == 1:
+            value = value.ravel()[0]
+        if isinstance(value, (bool, np.bool_)) or not isinstance(value, (int, float, np.number)) \
+                or not math.isfinite(float(value)) or (key == "scale_factor" and value == 0):
+            what = "0, which erases the values" if key == "scale_factor" and value == 0 else repr(value)
+            raise InputError(f"{where}: its attribute {key} is {what}; CF packing needs a finite number"
+                             f"{', not 0' if key == 'scale_factor' else ''}: fix the file's attribute")
+        factors.append(float(value))
+    return factors[0], factors[1]
+
+
+def _unpacked(where: str, stored: np.ndarray, attrs: dict[str, object]) -> np.ndarray:
     """CF packing undone: stored x scale_factor + add_offset, as float64."""
+    scale, offset = _packing(where, attrs)
     values = stored.astype(np.float64)
-    scale, offset = attrs.get("scale_factor"), attrs.get("add_offset")
-    if isinstance(scale, (int, float, np.number)):
-        values = values * float(scale)
-    if isinstance(offset, (int, float, np.number)):
-        values = values + float(offset)
+    if scale != 1.0:
+        values = values * scale
+    if offset != 0.0:
+        values = values + offset
     return values
 
 
@@ -373,7 +584,7 @@ def _check_rate_units(where: str, canon: str, mapping: Mapping, attrs: dict[str,
 
 def _posix_ns_since(where: str, stored: np.ndarray, attrs: dict[str, object], valid: np.ndarray,
                     unit: str, epoch_text: str) -> np.ndarray:
-    """POSIX nanoseconds of a CF time ``UNIT since EPOCH``."""
+    """POSIX nanoseconds of a CF time ``UNIT since EPOCH``; a record beyond a timestamp's range is refused."""
     calendar = attrs.get("calendar")
     if isinstance(calendar, str) and calendar.lower() not in _CF_CALENDARS:
         raise InputError(f"{where}: calendar {calendar!r} is a model calendar, not UTC; spinsail reads times "
@@ -381,11 +592,29 @@ def _posix_ns_since(where: str, stored: np.ndarray, attrs: dict[str, object], va
     try:
         epoch = pd.Timestamp(epoch_text.replace("UTC", "").strip())
         epoch = epoch.tz_localize("UTC") if epoch.tzinfo is None else epoch.tz_convert("UTC")
-    except (ValueError, TypeError):
-        raise InputError(f"{where}: the epoch {epoch_text!r} of its units is not a date and time") from None
+        epoch_ns = int(epoch.as_unit("ns").value)
+    except (ValueError, TypeError, OverflowError):  # pandas' OutOfBoundsDatetime is a ValueError
+        raise InputError(f"{where}: the epoch {epoch_text!r} of its units is not a date and time from "
+                         f"{timescales.RANGE_TEXT}") from None
     scale_ns = _TIME_UNITS_S[unit.lower()] * 1e9
-    values = np.where(valid, stored.astype(np.float64), 0.0)
-    return np.int64(epoch.as_unit("ns").value) + np.round(values * scale_ns).astype(np.int64)
+    values = np.where(valid, _unpacked(where, stored, attrs), 0.0)
+    _check_range(where, epoch_ns + values * scale_ns, valid, stored, f"{unit} since {epoch_text}")
+    return np.int64(epoch_ns) + np.round(values * scale_ns).astype(np.int64)
+
+
+def _check_range(where: str, posix_ns: np.ndarray, valid: np.ndarray, stored: np.ndarray, what: str) -> None:
+    """Refuse the first valid record whose instant (approximate POSIX ns, float) a timestamp cannot hold."""
+    bad = valid & timescales.outside_range(posix_ns)
+    if bad.any():
+        i = int(np.flatnonzero(bad)[0])
+        raise InputError(f"{where}: record {i}: {_json_value(stored[i])} ({what}) is outside {timescales.RANGE_TEXT}, "
+                         f"the instants a UTC timestamp holds ({int(bad.sum())} record(s) in all); check the variable")
+
+
+# POSIX seconds of the CDF epochs' origins: CDF_EPOCH and CDF_EPOCH16 count from 0000-01-01 (UTC,
+# no leap seconds), CDF_TIME_TT2000 from 2000-01-01T12:00:00 TT, which is 11:58:55.816 UTC.
+_CDF_EPOCH_POSIX_S = -62167219200.0
+_TT2000_POSIX_S = 946727935.816
 
 
 def _cdf_times(where: str, stored: np.ndarray, cdf_type: int, valid: np.ndarray, mapping: Mapping
@@ -393,20 +622,28 @@ def _cdf_times(where: str, stored: np.ndarray, cdf_type: int, valid: np.ndarray,
     """(t field, time format, epoch) of a CDF epoch variable; ``valid`` False where it is a fill value."""
     from cdflib import cdfepoch
 
+    name = _CDF_EPOCH_NAMES[cdf_type]
     if cdf_type == CDF_TIME_TT2000:
         # TT2000 counts SI nanoseconds (leap seconds included): elapsed time is a difference of counts.
         tt = stored.astype(np.int64)
+        _check_range(where, (tt / 1e9 + _TT2000_POSIX_S) * 1e9, valid, stored, name)
         if not valid.any():
             return np.full(tt.shape, np.nan), "seconds", mapping.epoch_utc
-        first = int(tt[valid].min())
+        first, last = int(tt[valid].min()), int(tt[valid].max())
+        if last - first > np.iinfo(np.int64).max:
+            raise InputError(f"{where}: the records span {(last - first) / 1e9 / 86400 / 365.25:.0f} years "
+                             f"({name} {first} to {last}), more than a count of nanoseconds holds; check the variable")
         first_tai, first_text = timescales.parse_utc_epoch(str(cdfepoch.encode_tt2000(first)))
         if mapping.epoch_utc is not None:
             epoch_tai, epoch = timescales.parse_utc_epoch(mapping.epoch_utc)
         else:
             epoch_tai, epoch = first_tai, first_text
-        t = (first_tai - epoch_tai) / 1e9 + (tt - first) / 1e9
+        elapsed = np.where(valid, tt, first) - first
+        t = (first_tai - epoch_tai) / 1e9 + elapsed / 1e9
         return np.where(valid, t, np.nan), "seconds", epoch
     # CDF_EPOCH (ms) and CDF_EPOCH16 (s, ps) count UTC clock time since year 0 without leap seconds.
+    seconds = stored.real + stored.imag * 1e-12 if cdf_type == CDF_EPOCH16 else stored / 1e3
+    _check_range(where, (np.asarray(seconds, dtype=np.float64) + _CDF_EPOCH_POSIX_S) * 1e9, valid, stored, name)
     safe = np.where(valid, stored, stored[valid][0] if valid.any() else 0)
     stamps = np.asarray(cdfepoch.to_datetime(safe), dtype="datetime64[ns]")
     return stamps, "iso8601", None
@@ -417,13 +654,14 @@ def read_array_file(path: Path, mapping: Mapping) -> RawTable:
     fmt = mapping.format
     input_file(path, _KIND[fmt])
     wanted = mapping.all_columns()
-    with _OPENERS[fmt](path) as (lookup, names):
+    with _OPENERS[fmt](path, mapping) as (lookup, names):
         found = {canon: _variable(path, fmt, canon, name, lookup, names) for canon, name in wanted.items()}
         lengths = {canon: var.shape[0] for canon, (var, _) in found.items()}
         if len(set(lengths.values())) > 1:
             shown = ", ".join(f"{canon} {wanted[canon]!r} {n}" for canon, n in lengths.items())
             raise InputError(f"{path}: the mapped variables differ in length ({shown} records); map variables "
                              "of one record each")
+        _check_declared_bytes(path, found, wanted)
         stored = {canon: _values(var, component) for canon, (var, component) in found.items()}
     n = next(iter(lengths.values()))
     reason = np.full(n, None, dtype=object)
@@ -449,7 +687,7 @@ def read_array_file(path: Path, mapping: Mapping) -> RawTable:
             raise InputError(f"{where}: the variable holds text, not numbers; map a numeric variable")
         if canon in RATE_COLUMNS:
             _check_rate_units(where, canon, mapping, var.attrs)
-        fields[canon] = np.where(fill, np.nan, _unpacked(data, var.attrs))
+        fields[canon] = np.where(fill, np.nan, _unpacked(where, data, var.attrs))
 
     def text_of(idx: np.ndarray) -> list[str]:
         rows = []
@@ -505,4 +743,4 @@ def _time_field(where: str, var: Variable, data: np.ndarray, valid: np.ndarray, 
             "s", "sec", "second", "seconds"):
         raise InputError(f"{where}: its units {unit!r} are not seconds; give [scale] t (seconds per unit), "
                          "[time] format = \"counts\" with scale_s, or CF units (\"seconds since EPOCH\")")
-    return np.where(valid, _unpacked(data, var.attrs), np.nan), None, None, {}
+    return np.where(valid, _unpacked(where, data, var.attrs), np.nan), None, None, {}

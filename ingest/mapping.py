@@ -125,6 +125,9 @@ class Mapping:
     max_rate_rad_s: float = DEFAULT_MAX_RATE_RAD_S
     extra: dict[str, ExtraChannel] = field(default_factory=dict)
     ccsds_fields: tuple[CcsdsField, ...] = ()
+    # HDF5 and NetCDF-4: follow external links, external storage and virtual datasets into the
+    # files they name (checked as the raw file is: ingest.hdf5_external); refused when False.
+    allow_external: bool = False
     origin: str = "<defaults>"
 
     def __post_init__(self) -> None:
@@ -186,6 +189,10 @@ class Mapping:
                     raise InputError(f"{where}: ccsds field {f.name!r} has data_type {f.data_type!r}; use {CCSDS_TYPES}")
                 if f.bit_length <= 0:
                     raise InputError(f"{where}: ccsds field {f.name!r} needs a positive bit_length")
+        if self.allow_external is not False and (self.allow_external is not True
+                                                 or self.format not in ("hdf5", "netcdf")):
+            raise InputError(f"{where}: [file] allow_external applies to formats hdf5 and netcdf only (as true or "
+                             f"false); drop it for format {self.format}")
         self._check_delimiter()
         self._check_distinct()
         if self.format in ARRAY_FORMATS:
@@ -319,6 +326,8 @@ def load_mapping(path: str | Path) -> Mapping:
         kwargs["header"] = f.boolean("header")
     if f.has("comment"):
         kwargs["comment"] = f.string("comment") or None
+    if f.has("allow_external"):
+        kwargs["allow_external"] = f.boolean("allow_external")
     f.done()
 
     if top.has("columns"):

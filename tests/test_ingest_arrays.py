@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -14,6 +16,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from spinsail.core.errors import InputError
 from spinsail.ingest import Mapping, ingest_file, quarantine_path, read_telemetry
@@ -413,3 +417,287 @@ def test_array_formats_name_their_variables_not_indices():
                                         ("counts", None)])
 def test_unit_attributes_spelled_as_cf_and_istp_files_spell_them(text, unit):
     assert rate_unit_of(text) == unit
+
+
+# ---- references to other files: external links, external storage, virtual datasets ----------------
+#
+# HDF5 follows them by itself. Each kind, in an HDF5 and in a NetCDF-4 file, is pointed at a named
+# pipe (which would block ingest forever), a device and an ordinary file: refused unless the mapping
+# allows it, and then only the ordinary file is read. The runs with a pipe go through a separate
+# process with a timeout, so that a reader that blocks fails the test instead of hanging it.
+
+REFERENCES = ("link", "storage", "virtual")
+TARGETS = ("fifo", "device", "regular")
+PLAIN = {c: np.full(N, 0.25) for c in ("wx", "wy")}
+
+
+def _target(tmp_path: Path, target: str, reference: str) -> str:
+    if target == "fifo":
+        os.mkfifo(tmp_path / "pipe")
+        return str(tmp_path / "pipe")
+    if target == "device":
+        return "/dev/urandom"
+    if reference == "storage":  # raw little-endian float64
+        (tmp_path / "other.bin").write_bytes(np.full(N, 7.0, dtype="<f8").tobytes())
+        return str(tmp_path / "other.bin")
+    with h5py.File(tmp_path / "other.h5", "w") as f:
+        f["wz"] = np.full(N, 7.0)
+    return str(tmp_path / "other.h5")
+
+
+def _referencing_file(tmp_path: Path, fmt: str, reference: str, target: str) -> Path:
+    """A file whose wz (NetCDF-4: wz, or for a link a group beside the variables) is a reference to ``target``."""
+    raw = tmp_path / ("r.h5" if fmt == "hdf5" else "r.nc")
+    if fmt == "hdf5":
+        with h5py.File(raw, "w") as f:
+            f["t"] = np.arange(N, dtype=np.float64)
+            for c, v in PLAIN.items():
+                f[c] = v
+    else:
+        with h5netcdf.File(raw, "w") as f:
+            f.dimensions = {"time": N}
+            for c, v in {"t": np.arange(N, dtype=np.float64), **PLAIN}.items():
+                f.create_variable(c, ("time",), "f8")[...] = v
+            if reference == "link":
+                f.create_variable("wz", ("time",), "f8")[...] = np.full(N, 7.0)
+    with h5py.File(raw, "a") as f:
+        if reference == "link":
+            f["wz" if fmt == "hdf5" else "more"] = h5py.ExternalLink(target, "/wz")
+            return raw
+        if reference == "storage":
+            ds = f.create_dataset("wz", shape=(N,), dtype="<f8", external=[(target, 0, 8 * N)])
+        else:
+            layout = h5py.VirtualLayout(shape=(N,), dtype="f8")
+            layout[:] = h5py.VirtualSource(target, "/wz", shape=(N,))
+            ds = f.create_virtual_dataset("wz", layout)
+        if fmt == "netcdf":
+            ds.dims[0].attach_scale(f["time"])
+    return raw
+
+
+def _ingest_in_a_process(tmp_path: Path, raw: Path, mapping: Path):
+    try:
+        return subprocess.run([sys.executable, "-m", "spinsail", "ingest", str(raw), "--mapping", str(mapping),
+                               "--out", str(tmp_path / "o.parquet")], capture_output=True, text=True, timeout=60,
+                              cwd=tmp_path, env={**os.environ, "SPINSAIL_LOG_DIR": str(tmp_path)})
+    except subprocess.TimeoutExpired:
+        pytest.fail(f"ingest of {raw.name} did not return: it blocked on the file its reference names")
+
+
+@pytest.mark.parametrize("allow", [False, True], ids=["refused", "allowed"])
+@pytest.mark.parametrize("target", TARGETS)
+@pytest.mark.parametrize("reference", REFERENCES)
+@pytest.mark.parametrize("fmt", ["hdf5", "netcdf"])
+def test_a_reference_to_another_file_is_refused_or_its_file_checked(tmp_path, fmt, reference, target, allow):
+    named = _target(tmp_path, target, reference)
+    raw = _referencing_file(tmp_path, fmt, reference, named)
+    mapping = mapping_file(tmp_path / "m.toml", f"""
+        [file]
+        format = "{fmt}"
+        allow_external = {str(allow).lower()}
+        [columns]
+        t = "t"
+        wx = "wx"
+        wy = "wy"
+        wz = "wz"
+        """)
+    if target == "fifo":
+        result = _ingest_in_a_process(tmp_path, raw, mapping)
+        code, lines = result.returncode, result.stderr.strip().splitlines()
+    else:
+        result = run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet")
+        code, lines = result.exit_code, result.output.strip().splitlines()
+    if allow and target == "regular":
+        assert code == 0, lines
+        np.testing.assert_array_equal(read_telemetry(tmp_path / "o.parquet")[0]["wz"], np.full(N, 7.0))
+        return
+    assert code == 2 and len(lines) == 1 and lines[0].startswith("spinsail: error:"), lines
+    assert raw.name in lines[0], lines[0]
+    if allow:
+        assert f"names {named}, which is refused" in lines[0] and "not a regular file" in lines[0], lines[0]
+    else:
+        assert {"link": "external link", "storage": "external file", "virtual": "virtual dataset"}[reference] \
+            in lines[0] and "allow_external = true" in lines[0], lines[0]
+    assert not (tmp_path / "o.parquet").exists()
+
+
+def test_a_reference_to_a_missing_file_is_refused_when_allowed(tmp_path):
+    raw = _referencing_file(tmp_path, "hdf5", "virtual", str(tmp_path / "gone.h5"))
+    mapping = Mapping(format="hdf5", allow_external=True, columns={"t": "t", "wx": "wx", "wy": "wy", "wz": "wz"})
+    with pytest.raises(InputError, match="names the file .*gone.h5.*, which is not found"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+
+
+@pytest.mark.parametrize("fmt", ["delimited", "parquet", "cdf", "ccsds-aem"])
+def test_allow_external_applies_to_hdf5_and_netcdf_only(fmt):
+    with pytest.raises(InputError, match="allow_external applies to formats hdf5 and netcdf only"):
+        Mapping(format=fmt, allow_external=True, columns={"t": "t", "wx": "a", "wy": "b", "wz": "c"})
+
+
+# ---- sizes the file declares, checked before a value is read -------------------------------------
+
+BOMB_RECORDS = 1 << 27
+
+
+def _declared_only(path: Path, fmt: str, records: int, extra_shape=()) -> Path:
+    """A file whose t, wx, wy, wz declare ``records`` records (and ``extra_shape`` more axes) but hold no data."""
+    if fmt == "hdf5":
+        with h5py.File(path, "w") as f:
+            for c in ("t", "wx", "wy", "wz"):
+                f.create_dataset(c, shape=(records, *extra_shape), dtype="f8", chunks=(min(records, 1 << 10), *[1] * len(extra_shape)))
+    else:
+        with h5netcdf.File(path, "w") as f:
+            f.dimensions = {"time": records, **{f"k{i}": n for i, n in enumerate(extra_shape)}}
+            for c in ("t", "wx", "wy", "wz"):
+                f.create_variable(c, ("time", *[f"k{i}" for i in range(len(extra_shape))]), "f8",
+                                  chunks=(min(records, 1 << 10), *[1] * len(extra_shape)))
+    return path
+
+
+@pytest.mark.parametrize("fmt", ["hdf5", "netcdf"])
+def test_a_small_file_declaring_2_27_records_is_refused_from_its_shape(tmp_path, fmt):
+    from spinsail.ingest import arrays
+
+    raw = _declared_only(tmp_path / "bomb.bin", fmt, BOMB_RECORDS)
+    assert raw.stat().st_size < 64 * 1024 < BOMB_RECORDS  # nothing is stored: the size is declared only
+    assert BOMB_RECORDS > arrays.MAX_ARRAY_RECORDS
+    mapping = Mapping(format=fmt, columns={"t": "t", "wx": "wx", "wy": "wy", "wz": "wz"})
+    with pytest.raises(InputError, match=f"bomb.bin: t -> 't': {BOMB_RECORDS} records, more than the"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+
+
+@pytest.mark.parametrize("fmt", ["hdf5", "netcdf"])
+def test_a_record_of_a_2d_variable_declaring_more_than_the_byte_limit_is_refused(tmp_path, fmt):
+    from spinsail.ingest import arrays
+
+    raw = _declared_only(tmp_path / "wide.bin", fmt, 4, extra_shape=(arrays.MAX_ARRAY_BYTES // 8 + 1,))
+    mapping = Mapping(format=fmt, columns={"t": "t[0]", "wx": "wx[0]", "wy": "wy[0]", "wz": "wz[0]"})
+    with pytest.raises(InputError, match=r"wide.bin: t -> 't\[0\]': one record of shape .* declares"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+
+
+def _vector_file(path: Path, fmt: str, n: int, m: int, form: str = "netcdf4") -> tuple[Path, Mapping]:
+    """A file with t and a (n, m) variable w; the mapping takes wx, wy, wz from components 0, 1, 2."""
+    w = np.tile(np.arange(m, dtype=np.float64) * 1e-3, (n, 1))
+    t = np.arange(n, dtype=np.float64)
+    if fmt == "hdf5":
+        with h5py.File(path, "w") as f:
+            f["t"], f["w"] = t, w
+    elif fmt == "cdf":
+        from cdflib.cdfwrite import CDF
+
+        path = path.with_suffix(".cdf")  # cdflib's writer names its file .cdf
+        cdf = CDF(str(path), cdf_spec={"Compressed": False}, delete=True)
+        epochs = tt2000([2010, 6, 9, 0, 0, 0, 0, 0, 0])[0] + np.arange(n, dtype=np.int64) * 10**9
+        cdf.write_var({"Variable": "t", "Data_Type": 33, "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": []},
+                      var_data=epochs)
+        cdf.write_var({"Variable": "w", "Data_Type": 45, "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": [m]},
+                      var_data=w)
+        cdf.close()
+    elif form == "netcdf4":
+        with h5netcdf.File(path, "w") as f:
+            f.dimensions = {"time": n, "k": m}
+            f.create_variable("t", ("time",), "f8")[...] = t
+            f.create_variable("w", ("time", "k"), "f8")[...] = w
+    else:
+        from scipy.io import netcdf_file
+
+        with netcdf_file(path, "w") as f:
+            f.createDimension("time", n)
+            f.createDimension("k", m)
+            f.createVariable("t", "d", ("time",))[:] = t
+            f.createVariable("w", "d", ("time", "k"))[:] = w
+    return path, Mapping(format=fmt, columns={"t": "t", "wx": "w[0]", "wy": "w[1]", "wz": "w[2]"})
+
+
+VECTOR_FILES = [("hdf5", "hdf5"), ("netcdf", "netcdf4"), ("netcdf", "netcdf3"), ("cdf", "cdf")]
+
+
+@pytest.mark.parametrize("fmt, form", VECTOR_FILES, ids=[f for _, f in VECTOR_FILES])
+def test_mapped_values_declaring_more_bytes_than_the_limit_are_refused_naming_the_largest(tmp_path, monkeypatch,
+                                                                                         fmt, form):
+    from spinsail.ingest import arrays
+
+    raw, mapping = _vector_file(tmp_path / "v.bin", fmt, N, 3, form)
+    declared = 4 * N * 8  # t and three components, float64 (TT2000: int64)
+    monkeypatch.setattr(arrays, "MAX_ARRAY_BYTES", declared)
+    assert ingest_file(raw, mapping, tmp_path / "o.parquet").rows_kept == N
+    monkeypatch.setattr(arrays, "MAX_ARRAY_BYTES", declared - 1)
+    with pytest.raises(InputError) as err:
+        ingest_file(raw, mapping, tmp_path / "p.parquet")
+    message = str(err.value)
+    assert message.startswith(f"{raw}: ") and f"declare {declared} bytes" in message, message
+    assert f"the largest is t -> 't', {N} records of 8 bytes" in message, message
+
+
+@pytest.mark.parametrize("fmt, form", VECTOR_FILES[:3], ids=[f for _, f in VECTOR_FILES[:3]])
+def test_one_component_of_a_2d_variable_is_read_without_the_others(tmp_path, fmt, form):
+    import tracemalloc
+
+    from spinsail.ingest.arrays import read_array_file
+
+    n, m = 20_000, 64
+    raw, mapping = _vector_file(tmp_path / "v.bin", fmt, n, m, form)
+    tracemalloc.start()
+    try:
+        table = read_array_file(raw, mapping)
+        peak = tracemalloc.get_traced_memory()[1]
+    finally:
+        tracemalloc.stop()
+    np.testing.assert_array_equal(table.fields["wz"], np.full(n, 2e-3))
+    whole = n * m * 8
+    assert peak < whole / 4, (peak, whole)  # the three components read are 3/64 of the variable
+
+
+def test_a_cdf_variable_is_held_whole_while_read_so_its_whole_size_is_checked(tmp_path, monkeypatch):
+    from spinsail.ingest import arrays
+
+    raw, mapping = _vector_file(tmp_path / "v.cdf", "cdf", N, 64)
+    monkeypatch.setattr(arrays, "MAX_ARRAY_BYTES", N * 64 * 8 - 1)  # above the components read, below the variable
+    with pytest.raises(InputError, match=r"v.cdf: wx -> 'w\[0\]': the variable of shape \(6, 64\) declares 3072 bytes"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+
+
+def _compressed_cdf(path: Path, records: int = 5000) -> Path:
+    from cdflib.cdfwrite import CDF
+
+    cdf = CDF(str(path), cdf_spec={"Compressed": 6}, delete=True)
+    epochs = tt2000([2010, 6, 9, 0, 0, 0, 0, 0, 0])[0] + np.arange(records, dtype=np.int64) * 10**9
+    cdf.write_var({"Variable": "Epoch", "Data_Type": 33, "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": []},
+                  var_data=epochs)
+    cdf.write_var({"Variable": "omega", "Data_Type": 45, "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": [3]},
+                  var_data=np.zeros((records, 3)))
+    cdf.close()
+    return path
+
+
+CDF_OMEGA = {"t": "Epoch", "wx": "omega[0]", "wy": "omega[1]", "wz": "omega[2]"}
+
+
+def test_a_compressed_cdf_that_inflates_beyond_the_size_it_declares_is_refused(tmp_path):
+    data = bytearray(_compressed_cdf(tmp_path / "z.cdf").read_bytes())
+    declared = int.from_bytes(data[28:36], "big")
+    mapping = Mapping(format="cdf", columns=CDF_OMEGA)
+    assert ingest_file(tmp_path / "z.cdf", mapping, tmp_path / "o.parquet").rows_kept == 5000
+    data[28:36] = (declared // 2).to_bytes(8, "big")  # the header now claims half of what the data inflate to
+    (tmp_path / "lie.cdf").write_bytes(data)
+    with pytest.raises(InputError, match=f"lie.cdf: a compressed CDF that inflates beyond the {declared // 2} bytes"):
+        ingest_file(tmp_path / "lie.cdf", mapping, tmp_path / "p.parquet")
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.lists(st.sampled_from([0, 0, 0, 1, 7, 255]), max_size=80), st.integers(min_value=1, max_value=9))
+def test_the_run_length_size_is_what_cdflib_expands_the_code_to(code, block):
+    from cdflib.cdfread import CDF as Reader
+
+    from spinsail.ingest.arrays import _rle_size
+
+    data = bytes(code)
+    if data.endswith(b"\0") and (len(data) - len(data.rstrip(b"\0"))) % 2:
+        data += b"\x03"  # a marker needs its run length: a complete code
+    expected = len(Reader._uncompress_rle(None, data))
+    total, carry = 0, 0
+    for start in range(0, len(data), block):  # in blocks, the state carried across them
+        size, carry = _rle_size(data[start:start + block], carry)
+        total += size
+    assert total == expected
