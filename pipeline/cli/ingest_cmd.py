@@ -64,7 +64,7 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sa
     changes: dict = {}
     if fmt:
         changes["format"] = fmt
-    if delimiter:
+    if delimiter is not None:  # an empty --delimiter '' is refused as the mapping's would be, not ignored
         changes["delimiter"] = parse_delimiter(delimiter, "--delimiter")
     if header is not None:
         changes["header"] = header
