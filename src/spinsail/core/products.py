@@ -128,6 +128,9 @@ def read_metadata(path: str | os.PathLike, what: str, hint: str) -> dict[str, An
         meta = check_nesting(json.loads(raw), path, what)
     except json.JSONDecodeError as exc:
         raise InputError(f"{path}: its 'spinsail' metadata is not JSON ({exc}); {hint}") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{path}: its 'spinsail' metadata is not UTF-8 text (byte 0x{exc.object[exc.start]:02x} at "
+                         f"offset {exc.start}); {hint}") from None
     except RecursionError:
         raise nesting_error(path, what) from None
     if not isinstance(meta, dict):
@@ -153,12 +156,20 @@ def read_table(path: str | os.PathLike, what: str, hint: str) -> pd.DataFrame:
         return pq.read_table(path).to_pandas()
     except (pa.ArrowInvalid, OSError) as exc:
         raise InputError(f"{path}: the {what} file cannot be read ({exc}); {hint}") from None
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:  # the 'pandas' metadata, which to_pandas decodes
+        raise InputError(f"{path}: the {what} file's pandas metadata is not UTF-8 JSON ({exc}); {hint}") from None
 
 
 def column_units(path: str | os.PathLike) -> dict[str, str]:
     """Column name -> unit as recorded in the Arrow field metadata of a Parquet file."""
     schema = pq.read_schema(path)
-    return {f.name: (f.metadata or {}).get(UNIT_KEY, b"").decode() for f in schema}
+    units = {}
+    for f in schema:
+        try:
+            units[f.name] = (f.metadata or {}).get(UNIT_KEY, b"").decode()
+        except UnicodeDecodeError:
+            raise InputError(f"{path}: the unit of column {f.name!r} is not UTF-8 text; rewrite the file") from None
+    return units
 
 
 def json_safe(value: Any) -> Any:
