@@ -422,6 +422,17 @@ def _calendar(epoch: str) -> str:
     return f"{day.isoformat()}T{rest}"
 
 
+def _not_a_time(text: str, system: str) -> str:
+    """Why the epoch ``text`` cannot be placed: beyond what a timestamp holds, or not a time at all."""
+    try:
+        calendar = _calendar(text).removesuffix("Z")
+    except ValueError:
+        calendar = text
+    if timescales.iso_outside_range(calendar):
+        return f"is outside {timescales.RANGE_TEXT}, the instants a UTC timestamp holds"
+    return f"is not a valid {system} time (YYYY-MM-DDThh:mm:ss or YYYY-DDDThh:mm:ss)"
+
+
 def _epochs_tai_ns(path: Path, seg: Segment) -> np.ndarray:
     """Each state's epoch on the TAI-like nanosecond count of ``ingest.timescales``.
 
@@ -434,14 +445,13 @@ def _epochs_tai_ns(path: Path, seg: Segment) -> np.ndarray:
     for key in ("START_TIME", "STOP_TIME"):
         tai, valid = _to_tai([seg.meta[key]], system)
         if not valid[0]:
-            raise InputError(f"{path}: {seg.where}: {key} {seg.meta[key]!r} is not a valid {system} time "
-                             "(YYYY-MM-DDThh:mm:ss or YYYY-DDDThh:mm:ss)")
+            raise InputError(f"{path}: {seg.where}: {key} {seg.meta[key]!r} {_not_a_time(seg.meta[key], system)}")
         bounds.append(int(tai[0]))
     tai, valid = _to_tai(seg.epochs, system)
     if not valid.all():
         k = int(np.argmin(valid))
-        raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {seg.epochs[k]!r} is not a valid "
-                         f"{system} time (YYYY-MM-DDThh:mm:ss or YYYY-DDDThh:mm:ss)")
+        raise InputError(f"{path}: {seg.where}, row {seg.rows[k]}: epoch {seg.epochs[k]!r} "
+                         f"{_not_a_time(seg.epochs[k], system)}")
     back = np.flatnonzero(np.diff(tai) < 0)
     if back.size:
         k = int(back[0]) + 1
@@ -489,7 +499,7 @@ def _scale_texts_to_tai_ns(texts: list[str], system: str) -> tuple[np.ndarray, n
     stamps = pd.to_datetime(pd.Series(texts, dtype=object), format="ISO8601", errors="coerce")
     if stamps.dt.tz is not None:
         stamps = stamps.dt.tz_convert("UTC").dt.tz_localize(None)
-    stamps = stamps.dt.as_unit("ns")
+    stamps = timescales.stamps_ns(stamps)
     valid = ~stamps.isna().to_numpy()
     ns = np.where(valid, stamps.array.asi8, 0).astype(np.int64)
     if system == "TAI" or not valid.any():

@@ -45,7 +45,7 @@ def parse_epoch(text: str, where: str) -> tuple[int, str]:
         raise InputError(f"{where}: epoch {text!r} is not an ISO 8601 UTC time (e.g. 2010-06-09T00:00:00Z)") from None
 
 
-def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndarray, str | None]:
+def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray, where: str) -> tuple[np.ndarray, str | None]:
     """Seconds since the epoch for every record (NaN where the time did not parse), and the epoch.
 
     ISO 8601 UTC tags count leap seconds: t is elapsed SI seconds (see ``ingest.timescales``).
@@ -61,6 +61,11 @@ def _times(raw: RawTable, mapping: Mapping, reason: np.ndarray) -> tuple[np.ndar
         if col.dtype == object:
             tai, valid, label = timescales.utc_texts_to_tai_ns(col)
             bad = ~valid & (reason == None)  # noqa: E711
+            beyond = [i for i in np.nonzero(bad)[0] if timescales.iso_outside_range(col[i])]
+            if beyond:
+                raise InputError(f"{where}: row {int(raw.raw_row[beyond[0]])}, column t: time tag {col[beyond[0]]!r} "
+                                 f"is outside {timescales.RANGE_TEXT}, the instants a UTC timestamp holds "
+                                 f"({len(beyond)} row(s) in all); check the time column")
             for i in np.nonzero(bad)[0]:
                 reason[i] = f"time tag {col[i]!r} is not ISO 8601 UTC" if col[i] is not None else "field t is empty"
         else:
@@ -107,7 +112,7 @@ def clean(raw: RawTable, mapping: Mapping, where: str) -> Cleaned:
     """Convert units, judge every record, sort by time and resolve duplicates."""
     n = len(raw)
     reason = raw.reason.copy()
-    t, epoch = _times(raw, mapping, reason)
+    t, epoch = _times(raw, mapping, reason, where)
     if epoch is not None:
         _check_utc_range(raw, t, epoch, reason, where)
     columns: dict[str, np.ndarray] = {"t": t}

@@ -91,6 +91,25 @@ def outside_range(ns: np.ndarray) -> np.ndarray:
     return ~((ns >= POSIX_NS_MIN) & (ns <= POSIX_NS_MAX))
 
 
+def stamps_ns(stamps: pd.Series) -> pd.Series:
+    """Timestamps of any resolution (pandas picks one from the strings it parses) at nanoseconds;
+    those outside RANGE_TEXT become NaT, as a tag that is not a time does."""
+    unit_ns = {"s": NS_PER_S, "ms": 1_000_000, "us": 1_000, "ns": 1}[stamps.dt.unit]
+    counts = np.where(stamps.isna().to_numpy(), np.nan, stamps.array.asi8.astype(np.float64))
+    return stamps.where(~outside_range(counts * unit_ns)).dt.as_unit("ns")
+
+
+def iso_outside_range(text: object) -> bool:
+    """Whether ``text`` is an ISO 8601 date and time (UTC: ``Z`` or no zone) outside RANGE_TEXT."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            second = np.datetime64(str(text).strip().removesuffix("Z"), "s")
+    except (ValueError, TypeError, OverflowError):
+        return False
+    return not np.isnat(second) and bool(outside_range(np.array([second.astype(np.int64) * 1e9]))[0])
+
+
 def utc_stamps(t_s: np.ndarray, epoch_utc: str) -> pd.Series:
     """UTC timestamps (datetime64[ns, UTC]) of the instants ``t_s`` [elapsed SI s] after ``epoch_utc``.
 
@@ -150,7 +169,7 @@ def utc_texts_to_tai_ns(texts: Sequence[str | None]) -> tuple[np.ndarray, np.nda
     """
     series = pd.Series(list(texts), dtype=object)
     # pandas picks the resolution from the strings: fix it at nanoseconds.
-    stamps = pd.to_datetime(series, utc=True, format="ISO8601", errors="coerce").dt.as_unit("ns")
+    stamps = stamps_ns(pd.to_datetime(series, utc=True, format="ISO8601", errors="coerce"))
     valid = ~stamps.isna().to_numpy()
     posix = np.where(valid, stamps.array.asi8, 0).astype(np.int64)
     tai = np.zeros(posix.size, dtype=np.int64)
