@@ -164,9 +164,11 @@ _HDF5_ERRORS = (OSError, RuntimeError, KeyError, ValueError, TypeError, Overflow
 # scipy.io's NetCDF classic reader on a damaged header: ValueError, TypeError, IndexError (fields
 # beyond its end), OverflowError and struct.error (sizes that do not fit), OSError (the mapping).
 _NETCDF3_ERRORS = (OSError, ValueError, TypeError, IndexError, KeyError, OverflowError, struct.error)
-# cdflib raises bare Exceptions besides OSError and ValueError for a file it cannot read, and
-# IndexError, struct.error or zlib.error on a truncated or damaged record.
-_CDF_ERRORS = (Exception,)
+# cdflib raises OSError, ValueError, KeyError, TypeError and RuntimeError for a file it cannot
+# read, and IndexError, OverflowError, EOFError, struct.error or zlib.error on a truncated or
+# damaged record.
+_CDF_ERRORS = (OSError, ValueError, KeyError, TypeError, RuntimeError, IndexError, OverflowError, EOFError,
+               struct.error, zlib.error)
 
 
 # ---- the formats: each gives a lookup of variables by name and the names it holds ---------------
@@ -188,7 +190,14 @@ def _hdf5(path: Path, mapping: Mapping) -> Iterator[tuple[Callable[[str], Variab
                                  "map the dataset itself") from None
             if not isinstance(ds, h5py.Dataset):
                 return None
-            return _h5_variable(h5py, ds, name, path, mapping, "HDF5", _HDF5_ERRORS)
+            hdf5_external.check_storage(h5py, ds, path, name, mapping.allow_external, "HDF5")
+            text = h5py.check_string_dtype(ds.dtype) is not None
+
+            def read(component: int | None) -> np.ndarray:
+                return (ds.asstr() if text else ds)[_component(component)]
+
+            return Variable(name, tuple(ds.shape), np.dtype("O") if text else ds.dtype, _attrs(ds.attrs.items()),
+                            _guarded(read, path, "HDF5", _HDF5_ERRORS), ds.dtype.itemsize)
 
         def names() -> list[str]:
             found: list[str] = []
@@ -196,18 +205,6 @@ def _hdf5(path: Path, mapping: Mapping) -> Iterator[tuple[Callable[[str], Variab
             return found
 
         yield _guarded(lookup, path, "HDF5", _HDF5_ERRORS), _guarded(names, path, "HDF5", _HDF5_ERRORS)
-
-
-def _h5_variable(h5py, ds, name: str, path: Path, mapping: Mapping, what: str, errors) -> Variable:
-    """A Variable of the h5py dataset ``ds``, its storage outside the file refused or checked first."""
-    hdf5_external.check_storage(h5py, ds, path, name, mapping.allow_external, "HDF5")
-    text = h5py.check_string_dtype(ds.dtype) is not None
-
-    def read(component: int | None) -> np.ndarray:
-        return (ds.asstr() if text else ds)[_component(component)]
-
-    return Variable(name, tuple(ds.shape), np.dtype("O") if text else ds.dtype, _attrs(ds.attrs.items()),
-                    _guarded(read, path, what, errors), ds.dtype.itemsize)
 
 
 @contextmanager
@@ -271,43 +268,43 @@ def _netcdf_classic(path: Path):
 @contextmanager
 def _netcdf4(path: Path, mapping: Mapping):
     h5py = _import("hdf5", path)
-    # h5netcdf walks every group when it opens a file, following external links: they are
-    # refused or checked first, through h5py.
-    with _open_file(h5py, path, "NetCDF-4") as f:
-        _guarded(hdf5_external.check_links, path, "NetCDF-4", _HDF5_ERRORS)(h5py, f, path, mapping.allow_external,
-                                                                           "NetCDF")
     library = _import("netcdf", path)
-    with _guarded(_open_file, path, "NetCDF-4", _HDF5_ERRORS)(library, path, "NetCDF-4") as f:
-        def lookup(name: str) -> Variable | None:
-            group, *rest = f, *name.strip("/").split("/")
-            for part in rest[:-1]:
-                group = group.groups.get(part)
-                if group is None:
+    # h5netcdf walks every group when it opens a file, following external links: they are
+    # refused or checked first, through h5py, which also gives each variable's storage.
+    with _open_file(h5py, path, "NetCDF-4") as h5:
+        _guarded(hdf5_external.check_links, path, "NetCDF-4", _HDF5_ERRORS)(h5py, h5, path, mapping.allow_external,
+                                                                           "NetCDF")
+        with _guarded(_open_file, path, "NetCDF-4", _HDF5_ERRORS)(library, path, "NetCDF-4") as f:
+            def lookup(name: str) -> Variable | None:
+                group, *rest = f, *name.strip("/").split("/")
+                for part in rest[:-1]:
+                    group = group.groups.get(part)
+                    if group is None:
+                        return None
+                var = group.variables.get(rest[-1]) if rest else None
+                if var is None:
                     return None
-            var = group.variables.get(rest[-1]) if rest else None
-            if var is None:
-                return None
-            found = _h5_variable(h5py, var._h5ds, name, path, mapping, "NetCDF-4", _HDF5_ERRORS)
-            text = var.dtype == str or np.dtype(var.dtype).kind in "OSU"
+                stored = h5[var.name]
+                hdf5_external.check_storage(h5py, stored, path, name, mapping.allow_external, "NetCDF")
+                text = var.dtype == str or np.dtype(var.dtype).kind in "OSU"
 
-            def read(component: int | None) -> np.ndarray:
-                return np.asarray(var[_component(component)], dtype=object if text else None)
+                def read(component: int | None) -> np.ndarray:
+                    return np.asarray(var[_component(component)], dtype=object if text else None)
 
-            found.read = _guarded(read, path, "NetCDF-4", _HDF5_ERRORS)
-            found.dtype = np.dtype("O") if text else np.dtype(var.dtype)
-            found.attrs = _attrs(var.attrs.items())
-            return found
+                return Variable(name, tuple(var.shape), np.dtype("O") if text else np.dtype(var.dtype),
+                                _attrs(var.attrs.items()), _guarded(read, path, "NetCDF-4", _HDF5_ERRORS),
+                                stored.dtype.itemsize)
 
-        def names() -> list[str]:
-            found: list[str] = []
-            stack = [("", f)]
-            while stack:
-                prefix, group = stack.pop()
-                found += [prefix + v for v in group.variables]
-                stack += [(f"{prefix}{g}/", group.groups[g]) for g in group.groups]
-            return found
+            def names() -> list[str]:
+                found: list[str] = []
+                stack = [("", f)]
+                while stack:
+                    prefix, group = stack.pop()
+                    found += [prefix + v for v in group.variables]
+                    stack += [(f"{prefix}{g}/", group.groups[g]) for g in group.groups]
+                return found
 
-        yield _guarded(lookup, path, "NetCDF-4", _HDF5_ERRORS), _guarded(names, path, "NetCDF-4", _HDF5_ERRORS)
+            yield _guarded(lookup, path, "NetCDF-4", _HDF5_ERRORS), _guarded(names, path, "NetCDF-4", _HDF5_ERRORS)
 
 
 # Bytes of one value of each CDF data type (CDF_CHAR and CDF_UCHAR: of one character).
@@ -336,18 +333,19 @@ def _cdf(path: Path, mapping: Mapping):
         itemsize = _CDF_SIZES.get(inq.Data_Type, 8) * max(int(inq.Num_Elements), 1)
         per_record = math.prod(dims) * itemsize
 
+        def records_of(start: int, stop: int) -> np.ndarray:
+            """Records start to stop - 1, of shape (stop - start, *dims)."""
+            data = f.varget(name, startrec=start, endrec=stop - 1) if inq.Rec_Vary else f.varget(name)
+            return np.zeros((stop - start, *dims)) if data is None else np.asarray(data).reshape((stop - start, *dims))
+
+        records_of = _guarded(records_of, path, "CDF", _CDF_ERRORS)
+
         def read(component: int | None) -> np.ndarray:
             if records <= 0:
                 return np.zeros(shape)[_component(component)]
             step = max(1, _CDF_BLOCK_BYTES // max(per_record, 1)) if inq.Rec_Vary else records
-            blocks = []
-            for start in range(0, records, step):
-                data = f.varget(name, startrec=start, endrec=min(start + step, records) - 1) if inq.Rec_Vary \
-                    else f.varget(name)
-                stop = min(start + step, records)
-                data = np.zeros((stop - start, *dims)) if data is None else np.asarray(data).reshape((-1, *dims))
-                blocks.append(data[_component(component)])
-            return np.concatenate(blocks)
+            return np.concatenate([records_of(start, min(start + step, records))[_component(component)]
+                                   for start in range(0, records, step)])
 
         epoch = inq.Data_Type in _CDF_EPOCH_NAMES
         dtype = {CDF_EPOCH: np.float64, CDF_EPOCH16: np.complex128, CDF_TIME_TT2000: np.int64}.get(inq.Data_Type)
@@ -356,9 +354,8 @@ def _cdf(path: Path, mapping: Mapping):
                 np.int64 if inq.Data_Type in (1, 2, 4, 8, 11, 12, 14, 41) else np.dtype("O"))
         # cdflib reads a variable's stored records whole (a VVR holds all components), whichever
         # records or component are asked for: the whole variable is held while it is read.
-        return Variable(name, shape, np.dtype(dtype), _attrs(f.varattsget(name).items()),
-                        _guarded(read, path, "CDF", _CDF_ERRORS), itemsize, cdf_type=inq.Data_Type if epoch else None,
-                        held_bytes=max(records, 0) * per_record)
+        return Variable(name, shape, np.dtype(dtype), _attrs(f.varattsget(name).items()), read, itemsize,
+                        cdf_type=inq.Data_Type if epoch else None, held_bytes=max(records, 0) * per_record)
 
     yield _guarded(lookup, path, "CDF", _CDF_ERRORS), lambda: held
 

@@ -64,14 +64,17 @@ def _refused(where: str, what: str) -> InputError:
 def check_links(h5py, f, path: Path, allow: bool, kind: str, budget: list[int] | None = None) -> None:
     """Refuse the external links of the open file ``f`` (of ``path``), or check the files they name and theirs."""
     budget = [MAX_LINKED_FILES] if budget is None else budget
-    external: list[tuple[str, object]] = []
-    f.visititems_links(lambda name, link: external.append((name, link))
-                       if isinstance(link, h5py.ExternalLink) else None)
-    for name, link in external:
-        where = f"{path}: {name!r}"
+    external: list[bytes] = []
+    # The links' kinds only, from HDF5's own walk (it follows no soft or external link); anything
+    # that raised inside the walk's callback would reach Python as a SystemError.
+    f.id.links.visit(lambda name, info: external.append(name) if info.type == h5py.h5l.TYPE_EXTERNAL else None,
+                     info=True)
+    for raw_name in external:
+        filename, target_path = (part.decode("utf-8", "replace") for part in f.id.links.get_val(raw_name))
+        where = f"{path}: {raw_name.decode('utf-8', 'replace')!r}"
         if not allow:
-            raise _refused(where, f"an external link to {link.path!r} in the file {link.filename!r}")
-        for target in checked_places(link.filename, Path(path).parent, "link", where, kind):
+            raise _refused(where, f"an external link to {target_path!r} in the file {filename!r}")
+        for target in checked_places(filename, Path(path).parent, "link", where, kind):
             with _open_linked(h5py, target, budget, where) as linked:
                 check_links(h5py, linked, target, allow, kind, budget)
 

@@ -83,6 +83,7 @@ format = "delimited"
 delimiter = ","
 header = true
 comment = "#"
+allow_external = false
 
 [columns]
 t = "time"
@@ -349,6 +350,8 @@ def test_every_mapping_key(files):
     ('[dataset]\nmax_rate_rad_s = "ten"\n', "expected a number"),
     ('[scale]\nwx = "big"\n', "expected a number"),
     ('[scale]\nwx = 0\n', "must not be 0"),
+    ('[file]\ndelimiter = ""\n', "'' is empty"),
+    ('[file]\nallow_external = true\n', "allow_external applies to formats hdf5 and netcdf only"),
     ('[columns]\nt = "time"\nwx = "gx"\nwy = "gx"\nwz = "gz"\n', "both map to raw column 'gx'"),
     ('[[ccsds.fields]]\nname = "a"\ndata_type = "int"\nbit_length = "sixteen"\n', "expected an integer"),
 ])

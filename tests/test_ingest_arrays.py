@@ -83,7 +83,7 @@ def write_netcdf4(path: Path, t=None, rates=None, time_units=f"seconds since {EP
     return path
 
 
-def write_netcdf3(path: Path, rates=None, time_units=f"seconds since {EPOCH}") -> Path:
+def write_netcdf3(path: Path, rates=None, time_units=f"seconds since {EPOCH}", wy_attrs=None) -> Path:
     from scipy.io import netcdf_file
 
     rates = _rates() if rates is None else rates
@@ -100,6 +100,8 @@ def write_netcdf3(path: Path, rates=None, time_units=f"seconds since {EPOCH}") -
             var.scale_factor = 0.001
             var.units = "deg s-1"
             var._FillValue = np.int32(-99999)
+        for key, value in (wy_attrs or {}).items():
+            setattr(f.variables["WY"], key, value)
     return path
 
 
@@ -701,3 +703,138 @@ def test_the_run_length_size_is_what_cdflib_expands_the_code_to(code, block):
         size, carry = _rle_size(data[start:start + block], carry)
         total += size
     assert total == expected
+
+
+# ---- damaged files: one line naming the file, never a crash --------------------------------------
+
+def _soft_link_loop(tmp_path):
+    raw = write_hdf5(tmp_path / "loop.h5")
+    with h5py.File(raw, "a") as f:
+        del f["adcs/gz"]
+        f["adcs/gz"] = h5py.SoftLink("/adcs/again")
+        f["adcs/again"] = h5py.SoftLink("/adcs/gz")
+    return raw, "hdf5", "a loop of soft links"
+
+
+def _netcdf4_with_a_soft_link_loop(tmp_path):
+    raw = write_netcdf4(tmp_path / "loop.nc")
+    with h5py.File(raw, "a") as f:
+        f["one"] = h5py.SoftLink("/two")
+        f["two"] = h5py.SoftLink("/one")
+    return raw, "netcdf", "cannot be read as NetCDF-4"
+
+
+def _corrupt_chunk(tmp_path):
+    raw = tmp_path / "chunk.h5"
+    with h5py.File(raw, "w") as f:
+        g = f.create_group("adcs")
+        g["time"] = np.arange(N, dtype=np.float64)
+        for c, v in _rates().items():
+            g.create_dataset(f"g{c[1]}", data=v, chunks=(3,), compression="gzip")
+        chunk = g["gx"].id.get_chunk_info(1)
+    data = bytearray(raw.read_bytes())
+    data[chunk.byte_offset:chunk.byte_offset + chunk.size] = b"\xff" * chunk.size
+    raw.write_bytes(data)
+    return raw, "hdf5", "cannot be read as HDF5"
+
+
+def _plain_hdf5_as_netcdf(tmp_path):
+    return write_hdf5(tmp_path / "plain.nc"), "netcdf", "cannot be read as NetCDF-4"
+
+
+def _netcdf3_with_a_flipped_type(tmp_path):
+    raw = write_netcdf3(tmp_path / "flip.nc")
+    data = bytearray(raw.read_bytes())
+    at = data.index(b"\x00\x00\x00\x02WX\x00\x00") + 8 + 8  # name, then one dimension id
+    at = data.index(b"\x00\x00\x00\x04", at)  # WX's type, NC_INT, after its attributes
+    data[at:at + 4] = b"\x00\x00\x00\x63"  # no NetCDF type
+    raw.write_bytes(data)
+    return raw, "netcdf", "cannot be read as NetCDF classic"
+
+
+def _netcdf3_declaring_2_27_records(tmp_path):
+    from scipy.io import netcdf_file
+
+    raw = tmp_path / "records.nc"
+    with netcdf_file(raw, "w") as f:
+        f.createDimension("time", None)
+        for c in ("time", "WX", "WY", "WZ"):
+            f.createVariable(c, "d", ("time",))[:] = np.arange(float(N))
+    data = bytearray(raw.read_bytes())
+    data[4:8] = BOMB_RECORDS.to_bytes(4, "big")  # numrecs
+    raw.write_bytes(data)
+    return raw, "netcdf", "cannot be read as NetCDF classic"
+
+
+def _truncated_compressed_cdf(tmp_path):
+    raw = _compressed_cdf(tmp_path / "cut.cdf")
+    raw.write_bytes(raw.read_bytes()[: raw.stat().st_size // 2])
+    return raw, "cdf", "cannot be read as CDF"
+
+
+def _compressed_cdf_pointing_past_its_end(tmp_path):
+    raw = _compressed_cdf(tmp_path / "far.cdf")
+    data = bytearray(raw.read_bytes())
+    data[20:28] = (1 << 62).to_bytes(8, "big")  # the offset of its compression parameters
+    raw.write_bytes(data)
+    return raw, "cdf", "cannot be read as CDF"
+
+
+DAMAGED = {"hdf5 soft-link loop": _soft_link_loop, "netcdf4 soft-link loop": _netcdf4_with_a_soft_link_loop,
+           "hdf5 corrupt chunk": _corrupt_chunk, "plain hdf5 as netcdf4": _plain_hdf5_as_netcdf,
+           "netcdf3 flipped type": _netcdf3_with_a_flipped_type,
+           "netcdf3 declaring 2^27 records": _netcdf3_declaring_2_27_records,
+           "truncated compressed cdf": _truncated_compressed_cdf,
+           "compressed cdf pointing past its end": _compressed_cdf_pointing_past_its_end}
+DAMAGED_COLUMNS = {"hdf5": {"t": "adcs/time", "wx": "adcs/gx", "wy": "adcs/gy", "wz": "adcs/gz"},
+                   "netcdf": {"t": "time", "wx": "WX", "wy": "WY", "wz": "WZ"}, "cdf": CDF_OMEGA}
+
+
+@pytest.mark.parametrize("case", DAMAGED)
+def test_a_damaged_array_file_exits_2_naming_it(tmp_path, case):
+    raw, fmt, needle = DAMAGED[case](tmp_path)
+    columns = DAMAGED_COLUMNS[fmt] if case != "plain hdf5 as netcdf4" else DAMAGED_COLUMNS["hdf5"]
+    mapping = mapping_file(tmp_path / "m.toml", f'[file]\nformat = "{fmt}"\n[columns]\n'
+                           + "".join(f'{k} = "{v}"\n' for k, v in columns.items()))
+    one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet"), raw.name, needle)
+    assert not (tmp_path / "o.parquet").exists()
+
+
+# ---- CF packing that erases or spoils the values ---------------------------------------------------
+
+@pytest.mark.parametrize("attribute, value", [("scale_factor", 0.0), ("scale_factor", math.nan),
+                                              ("scale_factor", math.inf), ("add_offset", -math.inf)])
+@pytest.mark.parametrize("fmt", ["hdf5", "netcdf4", "netcdf3"])
+def test_packing_attributes_that_erase_or_spoil_the_rates_exit_2_naming_them(tmp_path, fmt, attribute, value):
+    if fmt == "hdf5":
+        raw = write_hdf5(tmp_path / "p.h5")
+        with h5py.File(raw, "a") as f:
+            f["adcs/gy"].attrs[attribute] = value
+        columns = DAMAGED_COLUMNS["hdf5"]
+    else:
+        if fmt == "netcdf4":
+            raw = write_netcdf4(tmp_path / "p.nc")
+            with h5netcdf.File(raw, "a") as f:
+                f.variables["WY"].attrs[attribute] = value
+        else:
+            raw = write_netcdf3(tmp_path / "p.nc", wy_attrs={attribute: value})
+        columns = {"t": "time", "wx": "WX", "wy": "WY", "wz": "WZ"}
+    mapping = Mapping(format="hdf5" if fmt == "hdf5" else "netcdf", units=DEG_UNITS, columns=columns)
+    with pytest.raises(InputError) as err:
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+    message = str(err.value)
+    assert message.startswith(f"{raw}: wy -> ") and f"its attribute {attribute} is" in message, message
+    assert not (tmp_path / "o.parquet").exists()
+
+
+def test_a_cdf_variable_read_in_blocks_of_records_gives_every_record_once(tmp_path, monkeypatch):
+    from spinsail.ingest import arrays
+
+    epochs = tt2000(*[[2010, 6, 9, 0, 0, s, 0, 0, 0] for s in range(N)])
+    raw = write_cdf(tmp_path / "a.cdf", epochs)
+    monkeypatch.setattr(arrays, "_CDF_BLOCK_BYTES", 2 * 3 * 8)  # two records of omega_body a block
+    mapping = Mapping(format="cdf", units=DEG_UNITS,
+                      columns={"t": "Epoch", "wx": "omega_body[0]", "wy": "omega_body[1]", "wz": "omega_body[2]"})
+    frame, _ = read_telemetry(ingest_file(raw, mapping, tmp_path / "o.parquet").out)
+    np.testing.assert_array_equal(frame["t"], np.arange(N))
+    np.testing.assert_allclose(frame["wx"], _rates()["wx"] * DEG, rtol=1e-15)

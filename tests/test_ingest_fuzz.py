@@ -1,5 +1,8 @@
 """Fuzzing `spinsail ingest`: whatever the bytes, exit 0 or 2, one clear line, nothing destroyed.
 
+Text, CCSDS packets, Parquet/Arrow and the array formats (HDF5, NetCDF-4, NetCDF classic, CDF,
+compressed CDF) are given random, spliced, byte-flipped or truncated content.
+
 For every generated input: the exit code is 0 or 2; no Python traceback reaches the user;
 an error is exactly one line on stderr; after a failure no file stands under a final name
 (no canonical file, no quarantine, no temporary); the input is byte-identical afterwards.
@@ -7,6 +10,7 @@ an error is exactly one line on stderr; after a failure no file stands under a f
 
 from __future__ import annotations
 
+import functools
 import os
 import shutil
 import tempfile
@@ -177,6 +181,70 @@ def test_corrupted_columnar_files(flips, fmt):
     for at, value in flips:
         data[at] = value
     check_ingest(bytes(data), f"c.{fmt}", "--format", fmt)
+
+
+# ---- array files (HDF5, NetCDF-4, NetCDF classic, CDF): damaged by byte flips and truncation ---------
+
+ARRAY_COLUMNS = {"t": "t", "wx": "w[0]", "wy": "w[1]", "wz": "w[2]"}
+
+
+@functools.cache
+def _good_array_files() -> dict[str, tuple[bytes, str]]:
+    """name -> (the bytes of a small valid file, its mapping), written once by each format's library."""
+    h5py = pytest.importorskip("h5py")
+    h5netcdf = pytest.importorskip("h5netcdf")
+    cdflib = pytest.importorskip("cdflib")
+    from cdflib.cdfwrite import CDF
+    from scipy.io import netcdf_file
+
+    n = 6
+    t, w = np.arange(n, dtype=np.float64), np.tile([0.01, -0.02, 0.26], (n, 1))
+    folder = Path(tempfile.mkdtemp(prefix="fuzz-arrays-"))
+    try:
+        with h5py.File(folder / "a.h5", "w") as f:
+            f["t"] = t
+            f.create_dataset("w", data=w, chunks=(2, 3), compression="gzip")
+            f["t"].attrs["units"] = "seconds since 2010-06-09"
+        with h5netcdf.File(folder / "a4.nc", "w") as f:
+            f.dimensions = {"time": n, "axis": 3}
+            f.create_variable("t", ("time",), "f8")[...] = t
+            f.create_variable("w", ("time", "axis"), "f8")[...] = w
+            f.variables["t"].attrs["units"] = "seconds since 2010-06-09"
+        with netcdf_file(folder / "a3.nc", "w") as f:
+            f.createDimension("time", n)
+            f.createDimension("axis", 3)
+            f.createVariable("t", "d", ("time",))[:] = t
+            f.createVariable("w", "d", ("time", "axis"))[:] = w
+            f.variables["t"].units = "seconds since 2010-06-09"
+        epochs = np.asarray(cdflib.cdfepoch.compute_tt2000([[2010, 6, 9, 0, 0, s, 0, 0, 0] for s in range(n)]))
+        for name, compressed in (("a", False), ("z", 6)):
+            cdf = CDF(str(folder / f"{name}.cdf"), cdf_spec={"Compressed": compressed}, delete=True)
+            cdf.write_var({"Variable": "t", "Data_Type": 33, "Num_Elements": 1, "Rec_Vary": True, "Dim_Sizes": []},
+                          var_data=epochs.astype(np.int64))
+            cdf.write_var({"Variable": "w", "Data_Type": 45, "Num_Elements": 1, "Rec_Vary": True,
+                           "Dim_Sizes": [3]}, var_data=w)
+            cdf.close()
+        columns = "[columns]\n" + "".join(f'{k} = "{v}"\n' for k, v in ARRAY_COLUMNS.items())
+        return {name: ((folder / name).read_bytes(), f'[file]\nformat = "{fmt}"\n{columns}')
+                for name, fmt in (("a.h5", "hdf5"), ("a4.nc", "netcdf"), ("a3.nc", "netcdf"), ("a.cdf", "cdf"),
+                                  ("z.cdf", "cdf"))}
+    finally:
+        shutil.rmtree(folder)
+
+
+@FUZZ
+@given(st.sampled_from(["a.h5", "a4.nc", "a3.nc", "a.cdf", "z.cdf"]),
+       st.lists(st.tuples(st.integers(min_value=0, max_value=1 << 16), st.integers(min_value=0, max_value=255)),
+                min_size=1, max_size=6),
+       st.one_of(st.none(), st.floats(min_value=0.05, max_value=0.99)))
+def test_corrupted_array_files(name, flips, keep):
+    data, mapping = _good_array_files()[name]
+    data = bytearray(data)
+    for at, value in flips:
+        data[at % len(data)] = value
+    if keep is not None:  # truncated
+        data = data[: int(len(data) * keep)]
+    check_ingest(bytes(data), name, mapping=mapping)
 
 
 # ---- AEM content: quaternions and the order of epochs (KVN and XML) ---------------------------------
