@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
+import tomli_w
 from click.testing import CliRunner
 
 from spinsail.core.atomic import refuse_overwrite_of_inputs
@@ -692,6 +693,18 @@ def test_a_delimiter_that_cannot_separate_fields_exits_2_naming_the_key(tmp_path
     assert 'give one character (e.g. ";"' in line
     one_line_error(run_cli("ingest", raw, "--delimiter", ";;", "--out", tmp_path / "o.parquet"),
                    "--delimiter", "2 characters long")
+
+
+@pytest.mark.parametrize("value", ["", ";;", "\n", '"', "5", "\x01"])
+def test_the_option_and_the_mapping_judge_a_delimiter_alike(tmp_path, value):
+    raw = write(tmp_path / "g.csv", "t,wx,wy,wz\n0,0,0,0.2\n1,0,0,0.2\n")
+    mapping = tmp_path / "m.toml"
+    mapping.write_text(tomli_w.dumps({"file": {"delimiter": value}}), encoding="utf-8")
+    by_mapping = run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "m.parquet")
+    by_option = run_cli("ingest", raw, "--delimiter", value, "--out", tmp_path / "o.parquet")
+    said = [one_line_error(r, where).split(where, 1)[1] for r, where in ((by_mapping, "file.delimiter"),
+                                                                        (by_option, "--delimiter"))]
+    assert said[0] == said[1]
 
 
 def test_a_delimiter_that_is_the_comment_marker_or_splits_iso_time_is_refused(tmp_path):

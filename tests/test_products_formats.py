@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from spinsail.core import products
+from spinsail.core import products, telemetry
 from spinsail.core.errors import InputError
 from spinsail.core.provenance import provenance
 from spinsail.pipeline.analysis import chain
@@ -226,3 +226,27 @@ def test_html_writer_writes_a_whole_page_only(tmp_path):
     assert products.write_html(tmp_path / "r.html", page).read_bytes() == page.encode("utf-8")
     with pytest.raises(ValueError, match="DOCTYPE"):
         products.write_html(tmp_path / "part.html", "<p>a fragment</p>")
+
+
+@pytest.mark.parametrize("where", ["spinsail metadata", "pandas metadata", "a column's unit"])
+def test_parquet_metadata_that_is_not_utf8_is_named_with_its_file(tmp_path, where):
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    frame = pd.DataFrame({"t": np.arange(4.0), "wx": np.zeros(4), "wy": np.zeros(4), "wz": np.full(4, 0.2)})
+    meta = telemetry.make_metadata(frame, source="mpm", spacecraft="demo", epoch_utc=None)
+    good = telemetry.write_telemetry(frame, meta, tmp_path / "good.parquet")
+    table = pq.read_table(good)
+    schema_meta = dict(table.schema.metadata)
+    if where == "a column's unit":
+        fields = [f.with_metadata({b"unit": b"\xff"}) if f.name == "wx" else f for f in table.schema]
+        table = pa.table(table.columns, schema=pa.schema(fields, metadata=schema_meta))
+        read = products.column_units
+    else:
+        key = b"spinsail" if where == "spinsail metadata" else b"pandas"
+        table = table.replace_schema_metadata({**schema_meta, key: b"\xff" + schema_meta.get(key, b"{}")})
+        read = telemetry.read_telemetry
+    pq.write_table(table, tmp_path / "bad.parquet")
+    with pytest.raises(InputError) as err:
+        read(tmp_path / "bad.parquet")
+    assert str(err.value).startswith(f"{tmp_path / 'bad.parquet'}: ") and "UTF-8" in str(err.value), err.value
