@@ -43,8 +43,9 @@ INPUT_LIMITS_BYTES: dict[str, int | None] = {
     "sweep result": 4 * MIB,
     # an AEM in XML is parsed whole (ccsds-ndm builds its tree in memory); KVN is streamed
     "AEM XML": 512 * MIB,
-    # HDF5 and NetCDF are read by variable, never whole: the guard is on the records of the mapped
-    # variables (ingest.arrays.MAX_ARRAY_RECORDS), checked from their shapes before a value is read.
+    # HDF5 and NetCDF are read by variable, never whole: the guard is on the records and bytes of
+    # the mapped variables (ingest.arrays.MAX_ARRAY_RECORDS, MAX_ARRAY_BYTES), checked from the sizes
+    # the file declares before a value is read.
     "HDF5": None,
     "NetCDF": None,
     # cdflib inflates a whole-file compressed CDF in memory: this limit holds for the file and for
