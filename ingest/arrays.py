@@ -57,8 +57,8 @@ from spinsail.ingest.readers import RawTable
 # format -> (the package that reads it, the extra that installs it)
 EXTRAS = {"hdf5": ("h5py", "hdf5"), "netcdf": ("h5netcdf", "netcdf"), "cdf": ("cdflib", "cdf")}
 # Most records read from one file. Ingest holds each record several times over while it cleans
-# and writes (the stored values, float64 columns, the reason, the sort order, the utc column):
-# some 300 bytes a record with four columns, so 2**23 records take a few GiB at the peak.
+# and writes (the stored values, float64 columns, the reason, the sort order, the utc column), so
+# this count, not the file's size, bounds its memory (docs/ingest-formats.md, Limits).
 # 2**23 records are a day at 97 Hz or 97 days at 1 Hz; a longer record is split into several files.
 MAX_ARRAY_RECORDS = 1 << 23
 # Most bytes the mapped values of one file may declare (records x bytes per value, summed over the
