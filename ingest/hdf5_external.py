@@ -24,8 +24,8 @@ from pathlib import Path
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
 
-# Files reached through the references of one input, in all: a telemetry file that spreads
-# over more is not one a mapping can describe, and a chain of links must end.
+# Files and virtual sources reached through the references of one input, in all: telemetry that
+# spreads over more is not what a mapping describes, and a chain or loop of references must end.
 MAX_LINKED_FILES = 64
 ALLOW_KEY = "[file] allow_external = true"
 _ENV = {"link": "HDF5_EXT_PREFIX", "storage": "HDF5_EXTFILE_PREFIX", "virtual": "HDF5_VDS_PREFIX"}
