@@ -164,6 +164,9 @@ class Mapping:
             try:
                 timescales.parse_utc_epoch(str(self.epoch_utc))
             except ValueError:
+                if timescales.iso_outside_range(self.epoch_utc):
+                    raise InputError(f"{where}: epoch_utc {self.epoch_utc!r} is outside {timescales.RANGE_TEXT}, "
+                                     "the instants a UTC timestamp holds; give the epoch of the data") from None
                 raise InputError(f"{where}: epoch_utc {self.epoch_utc!r} is not an ISO 8601 UTC time "
                                  "(e.g. 2010-06-09T00:00:00Z)") from None
         if self.time_format == "index":

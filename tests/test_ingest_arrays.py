@@ -838,3 +838,16 @@ def test_a_cdf_variable_read_in_blocks_of_records_gives_every_record_once(tmp_pa
     frame, _ = read_telemetry(ingest_file(raw, mapping, tmp_path / "o.parquet").out)
     np.testing.assert_array_equal(frame["t"], np.arange(N))
     np.testing.assert_allclose(frame["wx"], _rates()["wx"] * DEG, rtol=1e-15)
+
+
+@pytest.mark.parametrize("loop", ["virtual dataset of itself", "two files linking each other"])
+def test_a_loop_of_references_ends_with_one_line_when_allowed(tmp_path, loop):
+    if loop == "virtual dataset of itself":
+        raw = _referencing_file(tmp_path, "hdf5", "virtual", ".")
+    else:
+        raw = _referencing_file(tmp_path, "hdf5", "link", "other.h5")
+        with h5py.File(tmp_path / "other.h5", "w") as f:
+            f["wz"] = h5py.ExternalLink("r.h5", "/wz")
+    mapping = Mapping(format="hdf5", allow_external=True, columns={"t": "t", "wx": "wx", "wy": "wy", "wz": "wz"})
+    with pytest.raises(InputError, match="references reach more than 64 files"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")

@@ -370,3 +370,29 @@ def test_ingest_of_a_pipe_device_or_huge_file_exits_2_at_once(tmp_path, role, ki
     result = CliRunner().invoke(main, args)
     _one_line(result, str(path), needle)
     assert not (tmp_path / "o.parquet").exists()
+
+
+# ---- times near the ends of what a nanosecond timestamp holds --------------------------------------
+
+@FUZZ
+@given(st.datetimes(min_value=__import__("datetime").datetime(1600, 1, 1),
+                    max_value=__import__("datetime").datetime(2300, 12, 31)),
+       st.lists(st.floats(min_value=-1e11, max_value=1e11, allow_nan=False), min_size=1, max_size=5))
+def test_an_epoch_and_times_anywhere_give_exit_2_or_a_utc_column_that_is_epoch_plus_t(epoch, offsets):
+    """Exit 2 where an instant falls outside what the utc column holds; otherwise utc = epoch + t, never wrapped."""
+    text = "t,wx,wy,wz\n" + "".join(f"{t!r},0.01,-0.01,0.26\n" for t in sorted(set(offsets)))
+    epoch_utc = epoch.strftime("%Y-%m-%dT%H:%M:%SZ")
+    folder = Path(tempfile.mkdtemp(prefix="fuzz-utc-"))
+    try:
+        check_ingest(text.encode(), "u.csv", "--epoch-utc", epoch_utc)
+        raw = folder / "u.csv"
+        raw.write_text(text)
+        result = CliRunner().invoke(main, ["ingest", str(raw), "--epoch-utc", epoch_utc, "--out",
+                                           str(folder / "o.parquet")])
+        if result.exit_code == 0:
+            frame, _ = read_telemetry(folder / "o.parquet", utc=True)
+            elapsed = (frame["utc"] - pd.Timestamp(epoch_utc)).dt.total_seconds().to_numpy()
+            # leap seconds between the epoch and a sample make utc run behind t by up to 37 s
+            assert np.all(np.abs(elapsed - frame["t"].to_numpy()) <= 40.0), (epoch_utc, frame)
+    finally:
+        shutil.rmtree(folder)

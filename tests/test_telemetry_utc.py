@@ -11,6 +11,7 @@ import pytest
 
 import spinsail
 from spinsail.core.telemetry import make_metadata, read_telemetry, write_telemetry
+from spinsail.ingest import Mapping
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -210,3 +211,9 @@ def test_utc_stamps_refuse_an_instant_past_the_range_rather_than_wrap():
     assert str(utc_stamps(np.array([0.0]), LATE_EPOCH)[0]).startswith("2262-04-09")
     with pytest.raises(ValueError, match="outside 1677-09-22 to 2262-04-10"):
         utc_stamps(np.array([0.0, 3 * 86400.0]), LATE_EPOCH)
+
+
+@pytest.mark.parametrize("epoch", ["1600-01-01T00:00:00Z", "2262-04-11T00:00:00Z", "3000-01-01T00:00:00Z"])
+def test_an_epoch_utc_beyond_the_range_is_refused_as_such(epoch):
+    with pytest.raises(spinsail.InputError, match=f"epoch_utc '{epoch}' is outside 1677-09-22 to 2262-04-10"):
+        Mapping(epoch_utc=epoch)
