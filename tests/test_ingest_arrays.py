@@ -360,14 +360,15 @@ def test_a_file_not_of_its_format_exits_2_naming_the_format(tmp_path, fmt, conte
                    "x.bin", needle)
 
 
-def test_a_variable_beyond_the_record_limit_is_refused_before_it_is_read(tmp_path, monkeypatch):
+@pytest.mark.parametrize("fmt, form", [("hdf5", "hdf5"), ("netcdf", "netcdf4"), ("netcdf", "netcdf3"), ("cdf", "cdf")])
+def test_a_variable_beyond_the_record_limit_is_refused_before_it_is_read(tmp_path, monkeypatch, fmt, form):
     from spinsail.ingest import arrays
 
-    raw = write_hdf5(tmp_path / "adcs.h5")
+    raw, mapping = _vector_file(tmp_path / "v.bin", fmt, N, 3, form)
     monkeypatch.setattr(arrays, "MAX_ARRAY_RECORDS", N - 1)
-    mapping = mapping_file(tmp_path / "m.toml", HDF5_MAPPING)
-    one_line_error(run_cli("ingest", raw, "--mapping", mapping, "--out", tmp_path / "o.parquet"),
-                   "6 records, more than the 5", "split the file")
+    monkeypatch.setattr(arrays, "_values", lambda *args: pytest.fail("a value was read"))
+    with pytest.raises(InputError, match=f"{raw.name}: t -> 't': 6 records, more than the 5 .* split the file"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
 
 
 def test_a_compressed_cdf_that_would_inflate_beyond_the_limit_is_refused(tmp_path, monkeypatch):
@@ -625,6 +626,7 @@ def test_mapped_values_declaring_more_bytes_than_the_limit_are_refused_naming_th
     monkeypatch.setattr(arrays, "MAX_ARRAY_BYTES", declared)
     assert ingest_file(raw, mapping, tmp_path / "o.parquet").rows_kept == N
     monkeypatch.setattr(arrays, "MAX_ARRAY_BYTES", declared - 1)
+    monkeypatch.setattr(arrays, "_values", lambda *args: pytest.fail("a value was read"))
     with pytest.raises(InputError) as err:
         ingest_file(raw, mapping, tmp_path / "p.parquet")
     message = str(err.value)
