@@ -122,7 +122,9 @@ class Variable:
     read: Callable[[int | None], np.ndarray]  # every record's value, or its component k
     itemsize: int  # bytes of one stored value, as the file declares it
     cdf_type: int | None = None  # CDF data type (epoch types are times)
-    held_bytes: int | None = None  # what reading one component holds at once, if more than its values
+    # What the library holds at once to read one component, where that is more than its values:
+    # (bytes, what it is), e.g. an HDF5 chunk, which is inflated whole, or a CDF variable.
+    held: tuple[int, str] | None = None
 
 
 def _text(value: object) -> object:
@@ -197,7 +199,7 @@ def _hdf5(path: Path, mapping: Mapping) -> Iterator[tuple[Callable[[str], Variab
                 return (ds.asstr() if text else ds)[_component(component)]
 
             return Variable(name, tuple(ds.shape), np.dtype("O") if text else ds.dtype, _attrs(ds.attrs.items()),
-                            _guarded(read, path, "HDF5", _HDF5_ERRORS), ds.dtype.itemsize)
+                            _guarded(read, path, "HDF5", _HDF5_ERRORS), ds.dtype.itemsize, held=_chunk(ds))
 
         def names() -> list[str]:
             found: list[str] = []
@@ -205,6 +207,13 @@ def _hdf5(path: Path, mapping: Mapping) -> Iterator[tuple[Callable[[str], Variab
             return found
 
         yield _guarded(lookup, path, "HDF5", _HDF5_ERRORS), _guarded(names, path, "HDF5", _HDF5_ERRORS)
+
+
+def _chunk(ds) -> tuple[int, str] | None:
+    """(bytes, what) of the h5py dataset ``ds``'s chunk, which HDF5 reads and inflates whole; None if not chunked."""
+    if ds.chunks is None:
+        return None
+    return math.prod(ds.chunks) * ds.dtype.itemsize, f"its chunk of shape {ds.chunks}, which HDF5 inflates whole,"
 
 
 @contextmanager
@@ -293,7 +302,7 @@ def _netcdf4(path: Path, mapping: Mapping):
 
                 return Variable(name, tuple(var.shape), np.dtype("O") if text else np.dtype(var.dtype),
                                 _attrs(var.attrs.items()), _guarded(read, path, "NetCDF-4", _HDF5_ERRORS),
-                                stored.dtype.itemsize)
+                                stored.dtype.itemsize, held=_chunk(stored))
 
             def names() -> list[str]:
                 found: list[str] = []
@@ -355,7 +364,8 @@ def _cdf(path: Path, mapping: Mapping):
         # cdflib reads a variable's stored records whole (a VVR holds all components), whichever
         # records or component are asked for: the whole variable is held while it is read.
         return Variable(name, shape, np.dtype(dtype), _attrs(f.varattsget(name).items()), read, itemsize,
-                        cdf_type=inq.Data_Type if epoch else None, held_bytes=max(records, 0) * per_record)
+                        cdf_type=inq.Data_Type if epoch else None,
+                        held=(max(records, 0) * per_record, f"the variable of shape {shape}, which cdflib reads whole,"))
 
     yield _guarded(lookup, path, "CDF", _CDF_ERRORS), lambda: held
 
@@ -491,10 +501,10 @@ def _variable(path: Path, fmt: str, canon: str, name: str, lookup, names) -> tup
         raise InputError(f"{where}: one record of shape {shape[1:]} declares {record_bytes} bytes, more than the "
                          f"{_mib(MAX_ARRAY_BYTES)} read from one file (docs/errors.md, input limits); is it the "
                          "right variable?")
-    if var.held_bytes is not None and var.held_bytes > MAX_ARRAY_BYTES:
-        raise InputError(f"{where}: the variable of shape {shape} declares {var.held_bytes} bytes, which its reader "
-                         f"holds whole, more than the {_mib(MAX_ARRAY_BYTES)} read from one file (docs/errors.md, "
-                         "input limits); split the file")
+    if var.held is not None and var.held[0] > MAX_ARRAY_BYTES:
+        raise InputError(f"{where}: {var.held[1]} declares {var.held[0]} bytes, more than the "
+                         f"{_mib(MAX_ARRAY_BYTES)} read from one file (docs/errors.md, input limits); split the file "
+                         "or store it in smaller chunks")
     if var.dtype != object and var.dtype.kind not in "iuf" and var.cdf_type is None:
         raise InputError(f"{where}: the variable is of type {var.dtype}, not numeric; map a numeric variable")
     return var, component

@@ -658,7 +658,8 @@ def test_a_cdf_variable_is_held_whole_while_read_so_its_whole_size_is_checked(tm
 
     raw, mapping = _vector_file(tmp_path / "v.cdf", "cdf", N, 64)
     monkeypatch.setattr(arrays, "MAX_ARRAY_BYTES", N * 64 * 8 - 1)  # above the components read, below the variable
-    with pytest.raises(InputError, match=r"v.cdf: wx -> 'w\[0\]': the variable of shape \(6, 64\) declares 3072 bytes"):
+    with pytest.raises(InputError, match=r"v.cdf: wx -> 'w\[0\]': the variable of shape \(6, 64\), which cdflib "
+                                         "reads whole, declares 3072 bytes"):
         ingest_file(raw, mapping, tmp_path / "o.parquet")
 
 
@@ -852,4 +853,16 @@ def test_a_loop_of_references_ends_with_one_line_when_allowed(tmp_path, loop):
             f["wz"] = h5py.ExternalLink("r.h5", "/wz")
     mapping = Mapping(format="hdf5", allow_external=True, columns={"t": "t", "wx": "wx", "wy": "wy", "wz": "wz"})
     with pytest.raises(InputError, match="references reach more than 64 files"):
+        ingest_file(raw, mapping, tmp_path / "o.parquet")
+
+
+@pytest.mark.parametrize("fmt", ["hdf5", "netcdf"])
+def test_a_chunk_larger_than_the_byte_limit_is_refused_as_hdf5_inflates_it_whole(tmp_path, monkeypatch, fmt):
+    from spinsail.ingest import arrays
+
+    raw = _declared_only(tmp_path / "chunky.bin", fmt, 4096, extra_shape=(16,))  # chunks of 1024 x 1 values
+    mapping = Mapping(format=fmt, columns={"t": "t[0]", "wx": "wx[0]", "wy": "wy[1]", "wz": "wz[2]"})
+    monkeypatch.setattr(arrays, "MAX_ARRAY_BYTES", 1024 * 8 - 1)  # above every record, below a chunk
+    with pytest.raises(InputError, match=r"chunky.bin: t -> 't\[0\]': its chunk of shape \(1024, 1\), which HDF5 "
+                                         "inflates whole, declares 8192 bytes"):
         ingest_file(raw, mapping, tmp_path / "o.parquet")
