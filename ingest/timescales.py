@@ -24,6 +24,11 @@ import pandas as pd
 
 NS_PER_S = 1_000_000_000
 NS_PER_DAY = 86_400 * NS_PER_S
+# The instants a datetime64[ns] (pandas, Arrow timestamp[ns]) holds, 1677-09-21 to 2262-04-11, less a
+# day at each end: TAI - UTC, a time scale's shift and float rounding then never carry a count past int64.
+POSIX_NS_MIN = int(pd.Timestamp.min.value) + NS_PER_DAY
+POSIX_NS_MAX = int(pd.Timestamp.max.value) - NS_PER_DAY
+RANGE_TEXT = "1677-09-22 to 2262-04-10"
 _LEAP_TAG = re.compile(r"^\s*(\d{4}-\d{2}-\d{2})[T ]23:59:60(\.\d+)?(Z|[+-]00:?00)?\s*$")
 
 
@@ -79,13 +84,43 @@ def tai_to_posix_ns(tai_ns: np.ndarray) -> np.ndarray:
     return tai_ns - tai_minus_utc_ns(guess)
 
 
+def outside_range(ns: np.ndarray) -> np.ndarray:
+    """Where instants in nanoseconds (POSIX or this module's TAI-like count; float for values not yet
+    known to fit int64) fall outside POSIX_NS_MIN..POSIX_NS_MAX; NaN is outside."""
+    ns = np.asarray(ns, dtype=np.float64)
+    return ~((ns >= POSIX_NS_MIN) & (ns <= POSIX_NS_MAX))
+
+
+def stamps_ns(stamps: pd.Series) -> pd.Series:
+    """Timestamps of any resolution (pandas picks one from the strings it parses) at nanoseconds;
+    those outside RANGE_TEXT become NaT, as a tag that is not a time does."""
+    unit_ns = {"s": NS_PER_S, "ms": 1_000_000, "us": 1_000, "ns": 1}[stamps.dt.unit]
+    counts = np.where(stamps.isna().to_numpy(), np.nan, stamps.array.asi8.astype(np.float64))
+    return stamps.where(~outside_range(counts * unit_ns)).dt.as_unit("ns")
+
+
+def iso_outside_range(text: object) -> bool:
+    """Whether ``text`` is an ISO 8601 date and time (UTC: ``Z`` or no zone) outside RANGE_TEXT."""
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            second = np.datetime64(str(text).strip().removesuffix("Z"), "s")
+    except (ValueError, TypeError, OverflowError):
+        return False
+    return not np.isnat(second) and bool(outside_range(np.array([second.astype(np.int64) * 1e9]))[0])
+
+
 def utc_stamps(t_s: np.ndarray, epoch_utc: str) -> pd.Series:
     """UTC timestamps (datetime64[ns, UTC]) of the instants ``t_s`` [elapsed SI s] after ``epoch_utc``.
 
     Leap seconds between the epoch and a sample are counted (``t`` is elapsed time); the
-    timestamps are POSIX, as pandas and Arrow hold them.
+    timestamps are POSIX, as pandas and Arrow hold them. An instant outside :data:`RANGE_TEXT`
+    is a ValueError (ingest refuses such rows first, naming them: ``ingest.clean``).
     """
     epoch_tai, _ = parse_utc_epoch(epoch_utc)
+    outside = outside_range(epoch_tai + np.asarray(t_s, dtype=np.float64) * NS_PER_S)
+    if outside.any():
+        raise ValueError(f"t = {np.asarray(t_s)[outside][0]!r} s after {epoch_utc} is outside {RANGE_TEXT}")
     tai = epoch_tai + np.round(np.asarray(t_s, dtype=np.float64) * NS_PER_S).astype(np.int64)
     return pd.Series(pd.to_datetime(tai_to_posix_ns(tai), unit="ns", utc=True), name="utc")
 
@@ -134,7 +169,7 @@ def utc_texts_to_tai_ns(texts: Sequence[str | None]) -> tuple[np.ndarray, np.nda
     """
     series = pd.Series(list(texts), dtype=object)
     # pandas picks the resolution from the strings: fix it at nanoseconds.
-    stamps = pd.to_datetime(series, utc=True, format="ISO8601", errors="coerce").dt.as_unit("ns")
+    stamps = stamps_ns(pd.to_datetime(series, utc=True, format="ISO8601", errors="coerce"))
     valid = ~stamps.isna().to_numpy()
     posix = np.where(valid, stamps.array.asi8, 0).astype(np.int64)
     tai = np.zeros(posix.size, dtype=np.int64)
