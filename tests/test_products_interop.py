@@ -140,13 +140,13 @@ def test_astropy_reads_utc_as_a_time_and_mpm_diagnostics_with_their_units(tmp_pa
     from spinsail.sim.mpm.stage import DIAGNOSTICS_COLUMNS
 
     t = np.arange(5.0)
-    utc = (pd.Timestamp("2030-01-01T00:00:00Z") + pd.to_timedelta(t, unit="s")).astype("datetime64[ns, UTC]")
+    utc = (pd.Timestamp("2020-01-01T00:00:00Z") + pd.to_timedelta(t, unit="s")).astype("datetime64[ns, UTC]")
     frame = pd.DataFrame({"t": t, "utc": utc, "wx": t, "wy": t, "wz": t})
-    write_telemetry(frame, make_metadata(frame, source="flight", spacecraft="x", epoch_utc="2030-01-01T00:00:00Z"),
+    write_telemetry(frame, make_metadata(frame, source="flight", spacecraft="x", epoch_utc="2020-01-01T00:00:00Z"),
                     tmp_path / "tel.parquet")
     table = QTable.read(tmp_path / "tel.parquet")
     assert isinstance(table["utc"], Time) and table["utc"].scale == "utc"
-    np.testing.assert_allclose((table["utc"] - Time("2030-01-01T00:00:00", scale="utc")).to_value(u.s), t, atol=1e-9)
+    np.testing.assert_allclose((table["utc"] - Time("2020-01-01T00:00:00", scale="utc")).to_value(u.s), t, atol=1e-9)
     diag = pd.DataFrame({name: np.zeros(2) for name in DIAGNOSTICS_COLUMNS})
     write_parquet(diag, {"product": "mpm diagnostics"}, tmp_path / "d.parquet", DIAGNOSTICS_COLUMNS)
     assert QTable.read(tmp_path / "d.parquet")["t"].unit == u.s
