@@ -367,6 +367,8 @@ _STAGES = [
      "-> MPM runs -> match -> tables -> verdicts -> figures -> report."),
     ("example", "spinsail.pipeline.cli.example_cmd",
      "Write a bundled example campaign (its telemetry, configs and campaign file) into a folder."),
+    ("plot", "spinsail.pipeline.cli.plot_cmd",
+     "Draw FILE, any product spinsail writes (telemetry, window, spectrum, peaks, MPM run or diagnostics), as a PNG."),
     ("docs", "spinsail.pipeline.cli.docs_cmd",
      "Print documentation page TOPIC (campaigns, errors, ingest-mapping, ...): the pages --help cites."),
 ]

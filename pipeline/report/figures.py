@@ -193,7 +193,8 @@ def spin_mean(t: np.ndarray, wz: np.ndarray) -> np.ndarray:
     return np.where(count > 0, total / np.maximum(count, 1.0), np.nan)
 
 
-def body_rates(series: Sequence[RateSeries], title: str, rate_unit: str = DEFAULT_RATE_UNIT):
+def body_rates(series: Sequence[RateSeries], title: str, rate_unit: str = DEFAULT_RATE_UNIT,
+               time_label: str = "time since the event [s]"):
     """Body rates through an event (Figs. 7, 14), against time since the event, in ``rate_unit``.
 
     Per source: the spin rate wz on top (its mean over each spin period as a line, the samples'
@@ -234,9 +235,9 @@ def body_rates(series: Sequence[RateSeries], title: str, rate_unit: str = DEFAUL
         ax_zoom.plot(*gap_breaks(r.t_s[inside], r.wx[inside] * k_unit), lw=0.9, color="tab:blue", label="ωx")
         ax_zoom.plot(*gap_breaks(r.t_s[inside], r.wy[inside] * k_unit), lw=0.9, color="tab:orange", label="ωy")
         ax_zoom.set_title("zoom: window start", fontsize=9)
-        ax_zoom.set_xlabel("time since the event [s]")
+        ax_zoom.set_xlabel(time_label)
         ax_xy.set_ylabel(f"ωx, ωy [{rate_unit}]")
-        ax_xy.set_xlabel("time since the event [s]")
+        ax_xy.set_xlabel(time_label)
         for ax in (ax_z, ax_xy, ax_zoom):
             ax.grid(alpha=0.3)
             if r.window_s is not None:
@@ -561,6 +562,41 @@ def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequenc
         return rates_png, spectra_png
     save(spectrogram(series, modes, title, band, rate_unit), spectrogram_png)
     return rates_png, spectra_png, spectrogram_png
+
+
+def series_panels(t_s: np.ndarray, columns: Mapping[str, tuple[np.ndarray, str]], title: str):
+    """One panel per column against time [s] (a diagnostics table's energies, angular momentum, ...):
+    ``columns`` maps a name to (values, unit)."""
+    fig, axes = plt.subplots(len(columns), 1, figsize=(9.5, 1.6 + 1.5 * len(columns)), sharex=True, squeeze=False)
+    for ax, (name, (values, unit)) in zip(axes[:, 0], columns.items()):
+        ax.plot(*gap_breaks(t_s, np.asarray(values, dtype=np.float64)), lw=0.8, color="k")
+        ax.set_ylabel(f"{name}\n[{unit or '1'}]", fontsize=8)
+        ax.grid(alpha=0.3)
+    axes[-1, 0].set_xlabel("t [s]")
+    axes[0, 0].set_title(title, fontsize=11)
+    fig.tight_layout()
+    return fig
+
+
+def peak_stems(f_hz: np.ndarray, amplitude: np.ndarray, rank: np.ndarray, spin_hz: float | None, unit: str,
+               title: str):
+    """A peaks table as stems of amplitude [``unit``] against frequency [Hz], each with its rank;
+    f / f_spin on the top axis when the spin rate is known."""
+    fig, ax = plt.subplots(figsize=(9.5, 3.6))
+    ax.vlines(f_hz, 0, amplitude, color="tab:orange", lw=1.5)
+    ax.plot(f_hz, amplitude, "v", color="tab:orange", ms=7)
+    for f, a, k in zip(f_hz, amplitude, rank):
+        ax.annotate(str(int(k)), (f, a), xytext=(4, 3), textcoords="offset points", fontsize=9)
+    ax.set_xlabel("frequency [Hz]")
+    ax.set_ylabel(f"peak amplitude [{unit}]")
+    if spin_hz:
+        top = ax.secondary_xaxis("top", functions=(lambda f: f / spin_hz, lambda x: x * spin_hz))
+        top.set_xlabel("frequency / spin rate [f/f_spin]")
+    ax.set_ylim(bottom=0)
+    ax.grid(alpha=0.3)
+    ax.set_title(title, fontsize=11)
+    fig.tight_layout()
+    return fig
 
 
 def mesh_figure(snapshots: Path, dest: Path, title: str, count: int = 4) -> Path:
