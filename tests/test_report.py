@@ -170,7 +170,7 @@ def test_the_verdict_tables_come_first_then_figures_then_details(products):
     c, made, dest = products
     els = outline(dest.read_text(encoding="utf-8"))
     h2 = [text.strip() for tag, _, text in els if tag == "h2"]
-    assert h2 == ["The answer", "Figures", "Details"]
+    assert h2 == ["Contents", "The answer", "Figures", "Details"]
     tables_ = [(i, attrs) for i, (tag, attrs, _) in enumerate(els) if tag == "table"]
     first_figure = next(i for i, (tag, _, _) in enumerate(els) if tag == "figure")
     # one verdict table per event, before any figure and before any other table
@@ -336,3 +336,29 @@ def test_a_first_report_names_the_mpm_members_still_running_and_leaves_out_their
     page = dest.read_text(encoding="utf-8")
     assert "FIRST REPORT" in page and all(label in html.unescape(page) for labels in names.values() for label in labels)
     assert page.count("<figure>") == sum(len(p.figures) for p in made if p.mpm is None)
+
+
+def test_the_contents_link_every_part_and_section_of_the_page(products):
+    _, _, dest = products
+    page = dest.read_text(encoding="utf-8")
+    nav = page[page.index('<nav class="contents">'):page.index("</nav>")]
+    links = re.findall(r'href="#([^"]+)"', nav)
+    ids = re.findall(r'<(?:section|h3) id="([^"]+)"', page)
+    assert links == ids and len(set(ids)) == len(ids)  # every heading once, in page order
+    assert page.count("<h3") == len(re.findall(r"<h3 id=", page))
+
+
+def test_the_banner_names_the_models_that_ran():
+    from types import SimpleNamespace as NS
+
+    from spinsail.pipeline.report.report import _models_text
+
+    def made(name, mpm):
+        return NS(event=NS(name=name), mpm=mpm)
+
+    none = _models_text(None, [made("a", None), made("b", None)], {})
+    assert "FMM" in none and "runs no MPM" in none and "Multi Particle" not in none
+    both = _models_text(None, [made("a", "a.parquet"), made("b", "b.parquet")], {})
+    assert "MPM" in both and "every event" in both
+    some = _models_text(None, [made("a", "a.parquet"), made("b", None)], {"a": ["member 1"]})
+    assert "runs of a" in some and "finished so far: none" in some

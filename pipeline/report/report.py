@@ -16,6 +16,7 @@ from __future__ import annotations
 import base64
 import html
 import math
+import re
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -48,6 +49,7 @@ body { font-family: system-ui, sans-serif; max-width: 1100px; margin: 1em auto; 
        line-height: 1.35; }
 h1 { font-size: 1.6em; margin: 0.3em 0; border-bottom: 2px solid #444; }
 h2 { margin-top: 1.6em; border-bottom: 1px solid #aaa; } h3 { margin: 1.2em 0 0.3em; }
+nav.contents { font-size: 0.9em; } nav.contents h2 { margin-top: 0.8em; } nav.contents ol { margin: 0.2em 0; }
 table { border-collapse: collapse; font-size: 0.85em; margin: 0.5em 0 1em; max-width: 100%; }
 th, td { border: 1px solid #bbb; padding: 0.25em 0.5em; text-align: right; vertical-align: top; }
 td { white-space: nowrap; } td.text { white-space: normal; }
@@ -333,8 +335,13 @@ def _table_html(frame: pd.DataFrame, css: str = "") -> str:
     return f"<table{klass}><thead><tr>{head}</tr></thead><tbody>{''.join(rows)}</tbody></table>"
 
 
-def _section_html(s: Table | Figure | Text) -> list[str]:
-    out = [f"<h3>{html.escape(s.title)}</h3>"]
+def _anchor(*words: str) -> str:
+    """An id for an HTML heading: the words, lower case, anything but letters and digits as dashes."""
+    return re.sub(r"[^a-z0-9]+", "-", " ".join(words).lower()).strip("-") or "section"
+
+
+def _section_html(s: Table | Figure | Text, anchor: str = "") -> list[str]:
+    out = [f'<h3 id="{html.escape(anchor)}">{html.escape(s.title)}</h3>' if anchor else f"<h3>{html.escape(s.title)}</h3>"]
     if isinstance(s, Table):
         if s.summary:
             out.append(f'<p class="summary">{html.escape(s.summary)}</p>')
@@ -351,8 +358,30 @@ def _section_html(s: Table | Figure | Text) -> list[str]:
     return out
 
 
+def _contents(parts: Sequence[Part], anchors: Sequence[Sequence[str]]) -> str:
+    """The table of contents: each part and its sections, linked to their headings."""
+    items = []
+    for part, ids in zip(parts, anchors):
+        subs = "".join(f'<li><a href="#{html.escape(a)}">{html.escape(s.title)}</a></li>'
+                       for s, a in zip(part.sections, ids))
+        items.append(f'<li><a href="#{html.escape(_anchor(part.title))}">{html.escape(part.title)}</a>'
+                     + (f"<ol>{subs}</ol>" if subs else "") + "</li>")
+    return f'<nav class="contents"><h2>Contents</h2><ol>{"".join(items)}</ol></nav>'
+
+
 def render(title: str, banner: str, parts: Sequence[Part]) -> str:
-    """The report as one HTML document (images inlined as data URIs), parts in the order given."""
+    """The report as one HTML document (images inlined as data URIs), parts in the order given,
+    after a table of contents linking every part and section."""
+    anchors: list[list[str]] = []
+    used: set[str] = set()
+    for part in parts:
+        ids = []
+        for k, s in enumerate(part.sections):
+            a = _anchor(part.title, s.title)
+            a = a if a not in used else f"{a}-{k + 1}"
+            used.add(a)
+            ids.append(a)
+        anchors.append(ids)
     out = [
         "<!DOCTYPE html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -360,12 +389,13 @@ def render(title: str, banner: str, parts: Sequence[Part]) -> str:
         f"<title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
         f'<div class="banner">{html.escape(banner)}</div>',
+        _contents(parts, anchors),
     ]
-    for part in parts:
-        pid = part.title.lower().replace(" ", "-")
+    for part, ids in zip(parts, anchors):
+        pid = _anchor(part.title)
         out.append(f'<section id="{html.escape(pid)}"><h2>{html.escape(part.title)}</h2>')
-        for s in part.sections:
-            out.extend(_section_html(s))
+        for s, a in zip(part.sections, ids):
+            out.extend(_section_html(s, a))
         if part.note:
             out.append(f'<p class="rule">{html.escape(part.note)}</p>')
         out.append("</section>")
@@ -426,6 +456,18 @@ def _provenance(c: Campaign, products: Sequence[EventProducts], fmm_table: Path 
 def _mode_values(m: fmm.Modes) -> str:
     """``B0 = 0.88431, B1 = ...``: a stable craft's modes as the report's summary prints them."""
     return ", ".join(f"{mode.name} = {mode.f_norm:.5g}" for mode in m.modes)
+
+
+def _models_text(c: Campaign, products: Sequence[EventProducts], pending: Mapping[str, Sequence[str]]) -> str:
+    """The banner's words on which models ran: the FMM always; the MPM for the events that have runs."""
+    with_mpm = [p.event.name for p in products if p.mpm is not None]
+    if not with_mpm:
+        return "Models: the First Mode Model (FMM) only; this campaign runs no MPM. "
+    done = [e for e in with_mpm if e not in pending]
+    which = "every event" if len(with_mpm) == len(products) else ", ".join(with_mpm)
+    state = "" if len(done) == len(with_mpm) else f" (finished so far: {', '.join(done) or 'none'})"
+    return (f"Models: the First Mode Model (FMM), and spinsail's own Multi Particle Model (MPM) runs of "
+            f"{which}{state}. ")
 
 
 def pending_text(pending: Mapping[str, Sequence[str]]) -> str:
@@ -526,7 +568,7 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         + f"Telemetry: {'; '.join(source_label(s) for s in telemetry) or 'none'}. "
         + ("It is a SURROGATE data set made by spinsail's surrogate generator: no craft measured it. "
            if surrogate else "Telemetry as ingested. ")
-        + "MPM: spinsail's own Multi Particle Model runs of the same events. "
+        + _models_text(c, products, pending)
         + (f"Paper: {c.citation}. " if c.citation else "")
         + " ".join(notes))
     parts = [Part("The answer", answer, rule_text(tolerance)), Part("Figures", figures), Part("Details", details)]
