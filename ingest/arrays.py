@@ -38,6 +38,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from spinsail.core.arguments import MAX_SAMPLES
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import INPUT_LIMITS_BYTES, input_file
 from spinsail.ingest import timescales
@@ -49,7 +50,7 @@ EXTRAS = {"hdf5": ("h5py", "hdf5"), "netcdf": ("h5netcdf", "netcdf"), "cdf": ("c
 # Most records read from one file: the mapped variables are held whole in memory (a few copies
 # while cleaning), and a compressed variable's size is known from its shape only. 2**27 records
 # are 15 days at 100 Hz or 4 years at 1 Hz; a longer record is split into several files.
-MAX_ARRAY_RECORDS = 1 << 27
+MAX_ARRAY_RECORDS = MAX_SAMPLES  # the API's limit on one array (spinsail.core.arguments)
 _COMPONENT = re.compile(r"^(.*)\[(\d+)\]$")
 _KIND = {"hdf5": "HDF5", "netcdf": "NetCDF", "cdf": "CDF"}
 # Units of a time variable, in seconds; CF and UDUNITS spellings.

@@ -32,10 +32,12 @@ from spinsail.core import arguments
 from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.products import json_safe, read_product, write_parquet
-from spinsail.core.schemas import PEAK_COLUMNS, SPECTRUM_AXES, WINDOW_COLUMNS, peak_units, spectrum_columns
+from spinsail.core.schemas import (PEAK_COLUMNS, SPECTRUM_AXES, SPECTRUM_QUANTITIES, WINDOW_COLUMNS, peak_units,
+                                   spectrum_columns)
 from spinsail.core.telemetry import SOURCES, make_metadata
 from spinsail.ingest.canonical import read_telemetry, source_label
 from spinsail.pipeline.analysis import guards, modal, windows
+from spinsail.pipeline.analysis.guards import TELEMETRY_COLUMNS
 from spinsail.pipeline.analysis.events import Event
 from spinsail.pipeline.analysis.results import Peaks, Spectrum
 from spinsail.pipeline.analysis.peaks import (DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE,
@@ -44,8 +46,7 @@ from spinsail.pipeline.analysis.spectrum import (DEFAULT_PAD, DEFAULT_WELCH_SEGM
                                                  amplitude_spectrum, check_resolution, welch_psd)
 
 DEFAULT_F_MIN_BINS = 5.0  # below 5/T the detrending residue of the bias wander dominates
-METHODS = ("fft", "welch")
-TELEMETRY_COLUMNS = ("t", "wx", "wy", "wz")
+METHODS = tuple(SPECTRUM_QUANTITIES)
 # The peaks CSV is for people and spreadsheets: nine significant digits (the JSON keeps every digit).
 PEAKS_FLOAT_FORMAT = "%.9g"
 
@@ -156,15 +157,15 @@ def window_product(frame: pd.DataFrame, meta: dict[str, Any], params: WindowPara
     >>> list(window.columns)
     ['t', 'wx', 'wy', 'wz', 'interpolated']
     """
-    arguments.data_frame("frame", frame, TELEMETRY_COLUMNS)
-    arguments.mapping("meta", meta, "the telemetry's metadata (a dict, as read_telemetry returns it)")
+    guards.telemetry_arguments(frame, meta)
     arguments.instance("params", params, WindowParams, "a spinsail.WindowParams")
     arguments.choice("axis", axis, SPECTRUM_AXES)
     arguments.optional(arguments.mapping, "event", event)
     arguments.optional(arguments.text, "telemetry", telemetry)
-    period = float(meta["sample_period_s"]) if meta.get("sample_period_s") is not None else math.nan
+    period = math.nan if meta["sample_period_s"] is None else float(meta["sample_period_s"])
     if not math.isfinite(period) or period <= 0:
-        raise InputError(f"{telemetry or 'telemetry'}: no sample period in its metadata; re-run spinsail ingest")
+        raise InputError(f"{telemetry or 'meta'}: sample_period_s = {period!r}: no sample period in its metadata "
+                         "(fewer than two samples?); re-run spinsail ingest")
     w = windows.make_window(frame["t"].to_numpy(), frame["wx"].to_numpy(), frame["wy"].to_numpy(),
                             frame["wz"].to_numpy(), params.start_s, params.duration_s, period, params.max_gap_s,
                             params.max_missing, params.detrend_degree)
@@ -249,6 +250,9 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike | None = Non
     arguments.optional(arguments.instance, "event", event, kind=Event,
                        what="a spinsail.pipeline.analysis.events.Event (from its catalogue)")
     arguments.optional(arguments.path, "catalogue", catalogue)
+    # Every number now, before the file is read; an event gives start_s and duration_s when they are None.
+    WindowParams(0.0 if start_s is None else start_s, 1.0 if duration_s is None else duration_s, max_gap_s,
+                 max_missing, detrend_degree)
     if out is not None:
         guards.output_not_input(out, "--out",
                                 [telemetry, catalogue if catalogue and Path(catalogue).is_file() else None])
@@ -265,7 +269,9 @@ def cut_window(telemetry: str | os.PathLike, out: str | os.PathLike | None = Non
         duration_s = ev_duration if duration_s is None else duration_s
         axis = event.axis
     if start_s is None or duration_s is None:
-        raise InputError("give an event (from the catalogue) or both the window start and duration [s]")
+        missing = " and ".join(name for name, v in (("start_s", start_s), ("duration_s", duration_s)) if v is None)
+        raise arguments.BadValue(f"{missing}: not given; give an event (from its catalogue) or both start_s and "
+                                 "duration_s [s since the telemetry epoch]")
     params = WindowParams(start_s, duration_s, max_gap_s, max_missing, detrend_degree)
     table, wmeta, w = window_product(frame, meta, params, axis=axis, event=event_meta, telemetry=str(telemetry))
     if out is not None:
@@ -395,12 +401,12 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
     >>> round(float(top["f_hz"]), 4), round(float(top["amp_wx"]), 4)  # [Hz], [rad/s]
     (0.0356, 0.001)
     """
-    arguments.data_frame("frame", frame, SPECTRUM_AXES)
-    arguments.mapping("wmeta", wmeta, "the window's metadata (a dict, as read_window returns it)")
-    arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
+    arguments.data_frame("frame", frame, SPECTRUM_AXES, real=True)
     arguments.optional(arguments.text, "window_file", window_file)
+    guards.finite_columns(frame, SPECTRUM_AXES, window_file or "frame", "cut the window again with spinsail window")
+    guards.window_arguments(frame, wmeta)
+    arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
     where = f"window {window_file}" if window_file else "window"
-    guards.finite_columns(frame, SPECTRUM_AXES, window_file or "window", "cut the window again with spinsail window")
     if params.spin_hz is not None:
         if not (math.isfinite(params.spin_hz) and params.spin_hz > 0):
             raise InputError(f"--spin-hz {params.spin_hz:g}: give a positive spin rate in Hz")
@@ -450,35 +456,47 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
 
 
 def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start_s: float | None,
-                      duration_s: float | None, source: str) -> tuple[pd.DataFrame, dict[str, Any]]:
+                      duration_s: float | None, source: str, data_name: str = "t") -> tuple[pd.DataFrame, dict[str, Any]]:
     """(window frame, window metadata) of ``data``: a window already cut (``meta`` a window's), or telemetry
-    (a DataFrame, or arrays t, wx, wy, wz) cut here over [start_s, start_s + duration_s), by default all of it."""
+    (a DataFrame, or arrays t, wx, wy, wz) cut here over [start_s, start_s + duration_s), by default all of it.
+
+    Every argument is checked before anything is copied; ``data_name`` is the name the caller gives ``data``.
+    """
+    arguments.optional(arguments.mapping, "meta", meta, what="the metadata of the DataFrame (a dict, as "
+                                                              "read_telemetry or read_window returns it)")
+    arguments.optional(arguments.finite_number, "start_s", start_s, unit="s")
+    arguments.optional(arguments.positive, "duration_s", duration_s, unit="s")
+    arguments.choice("source", source, SOURCES)
     if isinstance(data, pd.DataFrame):
         if any(x is not None for x in (wx, wy, wz)):
-            raise arguments.BadValue("give a DataFrame or the arrays t, wx, wy, wz, not both")
+            raise arguments.BadValue(f"wx, wy, wz: given with {data_name} a DataFrame; give a DataFrame or the "
+                                     f"arrays {data_name}, wx, wy, wz, not both")
         if meta is not None and meta.get("product") == "window":
             if start_s is not None or duration_s is not None:
                 raise arguments.BadValue("start_s, duration_s: the window is cut already; they apply to telemetry")
-            arguments.data_frame("data", data, SPECTRUM_AXES)
+            guards.window_arguments(data, meta, data_name, "meta")
             return data, meta
-        arguments.data_frame("data", data, TELEMETRY_COLUMNS)
+        guards.telemetry_frame(data, data_name)
         frame = data
     else:
-        if wx is None or wy is None or wz is None:
-            raise arguments.BadValue("give t [s] and the rates wx, wy, wz [rad/s] as arrays, or a DataFrame")
-        columns = {"t": arguments.one_d_array("t", data, unit="s")}
+        missing = [name for name, x in (("wx", wx), ("wy", wy), ("wz", wz)) if x is None]
+        if missing:
+            raise arguments.BadValue(f"{', '.join(missing)}: not given; give {data_name} [s] and the rates wx, wy, "
+                                     f"wz [rad/s] as arrays, or {data_name} a DataFrame of telemetry or a window")
+        columns = {"t": arguments.one_d_array(data_name, data, unit="s", increasing=True)}
         for name, x in (("wx", wx), ("wy", wy), ("wz", wz)):
             columns[name] = arguments.one_d_array(name, x, unit="rad/s")
-        arguments.same_length(columns)
+        arguments.same_length({data_name: columns["t"], "wx": columns["wx"], "wy": columns["wy"],
+                               "wz": columns["wz"]})
         frame = pd.DataFrame(columns)
+    if frame["t"].size < windows.MIN_SAMPLES:
+        raise arguments.BadValue(f"{data_name}: {frame['t'].size} sample(s); give at least {windows.MIN_SAMPLES}, "
+                                 "what a window needs")
     if meta is None:
-        arguments.choice("source", source, SOURCES)
         meta = make_metadata(frame[list(TELEMETRY_COLUMNS)], source=source, spacecraft=None, epoch_utc=None)
-    arguments.mapping("meta", meta, "the telemetry's metadata (a dict, as read_telemetry returns it)")
+    guards.telemetry_arguments(frame, meta, data_name, "meta")
     t = frame["t"].to_numpy()
-    if t.size < 2:
-        raise InputError(f"{t.size} samples: a window needs at least 8")
-    period = float(meta.get("sample_period_s") or math.nan)
+    period = float(meta["sample_period_s"]) if meta["sample_period_s"] is not None else math.nan
     start = float(t[0]) if start_s is None else start_s
     duration = float(t[-1]) - start + period if duration_s is None else duration_s
     table, wmeta, _ = window_product(frame, meta, WindowParams(start, duration), telemetry=meta.get("telemetry"))
@@ -537,9 +555,16 @@ def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
     >>> round(float(s.frequency_hz[k]), 4), round(float(s.f_norm[k]), 2), round(float(s.amplitude["wx"][k]), 4)
     (0.0356, 0.89, 0.001)
     """
+    return _spectrum(t, wx, wy, wz, meta, start_s, duration_s, params, source, window_file)
+
+
+def _spectrum(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start_s: float | None,
+              duration_s: float | None, params: SpectrumParams, source: str, window_file: str | None,
+              data_name: str = "t") -> Spectrum:
+    """:func:`spectrum`, with ``data_name`` the name the caller gives its first argument (in messages)."""
     arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
     arguments.optional(arguments.text, "window_file", window_file)
-    frame, wmeta = _in_memory_window(t, wx, wy, wz, meta, start_s, duration_s, source)
+    frame, wmeta = _in_memory_window(data, wx, wy, wz, meta, start_s, duration_s, source, data_name)
     table, smeta = spectrum_product(frame, wmeta, params, window_file=window_file)
     return Spectrum.from_product(table, smeta, window=(frame, wmeta))
 
@@ -667,7 +692,7 @@ class PeakParams:
 
     def __post_init__(self) -> None:
         arguments.optional(arguments.choice, "axis", self.axis, choices=SPECTRUM_AXES)
-        # A band that holds no bins (f_min_hz >= f_max_hz) is refused against the spectrum, naming it.
+        # A band that lies outside the spectrum is refused against it, naming both edges.
         arguments.optional(arguments.non_negative, "f_min_hz", self.f_min_hz, unit="Hz")
         arguments.optional(arguments.positive, "f_max_hz", self.f_max_hz, unit="Hz")
         arguments.non_negative("floor_factor", self.floor_factor, unit="(times the noise floor)")
@@ -675,6 +700,9 @@ class PeakParams:
         arguments.non_negative("min_prominence", self.min_prominence, unit="(the spectrum's unit)")
         arguments.integer("max_peaks", self.max_peaks, min=1, max=arguments.MAX_COUNT)
         arguments.optional(arguments.positive, "modal_f_max_hz", self.modal_f_max_hz, unit="Hz")
+        if self.f_min_hz is not None and self.f_max_hz is not None and self.f_min_hz >= self.f_max_hz:
+            raise arguments.BadValue(f"f_min_hz = {self.f_min_hz:g}, f_max_hz = {self.f_max_hz:g}: an empty band; "
+                                     "give f_min_hz < f_max_hz [Hz]")
 
 
 def record_gaps(smeta: dict[str, Any]) -> tuple[float | None, np.ndarray | None]:
@@ -801,16 +829,10 @@ def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakPar
     >>> doc["product"], doc["columns"]["f_hz"]
     ('peaks', 'Hz')
     """
-    arguments.data_frame("spectrum", spectrum, ("f_hz",))
-    arguments.mapping("smeta", smeta, "the spectrum's metadata (a dict, as read_spectrum returns it)")
+    guards.spectrum_arguments(spectrum, smeta)
     arguments.instance("params", params, PeakParams, "a spinsail.PeakParams")
     if window is not None:
-        arguments.instance("window", window, tuple, "(window frame, window metadata), as read_window returns it")
-        if len(window) != 2:
-            raise arguments.BadValue(f"window: a tuple of {len(window)} items; give (window frame, window metadata), "
-                               "as read_window returns it")
-        arguments.data_frame("window[0]", window[0], SPECTRUM_AXES)
-        arguments.mapping("window[1]", window[1], "the window's metadata (a dict)")
+        guards.window_pair(window)
     arguments.optional(arguments.text, "spectrum_file", spectrum_file)
     arguments.optional(arguments.text, "window_file", window_file)
     axis = params.axis or smeta.get("axis") or "wx"
@@ -905,19 +927,26 @@ def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
     """
     arguments.instance("params", params, PeakParams, "a spinsail.PeakParams")
     arguments.instance("modal", modal, bool, "True or False")
+    arguments.instance("spectrum_params", spectrum_params, SpectrumParams, "a spinsail.SpectrumParams")
+    arguments.optional(arguments.text, "spectrum_file", spectrum_file)
+    arguments.optional(arguments.text, "window_file", window_file)
+    if window is not None:
+        guards.window_pair(window)
     made = None
     if isinstance(data, Spectrum):
-        if any(x is not None for x in (wx, wy, wz, meta)):
-            raise arguments.BadValue("a Spectrum carries its own metadata: give no wx, wy, wz or meta with it")
+        given = [name for name, x in (("wx", wx), ("wy", wy), ("wz", wz), ("meta", meta)) if x is not None]
+        if given:
+            raise arguments.BadValue(f"{', '.join(given)}: given with a Spectrum, which carries its own metadata; "
+                                     "give the Spectrum alone")
         made = data
     elif isinstance(data, pd.DataFrame) and "f_hz" in data.columns:
         if meta is None:
-            raise arguments.BadValue("a spectrum DataFrame needs its metadata: meta=smeta, as read_spectrum "
-                                     "returns it")
+            raise arguments.BadValue("meta: not given; a spectrum DataFrame needs its metadata: meta=smeta, as "
+                                     "read_spectrum returns it")
+        guards.spectrum_arguments(data, meta, "data", "meta")
         table, smeta = data, meta
     else:
-        made = spectrum(data, wx, wy, wz, meta=meta, start_s=start_s, duration_s=duration_s, params=spectrum_params,
-                        source=source)
+        made = _spectrum(data, wx, wy, wz, meta, start_s, duration_s, spectrum_params, source, None, "data")
     if made is not None:
         table, smeta = made.to_frame(), made.metadata
     if modal and window is None:

@@ -8,15 +8,19 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Iterable, Mapping, Sequence
+from functools import partial
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
 
-from spinsail.core import products
+from spinsail.core import arguments, products
 from spinsail.core.atomic import refuse_overwrite_of_inputs
 from spinsail.core.errors import InputError
+from spinsail.core.schemas import SPECTRUM_AXES, SPECTRUM_QUANTITIES, spectrum_columns
+from spinsail.core.telemetry import SOURCES
+from spinsail.pipeline.analysis.spectrum import TAPERS
 
 PEAK_NUMBERS = ("f_hz", "f_norm", "amplitude")  # finite in every peak record
 # A spectrum may take at most this much memory [bytes] (as an MPM run: a third of the shared machine).
@@ -24,8 +28,90 @@ SPECTRUM_MEMORY_LIMIT_BYTES = 8 * 2**30
 # Bytes per FFT point of an amplitude spectrum of two axes: the transform and its copies, and the
 # output table (f, f_norm, amplitude and phase of wx and wy per bin, half as many bins as points).
 SPECTRUM_BYTES_PER_POINT = 64
+TELEMETRY_COLUMNS = ("t", "wx", "wy", "wz")
 PEAK_OPTIONAL_NUMBERS = ("prominence", "f_unc_hz", "f_start_unc_hz", "half_width_hz", "mode_f_hz", "mode_f_norm", "mode_zeta")
 
+
+# ---- arguments of the Python API (TypeError / ValueError naming the argument) ---------------------
+
+# What the analysis reads of each product's metadata: key -> check(name, value). A missing key or
+# a value of the wrong kind is refused naming ``meta['key']`` before any work.
+_SOURCE = partial(arguments.choice, choices=SOURCES)
+_OPTIONAL_NUMBER = partial(arguments.optional, arguments.real_number)
+TELEMETRY_METADATA = {"source": _SOURCE, "sample_period_s": _OPTIONAL_NUMBER}
+WINDOW_METADATA = {"source": _SOURCE, "sample_period_s": partial(arguments.positive, unit="s"),
+                   "duration_s": partial(arguments.positive, unit="s"), "spin_rate_hz": _OPTIONAL_NUMBER}
+SPECTRUM_METADATA = {
+    "source": _SOURCE, "method": partial(arguments.choice, choices=tuple(SPECTRUM_QUANTITIES)),
+    "quantity": partial(arguments.choice, choices=tuple(SPECTRUM_QUANTITIES.values())),
+    "taper": partial(arguments.choice, choices=TAPERS), "spin_rate_hz": partial(arguments.positive, unit="Hz"),
+    "resolution_hz": partial(arguments.positive, unit="Hz"), "bin_hz": partial(arguments.positive, unit="Hz"),
+    "noise_spread_s": partial(arguments.positive, unit="s"),
+}
+
+
+def telemetry_frame(frame: Any, name: str = "frame") -> None:
+    """Refuse telemetry held in memory that is not ``t`` [s, finite, strictly increasing] with
+    ``wx``, ``wy``, ``wz`` [rad/s] of real numbers (NaN in a rate passes: the window refuses it)."""
+    arguments.data_frame(name, frame, TELEMETRY_COLUMNS, real=True)
+    arguments.one_d_array(f"{name}['t']", frame["t"], unit="s", increasing=True)
+
+
+def telemetry_arguments(frame: Any, meta: Any, frame_name: str = "frame", meta_name: str = "meta") -> None:
+    """:func:`telemetry_frame`, and ``meta`` its metadata (TELEMETRY_METADATA), as read_telemetry returns them."""
+    telemetry_frame(frame, frame_name)
+    arguments.record(meta_name, meta, TELEMETRY_METADATA, "the telemetry's metadata (a dict, as read_telemetry "
+                                                          "returns it)")
+
+
+def window_arguments(frame: Any, meta: Any, frame_name: str = "frame", meta_name: str = "wmeta") -> None:
+    """Refuse a window held in memory that is not finite ``wx``, ``wy`` [rad/s] with its metadata
+    (WINDOW_METADATA), as read_window or window_product give them."""
+    arguments.data_frame(frame_name, frame, SPECTRUM_AXES, real=True)
+    for c in SPECTRUM_AXES:
+        arguments.one_d_array(f"{frame_name}[{c!r}]", frame[c], unit="rad/s")
+    arguments.record(meta_name, meta, WINDOW_METADATA, "the window's metadata (a dict, as read_window returns it)")
+
+
+def spectrum_arguments(frame: Any, meta: Any, frame_name: str = "spectrum", meta_name: str = "smeta") -> None:
+    """Refuse a spectrum held in memory that is not its product's table (``f_hz`` [Hz] and the
+    columns of its method, real numbers) with its metadata (SPECTRUM_METADATA)."""
+    meta = arguments.record(meta_name, meta, SPECTRUM_METADATA, "the spectrum's metadata (a dict, as "
+                                                                "read_spectrum returns it)")
+    if SPECTRUM_QUANTITIES[meta["method"]] != meta["quantity"]:
+        raise arguments.BadValue(f"{meta_name}: method {meta['method']!r} with quantity {meta['quantity']!r}; give "
+                                 "the metadata the spectrum was made with")
+    arguments.data_frame(frame_name, frame, list(spectrum_columns(meta["method"])), real=True)
+    arguments.one_d_array(f"{frame_name}['f_hz']", frame["f_hz"], unit="Hz", increasing=True)
+
+
+def window_pair(window: Any, name: str = "window") -> None:
+    """Refuse a ``window`` argument that is not (window frame, window metadata), as read_window returns it."""
+    what = "(window frame, window metadata), as read_window returns it"
+    arguments.instance(name, window, tuple, what)
+    if len(window) != 2:
+        raise arguments.BadValue(f"{name}: a tuple of {len(window)} items; give {what}")
+    window_arguments(window[0], window[1], f"{name}[0]", f"{name}[1]")
+
+
+PEAKS_METADATA = {"axis": partial(arguments.choice, choices=SPECTRUM_AXES),
+                  "spin_rate_hz": partial(arguments.positive, unit="Hz"),
+                  "columns": partial(arguments.mapping, what="column -> unit, as peaks_product gives it")}
+
+
+def peaks_arguments(table: Any, doc: Any, table_name: str = "table", doc_name: str = "doc") -> None:
+    """Refuse a peaks table and document that are not as :func:`spinsail.read_peaks` returns them."""
+    arguments.data_frame(table_name, table, ["rank", *PEAK_NUMBERS, "prominence", "f_unc_hz"], real=True)
+    doc = arguments.record(doc_name, doc, PEAKS_METADATA, "the peaks document (a dict, as read_peaks returns it)")
+    missing = [c for c in table.columns if c not in doc["columns"]] + \
+        [c for c in doc["columns"] if c not in table.columns] + \
+        ([] if "amplitude" in doc["columns"] else ["amplitude"])
+    if missing:
+        raise arguments.BadValue(f"{doc_name}['columns']: does not list the table's columns ({', '.join(missing)}); "
+                                 "give the document made with the table")
+
+
+# ---- inputs of the commands (InputError naming the file or option) ---------------------------------
 
 def output_not_input(out: str | os.PathLike | None, option: str, inputs: Iterable[str | os.PathLike | None]) -> None:
     """Refuse an output path that is one of the inputs (the same file by path, symlink or hard link).

@@ -355,7 +355,9 @@ def find_spectral_peaks(
         raise InputError(f"--max-peaks {max_peaks}: give at least 1")
     lo, hi = int(np.searchsorted(f, f_min_hz, side="left")), int(np.searchsorted(f, f_max_hz, side="right"))
     if lo >= hi:
-        raise InputError(f"band [{f_min_hz:g}, {f_max_hz:g}] Hz holds no bins of the spectrum [0, {f[-1]:g}] Hz")
+        raise InputError(f"f_min_hz = {f_min_hz:g}, f_max_hz = {f_max_hz:g} (--f-min-hz, --f-max-hz; f_min_hz "
+                         f"defaults to 5/T): the band holds no bins of the spectrum [0, {f[-1]:g}] Hz; give a band "
+                         "inside it")
     floor = noise_floor(values)
     top = float(values[lo:hi].max())
     threshold = max(floor_factor * floor, rel_prominence * top, min_prominence)

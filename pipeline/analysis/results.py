@@ -17,6 +17,7 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core.schemas import SPECTRUM_AXES, spectrum_columns
+from spinsail.pipeline.analysis import guards
 
 XARRAY_HINT = "to_xarray() needs xarray: pip install 'spinsail[xarray]'"
 
@@ -97,6 +98,9 @@ class Spectrum:
     def from_product(cls, table: pd.DataFrame, meta: dict[str, Any],
                      window: tuple[pd.DataFrame, dict[str, Any]] | None = None) -> Spectrum:
         """The spectrum of a product table and its metadata (as :func:`spinsail.read_spectrum` returns them)."""
+        guards.spectrum_arguments(table, meta, "table", "meta")
+        if window is not None:
+            guards.window_pair(window)
         psd = meta["quantity"] == "psd"
         prefix = "psd" if psd else "amp"
         return cls(
@@ -195,6 +199,7 @@ class Peaks:
     @classmethod
     def from_product(cls, table: pd.DataFrame, doc: dict[str, Any]) -> Peaks:
         """The peaks of a peaks table and its document (as :func:`spinsail.read_peaks` returns them)."""
+        guards.peaks_arguments(table, doc)
         columns = {name: table[name].to_numpy() for name in table.columns}
         return cls(rank=columns["rank"], frequency_hz=columns["f_hz"], f_norm=columns["f_norm"],
                    amplitude=columns["amplitude"], prominence=columns["prominence"], f_unc_hz=columns["f_unc_hz"],

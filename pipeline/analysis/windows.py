@@ -27,6 +27,7 @@ DEFAULT_DETREND_DEGREE = 1  # removes bias offset and drift; the bias wanders ov
 MIN_SPIN_HZ = 1.0e-3  # below this (a 17-minute period) there is no spin to normalise by
 SPIN_SNR = 10.0  # the mean of wz must exceed this many residual standard deviations
 ON_GRID_TOLERANCE = 1.0e-3  # a sample within this fraction of the period from a grid point sits on it
+MIN_SAMPLES = 8  # the fewest samples of a window: fewer give no spectrum worth a peak
 
 
 @dataclass(frozen=True)
@@ -81,7 +82,7 @@ def to_uniform_grid(
     Returns (grid, columns on the grid, filled mask, gaps filled as [last sample before, first after]).
     """
     n = int(math.floor(duration_s / period_s + ON_GRID_TOLERANCE))
-    if n < 8:
+    if n < MIN_SAMPLES:
         raise InputError(f"window of {duration_s:g} s holds {n} samples at {period_s:g} s; give a longer window")
     # The grid runs through the first sample at or after the start, so that samples sit on it.
     first = int(np.searchsorted(t, start_s - ON_GRID_TOLERANCE * period_s))

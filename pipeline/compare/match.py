@@ -212,7 +212,7 @@ class PeakSource:
 
     def __post_init__(self) -> None:
         arguments.text("source", self.source)
-        arguments.data_frame("peaks", self.peaks, PEAK_TABLE_COLUMNS)
+        arguments.data_frame("peaks", self.peaks, PEAK_TABLE_COLUMNS, real=True)
         arguments.positive("spin_rate_hz", self.spin_rate_hz, unit="Hz")
 
 
@@ -271,6 +271,8 @@ def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, f
     """
     arguments.text("event", event)
     arguments.integer("n_peaks", n_peaks, min=1, max=arguments.MAX_COUNT)
+    arguments.choice("strategy", strategy, STRATEGIES)
+    arguments.fraction("tolerance", tolerance, open=True)
     sources = list(arguments.instance("sources", sources, (list, tuple), "a list of PeakSource"))
     if not sources:
         raise arguments.BadValue("sources = []: an event table needs at least one source of peaks; give a PeakSource")

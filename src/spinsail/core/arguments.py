@@ -35,6 +35,9 @@ MAX_WORKERS = 256
 MAX_DETREND_DEGREE = 10
 # Zero padding beyond 64x adds no information and multiplies the FFT's memory by the factor.
 MAX_PAD = 64.0
+# Samples of one array or table handed to the API (and records ingest reads from one array file):
+# 2^27 float64 samples are 1 GiB a column, and the analysis holds several copies of a window.
+MAX_SAMPLES = 1 << 27
 
 
 class BadValue(ValueError):
@@ -61,6 +64,14 @@ def describe_range(min: float | None, max: float | None, *, min_open: bool = Fal
     return f"{lo}x{hi}{_unit(unit)}" if lo or hi else f"a finite number{_unit(unit)}"
 
 
+def _kind(value: Any) -> str:
+    """``a list``, ``an int``, ``None``: the kind of ``value`` as a message names it."""
+    if value is None:
+        return "missing (None)"
+    kind = type(value).__name__
+    return f"{'an' if kind[:1].lower() in 'aeiou' else 'a'} {kind}"
+
+
 def _refuse(exc: type[BadValue | BadType], name: str, value: Any, problem: str, wanted: str) -> Exception:
     # A number or a short string is shown; an array or a table would be many lines of it.
     shown = repr(value) if isinstance(value, (numbers.Number, str, bytes, type(None))) else ""
@@ -83,6 +94,13 @@ def finite_number(name: str, value: Any, *, min: float | None = -LARGEST, max: f
             (max is not None and (x > max or (max_open and x == max))):
         raise _refuse(BadValue, name, value, "out of range", wanted)
     return x
+
+
+def real_number(name: str, value: Any) -> float:
+    """``value`` as a float, refused unless a real number (NaN and infinity pass: "not known")."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real):
+        raise _refuse(BadType, name, value, f"not a number ({_kind(value)})", "a number")
+    return float(value)
 
 
 def positive(name: str, value: Any, *, unit: str, max: float = LARGEST) -> float:
@@ -148,7 +166,7 @@ def path(name: str, value: Any) -> Path:
 def instance(name: str, value: Any, kind: type | tuple[type, ...], what: str) -> Any:
     """``value``, refused (TypeError) unless an instance of ``kind``; ``what`` says what to give."""
     if not isinstance(value, kind):
-        raise _refuse(BadType, name, value, f"a {type(value).__name__}", what)
+        raise _refuse(BadType, name, value, _kind(value), what)
     return value
 
 
@@ -159,17 +177,58 @@ def function(name: str, value: Any) -> Callable[..., Any]:
     return value
 
 
-def one_d_array(name: str, value: Any, *, unit: str = "", finite: bool = True):
-    """``value`` as a 1-D float64 numpy array, refused unless 1-D numbers (all finite when ``finite``)."""
+def _size(value: Any) -> int | None:
+    """How many values ``value`` holds, from its shape or length alone (None: it does not say)."""
+    shape = getattr(value, "shape", None)
+    if isinstance(shape, tuple) and all(isinstance(n, numbers.Integral) for n in shape):
+        return math.prod(int(n) for n in shape)
+    try:
+        return len(value)
+    except TypeError:
+        return None
+
+
+def _not_real(dtype) -> str | None:
+    """What is wrong with values of ``dtype`` for a real number (None: nothing)."""
+    return {"b": "booleans", "c": "complex numbers", "U": "strings", "S": "bytes", "M": "datetimes",
+            "m": "timedeltas", "V": "raw records"}.get(dtype.kind)
+
+
+def sample_count(name: str, value: Any, *, limit: int = MAX_SAMPLES) -> None:
+    """Refuse, before any copy, an array or table of more than ``limit`` values (rows)."""
+    n = _size(value)
+    if n is not None and n > limit:
+        raise BadValue(f"{name}: {n} values, beyond the limit of {limit} (MAX_SAMPLES, docs/errors.md); "
+                       "give a shorter span")
+
+
+def one_d_array(name: str, value: Any, *, unit: str = "", finite: bool = True, increasing: bool = False,
+                limit: int = MAX_SAMPLES):
+    """``value`` as a 1-D float64 numpy array, refused unless 1-D real numbers (all finite when ``finite``).
+
+    Booleans, complex numbers, strings and datetimes are refused, not converted; so is an array
+    of more than ``limit`` values, from its size before any copy. With ``increasing`` the values
+    must rise strictly (times: sorted, none repeated).
+    """
     import numpy as np
 
-    wanted = f"a 1-D array of finite numbers{_unit(unit)}" if finite else f"a 1-D array of numbers{_unit(unit)}"
-    if isinstance(value, (str, bytes, Mapping)) or value is None:
-        raise _refuse(BadType, name, value, f"not an array ({type(value).__name__})", wanted)
+    shown_unit = unit if not unit or unit.startswith("[") else f"[{unit}]"
+    wanted = f"a 1-D array of {'finite ' if finite else ''}real numbers{_unit(shown_unit)}"
+    if increasing:
+        wanted += ", strictly increasing"
+    if isinstance(value, (str, bytes, Mapping, set, frozenset)) or value is None:
+        raise _refuse(BadType, name, value, f"not an array ({_kind(value)})", wanted)
+    sample_count(name, value, limit=limit)
     try:
-        a = np.asarray(value, dtype=np.float64)
-    except (TypeError, ValueError):
+        raw = np.asarray(value)
+    except (TypeError, ValueError):  # ragged nesting
         raise _refuse(BadType, name, value, "not an array of numbers", wanted) from None
+    if raw.dtype.kind == "O":
+        if not all(isinstance(v, numbers.Real) and not isinstance(v, bool) for v in raw.flat):
+            raise _refuse(BadType, name, value, "not an array of real numbers", wanted)
+    elif _not_real(raw.dtype):
+        raise BadType(f"{name}: an array of {_not_real(raw.dtype)} ({raw.dtype}); give {wanted}")
+    a = raw.astype(np.float64, copy=False)
     if a.ndim != 1:
         raise BadValue(f"{name}: an array of shape {a.shape} ({a.ndim}-D); give {wanted}")
     if finite:
@@ -177,6 +236,15 @@ def one_d_array(name: str, value: Any, *, unit: str = "", finite: bool = True):
         if bad.size:
             raise BadValue(f"{name}[{bad[0]}] = {float(a[bad[0]])!r}: not finite ({bad.size} of {a.size} values); "
                            f"give {wanted}")
+    if increasing and a.size > 1:
+        steps = np.diff(a)
+        bad = np.flatnonzero(~(steps > 0))
+        if bad.size:
+            i = int(bad[0]) + 1
+            problem = ("repeats the one before it" if a[i] == a[i - 1]
+                       else f"is below {name}[{i - 1}] = {float(a[i - 1])!r}")
+            raise BadValue(f"{name}[{i}] = {float(a[i])!r}: {problem} ({bad.size} of {steps.size} steps do not rise); "
+                           f"give {wanted}, e.g. sorted with duplicates dropped")
     return a
 
 
@@ -189,17 +257,47 @@ def same_length(arrays: Mapping[str, Any]) -> int:
     return next(iter(lengths.values()), 0)
 
 
-def data_frame(name: str, value: Any, columns: Collection[str] = ()):
-    """``value``, refused unless a pandas DataFrame holding ``columns``."""
+def data_frame(name: str, value: Any, columns: Collection[str] = (), *, real: bool = False,
+               limit: int = MAX_SAMPLES):
+    """``value``, refused unless a pandas DataFrame holding ``columns`` and at most ``limit`` rows.
+
+    With ``real`` each of ``columns`` must hold real numbers (no booleans, complex numbers,
+    strings or datetimes), judged from its dtype.
+    """
     import pandas as pd
 
     wanted = "a pandas DataFrame" + (f" with columns {', '.join(columns)}" if columns else "")
+    if real:
+        wanted += " of real numbers"
     if not isinstance(value, pd.DataFrame):
-        raise _refuse(BadType, name, value, f"a {type(value).__name__}", wanted)
+        raise _refuse(BadType, name, value, _kind(value), wanted)
     missing = [c for c in columns if c not in value.columns]
     if missing:
         raise BadValue(f"{name}: no column(s) {', '.join(missing)}; give {wanted}")
+    if value.columns.duplicated().any():
+        raise BadValue(f"{name}: columns repeat ({', '.join(map(str, value.columns[value.columns.duplicated()]))}); "
+                       "give each column once")
+    sample_count(name, value.index, limit=limit)
+    for c in columns if real else ():
+        dtype = value[c].dtype
+        if getattr(dtype, "kind", "O") not in "iuf":
+            raise BadType(f"{name}[{c!r}]: a column of {_not_real(dtype) or 'objects'} ({dtype}); give {wanted}")
     return value
+
+
+def record(name: str, value: Any, fields: Mapping[str, Callable[[str, Any], Any]], what: str) -> Mapping[str, Any]:
+    """``value``, refused unless a mapping holding every key of ``fields``, each passing its check.
+
+    ``fields`` maps a key to ``check(name, value)`` (one of the checks here, with its options
+    bound); the message of a failed one names ``name[key]``.
+    """
+    m = mapping(name, value, what)
+    missing = [k for k in fields if k not in m]
+    if missing:
+        raise BadValue(f"{name}: no key(s) {', '.join(map(repr, missing))}; give {what}")
+    for key, check in fields.items():
+        check(f"{name}[{key!r}]", m[key])
+    return m
 
 
 def mapping(name: str, value: Any, what: str = "a dict") -> Mapping[str, Any]:

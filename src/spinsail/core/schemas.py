@@ -26,6 +26,8 @@ WINDOW_COLUMNS = {
 }
 
 SPECTRUM_AXES = ("wx", "wy")
+# A spectrum's method -> the quantity it gives: an amplitude spectrum [rad/s] or a PSD [(rad/s)^2/Hz].
+SPECTRUM_QUANTITIES = {"fft": "amplitude", "welch": "psd"}
 
 
 def spectrum_columns(method: str) -> dict[str, tuple[pa.DataType, str]]:
