@@ -62,9 +62,9 @@ def main() -> None:
     n = radii * masses
     print(f"{n} points ({radii} hole radii x {masses} tip masses), resolution {args.resolution}: "
           f"{len(done)} done, {n - len(done)} failed, in {wall:.1f} s")
-    for m in ("b0", "b1", "b2"):
+    for m in ("B0", "B1", "B2"):
         dev = done[f"dev_linear_{m}"].abs()
-        print(f"linear MPM {m.upper()} against the FMM over the sweep: |linear / fmm - 1| "
+        print(f"linear MPM {m} against the FMM over the sweep: |linear / fmm - 1| "
               f"median {dev.median():.4f}, max {dev.max():.4f}")
     print(f"BENCH sweep_linear_points {n} points")
     print(f"BENCH sweep_linear_wall {wall:.3g} s")

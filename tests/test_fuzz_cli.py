@@ -135,6 +135,7 @@ scenarios = "{scenarios}"
 out = "out"
 stages = ["spectrum", "peaks", "fmm"]
 settle_s = 2.0
+max_runs = 100
 
 [mpm]
 resolution = 4
@@ -476,6 +477,49 @@ def test_mpm_run_refuses_a_runaway_before_it_starts(files):
         r = invoke(["mpm", "run", CONFIG, "--scenarios", files["scenarios"], "--scenario", "tiny", "--out", out,
                     "--no-progress", "--no-plume", *extra], inputs=[files["scenarios"]], outputs=[out])
         assert r.exit_code == 2 and words in r.stderr, r.stderr
+
+
+# (what is changed in the fuzz sweep file, words of the one-line refusal): each a sweep that would
+# run away (memory, wall time, runs) or run for nothing, refused before a cluster starts.
+SWEEP_RUNAWAYS = [
+    (("resolution = 4", "resolution = 100000"), "GiB of memory, beyond the limit"),
+    (("duration_s = 12.0", "duration_s = 1e9"), "beyond the limit"),
+    (("resolution = 4\nduration_s = 12.0", "resolution = 150\nduration_s = 2e7\nsnapshot_interval_s = 2e7\n"
+                                              "diagnostics_interval_s = 2e7"), "h of wall time, beyond the limit"),
+    (('stages = ["spectrum", "peaks", "fmm"]', 'stages = ["linear"]\n[mpm]\nresolution = 64'),
+     "no time stepping: needs about"),
+    (('stages = ["spectrum", "peaks", "fmm"]', "stages = []"), "sweep.stages: empty"),
+    (('stages = ["spectrum", "peaks", "fmm"]', 'stages = ["fmm", "fmm"]'), "names a stage twice"),
+    (("values = [0.4, 0.6]", "range = {start = 0.3, stop = 0.9, num = 1000}\n[[parameter]]\n"
+      'key = "sail.attachment_radius_m"\nrange = {start = 1.6, stop = 2.0, num = 1000}'),
+     "1000000 runs (1000 x 1000), beyond the limit of 100"),
+    (("values = [0.4, 0.6]", "range = {start = 0.3, stop = 0.9, num = 10000000}"), "range.num"),
+    (("max_runs = 100", "max_runs = 1"), "2 runs (2), beyond the limit of 1"),
+]
+
+
+@pytest.mark.parametrize("change, words", SWEEP_RUNAWAYS, ids=[w for _, w in SWEEP_RUNAWAYS])
+def test_sweep_run_refuses_a_runaway_before_any_cluster_starts(files, change, words):
+    text = files["sweep"].read_text(encoding="utf-8")
+    old, new = change
+    assert old in text
+    if new.startswith('stages = ["linear"]'):  # a second [mpm] table is no TOML: change the one there
+        text = text.replace("resolution = 4", "resolution = 64")
+        new = 'stages = ["linear"]'
+    path = files["dir"] / f"runaway{next(_counter)}.toml"
+    path.write_text(text.replace(old, new, 1), encoding="utf-8")
+    out = files["dir"] / f"runaway_out{next(_counter)}"
+    r = invoke(["sweep", "run", path, "--out", out, "--workers", 1, "--no-progress"], inputs=[path], codes=(2,))
+    assert words in r.stderr and str(path) in r.stderr, r.stderr
+    assert not out.exists()  # no lock, no folder: nothing started
+
+
+@pytest.mark.parametrize("command", [["mpm", "modes", CONFIG, "--full", "--resolution", 64],
+                                     ["mpm", "modes", CONFIG, "--resolution", 10000],
+                                     ["mpm", "firing", CONFIG, "--resolution", 10000]])
+def test_commands_without_time_stepping_refuse_a_mesh_beyond_the_limits(command):
+    r = invoke(command, codes=(2,))
+    assert "beyond the limit" in r.stderr and "--force" in r.stderr, r.stderr
 
 
 def test_a_spectrum_beyond_the_memory_limit_is_refused(files, monkeypatch):

@@ -5,6 +5,8 @@ from __future__ import annotations
 import json
 import math
 import os
+import pickle
+import re
 import signal
 import socket
 import subprocess
@@ -18,12 +20,16 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.ingest.canonical import read_telemetry
-from spinsail.pipeline.campaign.sweep import (LOCK_NAME, execute_run, folder_lock, load_sweep, measured_modes,
-                                              parameter_points, partition_path, plan_runs, read_results, result_path,
-                                              run_id)
+from spinsail.core.errors import InputError
+from spinsail.pipeline.campaign import sweep as sweep_module
+from spinsail.pipeline.campaign.sweep import (LOCK_NAME, SUMMARY_UNITS, RunFailed, check_sweep, execute_run,
+                                              folder_lock, load_sweep, measured_modes, parameter_points,
+                                              partition_path, plan_runs, read_results, result_path, run_count,
+                                              run_id, run_in_worker, run_pending, summary_frame)
 from spinsail.pipeline.cli import main
 from spinsail.sim.config import load_config, spacecraft_from_mapping
-from spinsail.sim.fmm import modes, params_from_mass
+from spinsail.sim.fmm import MODE_NAMES, modes, params_from_mass
+from spinsail.sim.mpm.stage import MEMORY_LIMIT_BYTES
 from spinsail.sim.mass import mass_properties
 
 REPO = Path(__file__).resolve().parents[1]
@@ -349,7 +355,7 @@ def test_linear_stage_alone_integrates_nothing_and_follows_the_fmm_with_the_hole
     rows = sorted((execute_run(r, tmp_path / "out") for r in runs), key=lambda row: row["sail.attachment_radius_m"])
     assert [row["status"] for row in rows] == ["done"] * 3, [row["error"] for row in rows]
     assert not (tmp_path / "out" / "runs").exists() and not (tmp_path / "out" / "work").exists()
-    for m, bound in (("b0", 0.02), ("b1", 0.03), ("b2", 0.06)):
+    for m, bound in (("B0", 0.02), ("B1", 0.03), ("B2", 0.06)):
         linear_b = [row[f"linear_{m}"] for row in rows]
         fmm_b = [row[f"fmm_{m}"] for row in rows]
         assert max(abs(row[f"dev_linear_{m}"]) for row in rows) < bound, (m, linear_b, fmm_b)
@@ -368,5 +374,117 @@ values = [0.3]
     (run,) = plan_runs(load_sweep(_write(tmp_path, text)))
     row = execute_run(run, tmp_path / "out")
     assert row["status"] == "done", row["error"]
-    for m in ("b0", "b1", "b2"):
+    for m in ("B0", "B1", "B2"):
         assert abs(row[f"dev_linear_{m}"]) < 0.05, (m, row[f"linear_{m}"], row[f"fmm_{m}"])
+
+
+# ---- the summary's columns, limits before any run, errors that come back from a worker ------------
+
+def _documented_summary_columns() -> set[str]:
+    """The summary columns docs/data-products.md names in its Sweeps section, `a_B0..B2` expanded."""
+    text = (REPO / "docs" / "data-products.md").read_text(encoding="utf-8")
+    section = text[text.index("## Sweeps"):]
+    section = section[:section.index("\n## ", 1)]
+    names = set()
+    for name in re.findall(r"`([a-z_]+B0)\.\.B2[` ]", section):
+        names |= {name[:-2] + mode for mode in MODE_NAMES}
+    return names
+
+
+def test_the_summary_names_the_modes_as_the_docs_do():
+    documented = _documented_summary_columns()
+    mode_columns = {c for c in SUMMARY_UNITS if any(c.endswith(f"_{m}") for m in MODE_NAMES)}
+    assert documented and documented == mode_columns, (documented ^ mode_columns)
+    frame = summary_frame([{"run_id": "x", "p": 1.0, "status": "done"}], ["p"])
+    assert documented <= set(frame.columns)
+
+
+def test_result_rows_with_the_modes_in_lower_case_are_read_under_their_names():
+    row = {"run_id": "x", "p": 1.0, "status": "done", "error": "",
+           **{f"{kind}_{m.lower()}": 0.5 + i for i, m in enumerate(MODE_NAMES) for kind in ("fmm", "dev_linear")}}
+    frame = summary_frame([row], ["p"])
+    for i, m in enumerate(MODE_NAMES):
+        assert frame.loc[0, f"fmm_{m}"] == frame.loc[0, f"dev_linear_{m}"] == 0.5 + i
+
+
+def test_too_many_runs_are_refused_before_any_is_planned(tmp_path, monkeypatch):
+    text = SMALL_SWEEP.replace('values = [0.5, 1.5, 1.7, 1.9, 2.1]', "range = {start = 1.5, stop = 2.1, num = 1000}")
+    text = text.replace("values = [0.4, 0.6]", "range = {start = 0.3, stop = 0.9, num = 1000}")
+    sweep = load_sweep(_write(tmp_path, text))
+    assert run_count(sweep) == 1000 * 1000
+    planned = []
+    monkeypatch.setattr(sweep_module, "varied_config", lambda *a: planned.append(a))
+    with pytest.raises(InputError, match=r"1000000 runs \(1000 x 1000\), beyond the limit of 10000.*max_runs"):
+        plan_runs(sweep)
+    assert planned == []
+    raised = load_sweep(_write(tmp_path, text.replace('settle_s = 5.0', 'settle_s = 5.0\nmax_runs = 1000000')))
+    assert raised.max_runs == 10**6 and run_count(raised) == 10**6  # the limit is the file's to raise
+
+
+def test_a_sweep_beyond_the_limits_is_refused_unless_forced(tmp_path):
+    """The linear stage at resolution 64 (a dense eigenproblem of 2 x 16 640 unknowns) is refused
+    from the mesh size alone, and allowed with force; at resolution 4 it is within the limits."""
+    sweep = load_sweep(_write(tmp_path, LINEAR_SWEEP.replace("resolution = 4", "resolution = 64"), "big.toml"))
+    with pytest.raises(InputError, match="big.toml: .*no time stepping: needs about .* GiB of memory, beyond the limit"):
+        check_sweep(sweep)
+    (big,) = check_sweep(sweep, force=True)
+    (small,) = check_sweep(load_sweep(_write(tmp_path, LINEAR_SWEEP)))
+    assert big.memory_bytes > MEMORY_LIMIT_BYTES > small.memory_bytes and big.particles > 100 * small.particles
+
+
+class _Unpicklable(Exception):
+    def __init__(self, message, callback):
+        super().__init__(message)
+        self.callback = callback  # a lambda: pickling the exception fails
+
+
+@pytest.mark.parametrize("error", [MemoryError(), _Unpicklable("the kernel blew up", lambda: None),
+                                   SystemExit(3)])
+def test_an_error_that_escapes_a_run_comes_back_from_the_worker_as_a_plain_one(tmp_path, monkeypatch, error):
+    (run,) = plan_runs(load_sweep(_write(tmp_path, LINEAR_SWEEP.replace("values = [1.4, 1.9, 2.4]",
+                                                                        "values = [1.9]"))))
+
+    def escapes(*args):
+        raise error
+
+    monkeypatch.setattr(sweep_module, "execute_run", escapes)
+    with pytest.raises(RunFailed) as info:
+        run_in_worker(run, str(tmp_path / "out"))
+    back = pickle.loads(pickle.dumps(info.value))
+    assert str(back) == str(info.value) and run.run_id in str(back) and type(error).__name__ in str(back)
+    assert info.value.__cause__ is None and info.value.__traceback__ is not None
+    if isinstance(error, MemoryError):
+        assert "ran out of memory" in str(back)
+
+
+def test_a_run_out_of_memory_is_recorded_as_failed_saying_so(tmp_path, monkeypatch):
+    (run,) = plan_runs(load_sweep(_write(tmp_path, LINEAR_SWEEP.replace("values = [1.4, 1.9, 2.4]",
+                                                                        "values = [1.9]"))))
+
+    def no_memory(*args, **kwargs):
+        raise MemoryError
+
+    monkeypatch.setattr(sweep_module.linear, "spinning_sail", no_memory)
+    row = execute_run(run, tmp_path / "out")
+    assert row["status"] == "failed" and row["error"].startswith("MemoryError: the run ran out of memory")
+    assert read_results(tmp_path / "out")[run.run_id]["error"] == row["error"]
+
+
+def test_a_run_that_raises_in_its_worker_is_recorded_and_the_sweep_goes_on(tmp_path, monkeypatch):
+    from dask.distributed import Client, LocalCluster
+
+    runs = plan_runs(load_sweep(_write(tmp_path, LINEAR_SWEEP)))
+
+    def escapes(run, out, force=False):
+        if run.run_id == runs[0].run_id:
+            raise _Unpicklable("the kernel blew up", lambda: None)
+        return {"run_id": run.run_id, **run.params, "status": "done", "error": ""}
+
+    monkeypatch.setattr(sweep_module, "execute_run", escapes)
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster, \
+            Client(cluster) as client:
+        rows = run_pending(client, runs, tmp_path / "out", progress=False)
+    by_id = {row["run_id"]: row for row in rows}
+    assert len(by_id) == 3 and by_id[runs[0].run_id]["status"] == "failed"
+    assert "_Unpicklable: the kernel blew up" in by_id[runs[0].run_id]["error"]
+    assert read_results(tmp_path / "out")[runs[0].run_id]["status"] == "failed"

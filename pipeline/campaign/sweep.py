@@ -11,10 +11,11 @@ its overrides, and the stages to run on each result::
     scenario = "free_oscillation"
     scenarios = "../../sim/configs/mpm_scenarios.toml"   # optional
     out = "../../outputs/sweeps/tether_length"           # optional; default: outputs/sweeps/NAME
-    stages = ["spectrum", "peaks", "fmm"]  # any of these and "linear"; peaks needs spectrum
+    stages = ["spectrum", "peaks", "fmm"]  # any of these and "linear", at least one; peaks needs spectrum
     settle_s = 100.0                       # spectra start this long after release [s]
     samples = 4                            # random draws (only with random parameters)
     seed = 1                               # seed of the random draws
+    max_runs = 10000                       # optional: the most runs the sweep may plan (default MAX_RUNS)
 
     [mpm]                                  # optional: overrides of the scenario's fields
     resolution = 6
@@ -46,8 +47,15 @@ Layout of the output folder::
     results/ID.json                  the run's summary row: written last, so it marks the run done
     summary.parquet, summary.csv     every result row: parameters, status, error, peaks, FMM, deviations
 
+Before any run starts, :func:`check_sweep` estimates the memory and wall time of each run
+(the time-domain MPM's as `spinsail mpm run` estimates them, the linear stage's dense
+eigenproblem from the mesh size) and refuses a sweep beyond the limits of one MPM run unless
+forced; :func:`plan_runs` refuses more than ``max_runs`` runs before it makes any.
+
 The planning functions here are pure; :func:`execute_run` is the stage runner of one
-run (it writes files) and is what a dask worker calls.
+run (it writes files) and :func:`run_in_worker` is what a dask worker calls: it turns any
+error that escapes a run into :class:`RunFailed`, which carries the message alone (a
+MemoryError or an exception that cannot be pickled would otherwise not reach the client).
 """
 
 from __future__ import annotations
@@ -72,7 +80,7 @@ import numpy as np
 import pandas as pd
 from tqdm import tqdm
 
-from spinsail.core import products
+from spinsail.core import arguments, products
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import read_input
 from spinsail.core.products import write_parquet
@@ -86,12 +94,15 @@ from spinsail.sim.fmm import MODE_NAMES, craft_modes
 from spinsail.sim.mpm import linear
 from spinsail.sim.mpm.scenario import (DEFAULT_SCENARIOS, Scenario, geometry_from_spacecraft, load_scenario,
                                         with_overrides)
-from spinsail.sim.mpm.stage import RunInterrupted, run_scenario
+from spinsail.sim.mpm.stage import (Resources, RunInterrupted, check_resources, estimate_resources,
+                                    estimate_without_stepping, run_scenario)
 from spinsail.sim.mpm.thrusters import Firing, load_firing
 
 STAGES = ("spectrum", "peaks", "fmm", "linear")
-# The FMM's modes as the summary's column keys: fmm_b0, mpm_b0, dev_b0, ...
-MODE_KEYS = tuple(name.lower() for name in MODE_NAMES)
+# The FMM's modes as the summary's column keys, by their names: fmm_B0, mpm_B0, dev_B0, linear_B0, ...
+MODE_KEYS = tuple(MODE_NAMES)
+# Result rows recorded before the columns took the modes' names spelt them in lower case (fmm_b0).
+LEGACY_MODE_KEYS = {key.lower(): key for key in MODE_KEYS}
 # A measured mode is the highest peak assigned to an FMM mode within this fraction of it (assign_modes).
 MODE_BAND = 0.15
 # Peaks below 5/T are the residue of detrending (as `spinsail peaks` defaults).
@@ -101,7 +112,11 @@ SUMMARY_PEAKS = 5
 DEFAULT_SETTLE_FRACTION = 0.1  # settle_s default: a tenth of the span (start-up transient)
 RESULT_KIND = "sweep result"  # a run's result row, results/ID.json
 RUN_ID_LENGTH = 16  # hex digits of sha256: collisions are not a concern for thousands of runs
-SWEEP_KEYS = {"name", "config", "scenario", "scenarios", "out", "stages", "settle_s", "samples", "seed"}
+# The most runs a sweep plans unless its file raises it (sweep.max_runs): a grid of 100 x 100. A grid
+# of 1000 x 1000 is more often a slip than a plan, and planning it alone holds a million configs.
+MAX_RUNS = 10_000
+SWEEP_KEYS = {"name", "config", "scenario", "scenarios", "out", "stages", "settle_s", "samples", "seed",
+              "max_runs"}
 PARAMETER_KEYS = {"key", "values", "range", "random"}
 SUMMARY_UNITS = {
     "run_id": "hash of parameters, base config and scenario", "status": "done | failed",
@@ -150,6 +165,7 @@ class Sweep:
     samples: int
     seed: int
     out: Path
+    max_runs: int = MAX_RUNS
 
 
 @dataclass(frozen=True)
@@ -217,8 +233,8 @@ def _parameter(t: Any, i: int, config: Mapping[str, Any], source: str) -> Parame
         if not isinstance(r, Mapping) or set(r) != {"start", "stop", "num"}:
             raise InputError(f"{where}.range: expected {{start = A, stop = B, num = N}}")
         num = r["num"]
-        if isinstance(num, bool) or not isinstance(num, int) or num < 1:
-            raise InputError(f"{where}.range.num: expected an integer >= 1; got {num!r}")
+        if isinstance(num, bool) or not isinstance(num, int) or not 1 <= num <= arguments.MAX_COUNT:
+            raise InputError(f"{where}.range.num: expected an integer in [1, {arguments.MAX_COUNT}]; got {num!r}")
         start, stop = _number(r["start"], f"{where}.range.start"), _number(r["stop"], f"{where}.range.stop")
         values = tuple(float(v) for v in np.linspace(start, stop, num))
     else:
@@ -262,8 +278,13 @@ def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapp
     if not isinstance(name, str) or not name or "/" in name:
         raise InputError(f"{source}: sweep.name: expected a non-empty name without '/'; got {name!r}")
     stages = s.get("stages", list(STAGES))
-    if not isinstance(stages, list) or any(st not in STAGES for st in stages):
+    if not isinstance(stages, list) or any(not isinstance(st, str) or st not in STAGES for st in stages):
         raise InputError(f"{source}: sweep.stages: expected a list of {list(STAGES)}; got {stages!r}")
+    if not stages:
+        raise InputError(f"{source}: sweep.stages: empty, so a run would give nothing; give at least one of "
+                         f"{list(STAGES)}, or leave the key out for all of them")
+    if len(set(stages)) != len(stages):
+        raise InputError(f"{source}: sweep.stages: {stages!r} names a stage twice; name each once")
     if "peaks" in stages and "spectrum" not in stages:
         raise InputError(f"{source}: sweep.stages: peaks needs spectrum; add 'spectrum'")
     settle = s.get("settle_s", DEFAULT_SETTLE_FRACTION * scenario.duration_s)
@@ -280,20 +301,26 @@ def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapp
         raise InputError(f"{source}: parameter keys repeat ({keys}); vary each key once")
     has_random = any(p.kind == "random" for p in params)
     samples = s.get("samples", 0 if not has_random else None)
-    if has_random and (isinstance(samples, bool) or not isinstance(samples, int) or samples < 1):
-        raise InputError(f"{source}: sweep.samples: random parameters need samples = N (an integer >= 1)")
+    if has_random and (isinstance(samples, bool) or not isinstance(samples, int)
+                       or not 1 <= samples <= arguments.MAX_COUNT):
+        raise InputError(f"{source}: sweep.samples: random parameters need samples = N (an integer in "
+                         f"[1, {arguments.MAX_COUNT}])")
     if not has_random and samples not in (0, None):
         raise InputError(f"{source}: sweep.samples = {samples!r} but no parameter is random; drop it")
     seed = s.get("seed", 0)
     if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
         raise InputError(f"{source}: sweep.seed: expected an integer >= 0; got {seed!r}")
+    max_runs = s.get("max_runs", MAX_RUNS)
+    if isinstance(max_runs, bool) or not isinstance(max_runs, int) or not 1 <= max_runs <= arguments.MAX_COUNT:
+        raise InputError(f"{source}: sweep.max_runs: expected an integer in [1, {arguments.MAX_COUNT}]; got "
+                         f"{max_runs!r}")
     out = s.get("out")
     if out is not None and not isinstance(out, str):
         raise InputError(f"{source}: sweep.out: expected a path string; got {out!r}")
     out_path = Path(os.path.normpath(folder / out)) if out else Path("outputs") / "sweeps" / name
     return Sweep(name, source, config_path, config, config_sha256, scenario, Path(scenarios_path),
                  firing if firing is not None else Firing(), params, tuple(stages), settle, int(samples or 0), seed,
-                 out_path)
+                 out_path, max_runs)
 
 
 def load_sweep(path: str | os.PathLike) -> Sweep:
@@ -386,8 +413,19 @@ def varied_config(config: Mapping[str, Any], params: Mapping[str, float]) -> dic
     return new
 
 
+def run_count(sweep: Sweep) -> int:
+    """How many runs the sweep has: the product of the grid's sizes times the random draws."""
+    return math.prod(len(p.values) for p in sweep.parameters if p.kind == "grid") * max(sweep.samples, 1)
+
+
 def plan_runs(sweep: Sweep) -> list[RunSpec]:
-    """The runs of a sweep, in a stable order."""
+    """The runs of a sweep, in a stable order; InputError beyond ``sweep.max_runs``, before any is made."""
+    n = run_count(sweep)
+    if n > sweep.max_runs:
+        sizes = " x ".join([str(len(p.values)) for p in sweep.parameters if p.kind == "grid"]
+                           + ([f"{sweep.samples} draws"] if sweep.samples else []))
+        raise InputError(f"{sweep.source}: {n} runs ({sizes}), beyond the limit of {sweep.max_runs}; vary fewer "
+                         f"values, or raise it with sweep.max_runs = N in the [sweep] table")
     # A worker gets the scenario file's text, not its path: the path may not exist where it runs.
     scenarios_toml = sweep.scenarios_path.read_text(encoding="utf-8")
     runs = []
@@ -401,6 +439,36 @@ def plan_runs(sweep: Sweep) -> list[RunSpec]:
     if len(set(ids)) != len(ids):
         raise InputError(f"{sweep.source}: two runs have the same parameters; make the values distinct")
     return runs
+
+
+# ---- resources (pure, before any run) ---------------------------------------------------------
+
+def run_resources(sweep: Sweep) -> list[Resources]:
+    """What each run of the sweep costs, by stage: the linear modes, the time-domain MPM (if run).
+
+    Every run has the scenario's mesh, so the estimates hold for each run alike. The time-domain
+    run's wall time is the least it can be (one step per sample); its worker refuses it again
+    once the step is known, as `spinsail mpm run` does.
+    """
+    geometry = geometry_from_spacecraft(spacecraft_from_mapping(sweep.config, source=str(sweep.config_path)))
+    out = []
+    if "linear" in sweep.stages:
+        out.append(estimate_without_stepping(sweep.scenario, geometry, full_modes=True))
+    if time_domain(sweep.stages):
+        out.append(estimate_resources(sweep.scenario, least=True, geometry=geometry))
+    return out
+
+
+def check_sweep(sweep: Sweep, force: bool = False) -> list[Resources]:
+    """Refuse (InputError naming the sweep file) a sweep one of whose runs is beyond the resource
+    limits of an MPM run (docs/errors.md), unless ``force``; return the estimates."""
+    estimates = run_resources(sweep)
+    for res in estimates:
+        try:
+            check_resources(res, sweep.scenario, force)
+        except InputError as exc:
+            raise InputError(f"{sweep.source}: [mpm] each run of {exc}") from None
+    return estimates
 
 
 # ---- results on disk ---------------------------------------------------------------------------
@@ -543,13 +611,14 @@ def time_domain(stages: Sequence[str]) -> bool:
     return "spectrum" in stages or "linear" not in stages
 
 
-def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
+def execute_run(run: RunSpec, out: str | os.PathLike, force: bool = False) -> dict:
     """Do one run: the FMM and the linear MPM if asked, the time-domain MPM and its stages unless
     the linear lines are all it asks for (:func:`time_domain`); write its partitions and its
-    result row; return the row.
+    result row; return the row. ``force``: run beyond the resource limits (docs/errors.md).
 
-    Never raises for a failed run: the error goes into the row (status "failed"). A Ctrl-C is no
-    failure of the run: it raises KeyboardInterrupt and records nothing, so the run is pending again.
+    Never raises for a failed run: the error goes into the row (status "failed"); running out of
+    memory says so. A Ctrl-C is no failure of the run: it raises KeyboardInterrupt and records
+    nothing, so the run is pending again.
     """
     out = Path(out)
     start, cpu_start = time.perf_counter(), time.process_time()
@@ -568,7 +637,9 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
         if "linear" in run.stages:
             spin = run.scenario.spin_rate_hz or craft.spin_rate_hz
             row["spin_rate_hz"] = spin  # the time-domain stages replace it by the run's mean spin
-            sail = linear.spinning_sail(geometry_from_spacecraft(craft), run.scenario, spin)
+            geometry = geometry_from_spacecraft(craft)
+            check_resources(estimate_without_stepping(run.scenario, geometry, full_modes=True), run.scenario, force)
+            sail = linear.spinning_sail(geometry, run.scenario, spin)
             lines = linear.out_of_plane_modes(sail.prestress)
             if "fmm" in run.stages and row["fmm_stable"]:
                 # As for the time-domain peaks: each FMM mode takes the strongest line near it
@@ -589,7 +660,7 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
             scenarios_file = work / "scenarios.toml"
             scenarios_file.write_text(run.scenarios_toml, encoding="utf-8")
             telemetry = work / "run.parquet"
-            run_scenario(config_file, run.scenario, scenarios_file, telemetry)
+            run_scenario(config_file, run.scenario, scenarios_file, telemetry, force=force)
             frame, meta = read_telemetry(telemetry)
             _write_table(frame, run.params, meta["columns"], partition_path(out, "runs", run.run_id))
             if "spectrum" in run.stages:
@@ -616,32 +687,64 @@ def execute_run(run: RunSpec, out: str | os.PathLike) -> dict:
     except RunInterrupted:
         raise KeyboardInterrupt from None  # Ctrl-C stops the sweep, not a failure of this run; it reruns afresh
     except Exception as exc:  # a failed run is recorded, never allowed to stop the sweep
-        last = traceback.extract_tb(exc.__traceback__)[-1]
-        row["error"] = f"{type(exc).__name__}: {exc} (at {Path(last.filename).name}:{last.lineno})"
+        row["error"] = failure_message(exc)
     row["wall_s"] = time.perf_counter() - start
     row["cpu_s"] = time.process_time() - cpu_start  # cpu_s / wall_s: the share of a core the run got
     write_result(out, run.run_id, row)
     return row
 
 
+def failure_message(exc: BaseException) -> str:
+    """One line for a failed run: the error, and where it was raised; out of memory said in words."""
+    frames = traceback.extract_tb(exc.__traceback__)
+    at = f" (at {Path(frames[-1].filename).name}:{frames[-1].lineno})" if frames else ""
+    if isinstance(exc, MemoryError):
+        return (f"MemoryError: the run ran out of memory{f' ({exc})' if str(exc) else ''}{at}; lower [mpm] "
+                "resolution or duration_s, or give the workers more memory")
+    return f"{type(exc).__name__}: {exc}{at}"
+
+
 # ---- running on dask ------------------------------------------------------------------------
 
-def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True) -> list[dict]:
-    """Submit each run to the cluster and collect the result rows as they finish."""
+class RunFailed(Exception):
+    """A run's error as the worker sends it back: its message alone, which always pickles."""
+
+
+def run_in_worker(run: RunSpec, out: str, force: bool = False) -> dict:
+    """:func:`execute_run` as a dask task: whatever escapes it comes back as :class:`RunFailed`.
+
+    A MemoryError raised where the run could not record it (its result row unwritten), or an
+    exception that cannot be pickled, would otherwise fail to reach the client and the sweep
+    would wait for it for ever. The traceback is dropped with the exception, so that the
+    memory it holds is freed before the message is sent.
+    """
+    try:
+        return execute_run(run, out, force)
+    except KeyboardInterrupt:
+        raise
+    except BaseException as exc:  # noqa: BLE001 (every kind, or the client never hears of it)
+        message = f"run {run.run_id}: {failure_message(exc)}"
+    raise RunFailed(message)
+
+
+def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True, force: bool = False) -> list[dict]:
+    """Submit each run to the cluster and collect the result rows as they finish (``force``: beyond
+    the resource limits)."""
     from dask.distributed import as_completed
 
     # The key is the run id: a run is never submitted twice to the same scheduler.
-    futures = [client.submit(execute_run, r, str(out), key=f"sweep-run-{r.run_id}", pure=False,
+    futures = [client.submit(run_in_worker, r, str(out), force, key=f"sweep-run-{r.run_id}", pure=False,
                              retries=1) for r in runs]
     rows = []
     bar = tqdm(total=len(futures), unit="run", disable=not progress, dynamic_ncols=True)
     for future in as_completed(futures):
         try:
             row = future.result()
-        except Exception as exc:  # the worker died twice running it: record, keep going
+        except Exception as exc:  # the run raised (RunFailed) or its worker died twice: record, keep going
             rid = future.key.removeprefix("sweep-run-")
+            error = str(exc) if isinstance(exc, RunFailed) else f"{type(exc).__name__}: {exc}"
             row = {"run_id": rid, **next(r.params for r in runs if r.run_id == rid), "status": "failed",
-                   "error": f"{type(exc).__name__}: {exc}"}
+                   "error": error}
             write_result(out, rid, row, lost_worker=True)
         rows.append(row)
         bar.set_postfix_str(f"failed {sum(r['status'] != 'done' for r in rows)}")
@@ -652,11 +755,21 @@ def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True) -
 
 # ---- the summary table ---------------------------------------------------------------------------
 
+def current_keys(row: Mapping[str, Any]) -> dict[str, Any]:
+    """A result row with the mode columns of rows recorded in lower case (fmm_b0) under their names (fmm_B0)."""
+    out = {}
+    for key, value in row.items():
+        head, _, mode = key.rpartition("_")
+        named = f"{head}_{LEGACY_MODE_KEYS.get(mode, mode)}"
+        out[named if named in SUMMARY_UNITS else key] = value
+    return out
+
+
 def summary_frame(rows: Sequence[Mapping[str, Any]], param_keys: Sequence[str]) -> pd.DataFrame:
     """One row per run: run_id, parameters, status, error, then the numbers, in a fixed column order."""
     numbers = [c for c in SUMMARY_UNITS if c not in ("run_id", "status", "error")]
     columns = ["run_id", *param_keys, "status", "error", *numbers]
-    frame = pd.DataFrame([{c: r.get(c) for c in columns} for r in rows], columns=columns)
+    frame = pd.DataFrame([{c: current_keys(r).get(c) for c in columns} for r in rows], columns=columns)
     for c in numbers:
         if c not in ("fmm_stable", "fmm_reason"):
             frame[c] = pd.to_numeric(frame[c], errors="coerce").astype("float64")

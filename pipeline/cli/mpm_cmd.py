@@ -25,7 +25,8 @@ from spinsail.sim.fmm import MODE_NAMES
 from spinsail.sim.mpm.mesh import build_mesh
 from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, geometry_from_spacecraft, load_scenario, with_overrides
 from spinsail.sim.mpm.integrate import INTEGRATORS
-from spinsail.sim.mpm.stage import RunDiverged, RunInterrupted, run_scenario
+from spinsail.sim.mpm.stage import (RunDiverged, RunInterrupted, check_resources, estimate_without_stepping,
+                                    run_scenario)
 from spinsail.sim.plume import PlumeParams, cylinder_panels, firing_summary
 
 DEFAULT_CONFIG = Path(str(resources.files("spinsail.sim.configs") / "ikaros.toml"))  # the bundled craft
@@ -204,9 +205,10 @@ def check(config, scenarios_path, convergence, scales, sweep_resolution, run_pat
               show_default=True, help="Scenario TOML file.")
 @click.option("--resolution", type=RESOLUTION, help="Override: radial lines per quarter panel (even).")
 @click.option("--no-plume", is_flag=True, help="Reaction only (plume rows zero).")
+@click.option("--force", is_flag=True, help="Build the mesh even beyond the memory limit (docs/errors.md).")
 @click.option("--json", "as_json", is_flag=True,
               help="Print the summary as JSON: one record per source, force [N] and torque [N m].")
-def firing(config, thruster_ids, scenario_name, scenarios_path, resolution, no_plume, as_json) -> None:
+def firing(config, thruster_ids, scenario_name, scenarios_path, resolution, no_plume, force, as_json) -> None:
     """Force and torque of one firing about the centre of mass: reaction, plume on body, plume on sail.
 
     Body frame, the sail flat and undeformed (the scenario's mesh); force [N], torque [N m].
@@ -221,8 +223,9 @@ def firing(config, thruster_ids, scenario_name, scenarios_path, resolution, no_p
     thrusters = [craft.thruster(i) for i in ids]
     params = None if no_plume else _plume_params(craft)
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution)
-    mesh = build_mesh(geometry_from_spacecraft(craft), sc.resolution, split_quadrants=sc.split_quadrants,
-                      hub_grading=sc.hub_grading)
+    geometry = geometry_from_spacecraft(craft)
+    check_resources(estimate_without_stepping(sc, geometry), sc, force)
+    mesh = build_mesh(geometry, sc.resolution, split_quadrants=sc.split_quadrants, hub_grading=sc.hub_grading)
     com = (mesh.mass[:, None] * mesh.x0).sum(axis=0) / (mesh.mass.sum() + mesh.body_mass_kg)
     panels = cylinder_panels(craft.body.radius_m, craft.body.height_m)
     frame = firing_summary(thrusters, mesh.x0, mesh.triangles, panels, com, params or _any_params(),
@@ -272,7 +275,7 @@ def _any_params() -> PlumeParams:
               help="Scenario whose mesh, stiffness scales and tethers are used.")
 @click.option("--scenarios", "scenarios_path", type=click.Path(path_type=Path), default=DEFAULT_SCENARIOS,
               show_default=True, help="Scenario TOML file.")
-@click.option("--resolution", type=int, help="Override: radial lines per quarter panel (even).")
+@click.option("--resolution", type=RESOLUTION, help="Override: radial lines per quarter panel (even).")
 @click.option("--stiffness-scale", type=float, help="Override: factor on the membrane's E h [1].")
 @click.option("--tether-stiffness-scale", type=float, help="Override: factor on the tethers' EA [1].")
 @click.option("--split-quadrants/--one-membrane", "split_quadrants", default=None,
@@ -282,9 +285,10 @@ def _any_params() -> PlumeParams:
 @click.option("--full", is_flag=True,
               help="Also solve the MPM's own small out-of-plane modes, every particle's height free "
                    "(about a minute at resolution 16).")
+@click.option("--force", is_flag=True, help="Solve even beyond the memory and wall-time limits (docs/errors.md).")
 @click.option("--json", "as_json", is_flag=True, help="Print the results as JSON.")
 def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, tether_stiffness_scale,
-          split_quadrants, shapes, full, as_json) -> None:
+          split_quadrants, shapes, full, force, as_json) -> None:
     """B0, B1, B2 [f / f_spin] of the scenario's sail from linear models, without time stepping.
 
     The FMM fed with the mesh's masses; the prestressed FMM (the FMM with the flap stiffness
@@ -298,8 +302,10 @@ def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, te
     sc = with_overrides(load_scenario(scenario_name, scenarios_path), resolution=resolution,
                         stiffness_scale=stiffness_scale, tether_stiffness_scale=tether_stiffness_scale,
                         split_quadrants=split_quadrants)
+    geometry = geometry_from_spacecraft(craft)
+    check_resources(estimate_without_stepping(sc, geometry, full_modes=full), sc, force)
     spin = sc.spin_rate_hz or craft.spin_rate_hz
-    pred = mpm_checks.linear_prediction(geometry_from_spacecraft(craft), sc, spin, shapes=shapes, full=full)
+    pred = mpm_checks.linear_prediction(geometry, sc, spin, shapes=shapes, full_modes=full)
     out = {"scenario": sc.name, "resolution": sc.resolution, "split_quadrants": sc.split_quadrants,
            "stiffness_scale": sc.stiffness_scale, "tether_stiffness_scale": sc.tether_stiffness_scale,
            "spin_rate_hz": spin, "kappa": pred.kappa, "tether_share": pred.tether_share,

@@ -13,8 +13,8 @@ import click
 
 from spinsail.core.errors import InputError
 from spinsail.pipeline.orchestration.cluster import dask_client
-from spinsail.pipeline.campaign.sweep import (MODE_KEYS, Sweep, folder_lock, load_sweep, pending_runs, plan_runs,
-                                              read_results, run_pending, write_summary)
+from spinsail.pipeline.campaign.sweep import (MODE_KEYS, Sweep, check_sweep, folder_lock, load_sweep, pending_runs,
+                                              plan_runs, read_results, run_pending, write_summary)
 from spinsail.pipeline.cli import CheckFailed
 from spinsail.pipeline.cli import params
 from spinsail.pipeline.report import figures
@@ -45,20 +45,29 @@ def _load(sweep_file: Path, out: Path | None) -> tuple[Sweep, Path]:
 @click.option("--workers", type=params.count(1, params.MAX_WORKERS), help="LocalCluster worker processes (1 thread each) [default: one per core].")
 @click.option("--out", type=click.Path(path_type=Path), help="Output folder [default: the sweep file's sweep.out].")
 @click.option("--retry-failed", is_flag=True, help="Run again the runs whose recorded result is a failure.")
+@click.option("--force", is_flag=True, help="Run even beyond the memory and wall-time limits of one MPM run "
+                                            "(docs/errors.md).")
 @click.option("--no-progress", is_flag=True, help="No progress bar (for logs).")
 @click.option("--json", "as_json", is_flag=True, help="Print the counts as JSON.")
-def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json) -> None:
-    """Run every run of SWEEP.toml that has no result yet; write the dataset and the summary."""
+def run(sweep_file, scheduler, workers, out, retry_failed, force, no_progress, as_json) -> None:
+    """Run every run of SWEEP.toml that has no result yet; write the dataset and the summary.
+
+    Each run is estimated first (memory, wall time) and the sweep refused beyond the limits of
+    one MPM run unless --force; a sweep of more than sweep.max_runs runs is refused.
+    """
     s, out = _load(sweep_file, out)
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: give at least 1")
     runs = plan_runs(s)
+    for res in check_sweep(s, force):
+        if not as_json:
+            params.LOG.info(f"each run: {res.describe()}")
     with folder_lock(out):
         todo = pending_runs(runs, read_results(out), retry_failed)
         start = time.perf_counter()
         if todo:
             with dask_client(workers, scheduler or None) as client:
-                run_pending(client, todo, out, progress=not (no_progress or as_json or params.quiet()))
+                run_pending(client, todo, out, progress=not (no_progress or as_json or params.quiet()), force=force)
         frame = write_summary(s, out)
     counts = {"sweep": s.name, "out": str(out), "runs": len(runs), "ran": len(todo),
               "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),

@@ -18,6 +18,9 @@ Before the mesh is built, :func:`estimate_resources` estimates the run's memory 
 the particle count, samples and snapshots, and after the model is built its wall
 time from the particle-steps; :func:`prepare` refuses a run beyond
 :data:`MEMORY_LIMIT_BYTES` or :data:`WALL_LIMIT_S` unless ``force`` (docs/errors.md).
+:func:`estimate_without_stepping` does the same for what builds the mesh and integrates
+nothing: the linear MPM's eigenproblem (`mpm modes --full`, a sweep's ``linear`` stage) and
+`mpm modes`, `mpm firing`; from the particle count alone.
 """
 
 from __future__ import annotations
@@ -68,6 +71,11 @@ BYTES_PER_PARTICLE = 1024
 BYTES_PER_SAMPLE = 320
 BYTES_PER_DIAG_ROW = 2048
 BYTES_PER_SNAPSHOT_PARTICLE = 2 * 3 * 4
+# The linear MPM (sim/mpm/linear.py, every particle's height free) solves a dense eigenproblem of
+# 2 N + 2 unknowns: its memory grows as N^2 (the first-order matrix, its complex eigenvectors and
+# their factorisation) and its time as N^3, on one thread (docs/errors.md has the measurements).
+LINEAR_BYTES_PER_PARTICLE_SQUARED = 160
+LINEAR_S_PER_PARTICLE_CUBED = 1.0e-8
 
 
 @dataclass(frozen=True)
@@ -80,9 +88,12 @@ class Resources:
     memory_bytes: float
     wall_s: float | None = None
     steps: int | None = None
+    least: bool = False  # wall_s is a lower bound: one step per sample, before the step is known
 
     def describe(self) -> str:
-        wall = "" if self.wall_s is None else f", about {_duration(self.wall_s)} wall on one thread ({self.steps:.3g} steps)"
+        about = "at least" if self.least else "about"
+        steps = "" if self.steps is None else f" ({self.steps:.3g} steps)"
+        wall = "" if self.wall_s is None else f", {about} {_duration(self.wall_s)} wall on one thread{steps}"
         return (f"estimate: about {self.memory_bytes / 2**20:.0f} MiB of memory{wall}; limits "
                 f"{MEMORY_LIMIT_BYTES / 2**30:g} GiB, {_duration(WALL_LIMIT_S)} (--force to go beyond)")
 
@@ -118,37 +129,56 @@ def particle_count(resolution: int, split_quadrants: bool, hub_grading: bool = F
     return node_count(strides, split_quadrants)
 
 
-def estimate_resources(scenario: Scenario, dt_s: float | None = None, steps_per_sample: int | None = None
-                       ) -> Resources:
-    """Memory (and, given the step, wall time) of running ``scenario``; cheap: builds nothing."""
+def estimate_resources(scenario: Scenario, dt_s: float | None = None, steps_per_sample: int | None = None,
+                       *, least: bool = False, geometry=None) -> Resources:
+    """Memory (and, given the step, wall time) of running ``scenario``; cheap: builds nothing.
+
+    With ``least`` and no step, the wall time is the least it can be: one step per sample.
+    ``geometry``: the sail's, for the particle count (:func:`particle_count`).
+    """
     s = scenario
-    n = particle_count(s.resolution, s.split_quadrants, s.hub_grading)
+    n = particle_count(s.resolution, s.split_quadrants, s.hub_grading, geometry)
     samples = int(round(s.duration_s * s.sample_rate_hz))
     snaps = 1 + int(s.duration_s // max(s.snapshot_interval_s, 1.0 / s.sample_rate_hz))
     diags = 1 + int(s.duration_s // max(s.diagnostics_interval_s, 1.0 / s.sample_rate_hz))
     memory = (BASE_BYTES + n * BYTES_PER_PARTICLE + samples * BYTES_PER_SAMPLE + diags * BYTES_PER_DIAG_ROW
               + snaps * n * BYTES_PER_SNAPSHOT_PARTICLE)
-    if steps_per_sample is None:
+    if steps_per_sample is None and not least:
         return Resources(n, samples, snaps, float(memory))
-    steps = samples * steps_per_sample
+    steps = samples * (steps_per_sample or 1)
     evaluations = steps * FORCE_EVALUATIONS[s.integrator] / FORCE_EVALUATIONS["rkg"]
     wall = evaluations * n / PARTICLE_STEPS_PER_S + samples * SAMPLE_OVERHEAD_S
-    return Resources(n, samples, snaps, float(memory), float(wall), int(steps))
+    return Resources(n, samples, snaps, float(memory), float(wall), int(steps), least=steps_per_sample is None)
+
+
+def estimate_without_stepping(scenario: Scenario, geometry=None, *, full_modes: bool = False) -> Resources:
+    """Memory (and wall time) of ``scenario``'s mesh without time stepping; cheap: builds nothing.
+
+    The mesh, its spinning equilibrium (sparse) and, with ``full_modes``, the modes with every
+    particle's height free (:func:`sim.mpm.linear.out_of_plane_modes`, dense). No samples, no
+    snapshots; without ``full_modes`` no wall time is estimated (the sparse solve is quick).
+    """
+    s = scenario
+    n = particle_count(s.resolution, s.split_quadrants, s.hub_grading, geometry)
+    dense = LINEAR_BYTES_PER_PARTICLE_SQUARED * float(n) ** 2 if full_modes else 0.0
+    memory = BASE_BYTES + n * BYTES_PER_PARTICLE + dense
+    return Resources(n, 0, 0, float(memory), LINEAR_S_PER_PARTICLE_CUBED * float(n) ** 3 if full_modes else None)
 
 
 def check_resources(res: Resources, scenario: Scenario, force: bool) -> None:
     """InputError if ``res`` is beyond the limits and not ``force``."""
     if force:
         return
-    what = (f"scenario {scenario.name!r}: {res.particles} particles, {res.samples} samples"
+    what = (f"scenario {scenario.name!r}: {res.particles} particles"
+            + (f", {res.samples} samples" if res.samples else ", no time stepping")
             + ("" if res.steps is None else f", {res.steps:.3g} steps"))
     fix = "lower the resolution, span or sample rate, or pass --force (docs/errors.md, limits)"
     if res.memory_bytes > MEMORY_LIMIT_BYTES:
         raise InputError(f"{what}: needs about {res.memory_bytes / 2**30:.3g} GiB of memory, beyond the limit of "
                          f"{MEMORY_LIMIT_BYTES / 2**30:g} GiB; {fix}")
     if res.wall_s is not None and res.wall_s > WALL_LIMIT_S:
-        raise InputError(f"{what}: would take about {_duration(res.wall_s)} of wall time, beyond the limit of "
-                         f"{_duration(WALL_LIMIT_S)}; {fix}")
+        raise InputError(f"{what}: would take {'at least' if res.least else 'about'} {_duration(res.wall_s)} of "
+                         f"wall time, beyond the limit of {_duration(WALL_LIMIT_S)}; {fix}")
 
 
 @dataclass
