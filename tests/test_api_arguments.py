@@ -115,6 +115,11 @@ CASES = [
     ("spectrum frame", lambda p: spinsail.spectrum_product(p["wframe"].to_numpy(), p["wmeta"]), "frame"),
     ("spectrum meta", lambda p: spinsail.spectrum_product(p["wframe"], "meta"), "wmeta"),
     ("read spectrum", lambda p: spinsail.read_spectrum(3.5), "path"),
+    ("welch segment", lambda p: spinsail.spectrum_product(p["wframe"], p["wmeta"],
+                                                          spinsail.SpectrumParams(method="welch", segment_s=1e6)),
+     "segment_s"),
+    ("resolution", lambda p: spinsail.spectrum_product(p["wframe"], p["wmeta"],
+                                                       spinsail.SpectrumParams(resolution_hz=1e-6)), "resolution_hz"),
     # the peaks stage
     ("peaks params", lambda p: spinsail.pick_peaks(p["spectrum"], params="fast"), "params"),
     ("peaks file", lambda p: spinsail.pick_peaks(["s.parquet"]), "spectrum_file"),
@@ -429,7 +434,8 @@ def _api(p):
         "PeakParams": (spinsail.PeakParams, {}, {
             "axis": _choice(("wx", "wy"), optional=True), "f_min_hz": _number(optional=True, below=0.0),
             "f_max_hz": _number(optional=True, below=arguments.SMALLEST_POSITIVE),
-            "floor_factor": _number(below=0.0), "rel_prominence": _number(below=0.0, above_ok=True) | st.floats(1.01, 9),
+            "floor_factor": _number(below=0.0),
+            "rel_prominence": _number(below=0.0, above_ok=True) | st.floats(1.01, 9),
             "min_prominence": _number(below=0.0), "max_peaks": _integer(1, arguments.MAX_COUNT),
             "modal_f_max_hz": _number(optional=True, below=arguments.SMALLEST_POSITIVE)}),
     }

@@ -298,3 +298,31 @@ def test_the_display_shows_percent_and_eta_and_ignores_reports_after_a_stage_is_
     display.receive({"label": "member", "t_s": 100.0, "total_s": 100.0})  # late, from the worker
     assert len(lines) == 1
     assert [eta_text(s) for s in (45.0, 200.0, 3720.0, float("inf"))] == ["45 s", "3 min 20 s", "1 h 02 min", "?"]
+
+
+class _Unpicklable(Exception):
+    def __init__(self, message, callback):
+        super().__init__(message)
+        self.callback = callback  # a lambda: pickling the exception fails
+
+
+def _raises(error):
+    raise error
+
+
+@pytest.mark.parametrize("error, sent", [(MemoryError(), "TaskFailed"),
+                                         (_Unpicklable("blew up", lambda: 0), "TaskFailed"),
+                                         (InputError("x.toml: bad key"), "InputError")])
+def test_a_stage_error_a_worker_could_not_send_back_comes_back_in_words(error, sent):
+    """A MemoryError or an exception that does not pickle would never reach the driver from a dask
+    worker (which would wait for it); the stage raises its type and message instead. An error that
+    pickles, such as bad input, stays as it is (its exit code depends on it)."""
+    import pickle
+
+    with pytest.raises(Exception) as info:
+        runner.call_stage(_raises, {"error": error}, label="mpm member 3")
+    assert type(info.value).__name__ == sent
+    back = pickle.loads(pickle.dumps(info.value))
+    assert str(back) == str(info.value) and str(error) in str(back)
+    if sent == "TaskFailed":
+        assert str(back).startswith(f"mpm member 3: {type(error).__name__}: ")

@@ -22,11 +22,12 @@ from click.testing import CliRunner
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline.campaign import sweep as sweep_module
-from spinsail.pipeline.campaign.sweep import (LOCK_NAME, SUMMARY_UNITS, RunFailed, check_sweep, execute_run,
+from spinsail.pipeline.campaign.sweep import (LOCK_NAME, SUMMARY_UNITS, check_sweep, execute_run,
                                               folder_lock, load_sweep, measured_modes, parameter_points,
                                               partition_path, plan_runs, read_results, result_path, run_count,
                                               run_id, run_in_worker, run_pending, summary_frame)
 from spinsail.pipeline.cli import main
+from spinsail.pipeline.orchestration.cluster import TaskFailed
 from spinsail.sim.config import load_config, spacecraft_from_mapping
 from spinsail.sim.fmm import MODE_NAMES, modes, params_from_mass
 from spinsail.sim.mpm.stage import MEMORY_LIMIT_BYTES
@@ -425,7 +426,7 @@ def test_a_sweep_beyond_the_limits_is_refused_unless_forced(tmp_path):
     """The linear stage at resolution 64 (a dense eigenproblem of 2 x 16 640 unknowns) is refused
     from the mesh size alone, and allowed with force; at resolution 4 it is within the limits."""
     sweep = load_sweep(_write(tmp_path, LINEAR_SWEEP.replace("resolution = 4", "resolution = 64"), "big.toml"))
-    with pytest.raises(InputError, match="big.toml: .*no time stepping: needs about .* GiB of memory, beyond the limit"):
+    with pytest.raises(InputError, match="big.toml: .*no time stepping: needs about .* GiB of memory, beyond"):
         check_sweep(sweep)
     (big,) = check_sweep(sweep, force=True)
     (small,) = check_sweep(load_sweep(_write(tmp_path, LINEAR_SWEEP)))
@@ -448,7 +449,7 @@ def test_an_error_that_escapes_a_run_comes_back_from_the_worker_as_a_plain_one(t
         raise error
 
     monkeypatch.setattr(sweep_module, "execute_run", escapes)
-    with pytest.raises(RunFailed) as info:
+    with pytest.raises(TaskFailed) as info:
         run_in_worker(run, str(tmp_path / "out"))
     back = pickle.loads(pickle.dumps(info.value))
     assert str(back) == str(info.value) and run.run_id in str(back) and type(error).__name__ in str(back)

@@ -456,7 +456,8 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
 
 
 def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start_s: float | None,
-                      duration_s: float | None, source: str, data_name: str = "t") -> tuple[pd.DataFrame, dict[str, Any]]:
+                      duration_s: float | None, source: str, data_name: str = "t"
+                      ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """(window frame, window metadata) of ``data``: a window already cut (``meta`` a window's), or telemetry
     (a DataFrame, or arrays t, wx, wy, wz) cut here over [start_s, start_s + duration_s), by default all of it.
 

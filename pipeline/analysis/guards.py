@@ -1,6 +1,10 @@
-"""Checks that the commands run on their inputs before any work: one call each, one-line errors.
+"""Checks run before any work: one call each, one-line errors.
 
-Each raises :class:`~spinsail.core.errors.InputError` naming the file (or option) and what to do.
+The analysis' arguments held in memory (telemetry, windows, spectra and peaks with their
+metadata), as the Python API and the stages take them, raise TypeError or ValueError
+(:mod:`spinsail.core.arguments`) naming the argument, the column or the metadata key. The
+commands' inputs raise :class:`~spinsail.core.errors.InputError` naming the file (or option) and
+what to do.
 """
 
 from __future__ import annotations

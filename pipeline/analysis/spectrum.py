@@ -60,7 +60,7 @@ def check_resolution(duration_s: float, resolution_hz: float | None, taper: str,
         raise InputError(
             f"{what} is {duration_s:g} s long, too short to resolve {resolution_hz:g} Hz with a {taper} taper: "
             f"it needs at least {need:g} s ({MAIN_LOBE_HALF_WIDTH[taper]:g} / resolution); "
-            "take a longer window or ask for a coarser --resolution-hz"
+            "take a longer window or ask for a coarser resolution_hz (--resolution-hz)"
         )
 
 
@@ -257,7 +257,8 @@ def welch_psd(x: np.ndarray, dt: float, segment_s: float | None = None, taper: s
         segment_s = DEFAULT_WELCH_SEGMENT_FRACTION * n * dt
     nper = int(round(segment_s / dt))
     if nper < 8 or nper > n:
-        raise InputError(f"Welch segment of {segment_s:g} s: give between {8 * dt:g} and {n * dt:g} s")
+        raise InputError(f"segment_s = {segment_s:g} s (--segment-s): the Welch segment must hold 8 samples to all "
+                         f"of the record; give between {8 * dt:g} and {n * dt:g} s")
     if not 0 <= overlap < 1:
         raise InputError(f"overlap {overlap:g}: give a fraction in [0, 1)")
     _coefficients(taper)

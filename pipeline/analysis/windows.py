@@ -62,7 +62,7 @@ def select(t: np.ndarray, start_s: float, duration_s: float, period_s: float) ->
     # The last sample of the data covers up to one period after its time tag.
     if start_s < t[0] - 0.5 * period_s or end_s > t[-1] + 1.5 * period_s:
         raise InputError(
-            f"window [{start_s:g}, {end_s:g}] s lies outside the data [{t[0]:g}, {t[-1]:g}] s; "
+            f"window [{start_s:g}, {end_s:g}] s (start_s, duration_s) lies outside the data [{t[0]:g}, {t[-1]:g}] s; "
             "move or shorten the window (times are seconds since the telemetry epoch)"
         )
     return (t >= start_s - ON_GRID_TOLERANCE * period_s) & (t < end_s - ON_GRID_TOLERANCE * period_s)

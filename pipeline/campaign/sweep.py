@@ -54,8 +54,8 @@ forced; :func:`plan_runs` refuses more than ``max_runs`` runs before it makes an
 
 The planning functions here are pure; :func:`execute_run` is the stage runner of one
 run (it writes files) and :func:`run_in_worker` is what a dask worker calls: it turns any
-error that escapes a run into :class:`RunFailed`, which carries the message alone (a
-MemoryError or an exception that cannot be pickled would otherwise not reach the client).
+error that escapes a run into a ``TaskFailed`` that carries the message alone (a MemoryError
+or an exception that cannot be pickled would otherwise not reach the client).
 """
 
 from __future__ import annotations
@@ -89,6 +89,7 @@ from spinsail.core.tomltable import suggest
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare.match import assign_modes
+from spinsail.pipeline.orchestration.cluster import TaskFailed
 from spinsail.sim.config import spacecraft_from_mapping
 from spinsail.sim.fmm import MODE_NAMES, craft_modes
 from spinsail.sim.mpm import linear
@@ -706,12 +707,9 @@ def failure_message(exc: BaseException) -> str:
 
 # ---- running on dask ------------------------------------------------------------------------
 
-class RunFailed(Exception):
-    """A run's error as the worker sends it back: its message alone, which always pickles."""
-
-
 def run_in_worker(run: RunSpec, out: str, force: bool = False) -> dict:
-    """:func:`execute_run` as a dask task: whatever escapes it comes back as :class:`RunFailed`.
+    """:func:`execute_run` as a dask task: whatever escapes it comes back as
+    :class:`~spinsail.pipeline.orchestration.cluster.TaskFailed`, its message in words.
 
     A MemoryError raised where the run could not record it (its result row unwritten), or an
     exception that cannot be pickled, would otherwise fail to reach the client and the sweep
@@ -724,7 +722,7 @@ def run_in_worker(run: RunSpec, out: str, force: bool = False) -> dict:
         raise
     except BaseException as exc:  # noqa: BLE001 (every kind, or the client never hears of it)
         message = f"run {run.run_id}: {failure_message(exc)}"
-    raise RunFailed(message)
+    raise TaskFailed(message)
 
 
 def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True, force: bool = False) -> list[dict]:
@@ -740,9 +738,9 @@ def run_pending(client, runs: list[RunSpec], out: Path, progress: bool = True, f
     for future in as_completed(futures):
         try:
             row = future.result()
-        except Exception as exc:  # the run raised (RunFailed) or its worker died twice: record, keep going
+        except Exception as exc:  # the run raised (TaskFailed) or its worker died twice: record, keep going
             rid = future.key.removeprefix("sweep-run-")
-            error = str(exc) if isinstance(exc, RunFailed) else f"{type(exc).__name__}: {exc}"
+            error = str(exc) if isinstance(exc, TaskFailed) else f"{type(exc).__name__}: {exc}"
             row = {"run_id": rid, **next(r.params for r in runs if r.run_id == rid), "status": "failed",
                    "error": error}
             write_result(out, rid, row, lost_worker=True)

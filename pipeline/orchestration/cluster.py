@@ -28,6 +28,30 @@ CLOSE_TIMEOUT_S = 30.0
 HEARTBEAT_FAILURE = "Failed to communicate with scheduler during heartbeat"
 
 
+class TaskFailed(Exception):
+    """A task's error as its worker sends it back: the error's type and message in words, which always pickle."""
+
+
+def sendable(exc: BaseException, label: str = "") -> BaseException:
+    """``exc`` as a worker can send it back to the client: itself when it pickles, else a
+    :class:`TaskFailed` with its type and message (after ``label``).
+
+    A MemoryError is always replaced: its traceback holds the frames, and their arrays, that
+    filled the memory, and sending them needs more. An exception that does not pickle would
+    never reach the client, which would then wait for the task for ever.
+    """
+    import pickle
+
+    if not isinstance(exc, MemoryError):
+        try:
+            pickle.dumps(exc)
+            return exc
+        except Exception:  # noqa: BLE001 (whatever pickling raises, the words still go back)
+            pass
+    words = str(exc) or ("out of memory" if isinstance(exc, MemoryError) else "no message")
+    return TaskFailed(f"{label}: " * bool(label) + f"{type(exc).__name__}: {words}")
+
+
 def local_cluster(n_workers: int | None):
     """A LocalCluster of one-thread worker processes; n_workers None: one per core.
 

@@ -397,14 +397,23 @@ def call_stage(function: Callable[..., object], arguments: Mapping[str, Any], pr
 
     The products it writes record ``preset`` in their provenance (:func:`spinsail.core.provenance.run_preset`);
     what it reports of its progress goes to the driver under ``label``
-    (:mod:`spinsail.pipeline.orchestration.reporting`).
+    (:mod:`spinsail.pipeline.orchestration.reporting`). An error that a worker could not send back
+    (a MemoryError, an exception that does not pickle) is raised as
+    :class:`~spinsail.pipeline.orchestration.cluster.TaskFailed` with its message.
     """
     from spinsail.core.provenance import run_preset
+    from spinsail.pipeline.orchestration.cluster import sendable
     from spinsail.pipeline.orchestration.reporting import running
 
     start = time.perf_counter()
-    with run_preset(preset), running(label):
-        function(**arguments)
+    try:
+        with run_preset(preset), running(label):
+            function(**arguments)
+    except Exception as exc:  # as the worker can send it back (cluster.sendable), else as it is
+        error = sendable(exc, label)
+        if error is exc:
+            raise
+        raise error from None
     return time.perf_counter() - start
 
 
