@@ -6,6 +6,7 @@ AttributeError, IndexError or a numpy broadcast error from deep inside.
 
 from __future__ import annotations
 
+import dataclasses
 import inspect
 import math
 from pathlib import Path
@@ -348,7 +349,22 @@ def _api(p):
     craft = spinsail.load_config(CONFIG)
     wp, sp, pp = spinsail.WindowParams(200.0, 3000.0), spinsail.SpectrumParams(), spinsail.PeakParams()
     span = {"start_s": _number(optional=True), "duration_s": _number(optional=True, below=arguments.SMALLEST_POSITIVE)}
+    found = spinsail.peaks(s)
+    per_axis = st.one_of(st.just([1.0]), st.just({"wx": s.amplitude["wx"]}),
+                         _array().map(lambda a: {"wx": a, "wy": a}), st.text(max_size=3))
+    positive = _number(below=arguments.SMALLEST_POSITIVE)
     return {
+        "Spectrum": (spinsail.Spectrum, {f.name: getattr(s, f.name) for f in dataclasses.fields(s)}, {
+            "frequency_hz": _array(times=True), "f_norm": _array(), "amplitude": per_axis,
+            "amplitude_unit": _choice(("rad/s",)), "phase_rad": per_axis, "quantity": _choice(("amplitude", "psd")),
+            "spin_rate_hz": positive, "resolution_hz": positive, "metadata": st.one_of(st.text(), st.just([1])),
+            "window": _window_pair(p)}),
+        "Peaks": (spinsail.Peaks, {f.name: getattr(found, f.name) for f in dataclasses.fields(found)}, {
+            **{name: _array(nan_ok=name == "f_unc_hz")
+               for name in ("rank", "frequency_hz", "f_norm", "amplitude", "prominence", "f_unc_hz")},
+            "amplitude_unit": _choice(("rad/s", "(rad/s)^2/Hz")), "spin_rate_hz": positive,
+            "axis": _choice(("wx", "wy")), "columns": st.one_of(st.text(), st.just([1]), st.none()),
+            "metadata": st.one_of(st.text(), st.just([1]), st.none())}),
         "spectrum": (spinsail.spectrum, arrays, {
             "t": _array(times=True), "wx": _array(), "wy": _array(), "wz": _array(),
             "meta": _meta(tel_meta, guards.TELEMETRY_METADATA), **span, "params": _params(pp),
@@ -441,7 +457,7 @@ def _api(p):
     }
 
 
-EXPORTED_FUNCTIONS = sorted(name for name in spinsail.__all__ if name not in ("InputError", "Spectrum", "Peaks"))
+EXPORTED_FUNCTIONS = sorted(name for name in spinsail.__all__ if name != "InputError")
 # The functions fuzzed (each exported one, and the two results' from_product) and the arguments of
 # each, known before the fixture is made so that each (function, argument) is a test case of its own.
 FUZZED = {**{name: getattr(spinsail, name) for name in EXPORTED_FUNCTIONS},

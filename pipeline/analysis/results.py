@@ -16,10 +16,24 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from spinsail.core.schemas import SPECTRUM_AXES, spectrum_columns
+from spinsail.core import arguments
+from spinsail.core.schemas import SPECTRUM_AXES, SPECTRUM_QUANTITIES, spectrum_columns
 from spinsail.pipeline.analysis import guards
 
 XARRAY_HINT = "to_xarray() needs xarray: pip install 'spinsail[xarray]'"
+# The unit of an amplitude spectrum's and a PSD's values, by the spectrum's quantity.
+AMPLITUDE_UNITS = {"amplitude": "rad/s", "psd": "(rad/s)^2/Hz"}
+
+
+def _per_axis(name: str, value: object, unit: str) -> dict[str, np.ndarray]:
+    """A dict of wx and wy -> 1-D arrays of real numbers (NaN allowed), refused otherwise."""
+    arguments.mapping(name, value, "a dict of 'wx' and 'wy' to arrays")
+    missing = [axis for axis in SPECTRUM_AXES if axis not in value]
+    if missing:
+        raise arguments.BadValue(f"{name}: no key(s) {', '.join(map(repr, missing))}; give a dict of 'wx' and 'wy' "
+                                 "to arrays")
+    return {axis: arguments.one_d_array(f"{name}[{axis!r}]", value[axis], unit=unit, finite=False)
+            for axis in SPECTRUM_AXES}
 
 
 def _xarray():
@@ -93,6 +107,23 @@ class Spectrum:
     resolution_hz: float
     metadata: dict[str, Any]
     window: tuple[pd.DataFrame, dict[str, Any]] | None = field(default=None, repr=False, compare=False)
+
+    def __post_init__(self) -> None:
+        f = arguments.one_d_array("frequency_hz", self.frequency_hz, unit="Hz", increasing=True)
+        arrays = {"frequency_hz": f, "f_norm": arguments.one_d_array("f_norm", self.f_norm, unit="[f / f_spin]")}
+        quantity = arguments.choice("quantity", self.quantity, tuple(SPECTRUM_QUANTITIES.values()))
+        unit = arguments.choice("amplitude_unit", self.amplitude_unit, (AMPLITUDE_UNITS[quantity],))
+        for axis, a in _per_axis("amplitude", self.amplitude, unit).items():
+            arrays[f"amplitude[{axis!r}]"] = a
+        if quantity == "amplitude" or self.phase_rad is not None:
+            for axis, a in _per_axis("phase_rad", self.phase_rad, "rad").items():
+                arrays[f"phase_rad[{axis!r}]"] = a
+        arguments.same_length(arrays)
+        arguments.positive("spin_rate_hz", self.spin_rate_hz, unit="Hz")
+        arguments.positive("resolution_hz", self.resolution_hz, unit="Hz")
+        arguments.mapping("metadata", self.metadata, "the spectrum product's metadata (a dict)")
+        if self.window is not None:
+            guards.window_pair(self.window)
 
     @classmethod
     def from_product(cls, table: pd.DataFrame, meta: dict[str, Any],
@@ -195,6 +226,16 @@ class Peaks:
     axis: str
     columns: dict[str, np.ndarray] = field(repr=False)
     metadata: dict[str, Any] = field(repr=False)
+
+    def __post_init__(self) -> None:
+        arrays = {name: arguments.one_d_array(name, getattr(self, name), finite=name != "f_unc_hz")
+                  for name in ("rank", "frequency_hz", "f_norm", "amplitude", "prominence", "f_unc_hz")}
+        arguments.same_length(arrays)
+        arguments.choice("amplitude_unit", self.amplitude_unit, tuple(AMPLITUDE_UNITS.values()))
+        arguments.positive("spin_rate_hz", self.spin_rate_hz, unit="Hz")
+        arguments.choice("axis", self.axis, SPECTRUM_AXES)
+        arguments.mapping("columns", self.columns, "a dict of column name -> array")
+        arguments.mapping("metadata", self.metadata, "the peaks document (a dict)")
 
     @classmethod
     def from_product(cls, table: pd.DataFrame, doc: dict[str, Any]) -> Peaks:
