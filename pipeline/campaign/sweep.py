@@ -767,7 +767,7 @@ def summary_frame(rows: Sequence[Mapping[str, Any]], param_keys: Sequence[str]) 
     """One row per run: run_id, parameters, status, error, then the numbers, in a fixed column order."""
     numbers = [c for c in SUMMARY_UNITS if c not in ("run_id", "status", "error")]
     columns = ["run_id", *param_keys, "status", "error", *numbers]
-    frame = pd.DataFrame([{c: current_keys(r).get(c) for c in columns} for r in rows], columns=columns)
+    frame = pd.DataFrame([{c: row.get(c) for c in columns} for row in map(current_keys, rows)], columns=columns)
     for c in numbers:
         if c not in ("fmm_stable", "fmm_reason"):
             frame[c] = pd.to_numeric(frame[c], errors="coerce").astype("float64")

@@ -59,9 +59,10 @@ def run(sweep_file, scheduler, workers, out, retry_failed, force, no_progress, a
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: give at least 1")
     runs = plan_runs(s)
-    for res in check_sweep(s, force):
-        if not as_json:
-            params.LOG.info(f"each run: {res.describe()}")
+    if pending_runs(runs, read_results(out), retry_failed):  # a sweep with nothing left to run is not refused
+        for res in check_sweep(s, force):
+            if not as_json:
+                params.LOG.info(f"each run: {res.describe()}")
     with folder_lock(out):
         todo = pending_runs(runs, read_results(out), retry_failed)
         start = time.perf_counter()
