@@ -319,10 +319,13 @@ def test_a_stage_error_a_worker_could_not_send_back_comes_back_in_words(error, s
     pickles, such as bad input, stays as it is (its exit code depends on it)."""
     import pickle
 
+    import tblib.pickling_support
+
+    tblib.pickling_support.install()  # as on a dask worker: an exception pickles with its causes and context
     with pytest.raises(Exception) as info:
         runner.call_stage(_raises, {"error": error}, label="mpm member 3")
     assert type(info.value).__name__ == sent
     back = pickle.loads(pickle.dumps(info.value))
     assert str(back) == str(info.value) and str(error) in str(back)
     if sent == "TaskFailed":
-        assert str(back).startswith(f"mpm member 3: {type(error).__name__}: ")
+        assert str(back).startswith(f"mpm member 3: {type(error).__name__}: ") and info.value.__context__ is None

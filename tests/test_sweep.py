@@ -448,12 +448,15 @@ def test_an_error_that_escapes_a_run_comes_back_from_the_worker_as_a_plain_one(t
     def escapes(*args):
         raise error
 
+    import tblib.pickling_support
+
+    tblib.pickling_support.install()  # as on a dask worker: an exception pickles with its causes and context
     monkeypatch.setattr(sweep_module, "execute_run", escapes)
     with pytest.raises(TaskFailed) as info:
         run_in_worker(run, str(tmp_path / "out"))
     back = pickle.loads(pickle.dumps(info.value))
     assert str(back) == str(info.value) and run.run_id in str(back) and type(error).__name__ in str(back)
-    assert info.value.__cause__ is None and info.value.__traceback__ is not None
+    assert info.value.__cause__ is None and info.value.__context__ is None
     if isinstance(error, MemoryError):
         assert "ran out of memory" in str(back)
 

@@ -456,12 +456,13 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
 
 
 def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start_s: float | None,
-                      duration_s: float | None, source: str, data_name: str = "t"
+                      duration_s: float | None, source: str, data_name: str = "t", window_file: str | None = None
                       ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """(window frame, window metadata) of ``data``: a window already cut (``meta`` a window's), or telemetry
     (a DataFrame, or arrays t, wx, wy, wz) cut here over [start_s, start_s + duration_s), by default all of it.
 
-    Every argument is checked before anything is copied; ``data_name`` is the name the caller gives ``data``.
+    Every argument is checked before anything is copied; ``data_name`` is the name the caller gives ``data``,
+    ``window_file`` the file a window was read from (named when it holds NaN).
     """
     arguments.optional(arguments.mapping, "meta", meta, what="the metadata of the DataFrame (a dict, as "
                                                               "read_telemetry or read_window returns it)")
@@ -475,6 +476,9 @@ def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any]
         if meta is not None and meta.get("product") == "window":
             if start_s is not None or duration_s is not None:
                 raise arguments.BadValue("start_s, duration_s: the window is cut already; they apply to telemetry")
+            arguments.data_frame(data_name, data, SPECTRUM_AXES, real=True)
+            guards.finite_columns(data, SPECTRUM_AXES, window_file or data_name, "cut the window again with "
+                                                                               "spinsail window")
             guards.window_arguments(data, meta, data_name, "meta")
             return data, meta
         guards.telemetry_frame(data, data_name)
@@ -565,7 +569,7 @@ def _spectrum(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None,
     """:func:`spectrum`, with ``data_name`` the name the caller gives its first argument (in messages)."""
     arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
     arguments.optional(arguments.text, "window_file", window_file)
-    frame, wmeta = _in_memory_window(data, wx, wy, wz, meta, start_s, duration_s, source, data_name)
+    frame, wmeta = _in_memory_window(data, wx, wy, wz, meta, start_s, duration_s, source, data_name, window_file)
     table, smeta = spectrum_product(frame, wmeta, params, window_file=window_file)
     return Spectrum.from_product(table, smeta, window=(frame, wmeta))
 

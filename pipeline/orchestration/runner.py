@@ -413,8 +413,10 @@ def call_stage(function: Callable[..., object], arguments: Mapping[str, Any], pr
         error = sendable(exc, label)
         if error is exc:
             raise
-        raise error from None
-    return time.perf_counter() - start
+    else:
+        return time.perf_counter() - start
+    # Raised out here, the replacement has no __context__: a worker pickles the chain of causes too.
+    raise error
 
 
 @dataclass
