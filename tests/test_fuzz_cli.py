@@ -520,6 +520,8 @@ def test_sweep_run_refuses_a_runaway_before_any_cluster_starts(files, change, wo
 def test_commands_without_time_stepping_refuse_a_mesh_beyond_the_limits(command):
     r = invoke(command, codes=(2,))
     assert "beyond the limit" in r.stderr and "--force" in r.stderr, r.stderr
+    small = [*command[:-1], 4, "--json"]  # the same command within the limits runs
+    assert json.loads(invoke(small, codes=(0,)).stdout)
 
 
 def test_a_spectrum_beyond_the_memory_limit_is_refused(files, monkeypatch):

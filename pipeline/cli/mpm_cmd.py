@@ -305,7 +305,7 @@ def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, te
     geometry = geometry_from_spacecraft(craft)
     check_resources(estimate_without_stepping(sc, geometry, full_modes=full), sc, force)
     spin = sc.spin_rate_hz or craft.spin_rate_hz
-    pred = mpm_checks.linear_prediction(geometry, sc, spin, shapes=shapes, full_modes=full)
+    pred = mpm_checks.linear_prediction(geometry, sc, spin, shapes=shapes, full=full)
     out = {"scenario": sc.name, "resolution": sc.resolution, "split_quadrants": sc.split_quadrants,
            "stiffness_scale": sc.stiffness_scale, "tether_stiffness_scale": sc.tether_stiffness_scale,
            "spin_rate_hz": spin, "kappa": pred.kappa, "tether_share": pred.tether_share,

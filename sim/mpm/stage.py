@@ -172,7 +172,8 @@ def check_resources(res: Resources, scenario: Scenario, force: bool) -> None:
     what = (f"scenario {scenario.name!r}: {res.particles} particles"
             + (f", {res.samples} samples" if res.samples else ", no time stepping")
             + ("" if res.steps is None else f", {res.steps:.3g} steps"))
-    fix = "lower the resolution, span or sample rate, or pass --force (docs/errors.md, limits)"
+    fix = (f"lower the resolution{', span or sample rate' if res.samples else ''}, or pass --force "
+           "(docs/errors.md, limits)")
     if res.memory_bytes > MEMORY_LIMIT_BYTES:
         raise InputError(f"{what}: needs about {res.memory_bytes / 2**30:.3g} GiB of memory, beyond the limit of "
                          f"{MEMORY_LIMIT_BYTES / 2**30:g} GiB; {fix}")
