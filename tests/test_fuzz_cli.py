@@ -486,6 +486,8 @@ SWEEP_RUNAWAYS = [
     (("duration_s = 12.0", "duration_s = 1e9"), "beyond the limit"),
     (("resolution = 4\nduration_s = 12.0", "resolution = 150\nduration_s = 2e7\nsnapshot_interval_s = 2e7\n"
                                               "diagnostics_interval_s = 2e7"), "h of wall time, beyond the limit"),
+    # within the limits at one step per sample (65 s); the base config's step says otherwise
+    (("resolution = 4\nduration_s = 12.0", "resolution = 64\nduration_s = 4e4"), "would take about"),
     (('stages = ["spectrum", "peaks", "fmm"]', 'stages = ["linear"]\n[mpm]\nresolution = 64'),
      "no time stepping: needs about"),
     (('stages = ["spectrum", "peaks", "fmm"]', "stages = []"), "sweep.stages: empty"),

@@ -96,7 +96,7 @@ from spinsail.sim.mpm import linear
 from spinsail.sim.mpm.scenario import (DEFAULT_SCENARIOS, Scenario, geometry_from_spacecraft, load_scenario,
                                         with_overrides)
 from spinsail.sim.mpm.stage import (Resources, RunInterrupted, check_resources, estimate_resources,
-                                    estimate_without_stepping, run_scenario)
+                                    estimate_without_stepping, prepare, run_scenario)
 from spinsail.sim.mpm.thrusters import Firing, load_firing
 
 STAGES = ("spectrum", "peaks", "fmm", "linear")
@@ -116,6 +116,10 @@ RUN_ID_LENGTH = 16  # hex digits of sha256: collisions are not a concern for tho
 # The most runs a sweep plans unless its file raises it (sweep.max_runs): a grid of 100 x 100. A grid
 # of 1000 x 1000 is more often a slip than a plan, and planning it alone holds a million configs.
 MAX_RUNS = 10_000
+# Up to this many particles the sweep prepares the base config's run before it starts (mesh, model,
+# stable step: a few seconds at most) for a wall-time estimate with the step; a larger mesh is left
+# to each run's worker, which prepares it anyway.
+STEP_ESTIMATE_MAX_PARTICLES = 20_000
 SWEEP_KEYS = {"name", "config", "scenario", "scenarios", "out", "stages", "settle_s", "samples", "seed",
               "max_runs"}
 PARAMETER_KEYS = {"key", "values", "range", "random"}
@@ -447,9 +451,9 @@ def plan_runs(sweep: Sweep) -> list[RunSpec]:
 def run_resources(sweep: Sweep) -> list[Resources]:
     """What each run of the sweep costs, by stage: the linear modes, the time-domain MPM (if run).
 
-    Every run has the scenario's mesh, so the estimates hold for each run alike. The time-domain
-    run's wall time is the least it can be (one step per sample); its worker refuses it again
-    once the step is known, as `spinsail mpm run` does.
+    Every run has the scenario's mesh, so the memory holds for each run alike. The time-domain
+    run's wall time is the least it can be (one step per sample); :func:`check_sweep` then takes
+    the base config's step where the mesh is small enough to prepare at once.
     """
     geometry = geometry_from_spacecraft(spacecraft_from_mapping(sweep.config, source=str(sweep.config_path)))
     out = []
@@ -462,14 +466,26 @@ def run_resources(sweep: Sweep) -> list[Resources]:
 
 def check_sweep(sweep: Sweep, force: bool = False) -> list[Resources]:
     """Refuse (InputError naming the sweep file) a sweep one of whose runs is beyond the resource
-    limits of an MPM run (docs/errors.md), unless ``force``; return the estimates."""
+    limits of an MPM run (docs/errors.md), unless ``force``; return the estimates.
+
+    A time-domain run within the limits before its step is known, on a mesh of at most
+    STEP_ESTIMATE_MAX_PARTICLES, is estimated again with the step of the base config (the varied
+    runs' steps differ a little; each run's worker checks its own).
+    """
     estimates = run_resources(sweep)
-    for res in estimates:
-        try:
-            check_resources(res, sweep.scenario, force)
-        except InputError as exc:
-            raise InputError(f"{sweep.source}: [mpm] each run of {exc}") from None
+    for i, res in enumerate(estimates):
+        _within_limits(sweep, res, force)
+        if res.least and res.particles <= STEP_ESTIMATE_MAX_PARTICLES:
+            estimates[i] = prepare(sweep.config_path, sweep.scenario, force=True).resources
+            _within_limits(sweep, estimates[i], force)
     return estimates
+
+
+def _within_limits(sweep: Sweep, res: Resources, force: bool) -> None:
+    try:
+        check_resources(res, sweep.scenario, force)
+    except InputError as exc:
+        raise InputError(f"{sweep.source}: [mpm] each run of {exc}") from None
 
 
 # ---- results on disk ---------------------------------------------------------------------------
