@@ -362,6 +362,9 @@ def fit_table2(printed=TABLE2_PRINTED) -> Table2Fit:
     best = _best_of(residuals, grid, np.array([1e-6, 1e-6]), np.array([NSC_MAX, 1e5]))
     nsc, a = (float(v) for v in best.x)
     b = _table_modes(qs, nsc, a)
+    if b is None:
+        raise InputError("no stable FMM reproduces these rows (at the best fit, Nsc = "
+                         f"{nsc:.4g}, I1/Ix = {a:.4g}, a row's I2/I1 is unstable); check the published values")
     rel = (b - target) / target
     half = np.array([[_printed_half_unit(s) for s in row] for _, row in printed])
     within = np.abs(b - target) <= half * (1.0 + 1e-12)

@@ -281,6 +281,7 @@ BAD = {
     "neither time nor detect": ('time = "detect"\n', "",
                                 r"event\[1\]\.time: missing"),
     "window beyond the data": ("window_duration_s = 6000.0\n\n[event.mpm]", "window_duration_s = 9000.0\n\n[event.mpm]",
+                               r"campaign\.toml: event\[0\]\.window_start_s, event\[0\]\.window_duration_s: "
                                r"event 'sail_unfurl': window \[3100, 12100\) s is not inside telemetry 'unfurl'"),
     "override the scenario does not have": ("window_duration_s = 300.0", "window_duration_s = 300.0\n"
                                             "overrides = { resolutoin = 6 }",
@@ -362,13 +363,15 @@ TRIM_MPM = ('window_start_s = 150.0\nwindow_duration_s = 6000.0\n',
 
 REFUSED_BEFORE_ANYTHING_RUNS = {
     "bad MPM override of the second event": ([TRIM_MPM], [],
-                                             r"event 'attitude_trim': MPM overrides .*resolution: must be an even"),
+                                             r"campaign\.toml: event\[1\]\.mpm\.overrides\.resolution: "
+                                             r"must be an even"),
     "bad MPM override that the chosen preset also sets": (
         [TRIM_MPM, ('description = "the campaign as written"\n',
                     'description = "the campaign as written"\n[preset.tiny.mpm]\noverrides = { resolution = 4 }\n')],
-        ["--preset", "tiny"], r"event 'attitude_trim': MPM overrides .*resolution: must be an even"),
+        ["--preset", "tiny"], r"campaign\.toml: event\[1\]\.mpm\.overrides\.resolution: must be an even"),
     "detected kind not found": ([('kind = "reorientation"', 'kind = "deployment"')], [],
-                                r"event 'attitude_trim': time = \"detect\" but no deployment event was detected"),
+                                r"campaign\.toml: event\[1\]\.time: event 'attitude_trim': time = \"detect\" but no "
+                                r"deployment event was detected"),
 }
 
 

@@ -28,7 +28,8 @@ from spinsail.pipeline.campaign.ensemble import EnsembleSpec
 from spinsail.pipeline.compare import match
 from spinsail.pipeline.compare import verdict
 from spinsail.sim import fmm
-from spinsail.sim.mpm.scenario import DEFAULT_SCENARIOS, MAX_ASYMMETRY_REL, Scenario, load_scenario, with_overrides
+from spinsail.sim.mpm.scenario import (DEFAULT_SCENARIOS, MAX_ASYMMETRY_REL, MAX_TRANSVERSE_RATE_RAD_S, Scenario,
+                                       load_scenario, with_overrides)
 
 DETECT = "detect"
 FIGURE_TITLE_DEFAULT = "{name}"
@@ -54,6 +55,13 @@ class MpmSpec:
     overrides: dict[str, Any] = field(default_factory=dict)
     plume: bool = True
     ensemble: EnsembleSpec = EnsembleSpec()  # members and their perturbations (member 0: at the real stiffness)
+    # Where each value was given: key (window_start_s, an override's scenario key, ...) -> its dotted
+    # key in the campaign file (``event[0].mpm.window_start_s``, ``preset.ci.mpm.overrides.resolution``).
+    origins: dict[str, str] = field(default_factory=dict)
+
+    def origin(self, key: str) -> str:
+        """The dotted campaign key that gave ``key`` (a window key, an override or an ensemble key)."""
+        return self.origins.get(key, key)
 
 
 @dataclass(frozen=True)
@@ -76,6 +84,11 @@ class CampaignEvent:
     references: tuple[match.Reference, ...] = ()
     # Lines the event's spectra are expected to show besides the FMM's modes ([[event.expected_line]]).
     expected_lines: tuple[fmm.Mode, ...] = ()
+    where: str = "event"  # its dotted key in the campaign file (``event[2]``), for errors
+
+    def key(self, name: str) -> str:
+        """The dotted campaign key of this event's ``name`` (``event[2].window_start_s``)."""
+        return f"{self.where}.{name}"
 
     def line_values(self) -> dict[str, float]:
         """The expected lines as a mode name -> f / f_spin mapping, in the campaign's order."""
@@ -148,8 +161,17 @@ MAX_FMM_ROWS = 1000
 MAX_REFERENCES = 100
 # Most expected lines of one event: a handful in practice, each one more mode to match against.
 MAX_LINES = 100
-# Largest f / f_spin of an expected line: well beyond any body or sail line of a spinning craft.
+# Range of f / f_spin of an expected line or a published value: the top is well beyond any body or
+# sail line of a spinning craft, the bottom below the resolution of the spectrum of any window of a
+# few hundred spins.
 MAX_LINE_F_NORM = 1000.0
+MIN_F_NORM = 1e-3
+# Range of a published value's frequency [Hz]: a period of twelve days to a kHz, beyond any gyro's rate.
+MIN_F_HZ = 1e-6
+MAX_F_HZ = 1e3
+# The range of a span or time of a campaign [s]: the API's bounds on any span (spinsail.core.arguments).
+MIN_SPAN_S = arguments.SMALLEST_POSITIVE
+MAX_SPAN_S = arguments.LARGEST
 TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
 REFERENCE_SOURCES = match.REFERENCE_SOURCES
 OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
@@ -180,7 +202,8 @@ def _overrides(t: Table) -> dict[str, Any]:
 
 def _ensemble(t: Table, default: EnsembleSpec = EnsembleSpec()) -> EnsembleSpec:
     spec = EnsembleSpec(t.integer("members", default.members, minimum=1, maximum=1000),
-                        t.number("perturbation_rate_rad_s", default.rate_rad_s, nonneg=True),
+                        t.number("perturbation_rate_rad_s", default.rate_rad_s, nonneg=True,
+                                 max=MAX_TRANSVERSE_RATE_RAD_S),
                         t.number("perturbation_deflection_rad", default.deflection_rad, nonneg=True, max=0.1),
                         t.integer("seed", default.seed, minimum=0),
                         t.number("perturbation_asymmetry_rel", default.asymmetry_rel, nonneg=True,
@@ -192,10 +215,15 @@ def _ensemble(t: Table, default: EnsembleSpec = EnsembleSpec()) -> EnsembleSpec:
     return spec
 
 
+def _f_norm(t: Table, name: str) -> float:
+    """A normalised frequency f / f_spin [1] of a published value or an expected line, within its range."""
+    return t.number(name, min=MIN_F_NORM, max=MAX_LINE_F_NORM)
+
+
 def _reference(t: Table, citation: str, modes: tuple[str, ...]) -> match.Reference:
     ref = match.Reference(t.string("source", choices=REFERENCE_SOURCES), t.string("mode", choices=modes),
-                       t.number("f_norm", positive=True), t.number("f_hz", None, positive=True),
-                       t.integer("rank", None, minimum=1), t.string("citation", citation))
+                       _f_norm(t, "f_norm"), t.number("f_hz", None, min=MIN_F_HZ, max=MAX_F_HZ),
+                       t.integer("rank", None, minimum=1, maximum=arguments.MAX_COUNT), t.text("citation", citation))
     t.done(REFERENCE_KEYS)
     return ref
 
@@ -205,19 +233,19 @@ def _expected_lines(t: Table) -> tuple[fmm.Mode, ...]:
     lines: list[fmm.Mode] = []
     taken = {*fmm.MODE_NAMES, match.UNMATCHED}
     for lt in t.tables("expected_line", maximum=MAX_LINES):
-        name = lt.string("name", nonempty=True)
+        name = lt.name("name")
         if name in taken:
             what = "the FMM names its modes so" if name in fmm.MODE_NAMES else "it is taken"
             raise lt.fail("name", f"{name!r}: {what}; give the line a name of its own "
                                   f"(not {', '.join(sorted(taken))}, nor another line's)")
-        lines.append(fmm.Mode(name, lt.number("f_norm", positive=True, max=MAX_LINE_F_NORM)))
+        lines.append(fmm.Mode(name, _f_norm(lt, "f_norm")))
         lt.done(LINE_KEYS)
         taken.add(name)
     return tuple(lines)
 
 
 def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, Any], citation: str) -> CampaignEvent:
-    name = t.string("name", nonempty=True)
+    name = t.name("name")
     kind = t.string("kind", "other", choices=KINDS)
     telemetry = t.string("telemetry", choices=list(sources))
     if not t.has("time"):
@@ -227,26 +255,29 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
         if time != DETECT:
             parse_utc(time, f"{t.source}: {t.key('time')}")
     else:
-        time = t.number("time")
+        time = t.number("time", min=-MAX_SPAN_S, max=MAX_SPAN_S)
     mpm = None
     if t.has("mpm"):
         m = t.table("mpm")
         scenario = m.string("scenario", choices=list(scenarios))
-        mpm = MpmSpec(scenario, m.number("window_start_s", nonneg=True), m.number("window_duration_s", positive=True),
-                      _overrides(m.table("overrides", {})), m.boolean("plume", True), _ensemble(m))
+        overrides = _overrides(m.table("overrides", {}))
+        origins = {key: m.key(key) for key in MPM_KEYS} | {key: m.key(f"overrides.{key}") for key in overrides}
+        mpm = MpmSpec(scenario, m.number("window_start_s", nonneg=True, max=MAX_SPAN_S),
+                      m.number("window_duration_s", min=MIN_SPAN_S, max=MAX_SPAN_S), overrides,
+                      m.boolean("plume", True), _ensemble(m), origins)
         m.done(MPM_KEYS)
     lines = _expected_lines(t)
     modes = fmm.MODE_NAMES + tuple(line.name for line in lines)
     refs = tuple(_reference(r, citation, modes) for r in t.tables("reference", maximum=MAX_REFERENCES))
     spec = CampaignEvent(
         name=name, kind=kind, telemetry=telemetry, time=time,
-        window_start_s=t.number("window_start_s", DEFAULT_WINDOW_OFFSET_S),
-        window_duration_s=t.number("window_duration_s", DEFAULT_WINDOW_DURATION_S, positive=True),
-        axis=t.string("axis", "wx", choices=AXES), table=t.string("table", name, nonempty=True),
-        title=t.string("title", name, nonempty=True),
-        max_gap_s=t.number("max_gap_s", windows.DEFAULT_MAX_GAP_S, positive=True),
+        window_start_s=t.number("window_start_s", DEFAULT_WINDOW_OFFSET_S, min=-MAX_SPAN_S, max=MAX_SPAN_S),
+        window_duration_s=t.number("window_duration_s", DEFAULT_WINDOW_DURATION_S, min=MIN_SPAN_S, max=MAX_SPAN_S),
+        axis=t.string("axis", "wx", choices=AXES), table=t.name("table", name),
+        title=t.text("title", name, nonempty=True),
+        max_gap_s=t.number("max_gap_s", windows.DEFAULT_MAX_GAP_S, min=MIN_SPAN_S, max=MAX_SPAN_S),
         max_missing=t.number("max_missing", windows.DEFAULT_MAX_MISSING, min=0.0, max=1.0),
-        modal=t.boolean("modal", True), mpm=mpm, references=refs, expected_lines=lines)
+        modal=t.boolean("modal", True), mpm=mpm, references=refs, expected_lines=lines, where=t.where)
     t.done(EVENT_KEYS)
     return spec
 
@@ -293,10 +324,10 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
     folder = path.parent
     top = Table(read_toml(path, "campaign"), "", str(path))
     head = top.table("campaign")
-    name = head.string("name", nonempty=True)
+    name = head.text("name", nonempty=True)
     craft = _file(head, "craft", folder, "config")
     scenarios = _file(head, "scenarios", folder, "scenarios") if head.has("scenarios") else DEFAULT_SCENARIOS
-    citation = head.string("citation", "")
+    citation = head.text("citation", "")
     head.done(CAMPAIGN_KEYS)
 
     m = top.table("matching", {})
@@ -308,7 +339,7 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
 
     tel = top.table("telemetry")
     sources: dict[str, TelemetrySource] = {}
-    for sname in tel.names():
+    for sname in tel.names(checked=True):
         s = Table(tel.data[sname], tel.key(sname), tel.source)
         if s.has("canonical"):
             if s.has("raw") or s.has("mapping"):
@@ -344,7 +375,7 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
     fmm_citation = citation
     if top.has("fmm_table"):
         ft = top.table("fmm_table")
-        fmm_citation = ft.string("citation", citation or "published", nonempty=True)
+        fmm_citation = ft.text("citation", citation or "published", nonempty=True)
         rows = ft.tables("rows", maximum=MAX_FMM_ROWS)
         if len(rows) < 2:
             raise ft.fail("rows", f"give at least two rows {{{', '.join(FMM_ROW_KEYS)}}}")
@@ -353,16 +384,20 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
             values = {k: r.string(k, nonempty=True) for k in FMM_ROW_KEYS}  # strings keep the printed digits
             for k, text in values.items():
                 try:
-                    float(text)
+                    value = float(text)
                 except ValueError:
                     raise r.fail(k, f"{text!r} is not a number written as a string") from None
+                low, high = (0.0, 1.0) if k == "i2_over_i1" else (MIN_F_NORM, MAX_LINE_F_NORM)  # I2/I1 <= 1
+                if not low < value <= high:  # NaN fails it too
+                    raise r.fail(k, f"{text!r} is outside {low:g} < x <= {high:g}; give the published value "
+                                    "as printed")
             r.done(FMM_ROW_KEYS)
             parsed.append((values["i2_over_i1"], tuple(values[k] for k in FMM_MODE_KEYS)))
         ft.done(("citation", "rows"))
         fmm_rows = tuple(parsed)
 
     presets = top.table("preset", {})
-    preset_names = tuple(presets.names())
+    preset_names = tuple(presets.names(checked=True))
     top.done(TOP_KEYS)
     campaign = Campaign(path, name, craft, scenarios, citation, sources, tuple(events), matching, fmm_rows,
                         fmm_citation, preset or "", preset_names)
@@ -374,9 +409,12 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
 
 
 def _apply_preset(c: Campaign, p: Table) -> Campaign:
-    p.string("description", "")
+    p.text("description", "")
     pmpm = p.table("mpm", {})
     common = _overrides(pmpm.table("overrides", {}))
+    common_origins = {key: pmpm.key(f"overrides.{key}") for key in common}
+    if pmpm.has("members"):
+        common_origins["members"] = pmpm.key("members")
     common_members = pmpm.integer("members", None, minimum=1, maximum=1000)
     pmpm.done(("overrides", "members"))
     per_event = p.table("event", {})
@@ -395,15 +433,22 @@ def _apply_preset(c: Campaign, p: Table) -> Campaign:
                 raise pe.fail("mpm", f"the event {e.name!r} has no MPM run to override")
             events.append(e)
             continue
-        pm = pe.table("mpm", {}) if pe is not None else Table({}, "", p.source)
+        pm = pe.table("mpm", {}) if pe is not None else Table({}, p.key(f"event.{e.name}.mpm"), p.source)
         members = pm.integer("members", common_members, minimum=1, maximum=1000)
         ensemble = e.mpm.ensemble if members is None else replace(e.mpm.ensemble, members=members)
         if ensemble.members > 1 and not ensemble.perturbed:
-            raise pm.fail("members", f"{ensemble.members} members but the event's MPM run states no perturbation")
+            raise (pm if pm.has("members") else pmpm).fail(
+                "members", f"{ensemble.members} members but the event's MPM run ({e.mpm.origin('scenario')}) "
+                           "states no perturbation; give it perturbation_rate_rad_s, perturbation_deflection_rad "
+                           "and/or perturbation_asymmetry_rel, or fewer members")
+        own = _overrides(pm.table("overrides", {}))
+        origins = {**e.mpm.origins, **common_origins, **{key: pm.key(f"overrides.{key}") for key in own}}
+        origins |= {key: pm.key(key) for key in ("window_start_s", "window_duration_s", "members") if pm.has(key)}
         mpm = replace(e.mpm, ensemble=ensemble,
-                      window_start_s=pm.number("window_start_s", e.mpm.window_start_s, nonneg=True),
-                      window_duration_s=pm.number("window_duration_s", e.mpm.window_duration_s, positive=True),
-                      overrides={**e.mpm.overrides, **common, **_overrides(pm.table("overrides", {}))})
+                      window_start_s=pm.number("window_start_s", e.mpm.window_start_s, nonneg=True, max=MAX_SPAN_S),
+                      window_duration_s=pm.number("window_duration_s", e.mpm.window_duration_s, min=MIN_SPAN_S,
+                                                  max=MAX_SPAN_S),
+                      overrides={**e.mpm.overrides, **common, **own}, origins=origins)
         pm.done(("window_start_s", "window_duration_s", "overrides", "members"))
         if pe is not None:
             pe.done(("mpm",))
@@ -414,9 +459,16 @@ def _apply_preset(c: Campaign, p: Table) -> Campaign:
 
 
 def scenario_of(c: Campaign, e: CampaignEvent):
-    """The MPM scenario of an event with the campaign's overrides applied (bad overrides: exit 2)."""
+    """The MPM scenario of an event with the campaign's overrides applied (bad overrides: exit 2, naming
+    the campaign key of the override at fault, or the scenario file's key that the overrides make bad)."""
     base = load_scenario(e.mpm.scenario, c.scenarios)
+    if not e.mpm.overrides:
+        return base
+    origins = {key: f"{c.path}: {e.mpm.origin(key)}" for key in e.mpm.overrides}
     try:
-        return with_overrides(base, **e.mpm.overrides)
-    except (TypeError, ValueError) as exc:
-        raise InputError(f"{c.path}: event {e.name!r}: MPM overrides {e.mpm.overrides}: {exc}") from None
+        return with_overrides(base, f"{c.scenarios}: scenario.{base.name}", origins, **e.mpm.overrides)
+    except InputError as exc:
+        if str(exc).startswith(f"{c.path}: "):
+            raise
+        # a key of the scenario file that the overrides make bad (a span too short at their sample rate)
+        raise InputError(f"{c.path}: {e.mpm.origin('overrides')}: with these overrides, {exc}") from None

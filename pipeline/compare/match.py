@@ -269,7 +269,7 @@ def event_table(event: str, sources: Sequence[PeakSource], modes: Mapping[str, f
     2        fmm   1.497   B1              0.000
     3        fmm   1.992   B2              0.000
     """
-    arguments.text("event", event)
+    arguments.identifier("event", event)
     arguments.integer("n_peaks", n_peaks, min=1, max=arguments.MAX_COUNT)
     sources = list(arguments.instance("sources", sources, (list, tuple), "a list of PeakSource"))
     if not sources:

@@ -28,10 +28,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.ingest.canonical import read_metadata, read_telemetry
-from spinsail.pipeline.analysis import chain, events
+from spinsail.pipeline.analysis import chain, events, windows
 from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.campaign.campaign import (DETECT, Campaign, CampaignEvent, load_campaign,
                                                  load_campaign_variants, scenario_of)
@@ -130,7 +132,8 @@ def source_names(c: Campaign) -> dict[str, str]:
 
 
 def check_scenarios(c: Campaign) -> None:
-    """Every event's MPM scenario with its overrides, and every member's perturbation of it (bad: exit 2)."""
+    """Every event's MPM scenario with its overrides, every member's perturbation of it, and the MPM
+    window against the run's span (bad: exit 2, naming the campaign's key)."""
     for e in c.events:
         if e.mpm is not None:
             base = scenario_of(c, e)
@@ -138,7 +141,35 @@ def check_scenarios(c: Campaign) -> None:
                 try:
                     ensemble.member_scenario(base, e.mpm.ensemble, k)
                 except (TypeError, ValueError) as exc:
-                    raise InputError(f"{c.path}: event {e.name!r}: MPM member {k}: {exc}") from None
+                    raise InputError(f"{c.path}: {e.mpm.origin('members')}: MPM member {k} of event {e.name!r}: "
+                                     f"{exc}") from None
+            check_mpm_window(c, e, base)
+
+
+def window_refused(t: np.ndarray, start_s: float, duration_s: float, period_s: float,
+                   max_gap_s: float = windows.DEFAULT_MAX_GAP_S, max_missing: float = windows.DEFAULT_MAX_MISSING
+                   ) -> str | None:
+    """Why the window stage would refuse the window [start_s, start_s + duration_s) of samples at ``t`` [s]
+    (outside them, too few samples, a gap or a share filled beyond the limits), or None: the window's own
+    rule (:mod:`spinsail.pipeline.analysis.windows`), without cutting the rates."""
+    try:
+        windows.select(t, start_s, duration_s, period_s)
+        windows.to_uniform_grid(t, {}, start_s, duration_s, period_s, max_gap_s, max_missing)
+    except InputError as exc:
+        return str(exc)
+    return None
+
+
+def check_mpm_window(c: Campaign, e: CampaignEvent, scenario) -> None:
+    """The event's MPM window against the samples its run will record (at 1/rate, 2/rate, ... duration_s),
+    by the rule the window stage applies to the run (bad: exit 2, naming the window's keys)."""
+    period = 1.0 / scenario.sample_rate_hz
+    t = period * np.arange(1, round(scenario.duration_s * scenario.sample_rate_hz) + 1)
+    refused = window_refused(t, e.mpm.window_start_s, e.mpm.window_duration_s, period)
+    if refused is not None:
+        raise InputError(f"{c.path}: {e.mpm.origin('window_start_s')}, {e.mpm.origin('window_duration_s')}: "
+                         f"in event {e.name!r}'s MPM run ({scenario.name}, {scenario.duration_s:g} s at "
+                         f"{scenario.sample_rate_hz:g} Hz, {e.mpm.origin('scenario')}): {refused}")
 
 
 # ---- events against their telemetry -------------------------------------------------------------
@@ -150,21 +181,32 @@ def resolve_event(c: Campaign, e: CampaignEvent, detected: Sequence[events.Event
     same_kind = [d for d in detected if d.kind == e.kind]
     if not same_kind:
         kinds = ", ".join(sorted({d.kind for d in detected})) or "none"
-        raise InputError(f"{c.path}: event {e.name!r}: time = \"detect\" but no {e.kind} event was detected in "
-                         f"telemetry {e.telemetry!r} (detected kinds: {kinds}); give the event's time instead")
+        raise InputError(f"{c.path}: {e.key('time')}: event {e.name!r}: time = \"detect\" but no {e.kind} event "
+                         f"was detected in telemetry {e.telemetry!r} (detected kinds: {kinds}); give the event's time "
+                         "instead")
     return e.as_event(t_s=same_kind[0].t_s) if same_kind[0].t_s is not None else e.as_event(utc=same_kind[0].utc)
 
 
-def event_time(c: Campaign, e: CampaignEvent, event: events.Event, telemetry: Path) -> EventTime:
-    """The event's time and window start in its telemetry's seconds; a window outside the telemetry: exit 2."""
-    frame, meta = read_telemetry(telemetry)
-    t_event = event.time_s(meta.get("epoch_utc"))
+def event_time(c: Campaign, e: CampaignEvent, event: events.Event, frame, meta: dict) -> EventTime:
+    """The event's time and window start in its telemetry's seconds (``frame`` and ``meta``, read once for
+    all its events); a window outside the telemetry, or one the window stage would refuse (a gap, too
+    much filled): exit 2, naming the keys."""
+    try:
+        t_event = event.time_s(meta.get("epoch_utc"))
+    except InputError as exc:
+        raise InputError(f"{c.path}: {e.key('time')}: {exc} (telemetry {e.telemetry!r})") from None
     start = t_event + e.window_start_s
     t0, t1 = (float(frame["t"].iloc[0]), float(frame["t"].iloc[-1])) if len(frame) else (math.nan, math.nan)
+    keys = f"{e.key('window_start_s')}, {e.key('window_duration_s')}"
     if not (t0 <= start and start + e.window_duration_s <= t1 + float(meta["sample_period_s"])):
-        raise InputError(f"{c.path}: event {e.name!r}: window [{start:g}, {start + e.window_duration_s:g}) s is "
-                         f"not inside telemetry {e.telemetry!r} ([{t0:g}, {t1:g}] s); change window_start_s or "
+        raise InputError(f"{c.path}: {keys}: event {e.name!r}: window [{start:g}, {start + e.window_duration_s:g}) "
+                         f"s is not inside telemetry {e.telemetry!r} ([{t0:g}, {t1:g}] s); change window_start_s or "
                          "window_duration_s")
+    refused = window_refused(frame["t"].to_numpy(), start, e.window_duration_s, float(meta["sample_period_s"]),
+                             e.max_gap_s, e.max_missing)
+    if refused is not None:
+        raise InputError(f"{c.path}: {keys}, {e.key('max_gap_s')}, {e.key('max_missing')}: event {e.name!r} in "
+                         f"telemetry {e.telemetry!r}: {refused}")
     return EventTime(event, t_event, start)
 
 
@@ -187,12 +229,20 @@ def resolve_times(c: Campaign, out: Path, scratch: Path | None) -> dict[str, Eve
         needed = [e for e in c.events if e.telemetry == name]
         catalogue = detect.outputs[0]
         detected: list[events.Event] = []
-        if any(e.time == DETECT for e in needed):
+        detecting = [e for e in needed if e.time == DETECT]
+        if detecting:
             fresh = ingest is None or telemetry == detect.inputs[0]
-            detected = (detect_step.read_detected(catalogue) if fresh and why_stale(detect) is None
-                        else detect_step.detected_events(telemetry)[0])
+            try:
+                detected = (detect_step.read_detected(catalogue) if fresh and why_stale(detect) is None
+                            else detect_step.detected_events(telemetry)[0])
+            except InputError as exc:  # telemetry detection cannot run on (too short, say)
+                e = detecting[0]
+                raise InputError(f"{c.path}: {e.key('time')}: event {e.name!r}: time = \"detect\" in telemetry "
+                                 f"{name!r}: {exc}; give the event's time instead") from None
+        if needed:
+            frame, meta = read_telemetry(telemetry)
         for e in needed:
-            times[e.name] = event_time(c, e, resolve_event(c, e, detected), telemetry)
+            times[e.name] = event_time(c, e, resolve_event(c, e, detected), frame, meta)
     return times
 
 
@@ -430,6 +480,16 @@ def with_pending(stages: Sequence[Stage], decisions: Sequence[Decision]) -> list
 
 # ---- checking, planning, running ----------------------------------------------------------------
 
+def check_out_folder(out: Path) -> None:
+    """Refuse an output folder (``--out``) that is a file or lies under one, naming it as given."""
+    folder = out
+    while not folder.exists() and not folder.is_symlink() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        where = "is a file" if folder == out else f"lies under {folder}, a file"
+        raise InputError(f"--out {out}: {where}, not a folder; give the campaign's output folder")
+
+
 def _checked(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, preset: str | None,
              notes: Sequence[str]) -> tuple[Campaign, Path]:
     """The campaign read once and checked whole: every scenario of every variant (as written, each preset)."""
@@ -437,11 +497,17 @@ def _checked(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, pre
         campaign = arguments.path("campaign", campaign)
     arguments.optional(arguments.text, "preset", preset)
     out = arguments.path("out", out)
+    check_out_folder(out)
     for i, note in enumerate(arguments.instance("notes", notes, (list, tuple), "a list of strings")):
         arguments.text(f"notes[{i}]", note, nonempty=False)
     c, variants = (campaign, [campaign]) if isinstance(campaign, Campaign) else load_campaign_variants(campaign, preset)
     for variant in variants:
         check_scenarios(variant)
+    if c.fmm_table:  # the rows the FMM table stage fits (the same in every preset)
+        try:
+            fmm.fit_table2(c.fmm_table)
+        except InputError as exc:
+            raise InputError(f"{c.path}: fmm_table.rows: {exc}") from None
     return c, out
 
 
@@ -543,6 +609,7 @@ def collect_products(campaign: str | os.PathLike, out: str | os.PathLike, preset
     """(campaign, event products, FMM table or None, other figures) of a campaign already run into ``out``."""
     c = load_campaign(campaign, preset)
     out = Path(out)
+    check_out_folder(out)
     products = [event_products(c, e, out, telemetry_path(c, e.telemetry, out)) for e in c.events]
     for p in products:
         for path in [p.table, p.verdict, *p.figures]:

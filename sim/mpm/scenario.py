@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from importlib import resources
 from pathlib import Path
@@ -90,75 +91,85 @@ class Scenario:
     stay_height_m: float = 5.0  # stays meet the spin axis at z = +-this
 
 
-def _check_value(name: str, value, default, where: str):
+def _check_value(value, default, at: str):
+    """``value`` of the type of ``default``; ``at`` names the key in errors (``FILE: scenario.NAME.KEY``)."""
     if isinstance(default, bool):
         if not isinstance(value, bool):
-            raise InputError(f"{where}.{name}: expected true or false; got {value!r}")
+            raise InputError(f"{at}: expected true or false; got {value!r}")
         return value
     if isinstance(default, int) and not isinstance(default, bool):
         if isinstance(value, bool) or not isinstance(value, int):
-            raise InputError(f"{where}.{name}: expected an integer; got {value!r}")
+            raise InputError(f"{at}: expected an integer; got {value!r}")
         return value
     if isinstance(default, str):
         if not isinstance(value, str):
-            raise InputError(f"{where}.{name}: expected a string; got {value!r}")
+            raise InputError(f"{at}: expected a string; got {value!r}")
         return value
     if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-        raise InputError(f"{where}.{name}: expected a finite number; got {value!r}")
-    check_magnitude(float(value), lambda what: InputError(f"{where}.{name}: {what}"))
+        raise InputError(f"{at}: expected a finite number; got {value!r}")
+    check_magnitude(float(value), lambda what: InputError(f"{at}: {what}"))
     return float(value)
 
 
-def scenario_from_mapping(name: str, table: dict, where: str) -> Scenario:
-    """Validate one ``[scenario.NAME]`` table."""
+def scenario_from_mapping(name: str, table: dict, where: str, origins: Mapping[str, str] | None = None) -> Scenario:
+    """Validate one ``[scenario.NAME]`` table.
+
+    Errors name ``where.KEY``, or ``origins[KEY]`` for a key given elsewhere (a campaign's override).
+    """
+    origins = origins or {}
+
+    def at(key: str) -> str:
+        return origins.get(key, f"{where}.{key}")
+
     known = {f.name: f for f in fields(Scenario)}
     values = {}
     for key, value in table.items():
         if key not in known or key == "name":
-            raise InputError(f"{where}.{key}: unknown key{suggest(key, set(known) - {'name'})}; "
+            raise InputError(f"{at(key)}: unknown key{suggest(key, set(known) - {'name'})}; "
                              "see sim/configs/mpm_scenarios.toml for the keys")
         default = known[key].default
-        values[key] = _check_value(key, value, 1.0 if default is None else default, where)
+        values[key] = _check_value(value, 1.0 if default is None else default, at(key))
     sc = Scenario(name=name, **values)
     positive = ("stiffness_scale", "tether_stiffness_scale", "safety_factor", "duration_s", "sample_rate_hz",
                 "diagnostics_interval_s", "snapshot_interval_s", "gather_factor", "stay_height_m")
     for key in positive:
         if not getattr(sc, key) > 0:
-            raise InputError(f"{where}.{key}: must be > 0; got {getattr(sc, key)!r}")
+            raise InputError(f"{at(key)}: must be > 0; got {getattr(sc, key)!r}")
     if sc.resolution < 2 or sc.resolution % 2:
-        raise InputError(f"{where}.resolution: must be an even integer >= 2; got {sc.resolution}")
+        raise InputError(f"{at('resolution')}: must be an even integer >= 2; got {sc.resolution}")
     if sc.integrator not in INTEGRATORS:
-        raise InputError(f"{where}.integrator: must be one of {', '.join(INTEGRATORS)}; got {sc.integrator!r}")
+        raise InputError(f"{at('integrator')}: must be one of {', '.join(INTEGRATORS)}; got {sc.integrator!r}")
     if sc.start not in START_KINDS:
-        raise InputError(f"{where}.start: must be one of {', '.join(START_KINDS)}; got {sc.start!r}")
+        raise InputError(f"{at('start')}: must be one of {', '.join(START_KINDS)}; got {sc.start!r}")
     if sc.start == "gathered" and not sc.split_quadrants:
-        raise InputError(f"{where}.split_quadrants: a gathered start needs split_quadrants = true")
+        raise InputError(f"{at('split_quadrants')}: a gathered start needs split_quadrants = true")
     if not 0 <= sc.compression_alpha <= 1:
-        raise InputError(f"{where}.compression_alpha: must be in [0, 1]; got {sc.compression_alpha}")
+        raise InputError(f"{at('compression_alpha')}: must be in [0, 1]; got {sc.compression_alpha}")
     if sc.perturbation_rate_rad_s < 0 or sc.perturbation_deflection_rad < 0:
-        raise InputError(f"{where}: perturbation_rate_rad_s and perturbation_deflection_rad are standard "
-                         "deviations, >= 0")
+        key = "perturbation_rate_rad_s" if sc.perturbation_rate_rad_s < 0 else "perturbation_deflection_rad"
+        raise InputError(f"{at(key)}: a standard deviation, >= 0; got {getattr(sc, key)!r}")
     if not 0 <= sc.perturbation_asymmetry_rel <= MAX_ASYMMETRY_REL:
-        raise InputError(f"{where}.perturbation_asymmetry_rel: a relative standard deviation in [0, "
+        raise InputError(f"{at('perturbation_asymmetry_rel')}: a relative standard deviation in [0, "
                          f"{MAX_ASYMMETRY_REL}]; got {sc.perturbation_asymmetry_rel!r}")
     if sc.damping_ratio < 0 or sc.stay_stiffness_n_m < 0:
-        raise InputError(f"{where}: damping_ratio and stay_stiffness_n_m must be >= 0")
+        key = "damping_ratio" if sc.damping_ratio < 0 else "stay_stiffness_n_m"
+        raise InputError(f"{at(key)}: must be >= 0; got {getattr(sc, key)!r}")
     if sc.safety_factor > 1:
-        raise InputError(f"{where}.safety_factor: must be <= 1 (a fraction of the stability limit)")
+        raise InputError(f"{at('safety_factor')}: must be <= 1 (a fraction of the stability limit)")
     if sc.spin_rate_hz is not None and not sc.spin_rate_hz > 0:
-        raise InputError(f"{where}.spin_rate_hz: must be > 0; got {sc.spin_rate_hz}")
+        raise InputError(f"{at('spin_rate_hz')}: must be > 0; got {sc.spin_rate_hz}")
     if not 0 < sc.gather_factor <= 1:
-        raise InputError(f"{where}.gather_factor: must be in (0, 1]; got {sc.gather_factor}")
+        raise InputError(f"{at('gather_factor')}: must be in (0, 1]; got {sc.gather_factor}")
     if not abs(sc.deflection_rad) <= MAX_DEFLECTION_RAD:
-        raise InputError(f"{where}.deflection_rad: must be in [-{MAX_DEFLECTION_RAD}, {MAX_DEFLECTION_RAD}] rad "
+        raise InputError(f"{at('deflection_rad')}: must be in [-{MAX_DEFLECTION_RAD}, {MAX_DEFLECTION_RAD}] rad "
                          f"(a small first-mode slope); got {sc.deflection_rad!r}")
     if not abs(sc.transverse_rate_rad_s) <= MAX_TRANSVERSE_RATE_RAD_S:
-        raise InputError(f"{where}.transverse_rate_rad_s: must be within +-{MAX_TRANSVERSE_RATE_RAD_S} rad/s; "
+        raise InputError(f"{at('transverse_rate_rad_s')}: must be within +-{MAX_TRANSVERSE_RATE_RAD_S} rad/s; "
                          f"got {sc.transverse_rate_rad_s!r}")
     if sc.sample_rate_hz > MAX_SAMPLE_RATE_HZ:
-        raise InputError(f"{where}.sample_rate_hz: must be <= {MAX_SAMPLE_RATE_HZ:g} Hz; got {sc.sample_rate_hz:g}")
+        raise InputError(f"{at('sample_rate_hz')}: must be <= {MAX_SAMPLE_RATE_HZ:g} Hz; got {sc.sample_rate_hz:g}")
     if round(sc.duration_s * sc.sample_rate_hz) < MIN_SAMPLES:
-        raise InputError(f"{where}.duration_s: {sc.duration_s:g} s at {sc.sample_rate_hz:g} Hz records "
+        raise InputError(f"{at('duration_s')}: {sc.duration_s:g} s at {sc.sample_rate_hz:g} Hz records "
                          f"{round(sc.duration_s * sc.sample_rate_hz)} sample(s); give a span of at least "
                          f"{MIN_SAMPLES / sc.sample_rate_hz:g} s")
     return sc
@@ -333,12 +344,15 @@ def initial_state(mesh: Mesh, scenario: Scenario, spin_rate_hz: float) -> tuple[
     return y, omega0
 
 
-def with_overrides(scenario: Scenario, _where: str | None = None, **changes) -> Scenario:
+def with_overrides(scenario: Scenario, _where: str | None = None, _origins: Mapping[str, str] | None = None,
+                   **changes) -> Scenario:
     """A copy of the scenario with some fields changed (None values are ignored), validated again.
 
-    ``_where`` names the overrides' origin in errors [default: the command line's].
+    ``_where`` names the overrides' origin in errors [default: the command line's]; ``_origins``
+    names each key's own (KEY -> ``FILE: dotted.key``) where the keys come from different places.
     """
     new = replace(scenario, **{k: v for k, v in changes.items() if v is not None})
     table = {f.name: getattr(new, f.name) for f in fields(Scenario)
              if f.name != "name" and getattr(new, f.name) is not None}
-    return scenario_from_mapping(new.name, table, _where or f"scenario {new.name} (with command-line overrides)")
+    return scenario_from_mapping(new.name, table, _where or f"scenario {new.name} (with command-line overrides)",
+                                 _origins)

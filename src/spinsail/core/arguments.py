@@ -19,6 +19,7 @@ from __future__ import annotations
 import math
 import numbers
 import os
+import re
 from collections.abc import Callable, Collection, Mapping
 from pathlib import Path
 from typing import Any
@@ -35,6 +36,17 @@ MAX_WORKERS = 256
 MAX_DETREND_DEGREE = 10
 # Zero padding beyond 64x adds no information and multiplies the FFT's memory by the factor.
 MAX_PAD = 64.0
+# A name (an event's, an expected line's, a telemetry source's, a table's, a preset's) becomes part
+# of file names and a cell of the CSV and Markdown tables. Its alphabet holds nothing that cuts a
+# row ('#' starts a CSV comment, a line end ends a row), adds a cell (',' in CSV, '|' in Markdown),
+# leaves its folder ('/', '..') or runs into a member's file suffix ('.member01'). It starts with a
+# letter and is none of the words that CSV readers (pandas' defaults) take for a missing value, a
+# boolean or a number, so that it reads back as the same text: "1", "nan", "NA", "true", "inf".
+NAME_MAX_LENGTH = 64
+NAME_RULE = (f"letters, digits, '_' and '-', starting with a letter, at most {NAME_MAX_LENGTH} characters, "
+             "not na, nan, null, none, inf, infinity, true or false")
+_NAME = re.compile(rf"[A-Za-z][A-Za-z0-9_-]{{0,{NAME_MAX_LENGTH - 1}}}")
+_NOT_NAMES = frozenset({"na", "nan", "null", "none", "inf", "infinity", "true", "false"})
 
 
 class BadValue(ValueError):
@@ -72,16 +84,21 @@ def _refuse(exc: type[BadValue | BadType], name: str, value: Any, problem: str, 
 def finite_number(name: str, value: Any, *, min: float | None = -LARGEST, max: float | None = LARGEST,
                   min_open: bool = False, max_open: bool = False, unit: str = "") -> float:
     """``value`` as a float, refused unless a finite real number in [min, max] (``unit`` for the message)."""
-    wanted = describe_range(min, max, min_open=min_open, max_open=max_open, unit=unit)
-    wanted = wanted if wanted.startswith("a finite") else f"a number {wanted}"
-    if isinstance(value, bool) or not isinstance(value, numbers.Real):
-        raise _refuse(BadType, name, value, f"not a number ({type(value).__name__})", wanted)
+
+    def wanted() -> str:  # built for a message only
+        text = describe_range(min, max, min_open=min_open, max_open=max_open, unit=unit)
+        return text if text.startswith("a finite") else f"a number {text}"
+
+    # float and int first: the check runs once per value of every record read, and the ABC check is slow
+    if type(value) is not float and type(value) is not int and (isinstance(value, bool)
+                                                                  or not isinstance(value, numbers.Real)):
+        raise _refuse(BadType, name, value, f"not a number ({type(value).__name__})", wanted())
     x = float(value)
     if not math.isfinite(x):
-        raise _refuse(BadValue, name, value, "not a finite number", wanted)
+        raise _refuse(BadValue, name, value, "not a finite number", wanted())
     if (min is not None and (x < min or (min_open and x == min))) or \
             (max is not None and (x > max or (max_open and x == max))):
-        raise _refuse(BadValue, name, value, "out of range", wanted)
+        raise _refuse(BadValue, name, value, "out of range", wanted())
     return x
 
 
@@ -107,23 +124,26 @@ def optional(check: Callable[..., Any], name: str, value: Any, **kwargs: Any) ->
 
 def integer(name: str, value: Any, *, min: int | None = None, max: int | None = None, unit: str = "") -> int:
     """``value`` as an int, refused unless an integer (not a bool, not a float) in [min, max]."""
-    wanted = f"an integer {describe_range(min, max, unit=unit)}" if min is not None or max is not None \
-        else "an integer"
+
+    def wanted() -> str:
+        return f"an integer {describe_range(min, max, unit=unit)}" if min is not None or max is not None \
+            else "an integer"
+
     if isinstance(value, bool) or not isinstance(value, numbers.Integral):
-        raise _refuse(BadType, name, value, f"not an integer ({type(value).__name__})", wanted)
+        raise _refuse(BadType, name, value, f"not an integer ({type(value).__name__})", wanted())
     n = int(value)
     if (min is not None and n < min) or (max is not None and n > max):
-        raise _refuse(BadValue, name, value, "out of range", wanted)
+        raise _refuse(BadValue, name, value, "out of range", wanted())
     return n
 
 
 def choice(name: str, value: Any, choices: Collection[str]) -> str:
     """``value``, refused unless one of ``choices`` (strings)."""
-    wanted = "one of " + ", ".join(repr(c) for c in choices)
     if not isinstance(value, str):
-        raise _refuse(BadType, name, value, f"not a string ({type(value).__name__})", wanted)
+        raise _refuse(BadType, name, value, f"not a string ({type(value).__name__})",
+                      "one of " + ", ".join(repr(c) for c in choices))
     if value not in choices:
-        raise _refuse(BadValue, name, value, "not a known choice", wanted)
+        raise _refuse(BadValue, name, value, "not a known choice", "one of " + ", ".join(repr(c) for c in choices))
     return value
 
 
@@ -133,6 +153,29 @@ def text(name: str, value: Any, *, nonempty: bool = True) -> str:
         raise _refuse(BadType, name, value, f"not a string ({type(value).__name__})", "a string")
     if nonempty and not value.strip():
         raise _refuse(BadValue, name, value, "empty", "a non-empty string")
+    return value
+
+
+def name_problem(value: str) -> str | None:
+    """What keeps the string ``value`` from being a name (:data:`NAME_RULE`), or None if it is one."""
+    if _NAME.fullmatch(value):
+        return "a table reads it back as a missing value, a boolean or a number" if value.lower() in _NOT_NAMES \
+            else None
+    if len(value) > NAME_MAX_LENGTH:
+        return f"{len(value)} characters, beyond {NAME_MAX_LENGTH}"
+    bad = next((ch for ch in value if not (ch.isascii() and (ch.isalnum() or ch in "_-"))), None)
+    if bad is not None:
+        return f"{bad!r} is not allowed in a name"
+    return "empty" if not value else f"{value[0]!r} cannot start a name"
+
+
+def identifier(name: str, value: Any) -> str:
+    """``value``, refused unless a name of :data:`NAME_RULE` (it names files and table cells)."""
+    if not isinstance(value, str):
+        raise _refuse(BadType, name, value, f"not a string ({type(value).__name__})", "a name of " + NAME_RULE)
+    problem = name_problem(value)
+    if problem is not None:
+        raise _refuse(BadValue, name, value, problem, "a name of " + NAME_RULE)
     return value
 
 
@@ -214,5 +257,5 @@ def mode_values(name: str, value: Any) -> dict[str, float]:
         raise BadValue(f"{name}: no modes; give at least one, e.g. {{'B0': 0.884}}")
     out = {}
     for key, f in modes.items():
-        out[text(f"{name} key", key)] = positive(f"{name}[{key!r}]", f, unit="[f / f_spin]")
+        out[identifier(f"{name} key", key)] = positive(f"{name}[{key!r}]", f, unit="[f / f_spin]")
     return out

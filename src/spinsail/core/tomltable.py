@@ -16,6 +16,7 @@ import math
 from collections.abc import Iterable, Mapping
 from typing import Any
 
+from spinsail.core.arguments import NAME_RULE, name_problem
 from spinsail.core.errors import InputError
 
 REQUIRED = object()  # default of a key that must be present
@@ -177,6 +178,25 @@ class Table:
                                       f"{suggest(value, choices)}")
         return value
 
+    def name(self, name: str, default: Any = REQUIRED) -> str:
+        """A name of :data:`spinsail.core.arguments.NAME_RULE`: it names files and table cells."""
+        value = self.string(name, default)
+        if name in self.data:
+            problem = name_problem(value)
+            if problem is not None:
+                raise self.fail(name, f"{value!r}: {problem}; give a name of {NAME_RULE}")
+        return value
+
+    def text(self, name: str, default: Any = REQUIRED, *, nonempty: bool = False) -> str:
+        """A string of one line (a title, a citation): no line break or other control character, which
+        would cut the Markdown caption it becomes."""
+        value = self.string(name, default, nonempty=nonempty)
+        if isinstance(value, str):
+            bad = next((ch for ch in value if not ch.isprintable()), None)
+            if bad is not None:
+                raise self.fail(name, f"{bad!r} in {value!r}: give one line of text, without line breaks or tabs")
+        return value
+
     def boolean(self, name: str, default: Any = REQUIRED) -> bool:
         """true or false (a string "false" is refused, not taken as true)."""
         value = self.raw(name, default)
@@ -216,7 +236,16 @@ class Table:
                                   "limits); split the file or give the right one")
         return [Table(v, f"{self.key(name)}[{i}]", self.source) for i, v in enumerate(value)]
 
-    def names(self) -> list[str]:
-        """The keys of a table whose keys are free names (e.g. [extra.NAME]); all marked used."""
+    def names(self, *, checked: bool = False) -> list[str]:
+        """The keys of a table whose keys are free names (e.g. [extra.NAME]); all marked used.
+
+        ``checked``: each must be a name of ``NAME_RULE`` (a key that names files and table cells).
+        """
+        if checked:
+            for key in self.data:
+                problem = name_problem(key)
+                if problem is not None:
+                    raise InputError(f"{self.source}: {self.where or 'top level'}: key {key!r}: {problem}; "
+                                     f"give a name of {NAME_RULE}")
         self.used |= set(self.data)
         return list(self.data)
