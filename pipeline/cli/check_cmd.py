@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import shutil
 from pathlib import Path
 
@@ -14,6 +13,7 @@ from spinsail.core.errors import InputError
 from spinsail.pipeline.compare.check import (DEFAULT_TOLERANCES, compare_tables, cross_environment_scatter,
                                              derive_tolerances, load_tolerances, tolerance_rules, widen_for_scatter)
 from spinsail.pipeline.cli import CheckFailed
+from spinsail.pipeline.cli.params import echo_json
 
 TOLERANCES_FILE = "tolerances.csv"
 # Tolerances are factors and sigmas, six significant digits say more than they are known to.
@@ -114,7 +114,7 @@ def check(tables_dir, golden_dir, accept, scatter_dir, environment, as_json) -> 
         scatter = _scatter([tables_dir / g.name for g in goldens], scatter_dir, tolerances)
         click.echo(scatter_markdown(scatter, tables_dir, scatter_dir))
     if as_json:
-        click.echo(json.dumps([d.__dict__ for d in diffs], indent=2, default=str))
+        echo_json([d.__dict__ for d in diffs], indent=2)
     else:
         click.echo(f"compared {len(goldens)} table(s) in {tables_dir} with {golden_dir} "
                    f"({len(tolerances)} tolerances from {TOLERANCES_FILE})")

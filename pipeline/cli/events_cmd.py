@@ -2,13 +2,11 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.core.products import json_safe
 from spinsail.ingest.canonical import read_telemetry
 from spinsail.pipeline.analysis import guards
 from spinsail.pipeline.analysis.events import (DEFAULT_HALF_WINDOW_S, candidates_to_events, detect_events,
@@ -29,7 +27,7 @@ def list_events(catalogue: Path, as_json: bool) -> None:
     """Print the events of CATALOGUE (TOML) [default: the bundled IKAROS catalogue, events.toml of `spinsail example ikaros`]."""
     items = load_catalogue(catalogue)
     if as_json:
-        click.echo(json.dumps([e.__dict__ for e in items], indent=2))
+        params.echo_json([e.__dict__ for e in items], indent=2)
         return
     rows = [("name", "kind", "time (utc or t [s])", "window start [s]", "duration [s]", "axis", "telemetry")]
     rows += [(e.name, e.kind, e.utc or f"{e.t_s:g}", f"{e.window_start_s:g}", f"{e.window_duration_s:g}", e.axis,
@@ -63,11 +61,11 @@ def detect(telemetry: Path, out: Path | None, as_json: bool, half_window_s: floa
                           float(meta["sample_period_s"]), flag, half_window_s)
     epoch = meta.get("epoch_utc")
     if as_json:
-        click.echo(json.dumps(json_safe({
+        params.echo_json({
             "source": meta["source"], "telemetry": str(telemetry), "epoch_utc": epoch,
             "units": {"t_s": "s since epoch_utc", "spin_step_hz": "Hz", "energy_ratio": "1", "burst_end_s": "s"},
             "candidates": [{**c.__dict__, "utc": utc_after(epoch, c.t_s) if epoch else None} for c in found],
-        }), indent=2))
+        }, indent=2)
     else:
         label = " [SURROGATE telemetry]" if meta["source"] == "surrogate" else ""
         rows = [("t [s]", "utc", "kind", "evidence")]

@@ -5,7 +5,6 @@ Normalised frequencies are multiples of the spin rate (f / f_spin, dimensionless
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -13,7 +12,7 @@ import click
 
 from spinsail.core.errors import InputError
 from spinsail.pipeline.cli import CheckFailed
-from spinsail.pipeline.cli.params import INERTIA_RATIO, NSC, POSITIVE, FiniteFloat, cwd_default
+from spinsail.pipeline.cli.params import INERTIA_RATIO, NSC, POSITIVE, FiniteFloat, cwd_default, echo_json
 from spinsail.pipeline.compare import fmmtables
 from spinsail.pipeline.report import figures
 from spinsail.sim import fmm as fmm_model  # `fmm` is the command group's name here
@@ -89,7 +88,7 @@ def modes_cmd(config, i2_i1, nsc, i1_ix, spin_hz, exact, i3_i2, as_json) -> None
                                          "I": mp.i, "J": mp.j}
         out["params"]["ra_m"] = mp.ra_m
     if as_json:
-        click.echo(json.dumps(out, indent=2))
+        echo_json(out, indent=2)
         return
     p = params
     click.echo(f"FMM ({p.variant}): I2/I1 = {p.i2_over_i1:.6g}, Nsc = Iz/Ix = {p.nsc:.6g}, "
@@ -117,9 +116,8 @@ def table2_cmd(out_dir, as_json) -> None:
     rows = fmmtables.table2_rows(fit)
     fmmtables.write_table2(fit, out_dir)
     if as_json:
-        click.echo(json.dumps({"nsc": fit.nsc, "i1_over_ix": fit.i1_over_ix, "worst_rel_err": fit.worst_rel_err,
-                               "all_within_printed_digits": fit.all_within_printed_digits, "entries": rows},
-                              indent=2))
+        echo_json({"nsc": fit.nsc, "i1_over_ix": fit.i1_over_ix, "worst_rel_err": fit.worst_rel_err,
+                   "all_within_printed_digits": fit.all_within_printed_digits, "entries": rows}, indent=2)
     else:
         click.echo(f"fitted pair: Nsc = Iz/Ix = {fit.nsc:.6g}, I1/Ix = {fit.i1_over_ix:.6g}")
         click.echo(f"{'I2/I1':>6} {'mode':>4} {'printed':>8} {'FMM':>10} {'rel.err':>10}  digits")
@@ -231,7 +229,7 @@ def invert_cmd(config, nsc, i1_ix, fit_body, max_sigma, as_json, **measured) -> 
            "chi2": inv.chi2, "dof": inv.dof, "chi2_p_value": _chi2_p(inv.chi2, inv.dof),
            "at_bound": list(inv.at_bound)}
     if as_json:
-        click.echo(json.dumps(out, indent=2))
+        echo_json(out, indent=2)
         return
     for k in ("i2_over_i1", "nsc", "i1_over_ix"):
         label = {"i2_over_i1": "I2/I1", "nsc": "Nsc = Iz/Ix", "i1_over_ix": "I1/Ix"}[k]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -114,7 +113,7 @@ def ingest(raw, mapping_path, out, fmt, delimiter, header, cols, time_format, sa
         "gaps_detectable": result.metadata.get("time_source", {}).get("gaps_detectable", True),
     }
     if as_json:
-        click.echo(json.dumps(summary, indent=2))
+        params.echo_json(summary, indent=2)
     else:
         gaps = (f"{summary['gaps']} gap(s)" if summary["gaps_detectable"]
                 else "gaps not detectable (time from the row index)")

@@ -17,7 +17,7 @@ from spinsail.sim.config import load_config
 
 
 @click.command()
-@click.option("--event", "event_name", required=True,
+@click.option("--event", "event_name", type=params.NAME, required=True,
               help="Event name: with --campaign, an event of the campaign (its references and matching rule).")
 @click.option("--telemetry", "telemetry_peaks", type=click.Path(path_type=Path), required=True,
               help="Peaks JSON of the telemetry window (flight or surrogate), from spinsail peaks.")
@@ -65,7 +65,7 @@ def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_pea
                f"{100 * tolerance:g} %." + (" paper_* columns: published values." if references else ""))
     csv_path, md_path = tables.write_table(table, out_dir / stem, caption)
     if as_json:
-        click.echo(table.to_json(orient="records", indent=2))
+        params.echo_json(table.to_dict(orient="records"), indent=2)
         return
     shown = table[["source", "rank", "f_hz", "f_norm", "mode", "dev_from_mode_pct", "paper_f_norm",
                    "dev_from_paper_pct"]]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from dataclasses import asdict
 from importlib import resources
@@ -19,7 +18,7 @@ from spinsail.pipeline.checks import mpm_analysis
 from spinsail.pipeline.checks import mpm_checks
 from spinsail.pipeline.cli import CheckFailed, params
 from spinsail.pipeline.cli.params import (DEFAULT_MIN_POSITIVE, NONNEGATIVE, OPEN_FRACTION, POSITIVE, RESOLUTION,
-                                          FiniteFloat)
+                                          FiniteFloat, echo_json)
 from spinsail.sim.config import load_config
 from spinsail.sim.fmm import MODE_NAMES
 from spinsail.sim.mpm.mesh import build_mesh
@@ -115,14 +114,14 @@ def run(config, scenario_name, scenarios_path, out, resolution, duration_s, stif
     summary = {"out": str(out), "scenario": sc.name, "particles": p.model.n_particles, "dt_s": p.dt_s,
                "simulated_s": sc.duration_s, "wall_s": wall}
     if as_json:
-        click.echo(json.dumps(summary))
+        echo_json(summary)
     else:
         params.LOG.info(f"wrote {out} ({sc.duration_s:g} s simulated in {wall:.1f} s wall)")
 
 
 def _print(results: list[mpm_checks.CheckResult], as_json: bool) -> None:
     if as_json:
-        click.echo(json.dumps([asdict(r) for r in results]))
+        echo_json([asdict(r) for r in results])
         return
     width = max(len(r.name) for r in results)
     click.echo(f"{'check':<{width}}  {'value':>10}  {'bar':>8}  result  detail")
@@ -229,11 +228,10 @@ def firing(config, thruster_ids, scenario_name, scenarios_path, resolution, no_p
                            body_radius_m=craft.body.radius_m, body_height_m=craft.body.height_m,
                            plume=params is not None)
     if as_json:
-        click.echo(json.dumps({"thrusters": ids, "plume": params is not None, "frame": "body",
-                               "units": {"force": "N", "torque": "N m"},
-                               "centre_of_mass_m": [float(v) for v in com],
-                               "rows": [{"source": k, **{c: float(v) for c, v in row.items()}}
-                                        for k, row in frame.iterrows()]}))
+        echo_json({"thrusters": ids, "plume": params is not None, "frame": "body",
+                   "units": {"force": "N", "torque": "N m"},
+                   "centre_of_mass_m": [float(v) for v in com],
+                   "rows": [{"source": k, **{c: float(v) for c, v in row.items()}} for k, row in frame.iterrows()]})
         return
     click.echo(f"firing of thrusters {','.join(map(str, ids))} ({', '.join(f'{t.thrust_n:g} N' for t in thrusters)}), "
                f"plume {'off' if params is None else 'on'}; sail mesh {mesh.x0.shape[0]} particles, flat; "
@@ -306,7 +304,7 @@ def modes(config, scenario_name, scenarios_path, resolution, stiffness_scale, te
            "fmm": list(pred.fmm), "prestressed_fmm": list(pred.reduced), "shapes": shapes,
            "mpm_linear": None if pred.mpm_linear is None else list(pred.mpm_linear)}
     if as_json:
-        click.echo(json.dumps(out))
+        echo_json(out)
         return
     click.echo(f"{sc.name}: resolution {sc.resolution}, "
                f"{'quarter panels' if sc.split_quadrants else 'one continuous membrane'}, membrane E h x "
@@ -346,7 +344,7 @@ def match_fmm(peaks_path, reference_path, config, mode_names, tol, as_json) -> N
     for r in rows:
         r["fmm_exact_f_norm"] = float(fmm["exact"][index[r["mode"]]])
     if as_json:
-        click.echo(json.dumps(rows))
+        echo_json(rows)
     else:
         click.echo(f"{'mode':<4} {'FMM':>7} {'exact':>7} {'peak':>7} {'error':>8} {'ampl [rad/s]':>13}"
                    + (f" {'ref peak':>8} {'ref ampl':>10} {'ratio':>7}" if reference_path else ""))

@@ -1,15 +1,19 @@
-"""Click parameter types shared by every command: finite, range-checked numbers.
+"""Click parameter types shared by every command: finite, range-checked numbers, and names; JSON output.
 
 Every numeric option of the CLI is declared with one of these, so that NaN, infinity
 and out-of-range values are refused while the command line is parsed, with the
-option's name in the one-line error (exit 2), before any file is read.
+option's name in the one-line error (exit 2), before any file is read. An option that
+names an event (which names files and table rows) takes a :data:`NAME`. What a ``--json``
+option prints goes through :func:`echo_json`: standard JSON, null where a value is missing.
 """
 
 from __future__ import annotations
 
+import json
 import logging
 import math
 from pathlib import Path
+from typing import Any
 
 import click
 
@@ -94,6 +98,33 @@ POSITIVE = FiniteFloat(DEFAULT_MIN_POSITIVE, DEFAULT_MAX)
 NONNEGATIVE = FiniteFloat(0.0, DEFAULT_MAX)
 FRACTION = FiniteFloat(0.0, 1.0)  # [0, 1]
 OPEN_FRACTION = FiniteFloat(0.0, 1.0, min_open=True, max_open=True)  # (0, 1)
+
+
+class Name(click.ParamType):
+    """A name of :data:`spinsail.core.arguments.NAME_RULE`: an event's, which names files and table rows."""
+
+    name = "name"
+
+    def convert(self, value, param, ctx) -> str:
+        problem = arguments.name_problem(str(value))
+        if problem is not None:
+            self.fail(f"{value!r}: {problem}; give a name of {arguments.NAME_RULE}", param, ctx)
+        return str(value)
+
+
+NAME = Name()
+
+
+def json_text(doc: Any, *, indent: int | None = None, sort_keys: bool = False) -> str:
+    """``doc`` as standard JSON, as ``--json`` prints it: a missing value (NaN, infinity) is null, a path its text."""
+    from spinsail.core.products import json_safe  # pandas and pyarrow only once a command prints JSON
+
+    return json.dumps(json_safe(doc), indent=indent, sort_keys=sort_keys, allow_nan=False, default=str)
+
+
+def echo_json(doc: Any, *, indent: int | None = None, sort_keys: bool = False) -> None:
+    """Print ``doc`` as :func:`json_text` writes it (what every ``--json`` option prints)."""
+    click.echo(json_text(doc, indent=indent, sort_keys=sort_keys))
 
 
 def count(minimum: int = 1, maximum: int = arguments.MAX_COUNT) -> click.IntRange:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 
@@ -12,7 +11,7 @@ import pandas as pd
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.peaks import DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE
-from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count, option
+from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count, echo_json, option
 
 @click.command()
 @click.argument("spectrum_file", metavar="SPECTRUM", type=click.Path(path_type=Path))
@@ -45,7 +44,7 @@ def peaks(spectrum_file, axis, out, as_json, f_min_hz, f_max_hz, floor_factor, r
                                modal_f_max)
     table, doc = chain.pick_peaks(spectrum_file, out, params, modal_window=modal_window)
     if as_json:
-        click.echo(json.dumps(doc, indent=2, sort_keys=True))
+        echo_json(doc, indent=2, sort_keys=True)
         return
     click.echo(_text(table, doc))
     if out is not None:

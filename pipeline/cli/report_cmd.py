@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -22,7 +21,8 @@ def figures() -> None:
 
 
 @figures.command("event")
-@click.option("--name", required=True, help="Event name: the figures are rates_NAME.png and spectra_NAME.png.")
+@click.option("--name", type=params.NAME, required=True,
+              help="Event name: the figures are rates_NAME.png and spectra_NAME.png.")
 @click.option("--title", help="Words for the figure titles [default: the event name].")
 @click.option("--telemetry", "telemetry", type=click.Path(path_type=Path), multiple=True, required=True,
               help="Canonical telemetry files (t [s], rates [rad/s]) to plot; repeat for telemetry and MPM.")
@@ -46,7 +46,7 @@ def event_cmd(name, title, telemetry, spectra, config, event_time_s, f_max_hz, o
 def _written(doc: dict, as_json: bool) -> None:
     """What a command wrote: a JSON object of name -> path, or a line ``wrote PATH, ...`` (informational)."""
     if as_json:
-        click.echo(json.dumps(doc, indent=2, sort_keys=True))
+        params.echo_json(doc, indent=2, sort_keys=True)
     else:
         params.LOG.info("wrote " + ", ".join(v for k, v in doc.items() if k not in ("event", "campaign")))
 

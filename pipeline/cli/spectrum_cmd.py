@@ -2,14 +2,13 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
 
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.spectrum import DEFAULT_PAD, TAPERS
-from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat, option
+from spinsail.pipeline.cli.params import CWD, MAX_PAD, POSITIVE, FiniteFloat, echo_json, option
 
 @click.command()
 @click.argument("window_file", metavar="WINDOW", type=click.Path(path_type=Path))
@@ -34,7 +33,7 @@ def spectrum(window_file, out, method, taper, pad, segment_s, resolution_hz, spi
     table, meta = chain.take_spectrum(window_file, out, params)
     f, spin = table["f_hz"].to_numpy(), meta["spin_rate_hz"]
     if as_json:
-        click.echo(json.dumps(meta, indent=2, sort_keys=True))
+        echo_json(meta, indent=2, sort_keys=True)
         return
     label = " [SURROGATE]" if meta["source"] == "surrogate" else ""
     click.echo(f"spectrum{label} ({method}, {taper}): {table.shape[0]} bins of {meta['bin_hz']:.4g} Hz up to "

@@ -5,7 +5,6 @@
 
 from __future__ import annotations
 
-import json
 import time
 from pathlib import Path
 
@@ -64,7 +63,7 @@ def run(sweep_file, scheduler, workers, out, retry_failed, no_progress, as_json)
               "done": int((frame["status"] == "done").sum()), "failed": int((frame["status"] == "failed").sum()),
               "wall_s": time.perf_counter() - start}
     if as_json:
-        click.echo(json.dumps(counts))
+        params.echo_json(counts)
     else:
         click.echo(f"sweep {s.name}: {counts['runs']} runs, {counts['ran']} run now; done {counts['done']}, "
                    f"failed {counts['failed']}; summary {out / 'summary.parquet'} ({counts['wall_s']:.1f} s wall)")
@@ -89,7 +88,7 @@ def status(sweep_file, out, as_json) -> None:
                      "error": (res or {}).get("error", ""), "wall_s": (res or {}).get("wall_s")})
     counts = {k: sum(row["status"] == k for row in rows) for k in ("done", "failed", "pending")}
     if as_json:
-        click.echo(json.dumps({"sweep": s.name, "out": str(out), "runs": len(runs), **counts, "rows": rows}))
+        params.echo_json({"sweep": s.name, "out": str(out), "runs": len(runs), **counts, "rows": rows})
         return
     click.echo(f"sweep {s.name} ({out}): {len(runs)} runs: done {counts['done']}, failed {counts['failed']}, "
                f"pending {counts['pending']}{_stale_note(s, out)}")

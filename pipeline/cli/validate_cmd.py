@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 import os
 import sys
 from pathlib import Path
@@ -30,10 +29,10 @@ def plan_lines(plan: CampaignPlan) -> list[str]:
 
 
 def plan_json(plan: CampaignPlan) -> str:
-    return json.dumps({"campaign": plan.campaign.name, "preset": plan.campaign.preset or None,
-                       "stages": [{"stage": d.stage.label, "kind": d.stage.kind, "product": str(d.stage.outputs[0]),
-                                   "runs": d.reason is not None, "reason": d.reason} for d in plan.decisions]},
-                      indent=2)
+    return params.json_text({"campaign": plan.campaign.name, "preset": plan.campaign.preset or None,
+                             "stages": [{"stage": d.stage.label, "kind": d.stage.kind,
+                                         "product": str(d.stage.outputs[0]), "runs": d.reason is not None,
+                                         "reason": d.reason} for d in plan.decisions]}, indent=2)
 
 
 @click.command()
@@ -76,11 +75,10 @@ def validate(campaign, preset, out, force, dry_run, no_progress, workers, schedu
                           progress=progress, force=force, notes=notes, workers=workers, scheduler=scheduler)
     ran = result.runner.ran
     if as_json:
-        click.echo(json.dumps({"campaign": result.campaign.name, "preset": result.campaign.preset or None,
-                               "ran": ran, "up_to_date": len(result.runner.records) - len(ran),
-                               "tables": [str(p) for p in result.tables],
-                               "verdicts": [str(p) for p in result.verdicts], "report": str(result.report)},
-                              indent=2))
+        params.echo_json({"campaign": result.campaign.name, "preset": result.campaign.preset or None,
+                          "ran": ran, "up_to_date": len(result.runner.records) - len(ran),
+                          "tables": [str(p) for p in result.tables],
+                          "verdicts": [str(p) for p in result.verdicts], "report": str(result.report)}, indent=2)
         return
     click.echo(f"{result.campaign.name}: {len(ran)} stage(s) ran, "
                f"{len(result.runner.records) - len(ran)} up to date; tables: "

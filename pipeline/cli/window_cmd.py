@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -51,7 +50,7 @@ def window(telemetry, event_name, catalogue, start_s, duration_s, max_gap_s, max
                                     catalogue=str(catalogue) if event else None)
     period = wmeta["sample_period_s"]
     if as_json:
-        click.echo(json.dumps(wmeta, indent=2, sort_keys=True))
+        params.echo_json(wmeta, indent=2, sort_keys=True)
         return
     spin = (f"spin {w.spin.rate_hz:.6g} Hz ± {w.spin.rate_unc_hz:.2g} Hz, drift {w.spin.drift_hz_per_s:.3g} Hz/s"
             if w.spin.present else "no spin (mean wz indistinguishable from zero)")

@@ -91,7 +91,9 @@ def to_arrow(frame: pd.DataFrame, meta: dict[str, Any], columns: Columns, *, str
     full = {**meta, "columns": {name: spec[name][1] for name in names}}
     full.setdefault(PROVENANCE_KEY, provenance())
     full.setdefault("schema_version", PRODUCT_SCHEMA_VERSION)
-    return table.replace_schema_metadata({METADATA_KEY: json.dumps(full, sort_keys=True).encode()})
+    # standard JSON, which DuckDB and polars read too: a missing value (NaN) is null
+    text = json.dumps(json_safe(full), sort_keys=True, allow_nan=False)
+    return table.replace_schema_metadata({METADATA_KEY: text.encode()})
 
 
 def write_parquet(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.PathLike, columns: Columns,
@@ -163,8 +165,10 @@ def column_units(path: str | os.PathLike) -> dict[str, str]:
 
 def json_safe(value: Any) -> Any:
     """``value`` with non-finite floats replaced by None (JSON has no nan), recursively."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
+    if isinstance(value, float):  # numpy's float64 too
+        return float(value) if math.isfinite(value) else None
+    if value is None or isinstance(value, (str, int)):  # the common leaves first: a catalogue has many
+        return value
     if isinstance(value, dict):
         return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
