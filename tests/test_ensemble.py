@@ -187,20 +187,22 @@ def test_ctrl_c_during_members_on_dask_workers_exits_130_with_one_line_and_no_tr
     assert not any(stamp_path(run).exists() or run.exists() for run in _member_runs(out))
 
 
-def test_a_local_worker_logs_nothing_once_it_shuts_down_and_no_heartbeat_failure():
+def test_a_local_worker_logs_nothing_once_it_shuts_down_nor_a_heartbeat_failure_nor_a_failed_task():
     import logging
     from types import SimpleNamespace
 
     from distributed.core import Status
 
-    from spinsail.pipeline.orchestration.cluster import HEARTBEAT_FAILURE, _ShutdownQuiet
+    from spinsail.pipeline.orchestration.cluster import HEARTBEAT_FAILURE, _WorkerQuiet
 
     def record(message: str) -> logging.LogRecord:
         return logging.LogRecord("distributed.worker", logging.ERROR, __file__, 1, message, None, None)
 
     worker = SimpleNamespace(status=Status.running)
-    quiet = _ShutdownQuiet(worker)
-    assert quiet.filter(record("Compute Failed"))  # an error of the run itself still shows
+    quiet = _WorkerQuiet(worker)
+    assert quiet.filter(record("Starting worker"))  # what a running worker says still shows
+    # a failed task comes back to the command, which reports it once: the worker does not print it first
+    assert not quiet.filter(record("Compute Failed\nKey: x\nTraceback: ..."))
     assert not quiet.filter(record(f"{HEARTBEAT_FAILURE}."))
     for status in (Status.closing, Status.closing_gracefully, Status.closed):
         worker.status = status

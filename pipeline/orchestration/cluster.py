@@ -7,6 +7,10 @@ workers ignore it (the terminal sends it to them too, and a worker interrupted i
 numba kernel dies with a SystemError), and the end of the command closes them. What the
 distributed loggers say while the cluster shuts down (a heartbeat that met a closed scheduler,
 comms closed under a worker) is kept out of stderr: it is the shutdown, not an error of the run.
+Nor does a local worker log a task that failed ("Compute Failed" and its traceback): the task's
+exception comes back to this process, which reports it as every command does (one line for bad
+input or a full disk; an internal error's traceback in its log). A scheduler address that
+answers nothing is bad input naming ``--scheduler``.
 """
 
 from __future__ import annotations
@@ -18,6 +22,8 @@ import threading
 from collections.abc import Iterator
 from contextlib import contextmanager
 
+from spinsail.core.errors import InputError
+
 # Each worker runs one MPM run at a time on one thread: numba's own threads and BLAS threads
 # would otherwise oversubscribe the cores that the other workers are using.
 WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1",
@@ -26,6 +32,10 @@ WORKER_ENV = {"NUMBA_NUM_THREADS": "1", "OMP_NUM_THREADS": "1", "OPENBLAS_NUM_TH
 CLOSE_TIMEOUT_S = 30.0
 # A heartbeat that failed is retried by the worker; a scheduler that is really gone fails the tasks.
 HEARTBEAT_FAILURE = "Failed to communicate with scheduler during heartbeat"
+# What a worker logs of a task that raised: the exception reaches the client, which reports it.
+TASK_FAILURE = "Compute Failed"
+# How long connecting to an existing scheduler may take [s] before its address is refused.
+CONNECT_TIMEOUT_S = 20.0
 
 
 def local_cluster(n_workers: int | None):
@@ -40,8 +50,8 @@ def local_cluster(n_workers: int | None):
                         env=WORKER_ENV, silence_logs=logging.ERROR)
 
 
-class _ShutdownQuiet(logging.Filter):
-    """Drops a worker's log records once it is shutting down, and its heartbeat failures."""
+class _WorkerQuiet(logging.Filter):
+    """Drops a worker's log records once it is shutting down, its heartbeat failures and its failed tasks."""
 
     def __init__(self, worker):
         super().__init__()
@@ -51,11 +61,11 @@ class _ShutdownQuiet(logging.Filter):
         from distributed.core import Status
 
         running = self.worker.status in (Status.running, Status.paused, Status.init)
-        return running and not record.getMessage().startswith(HEARTBEAT_FAILURE)
+        return running and not record.getMessage().startswith((HEARTBEAT_FAILURE, TASK_FAILURE))
 
 
 def _worker_plugin():
-    """The plugin that sets up each local worker (restarted ones too): Ctrl-C ignored, shutdown quiet."""
+    """The plugin that sets up each local worker (restarted ones too): Ctrl-C ignored, its logs quiet."""
     from distributed.diagnostics.plugin import WorkerPlugin
 
     class LocalWorkerSetup(WorkerPlugin):
@@ -65,7 +75,7 @@ def _worker_plugin():
             from spinsail.core.interrupt import ignore_sigint
 
             ignore_sigint()
-            quiet = _ShutdownQuiet(worker)
+            quiet = _WorkerQuiet(worker)
             for handler in logging.getLogger("distributed").handlers:
                 handler.addFilter(quiet)
 
@@ -124,7 +134,12 @@ def dask_client(workers: int | None = None, scheduler: str | None = None) -> Ite
     from dask.distributed import Client
 
     if scheduler is not None:
-        client = Client(scheduler)
+        try:
+            with _distributed_logs_silenced():
+                client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+        except (OSError, ValueError, TypeError) as exc:
+            raise InputError(f"--scheduler {scheduler}: no dask scheduler answers there ({exc}); give the address "
+                             "of a running one (tcp://HOST:PORT), or leave --scheduler out to run here") from None
         try:
             yield client
         finally:

@@ -568,5 +568,4 @@ class Runner:
 
 def refuse_writing_inputs(products: Iterable[Path], inputs: Sequence[Path]) -> None:
     """Refuse (InputError naming both) a product, or its stamp, that is one of ``inputs`` on disk."""
-    for product in products:
-        refuse_overwrite_of_inputs([product, stamp_path(Path(product))], *inputs)
+    refuse_overwrite_of_inputs([p for product in products for p in (product, stamp_path(Path(product)))], *inputs)

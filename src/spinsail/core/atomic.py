@@ -168,13 +168,13 @@ def atomic_paths(*dests: str | os.PathLike) -> Iterator[tuple[Path, ...]]:
         remove_stale_temporaries(dest)
 
 
-def same_file(a: str | os.PathLike, b: str | os.PathLike) -> bool:
-    """Whether ``a`` and ``b`` are one file on disk (same path, a symlink to it or a hard link)."""
+def _file_key(path: str | os.PathLike) -> tuple[int, int] | None:
+    """(device, inode) of the file at ``path`` (through symlinks), or None where there is none."""
     try:
-        sa, sb = os.stat(a), os.stat(b)
+        st = os.stat(path)
     except (FileNotFoundError, NotADirectoryError):
-        return False
-    return (sa.st_dev, sa.st_ino) == (sb.st_dev, sb.st_ino)
+        return None
+    return st.st_dev, st.st_ino
 
 
 def refuse_overwrite_of_inputs(outs: str | os.PathLike | tuple | list, *inputs: str | os.PathLike,
@@ -187,13 +187,21 @@ def refuse_overwrite_of_inputs(outs: str | os.PathLike | tuple | list, *inputs: 
     be an input and pass.
     """
     out_list = [outs] if isinstance(outs, (str, os.PathLike)) else list(outs)
+    # Each file is looked at once: a campaign of many events has many outputs and several inputs.
+    files = {}
+    for source in reversed([s for s in inputs if s is not None]):  # the first input named wins
+        key = _file_key(source)
+        if key is not None:
+            files[key] = source
+    if not files:
+        return
     for out in out_list:
-        for source in inputs:
-            if source is not None and same_file(out, source):
-                raise InputError(
-                    f"{option} {out}: is the input file {source} (same file on disk); writing it would "
-                    "destroy the input, choose another output path"
-                )
+        source = files.get(_file_key(out))
+        if source is not None:
+            raise InputError(
+                f"{option} {out}: is the input file {source} (same file on disk); writing it would "
+                "destroy the input, choose another output path"
+            )
 
 
 def sha256_of(path: str | os.PathLike) -> str:
