@@ -1045,14 +1045,24 @@ def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files,
     head = _campaign_text(files).split("[[event]]")[0]
     many = "".join(f'[[event]]\nname = "e{i}"\ntelemetry = "raw"\ntime = {i}.0\n' for i in range(20_000))
     path = d / f"{next(_counter)}_campaign.toml"
-    path.write_text(head + many + '[preset.ci]\ndescription = "x"\n', encoding="utf-8")
-    # The work, as this process's CPU time (other jobs on the machine do not count in it), not the
-    # wall time: a duplicate check over the events read so far made it quadratic, many times this.
+    text = head + many + '[preset.ci]\ndescription = "x"\n'
+    path.write_text(text, encoding="utf-8")
+    small = d / f"{next(_counter)}_campaign.toml"
+    small.write_text(_campaign_text(files), encoding="utf-8")
+    _load_campaign_only(files, small)  # the command's modules imported: not part of what is measured
+    # The work against a floor every reader pays, both as this process's CPU time (other jobs on the
+    # machine do not count in it): parsing the TOML text. Reading the campaign checks each of its
+    # 20 000 events (keys, types, ranges, names, duplicates); that may cost as much again as the
+    # parse and a half more, not the many times a per-event file read or a duplicate check over the
+    # events read so far (quadratic) cost.
+    start = time.process_time()
+    tomllib.loads(text)
+    parse_s = time.process_time() - start
     start = time.process_time()
     r = _load_campaign_only(files, path)
     cpu_s = time.process_time() - start
     assert "no such telemetry file" in r.stderr, r.stderr  # the campaign itself was read
-    assert cpu_s < 10.0, cpu_s
+    assert cpu_s < 4.0 * parse_s, (cpu_s, parse_s)
     catalogue = d / f"{next(_counter)}_events.toml"
     catalogue.write_text("".join(f'[[event]]\nname = "e{i}"\nt = {i}.0\n' for i in range(6)), encoding="utf-8")
     monkeypatch.setattr(events, "MAX_EVENTS", 5)  # a catalogue's limit
@@ -1061,3 +1071,388 @@ def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files,
         r = invoke(["events", "list", p] if p == catalogue else ["report", p, "--out", d / "none"], inputs=[p],
                    codes=(2,))
         assert str(p) in r.stderr and "beyond the limit of 5" in r.stderr, r.stderr
+
+
+# ---- names that become files and table cells, ranges, the key behind every campaign error ----------
+
+BAD_NAMES = ["unfurl#2", "a|b", "a\nb", "a,b", "a/b", "..", "e.member01", "", "x" * 65, "caf\u00e9", "2nd",
+             "NA", "nan", "True", "-x", "a b"]
+# names that the readers of the other engineers' files still take (the rule is not applied there yet)
+STILL_TAKEN = ["unfurl#2", "a|b", "a\nb"]
+
+
+def _dotted(path) -> str:
+    """``event[0].reference[0].f_norm`` for the path ('event', 0, 'reference', 0, 'f_norm')."""
+    out = ""
+    for part in path:
+        out += f"[{part}]" if isinstance(part, int) else (f".{part}" if out else str(part))
+    return out
+
+
+def _campaign_doc(f) -> dict:
+    doc = tomllib.loads(_campaign_text(f))
+    doc["event"][0]["expected_line"] = [{"name": "twist", "f_norm": 1.14}]
+    return doc
+
+
+def _renamed(doc: dict, where: str, name: str) -> tuple[dict, str]:
+    """The campaign with the name at ``where`` replaced by ``name``; the dotted key that must be named."""
+    doc = copy.deepcopy(doc)
+    if where == "telemetry":
+        doc["telemetry"] = {name: doc["telemetry"]["raw"]}
+        doc["event"][0]["telemetry"] = name
+        return doc, f"telemetry: key {name!r}"
+    if where == "preset":
+        doc["preset"] = {name: doc["preset"]["ci"]}
+        return doc, f"preset: key {name!r}"
+    path = {"event": ("event", 0, "name"), "table": ("event", 0, "table"),
+            "expected line": ("event", 0, "expected_line", 0, "name")}[where]
+    return mutated(doc, path, name), _dotted(path)
+
+
+@pytest.mark.parametrize("name", BAD_NAMES, ids=repr)
+@pytest.mark.parametrize("where", ["event", "table", "expected line", "telemetry", "preset"])
+def test_a_campaign_name_outside_the_alphabet_is_refused_naming_file_and_key(files, where, name):
+    doc, key = _renamed(_campaign_doc(files), where, name)
+    path = files["dir"] / f"{next(_counter)}_campaign.toml"
+    path.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    r = invoke(["report", path, "--out", files["dir"] / "no_products"], inputs=[path], codes=(2,))
+    assert f"{path}: {key}: " in r.stderr and "give a name of letters" in r.stderr, r.stderr
+
+
+def _name_commands(f, name: str) -> dict[str, tuple[list, list]]:
+    """(arguments, outputs) of every command that takes a name on its command line or from its files."""
+    d = f["dir"]
+    catalogue = d / f"{next(_counter)}_events.toml"
+    catalogue.write_text(tomli_w.dumps({"event": [{**tomllib.loads(CATALOGUE)["event"][0], "name": name}]}),
+                         encoding="utf-8")
+    sweep = d / f"{next(_counter)}_sweep.toml"
+    doc = tomllib.loads(f["sweep"].read_text(encoding="utf-8"))
+    doc["sweep"]["name"] = name
+    sweep.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    out = fresh(d, "")
+    return {
+        "match --event": (["match", "--event", name, "--telemetry", f["peaks"], "--config", CONFIG, "--out-dir", out],
+                          [out]),
+        "figures event --name": (["figures", "event", "--name", name, "--telemetry", f["tel"], "--spectrum",
+                                  f["spectrum"], "--config", CONFIG, "--out-dir", out], [out]),
+        "event catalogue": (["events", "list", catalogue], []),
+        "sweep name": (["sweep", "status", sweep], []),
+    }
+
+
+_ELSEWHERE = pytest.mark.xfail(strict=True, reason="read in pipeline/analysis/events.py and pipeline/campaign/sweep.py "
+                               "with Table.string, not Table.name: their owner applies the rule")
+
+
+@pytest.mark.parametrize("name", BAD_NAMES, ids=repr)
+@pytest.mark.parametrize("command", ["match --event", "figures event --name",
+                                     pytest.param("event catalogue", marks=_ELSEWHERE),
+                                     pytest.param("sweep name", marks=_ELSEWHERE)])
+def test_a_name_outside_the_alphabet_is_refused_by_every_command(files, command, name):
+    if command in ("event catalogue", "sweep name") and name not in STILL_TAKEN:
+        pytest.skip("refused already (not a name the readers take)")
+    args, outputs = _name_commands(files, name)[command]
+    r = invoke(args, outputs=outputs, codes=(0, 2))
+    assert r.exit_code == 2 and "name" in r.stderr, r.output
+
+
+NAMES = st.from_regex(r"[A-Za-z][A-Za-z0-9_-]{0,63}", fullmatch=True)
+
+
+def _table_writers():
+    """(writer, reader, columns, has Markdown) of every CSV table that holds event and mode names."""
+    from spinsail.core.schemas import MATCH_COLUMNS
+    from spinsail.pipeline.campaign.ensemble_table import ENSEMBLE_COLUMNS, EnsembleSpec, read_ensemble, write_ensemble
+    from spinsail.pipeline.compare import tables, verdict
+
+    return {
+        "comparison": (lambda frame, stem: tables.write_table(frame, stem, "caption")[0],
+                       lambda path: tables.read_table(path)[0], MATCH_COLUMNS, True),
+        "verdict": (lambda frame, stem: verdict.write_verdict(frame, stem, "caption")[0],
+                    lambda path: verdict.read_verdict(path)[0], verdict.VERDICT_COLUMNS, True),
+        "ensemble": (lambda frame, stem: write_ensemble(frame, stem.with_suffix(".csv"), EnsembleSpec(2, 1e-4)),
+                     read_ensemble, ENSEMBLE_COLUMNS, False),
+    }
+
+
+@pytest.mark.parametrize("writer", ["comparison", "verdict", "ensemble"])
+def test_every_name_of_the_alphabet_reads_back_from_every_table_writer(tmp_path, writer):
+    """A name the rule takes is one cell of the table's CSV and Markdown, and reads back as itself."""
+    from spinsail.core import arguments
+
+    write, read, columns, markdown = _table_writers()[writer]
+
+    @FUZZ
+    @given(event=NAMES, line=NAMES)
+    def check(event, line):
+        if arguments.name_problem(event) or arguments.name_problem(line):
+            return  # a word the rule refuses (nan, true, ...): refused where names enter (the tests above)
+        row = {c: (None if c.endswith("_verdict") else 1.0) for c in columns}
+        row |= {"event": event, "mode": line, "source": "expected", "telemetry_source": "flight", "rank": 1}
+        csv_path = write(pd.DataFrame([row]), tmp_path / f"{writer}_{event}")
+        frame = read(csv_path)
+        assert frame["event"].tolist() == [event] and frame["mode"].tolist() == [line]
+        if markdown:
+            rows = csv_path.with_suffix(".md").read_text(encoding="utf-8").splitlines()[2:]
+            assert len(rows) == 3 and all(r.count("|") == len(columns) + 1 for r in rows)
+
+    check()
+
+
+# (path of the key in the fuzz campaign, bad value): each refused when the campaign is read
+OUT_OF_RANGE = [
+    (("event", 0, "reference", 0, "f_norm"), 1e-300),
+    (("event", 0, "reference", 0, "f_norm"), 5000.0),
+    (("event", 0, "reference", 0, "f_hz"), 1e-300),
+    (("event", 0, "reference", 0, "f_hz"), 1e5),
+    (("event", 0, "reference", 0, "rank"), 10**9),
+    (("event", 0, "expected_line", 0, "f_norm"), 1e-300),
+    (("event", 0, "mpm", "perturbation_rate_rad_s"), 100.0),
+    (("event", 0, "window_start_s"), 1e13),
+    (("event", 0, "window_duration_s"), 1e13),
+    (("event", 0, "time"), -1e13),
+    (("fmm_table", "rows", 0, "b0"), "1e-300"),
+    (("fmm_table", "rows", 0, "b1"), "nan"),
+    (("fmm_table", "rows", 0, "b2"), "-2.0"),
+    (("fmm_table", "rows", 1, "i2_over_i1"), "inf"),
+    (("fmm_table", "rows", 1, "i2_over_i1"), "1.5"),
+]
+
+
+@pytest.mark.parametrize("path, value", OUT_OF_RANGE, ids=[f"{_dotted(p)}={v!r}" for p, v in OUT_OF_RANGE])
+def test_a_campaign_number_outside_its_physical_range_is_refused_naming_the_key(files, path, value):
+    doc = mutated(_campaign_doc(files), path, value)
+    campaign = files["dir"] / f"{next(_counter)}_campaign.toml"
+    campaign.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    r = _load_campaign_only(files, campaign)
+    assert f"{campaign}: {_dotted(path)}:" in r.stderr, r.stderr
+
+
+@pytest.mark.parametrize("key", ["name", "citation"])
+@pytest.mark.parametrize("text", ["two\nlines", "a\ttab"], ids=repr)
+def test_campaign_text_of_more_than_one_line_is_refused(files, key, text):
+    doc = mutated(_campaign_doc(files), ("campaign", key), text)
+    campaign = files["dir"] / f"{next(_counter)}_campaign.toml"
+    campaign.write_text(tomli_w.dumps(doc), encoding="utf-8")
+    assert f"{campaign}: campaign.{key}: " in _load_campaign_only(files, campaign).stderr
+
+
+GAPPY_ROWS = [r for r in MAPPING_ROWS[:1] + [f"{i},0.001,0.001,15.0,0" for i in range(60)] if not r.startswith("3")]
+
+
+def _with_preset_event(doc, **mpm):
+    doc = copy.deepcopy(doc)
+    doc["preset"]["ci"]["event"] = {"e1": {"mpm": mpm}}
+    return doc
+
+
+# (edit of the campaign, the key that the one-line error must name after the campaign file); each
+# refused by validate before anything runs
+REFUSED_UP_FRONT = {
+    "a preset's MPM window beyond the run": (
+        lambda d: _with_preset_event(d, window_start_s=5.0, window_duration_s=100.0),
+        "preset.ci.event.e1.mpm.window_start_s, preset.ci.event.e1.mpm.window_duration_s"),
+    "the event's MPM window beyond the run": (
+        lambda d: mutated(d, ("event", 0, "mpm", "window_duration_s"), 50.0),
+        "event[0].mpm.window_start_s, event[0].mpm.window_duration_s"),
+    "an MPM window of 1e-300 s": (
+        lambda d: mutated(d, ("event", 0, "mpm", "window_duration_s"), 1e-300), "event[0].mpm.window_duration_s: "),
+    "a preset's override that leaves the run too short for its window": (
+        lambda d: mutated(d, ("preset", "ci", "mpm"), {"overrides": {"duration_s": 6.0}}),
+        "event[0].mpm.window_start_s"),
+    "a preset's bad override": (
+        lambda d: mutated(d, ("preset", "ci", "mpm"), {"overrides": {"resolution": 3}}),
+        "preset.ci.mpm.overrides.resolution: must be an even integer"),
+    "a preset's bad override of one event": (
+        lambda d: _with_preset_event(d, overrides={"damping_ratio": -0.1}),
+        "preset.ci.event.e1.mpm.overrides.damping_ratio: must be >= 0"),
+    "the event's bad override": (
+        lambda d: mutated(d, ("event", 0, "mpm", "overrides"), {"sample_rate_hz": 1e3}),
+        "event[0].mpm.overrides.sample_rate_hz"),
+    "an override that makes the scenario's own span too short": (
+        lambda d: mutated(d, ("event", 0, "mpm", "overrides"), {"sample_rate_hz": 0.1}),
+        "event[0].mpm.overrides: with these overrides"),
+    "the telemetry window beyond the data": (
+        lambda d: mutated(d, ("event", 0, "window_duration_s"), 500.0),
+        "event[0].window_start_s, event[0].window_duration_s"),
+    "a telemetry window of 1e-300 s": (
+        lambda d: mutated(d, ("event", 0, "window_duration_s"), 1e-300), "event[0].window_duration_s: "),
+    "a telemetry window of too few samples": (
+        lambda d: mutated(d, ("event", 0, "window_duration_s"), 5.0), "event[0].window_start_s"),
+    "a gap beyond max_gap_s": (
+        lambda d: mutated(mutated(d, ("event", 0, "max_gap_s"), 2.0), ("telemetry", "raw", "raw"), "gappy.csv"),
+        "event[0].max_gap_s"),
+    "too much filled for max_missing": (
+        lambda d: mutated(mutated(mutated(d, ("event", 0, "max_missing"), 1e-300), ("event", 0, "max_gap_s"),
+                                  100.0), ("telemetry", "raw", "raw"), "gappy.csv"),
+        "event[0].max_missing"),
+    "a UTC time in telemetry without an epoch": (
+        lambda d: mutated(d, ("event", 0, "time"), "2010-06-09T06:00:10Z"), "event[0].time: "),
+    "no detected event of its kind": (lambda d: mutated(d, ("event", 0, "time"), "detect"), "event[0].time: "),
+}
+
+
+@pytest.mark.parametrize("case", sorted(REFUSED_UP_FRONT))
+def test_every_campaign_error_names_the_campaign_file_and_its_key(files, case):
+    edit, key = REFUSED_UP_FRONT[case]
+    (files["dir"] / "gappy.csv").write_text("\n".join(GAPPY_ROWS) + "\n", encoding="utf-8")
+    campaign = files["dir"] / f"{next(_counter)}_campaign.toml"
+    campaign.write_text(tomli_w.dumps(edit(_campaign_doc(files))), encoding="utf-8")
+    out = fresh(files["dir"], "")
+    r = invoke(["validate", campaign, "--out", out, "--no-progress"], inputs=[campaign, files["raw"]], outputs=[out],
+               codes=(2,))
+    assert r.stderr.startswith(f"spinsail: error: {campaign}: ") and key in r.stderr, r.stderr
+
+
+def test_published_fmm_rows_no_stable_fmm_fits_are_refused_naming_the_key(files, monkeypatch):
+    from spinsail.sim import fmm
+
+    monkeypatch.setattr(fmm, "_table_modes", lambda *args: None)  # every configuration unstable
+    campaign = files["dir"] / f"{next(_counter)}_campaign.toml"
+    campaign.write_text(_campaign_text(files), encoding="utf-8")
+    out = fresh(files["dir"], "")
+    r = invoke(["validate", campaign, "--out", out, "--no-progress"], inputs=[campaign], outputs=[out], codes=(2,))
+    assert r.stderr.startswith(f"spinsail: error: {campaign}: fmm_table.rows: no stable FMM"), r.stderr
+
+
+# ---- leftovers: output folders, scheduler addresses, JSON, a failed task on a worker, many events ----
+
+@pytest.mark.parametrize("command", ["validate", "report", "validate --dry-run"])
+@pytest.mark.parametrize("under", [False, True], ids=["a file", "under a file"])
+def test_an_out_that_is_a_file_is_named_as_given(files, command, under):
+    blocker = files["dir"] / "out_is_a_file"
+    blocker.write_text("not a folder", encoding="utf-8")
+    out = blocker / "sub" if under else blocker
+    campaign = files["dir"] / "named_out_campaign.toml"
+    campaign.write_text(_campaign_text(files), encoding="utf-8")
+    args = [*command.split(), campaign, "--out", out]
+    r = invoke(args, inputs=[campaign, blocker], codes=(2,))
+    assert r.stderr.startswith(f"spinsail: error: --out {out}: ") and "not a folder" in r.stderr, r.stderr
+    assert "stamp" not in r.stderr
+
+
+def _telemetry_campaign(f) -> Path:
+    """A campaign of one event on the canonical telemetry of the fixture, no MPM run: cheap to run."""
+    path = f["dir"] / "tel_campaign.toml"
+    path.write_text(f'[campaign]\nname = "TEL"\ncraft = "{CONFIG}"\n[telemetry.tel]\ncanonical = "{f["tel"].name}"\n'
+                    '[[event]]\nname = "e1"\ntelemetry = "tel"\ntime = 0.0\nwindow_start_s = 200.0\n'
+                    'window_duration_s = 3000.0\nmodal = false\n', encoding="utf-8")
+    return path
+
+
+@pytest.mark.parametrize("command", ["validate", "sweep run"])
+@pytest.mark.parametrize("address", ["tcp://127.0.0.1:9", "nonsense:://"])
+def test_a_scheduler_that_does_not_answer_names_the_option(files, monkeypatch, command, address):
+    from spinsail.pipeline.orchestration import cluster
+
+    monkeypatch.setattr(cluster, "CONNECT_TIMEOUT_S", 1.0)
+    target = _telemetry_campaign(files) if command == "validate" else files["sweep"]
+    extra = ["--out", fresh(files["dir"], "")] if command == "validate" else ["--out", fresh(files["dir"], "")]
+    r = invoke([*command.split(), target, "--scheduler", address, *extra], inputs=[target], codes=(2,))
+    assert r.stderr.startswith(f"spinsail: error: --scheduler {address}: ") and "(no file named)" not in r.stderr, \
+        r.stderr
+
+
+def _strict_json(text: str):
+    def refuse(word):
+        raise AssertionError(f"{word} is not JSON")
+    return json.loads(text, parse_constant=refuse)
+
+
+def _json_commands(f) -> dict[str, list]:
+    """Every command with --json, on inputs where some values are missing (a mode without a peak: NaN)."""
+    peaks = f["dir"] / "peaks_without_b2.json"
+    doc = json.loads(f["peaks"].read_text(encoding="utf-8"))
+    doc["peaks"] = doc["peaks"][:1]
+    peaks.write_text(json.dumps(doc), encoding="utf-8")
+    return {
+        "mpm match-fmm": ["mpm", "match-fmm", peaks, "--config", CONFIG, "--modes", "B0,B1,B2"],
+        "peaks": ["peaks", f["spectrum"]],
+        "spectrum": ["spectrum", f["window"]],
+        "window": ["window", f["tel"], "--start-s", 200, "--duration-s", 3000],
+        "events list": ["events", "list", f["catalogue"]],
+        "events detect": ["events", "detect", f["tel"], "--half-window-s", 100],
+        "fmm modes": ["fmm", "modes", "--config", CONFIG],
+        "fmm invert": ["fmm", "invert", "--b0", 0.89, "--b0-sigma", 0.01, "--config", CONFIG],
+        "match": ["match", "--event", "e1", "--telemetry", peaks, "--config", CONFIG, "--out-dir",
+                  fresh(f["dir"], "")],
+        "mpm firing": ["mpm", "firing", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume"],
+        "ingest": ["ingest", f["raw"], "--mapping", f["mapping"], "--out", fresh(f["dir"], ".parquet")],
+        "validate --dry-run": ["validate", _telemetry_campaign(f), "--dry-run", "--out", fresh(f["dir"], "")],
+        "sweep status": ["sweep", "status", f["sweep"]],
+    }
+
+
+JSON_COMMANDS = ["mpm match-fmm", "peaks", "spectrum", "window", "events list", "events detect", "fmm modes",
+                 "fmm invert", "match", "mpm firing", "ingest", "validate --dry-run", "sweep status"]
+
+
+@pytest.mark.parametrize("command", JSON_COMMANDS)
+def test_every_json_output_is_standard_json(files, command):
+    args = _json_commands(files)[command]
+    r = invoke([*args, "--json"], codes=(0, 1))
+    _strict_json(r.stdout)
+
+
+def test_the_json_printer_writes_null_for_a_missing_value():
+    import numpy as np_
+
+    from spinsail.pipeline.cli.params import json_text
+
+    doc = _strict_json(json_text({"a": math.nan, "b": [math.inf, np_.float64("nan"), np_.int64(3)], "c": Path("x")}))
+    assert doc == {"a": None, "b": [None, None, 3], "c": "x"}
+
+
+def test_no_command_prints_json_but_through_the_one_printer():
+    import ast
+
+    for module in sorted((ROOT / "pipeline" / "cli").glob("*.py")):
+        if module.name == "params.py":
+            continue
+        tree = ast.parse(module.read_text(encoding="utf-8"))
+        calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call) and isinstance(n.func, ast.Attribute)
+                 and n.func.attr in ("dumps", "to_json")]
+        assert not calls, f"{module.name}:{calls[0].lineno} prints JSON of its own; use params.echo_json"
+
+
+def test_parquet_metadata_is_standard_json(tmp_path):
+    import pyarrow.parquet as pq
+
+    from spinsail.core import products
+
+    frame = pd.DataFrame({"x": [1.0]})
+    path = products.write_parquet(frame, {"product": "test", "spin_rate_hz": math.nan}, tmp_path / "m.parquet",
+                                  {"x": (None, "1")})
+    meta = _strict_json(pq.read_schema(path).metadata[products.METADATA_KEY])
+    assert meta["spin_rate_hz"] is None
+
+
+def test_a_failed_task_on_a_local_worker_is_not_logged_by_the_worker(capfd):
+    from spinsail.pipeline.orchestration.cluster import dask_client
+
+    with dask_client(workers=1) as client:
+        with pytest.raises(FileNotFoundError):  # a task that fails as bad input does: its exception comes back
+            client.submit(os.stat, "/no/such/spinsail/file", pure=False).result()
+    err = capfd.readouterr().err
+    assert "Compute Failed" not in err and "Traceback" not in err, err
+
+
+def test_checking_many_events_reads_their_telemetry_once_and_looks_at_each_file_once(files, monkeypatch):
+    from spinsail.core import atomic
+    from spinsail.pipeline.validation import validate
+
+    n = 40
+    path = files["dir"] / f"{next(_counter)}_campaign.toml"
+    path.write_text(_telemetry_campaign(files).read_text(encoding="utf-8").split("[[event]]")[0] + "".join(
+        f'[[event]]\nname = "e{i}"\ntelemetry = "tel"\ntime = {10 * i}.0\nwindow_start_s = 200.0\n'
+        'window_duration_s = 3000.0\nmodal = false\n' for i in range(n)), encoding="utf-8")
+    reads, looks = [], []
+    real_read, real_key = validate.read_telemetry, atomic._file_key
+    monkeypatch.setattr(validate, "read_telemetry", lambda *a, **k: reads.append(a) or real_read(*a, **k))
+    monkeypatch.setattr(atomic, "_file_key", lambda p: looks.append(p) or real_key(p))
+    plan = validate.plan_campaign(path, fresh(files["dir"], ""))
+    outputs = [p for d in plan.decisions for p in d.stage.outputs]
+    assert len(reads) == 1  # one telemetry source, however many events it has
+    # each input and each product (and its stamp) once, not every product against every input
+    assert len(looks) <= len(validate.campaign_inputs(plan.campaign)) + 2 * len(outputs), (len(looks), len(outputs))
