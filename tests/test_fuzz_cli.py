@@ -1145,13 +1145,11 @@ _ELSEWHERE = pytest.mark.xfail(strict=True, reason="read in pipeline/analysis/ev
                                "with Table.string, not Table.name: their owner applies the rule")
 
 
-@pytest.mark.parametrize("name", BAD_NAMES, ids=repr)
-@pytest.mark.parametrize("command", ["match --event", "figures event --name",
-                                     pytest.param("event catalogue", marks=_ELSEWHERE),
-                                     pytest.param("sweep name", marks=_ELSEWHERE)])
+@pytest.mark.parametrize("command, name", [
+    *[(command, name) for command in ("match --event", "figures event --name") for name in BAD_NAMES],
+    *[pytest.param(command, name, marks=_ELSEWHERE) for command in ("event catalogue", "sweep name")
+      for name in STILL_TAKEN]])
 def test_a_name_outside_the_alphabet_is_refused_by_every_command(files, command, name):
-    if command in ("event catalogue", "sweep name") and name not in STILL_TAKEN:
-        pytest.skip("refused already (not a name the readers take)")
     args, outputs = _name_commands(files, name)[command]
     r = invoke(args, outputs=outputs, codes=(0, 2))
     assert r.exit_code == 2 and "name" in r.stderr, r.output
