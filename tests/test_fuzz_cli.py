@@ -1454,3 +1454,24 @@ def test_checking_many_events_reads_their_telemetry_once_and_looks_at_each_file_
     assert len(reads) == 1  # one telemetry source, however many events it has
     # each input and each product (and its stamp) once, not every product against every input
     assert len(looks) <= len(validate.campaign_inputs(plan.campaign)) + 2 * len(outputs), (len(looks), len(outputs))
+
+
+def test_planning_a_campaign_grows_linearly_with_its_events(files):
+    """The plan of 800 events costs about 20 times that of 40 (CPU time of this process), not 400 times:
+    the report reads the products of every event, and a stage's check of which of its inputs are made
+    again once looked through every earlier stage's outputs for each of them."""
+    import time
+
+    from spinsail.pipeline.validation import validate
+
+    head = _telemetry_campaign(files).read_text(encoding="utf-8").split("[[event]]")[0]
+    cpu = {}
+    for n in (40, 800):
+        path = files["dir"] / f"{next(_counter)}_campaign.toml"
+        path.write_text(head + "".join(f'[[event]]\nname = "e{i}"\ntelemetry = "tel"\ntime = {i / 10}\n'
+                                       'window_start_s = 200.0\nwindow_duration_s = 3000.0\nmodal = false\n'
+                                       for i in range(n)), encoding="utf-8")
+        start = time.process_time()
+        validate.plan_campaign(path, fresh(files["dir"], ""))
+        cpu[n] = time.process_time() - start
+    assert cpu[800] < 30 * cpu[40], cpu

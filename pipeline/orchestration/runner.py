@@ -362,7 +362,9 @@ def plan(stages: Sequence[Stage], force: bool = False) -> list[Decision]:
             reasons.append(None)  # decided below, once its final stage is
             continue
         missing = [p for p in stage.outputs if not p.exists()]
-        remade = [p for p in stage.inputs if any(reasons[j] and p in stages[j].outputs for j in deps[i])]
+        # what the stages it waits for make again (a set: the report reads the products of every event)
+        made_again = {p for j in deps[i] if reasons[j] for p in stages[j].outputs}
+        remade = [p for p in stage.inputs if p in made_again]
         if missing:
             reason = f"missing: {missing[0]}"
         elif remade:
