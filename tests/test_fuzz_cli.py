@@ -1475,3 +1475,21 @@ def test_planning_a_campaign_grows_linearly_with_its_events(files):
         validate.plan_campaign(path, fresh(files["dir"], ""))
         cpu[n] = time.process_time() - start
     assert cpu[800] < 30 * cpu[40], cpu
+
+
+def test_the_report_reads_the_metadata_of_each_telemetry_once(files, monkeypatch):
+    from spinsail.core.errors import InputError
+    from spinsail.pipeline.validation import validate
+
+    path = files["dir"] / f"{next(_counter)}_campaign.toml"
+    path.write_text(_telemetry_campaign(files).read_text(encoding="utf-8").split("[[event]]")[0] + "".join(
+        f'[[event]]\nname = "e{i}"\ntelemetry = "tel"\ntime = {i}.0\n' for i in range(40)), encoding="utf-8")
+    from spinsail.pipeline.campaign import catalog
+
+    reads = []
+    real = validate.read_metadata
+    for module in (validate, catalog):  # the report's own reading, and the catalogue's for an event's files
+        monkeypatch.setattr(module, "read_metadata", lambda p: reads.append(p) or real(p))
+    with pytest.raises(InputError, match="missing; run spinsail validate"):  # nothing made yet
+        validate.collect_products(path, fresh(files["dir"], ""))
+    assert len(reads) == 1  # one telemetry source, however many events name it

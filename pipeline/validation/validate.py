@@ -610,7 +610,9 @@ def collect_products(campaign: str | os.PathLike, out: str | os.PathLike, preset
     c = load_campaign(campaign, preset)
     out = Path(out)
     check_out_folder(out)
-    products = [event_products(c, e, out, telemetry_path(c, e.telemetry, out)) for e in c.events]
+    telemetry = {e.telemetry: telemetry_path(c, e.telemetry, out) for e in c.events}
+    sources = {name: read_metadata(path)["source"] for name, path in telemetry.items()}  # once per source
+    products = [event_products(c, e, out, telemetry[e.telemetry], sources[e.telemetry]) for e in c.events]
     for p in products:
         for path in [p.table, p.verdict, *p.figures]:
             if not path.is_file():
