@@ -1120,6 +1120,33 @@ def test_a_campaign_name_outside_the_alphabet_is_refused_naming_file_and_key(fil
     assert f"{path}: {key}: " in r.stderr and "give a name of letters" in r.stderr, r.stderr
 
 
+@pytest.mark.parametrize("where", ["event", "table", "expected line", "telemetry", "preset"])
+def test_any_text_as_a_campaign_name_is_taken_exactly_when_the_rule_takes_it(files, where):
+    from spinsail.core import arguments
+    from spinsail.core.errors import InputError
+    from spinsail.pipeline.campaign.campaign import load_campaign_variants
+
+    doc = _campaign_doc(files)
+
+    @FUZZ
+    @given(name=st.text(max_size=70) | NAMES)
+    def check(name):
+        bad, key = _renamed(doc, where, name)
+        path = files["dir"] / f"{next(_counter)}_campaign.toml"
+        path.write_text(tomli_w.dumps(bad), encoding="utf-8")
+        problem = arguments.name_problem(name)
+        if where == "expected line" and name in ("B0", "B1", "B2", "unmatched"):
+            problem = "taken by an FMM mode or the unmatched peaks"
+        try:
+            load_campaign_variants(path)
+        except InputError as exc:
+            assert problem is not None and f"{path}: {key}: " in str(exc), (name, str(exc))
+        else:
+            assert problem is None, name
+
+    check()
+
+
 def _name_commands(f, name: str) -> dict[str, tuple[list, list]]:
     """(arguments, outputs) of every command that takes a name on its command line or from its files."""
     d = f["dir"]
