@@ -1292,6 +1292,9 @@ REFUSED_UP_FRONT = {
     "a preset's bad override of one event": (
         lambda d: _with_preset_event(d, overrides={"damping_ratio": -0.1}),
         "preset.ci.event.e1.mpm.overrides.damping_ratio: must be >= 0"),
+    "a preset's override beyond the memory limit": (
+        lambda d: mutated(d, ("preset", "ci", "mpm"), {"overrides": {"resolution": 10000}}),
+        "preset.ci.mpm.overrides.resolution: MPM run of event 'e1': "),
     "the event's bad override": (
         lambda d: mutated(d, ("event", 0, "mpm", "overrides"), {"sample_rate_hz": 1e3}),
         "event[0].mpm.overrides.sample_rate_hz"),

@@ -55,7 +55,7 @@ from spinsail.pipeline.validation.steps import verdict as verdict_step
 from spinsail.pipeline.validation.steps import window as window_step
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
-from spinsail.sim.mpm.stage import sidecar_paths
+from spinsail.sim.mpm.stage import check_resources, estimate_resources, sidecar_paths
 from spinsail.sim.mpm.thrusters import load_firing
 
 __all__ = ["CampaignPlan", "EventProducts", "EventTime", "ValidationResult", "campaign_inputs", "campaign_stages",
@@ -131,6 +131,11 @@ def source_names(c: Campaign) -> dict[str, str]:
             else load_mapping(src.mapping).source for name, src in c.telemetry.items()}
 
 
+# The scenario keys an MPM run's memory grows with (spinsail.sim.mpm.stage.estimate_resources).
+RESOURCE_KEYS = ("resolution", "split_quadrants", "hub_grading", "duration_s", "sample_rate_hz",
+                 "snapshot_interval_s", "diagnostics_interval_s")
+
+
 def check_scenarios(c: Campaign) -> None:
     """Every event's MPM scenario with its overrides, every member's perturbation of it, and the MPM
     window against the run's span (bad: exit 2, naming the campaign's key)."""
@@ -143,6 +148,11 @@ def check_scenarios(c: Campaign) -> None:
                 except (TypeError, ValueError) as exc:
                     raise InputError(f"{c.path}: {e.mpm.origin('members')}: MPM member {k} of event {e.name!r}: "
                                      f"{exc}") from None
+            try:  # the run's memory, as its stage estimates it before it builds the mesh
+                check_resources(estimate_resources(base), base, force=False)
+            except InputError as exc:
+                keys = [e.mpm.origin(k) for k in RESOURCE_KEYS if k in e.mpm.overrides] or [e.mpm.origin("scenario")]
+                raise InputError(f"{c.path}: {', '.join(keys)}: MPM run of event {e.name!r}: {exc}") from None
             check_mpm_window(c, e, base)
 
 
