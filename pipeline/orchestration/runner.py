@@ -362,7 +362,9 @@ def plan(stages: Sequence[Stage], force: bool = False) -> list[Decision]:
             reasons.append(None)  # decided below, once its final stage is
             continue
         missing = [p for p in stage.outputs if not p.exists()]
-        remade = [p for p in stage.inputs if any(reasons[j] and p in stages[j].outputs for j in deps[i])]
+        # what the stages it waits for make again (a set: the report reads the products of every event)
+        made_again = {p for j in deps[i] if reasons[j] for p in stages[j].outputs}
+        remade = [p for p in stage.inputs if p in made_again]
         if missing:
             reason = f"missing: {missing[0]}"
         elif remade:
@@ -579,5 +581,4 @@ class Runner:
 
 def refuse_writing_inputs(products: Iterable[Path], inputs: Sequence[Path]) -> None:
     """Refuse (InputError naming both) a product, or its stamp, that is one of ``inputs`` on disk."""
-    for product in products:
-        refuse_overwrite_of_inputs([product, stamp_path(Path(product))], *inputs)
+    refuse_overwrite_of_inputs([p for product in products for p in (product, stamp_path(Path(product)))], *inputs)

@@ -94,8 +94,10 @@ def to_arrow(frame: pd.DataFrame, meta: dict[str, Any], columns: Columns, *, str
     full = {**meta, "columns": {name: spec[name][1] for name in names}}
     full.setdefault(PROVENANCE_KEY, provenance())
     full.setdefault("schema_version", PRODUCT_SCHEMA_VERSION)
+    # standard JSON, which DuckDB and polars read too: a missing value (NaN) is null
+    text = json.dumps(json_safe(full), sort_keys=True, allow_nan=False)
     return table.replace_schema_metadata({
-        METADATA_KEY: json.dumps(full, sort_keys=True).encode(),
+        METADATA_KEY: text.encode(),
         astropy_meta.KEY: astropy_meta.header(table.schema, full["columns"]),
     })
 
@@ -180,8 +182,10 @@ def column_units(path: str | os.PathLike) -> dict[str, str]:
 
 def json_safe(value: Any) -> Any:
     """``value`` with non-finite floats replaced by None (JSON has no nan), recursively."""
-    if isinstance(value, float) and not math.isfinite(value):
-        return None
+    if isinstance(value, float):  # numpy's float64 too
+        return float(value) if math.isfinite(value) else None
+    if value is None or isinstance(value, (str, int)):  # the common leaves first: a catalogue has many
+        return value
     if isinstance(value, dict):
         return {k: json_safe(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
