@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -33,6 +32,6 @@ def plot(file: Path, out: Path | None, rate_unit: str, as_json: bool) -> None:
     out = out if out is not None else Path.cwd() / f"{file.stem}_{kind.replace(' ', '_')}.png"
     figures.save(quicklook.quick_look(file, rate_unit), out)
     if as_json:
-        click.echo(json.dumps({"plot": str(out), "kind": kind}, indent=2, sort_keys=True))
+        params.echo_json({"plot": str(out), "kind": kind}, indent=2, sort_keys=True)
     else:
         params.LOG.info(f"wrote {out}")
