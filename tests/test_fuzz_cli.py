@@ -1128,8 +1128,6 @@ def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files,
 
 BAD_NAMES = ["unfurl#2", "a|b", "a\nb", "a,b", "a/b", "..", "e.member01", "", "x" * 65, "caf\u00e9", "2nd",
              "NA", "nan", "True", "-x", "a b"]
-# names that the readers of the other engineers' files still take (the rule is not applied there yet)
-STILL_TAKEN = ["unfurl#2", "a|b", "a\nb"]
 
 
 def _dotted(path) -> str:
@@ -1219,14 +1217,9 @@ def _name_commands(f, name: str) -> dict[str, tuple[list, list]]:
     }
 
 
-_ELSEWHERE = pytest.mark.xfail(strict=True, reason="read in pipeline/analysis/events.py and pipeline/campaign/sweep.py "
-                               "with Table.string, not Table.name: their owner applies the rule")
-
-
 @pytest.mark.parametrize("command, name", [
     *[(command, name) for command in ("match --event", "figures event --name") for name in BAD_NAMES],
-    *[pytest.param(command, name, marks=_ELSEWHERE) for command in ("event catalogue", "sweep name")
-      for name in STILL_TAKEN]])
+    *[(command, name) for command in ("event catalogue", "sweep name") for name in BAD_NAMES]])
 def test_a_name_outside_the_alphabet_is_refused_by_every_command(files, command, name):
     args, outputs = _name_commands(files, name)[command]
     r = invoke(args, outputs=outputs, codes=(0, 2))
@@ -1397,14 +1390,17 @@ def test_published_fmm_rows_no_stable_fmm_fits_are_refused_naming_the_key(files,
 
 # ---- leftovers: output folders, scheduler addresses, JSON, a failed task on a worker, many events ----
 
-@pytest.mark.parametrize("command", ["validate", "report", "validate --dry-run"])
+@pytest.mark.parametrize("command", ["validate", "report", "validate --dry-run", "sweep run"])
 @pytest.mark.parametrize("under", [False, True], ids=["a file", "under a file"])
 def test_an_out_that_is_a_file_is_named_as_given(files, command, under):
     blocker = files["dir"] / "out_is_a_file"
     blocker.write_text("not a folder", encoding="utf-8")
     out = blocker / "sub" if under else blocker
-    campaign = files["dir"] / "named_out_campaign.toml"
-    campaign.write_text(_campaign_text(files), encoding="utf-8")
+    if command == "sweep run":
+        campaign = files["sweep"]
+    else:
+        campaign = files["dir"] / "named_out_campaign.toml"
+        campaign.write_text(_campaign_text(files), encoding="utf-8")
     args = [*command.split(), campaign, "--out", out]
     r = invoke(args, inputs=[campaign, blocker], codes=(2,))
     assert r.stderr.startswith(f"spinsail: error: --out {out}: ") and "not a folder" in r.stderr, r.stderr

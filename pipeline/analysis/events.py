@@ -71,7 +71,7 @@ class Event:
     telemetry: str | None = None
 
     def __post_init__(self) -> None:
-        arguments.text("name", self.name)
+        arguments.identifier("name", self.name)
         arguments.text("kind", self.kind)
         arguments.optional(arguments.finite_number, "t_s", self.t_s, unit="s")
         arguments.optional(arguments.text, "utc", self.utc)
@@ -131,7 +131,7 @@ def catalogue_events(doc: dict, where: str) -> list[Event]:
     check_keys(doc, ("event",), "", where)
     events, seen = [], set()
     for e in entries:
-        name = e.string("name", nonempty=True)
+        name = e.name("name")
         at = f"{where}: event {name!r}"
         if name in seen:
             raise InputError(f"{at}: the name appears twice; names must be unique")

@@ -280,8 +280,10 @@ def parse_sweep(data: Mapping[str, Any], source: str, folder: Path, config: Mapp
         raise InputError(f"{source}: [sweep] unknown keys {sorted(unknown)}{suggest(min(unknown), SWEEP_KEYS)}; "
                          f"allowed: {sorted(SWEEP_KEYS)}")
     name = s.get("name", Path(source).stem)
-    if not isinstance(name, str) or not name or "/" in name:
-        raise InputError(f"{source}: sweep.name: expected a non-empty name without '/'; got {name!r}")
+    problem = arguments.name_problem(name) if isinstance(name, str) else f"not a string ({type(name).__name__})"
+    if problem is not None:
+        default = "" if "name" in s else " (the file's stem: name it in [sweep])"
+        raise InputError(f"{source}: sweep.name: {name!r}{default}: {problem}; give a name of {arguments.NAME_RULE}")
     stages = s.get("stages", list(STAGES))
     if not isinstance(stages, list) or any(not isinstance(st, str) or st not in STAGES for st in stages):
         raise InputError(f"{source}: sweep.stages: expected a list of {list(STAGES)}; got {stages!r}")

@@ -11,6 +11,7 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import output_folder
 from spinsail.pipeline.orchestration.cluster import dask_client
 from spinsail.pipeline.campaign.sweep import (MODE_KEYS, Sweep, check_sweep, folder_lock, load_sweep, pending_runs,
                                               plan_runs, read_results, run_pending, write_summary)
@@ -54,9 +55,11 @@ def run(sweep_file, scheduler, workers, out, retry_failed, force, no_progress, a
     Each run is estimated first (memory, wall time) and the sweep refused beyond the limits of
     one MPM run unless --force; a sweep of more than sweep.max_runs runs is refused.
     """
+    out_given = out is not None
     s, out = _load(sweep_file, out)
     if workers is not None and workers < 1:
         raise InputError(f"--workers {workers}: give at least 1")
+    output_folder(out, "the sweep's output folder", "--out" if out_given else f"{sweep_file}: sweep.out =")
     runs = plan_runs(s)
     if pending_runs(runs, read_results(out), retry_failed):  # a sweep with nothing left to run is not refused
         for res in check_sweep(s, force):

@@ -32,6 +32,7 @@ import numpy as np
 
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
+from spinsail.core.inputs import output_folder
 from spinsail.ingest.canonical import read_metadata, read_telemetry
 from spinsail.pipeline.analysis import chain, events, windows
 from spinsail.pipeline.campaign import ensemble
@@ -492,12 +493,7 @@ def with_pending(stages: Sequence[Stage], decisions: Sequence[Decision]) -> list
 
 def check_out_folder(out: Path) -> None:
     """Refuse an output folder (``--out``) that is a file or lies under one, naming it as given."""
-    folder = out
-    while not folder.exists() and not folder.is_symlink() and folder != folder.parent:
-        folder = folder.parent
-    if not folder.is_dir():
-        where = "is a file" if folder == out else f"lies under {folder}, a file"
-        raise InputError(f"--out {out}: {where}, not a folder; give the campaign's output folder")
+    output_folder(out, "the campaign's output folder")
 
 
 def _checked(campaign: Campaign | str | os.PathLike, out: str | os.PathLike, preset: str | None,

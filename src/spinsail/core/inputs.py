@@ -58,6 +58,17 @@ INPUT_LIMITS_BYTES: dict[str, int | None] = {
 MAX_NESTING = 32
 
 
+def output_folder(out: Path, what: str, option: str = "--out") -> None:
+    """Refuse an output folder that is a file or lies under one, naming it as given (``option``
+    ``out``) and saying what to give instead (``what``: "the campaign's output folder")."""
+    folder = out
+    while not folder.exists() and not folder.is_symlink() and folder != folder.parent:
+        folder = folder.parent
+    if not folder.is_dir():
+        where = "is a file" if folder == out else f"lies under {folder}, a file"
+        raise InputError(f"{option} {out}: {where}, not a folder; give {what}")
+
+
 def input_file(path: str | os.PathLike, kind: str) -> Path:
     """``path`` if it is a regular file within the size limit of ``kind``; InputError naming it otherwise.
 
