@@ -21,6 +21,9 @@ import numpy as np
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 
+# Where a window limit is set, for the messages that name it: the same limit in each way in.
+KNOB_WHERE = "{option} of spinsail window, the key in a campaign's event, WindowParams in Python"
+
 DEFAULT_MAX_GAP_S = 30.0  # about one nutation period at the deployment spin rate (1/0.0371 Hz = 27 s)
 DEFAULT_MAX_MISSING = 0.05  # at most 5 % of a window filled by interpolation
 DEFAULT_DETREND_DEGREE = 1  # removes bias offset and drift; the bias wanders over tens of thousands of s
@@ -103,7 +106,8 @@ def to_uniform_grid(
         if b - a - period_s > max_gap_s:
             raise InputError(
                 f"telemetry gap of {b - a - period_s:g} s (no samples between t = {a:g} and {b:g} s) inside the "
-                f"window exceeds the limit of {max_gap_s:g} s; move the window off the gap or raise --max-gap-s"
+                f"window exceeds the limit of {max_gap_s:g} s; move the window off the gap or raise "
+                f"max_gap_s ({KNOB_WHERE.format(option='--max-gap-s')})"
             )
         gaps.append([a, b])
     if grid[0] < ts[0] - ON_GRID_TOLERANCE * period_s or grid[-1] > ts[-1] + ON_GRID_TOLERANCE * period_s:
@@ -121,7 +125,8 @@ def to_uniform_grid(
     if share > max_missing:
         raise InputError(
             f"window [{grid[0]:g}, {grid[-1]:g}] s: {100 * share:.1f} % of its samples are missing "
-            f"(limit {100 * max_missing:g} %); choose a window with more data or raise --max-missing"
+            f"(limit {100 * max_missing:g} %); choose a window with more data or raise "
+            f"max_missing ({KNOB_WHERE.format(option='--max-missing')})"
         )
     out = {name: np.interp(grid, ts, np.asarray(x)[inside]) for name, x in columns.items()}
     return grid, out, filled, gaps
