@@ -37,6 +37,17 @@ drift and a slow sinusoid, per axis), quantisation to 0.001 deg/s, a few gaps
 (repeated rows) and two corrupted rows (a saturation code) that ingest must
 quarantine.
 
+Programmed changes (:class:`ModeChange`, the ``changes`` of an :class:`EventSpec` or a
+:class:`LongRecordSpec`, none by default): from a time on, a mode's frequency and damping ratio
+move by given fractions, at once (a step) or linearly over a span (a drift); the phase and the
+decay follow the changed values continuously. The bundled files carry none.
+
+A long record (:class:`LongRecordSpec`, :func:`write_long_record`): weeks to a year of 1 Hz
+canonical telemetry for the mode tracker's tests and benchmark, written one row group (a day)
+at a time so that the record is never held in memory. Its modes are kept going by random
+forcing (ambient excitation: each mode a damped whirl driven by white noise, so the line has the
+mode's width), the spin is steady, and thruster pulses are flagged in ``thruster_flag``.
+
 Run ``python -m spinsail.sim.surrogate --out data/ikaros`` (``make data``) to regenerate the
 files byte for byte.
 """
@@ -50,8 +61,11 @@ from pathlib import Path
 
 import numpy as np
 
+import pandas as pd
+
 from spinsail.core import products
 from spinsail.core.atomic import write_text
+from spinsail.core.telemetry import make_metadata, write_telemetry_chunks
 
 SEED = 20100609  # fixed: the bundled files must regenerate byte for byte
 SAMPLE_PERIOD_S = 1.0  # Figs. 8 and 15 span 0 to 0.5 Hz, so the flight rates are at about 1 Hz
@@ -72,6 +86,56 @@ class Mode:
     amplitude_deg_s: float  # at the reference time (excitation end)
     whirl: int  # +1 forward, -1 backward (assumed)
     phase_rad: float
+
+
+CHANGE_KINDS = ("step", "drift")
+
+
+@dataclass(frozen=True)
+class ModeChange:
+    """A programmed change of one mode: from ``t_s`` [s] on, its frequency and damping ratio move.
+
+    ``f_rel`` and ``zeta_rel`` are fractions of the mode's programmed values (0.01: up by 1 %);
+    a ``step`` takes them at ``t_s``, a ``drift`` linearly over ``duration_s`` [s] from ``t_s``.
+    Several changes of one mode add.
+    """
+
+    mode: str  # the Mode's label
+    t_s: float
+    kind: str = "step"
+    f_rel: float = 0.0
+    zeta_rel: float = 0.0
+    duration_s: float = 0.0  # of a drift
+
+    def __post_init__(self) -> None:
+        if self.kind not in CHANGE_KINDS:
+            raise ValueError(f"ModeChange kind {self.kind!r}: give one of {', '.join(CHANGE_KINDS)}")
+        if self.kind == "drift" and not self.duration_s > 0:
+            raise ValueError(f"ModeChange drift of {self.mode}: give duration_s > 0 s")
+
+    def fraction(self, t: np.ndarray) -> np.ndarray:
+        """How much of the change has happened at times t [s]: 0 before, 1 after, a ramp during a drift."""
+        if self.kind == "step":
+            return (t >= self.t_s).astype(np.float64)
+        return np.clip((t - self.t_s) / self.duration_s, 0.0, 1.0)
+
+
+def mode_history(mode: Mode, changes: tuple[ModeChange, ...], t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(damped frequency f [Hz], damping ratio zeta [1]) of ``mode`` at times t [s], its ``changes`` applied."""
+    f_scale = np.ones(t.shape)
+    zeta_scale = np.ones(t.shape)
+    for change in changes:
+        if change.mode == mode.label:
+            share = change.fraction(t)
+            f_scale += change.f_rel * share
+            zeta_scale += change.zeta_rel * share
+    return mode.f_hz * f_scale, mode.zeta * zeta_scale
+
+
+def _integral_from(t: np.ndarray, rate: np.ndarray, t0: float) -> np.ndarray:
+    """The integral of ``rate`` (sampled at increasing t) from t0 to each t, by the trapezoid rule."""
+    cumulative = np.concatenate(([0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))))
+    return cumulative - np.interp(t0, t, cumulative)
 
 
 @dataclass(frozen=True)
@@ -118,6 +182,7 @@ class EventSpec:
     window_duration_s: float = 10_000.0
     spacecraft: str = "IKAROS"  # the craft the rates stand in for (recorded in the mapping and the header)
     duration_s: float = DURATION_S  # span of the file [s]
+    changes: tuple[ModeChange, ...] = ()  # programmed changes of the modes; none in the bundled files
 
     @property
     def excitation_end_s(self) -> float:
@@ -211,12 +276,25 @@ def transverse_rates_deg_s(t: np.ndarray, spec: EventSpec) -> tuple[np.ndarray, 
     tau = t - t_ref
     z = np.zeros(t.shape, dtype=np.complex128)
     for m in spec.modes:
+        if any(c.mode == m.label for c in spec.changes):
+            z += _changing_whirl(t, m, spec.changes, t_ref)
+            continue
         w_d = 2.0 * math.pi * m.f_hz
         w_n = w_d / math.sqrt(1.0 - m.zeta**2)
         envelope = m.amplitude_deg_s * np.exp(-m.zeta * w_n * np.maximum(tau, 0.0))
         z += envelope * np.exp(1j * (m.whirl * w_d * tau + m.phase_rad))
     z *= build_up
     return z.real, z.imag
+
+
+def _changing_whirl(t: np.ndarray, m: Mode, changes: tuple[ModeChange, ...], t_ref: float) -> np.ndarray:
+    """The damped whirl of a mode whose frequency and damping change: phase and decay integrated over time."""
+    f_hz, zeta = mode_history(m, changes, t)
+    w_d = 2.0 * math.pi * f_hz
+    decay_rate = zeta * w_d / np.sqrt(1.0 - zeta**2)  # zeta w_n [1/s]
+    phase = _integral_from(t, w_d, t_ref)
+    decay = np.where(t > t_ref, _integral_from(t, decay_rate, t_ref), 0.0)
+    return m.amplitude_deg_s * np.exp(-decay) * np.exp(1j * (m.whirl * phase + m.phase_rad))
 
 
 def thruster_flag(t: np.ndarray, spec: EventSpec) -> np.ndarray:
@@ -236,8 +314,13 @@ def true_rates_deg_s(t: np.ndarray, spec: EventSpec) -> np.ndarray:
 
 def measured_rates_deg_s(t: np.ndarray, spec: EventSpec, rng: np.random.Generator) -> np.ndarray:
     """Gyro output (n, 3) [deg/s]: true rates + drifting bias + white noise, quantised."""
-    w = true_rates_deg_s(t, spec)
-    for axis, bias in enumerate(spec.bias_deg_s):
+    return gyro_output_deg_s(true_rates_deg_s(t, spec), t, spec.bias_deg_s, rng)
+
+
+def gyro_output_deg_s(w: np.ndarray, t: np.ndarray, biases: tuple[Bias, Bias, Bias],
+                      rng: np.random.Generator) -> np.ndarray:
+    """What the gyro reports of true rates w (n, 3) [deg/s] at times t [s]: + bias + white noise, quantised."""
+    for axis, bias in enumerate(biases):
         w[:, axis] += bias.at(t)
     w += rng.normal(0.0, NOISE_DEG_S, size=w.shape)
     return np.round(w / QUANTUM_DEG_S) * QUANTUM_DEG_S
@@ -269,6 +352,130 @@ def downlink_rows(spec: EventSpec, rng: np.random.Generator) -> dict[str, np.nda
         "duplicated_t": t[duplicated],
         "corrupted_t": t[corrupted],
     }
+
+
+# ---- the long record: weeks to a year of ambient excitation ----------------------------------
+
+DAY_S = 86_400.0
+AR_BLOCK = 1024  # samples per step of the forced-whirl recursion (products over a block stay near 1)
+
+
+@dataclass(frozen=True)
+class LongRecordSpec:
+    """A long SURROGATE record for mode tracking: steady spin, modes kept going by random forcing.
+
+    Each mode is a damped whirl driven by complex white noise (a first-order recursion per
+    sample), so its line has the width its damping gives it; ``amplitude_deg_s`` is the whirl's
+    rms in the stationary state before any change (the forcing stays the same through a change,
+    so a change of damping changes the amplitude too). The thruster pulses are flagged in
+    ``thruster_flag`` only. Times t are seconds since ``start_utc``.
+    """
+
+    name: str = "surrogate_month"
+    start_utc: str = "2010-08-01T00:00:00Z"  # illustrative
+    duration_s: float = 30 * DAY_S
+    spin_hz: float = _DEPLOY_SPIN_HZ
+    modes: tuple[Mode, ...] = (
+        # The deployment file's B0, B1 and B2 (f/f_spin 0.89, 1.50, 1.99), with an rms of ambient excitation.
+        Mode("B0", 0.0371, 0.0015, 0.05, +1, 0.0),
+        Mode("B1", 1.50 * _DEPLOY_SPIN_HZ, 0.0020, 0.02, -1, 0.0),
+        Mode("B2", 1.99 * _DEPLOY_SPIN_HZ, 0.0015, 0.015, +1, 0.0),
+    )
+    changes: tuple[ModeChange, ...] = ()
+    pulses_t_s: tuple[float, ...] = ()  # thruster pulse starts
+    pulse_length_s: float = 3.0
+    gaps: tuple[tuple[float, float], ...] = ()  # [start, end) with no rows
+    bias_deg_s: tuple[Bias, Bias, Bias] = field(default_factory=lambda: _biases(0.0012, -0.0008, 0.0015))
+    spacecraft: str = "IKAROS"
+    row_group_s: float = DAY_S  # one row group of the Parquet file per this span
+
+
+def month_record(**changes) -> LongRecordSpec:
+    """A 30-day record with a thruster pulse train on day 10 and a two-hour gap on day 20."""
+    pulses = tuple(10 * DAY_S + k / _DEPLOY_SPIN_HZ for k in range(6))
+    return LongRecordSpec(pulses_t_s=pulses, gaps=((20 * DAY_S, 20 * DAY_S + 7200.0),), **changes)
+
+
+def year_record(**changes) -> LongRecordSpec:
+    """A 365-day record (3.15e7 rows at 1 Hz) with a pulse train every 30 days and a gap every 90 days."""
+    pulses = tuple(d * DAY_S + k / _DEPLOY_SPIN_HZ for d in range(15, 365, 30) for k in range(6))
+    gaps = tuple((d * DAY_S, d * DAY_S + 3600.0) for d in range(45, 365, 90))
+    return LongRecordSpec(name="surrogate_year", duration_s=365 * DAY_S, pulses_t_s=pulses, gaps=gaps, **changes)
+
+
+def _kept(t: np.ndarray, gaps: tuple[tuple[float, float], ...]) -> np.ndarray:
+    keep = np.ones(t.size, dtype=bool)
+    for start, end in gaps:
+        keep &= ~((t >= start) & (t < end))
+    return keep
+
+
+def forced_whirls(t: np.ndarray, spec: LongRecordSpec, state: np.ndarray, rng: np.random.Generator
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """(wx + i wy [deg/s] at consecutive samples t [s], the whirls' state after them) of the forced modes.
+
+    ``state`` holds each mode's whirl at the sample before t[0]. Per sample
+    ``z[n] = a[n] z[n-1] + e[n]`` with ``a = exp((-zeta w_n + i s w_d) dt)`` from the mode's
+    history and e complex white noise of the variance that holds the rms at ``amplitude_deg_s``.
+    """
+    total = np.zeros(t.shape, dtype=np.complex128)
+    state = state.copy()
+    for k, m in enumerate(spec.modes):
+        f_hz, zeta = mode_history(m, spec.changes, t)
+        w_d = 2.0 * math.pi * f_hz
+        a = np.exp((-zeta * w_d / np.sqrt(1.0 - zeta**2) + 1j * m.whirl * w_d) * SAMPLE_PERIOD_S)
+        a0 = abs(np.exp(-m.zeta * 2.0 * math.pi * m.f_hz / math.sqrt(1.0 - m.zeta**2) * SAMPLE_PERIOD_S))
+        sigma = m.amplitude_deg_s * math.sqrt((1.0 - a0**2) / 2.0)  # per real component
+        e = rng.normal(0.0, sigma, t.size) + 1j * rng.normal(0.0, sigma, t.size)
+        z = np.empty(t.size, dtype=np.complex128)
+        prev = state[k]
+        for lo in range(0, t.size, AR_BLOCK):
+            hi = min(lo + AR_BLOCK, t.size)
+            gain = np.cumprod(a[lo:hi])  # z[n] = gain[n] (prev + sum_{j<=n} e[j] / gain[j])
+            z[lo:hi] = gain * (prev + np.cumsum(e[lo:hi] / gain))
+            prev = z[hi - 1]
+        state[k] = prev
+        total += z
+    return total, state
+
+
+def long_record_chunks(spec: LongRecordSpec, seed: int = SEED):
+    """The record as canonical telemetry frames, one per row group: t [s], wx, wy, wz [rad/s], thruster_flag [1]."""
+    rng = np.random.default_rng([seed, 2])
+    state = np.array([m.amplitude_deg_s * (rng.normal() + 1j * rng.normal()) / math.sqrt(2.0)
+                      for m in spec.modes], dtype=np.complex128)
+    deg = math.pi / 180.0
+    for start in np.arange(0.0, spec.duration_s, spec.row_group_s):
+        t = np.arange(start, min(start + spec.row_group_s, spec.duration_s), SAMPLE_PERIOD_S)
+        z, state = forced_whirls(t, spec, state, rng)
+        true = np.column_stack([z.real, z.imag, np.full(t.size, 360.0 * spec.spin_hz)])
+        w = gyro_output_deg_s(true, t, spec.bias_deg_s, rng) * deg
+        flag = np.zeros(t.size)
+        for t0 in spec.pulses_t_s:
+            flag[(t >= t0) & (t < t0 + spec.pulse_length_s)] = THRUSTERS_3_AND_4
+        keep = _kept(t, spec.gaps)
+        yield pd.DataFrame({"t": t[keep], "wx": w[keep, 0], "wy": w[keep, 1], "wz": w[keep, 2],
+                            "thruster_flag": flag[keep]})
+
+
+def long_record_metadata(spec: LongRecordSpec, seed: int = SEED) -> dict:
+    """The canonical metadata of the whole record, known before any row is made (rows, gaps, period)."""
+    n_total = int(round(spec.duration_s / SAMPLE_PERIOD_S))
+    n_gap = sum(int(round((end - start) / SAMPLE_PERIOD_S)) for start, end in spec.gaps)
+    head = pd.DataFrame({c: np.zeros(2) for c in ("t", "wx", "wy", "wz", "thruster_flag")})
+    head["t"] = [0.0, SAMPLE_PERIOD_S]
+    meta = make_metadata(head, source="surrogate", spacecraft=spec.spacecraft, epoch_utc=spec.start_utc,
+                         units={"thruster_flag": "1"}, raw_file=None,
+                         notes=f"SURROGATE long record {spec.name} made by sim.surrogate, seed {seed}; "
+                               f"not {spec.spacecraft} flight data")
+    n = n_total - n_gap
+    gaps = [[start - SAMPLE_PERIOD_S, end] for start, end in spec.gaps]  # last sample before, first after
+    return {**meta, "rows_kept": n, "rows_read": n, "gaps": gaps}
+
+
+def write_long_record(path: Path, spec: LongRecordSpec, seed: int = SEED) -> Path:
+    """Write ``spec`` as a canonical telemetry Parquet file, one row group at a time."""
+    return write_telemetry_chunks(long_record_chunks(spec, seed), long_record_metadata(spec, seed), path)
 
 
 # ---- text renderings (pure) -------------------------------------------------------------------
@@ -368,6 +575,8 @@ def truth(spec: EventSpec, rows: dict[str, np.ndarray], seed: int = SEED) -> dic
             {**asdict(m), "f_norm": m.f_hz / spec.spin_after_hz, "reference_t_s": spec.excitation_end_s}
             for m in spec.modes
         ],
+        # Only a file with programmed changes lists them, so that the bundled truth files keep their bytes.
+        **({"changes": [asdict(c) for c in spec.changes]} if spec.changes else {}),
         "thruster_pulses_t_s": list(spec.pulses_t_s),
         "thruster_pulse_length_s": spec.pulse_length_s,
         "sensor": {
@@ -424,7 +633,14 @@ def write_all(out_dir: Path, specs: tuple[EventSpec, ...] = EVENTS, seed: int = 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description="Write the SURROGATE IKAROS-like telemetry files.")
     parser.add_argument("--out", type=Path, default=Path("data/ikaros"), help="output folder")
+    parser.add_argument("--long", choices=("month", "year"), default=None,
+                        help="write only a long canonical record (surrogate_month/year.parquet) into --out")
     args = parser.parse_args(argv)
+    if args.long is not None:
+        spec = month_record() if args.long == "month" else year_record()
+        path = write_long_record(args.out / f"{spec.name}.parquet", spec)
+        print(f"wrote {path} ({path.stat().st_size} bytes)")
+        return
     for path in write_all(args.out):
         print(f"wrote {path} ({path.stat().st_size} bytes)")
 

@@ -28,6 +28,7 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -150,7 +151,8 @@ def astropy_header(columns: dict[str, tuple[pa.DataType, str]]) -> bytes:
     return json.dumps({"datatype": datatype}).encode()
 
 
-def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
+def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str, *, whole: bool = True) -> None:
+    """Refuse a frame or metadata that breaks the contract; ``whole=False``: the frame is one part of the file."""
     missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
     if missing:
         raise InputError(f"{where}: missing column(s) {', '.join(missing)}; a canonical file needs t, wx, wy, wz")
@@ -177,7 +179,7 @@ def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
     for c, unit in REQUIRED_UNITS.items():
         if meta["columns"].get(c) != unit:
             raise InputError(f"{where}: column {c!r} must be in {unit}, metadata says {meta['columns'].get(c)!r}")
-    if meta["rows_kept"] != len(frame):
+    if whole and meta["rows_kept"] != len(frame):
         raise InputError(f"{where}: metadata rows_kept={meta['rows_kept']} but the file has {len(frame)} rows")
     if meta["rows_kept"] + meta["rows_quarantined"] + meta["duplicates_dropped"] != meta["rows_read"]:
         raise InputError(f"{where}: row counts do not balance (kept + quarantined + duplicates != read)")
@@ -201,6 +203,55 @@ def write_telemetry(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.Pa
     table = table.replace_schema_metadata({**table.schema.metadata, ASTROPY_METADATA_KEY: astropy_header(columns)})
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
+    return path
+
+
+def write_telemetry_chunks(chunks: Iterable[pd.DataFrame], meta: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Atomically write a canonical telemetry file one row group per frame of ``chunks``; returns its path.
+
+    For records too long to hold in memory. ``meta`` describes the whole file (``rows_kept``,
+    ``gaps``, ``sample_period_s``): the writer checks each frame as :func:`write_telemetry`
+    does (and ``t`` increasing across frames), and at the end the row count and the gaps
+    against ``meta``; if any check fails nothing is written. No ``utc`` column.
+    """
+    path = Path(path)
+    names = list(meta["columns"])
+    columns = {c: (pa.float64(), meta["columns"][c]) for c in names}
+    header = {ASTROPY_METADATA_KEY: astropy_header(columns)}
+    rows, last_t, gaps = 0, -math.inf, []
+    period = float(meta["sample_period_s"])
+    with atomic_path(path) as tmp:
+        writer = None
+        try:
+            for k, frame in enumerate(chunks):
+                frame = frame.reset_index(drop=True)
+                _check(frame, meta, f"{path} (row group {k})", whole=False)
+                if list(frame.columns) != names:
+                    raise InputError(f"{path}: row group {k} has columns {list(frame.columns)}, "
+                                     f"the metadata lists {names}")
+                t = frame["t"].to_numpy()
+                if t.size and t[0] <= last_t:
+                    raise InputError(f"{path}: row group {k} starts at t = {t[0]!r} s, not after the last "
+                                     f"row before it ({last_t!r} s)")
+                if t.size:
+                    joined = np.concatenate(([last_t], t)) if math.isfinite(last_t) else t
+                    step = np.diff(joined)
+                    gaps += [[float(joined[i]), float(joined[i + 1])]
+                             for i in np.nonzero(step > float(meta["gap_factor"]) * period)[0]]
+                    last_t = float(t[-1])
+                table = products.to_arrow(frame, meta, columns)
+                table = table.replace_schema_metadata({**table.schema.metadata, **header})
+                if writer is None:
+                    writer = pq.ParquetWriter(tmp, table.schema, compression="zstd")
+                writer.write_table(table)
+                rows += len(frame)
+        finally:
+            if writer is not None:
+                writer.close()
+        if writer is None or rows != meta["rows_kept"]:
+            raise InputError(f"{path}: metadata rows_kept={meta['rows_kept']} but {rows} rows were written")
+        if gaps != meta["gaps"]:
+            raise InputError(f"{path}: the rows' gaps {gaps} are not the metadata's gaps {meta['gaps']}")
     return path
 
 
