@@ -460,8 +460,11 @@ def long_record_chunks(spec: LongRecordSpec, seed: int = SEED):
 
 def long_record_metadata(spec: LongRecordSpec, seed: int = SEED) -> dict:
     """The canonical metadata of the whole record, known before any row is made (rows, gaps, period)."""
-    n_total = int(round(spec.duration_s / SAMPLE_PERIOD_S))
-    n_gap = sum(int(round((end - start) / SAMPLE_PERIOD_S)) for start, end in spec.gaps)
+    n_total = int(math.ceil(spec.duration_s / SAMPLE_PERIOD_S))
+    # Each gap on the sample grid: its first missing sample k0 and first sample after it k1.
+    spans = [(math.ceil(start / SAMPLE_PERIOD_S), min(math.ceil(end / SAMPLE_PERIOD_S), n_total))
+             for start, end in spec.gaps]
+    n_gap = sum(k1 - k0 for k0, k1 in spans)
     head = pd.DataFrame({c: np.zeros(2) for c in ("t", "wx", "wy", "wz", "thruster_flag")})
     head["t"] = [0.0, SAMPLE_PERIOD_S]
     meta = make_metadata(head, source="surrogate", spacecraft=spec.spacecraft, epoch_utc=spec.start_utc,
@@ -469,7 +472,7 @@ def long_record_metadata(spec: LongRecordSpec, seed: int = SEED) -> dict:
                          notes=f"SURROGATE long record {spec.name} made by sim.surrogate, seed {seed}; "
                                f"not {spec.spacecraft} flight data")
     n = n_total - n_gap
-    gaps = [[start - SAMPLE_PERIOD_S, end] for start, end in spec.gaps]  # last sample before, first after
+    gaps = [[(k0 - 1) * SAMPLE_PERIOD_S, k1 * SAMPLE_PERIOD_S] for k0, k1 in spans]  # last sample before, first after
     return {**meta, "rows_kept": n, "rows_read": n, "gaps": gaps}
 
 

@@ -19,17 +19,24 @@ Pure functions of arrays and floats.
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
 import scipy.linalg
-from threadpoolctl import threadpool_limits
+from threadpoolctl import ThreadpoolController
 
 from spinsail.core.errors import InputError
 
 DEFAULT_MAX_SAMPLES = 1500  # samples entering the pencil after block averaging (SVD cost grows as N^3)
 EXTRA_MODES = 6  # extra pencil order to soak up noise and trend residue; the strongest modes are reported
 NYQUIST_MARGIN = 0.8
+
+
+@functools.cache
+def _blas_controller() -> ThreadpoolController:
+    """The process's thread pools, found once (finding them scans the loaded libraries; BLAS is loaded by now)."""
+    return ThreadpoolController()
 
 
 def matrix_pencil(x: np.ndarray, dt: float, order: int, pencil: int | None = None
@@ -47,7 +54,7 @@ def matrix_pencil(x: np.ndarray, dt: float, order: int, pencil: int | None = Non
         raise InputError(f"matrix pencil: {n} samples cannot carry {order} exponentials; give a longer window")
     hankel = np.lib.stride_tricks.sliding_window_view(x, pencil + 1)  # (n - L, L + 1), rows x[i : i + L + 1]
     # One BLAS thread: problems of this size gain nothing from threads and lose badly when cores are shared.
-    with threadpool_limits(limits=1, user_api="blas"):
+    with _blas_controller().limit(limits=1, user_api="blas"):
         _, _, vh = scipy.linalg.svd(hankel, full_matrices=False, check_finite=False, lapack_driver="gesdd")
         v = vh[:order].T  # conj of the signal-subspace basis; shift-invariant like the Vandermonde columns
         z = scipy.linalg.eigvals(np.linalg.pinv(v[:-1]) @ v[1:]).astype(np.complex128)
@@ -107,6 +114,30 @@ def estimate_modes(x: np.ndarray, dt: float, f_max_hz: float, n_modes: int,
         "amplitude": 2.0 * np.abs(c0[ok][order_by]),
         "energy": 2.0 * energy[ok][order_by],
     }
+
+
+def autocorrelation(x: np.ndarray, n_lags: int) -> np.ndarray:
+    """Unbiased autocorrelation of x (its mean removed) at lags 0 .. n_lags - 1 samples, by FFT."""
+    x = np.asarray(x, dtype=np.float64) - float(np.mean(x))
+    n = x.size
+    if not 0 < n_lags <= n:
+        raise InputError(f"autocorrelation: {n_lags} lags of {n} samples; give 1 to {n} lags")
+    power = np.abs(np.fft.rfft(x, 2 * n)) ** 2
+    return np.fft.irfft(power, 2 * n)[:n_lags] / (n - np.arange(n_lags))
+
+
+def ambient_modes(x: np.ndarray, dt: float, f_max_hz: float, n_modes: int, lag_fraction: float = 1.0 / 3.0,
+                  max_samples: int = DEFAULT_MAX_SAMPLES) -> dict[str, np.ndarray]:
+    """:func:`estimate_modes` of the autocorrelation of x over its first ``lag_fraction`` of lags.
+
+    The natural excitation technique (James, Carne & Lauffer 1995): under random forcing the
+    response's correlation function is a sum of the modes' free decays, with the modes' own
+    frequencies and damping, where a pencil on the response itself sees a nearly undamped
+    stretch of a random line. On a free decay the correlation keeps the poles too. The
+    amplitudes returned are the correlation's (unit of x squared), not the response's.
+    """
+    n_lags = max(2, int(lag_fraction * np.asarray(x).size))
+    return estimate_modes(autocorrelation(x, n_lags), dt, f_max_hz, n_modes, max_samples)
 
 
 def match_modes(peak_f_hz: np.ndarray, tolerance_hz: np.ndarray, modes: dict[str, np.ndarray]

@@ -348,6 +348,8 @@ _STAGES = [
      "Spectrum of wx and wy in WINDOW (a file from spinsail window): frequency in Hz and in units of the spin rate."),
     ("peaks", "spinsail.pipeline.cli.peaks_cmd",
      "Peaks of SPECTRUM (a file from spinsail spectrum), ranked by height, with sub-bin frequencies."),
+    ("track", "spinsail.pipeline.cli.track_cmd",
+     "Follow the modes of canonical TELEMETRY through the whole record, window by window, and find where they change."),
     ("fmm", "spinsail.pipeline.cli.fmm_cmd",
      "First Mode Model: out-of-plane modes B0, B1, B2 [f / f_spin] of a spinning sail."),
     ("mpm", "spinsail.pipeline.cli.mpm_cmd",

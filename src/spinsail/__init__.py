@@ -19,6 +19,10 @@ and file to file, each product written with its metadata::
     print(spinsail.assign_modes(peaks["f_norm"], modes).labels)
     result = spinsail.run_campaign("data/ikaros/campaign.toml", "outputs/ci", preset="ci")
 
+and through a whole record, the modes followed window by window and their change points::
+
+    tracks = spinsail.track("telemetry.parquet")  # tracks.to_frame(), tracks.changes, tracks.plot()
+
 Names are imported when first used, so ``import spinsail`` stays cheap.
 """
 
@@ -59,6 +63,9 @@ _API = {
     "load_config": "spinsail.sim.config",
     "craft_modes": "spinsail.sim.fmm",
     "mode_dict": "spinsail.sim.fmm",
+    "track": "spinsail.pipeline.compare.track",
+    "Tracks": "spinsail.pipeline.compare.track",
+    "TrackParams": "spinsail.pipeline.compare.track",
     "load_campaign": "spinsail.pipeline.campaign.campaign",
     "run_campaign": "spinsail.pipeline.validation.validate",
 }

@@ -80,3 +80,37 @@ MATCH_COLUMNS = {
     "paper_f_norm": "f/f_spin",
     "dev_from_paper_pct": "%",
 }
+
+# Mode tracks (Parquet): one row per window and mode, in time order (spinsail track).
+TRACK_COLUMNS = {
+    "window": (pa.int64(), "1"),  # index of the window in the record, from 0
+    "t_s": (pa.float64(), "s"),  # centre of the window [s since the telemetry epoch]
+    "start_s": (pa.float64(), "s"),
+    "duration_s": (pa.float64(), "s"),
+    "spin_rate_hz": (pa.float64(), "Hz"),  # the window's own (mean wz)
+    "mode": (pa.string(), ""),  # the FMM mode the line is followed as
+    "f_hz": (pa.float64(), "Hz"),
+    "f_norm": (pa.float64(), "1"),  # f / spin rate
+    "f_unc": (pa.float64(), "1"),  # 1 sigma of f_norm
+    "damping": (pa.float64(), "1"),  # damping ratio (matrix pencil)
+    "damping_unc": (pa.float64(), "1"),  # 1 sigma
+    "amplitude": (pa.float64(), "rad/s"),
+    "amplitude_unc": (pa.float64(), "rad/s"),  # 1 sigma
+    "flags": (pa.string(), ""),  # empty: tracked; else comma-separated: thruster, gap, spin_change, no_spin, missing
+}
+
+# Change points of the mode tracks (CSV): one row per change found.
+CHANGE_COLUMNS = {
+    "mode": "",
+    "time_s": "s",  # between the last window before the change and the first beyond it
+    "window": "1",  # the first window of the new level
+    "before_f_norm": "1",
+    "before_f_norm_unc": "1",
+    "after_f_norm": "1",
+    "after_f_norm_unc": "1",
+    "size_f_norm": "1",  # after - before
+    "size_f_norm_unc": "1",
+    "size_sigma": "1",  # size / its sigma
+    "n_before": "1",  # windows averaged
+    "n_after": "1",
+}

@@ -310,3 +310,40 @@ def read_telemetry(path: str | os.PathLike, *, utc: bool = False) -> tuple[pd.Da
     if not utc:
         frame = frame.drop(columns=[UTC_COLUMN], errors="ignore")
     return frame, meta
+
+
+def read_telemetry_span(path: str | os.PathLike, start_s: float, end_s: float, *,
+                        meta: dict[str, Any] | None = None) -> pd.DataFrame:
+    """The rows with ``start_s <= t < end_s`` [s] of a canonical file, without reading the rest.
+
+    Only the row groups whose statistics of ``t`` meet the span are read (a pyarrow dataset
+    filter), so the memory needed is the span's, not the file's. The rows are checked as
+    :func:`read_telemetry` checks a whole file (columns, types, units, ``t`` increasing); no
+    ``utc`` column. ``meta``: the file's metadata, when the caller has read it already.
+    """
+    import pyarrow.dataset as ds
+
+    meta = read_metadata(path) if meta is None else meta
+    names = [c for c in meta["columns"] if c != UTC_COLUMN]
+    try:
+        table = ds.dataset(str(path), format="parquet").to_table(
+            columns=names, filter=(ds.field("t") >= float(start_s)) & (ds.field("t") < float(end_s)))
+    except (pa.ArrowInvalid, KeyError) as exc:
+        raise InputError(f"{path}: not a readable canonical telemetry file ({exc}); re-run spinsail ingest") from None
+    frame = table.to_pandas()
+    _check(frame, meta, f"{path} [{start_s:g}, {end_s:g}) s", whole=False)
+    return frame
+
+
+def telemetry_time_span(path: str | os.PathLike) -> tuple[float, float]:
+    """(first, last) t [s] of a canonical file, from its row groups' statistics (no data read)."""
+    try:
+        info = pq.ParquetFile(str(path)).metadata
+        column = info.schema.to_arrow_schema().get_field_index("t")
+        stats = [info.row_group(k).column(column).statistics for k in range(info.num_row_groups)]
+    except (OSError, pa.ArrowInvalid) as exc:
+        raise InputError(f"{path}: not a readable Parquet file ({exc}); re-run spinsail ingest") from None
+    stats = [s for s in stats if s is not None and s.has_min_max]
+    if column < 0 or not stats:
+        raise InputError(f"{path}: no statistics of column 't' to find the record's span; re-run spinsail ingest")
+    return float(min(s.min for s in stats)), float(max(s.max for s in stats))

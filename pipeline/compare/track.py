@@ -1,0 +1,574 @@
+"""Modes tracked through a whole record: sliding windows, a line per mode per window, change points.
+
+For each window [start, start + window_s) of canonical telemetry, a hop apart
+(docs/tracking.md says how each step is done and why):
+
+1. flags: a thruster pulse in the window (``thruster_flag`` non-zero), a gap longer than
+   ``max_gap_s`` or too many missing samples, a spin change (the window's straight-line fit
+   of wz moves by more than ``spin_tolerance`` of the spin rate), no spin. A flagged window
+   is recorded, and kept out of the tracks and the change detection;
+2. identification: the window is cut, its spectrum taken and its peaks picked as the event
+   stages do (:mod:`spinsail.pipeline.analysis.chain`), the matrix pencil run on the same
+   samples (:func:`spinsail.pipeline.analysis.modal.estimate_modes`) and matched to the peaks
+   (:func:`~spinsail.pipeline.analysis.modal.match_modes`): each line's frequency and amplitude
+   (the FFT peak's) and damping ratio (the pencil's), one sigma each;
+3. following: each line goes to the mode whose recent f/f_spin (the FMM's at the start) is
+   nearest, within ``tolerance``, and each mode takes the highest of its lines
+   (:func:`spinsail.pipeline.compare.match.assign_modes`, strategy "highest"); a mode without
+   a line is ``missing`` in that window, never filled with another mode's line;
+4. change points: per mode, where f/f_spin leaves its reference by more than ``k_sigma``
+   sigma for ``m_windows`` consecutive tracked windows (:func:`detect_changes`).
+
+Windows are identified in batches of consecutive windows, each batch reading only its own span
+of the file (:func:`spinsail.core.telemetry.read_telemetry_span`), so memory is bounded by the
+batch, not the record; the batches run in this process or as tasks on dask (``workers``,
+``scheduler``). Following and change detection are a pass over the small per-window results.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Mapping
+from dataclasses import asdict, dataclass, field
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from spinsail.core import arguments, products
+from spinsail.core.errors import InputError
+from spinsail.core.schemas import CHANGE_COLUMNS, TRACK_COLUMNS
+from spinsail.core.telemetry import read_metadata, read_telemetry_span, source_label, telemetry_time_span
+from spinsail.pipeline.analysis import chain, modal, windows
+from spinsail.pipeline.analysis.peaks import noise_floor
+from spinsail.pipeline.compare.match import DEFAULT_TOLERANCE, assign_modes
+
+# A window holds this many periods of the lowest mode: B0 then sits 128 resolution bins above 0 Hz and,
+# at f/f_spin 0.88 and 1.50, 90 bins below B1; a randomly excited line's frequency scatters less the
+# longer the window (as 1 / sqrt(T)), and a change is located to within a hop.
+WINDOW_PERIODS = 128.0
+HOP_FRACTION = 0.5  # hop = half a window: every sample is in two windows
+DEFAULT_K_SIGMA = 4.0  # under Gaussian scatter a mean beyond 4 sigma has p ~ 6e-5 per test
+DEFAULT_M_WINDOWS = 8  # consecutive windows averaged: a single stray line (a noise peak taken) is not a change
+DEFAULT_REFERENCE_WINDOWS = 32  # tracked windows that set a mode's reference after the start or a change
+SPIN_TOLERANCE = 1.0e-3  # largest change of the spin rate across a window, relative to the rate
+F_MAX_MARGIN = 1.25  # the band searched reaches this far above the highest mode
+EXTRA_LINES = 2  # pencil modes asked for beyond the tracked modes (a split line, a noise line)
+TRACK_MEMORY = 8  # tracked windows whose median is where a mode is expected next
+WINDOWS_PER_BATCH = 64  # windows identified together from one read of the file
+FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING = "thruster", "gap", "spin_change", "no_spin", "missing"
+FLAGS = (FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING)
+THRUSTER_COLUMN = "thruster_flag"
+MEDIAN_EFFICIENCY = math.sqrt(math.pi / 2.0)  # sigma of a Gaussian sample's median over its mean's
+# The rms of a noise bin's in-phase part over the median of its amplitude (a Rayleigh variable's median
+# is rms |N| sqrt(ln 2)): the 1 sigma of a line's amplitude from the spectrum's median floor.
+AMPLITUDE_SIGMA_PER_FLOOR = 1.0 / math.sqrt(2.0 * math.log(2.0))
+
+
+def bundled_config() -> Path:
+    """The bundled craft config (IKAROS), whose FMM modes are the tracks' starting values."""
+    return Path(str(resources.files("spinsail.sim.configs") / "ikaros.toml"))
+
+
+def fmm_modes(config: str | os.PathLike | None = None) -> dict[str, float]:
+    """The FMM's modes (name -> f/f_spin [1]) of the craft ``config`` (default the bundled IKAROS)."""
+    from spinsail.sim.config import load_config
+    from spinsail.sim.fmm import craft_modes, mode_dict
+
+    path = bundled_config() if config is None else Path(config)
+    return mode_dict(craft_modes(load_config(path)), str(path))
+
+
+def default_window_s(spin_rate_hz: float, modes: Mapping[str, float], sample_period_s: float) -> float:
+    """WINDOW_PERIODS periods of the lowest mode at ``spin_rate_hz`` [Hz], a whole number of samples [s]."""
+    lowest_hz = min(modes.values()) * spin_rate_hz
+    return math.ceil(WINDOW_PERIODS / lowest_hz / sample_period_s) * sample_period_s
+
+
+@dataclass(frozen=True)
+class TrackParams:
+    """How a record is tracked.
+
+    Parameters
+    ----------
+    window_s, hop_s : float, optional
+        Window length and hop [s]; default WINDOW_PERIODS periods of the lowest mode at the
+        record's spin rate (measured on its first window) and half of that.
+    tolerance : float
+        Largest ``|f - f_last| / f_last`` [1] of the line a mode takes, f_last its last tracked f/f_spin.
+    k_sigma : float
+        A change needs f/f_spin this many sigma from the reference [1] ...
+    m_windows : int
+        ... in this many consecutive tracked windows.
+    reference_windows : int
+        Tracked windows that set the reference after the start and after each change.
+    max_gap_s : float
+        A window with a longer gap [s] is flagged ``gap`` (shorter ones are filled, as in spinsail window).
+    max_missing : float
+        A window with a larger share of missing samples [1] is flagged ``gap``.
+    spin_tolerance : float
+        A window whose spin rate changes by more than this share across it is flagged ``spin_change``.
+    """
+
+    window_s: float | None = None
+    hop_s: float | None = None
+    tolerance: float = DEFAULT_TOLERANCE
+    k_sigma: float = DEFAULT_K_SIGMA
+    m_windows: int = DEFAULT_M_WINDOWS
+    reference_windows: int = DEFAULT_REFERENCE_WINDOWS
+    max_gap_s: float = windows.DEFAULT_MAX_GAP_S
+    max_missing: float = windows.DEFAULT_MAX_MISSING
+    spin_tolerance: float = SPIN_TOLERANCE
+
+    def __post_init__(self) -> None:
+        arguments.optional(arguments.positive, "window_s", self.window_s, unit="s")
+        arguments.optional(arguments.positive, "hop_s", self.hop_s, unit="s")
+        arguments.fraction("tolerance", self.tolerance, open=True)
+        arguments.positive("k_sigma", self.k_sigma, unit="(sigma)")
+        arguments.integer("m_windows", self.m_windows, min=1, max=arguments.MAX_COUNT)
+        arguments.integer("reference_windows", self.reference_windows, min=2, max=arguments.MAX_COUNT)
+        arguments.non_negative("max_gap_s", self.max_gap_s, unit="s")
+        arguments.fraction("max_missing", self.max_missing)
+        arguments.positive("spin_tolerance", self.spin_tolerance, unit="(share of the spin rate)")
+
+
+# ---- one window ----------------------------------------------------------------------------------
+
+def _gap_flag(t: np.ndarray, start_s: float, window_s: float, period: float, params: TrackParams) -> bool:
+    if t.size < 2:
+        return True
+    edges = np.concatenate(([start_s - period], t, [start_s + window_s]))
+    longest_gap = float(np.max(np.diff(edges))) - period
+    missing = 1.0 - t.size / round(window_s / period)
+    return longest_gap > params.max_gap_s or missing > params.max_missing
+
+
+def identify_window(frame: pd.DataFrame, meta: dict[str, Any], start_s: float, window_s: float,
+                    modes: Mapping[str, float], params: TrackParams) -> dict[str, Any]:
+    """Flags, spin rate and lines of the window [start_s, start_s + window_s) of telemetry held in memory.
+
+    Returns a dict: ``start_s``, ``duration_s`` [s], ``spin_rate_hz`` [Hz] (nan where none),
+    ``flags`` (list of str) and, for an unflagged window, ``lines``: arrays ``f_hz`` [Hz],
+    ``f_unc_hz`` [Hz], ``amplitude``, ``amplitude_unc`` [rad/s], ``zeta``, ``zeta_unc`` [1]
+    (nan where the pencil has no mode beside the FFT peak).
+    """
+    period = float(meta["sample_period_s"])
+    t_all = frame["t"].to_numpy()
+    lo, hi = np.searchsorted(t_all, [start_s, start_s + window_s])
+    rows = frame.iloc[lo:hi]
+    out: dict[str, Any] = {"start_s": float(start_s), "duration_s": float(window_s), "spin_rate_hz": math.nan,
+                           "flags": [], "lines": None}
+    if THRUSTER_COLUMN in rows.columns and bool((rows[THRUSTER_COLUMN].to_numpy() != 0).any()):
+        out["flags"].append(FLAG_THRUSTER)
+    if _gap_flag(rows["t"].to_numpy(), start_s, window_s, period, params):
+        out["flags"].append(FLAG_GAP)
+        return out
+    w_params = chain.WindowParams(start_s=start_s, duration_s=window_s, max_gap_s=params.max_gap_s,
+                                  max_missing=params.max_missing)
+    window, wmeta, w = chain.window_product(rows, meta, w_params)
+    if not w.spin.present:
+        out["flags"].append(FLAG_NO_SPIN)
+        return out
+    out["spin_rate_hz"] = spin = float(w.spin.rate_hz)
+    if abs(w.spin.drift_hz_per_s) * window_s > params.spin_tolerance * spin:
+        out["flags"].append(FLAG_SPIN)
+    if out["flags"]:
+        return out
+    f_max = min(F_MAX_MARGIN * max(modes.values()) * spin, 0.45 / period)
+    spectrum, smeta = chain.spectrum_product(window, wmeta)
+    table = chain.peak_table(spectrum, smeta, chain.PeakParams(axis="wx", f_max_hz=f_max))
+    f_hz = table["f_hz"].to_numpy()
+    f_unc = table["f_unc_hz"].to_numpy()
+    zeta = np.full(f_hz.size, math.nan)
+    if f_hz.size:
+        pencil = modal.ambient_modes(window["wx"].to_numpy(), period, f_max, len(modes) + EXTRA_LINES)
+        zeta = modal.match_modes(f_hz, np.maximum(3.0 * f_unc, float(smeta["resolution_hz"])), pencil)["mode_zeta"]
+    floor = noise_floor(spectrum["amp_wx"].to_numpy())
+    out["lines"] = {
+        "f_hz": f_hz, "f_unc_hz": f_unc,
+        "amplitude": table["amplitude"].to_numpy(), "amplitude_unc": np.full(f_hz.size, AMPLITUDE_SIGMA_PER_FLOOR * floor),
+        # For one damped exponential in white noise the decay rate's Cramer-Rao bound is the angular
+        # frequency's: sigma(zeta w) = sigma(w), so sigma(zeta) = sigma(f) / f.
+        "zeta": zeta, "zeta_unc": np.where(np.isfinite(zeta), f_unc / np.maximum(f_hz, np.finfo(float).tiny), math.nan),
+    }
+    return out
+
+
+def identify_batch(path: str, meta: dict[str, Any], starts: list[float], window_s: float,
+                   modes: Mapping[str, float], params: TrackParams) -> list[dict[str, Any]]:
+    """:func:`identify_window` of each window starting at ``starts`` [s], from one read of their span of ``path``."""
+    frame = read_telemetry_span(path, starts[0], starts[-1] + window_s, meta=meta)
+    return [identify_window(frame, meta, s, window_s, modes, params) for s in starts]
+
+
+# ---- following and change detection (pure) ------------------------------------------------------
+
+def follow_modes(results: list[dict[str, Any]], modes: Mapping[str, float], tolerance: float = DEFAULT_TOLERANCE
+                 ) -> pd.DataFrame:
+    """The tracks: one row per window and mode (columns :data:`spinsail.core.schemas.TRACK_COLUMNS`).
+
+    In each unflagged window a line is labelled with the mode whose expected f/f_spin is
+    nearest, within ``tolerance`` (the median of the mode's last TRACK_MEMORY tracked values,
+    the value in ``modes`` until it is first tracked), and each mode takes the highest of its
+    lines (a split line's side peaks and noise peaks are weaker); a mode without a line is
+    flagged ``missing``. Flagged windows carry their flags and no values.
+    """
+    history: dict[str, list[float]] = {name: [] for name in modes}
+    rows = []
+    for k, r in enumerate(results):
+        spin = r["spin_rate_hz"]
+        lines = r["lines"]
+        chosen: dict[str, int | None] = dict.fromkeys(modes)
+        if lines is not None and lines["f_hz"].size:
+            expected = {name: float(np.median(h[-TRACK_MEMORY:])) if h else modes[name] for name, h in history.items()}
+            chosen = assign_modes(lines["f_hz"] / spin, expected, amplitude=lines["amplitude"], strategy="highest",
+                                  tolerance=tolerance).chosen
+        for name in modes:
+            row = {"window": k, "t_s": r["start_s"] + 0.5 * r["duration_s"], "start_s": r["start_s"],
+                   "duration_s": r["duration_s"], "spin_rate_hz": spin, "mode": name}
+            i = chosen[name]
+            if lines is None or i is None:
+                flags = r["flags"] or [FLAG_MISSING]
+                row.update({c: math.nan for c in ("f_hz", "f_norm", "f_unc", "damping", "damping_unc",
+                                                  "amplitude", "amplitude_unc")}, flags=",".join(flags))
+            else:
+                row.update(f_hz=lines["f_hz"][i], f_norm=lines["f_hz"][i] / spin, f_unc=lines["f_unc_hz"][i] / spin,
+                           damping=lines["zeta"][i], damping_unc=lines["zeta_unc"][i],
+                           amplitude=lines["amplitude"][i], amplitude_unc=lines["amplitude_unc"][i], flags="")
+                history[name].append(row["f_norm"])
+            rows.append(row)
+    frame = pd.DataFrame(rows, columns=list(TRACK_COLUMNS))
+    return frame.astype({"window": np.int64})
+
+
+def _mean_and_sigma(x: np.ndarray, u: np.ndarray, overlap_factor: float) -> tuple[float, float]:
+    """Mean of window values x and its 1 sigma: the larger of their scatter and their own sigmas,
+    over the square root of the number of independent windows (``len(x) / overlap_factor``)."""
+    scatter = float(np.std(x, ddof=1)) if x.size > 1 else 0.0
+    spread = max(scatter, float(np.median(u)))
+    return float(np.mean(x)), spread / math.sqrt(max(x.size / overlap_factor, 1.0))
+
+
+def _split(x: np.ndarray, lo: int, hi: int, reach: int) -> int:
+    """The index k in [lo, hi] that best splits x into a level before and one after (least squares
+    over up to ``reach`` values each side): the first value of the new level."""
+    best, best_cost = lo, math.inf
+    for k in range(max(lo, 1), min(hi, x.size - 1) + 1):
+        left, right = x[max(0, k - reach):k], x[k:k + reach]
+        cost = float(np.sum((left - left.mean()) ** 2) + np.sum((right - right.mean()) ** 2))
+        if cost < best_cost:
+            best, best_cost = k, cost
+    return best
+
+
+def _confirmed(x: np.ndarray, u: np.ndarray, tc: np.ndarray, start: np.ndarray, end: np.ndarray, base: int, j: int,
+               k_sigma: float, m_windows: int, reference_windows: int, overlap_factor: float
+               ) -> tuple[int, dict[str, Any], int] | None:
+    """The change the run of windows from j points at, if its before and after means differ by more than
+    k_sigma times their difference's sigma: (first window of the new level, the change's record, first
+    window wholly after it); None otherwise."""
+    k = _split(x, max(base + reference_windows // 2, j - 1), j + m_windows, reference_windows)
+    t_change = 0.5 * (tc[k - 1] + tc[k])
+    before = np.nonzero((end <= t_change) & (np.arange(x.size) >= base))[0][-reference_windows:]
+    after_all = np.nonzero(start >= t_change)[0]
+    after = after_all[:reference_windows]
+    if after.size < 2 or before.size < 2:
+        return None
+    b, b_unc = _mean_and_sigma(x[before], u[before], overlap_factor)
+    a, a_unc = _mean_and_sigma(x[after], u[after], overlap_factor)
+    size_unc = math.hypot(a_unc, b_unc)
+    if not abs(a - b) > k_sigma * size_unc:
+        return None
+    return k, {"time_s": float(t_change), "before_f_norm": b, "before_f_norm_unc": b_unc, "after_f_norm": a,
+               "after_f_norm_unc": a_unc, "size_f_norm": a - b, "size_f_norm_unc": size_unc,
+               "size_sigma": (a - b) / size_unc if size_unc > 0 else math.inf,
+               "n_before": int(before.size), "n_after": int(after.size)}, int(after_all[0])
+
+
+def detect_changes(tracks: pd.DataFrame, k_sigma: float = DEFAULT_K_SIGMA, m_windows: int = DEFAULT_M_WINDOWS,
+                   reference_windows: int = DEFAULT_REFERENCE_WINDOWS, overlap_factor: float = 1.0) -> pd.DataFrame:
+    """Change points of each mode's f/f_spin (columns :data:`spinsail.core.schemas.CHANGE_COLUMNS`).
+
+    Per mode, over its tracked windows in time order (docs/tracking.md): the reference is the
+    median of the first ``reference_windows`` (after the start, or after the previous change)
+    and the scatter ``s`` of one window the larger of 1.4826 times their median absolute
+    deviation and their median sigma. A change is found where the median of ``m_windows``
+    consecutive windows is more than ``k_sigma`` times its own sigma from the reference:
+    ``|median - ref| > k_sigma 1.2533 s sqrt(1 / m_eff + 1 / n_eff)``, m_eff and n_eff the
+    windows counted as independent (``overlap_factor`` = window / hop overlapping windows as
+    one; 1.2533 = sqrt(pi / 2), the median's sigma over the mean's). A median, not a mean, so
+    that one stray line in the run does not make a change.
+    The change is then placed at the least-squares split of the values around that run; its
+    time is halfway between the centres of the windows either side of the split. The before
+    and after values are the means of up to ``reference_windows`` windows wholly before and
+    wholly after that time (:func:`_mean_and_sigma`), and the change is reported only if they
+    differ by more than ``k_sigma`` times their difference's sigma (else the search goes on
+    with the next run beyond the threshold); after a change the search goes on from the first
+    window wholly after it, with a new reference.
+    """
+    out = []
+    m_eff = max(m_windows / overlap_factor, 1.0)
+    n_eff = max(reference_windows / overlap_factor, 1.0)
+    for name, g in tracks[tracks["flags"] == ""].groupby("mode", sort=False):
+        if len(g) < reference_windows + m_windows:
+            continue
+        g = g.sort_values("t_s")
+        x, u, tc = g["f_norm"].to_numpy(), g["f_unc"].to_numpy(), g["t_s"].to_numpy()
+        start, end, win = g["start_s"].to_numpy(), (g["start_s"] + g["duration_s"]).to_numpy(), g["window"].to_numpy()
+        runs = np.median(np.lib.stride_tricks.sliding_window_view(x, m_windows), axis=1)  # of x[j : j + m]
+        base = 0
+        while base + reference_windows + m_windows <= x.size:
+            ref_x = x[base:base + reference_windows]
+            ref = float(np.median(ref_x))
+            s = max(1.4826 * float(np.median(np.abs(ref_x - ref))), float(np.median(u[base:base + reference_windows])))
+            threshold = k_sigma * s * MEDIAN_EFFICIENCY * math.sqrt(1.0 / m_eff + 1.0 / n_eff)
+            beyond = base + reference_windows + np.nonzero(np.abs(runs[base + reference_windows:] - ref) > threshold)[0]
+            found = None
+            for j in beyond:
+                found = _confirmed(x, u, tc, start, end, base, int(j), k_sigma, m_windows, reference_windows,
+                                   overlap_factor)
+                if found is not None:
+                    break
+            if found is None:
+                break
+            k, change, after_first = found
+            out.append({"mode": name, "window": int(win[k]), **change})
+            base = after_first
+    frame = pd.DataFrame(out, columns=list(CHANGE_COLUMNS))
+    return frame.sort_values(["time_s", "mode"], kind="stable").reset_index(drop=True)
+
+
+# ---- the record ----------------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class Tracks:
+    """The modes of a record followed window by window, and their change points.
+
+    Attributes
+    ----------
+    tracks : pandas.DataFrame
+        One row per window and mode (:data:`spinsail.core.schemas.TRACK_COLUMNS`): ``t_s`` [s],
+        ``spin_rate_hz`` [Hz], ``f_norm`` and ``f_unc`` [1], ``damping`` [1], ``amplitude`` [rad/s],
+        ``flags`` (empty where tracked).
+    changes : pandas.DataFrame
+        One row per change point (:data:`spinsail.core.schemas.CHANGE_COLUMNS`).
+    modes : dict of str to float
+        The FMM's modes the tracks started from (f/f_spin [1]).
+    metadata : dict
+        The tracks product's metadata: telemetry, source, parameters, window counts.
+    """
+
+    tracks: pd.DataFrame
+    changes: pd.DataFrame
+    modes: dict[str, float]
+    metadata: dict[str, Any] = field(repr=False)
+
+    def to_frame(self) -> pd.DataFrame:
+        """The tracks table, as the tracks Parquet holds it."""
+        return self.tracks.copy()
+
+    def change_records(self) -> list[dict[str, Any]]:
+        """The change points as a list of plain dicts (JSON-ready)."""
+        return products.json_safe(self.changes.to_dict(orient="records"))
+
+    def to_xarray(self):
+        """An :class:`xarray.Dataset` on the dimensions ``t_s`` and ``mode``, each variable with its CF ``units``.
+
+        Needs the extra ``spinsail[xarray]``. ``spin_rate_hz`` is on ``t_s`` alone; the change
+        points are left out (they are ``changes``).
+        """
+        from spinsail.pipeline.analysis.results import _scalar_attrs, _xarray
+
+        xr = _xarray()
+        names = list(self.modes)
+        cube = self.tracks.set_index(["t_s", "mode"])
+        times = np.unique(self.tracks["t_s"].to_numpy())
+        index = pd.MultiIndex.from_product([times, names], names=["t_s", "mode"])
+        cube = cube.reindex(index)
+        shape = (times.size, len(names))
+        variables = {}
+        for name in ("f_hz", "f_norm", "f_unc", "damping", "damping_unc", "amplitude", "amplitude_unc", "flags"):
+            values = cube[name].to_numpy().reshape(shape)
+            variables[name] = (("t_s", "mode"), values.astype(str) if name == "flags" else values.astype(float),
+                               {"units": TRACK_COLUMNS[name][1] or "1"} if name != "flags" else {})
+        spin = self.tracks.drop_duplicates("t_s").set_index("t_s")["spin_rate_hz"].reindex(times).to_numpy()
+        variables["spin_rate_hz"] = ("t_s", spin, {"units": "Hz"})
+        coords = {"t_s": ("t_s", times, {"units": "s", "long_name": "window centre since the telemetry epoch"}),
+                  "mode": ("mode", np.array(names, dtype=str)),
+                  "fmm_f_norm": ("mode", np.array([self.modes[n] for n in names]), {"units": "1"})}
+        return xr.Dataset(variables, coords=coords, attrs=_scalar_attrs(self.metadata))
+
+    def plot(self, ax=None):
+        """f/f_spin of each mode against time [days], over the FMM's lines, change points marked; the Axes."""
+        if ax is None:
+            from matplotlib.figure import Figure
+
+            ax = Figure(figsize=(9.0, 4.8)).subplots()
+        day = 86_400.0
+        colours = ("tab:red", "tab:green", "tab:purple", "tab:blue", "tab:orange")
+        for k, name in enumerate(self.modes):
+            colour = colours[k % len(colours)]
+            g = self.tracks[(self.tracks["mode"] == name) & (self.tracks["flags"] == "")]
+            ax.errorbar(g["t_s"] / day, g["f_norm"], yerr=g["f_unc"], fmt=".", ms=2, lw=0.5, color=colour,
+                        label=f"{name} tracked")
+            ax.axhline(self.modes[name], color=colour, ls="--", lw=0.8, label=f"{name} FMM {self.modes[name]:.3f}")
+        flagged = self.tracks[~self.tracks["flags"].isin(["", FLAG_MISSING])].drop_duplicates("window")
+        for _, r in flagged.iterrows():
+            ax.axvspan(r["start_s"] / day, (r["start_s"] + r["duration_s"]) / day, color="0.85", lw=0, zorder=0)
+        for _, c in self.changes.iterrows():
+            ax.axvline(c["time_s"] / day, color="k", lw=1.0)
+            ax.annotate(f"{c['mode']} {c['size_f_norm']:+.4f}", (c["time_s"] / day, c["after_f_norm"]),
+                        fontsize=7, xytext=(3, 3), textcoords="offset points")
+        label = source_label(self.metadata.get("source"))
+        ax.set_xlabel("time since the telemetry epoch [days]")
+        ax.set_ylabel("f / f_spin [1]")
+        ax.set_title(f"Mode tracks ({label}); grey: flagged windows, black: change points", fontsize=9)
+        ax.legend(fontsize=6, ncol=2, loc="best")
+        return ax
+
+
+def window_starts(t_first: float, t_last: float, window_s: float, hop_s: float, period: float) -> list[float]:
+    """Starts [s] of the windows of length window_s, a hop apart, that fit in [t_first, t_last + period)."""
+    n = int(math.floor((t_last + period - t_first - window_s) / hop_s + 1e-9)) + 1
+    return [t_first + k * hop_s for k in range(max(n, 0))]
+
+
+def _first_spin_hz(path: str, meta: dict[str, Any], t_first: float, t_last: float) -> float:
+    """The spin rate [Hz] of the record's first stretch that has one (for the default window length)."""
+    probe_s = 4096.0 * float(meta["sample_period_s"])
+    for start in np.arange(t_first, t_last, probe_s):
+        frame = read_telemetry_span(path, start, start + probe_s, meta=meta)
+        if len(frame) > 2:
+            spin = windows.estimate_spin(frame["t"].to_numpy(), frame["wz"].to_numpy())
+            if spin.present:
+                return float(spin.rate_hz)
+    raise InputError(f"{path}: no spin in the record (mean wz indistinguishable from zero); give --window-s and "
+                     "the record of a spinning craft")
+
+
+def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = None,
+          config: str | os.PathLike | None = None, params: TrackParams = TrackParams(),
+          workers: int | None = 0, scheduler: str | None = None, **keywords: Any) -> Tracks:
+    """Track the modes of canonical ``telemetry`` through the whole record.
+
+    Parameters
+    ----------
+    telemetry : str or os.PathLike
+        A canonical telemetry Parquet file (``spinsail ingest``); read a batch of windows at a time.
+    modes : mapping of str to float, optional
+        The modes to follow (name -> f/f_spin [1]); default the FMM's of ``config``.
+    config : str or os.PathLike, optional
+        The craft config whose FMM modes start the tracks; default the bundled IKAROS one.
+    params : TrackParams
+        Window, hop, following and change-detection settings; the keywords of :class:`TrackParams`
+        (``window_s=...``, ``k_sigma=...``) may be given directly instead.
+    workers : int or None
+        0: identify the windows in this process; n: on a dask LocalCluster of n one-thread
+        processes (None: one per core).
+    scheduler : str, optional
+        Address of an existing dask scheduler (tcp://HOST:PORT), instead of a local cluster.
+
+    Returns
+    -------
+    Tracks
+        ``tracks``, ``changes``, ``modes``, ``metadata``; ``to_frame()``, ``to_xarray()``, ``plot()``.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> from spinsail.sim import surrogate
+    >>> spec = surrogate.LongRecordSpec(duration_s=40_000.0)
+    >>> path = surrogate.write_long_record(pathlib.Path(tempfile.mkdtemp()) / "r.parquet", spec)
+    >>> result = spinsail.track(path)
+    >>> result.metadata["window_s"], result.metadata["n_windows"]  # [s], 64 periods of B0 at 0.0417 Hz
+    (1736.0, 45)
+    >>> sorted(result.to_frame()["mode"].unique()), len(result.changes)
+    (['B0', 'B1', 'B2'], 0)
+    """
+    arguments.path("telemetry", telemetry)
+    if keywords:
+        params = TrackParams(**{**asdict(params), **keywords})
+    arguments.instance("params", params, TrackParams, "a spinsail.TrackParams")
+    path = str(telemetry)
+    meta = read_metadata(path)
+    period = float(meta.get("sample_period_s") or math.nan)
+    if not math.isfinite(period) or period <= 0:
+        raise InputError(f"{path}: no sample period in its metadata; re-run spinsail ingest")
+    modes = fmm_modes(config) if modes is None else arguments.mode_values("modes", modes)
+    t_first, t_last = telemetry_time_span(path)
+    window_s = params.window_s or default_window_s(_first_spin_hz(path, meta, t_first, t_last), modes, period)
+    hop_s = params.hop_s or HOP_FRACTION * window_s
+    starts = window_starts(t_first, t_last, window_s, hop_s, period)
+    if not starts:
+        raise InputError(f"{path}: the record ({t_last - t_first + period:g} s) is shorter than one window "
+                         f"({window_s:g} s); give a shorter --window-s")
+    batches = [starts[i:i + WINDOWS_PER_BATCH] for i in range(0, len(starts), WINDOWS_PER_BATCH)]
+    if workers == 0 and scheduler is None:
+        results = [r for b in batches for r in identify_batch(path, meta, b, window_s, modes, params)]
+    else:
+        from spinsail.pipeline.orchestration.cluster import dask_client
+
+        with dask_client(workers, scheduler) as client:
+            futures = client.map(identify_batch, [path] * len(batches), [meta] * len(batches), batches,
+                                 window_s=window_s, modes=dict(modes), params=params, pure=False)
+            results = [r for batch in client.gather(futures) for r in batch]
+    tracks = follow_modes(results, modes, params.tolerance)
+    changes = detect_changes(tracks, params.k_sigma, params.m_windows, params.reference_windows,
+                             overlap_factor=max(window_s / hop_s, 1.0))
+    flagged = {flag: sum(flag in r["flags"] for r in results) for flag in FLAGS if flag != FLAG_MISSING}
+    metadata = products.json_safe({
+        "product": "tracks",
+        "source": meta["source"],
+        "spacecraft": meta.get("spacecraft"),
+        "notes": source_label(meta["source"]) if meta["source"] == "surrogate" else meta.get("notes"),
+        "telemetry": path,
+        "epoch_utc": meta.get("epoch_utc"),
+        "window_s": window_s,
+        "hop_s": hop_s,
+        "n_windows": len(results),
+        "n_flagged": {k: v for k, v in flagged.items()},
+        "fmm_modes": dict(modes),
+        "params": {**asdict(params), "window_s": window_s, "hop_s": hop_s},
+        "n_changes": len(changes),
+        "units": {"window_s": "s", "hop_s": "s", "fmm_modes": "1 (f / spin rate)"},
+    })
+    return Tracks(tracks=tracks, changes=changes, modes=dict(modes), metadata=metadata)
+
+
+# ---- products ------------------------------------------------------------------------------------
+
+def changes_header(result: Tracks) -> str:
+    """The comment lines above the change-point CSV: what it is, its source, its rule and units."""
+    p = result.metadata["params"]
+    return (f"Change points of the mode tracks of {result.metadata['telemetry']} ({source_label(result.metadata['source'])}).\n"
+            f"Rule: the median of {p['m_windows']} consecutive windows beyond {p['k_sigma']:g} sigma of the reference, "
+            f"confirmed by the before/after means (docs/tracking.md).\n"
+            "Units: " + ", ".join(f"{c} [{u}]" for c, u in CHANGE_COLUMNS.items() if u) + ".")
+
+
+def write_tracks(result: Tracks, tracks_path: str | os.PathLike, changes_path: str | os.PathLike,
+                 figure_path: str | os.PathLike | None = None) -> list[Path]:
+    """Write the tracks Parquet, the change-point CSV and (if ``figure_path``) the tracks figure (PNG).
+
+    Each file is written atomically; the paths written, in that order.
+    """
+    from spinsail.core.atomic import atomic_path
+
+    written = [products.write_parquet(result.tracks, result.metadata, tracks_path, TRACK_COLUMNS),
+               products.write_csv(changes_path, result.changes, header_comment=changes_header(result))]
+    if figure_path is not None:
+        ax = result.plot()
+        with atomic_path(figure_path) as tmp:
+            # Fixed metadata: the same tracks give the same bytes (no creation date).
+            ax.figure.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
+        written.append(Path(figure_path))
+    return written
+
+
+def read_tracks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
+    """A tracks Parquet (as :func:`write_tracks` writes it): (table, metadata)."""
+    return products.read_product(path, "tracks", "give a tracks file written by spinsail track")
