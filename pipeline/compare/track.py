@@ -58,7 +58,9 @@ SPIN_TOLERANCE = 1.0e-3  # largest change of the spin rate across a window, rela
 F_MAX_MARGIN = 1.25  # the band searched reaches this far above the highest mode
 EXTRA_LINES = 2  # pencil modes asked for beyond the tracked modes (a split line, a noise line)
 TRACK_MEMORY = 8  # tracked windows whose median is where a mode is expected next
-WINDOWS_PER_BATCH = 64  # windows identified together from one read of the file
+WINDOWS_PER_BATCH = 64
+MIN_WINDOW_SAMPLES = 64  # shorter windows resolve no mode
+MAX_WINDOWS = 1_000_000  # a year at 1 Hz with the default window has about 18 000  # windows identified together from one read of the file
 FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING = "thruster", "gap", "spin_change", "no_spin", "missing"
 FLAGS = (FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING)
 THRUSTER_COLUMN = "thruster_flag"
@@ -502,6 +504,14 @@ def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = N
     t_first, t_last = telemetry_time_span(path)
     window_s = params.window_s or default_window_s(_first_spin_hz(path, meta, t_first, t_last), modes, period)
     hop_s = params.hop_s or HOP_FRACTION * window_s
+    if window_s < MIN_WINDOW_SAMPLES * period:
+        raise InputError(f"window_s {window_s:g} s: a window needs at least {MIN_WINDOW_SAMPLES} samples "
+                         f"({MIN_WINDOW_SAMPLES * period:g} s at {period:g} s); give a longer --window-s")
+    if hop_s < period:
+        raise InputError(f"hop_s {hop_s:g} s: shorter than the sample period {period:g} s; give a longer --hop-s")
+    if (t_last - t_first) / hop_s > MAX_WINDOWS:
+        raise InputError(f"hop_s {hop_s:g} s: more than {MAX_WINDOWS} windows over the record's "
+                         f"{t_last - t_first:g} s; give a longer --hop-s")
     starts = window_starts(t_first, t_last, window_s, hop_s, period)
     if not starts:
         raise InputError(f"{path}: the record ({t_last - t_first + period:g} s) is shorter than one window "
@@ -554,19 +564,24 @@ def write_tracks(result: Tracks, tracks_path: str | os.PathLike, changes_path: s
                  figure_path: str | os.PathLike | None = None) -> list[Path]:
     """Write the tracks Parquet, the change-point CSV and (if ``figure_path``) the tracks figure (PNG).
 
-    Each file is written atomically; the paths written, in that order.
+    The files are one unit: all are renamed into place once all were written, or none is
+    (:func:`spinsail.core.atomic.atomic_paths`). Returns the paths written, in that order.
     """
-    from spinsail.core.atomic import atomic_path
+    import pyarrow.parquet as pq
 
-    written = [products.write_parquet(result.tracks, result.metadata, tracks_path, TRACK_COLUMNS),
-               products.write_csv(changes_path, result.changes, header_comment=changes_header(result))]
-    if figure_path is not None:
-        ax = result.plot()
-        with atomic_path(figure_path) as tmp:
+    from spinsail.core.atomic import atomic_paths
+
+    dests = [Path(tracks_path), Path(changes_path)] + ([Path(figure_path)] if figure_path is not None else [])
+    table = products.to_arrow(result.tracks, result.metadata, TRACK_COLUMNS)
+    text = products.csv_text(result.changes, header_comment=changes_header(result))
+    ax = result.plot() if figure_path is not None else None
+    with atomic_paths(*dests) as temps:
+        pq.write_table(table, temps[0], compression="zstd")
+        temps[1].write_text(text, encoding="utf-8")
+        if ax is not None:
             # Fixed metadata: the same tracks give the same bytes (no creation date).
-            ax.figure.savefig(tmp, format="png", dpi=110, metadata={"Software": None})
-        written.append(Path(figure_path))
-    return written
+            ax.figure.savefig(temps[2], format="png", dpi=110, metadata={"Software": None})
+    return dests
 
 
 def read_tracks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:

@@ -1,0 +1,206 @@
+"""Modes tracked through a whole record: a programmed change is found where, in the direction and by
+how much it was programmed; a record without a change gives none; a line that is not there stays
+missing; flagged windows stay out of the tracks; the command's products and --json."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+
+import spinsail
+from spinsail.core import products
+from spinsail.core.errors import InputError
+from spinsail.core.schemas import CHANGE_COLUMNS, TRACK_COLUMNS
+from spinsail.core.telemetry import make_metadata, read_telemetry, write_telemetry_chunks
+from spinsail.pipeline.cli import main
+from spinsail.pipeline.compare import track as tracking
+from spinsail.sim import surrogate
+
+DAY = surrogate.DAY_S
+STEP_T_S = 1.5 * DAY
+STEP_F_REL = 0.01  # B1 up by 1 %
+PULSE_T_S = 0.6 * DAY
+GAP = (2.2 * DAY, 2.2 * DAY + 600.0)
+JSON_KEYS = {"mode", "time_s", "before_f_norm", "before_f_norm_unc", "after_f_norm", "after_f_norm_unc"}
+
+
+def _record(path, **spec):
+    return surrogate.write_long_record(path, surrogate.LongRecordSpec(**spec))
+
+
+@pytest.fixture(scope="module")
+def stepped(tmp_path_factory):
+    """Three days with B1 stepped up 1 % at day 1.5, a thruster pulse train and a 10-minute gap, tracked by the CLI."""
+    d = tmp_path_factory.mktemp("track")
+    spin = surrogate.LongRecordSpec().spin_hz
+    tel = _record(d / "stepped.parquet", duration_s=3 * DAY,
+                  changes=(surrogate.ModeChange("B1", STEP_T_S, "step", f_rel=STEP_F_REL),),
+                  pulses_t_s=tuple(PULSE_T_S + k / spin for k in range(6)), gaps=(GAP,))
+    out = d / "out"
+    result = CliRunner().invoke(main, ["track", str(tel), "--out-dir", str(out), "--json"])
+    assert result.exit_code == 0, result.output
+    tracks, meta = tracking.read_tracks(out / "stepped.tracks.parquet")
+    changes = pd.read_csv(out / "stepped.changes.csv", comment="#")
+    return {"tel": tel, "out": out, "json": json.loads(result.output), "tracks": tracks, "meta": meta,
+            "changes": changes}
+
+
+def test_a_one_percent_step_in_b1_is_found_within_two_hops_with_its_sign_and_size(stepped):
+    b1 = [c for c in stepped["json"] if c["mode"] == "B1"]
+    assert len(b1) == 1
+    change = b1[0]
+    assert abs(change["time_s"] - STEP_T_S) <= 2 * stepped["meta"]["hop_s"]
+    programmed = STEP_F_REL * change["before_f_norm"]
+    size = change["after_f_norm"] - change["before_f_norm"]
+    assert size > 0
+    assert abs(size - programmed) <= math.hypot(change["before_f_norm_unc"], change["after_f_norm_unc"])
+
+
+def test_the_modes_that_did_not_change_give_no_change_point(stepped):
+    assert [c["mode"] for c in stepped["json"]] == ["B1"]
+
+
+def test_the_json_is_a_list_of_change_points_with_their_sigmas(stepped):
+    assert isinstance(stepped["json"], list)
+    for change in stepped["json"]:
+        assert JSON_KEYS <= set(change)
+        assert all(isinstance(change[k], float) for k in JSON_KEYS - {"mode"})
+        assert change["before_f_norm_unc"] > 0 and change["after_f_norm_unc"] > 0
+
+
+def test_the_change_table_and_the_json_hold_the_same_change_points(stepped):
+    table = stepped["changes"]
+    assert list(table.columns) == list(CHANGE_COLUMNS)
+    assert table["mode"].tolist() == [c["mode"] for c in stepped["json"]]
+    assert np.allclose(table["time_s"], [c["time_s"] for c in stepped["json"]])
+
+
+def test_windows_with_a_thruster_pulse_or_a_gap_are_flagged_and_kept_out_of_the_tracks(stepped):
+    tracks = stepped["tracks"]
+    end = tracks["start_s"] + tracks["duration_s"]
+    pulse = (tracks["start_s"] <= PULSE_T_S) & (end > PULSE_T_S)
+    gap = (tracks["start_s"] < GAP[1]) & (end > GAP[0])
+    assert pulse.any() and gap.any()
+    assert tracks.loc[pulse, "flags"].str.contains("thruster").all()
+    assert tracks.loc[gap, "flags"].str.contains("gap").all()
+    assert tracks.loc[pulse | gap, "f_norm"].isna().all()
+    tracked = tracks[tracks["flags"] == ""]
+    assert not (pulse | gap)[tracked.index].any()
+    assert stepped["meta"]["n_flagged"]["thruster"] == int(pulse.sum() / 3)
+
+
+def test_the_tracks_parquet_carries_its_units(stepped):
+    units = products.column_units(stepped["out"] / "stepped.tracks.parquet")
+    assert units == {name: unit for name, (_t, unit) in TRACK_COLUMNS.items()}
+    assert stepped["meta"]["product"] == "tracks" and stepped["meta"]["source"] == "surrogate"
+
+
+def test_the_figure_is_written(stepped):
+    assert (stepped["out"] / "stepped.tracks.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+def test_a_record_without_a_change_gives_no_change_point(tmp_path):
+    tel = _record(tmp_path / "steady.parquet", duration_s=5 * DAY)
+    result = spinsail.track(tel)
+    assert result.metadata["n_windows"] > 5 * DAY / result.metadata["hop_s"] - 3
+    assert len(result.changes) == 0
+    assert (result.to_frame()["flags"] == "").mean() > 0.99
+
+
+def test_a_line_that_is_not_there_stays_missing_and_takes_no_neighbour(tmp_path):
+    modes = tuple(m for m in surrogate.LongRecordSpec().modes if m.label != "B1")
+    tel = _record(tmp_path / "no_b1.parquet", duration_s=1.5 * DAY, modes=modes)
+    frame = spinsail.track(tel).to_frame()
+    b1 = frame[frame["mode"] == "B1"]
+    assert (b1["flags"] == "missing").all() and b1["f_norm"].isna().all()
+    for m in modes:
+        mine = frame[(frame["mode"] == m.label) & (frame["flags"] == "")]
+        assert len(mine) > 0.9 * len(b1)
+        assert np.allclose(mine["f_norm"], m.f_hz / surrogate.LongRecordSpec().spin_hz, rtol=0.02)
+
+
+def test_the_record_converts_to_xarray_and_plots(tmp_path):
+    tel = _record(tmp_path / "short.parquet", duration_s=0.5 * DAY)
+    result = spinsail.track(tel)
+    ds = result.to_xarray()
+    assert dict(ds.sizes) == {"t_s": result.metadata["n_windows"], "mode": 3}
+    assert ds["f_norm"].attrs["units"] == "1" and ds["amplitude"].attrs["units"] == "rad/s"
+    ax = result.plot()
+    assert ax.get_ylabel() == "f / f_spin [1]"
+
+
+def test_detect_changes_counts_only_runs_beyond_k_sigma():
+    """A level shift of 10 sigma is one change; the same record with no shift none (synthetic tracks)."""
+    rng = np.random.default_rng(5)
+    n = 120
+    x = 1.5 + 0.002 * rng.standard_normal(n)
+    shifted = x + np.where(np.arange(n) >= 60, 0.02, 0.0)
+    for values, expected in ((x, 0), (shifted, 1)):
+        tracks = pd.DataFrame({"window": np.arange(n), "t_s": 100.0 * np.arange(n) + 50.0,
+                               "start_s": 100.0 * np.arange(n), "duration_s": 100.0, "mode": "B1",
+                               "f_norm": values, "f_unc": 1e-4, "flags": ""})
+        found = tracking.detect_changes(tracks)
+        assert len(found) == expected
+        if expected:
+            assert found["window"].iloc[0] in (59, 60, 61)
+
+
+def test_a_step_change_keeps_the_whirl_continuous():
+    spec = surrogate.DEPLOYMENT
+    changed = surrogate.EventSpec(**{**spec.__dict__, "changes": (surrogate.ModeChange("B1", 9000.0, f_rel=0.01),)})
+    t = np.arange(8990.0, 9010.0, 0.01)
+    wx, wy = surrogate.transverse_rates_deg_s(t, changed)
+    z = wx + 1j * wy
+    assert np.max(np.abs(np.diff(z))) < 2 * np.median(np.abs(np.diff(z)))
+    f, zeta = surrogate.mode_history(spec.modes[1], changed.changes, np.array([8999.0, 9001.0]))
+    assert f[1] / f[0] == pytest.approx(1.0 + 0.01) and zeta[0] == zeta[1]
+
+
+def test_a_drift_ramps_the_frequency_over_its_span():
+    mode = surrogate.DEPLOYMENT.modes[0]
+    drift = (surrogate.ModeChange("B0", 100.0, "drift", f_rel=-0.02, zeta_rel=0.5, duration_s=200.0),)
+    f, zeta = surrogate.mode_history(mode, drift, np.array([0.0, 200.0, 300.0, 900.0]))
+    assert f.tolist() == pytest.approx([mode.f_hz, 0.99 * mode.f_hz, 0.98 * mode.f_hz, 0.98 * mode.f_hz])
+    assert zeta[-1] == pytest.approx(1.5 * mode.zeta)
+
+
+def test_the_long_record_is_written_a_row_group_a_day_and_reads_back(tmp_path):
+    import pyarrow.parquet as pq
+
+    spec = surrogate.LongRecordSpec(duration_s=2.5 * DAY, gaps=((DAY - 100.0, DAY + 50.0),))
+    path = surrogate.write_long_record(tmp_path / "r.parquet", spec)
+    assert pq.ParquetFile(path).metadata.num_row_groups == 3
+    frame, meta = read_telemetry(path)
+    assert len(frame) == 2.5 * DAY - 150 and meta["gaps"] == [[DAY - 101.0, DAY + 50.0]]
+
+
+def test_chunks_that_disagree_with_the_metadata_write_nothing(tmp_path):
+    chunk = pd.DataFrame({"t": np.arange(10.0), "wx": 0.0, "wy": 0.0, "wz": 0.26})
+    meta = make_metadata(chunk, source="surrogate", spacecraft="demo", epoch_utc=None)
+    path = tmp_path / "x.parquet"
+    with pytest.raises(InputError, match="rows_kept"):
+        write_telemetry_chunks([chunk, chunk.assign(t=chunk["t"] + 10.0)], meta, path)
+    with pytest.raises(InputError, match="not after"):
+        write_telemetry_chunks([chunk, chunk], {**meta, "rows_kept": 20, "rows_read": 20}, path)
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize("args, words", [
+    (["track", "{missing}"], "missing.parquet"),
+    (["track", "{tel}", "--window-s", "10"], "at least 64 samples"),
+    (["track", "{tel}", "--window-s", "1e9"], "shorter than one window"),
+    (["track", "{tel}", "--hop-s", "0.01"], "--hop-s"),
+    (["track", "{tel}", "--workers", "1", "--scheduler", "tcp://localhost:1"], "not both"),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
+    tel = _record(tmp_path / "tiny.parquet", duration_s=8000.0)
+    full = [a.format(tel=tel, missing=tmp_path / "missing.parquet") for a in args] + ["--out-dir", str(tmp_path / "o")]
+    result = CliRunner().invoke(main, full)
+    assert result.exit_code == 2, result.output
+    assert words in result.output and len(result.stderr.strip().splitlines()) == 1
+    assert not (tmp_path / "o").exists() or list((tmp_path / "o").iterdir()) == []
