@@ -45,7 +45,7 @@ MPM_SOURCES := $(wildcard sim/mpm/*.py) sim/config.py $(CONFIG) $(SCENARIOS)
 # Keep every intermediate file (windows, spectra): they are products a user may want to read.
 .SECONDARY:
 
-.PHONY: all venv test wheel-test validate tables check golden scatter data clean bench bench-cli bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-mesh bench-implicit-probe mpm-check mpm-validate
+.PHONY: all venv test wheel-test validate tables check golden scatter data clean bench bench-cli bench-ensemble bench-ingest bench-plume bench-spectrum bench-mpm bench-mesh bench-track bench-implicit-probe mpm-check mpm-validate
 
 all: test
 
@@ -111,7 +111,7 @@ scatter: validate
 # conditions. `make bench` runs them all (the MPM and sweep benches take many minutes).
 RECORD = set -o pipefail; $(PY) -u benchmarks/$(subst -,_,$@).py | $(PY) benchmarks/record.py --bench $@
 
-bench: bench-cli bench-ingest bench-plume bench-spectrum bench-mpm bench-mesh bench-sweep bench-ensemble
+bench: bench-cli bench-ingest bench-plume bench-spectrum bench-mpm bench-mesh bench-sweep bench-ensemble bench-track
 
 bench-ingest: $(STAMP)
 	$(RECORD)
@@ -129,6 +129,12 @@ bench-spectrum: $(STAMP)
 # BENCH_MPM_OPTS=--skip-full-run: without the 4000 s real-stiffness run (its projection stays).
 bench-mpm: $(STAMP)
 	set -o pipefail; $(PY) -u benchmarks/bench_mpm.py $(BENCH_MPM_OPTS) | $(PY) benchmarks/record.py --bench $@
+
+# Mode tracking through a year of 1 Hz telemetry (3e7 rows) on a two-worker dask cluster: windows per
+# second, peak memory, the programmed B1 step and the false alarms (benchmarks/bench_track.py; several
+# minutes). BENCH_TRACK_OPTS=--quick: a month.
+bench-track: $(STAMP)
+	set -o pipefail; $(PY) -u benchmarks/bench_track.py $(BENCH_TRACK_OPTS) | $(PY) benchmarks/record.py --bench $@
 
 # The hub grading of the MPM mesh against the uniform grid (benchmarks/bench_mesh.py, docs/validation.md):
 # largest tangent frequency, spring critical steps, band fill and the linear modes; a few minutes.

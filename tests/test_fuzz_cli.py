@@ -430,6 +430,12 @@ def _option_cases(f):
           "--no-progress"], "--resolution", ".parquet", (0, 2)),
         (["figures", "event", "--name", "deployment", "--telemetry", tel, "--spectrum", spec, "--config", CONFIG],
          "--f-max-hz", "/", (0, 2)),
+        (["track", tel], "--window-s", "/", (0, 2)),
+        (["track", tel, "--window-s", 1000], "--hop-s", "/", (0, 2)),
+        (["track", tel, "--window-s", 1000], "--k-sigma", "/", (0, 2)),
+        (["track", tel, "--window-s", 1000], "--m-windows", "/", (0, 2)),
+        (["track", tel, "--window-s", 1000], "--tolerance", "/", (0, 2)),
+        (["track", tel, "--window-s", 1000], "--max-gap-s", "/", (0, 2)),
     ]
 
 
@@ -505,6 +511,7 @@ def _writers(f):
         ["mpm", "run", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume", "--no-progress",
          "--out"],
         ["report", CAMPAIGN, "--out"],
+        ["track", f["tel"], "--window-s", 1000, "--out-dir"],
     ]
 
 
@@ -573,6 +580,7 @@ def _consumers(f, path):
         "window": (["spectrum", path, "--out"], [".parquet"]),
         "spectrum": (["peaks", path, "--out"], [".json"]),
         "telemetry": (["events", "detect", path, "--out"], [".toml"]),
+        "tracked": (["track", path, "--out-dir"], ["/"]),
         "snapshots": (["figures", "mesh", path, "--out"], [".png"]),
         "table": (["check", "--tables", f.get("tables", d), "--golden", GOLDEN_CI], []),
         "golden": (["check", "--tables", f.get("tables", d), "--golden", f.get("tables", d)], []),
@@ -598,7 +606,7 @@ def _run_consumer(f, kind, data: bytes):
 
 
 @pytest.mark.parametrize("kind", ["config", "scenario", "mapping", "sweep", "catalogue", "peaks", "window",
-                                  "spectrum", "telemetry", "snapshots", "table", "golden"])
+                                  "spectrum", "telemetry", "tracked", "snapshots", "table", "golden"])
 def test_random_bytes(files, kind):
     @FUZZ
     @given(st.binary(max_size=300))

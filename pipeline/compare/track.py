@@ -113,6 +113,16 @@ class TrackParams:
         A window with a larger share of missing samples [1] is flagged ``gap``.
     spin_tolerance : float
         A window whose spin rate changes by more than this share across it is flagged ``spin_change``.
+
+    Examples
+    --------
+    >>> import spinsail
+    >>> spinsail.TrackParams(window_s=7200.0, k_sigma=5.0).m_windows
+    8
+    >>> spinsail.TrackParams(m_windows=0)
+    Traceback (most recent call last):
+    ...
+    spinsail.core.arguments.BadValue: m_windows = 0: out of range; give an integer 1 <= x <= 1e+06
     """
 
     window_s: float | None = None
@@ -347,9 +357,9 @@ def detect_changes(tracks: pd.DataFrame, k_sigma: float = DEFAULT_K_SIGMA, m_win
 
 @dataclass(frozen=True)
 class Tracks:
-    """The modes of a record followed window by window, and their change points.
+    """The modes of a record followed window by window, and their change points (:func:`track` makes it).
 
-    Attributes
+    Parameters
     ----------
     tracks : pandas.DataFrame
         One row per window and mode (:data:`spinsail.core.schemas.TRACK_COLUMNS`): ``t_s`` [s],
@@ -361,6 +371,22 @@ class Tracks:
         The FMM's modes the tracks started from (f/f_spin [1]).
     metadata : dict
         The tracks product's metadata: telemetry, source, parameters, window counts.
+
+    Examples
+    --------
+    >>> import pathlib, tempfile
+    >>> import spinsail
+    >>> from spinsail.sim import surrogate
+    >>> spec = surrogate.LongRecordSpec(duration_s=20_000.0)
+    >>> result = spinsail.track(surrogate.write_long_record(pathlib.Path(tempfile.mkdtemp()) / "r.parquet", spec))
+    >>> frame = result.to_frame()
+    >>> frame[frame["window"] == 0][["mode", "f_norm", "flags"]].round(2)
+      mode  f_norm flags
+    0   B0    0.89
+    1   B1    1.50
+    2   B2    1.99
+    >>> result.plot().get_xlabel()
+    'time since the telemetry epoch [days]'
     """
 
     tracks: pd.DataFrame
@@ -486,8 +512,8 @@ def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = N
     >>> spec = surrogate.LongRecordSpec(duration_s=40_000.0)
     >>> path = surrogate.write_long_record(pathlib.Path(tempfile.mkdtemp()) / "r.parquet", spec)
     >>> result = spinsail.track(path)
-    >>> result.metadata["window_s"], result.metadata["n_windows"]  # [s], 64 periods of B0 at 0.0417 Hz
-    (1736.0, 45)
+    >>> result.metadata["window_s"], result.metadata["n_windows"]  # [s], 128 periods of B0 at 0.0417 Hz
+    (3472.0, 22)
     >>> sorted(result.to_frame()["mode"].unique()), len(result.changes)
     (['B0', 'B1', 'B2'], 0)
     """
