@@ -204,3 +204,66 @@ def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
     assert result.exit_code == 2, result.output
     assert words in result.output and len(result.stderr.strip().splitlines()) == 1
     assert not (tmp_path / "o").exists() or list((tmp_path / "o").iterdir()) == []
+
+
+# ---- the campaign's [track] and the report's part ------------------------------------------------
+
+
+
+def _ikaros_copy(tmp_path, old, new):
+    import shutil
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    folder = tmp_path / "data" / "ikaros"  # the campaign names its craft and scenarios by ../../sim/configs
+    shutil.copytree(root / "data" / "ikaros", folder)
+    shutil.copytree(root / "sim" / "configs", tmp_path / "sim" / "configs")
+    text = (folder / "campaign.toml").read_text(encoding="utf-8")
+    assert old in text
+    (folder / "campaign.toml").write_text(text.replace(old, new, 1), encoding="utf-8")
+    return folder / "campaign.toml"
+
+
+def test_the_bundled_campaign_tracks_both_surrogate_records(tmp_path):
+    from pathlib import Path
+
+    from spinsail.pipeline.campaign import catalog
+    from spinsail.pipeline.validation import validate
+
+    c = spinsail.load_campaign(Path(__file__).resolve().parents[1] / "data" / "ikaros" / "campaign.toml", preset="ci")
+    assert c.track.telemetry == ("surrogate_deployment", "surrogate_reorientation") == tuple(c.telemetry)
+    stages = [s for s in validate.campaign_stages(c, tmp_path, {}).stages if s.kind == "track"]
+    assert [s.outputs for s in stages] == [catalog.track_paths(tmp_path, n) for n in c.track.telemetry]
+    report = [s for s in validate.campaign_stages(c, tmp_path, {}).stages if s.kind == "report"][-1]
+    assert {p for s in stages for p in s.outputs[1:]} <= set(report.inputs)
+
+
+@pytest.mark.parametrize("old, new, words", [
+    ('telemetry = ["surrogate_deployment", "surrogate_reorientation"]', 'telemetry = ["surrogate_deploy"]',
+     r"track\.telemetry: 'surrogate_deploy' is not a \[telemetry.NAME\]"),
+    ('telemetry = ["surrogate_deployment", "surrogate_reorientation"]', 'telemetry = "surrogate_deployment"',
+     r"track\.telemetry: give a list"),
+    ('telemetry = ["surrogate_deployment", "surrogate_reorientation"]',
+     'telemetry = ["surrogate_deployment"]\nk_sigma = -1', r"track\.k_sigma: must be > 0"),
+    ('telemetry = ["surrogate_deployment", "surrogate_reorientation"]',
+     'telemetry = ["surrogate_deployment"]\nwindow = 10', r"track\.window: unknown key; did you mean 'window_s'"),
+])
+def test_a_bad_track_section_is_refused_naming_its_key(tmp_path, old, new, words):
+    import re
+
+    with pytest.raises(InputError) as caught:
+        spinsail.load_campaign(_ikaros_copy(tmp_path, old, new))
+    assert re.search(words, str(caught.value)), str(caught.value)
+
+
+def test_the_report_part_shows_each_figure_and_change_table(stepped, tmp_path):
+    from spinsail.pipeline.report.report import Figure, Table, render, tracks_part
+
+    empty = tmp_path / "none.changes.csv"
+    empty.write_text(",".join(CHANGE_COLUMNS) + "\n", encoding="utf-8")
+    png = stepped["out"] / "stepped.tracks.png"
+    part = tracks_part([("stepped", stepped["out"] / "stepped.changes.csv", png), ("steady", empty, png)])
+    kinds = [type(s) for s in part.sections]
+    assert kinds == [Figure, Table, Figure, Table]
+    assert part.sections[1].frame["Mode"].tolist() == ["B1"] and part.sections[3].frame.empty
+    assert "Mode tracks" in render("t", "b", [part])

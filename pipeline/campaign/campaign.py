@@ -106,6 +106,26 @@ class Matching:
 
 
 @dataclass(frozen=True)
+class TrackSpec:
+    """The ``[track]`` section: which telemetry sources are tracked through their whole record, and how.
+
+    ``telemetry``: the source names (default every source); the other fields are those of
+    :class:`spinsail.pipeline.compare.track.TrackParams` (None: its default).
+    """
+
+    telemetry: tuple[str, ...]
+    window_s: float | None = None
+    hop_s: float | None = None
+    k_sigma: float | None = None
+    m_windows: int | None = None
+
+    def params(self) -> dict[str, Any]:
+        """The keywords of TrackParams this section sets."""
+        return {k: v for k, v in (("window_s", self.window_s), ("hop_s", self.hop_s), ("k_sigma", self.k_sigma),
+                                  ("m_windows", self.m_windows)) if v is not None}
+
+
+@dataclass(frozen=True)
 class Campaign:
     path: Path
     name: str
@@ -119,6 +139,7 @@ class Campaign:
     fmm_table_citation: str
     preset: str
     presets: tuple[str, ...]
+    track: TrackSpec | None = None  # [track]: None, no tracking
 
     def event(self, name: str) -> CampaignEvent:
         for e in self.events:
@@ -150,7 +171,8 @@ MAX_REFERENCES = 100
 MAX_LINES = 100
 # Largest f / f_spin of an expected line: well beyond any body or sail line of a spinning craft.
 MAX_LINE_F_NORM = 1000.0
-TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset")
+TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset", "track")
+TRACK_KEYS = ("telemetry", "window_s", "hop_s", "k_sigma", "m_windows")
 REFERENCE_SOURCES = match.REFERENCE_SOURCES
 OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
 
@@ -248,6 +270,20 @@ def _event(t: Table, sources: dict[str, TelemetrySource], scenarios: dict[str, A
         max_missing=t.number("max_missing", windows.DEFAULT_MAX_MISSING, min=0.0, max=1.0),
         modal=t.boolean("modal", True), mpm=mpm, references=refs, expected_lines=lines)
     t.done(EVENT_KEYS)
+    return spec
+
+
+def _track(t: Table, sources: dict[str, TelemetrySource]) -> TrackSpec:
+    names = t.raw("telemetry", list(sources))
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) for n in names):
+        raise t.fail("telemetry", f"give a list of telemetry source names, e.g. {list(sources)!r}")
+    for n in names:
+        if n not in sources:
+            raise t.fail("telemetry", f"{n!r} is not a [telemetry.NAME]; sources: {', '.join(sources)}")
+    spec = TrackSpec(tuple(dict.fromkeys(names)), t.number("window_s", None, positive=True),
+                     t.number("hop_s", None, positive=True), t.number("k_sigma", None, positive=True),
+                     t.integer("m_windows", None, minimum=1, maximum=1000))
+    t.done(TRACK_KEYS)
     return spec
 
 
@@ -361,11 +397,12 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
         ft.done(("citation", "rows"))
         fmm_rows = tuple(parsed)
 
+    track = _track(top.table("track"), sources) if top.has("track") else None
     presets = top.table("preset", {})
     preset_names = tuple(presets.names())
     top.done(TOP_KEYS)
     campaign = Campaign(path, name, craft, scenarios, citation, sources, tuple(events), matching, fmm_rows,
-                        fmm_citation, preset or "", preset_names)
+                        fmm_citation, preset or "", preset_names, track)
     # Every preset is checked, chosen or not: a broken one must not wait for the day it is chosen.
     applied = {name: _apply_preset(campaign, presets.table(name)) for name in preset_names}
     if preset is not None and preset not in preset_names:

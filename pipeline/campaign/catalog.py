@@ -36,6 +36,13 @@ def fmm_sweep_path(out: Path) -> Path:
     return out / "tables" / "fmm_sweep.csv"
 
 
+def track_paths(out: Path, source: str) -> tuple[Path, Path, Path]:
+    """The mode tracks of telemetry source ``source``: (tracks Parquet, change-point CSV, figure PNG)."""
+    stem = out / "tracks" / source
+    return stem.with_name(f"{source}.tracks.parquet"), stem.with_name(f"{source}.changes.csv"), \
+        stem.with_name(f"{source}.tracks.png")
+
+
 def report_path(out: Path) -> Path:
     return out / "report.html"
 

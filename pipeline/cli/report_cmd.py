@@ -11,7 +11,7 @@ from spinsail.pipeline.cli import params
 from spinsail.pipeline.report.bands import BAND_OVER_HIGHEST_MODE
 from spinsail.pipeline.report.figures import event_figures, mesh_figure
 from spinsail.pipeline.report.report import campaign_report
-from spinsail.pipeline.validation.validate import collect_products
+from spinsail.pipeline.validation.validate import collect_products, track_products
 from spinsail.sim import fmm
 from spinsail.sim.config import load_config
 
@@ -75,5 +75,6 @@ def report(campaign, preset, out_dir, notes, as_json) -> None:
     c, products, fmm_table, extra = collect_products(campaign, out_dir, preset)
     from spinsail.pipeline.campaign.catalog import report_path
 
-    dest = campaign_report(c, products, fmm_table, extra, report_path(out_dir), notes)
+    tracks = [t for t in track_products(c, out_dir) if t[1].is_file() and t[2].is_file()]
+    dest = campaign_report(c, products, fmm_table, extra, report_path(out_dir), notes, tracks=tracks)
     _written({"campaign": c.name, "report": str(dest)}, as_json)

@@ -430,13 +430,39 @@ def pending_text(pending: Mapping[str, Sequence[str]]) -> str:
             "the members finish. ")
 
 
+TRACKS_NOTE = ("Each mode followed window by window through the whole record (docs/tracking.md): grey, windows "
+               "kept out (thruster pulse, gap, spin change); black lines, change points. A change point is a run of "
+               "windows beyond its threshold in sigma, confirmed by the means before and after it.")
+
+
+def tracks_part(tracks: Sequence[tuple[str, Path, Path]]) -> Part:
+    """The report's part of the mode tracks: per telemetry source its figure and its change-point table."""
+    sections: list = []
+    for source, changes, png in tracks:
+        frame = pd.read_csv(changes, comment="#")
+        sections.append(Figure(f"Mode tracks: {source}", f"f / f_spin of each mode through {source}, over the FMM's "
+                                                          "lines (dashed).", png.read_bytes()))
+        shown = pd.DataFrame({
+            "Mode": frame["mode"], "Time [s]": frame["time_s"].map(lambda x: f"{x:.0f}"),
+            "Before [f/f_spin]": [with_uncertainty(v, u) for v, u in zip(frame["before_f_norm"],
+                                                                       frame["before_f_norm_unc"], strict=True)],
+            "After [f/f_spin]": [with_uncertainty(v, u) for v, u in zip(frame["after_f_norm"],
+                                                                      frame["after_f_norm_unc"], strict=True)],
+            "Size [sigma]": frame["size_sigma"].map(lambda x: f"{x:+.1f}")})
+        caption = "No change point." if frame.empty else "Before and after: mean ± 1 sigma of the windows either side."
+        sections.append(Table(f"Change points: {source}", caption, shown))
+    return Part("Mode tracks", sections, TRACKS_NOTE)
+
+
 def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None,
                     extra_figures: Sequence[Path], dest: Path, notes: Sequence[str] = (),
-                    pending: Mapping[str, Sequence[str]] | None = None) -> Path:
-    """The campaign's self-contained HTML report: the answer, the figures, the details.
+                    pending: Mapping[str, Sequence[str]] | None = None,
+                    tracks: Sequence[tuple[str, Path, Path]] = ()) -> Path:
+    """The campaign's self-contained HTML report: the answer, the figures, the mode tracks, the details.
 
     ``pending``: event -> the labels of its MPM members still running (a first report): those events'
-    verdicts are shown without an MPM column, and the banner names the members.
+    verdicts are shown without an MPM column, and the banner names the members. ``tracks``: per
+    telemetry source of the campaign's ``[track]``, (source, change-point CSV, tracks figure PNG).
     """
     pending = dict(pending or {})
     craft = load_config(c.craft)
@@ -521,6 +547,9 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
         + "MPM: spinsail's own Multi Particle Model runs of the same events. "
         + (f"Paper: {c.citation}. " if c.citation else "")
         + " ".join(notes))
-    parts = [Part("The answer", answer, rule_text(tolerance)), Part("Figures", figures), Part("Details", details)]
+    parts = [Part("The answer", answer, rule_text(tolerance)), Part("Figures", figures)]
+    if tracks:
+        parts.append(tracks_part(tracks))
+    parts.append(Part("Details", details))
     write_html(dest, render(f"spinsail validation report: {c.name}", banner, parts))
     return dest

@@ -49,6 +49,7 @@ from spinsail.pipeline.validation.steps import ingest as ingest_step
 from spinsail.pipeline.validation.steps import match as match_step
 from spinsail.pipeline.validation.steps import mpm as mpm_step
 from spinsail.pipeline.validation.steps import peaks as peaks_step
+from spinsail.pipeline.validation.steps import track as track_step
 from spinsail.pipeline.validation.steps import verdict as verdict_step
 from spinsail.pipeline.validation.steps import window as window_step
 from spinsail.sim import fmm
@@ -358,6 +359,22 @@ def fmm_stages(c: Campaign, out: Path) -> tuple[list[Stage], Path | None, Path]:
     return result, fmm_table, diagram
 
 
+def track_products(c: Campaign, out: Path) -> list[tuple[str, Path, Path]]:
+    """(source, change-point CSV, tracks figure) of each telemetry source the campaign's ``[track]`` names."""
+    return [(name, *catalog.track_paths(out, name)[1:]) for name in (c.track.telemetry if c.track else ())]
+
+
+def track_stages(c: Campaign, out: Path) -> list[Stage]:
+    """One stage per telemetry source of the campaign's ``[track]`` (none without one)."""
+    if c.track is None:
+        return []
+    return [Stage("track", f"track {name}", track_step.track_source,
+                  {"telemetry": telemetry_path(c, name, out), "dests": list(catalog.track_paths(out, name)),
+                   "config": c.craft, "params": c.track.params()},
+                  (telemetry_path(c, name, out), c.craft), catalog.track_paths(out, name))
+            for name in c.track.telemetry]
+
+
 def report_stage(c: Campaign, out: Path, products: Sequence[EventProducts], fmm_table: Path | None, diagram: Path,
                  notes: Sequence[str], pending: dict[str, list[str]] | None = None) -> Stage:
     """The report; ``pending`` not None: the first report, of what is made while the MPM members named
@@ -368,10 +385,13 @@ def report_stage(c: Campaign, out: Path, products: Sequence[EventProducts], fmm_
         products = [dataclasses.replace(p, figures=[], ensemble=None) if p.mpm is not None else p for p in products]
     inputs = [path for p in products for path in [p.verdict, p.table, p.ensemble, *p.figures] if path is not None]
     inputs += [diagram] + ([fmm_table] if fmm_table else []) + [c.craft, c.path]
+    tracks = track_products(c, out)
+    inputs += [path for _, changes, png in tracks for path in (changes, png)]
     label = "first report (while the MPM runs)" if pending is not None else "report"
     return Stage("report", label, campaign_report,
                  {"c": c, "products": list(products), "fmm_table": fmm_table, "extra_figures": [diagram],
-                  "dest": catalog.report_path(out), "notes": list(notes), "pending": pending or {}},
+                  "dest": catalog.report_path(out), "notes": list(notes), "pending": pending or {},
+                  "tracks": tracks},
                  tuple(inputs), (catalog.report_path(out),), provisional=pending is not None)
 
 
@@ -401,7 +421,7 @@ def campaign_stages(c: Campaign, out: Path, times: dict[str, EventTime], *, note
         else:
             result += answer_stages(c, p, modes, exact_modes, first=True)
     closing, fmm_table, diagram = fmm_stages(c, out)
-    result += closing
+    result += closing + track_stages(c, out)
     runs = {p.event.name: mpm_stages(c, p.event, out, p, modes) for p in products if p.mpm is not None}
     if runs:
         members = {event: [s.label for s in stages if s.heavy] for event, stages in runs.items()}
