@@ -267,3 +267,23 @@ def test_the_report_part_shows_each_figure_and_change_table(stepped, tmp_path):
     assert kinds == [Figure, Table, Figure, Table]
     assert part.sections[1].frame["Mode"].tolist() == ["B1"] and part.sections[3].frame.empty
     assert "Mode tracks" in render("t", "b", [part])
+
+
+def test_each_batch_reads_only_its_own_span_of_the_file(tmp_path, monkeypatch):
+    """Memory is bounded by a batch of windows, not by the record: no read holds more than its span's rows."""
+    tel = _record(tmp_path / "r.parquet", duration_s=DAY)
+    reads = []
+    real = tracking.read_telemetry_span
+
+    def counting(path, start_s, end_s, *, meta=None):
+        frame = real(path, start_s, end_s, meta=meta)
+        reads.append((len(frame), end_s - start_s))
+        return frame
+
+    monkeypatch.setattr(tracking, "WINDOWS_PER_BATCH", 4)
+    monkeypatch.setattr(tracking, "read_telemetry_span", counting)
+    result = tracking.track(tel)
+    span = 3 * result.metadata["hop_s"] + result.metadata["window_s"]  # 4 windows a hop apart
+    assert len(reads) >= math.ceil(result.metadata["n_windows"] / 4)
+    assert all(length <= span for _, length in reads)
+    assert max(n for n, _ in reads) <= span < DAY / 2

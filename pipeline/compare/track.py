@@ -180,7 +180,11 @@ def identify_window(frame: pd.DataFrame, meta: dict[str, Any], start_s: float, w
         return out
     w_params = chain.WindowParams(start_s=start_s, duration_s=window_s, max_gap_s=params.max_gap_s,
                                   max_missing=params.max_missing)
-    window, wmeta, w = chain.window_product(rows, meta, w_params)
+    try:
+        window, wmeta, w = chain.window_product(rows, meta, w_params)
+    except InputError:  # the gaps' own rule of spinsail window (a filled share, an edge) refused the window
+        out["flags"].append(FLAG_GAP)
+        return out
     if not w.spin.present:
         out["flags"].append(FLAG_NO_SPIN)
         return out
