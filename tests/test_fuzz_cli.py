@@ -510,8 +510,8 @@ def _writers(f):
         ["match", "--event", "deployment", "--telemetry", f["peaks"], "--config", CONFIG, "--out-dir"],
         ["mpm", "run", CONFIG, "--scenarios", f["scenarios"], "--scenario", "blip", "--no-plume", "--no-progress",
          "--out"],
-        ["report", CAMPAIGN, "--out"],
         ["track", f["tel"], "--window-s", 1000, "--out-dir"],
+        ["report", CAMPAIGN, "--out"],
     ]
 
 
