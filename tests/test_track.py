@@ -287,3 +287,10 @@ def test_each_batch_reads_only_its_own_span_of_the_file(tmp_path, monkeypatch):
     assert len(reads) >= math.ceil(result.metadata["n_windows"] / 4)
     assert all(length <= span for _, length in reads)
     assert max(n for n, _ in reads) <= span < DAY / 2
+
+
+def test_windows_spread_on_dask_give_the_same_tracks_as_in_one_process(tmp_path):
+    tel = _record(tmp_path / "r.parquet", duration_s=0.5 * DAY)
+    here = spinsail.track(tel).to_frame()
+    spread = spinsail.track(tel, workers=1).to_frame()
+    pd.testing.assert_frame_equal(here, spread)
