@@ -570,7 +570,7 @@ def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = N
         "window_s": window_s,
         "hop_s": hop_s,
         "n_windows": len(results),
-        "n_flagged": {k: v for k, v in flagged.items()},
+        "n_flagged": flagged,
         "fmm_modes": dict(modes),
         "params": {**asdict(params), "window_s": window_s, "hop_s": hop_s},
         "n_changes": len(changes),
