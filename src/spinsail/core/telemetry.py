@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import math
 import os
+from collections.abc import Iterable
 from pathlib import Path
 from typing import Any
 
@@ -130,7 +131,8 @@ def make_metadata(
     }
 
 
-def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
+def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str, *, whole: bool = True) -> None:
+    """Refuse a frame or metadata that breaks the contract; ``whole=False``: the frame is one part of the file."""
     missing = [c for c in REQUIRED_COLUMNS if c not in frame.columns]
     if missing:
         raise InputError(f"{where}: missing column(s) {', '.join(missing)}; a canonical file needs t, wx, wy, wz")
@@ -157,7 +159,7 @@ def _check(frame: pd.DataFrame, meta: dict[str, Any], where: str) -> None:
     for c, unit in REQUIRED_UNITS.items():
         if meta["columns"].get(c) != unit:
             raise InputError(f"{where}: column {c!r} must be in {unit}, metadata says {meta['columns'].get(c)!r}")
-    if meta["rows_kept"] != len(frame):
+    if whole and meta["rows_kept"] != len(frame):
         raise InputError(f"{where}: metadata rows_kept={meta['rows_kept']} but the file has {len(frame)} rows")
     if meta["rows_kept"] + meta["rows_quarantined"] + meta["duplicates_dropped"] != meta["rows_read"]:
         raise InputError(f"{where}: row counts do not balance (kept + quarantined + duplicates != read)")
@@ -180,6 +182,53 @@ def write_telemetry(frame: pd.DataFrame, meta: dict[str, Any], path: str | os.Pa
     table = products.to_arrow(frame, {**meta, "columns": {c: u for c, (_t, u) in columns.items()}}, columns)
     with atomic_path(path) as tmp:
         pq.write_table(table, tmp, compression="zstd")
+    return path
+
+
+def write_telemetry_chunks(chunks: Iterable[pd.DataFrame], meta: dict[str, Any], path: str | os.PathLike) -> Path:
+    """Atomically write a canonical telemetry file one row group per frame of ``chunks``; returns its path.
+
+    For records too long to hold in memory. ``meta`` describes the whole file (``rows_kept``,
+    ``gaps``, ``sample_period_s``): the writer checks each frame as :func:`write_telemetry`
+    does (and ``t`` increasing across frames), and at the end the row count and the gaps
+    against ``meta``; if any check fails nothing is written. No ``utc`` column.
+    """
+    path = Path(path)
+    names = list(meta["columns"])
+    columns = {c: (pa.float64(), meta["columns"][c]) for c in names}
+    rows, last_t, gaps = 0, -math.inf, []
+    period = float(meta["sample_period_s"])
+    with atomic_path(path) as tmp:
+        writer = None
+        try:
+            for k, frame in enumerate(chunks):
+                frame = frame.reset_index(drop=True)
+                _check(frame, meta, f"{path} (row group {k})", whole=False)
+                if list(frame.columns) != names:
+                    raise InputError(f"{path}: row group {k} has columns {list(frame.columns)}, "
+                                     f"the metadata lists {names}")
+                t = frame["t"].to_numpy()
+                if t.size and t[0] <= last_t:
+                    raise InputError(f"{path}: row group {k} starts at t = {t[0]!r} s, not after the last "
+                                     f"row before it ({last_t!r} s)")
+                if t.size:
+                    joined = np.concatenate(([last_t], t)) if math.isfinite(last_t) else t
+                    step = np.diff(joined)
+                    gaps += [[float(joined[i]), float(joined[i + 1])]
+                             for i in np.nonzero(step > float(meta["gap_factor"]) * period)[0]]
+                    last_t = float(t[-1])
+                table = products.to_arrow(frame, meta, columns)  # astropy's header too
+                if writer is None:
+                    writer = pq.ParquetWriter(tmp, table.schema, compression="zstd")
+                writer.write_table(table)
+                rows += len(frame)
+        finally:
+            if writer is not None:
+                writer.close()
+        if writer is None or rows != meta["rows_kept"]:
+            raise InputError(f"{path}: metadata rows_kept={meta['rows_kept']} but {rows} rows were written")
+        if gaps != meta["gaps"]:
+            raise InputError(f"{path}: the rows' gaps {gaps} are not the metadata's gaps {meta['gaps']}")
     return path
 
 
@@ -238,3 +287,40 @@ def read_telemetry(path: str | os.PathLike, *, utc: bool = False) -> tuple[pd.Da
     if not utc:
         frame = frame.drop(columns=[UTC_COLUMN], errors="ignore")
     return frame, meta
+
+
+def read_telemetry_span(path: str | os.PathLike, start_s: float, end_s: float, *,
+                        meta: dict[str, Any] | None = None) -> pd.DataFrame:
+    """The rows with ``start_s <= t < end_s`` [s] of a canonical file, without reading the rest.
+
+    Only the row groups whose statistics of ``t`` meet the span are read (a pyarrow dataset
+    filter), so the memory needed is the span's, not the file's. The rows are checked as
+    :func:`read_telemetry` checks a whole file (columns, types, units, ``t`` increasing); no
+    ``utc`` column. ``meta``: the file's metadata, when the caller has read it already.
+    """
+    import pyarrow.dataset as ds
+
+    meta = read_metadata(path) if meta is None else meta
+    names = [c for c in meta["columns"] if c != UTC_COLUMN]
+    try:
+        table = ds.dataset(str(path), format="parquet").to_table(
+            columns=names, filter=(ds.field("t") >= float(start_s)) & (ds.field("t") < float(end_s)))
+    except (pa.ArrowInvalid, KeyError) as exc:
+        raise InputError(f"{path}: not a readable canonical telemetry file ({exc}); re-run spinsail ingest") from None
+    frame = table.to_pandas()
+    _check(frame, meta, f"{path} [{start_s:g}, {end_s:g}) s", whole=False)
+    return frame
+
+
+def telemetry_time_span(path: str | os.PathLike) -> tuple[float, float]:
+    """(first, last) t [s] of a canonical file, from its row groups' statistics (no data read)."""
+    try:
+        info = pq.ParquetFile(str(path)).metadata
+        column = info.schema.to_arrow_schema().get_field_index("t")
+        stats = [info.row_group(k).column(column).statistics for k in range(info.num_row_groups)]
+    except (OSError, pa.ArrowInvalid) as exc:
+        raise InputError(f"{path}: not a readable Parquet file ({exc}); re-run spinsail ingest") from None
+    stats = [s for s in stats if s is not None and s.has_min_max]
+    if column < 0 or not stats:
+        raise InputError(f"{path}: no statistics of column 't' to find the record's span; re-run spinsail ingest")
+    return float(min(s.min for s in stats)), float(max(s.max for s in stats))
