@@ -321,6 +321,12 @@ def _meta(meta, fields):
                      keys.map(lambda k: {key: v for key, v in meta.items() if key != k}))
 
 
+def _table_wrong(frame):
+    """Wrong values of a table argument whose columns are named: not a DataFrame, or one column missing."""
+    return st.one_of(st.just(frame.to_dict()), st.just("table"), st.none(), st.just([1.0]),
+                     st.sampled_from(list(frame.columns)).map(lambda c: frame.drop(columns=c)))
+
+
 def _window_pair(p):
     return st.one_of(st.just(p["wframe"]), st.just((p["wframe"], p["wmeta"], None)), st.just("window"),
                      _frame(p["wframe"], ("wx", "wy")).map(lambda f: (f, p["wmeta"])),
@@ -350,6 +356,8 @@ def _api(p):
     wp, sp, pp = spinsail.WindowParams(200.0, 3000.0), spinsail.SpectrumParams(), spinsail.PeakParams()
     span = {"start_s": _number(optional=True), "duration_s": _number(optional=True, below=arguments.SMALLEST_POSITIVE)}
     found = spinsail.peaks(s)
+    tp = spinsail.TrackParams(window_s=1000.0, hop_s=500.0)
+    tracked = spinsail.track(p["tel"], params=tp)
     per_axis = st.one_of(st.just([1.0]), st.just({"wx": s.amplitude["wx"]}),
                          _array().map(lambda a: {"wx": a, "wy": a}), st.text(max_size=3))
     positive = _number(below=arguments.SMALLEST_POSITIVE)
@@ -447,6 +455,21 @@ def _api(p):
             "segment_s": _number(optional=True, below=arguments.SMALLEST_POSITIVE),
             "resolution_hz": _number(optional=True, below=arguments.SMALLEST_POSITIVE),
             "spin_hz": _number(optional=True, below=arguments.SMALLEST_POSITIVE)}),
+        "track": (spinsail.track, {"telemetry": p["tel"], "params": tp}, {
+            "telemetry": _path(), "modes": MODES_WRONG.filter(lambda v: v is not None), "config": _path(optional=True),
+            "params": _params(pp), "workers": _integer(0, arguments.MAX_WORKERS, optional=True),
+            "scheduler": _text(), "keywords": st.one_of(st.integers(), st.text(max_size=3))}),
+        "TrackParams": (spinsail.TrackParams, {}, {
+            "window_s": _number(optional=True, below=arguments.SMALLEST_POSITIVE),
+            "hop_s": _number(optional=True, below=arguments.SMALLEST_POSITIVE),
+            "tolerance": _number(below=0.0, above_ok=True) | st.floats(1.0, 10.0),
+            "k_sigma": _number(below=arguments.SMALLEST_POSITIVE), "m_windows": _integer(1, arguments.MAX_COUNT),
+            "reference_windows": _integer(2, arguments.MAX_COUNT), "max_gap_s": _number(below=0.0),
+            "max_missing": _number(below=0.0, above_ok=True) | st.floats(1.01, 10),
+            "spin_tolerance": _number(below=arguments.SMALLEST_POSITIVE)}),
+        "Tracks": (spinsail.Tracks, {f.name: getattr(tracked, f.name) for f in dataclasses.fields(tracked)}, {
+            "tracks": _table_wrong(tracked.tracks), "changes": _table_wrong(tracked.changes),
+            "modes": MODES_WRONG, "metadata": st.one_of(st.text(), st.just([1]), st.none())}),
         "PeakParams": (spinsail.PeakParams, {}, {
             "axis": _choice(("wx", "wy"), optional=True), "f_min_hz": _number(optional=True, below=0.0),
             "f_max_hz": _number(optional=True, below=arguments.SMALLEST_POSITIVE),

@@ -392,7 +392,8 @@ def test_an_epoch_and_times_anywhere_give_exit_2_or_a_utc_column_that_is_epoch_p
         if result.exit_code == 0:
             frame, _ = read_telemetry(folder / "o.parquet", utc=True)
             elapsed = (frame["utc"] - pd.Timestamp(epoch_utc)).dt.total_seconds().to_numpy()
-            # leap seconds between the epoch and a sample make utc run behind t by up to 37 s
-            assert np.all(np.abs(elapsed - frame["t"].to_numpy()) <= 40.0), (epoch_utc, frame)
+            # TAI - UTC changes between the epoch and a sample: by the 27 leap seconds since 1972 and the
+            # 10 s it had reached by then (the rubber seconds of 1961-1971, held at their 1960 value before)
+            assert np.all(np.abs(elapsed - frame["t"].to_numpy()) <= 47.0), (epoch_utc, frame)
     finally:
         shutil.rmtree(folder)

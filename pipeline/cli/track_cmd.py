@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import click
@@ -58,7 +57,7 @@ def track(telemetry, config, window_s, hop_s, k_sigma, m_windows, tolerance, max
     result = tracking.track(telemetry, config=config, workers=workers, scheduler=scheduler, **keywords)
     tracking.write_tracks(result, *paths)
     if as_json:
-        click.echo(json.dumps(result.change_records(), indent=2, sort_keys=True))
+        params.echo_json(result.change_records(), indent=2, sort_keys=True)
         return
     meta = result.metadata
     label = " [SURROGATE]" if meta["source"] == "surrogate" else ""

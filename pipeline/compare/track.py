@@ -30,7 +30,7 @@ from __future__ import annotations
 import math
 import os
 from collections.abc import Mapping
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, fields
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -398,6 +398,12 @@ class Tracks:
     modes: dict[str, float]
     metadata: dict[str, Any] = field(repr=False)
 
+    def __post_init__(self) -> None:
+        arguments.data_frame("tracks", self.tracks, TRACK_COLUMNS)
+        arguments.data_frame("changes", self.changes, CHANGE_COLUMNS)
+        arguments.mode_values("modes", self.modes)
+        arguments.mapping("metadata", self.metadata, "the tracks product's metadata (a dict)")
+
     def to_frame(self) -> pd.DataFrame:
         """The tracks table, as the tracks Parquet holds it."""
         return self.tracks.copy()
@@ -522,15 +528,25 @@ def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = N
     (['B0', 'B1', 'B2'], 0)
     """
     arguments.path("telemetry", telemetry)
-    if keywords:
-        params = TrackParams(**{**asdict(params), **keywords})
     arguments.instance("params", params, TrackParams, "a spinsail.TrackParams")
+    if modes is not None:
+        modes = arguments.mode_values("modes", modes)
+    arguments.optional(arguments.path, "config", config)
+    arguments.optional(arguments.integer, "workers", workers, min=0, max=arguments.MAX_WORKERS)
+    arguments.optional(arguments.text, "scheduler", scheduler)
+    if keywords:
+        known = {f.name for f in fields(TrackParams)}
+        unknown = sorted(set(keywords) - known)
+        if unknown:
+            raise arguments.BadType(f"keywords: {', '.join(map(repr, unknown))} not a setting of TrackParams; "
+                                    f"give any of {', '.join(sorted(known))}")
+        params = TrackParams(**{**asdict(params), **keywords})
     path = str(telemetry)
     meta = read_metadata(path)
     period = float(meta.get("sample_period_s") or math.nan)
     if not math.isfinite(period) or period <= 0:
         raise InputError(f"{path}: no sample period in its metadata; re-run spinsail ingest")
-    modes = fmm_modes(config) if modes is None else arguments.mode_values("modes", modes)
+    modes = fmm_modes(config) if modes is None else modes
     t_first, t_last = telemetry_time_span(path)
     window_s = params.window_s or default_window_s(_first_spin_hz(path, meta, t_first, t_last), modes, period)
     hop_s = params.hop_s or HOP_FRACTION * window_s
