@@ -8,9 +8,9 @@ names that code outside ingest imports from here.
 from __future__ import annotations
 
 from spinsail.core.telemetry import (DEFAULT_GAP_FACTOR, METADATA_FIELDS, REQUIRED_COLUMNS, REQUIRED_UNITS,
-                                     SCHEMA_VERSION, SOURCE_LABELS, SOURCES, make_metadata, read_metadata,
+                                     SCHEMA_VERSION, SOURCE_LABELS, SOURCES, DEFAULT_SOURCE, make_metadata, read_metadata,
                                      read_telemetry, sampling, source_label, write_telemetry)
 
 __all__ = ["DEFAULT_GAP_FACTOR", "METADATA_FIELDS", "REQUIRED_COLUMNS", "REQUIRED_UNITS", "SCHEMA_VERSION",
-           "SOURCE_LABELS", "SOURCES", "make_metadata", "read_metadata", "read_telemetry", "sampling",
+           "SOURCE_LABELS", "SOURCES", "DEFAULT_SOURCE", "make_metadata", "read_metadata", "read_telemetry", "sampling",
            "source_label", "write_telemetry"]

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spinsail.ingest.canonical import SOURCES
+from spinsail.ingest.canonical import DEFAULT_SOURCE, SOURCES
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.tomltable import Table
@@ -120,7 +120,7 @@ class Mapping:
     # Raw value * scale + offset gives the value in `units` (integer counts in packets).
     scale: dict[str, float] = field(default_factory=dict)
     offset: dict[str, float] = field(default_factory=dict)
-    source: str = "flight"
+    source: str = DEFAULT_SOURCE
     spacecraft: str = "IKAROS"
     max_rate_rad_s: float = DEFAULT_MAX_RATE_RAD_S
     extra: dict[str, ExtraChannel] = field(default_factory=dict)

@@ -376,12 +376,12 @@ def _api(p):
         "spectrum": (spinsail.spectrum, arrays, {
             "t": _array(times=True), "wx": _array(), "wy": _array(), "wz": _array(),
             "meta": _meta(tel_meta, guards.TELEMETRY_METADATA), **span, "params": _params(pp),
-            "source": _choice(("flight", "surrogate", "mpm")), "window_file": _text()}),
+            "source": _choice(("flight", "surrogate", "mpm", "unknown")), "window_file": _text()}),
         "peaks": (spinsail.peaks, {"data": t, **{k: v for k, v in arrays.items() if k != "t"}}, {
             "data": _array(times=True), "wx": _array(), "wy": _array(), "wz": _array(),
             "meta": _meta(tel_meta, guards.TELEMETRY_METADATA), "params": _params(sp), "modal": BOOL,
             "window": _window_pair(p), **span, "spectrum_params": _params(pp),
-            "source": _choice(("flight", "surrogate", "mpm")), "spectrum_file": _text(), "window_file": _text()}),
+            "source": _choice(("flight", "surrogate", "mpm", "unknown")), "spectrum_file": _text(), "window_file": _text()}),
         "peaks of a spectrum frame": (spinsail.peaks, {"data": p["sframe"], "meta": smeta}, {
             "data": _frame(p["sframe"], ["f_hz", "amp_wx", "phase_wx", "amp_wy"], time_column="f_hz").filter(
                 lambda v: not isinstance(v, pd.DataFrame) or "f_hz" in v.columns),

@@ -54,7 +54,29 @@ def test_arrays_and_dataframe_give_the_same_spectrum():
     from_arrays = spinsail.spectrum(t, wx, wy, wz)
     from_frame = spinsail.spectrum(pd.DataFrame({"t": t, "wx": wx, "wy": wy, "wz": wz}))
     pd.testing.assert_frame_equal(from_arrays.to_frame(), from_frame.to_frame())
-    assert from_arrays.metadata["source"] == "flight"
+    assert from_arrays.metadata["source"] == "unknown"
+
+
+def test_no_default_claims_flight_data(tmp_path):
+    """Arrays, a DataFrame without metadata and a raw file without a mapping are of undeclared
+    source, and every label says so; flight is only what a user declares."""
+    from click.testing import CliRunner
+
+    from spinsail.ingest.canonical import source_label
+    from spinsail.pipeline.cli import main
+
+    t, wx, wy, wz = _synthetic()
+    assert spinsail.spectrum(t, wx, wy, wz).metadata["source"] == "unknown"
+    assert spinsail.peaks(t, wx, wy, wz).metadata["source"] == "unknown"
+    raw = tmp_path / "r.csv"
+    rows = zip(*(x.tolist() for x in (t, wx, wy, wz)))
+    raw.write_text("t,wx,wy,wz\n" + "".join(f"{a!r},{b!r},{c!r},{d!r}\n" for a, b, c, d in rows))
+    assert CliRunner().invoke(main, ["ingest", str(raw), "--out", str(tmp_path / "r.parquet")]).exit_code == 0
+    assert spinsail.read_telemetry(tmp_path / "r.parquet")[1]["source"] == "unknown"
+    assert "flight" not in source_label("unknown").replace("not declared flight", "")
+    assert CliRunner().invoke(main, ["ingest", str(raw), "--source", "flight", "--out",
+                                     str(tmp_path / "f.parquet")]).exit_code == 0
+    assert spinsail.read_telemetry(tmp_path / "f.parquet")[1]["source"] == "flight"
 
 
 def test_window_dataframe_with_its_metadata_is_used_as_cut(telemetry):

@@ -34,7 +34,7 @@ from spinsail.core.errors import InputError
 from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import (PEAK_COLUMNS, SPECTRUM_AXES, SPECTRUM_QUANTITIES, WINDOW_COLUMNS, peak_units,
                                    spectrum_columns)
-from spinsail.core.telemetry import SOURCES, make_metadata
+from spinsail.core.telemetry import DEFAULT_SOURCE, SOURCES, make_metadata
 from spinsail.ingest.canonical import read_telemetry, source_label
 from spinsail.pipeline.analysis import guards, modal, windows
 from spinsail.pipeline.analysis.guards import TELEMETRY_COLUMNS
@@ -510,7 +510,7 @@ def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any]
 
 def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: dict[str, Any] | None = None,
              start_s: float | None = None, duration_s: float | None = None,
-             params: SpectrumParams = SpectrumParams(), source: str = "flight",
+             params: SpectrumParams = SpectrumParams(), source: str = DEFAULT_SOURCE,
              window_file: str | None = None) -> Spectrum:
     """Spectrum of wx and wy, from arrays or DataFrames held in memory.
 
@@ -534,7 +534,8 @@ def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
     params : SpectrumParams
         Method (``fft``: amplitude [rad/s]; ``welch``: PSD [(rad/s)^2/Hz]), taper, padding.
     source : str
-        What the arrays are, when ``meta`` is not given: ``"flight"``, ``"surrogate"`` or ``"mpm"``.
+        What the arrays are, when ``meta`` is not given: ``"flight"``, ``"surrogate"``, ``"mpm"`` or
+        ``"unknown"`` (the default: a default never claims flight data).
     window_file : str, optional
         The window's file name, recorded in the metadata.
 
@@ -878,7 +879,7 @@ def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
           params: PeakParams = PeakParams(), modal: bool = False,
           window: tuple[pd.DataFrame, dict[str, Any]] | None = None, start_s: float | None = None,
           duration_s: float | None = None, spectrum_params: SpectrumParams = SpectrumParams(),
-          source: str = "flight", spectrum_file: str | None = None, window_file: str | None = None) -> Peaks:
+          source: str = DEFAULT_SOURCE, spectrum_file: str | None = None, window_file: str | None = None) -> Peaks:
     """Ranked peaks of a spectrum, or of telemetry held in memory (its spectrum taken first).
 
     Parameters
@@ -905,7 +906,8 @@ def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
     spectrum_params : SpectrumParams
         How the spectrum of telemetry or a window is taken.
     source : str
-        What arrays are, when no metadata is given: ``"flight"``, ``"surrogate"`` or ``"mpm"``.
+        What arrays are, when no metadata is given: ``"flight"``, ``"surrogate"``, ``"mpm"`` or
+        ``"unknown"`` (the default: a default never claims flight data).
     spectrum_file, window_file : str, optional
         File names, recorded in the document.
 

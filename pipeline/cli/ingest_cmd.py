@@ -8,6 +8,7 @@ import click
 
 from spinsail.pipeline.cli import params
 from spinsail.core.errors import InputError
+from spinsail.core.telemetry import SOURCES
 from spinsail.ingest.mapping import (DELIMITERS, FORMATS, INDEX_PERIOD_MAX_S, INDEX_PERIOD_MIN_S, INDEX_START_MAX_S,
                                      RATE_COLUMNS, RATE_UNITS, TIME_FORMATS, Mapping, load_mapping,
                                      parse_delimiter)
@@ -48,7 +49,8 @@ def _pairs(values: tuple[str, ...], option: str) -> dict[str, str]:
 @click.option("--counts-scale-s", type=params.POSITIVE, help="Seconds per spacecraft clock count (with --time-format counts).")
 @click.option("--rate-unit", type=click.Choice(list(RATE_UNITS)), help="Unit of all three raw rate columns.")
 @click.option("--unit", "units", multiple=True, metavar="NAME=UNIT", help="Unit of one rate column, e.g. wz=rpm.")
-@click.option("--source", type=click.Choice(["flight", "surrogate", "mpm"]), help="Where the data come from.")
+@click.option("--source", type=click.Choice(list(SOURCES)),
+              help="Where the data come from [default: the mapping's, else unknown: never flight unless said].")
 @click.option("--spacecraft", help="Spacecraft name recorded in the metadata.")
 @click.option("--max-rate-rad-s", type=params.POSITIVE, help="Rates beyond this magnitude [rad/s] are quarantined.")
 @click.option("--json", "as_json", is_flag=True, help="Print the row counts and output paths as JSON.")

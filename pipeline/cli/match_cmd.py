@@ -7,6 +7,7 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
+from spinsail.core.telemetry import DEFAULT_SOURCE
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.campaign.campaign import load_campaign
 from spinsail.pipeline.cli import params
@@ -53,7 +54,7 @@ def match(event_name, telemetry_peaks, mpm_peaks, campaign, config, exact, n_pea
         raise InputError("give --config (a spacecraft TOML) or --campaign")
     modes = fmm.mode_dict(fmm.craft_modes(load_config(config), exact=exact), str(config))
     tel, tel_doc = chain.read_peaks(telemetry_peaks)
-    sources = [PeakSource(tel_doc.get("source", "flight"), tel, float(tel_doc["spin_rate_hz"]))]
+    sources = [PeakSource(tel_doc.get("source", DEFAULT_SOURCE), tel, float(tel_doc["spin_rate_hz"]))]
     if mpm_peaks is not None:
         mpm, mpm_doc = chain.read_peaks(mpm_peaks)
         sources.append(PeakSource("mpm", mpm, float(mpm_doc["spin_rate_hz"])))

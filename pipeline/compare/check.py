@@ -251,7 +251,7 @@ def derive_tolerances(tables: Iterable[Path], ensembles: dict[str, pd.DataFrame]
                     rel_f = SIGMAS * float(e["f_norm_std"]) / float(e["f_norm_mean"])
                     rel_a = SIGMAS * float(e["amplitude_std"]) / float(e["amplitude_mean"])
                     basis = f"{SIGMAS:g} sigma of the {int(e['n'])}-member MPM ensemble"
-            elif source in ("flight", "surrogate") and np.isfinite(r.get("f_unc_hz", np.nan)):
+            elif source in ("flight", "surrogate", "unknown") and np.isfinite(r.get("f_unc_hz", np.nan)):
                 rel_f = float(r["f_unc_hz"]) / float(r["f_hz"])
                 basis = "the peak's 1-sigma f_unc_hz"
             if rel_f is None:

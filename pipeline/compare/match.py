@@ -136,7 +136,7 @@ REFERENCE_SOURCES = ("flight", "mpm", "fmm")
 
 
 # Telemetry of source "surrogate" stands in for flight data: it is compared with published flight values.
-REFERENCE_SOURCE = {"flight": "flight", "surrogate": "flight", "mpm": "mpm", "fmm": "fmm"}
+REFERENCE_SOURCE = {"flight": "flight", "surrogate": "flight", "unknown": "flight", "mpm": "mpm", "fmm": "fmm"}
 
 
 def _reference(refs: Sequence[Reference], source: str, mode: str) -> Reference | None:

@@ -10,6 +10,7 @@ from __future__ import annotations
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
+from spinsail.core.telemetry import DEFAULT_SOURCE
 from spinsail.ingest.canonical import source_label
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare import match, tables
@@ -25,7 +26,7 @@ def match_event(campaign_name: str, event: str, title: str, axis: str, craft_nam
     first table, while the MPM runs, or an event without one).
     """
     tel, tel_doc = chain.read_peaks(telemetry_peaks)
-    sources = [match.PeakSource(tel_doc.get("source", "flight"), tel, float(tel_doc["spin_rate_hz"]))]
+    sources = [match.PeakSource(tel_doc.get("source", DEFAULT_SOURCE), tel, float(tel_doc["spin_rate_hz"]))]
     if mpm_peaks is not None:
         mpm, mpm_doc = chain.read_peaks(mpm_peaks)
         sources.append(match.PeakSource("mpm", mpm, float(mpm_doc["spin_rate_hz"])))

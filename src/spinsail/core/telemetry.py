@@ -47,11 +47,14 @@ SCHEMA_VERSION = 2  # 2: column units under "columns" and on each field
 UTC_COLUMN = "utc"
 REQUIRED_COLUMNS = ("t", "wx", "wy", "wz")
 REQUIRED_UNITS = TELEMETRY_UNITS
-SOURCES = ("flight", "surrogate", "mpm")
+# Where telemetry comes from. "unknown" is what the defaults say where nobody declared it: a
+# default never claims flight data.
+SOURCES = ("flight", "surrogate", "mpm", "unknown")
+DEFAULT_SOURCE = "unknown"
 # How every table, caption, figure and report names telemetry of each source. The surrogate's
 # label must never call it flight data, nor leave out that it is made up.
 SOURCE_LABELS = {"flight": "flight telemetry", "surrogate": "SURROGATE telemetry (simulated, not measured)",
-                 "mpm": "MPM simulation"}
+                 "mpm": "MPM simulation", "unknown": "telemetry of undeclared source (not declared flight data)"}
 
 
 def source_label(source: str | None) -> str:
