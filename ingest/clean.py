@@ -100,11 +100,11 @@ def _check_utc_range(raw: RawTable, t: np.ndarray, epoch: str, reason: np.ndarra
     no telemetry: a wrong epoch_utc, time format or scale is the likely cause.
     """
     epoch_tai = parse_epoch(epoch, where)[0]
-    bad = (reason == None) & np.isfinite(t) & timescales.outside_range(epoch_tai + t * 1e9)  # noqa: E711
+    bad = (reason == None) & np.isfinite(t) & timescales.elapsed_outside_range(epoch_tai, t)  # noqa: E711
     if bad.any():
         i = int(np.flatnonzero(bad)[0])
         raise InputError(f"{where}: row {int(raw.raw_row[i])}, column t: {t[i]:.9g} s after the epoch {epoch} is "
-                         f"outside {timescales.RANGE_TEXT}, the instants a UTC timestamp holds "
+                         f"outside {timescales.RANGE_TEXT}, the instants a UTC timestamp holds, or more than 292 years from it "
                          f"({int(bad.sum())} row(s) in all); check the time column, [time] format and epoch_utc")
 
 

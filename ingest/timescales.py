@@ -91,6 +91,14 @@ def outside_range(ns: np.ndarray) -> np.ndarray:
     return ~((ns >= POSIX_NS_MIN) & (ns <= POSIX_NS_MAX))
 
 
+def elapsed_outside_range(epoch_ns: int, t_s: np.ndarray) -> np.ndarray:
+    """Where the instants ``t_s`` [s] after ``epoch_ns`` (its nanoseconds) fall outside what a
+    timestamp holds, or where ``t_s`` itself is too long a time to count in int64 nanoseconds
+    (about 292 years): the instant may be in range, the arithmetic that reaches it is not."""
+    ns = np.asarray(t_s, dtype=np.float64) * NS_PER_S
+    return outside_range(epoch_ns + ns) | ~(np.abs(ns) <= POSIX_NS_MAX)
+
+
 def stamps_ns(stamps: pd.Series) -> pd.Series:
     """Timestamps of any resolution (pandas picks one from the strings it parses) at nanoseconds;
     those outside RANGE_TEXT become NaT, as a tag that is not a time does."""
@@ -118,7 +126,7 @@ def utc_stamps(t_s: np.ndarray, epoch_utc: str) -> pd.Series:
     is a ValueError (ingest refuses such rows first, naming them: ``ingest.clean``).
     """
     epoch_tai, _ = parse_utc_epoch(epoch_utc)
-    outside = outside_range(epoch_tai + np.asarray(t_s, dtype=np.float64) * NS_PER_S)
+    outside = elapsed_outside_range(epoch_tai, t_s)
     if outside.any():
         raise ValueError(f"t = {np.asarray(t_s)[outside][0]!r} s after {epoch_utc} is outside {RANGE_TEXT}")
     tai = epoch_tai + np.round(np.asarray(t_s, dtype=np.float64) * NS_PER_S).astype(np.int64)

@@ -321,6 +321,16 @@ def _meta(meta, fields):
                      keys.map(lambda k: {key: v for key, v in meta.items() if key != k}))
 
 
+def _instant():
+    """Wrong values of a start: not a time, text that is none, an instant beyond the data's epoch's reach."""
+    return st.one_of(NOT_REAL.filter(lambda v: not isinstance(v, str)), NON_FINITE, HUGE, st.just("yesterday"),
+                     st.just([2010, 6, 9]))
+
+
+def _duration():
+    return st.one_of(st.just("forever"), st.just(-5.0), st.just(0.0), NON_FINITE, st.just([1.0]), st.just(object()))
+
+
 def _table_wrong(frame):
     """Wrong values of a table argument whose columns are named: not a DataFrame, or one column missing."""
     return st.one_of(st.just(frame.to_dict()), st.just("table"), st.none(), st.just([1.0]),
@@ -355,6 +365,9 @@ def _api(p):
     craft = spinsail.load_config(CONFIG)
     wp, sp, pp = spinsail.WindowParams(200.0, 3000.0), spinsail.SpectrumParams(), spinsail.PeakParams()
     span = {"start_s": _number(optional=True), "duration_s": _number(optional=True, below=arguments.SMALLEST_POSITIVE)}
+    in_memory = {**span, "start": _instant(), "duration": _duration(),
+            "event": st.one_of(st.just("no-such-event"), st.integers(), st.just([1])),
+            "options": st.one_of(st.integers(), st.text(max_size=3))}
     found = spinsail.peaks(s)
     tp = spinsail.TrackParams(window_s=1000.0, hop_s=500.0)
     tracked = spinsail.track(p["tel"], params=tp)
@@ -375,12 +388,12 @@ def _api(p):
             "metadata": st.one_of(st.text(), st.just([1]), st.none())}),
         "spectrum": (spinsail.spectrum, arrays, {
             "t": _array(times=True), "wx": _array(), "wy": _array(), "wz": _array(),
-            "meta": _meta(tel_meta, guards.TELEMETRY_METADATA), **span, "params": _params(pp),
+            "meta": _meta(tel_meta, guards.TELEMETRY_METADATA), **in_memory, "params": _params(pp),
             "source": _choice(("flight", "surrogate", "mpm", "unknown")), "window_file": _text()}),
         "peaks": (spinsail.peaks, {"data": t, **{k: v for k, v in arrays.items() if k != "t"}}, {
             "data": _array(times=True), "wx": _array(), "wy": _array(), "wz": _array(),
             "meta": _meta(tel_meta, guards.TELEMETRY_METADATA), "params": _params(sp), "modal": BOOL,
-            "window": _window_pair(p), **span, "spectrum_params": _params(pp),
+            "window": _window_pair(p), **in_memory, "spectrum_params": _params(pp),
             "source": _choice(("flight", "surrogate", "mpm", "unknown")), "spectrum_file": _text(), "window_file": _text()}),
         "peaks of a spectrum frame": (spinsail.peaks, {"data": p["sframe"], "meta": smeta}, {
             "data": _frame(p["sframe"], ["f_hz", "amp_wx", "phase_wx", "amp_wy"], time_column="f_hz").filter(

@@ -455,8 +455,103 @@ def spectrum_product(frame: pd.DataFrame, wmeta: dict[str, Any], params: Spectru
     return table, meta
 
 
-def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start_s: float | None,
-                      duration_s: float | None, source: str, data_name: str = "t", window_file: str | None = None
+# The settings spinsail.spectrum and spinsail.peaks take as keywords, by the record they belong to.
+WINDOW_OPTIONS = ("max_gap_s", "max_missing", "detrend_degree")
+SPECTRUM_OPTIONS = ("method", "taper", "pad", "segment_s", "resolution_hz", "spin_hz")
+PEAK_OPTIONS = ("axis", "f_min_hz", "f_max_hz", "floor_factor", "rel_prominence", "min_prominence", "max_peaks",
+                "modal_f_max_hz")
+
+
+def _split_options(options: dict[str, Any], allowed: tuple[str, ...], function: str) -> dict[str, dict[str, Any]]:
+    """The keyword settings of ``function`` by record ("window", "spectrum", "peaks"); a keyword that is
+    none of ``allowed`` is refused naming it and the ones there are."""
+    unknown = sorted(set(options) - set(allowed))
+    if unknown:
+        raise arguments.BadType(f"{', '.join(unknown)}: not a setting of {function}(); give any of "
+                                f"{', '.join(allowed)}, or a WindowParams, SpectrumParams or PeakParams")
+    return {"window": {k: v for k, v in options.items() if k in WINDOW_OPTIONS},
+            "spectrum": {k: v for k, v in options.items() if k in SPECTRUM_OPTIONS},
+            "peaks": {k: v for k, v in options.items() if k in PEAK_OPTIONS}}
+
+
+def _with(record: Any, changes: dict[str, Any]) -> Any:
+    """``record`` (a frozen parameter dataclass) with ``changes``, checked as the record checks itself."""
+    return type(record)(**{**asdict(record), **changes}) if changes else record
+
+
+def instant_s(name: str, value: Any, epoch_utc: str | None) -> float | None:
+    """``value`` as seconds since ``epoch_utc`` (the data's time ``t``): a number is that already; a
+    pandas.Timestamp, datetime, numpy.datetime64 or ISO 8601 string is a UTC instant (naive: UTC),
+    leap seconds between it and the epoch counted as ``t`` counts them."""
+    import datetime
+
+    if value is None or (isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, bool)):
+        return arguments.optional(arguments.finite_number, name, value, unit="s")
+    if not isinstance(value, (str, pd.Timestamp, datetime.datetime, np.datetime64)):
+        raise arguments.BadType(f"{name} = {value!r}: {type(value).__name__}; give seconds since the data's epoch, "
+                                "or a UTC instant (pandas.Timestamp, datetime, numpy.datetime64 or ISO 8601 text)")
+    if not epoch_utc:
+        raise arguments.BadValue(f"{name} = {value!r}: a UTC instant, but the data carry no epoch_utc; give {name} "
+                                 "in s as t counts, or the telemetry's metadata (meta) with its epoch_utc")
+    from spinsail.ingest.timescales import posix_to_tai_ns
+
+    try:
+        stamp = pd.Timestamp(value)
+    except (ValueError, TypeError, OverflowError):
+        raise arguments.BadValue(f"{name} = {value!r}: not an ISO 8601 instant; give e.g. "
+                                 "'2010-06-09T07:42:00Z'") from None
+    if stamp is pd.NaT:
+        raise arguments.BadValue(f"{name} = {value!r}: not a time; give a UTC instant or seconds")
+    stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
+    epoch = pd.Timestamp(epoch_utc.replace("Z", "+00:00")).tz_convert("UTC")
+    tai = posix_to_tai_ns(np.array([stamp.value, epoch.value], dtype=np.int64))
+    return float(tai[0] - tai[1]) / 1e9
+
+
+def span_s(name: str, value: Any) -> float | None:
+    """``value`` as a duration [s]: a number of seconds, a pandas.Timedelta, datetime.timedelta,
+    numpy.timedelta64 or text pandas reads as one ("3h", "10000s")."""
+    import datetime
+
+    durations = (str, pd.Timedelta, datetime.timedelta, np.timedelta64)  # timedelta64 is an integer to numpy
+    if value is None or (isinstance(value, (int, float, np.integer, np.floating))
+                         and not isinstance(value, (bool, *durations))):
+        return arguments.optional(arguments.positive, name, value, unit="s")
+    if not isinstance(value, durations):
+        raise arguments.BadType(f"{name} = {value!r}: {type(value).__name__}; give seconds, or a duration "
+                                "(pandas.Timedelta, datetime.timedelta, numpy.timedelta64, text such as '3h')")
+    try:
+        seconds = pd.Timedelta(value).total_seconds()
+    except (ValueError, TypeError, OverflowError):
+        raise arguments.BadValue(f"{name} = {value!r}: not a duration; give e.g. '10000s' or '3h'") from None
+    return arguments.positive(name, seconds, unit="s")
+
+
+def _event_span(event: Any, epoch_utc: str | None) -> tuple[float, float]:
+    """(start [s since the epoch], duration [s]) of ``event``'s analysis window: an Event, or the name of
+    one in the bundled IKAROS catalogue (spinsail window's default)."""
+    if isinstance(event, str):
+        from importlib import resources
+
+        from spinsail.pipeline.analysis.events import load_catalogue
+
+        found = {e.name: e for e in load_catalogue(Path(str(resources.files("spinsail.data.ikaros") / "events.toml")))}
+        if event not in found:
+            raise arguments.BadValue(f"event = {event!r}: not in the bundled catalogue ({', '.join(found)}); give "
+                                     "one of those names or an Event (spinsail.pipeline.analysis.events)")
+        event = found[event]
+    arguments.instance("event", event, Event, "an Event, or the name of an event of the bundled catalogue")
+    try:
+        at = event.time_s(epoch_utc)
+    except InputError as exc:
+        raise arguments.BadValue(f"event: {exc}") from None
+    return at + event.window_start_s, event.window_duration_s
+
+
+def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None,
+                      start: tuple[Any, str] = (None, "start"), duration: tuple[Any, str] = (None, "duration"),
+                      source: str = DEFAULT_SOURCE, data_name: str = "t", window_file: str | None = None,
+                      window_options: dict[str, Any] | None = None, event: Any = None
                       ) -> tuple[pd.DataFrame, dict[str, Any]]:
     """(window frame, window metadata) of ``data``: a window already cut (``meta`` a window's), or telemetry
     (a DataFrame, or arrays t, wx, wy, wz) cut here over [start_s, start_s + duration_s), by default all of it.
@@ -466,16 +561,25 @@ def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any]
     """
     arguments.optional(arguments.mapping, "meta", meta, what="the metadata of the DataFrame (a dict, as "
                                                               "read_telemetry or read_window returns it)")
-    arguments.optional(arguments.finite_number, "start_s", start_s, unit="s")
-    arguments.optional(arguments.positive, "duration_s", duration_s, unit="s")
+    epoch = meta.get("epoch_utc") if isinstance(meta, dict) else None
+    start_s = instant_s(start[1], start[0], epoch if isinstance(epoch, str) else None)
+    duration_s = span_s(duration[1], duration[0])
+    if event is not None:
+        if start_s is not None or duration_s is not None:
+            raise arguments.BadValue(f"event: given with {start[1]} or {duration[1]}; the event's catalogue entry "
+                                     "sets the span: give one or the other")
+        start_s, duration_s = _event_span(event, epoch if isinstance(epoch, str) else None)
+    window_options = window_options or {}
     arguments.choice("source", source, SOURCES)
     if isinstance(data, pd.DataFrame):
         if any(x is not None for x in (wx, wy, wz)):
             raise arguments.BadValue(f"wx, wy, wz: given with {data_name} a DataFrame; give a DataFrame or the "
                                      f"arrays {data_name}, wx, wy, wz, not both")
         if meta is not None and meta.get("product") == "window":
-            if start_s is not None or duration_s is not None:
-                raise arguments.BadValue("start_s, duration_s: the window is cut already; they apply to telemetry")
+            if start_s is not None or duration_s is not None or window_options or event is not None:
+                given = [n for n, v in ((start[1], start_s), (duration[1], duration_s), ("event", event)) if v is not None]
+                raise arguments.BadValue(f"{', '.join([*given, *window_options])}: the window is cut already; they "
+                                         "apply to telemetry")
             arguments.data_frame(data_name, data, SPECTRUM_AXES, real=True)
             guards.finite_columns(data, SPECTRUM_AXES, window_file or data_name, "cut the window again with "
                                                                                "spinsail window")
@@ -504,14 +608,16 @@ def _in_memory_window(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any]
     period = float(meta["sample_period_s"]) if meta["sample_period_s"] is not None else math.nan
     start = float(t[0]) if start_s is None else start_s
     duration = float(t[-1]) - start + period if duration_s is None else duration_s
-    table, wmeta, _ = window_product(frame, meta, WindowParams(start, duration), telemetry=meta.get("telemetry"))
+    table, wmeta, _ = window_product(frame, meta, WindowParams(start, duration, **window_options),
+                                     telemetry=meta.get("telemetry"))
     return table, wmeta
 
 
 def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: dict[str, Any] | None = None,
-             start_s: float | None = None, duration_s: float | None = None,
+             start: Any = None, duration: Any = None, event: Any = None,
              params: SpectrumParams = SpectrumParams(), source: str = DEFAULT_SOURCE,
-             window_file: str | None = None) -> Spectrum:
+             window_file: str | None = None, start_s: float | None = None, duration_s: float | None = None,
+             **options: Any) -> Spectrum:
     """Spectrum of wx and wy, from arrays or DataFrames held in memory.
 
     Telemetry (arrays, or a DataFrame with ``t``, ``wx``, ``wy``, ``wz``) is first cut into a
@@ -529,8 +635,15 @@ def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
     meta : dict, optional
         The metadata of the DataFrame: a window's (``product == "window"``) or the telemetry's
         (as :func:`read_telemetry` returns it). Default: measured from ``t``, with ``source``.
-    start_s, duration_s : float, optional
-        The span of telemetry to cut [s, as ``t``]; default all of it.
+    start : float, pandas.Timestamp, datetime, numpy.datetime64 or str, optional
+        Where the span of telemetry to cut starts: seconds as ``t`` counts them, or a UTC instant
+        (ISO 8601 text such as ``"2010-06-09T07:42:00Z"``; needs ``meta`` with the epoch). Default:
+        the data's first sample.
+    duration : float, pandas.Timedelta, datetime.timedelta or str, optional
+        The span's length: seconds, or a duration (``"10000s"``, ``"3h"``); default to the end.
+    event : str or Event, optional
+        Cut the event's analysis window instead (its time plus window_start_s, window_duration_s):
+        an Event, or the name of one in the bundled catalogue (``"deployment"``).
     params : SpectrumParams
         Method (``fft``: amplitude [rad/s]; ``welch``: PSD [(rad/s)^2/Hz]), taper, padding.
     source : str
@@ -538,6 +651,12 @@ def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
         ``"unknown"`` (the default: a default never claims flight data).
     window_file : str, optional
         The window's file name, recorded in the metadata.
+    start_s, duration_s : float, optional
+        The earlier names of ``start`` and ``duration`` (seconds); give one name or the other.
+    **options
+        Settings of the window and of the spectrum, as keywords: ``max_gap_s``, ``max_missing``,
+        ``detrend_degree`` (:class:`WindowParams`); ``method``, ``taper``, ``pad``, ``segment_s``,
+        ``resolution_hz``, ``spin_hz`` (:class:`SpectrumParams`, over ``params``).
 
     Returns
     -------
@@ -561,16 +680,29 @@ def spectrum(t: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
     >>> round(float(s.frequency_hz[k]), 4), round(float(s.f_norm[k]), 2), round(float(s.amplitude["wx"][k]), 4)
     (0.0356, 0.89, 0.001)
     """
-    return _spectrum(t, wx, wy, wz, meta, start_s, duration_s, params, source, window_file)
+    arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
+    split = _split_options(options, WINDOW_OPTIONS + SPECTRUM_OPTIONS, "spectrum")
+    return _spectrum(t, wx, wy, wz, meta, _one_of("start", start, "start_s", start_s),
+                     _one_of("duration", duration, "duration_s", duration_s), _with(params, split["spectrum"]),
+                     source, window_file, window_options=split["window"], event=event)
 
 
-def _spectrum(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start_s: float | None,
-              duration_s: float | None, params: SpectrumParams, source: str, window_file: str | None,
-              data_name: str = "t") -> Spectrum:
-    """:func:`spectrum`, with ``data_name`` the name the caller gives its first argument (in messages)."""
+def _one_of(name: str, value: Any, old: str, old_value: Any) -> tuple[Any, str]:
+    """(value, the name it came under) of an argument given under its name or its earlier one, not both."""
+    if value is not None and old_value is not None:
+        raise arguments.BadValue(f"{name}, {old}: both given; they are one setting, give {name}")
+    return (value, name) if value is not None or old_value is None else (old_value, old)
+
+
+def _spectrum(data: Any, wx: Any, wy: Any, wz: Any, meta: dict[str, Any] | None, start: tuple[Any, str],
+              duration: tuple[Any, str], params: SpectrumParams, source: str, window_file: str | None,
+              data_name: str = "t", *, window_options: dict[str, Any] | None = None, event: Any = None) -> Spectrum:
+    """:func:`spectrum`, with ``data_name`` the name the caller gives its first argument (in messages);
+    ``start`` and ``duration`` are (value, the argument's name)."""
     arguments.instance("params", params, SpectrumParams, "a spinsail.SpectrumParams")
     arguments.optional(arguments.text, "window_file", window_file)
-    frame, wmeta = _in_memory_window(data, wx, wy, wz, meta, start_s, duration_s, source, data_name, window_file)
+    frame, wmeta = _in_memory_window(data, wx, wy, wz, meta, start, duration, source, data_name, window_file,
+                                     window_options, event)
     table, smeta = spectrum_product(frame, wmeta, params, window_file=window_file)
     return Spectrum.from_product(table, smeta, window=(frame, wmeta))
 
@@ -877,9 +1009,10 @@ def peaks_product(spectrum: pd.DataFrame, smeta: dict[str, Any], params: PeakPar
 
 def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: dict[str, Any] | None = None,
           params: PeakParams = PeakParams(), modal: bool = False,
-          window: tuple[pd.DataFrame, dict[str, Any]] | None = None, start_s: float | None = None,
-          duration_s: float | None = None, spectrum_params: SpectrumParams = SpectrumParams(),
-          source: str = DEFAULT_SOURCE, spectrum_file: str | None = None, window_file: str | None = None) -> Peaks:
+          window: tuple[pd.DataFrame, dict[str, Any]] | None = None, start: Any = None, duration: Any = None,
+          event: Any = None, spectrum_params: SpectrumParams = SpectrumParams(),
+          source: str = DEFAULT_SOURCE, spectrum_file: str | None = None, window_file: str | None = None,
+          start_s: float | None = None, duration_s: float | None = None, **options: Any) -> Peaks:
     """Ranked peaks of a spectrum, or of telemetry held in memory (its spectrum taken first).
 
     Parameters
@@ -901,8 +1034,8 @@ def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
         in memory carries.
     window : tuple of (pandas.DataFrame, dict), optional
         The window the spectrum was taken of (as :func:`read_window` returns it): implies ``modal``.
-    start_s, duration_s : float, optional
-        The span of telemetry to cut [s]; default all of it.
+    start, duration, event : optional
+        The span of telemetry to cut, as :func:`spectrum` takes them; default all of it.
     spectrum_params : SpectrumParams
         How the spectrum of telemetry or a window is taken.
     source : str
@@ -910,6 +1043,13 @@ def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
         ``"unknown"`` (the default: a default never claims flight data).
     spectrum_file, window_file : str, optional
         File names, recorded in the document.
+    start_s, duration_s : float, optional
+        The earlier names of ``start`` and ``duration``.
+    **options
+        Settings as keywords: ``axis``, ``max_peaks``, ``f_min_hz``, ``f_max_hz``, ``floor_factor``,
+        ``rel_prominence``, ``min_prominence``, ``modal_f_max_hz`` (:class:`PeakParams`, over
+        ``params``); for telemetry also the window's and the spectrum's (``method``, ``max_gap_s``,
+        ... as :func:`spectrum` takes them).
 
     Returns
     -------
@@ -935,11 +1075,20 @@ def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
     arguments.instance("params", params, PeakParams, "a spinsail.PeakParams")
     arguments.instance("modal", modal, bool, "True or False")
     arguments.instance("spectrum_params", spectrum_params, SpectrumParams, "a spinsail.SpectrumParams")
+    split = _split_options(options, PEAK_OPTIONS + WINDOW_OPTIONS + SPECTRUM_OPTIONS, "peaks")
+    params = _with(params, split["peaks"])
+    spectrum_params = _with(spectrum_params, split["spectrum"])
+    span = _one_of("start", start, "start_s", start_s), _one_of("duration", duration, "duration_s", duration_s)
     arguments.optional(arguments.text, "spectrum_file", spectrum_file)
     arguments.optional(arguments.text, "window_file", window_file)
     if window is not None:
         guards.window_pair(window)
     made = None
+    taken = [name for (x, name) in (*span, (event, "event")) if x is not None]
+    taken += list(split["window"]) + list(split["spectrum"])
+    if taken and (isinstance(data, Spectrum) or (isinstance(data, pd.DataFrame) and "f_hz" in data.columns)):
+        raise arguments.BadValue(f"{', '.join(taken)}: given with a spectrum; they say how telemetry is cut and "
+                                 "its spectrum taken: give them to spinsail.spectrum, or peaks of telemetry")
     if isinstance(data, Spectrum):
         given = [name for name, x in (("wx", wx), ("wy", wy), ("wz", wz), ("meta", meta)) if x is not None]
         if given:
@@ -953,7 +1102,8 @@ def peaks(data: Any, wx: Any = None, wy: Any = None, wz: Any = None, *, meta: di
         guards.spectrum_arguments(data, meta, "data", "meta")
         table, smeta = data, meta
     else:
-        made = _spectrum(data, wx, wy, wz, meta, start_s, duration_s, spectrum_params, source, None, "data")
+        made = _spectrum(data, wx, wy, wz, meta, *span, spectrum_params, source, None, "data",
+                         window_options=split["window"], event=event)
     if made is not None:
         table, smeta = made.to_frame(), made.metadata
     if modal and window is None:

@@ -36,6 +36,40 @@ def _per_axis(name: str, value: object, unit: str) -> dict[str, np.ndarray]:
             for axis in SPECTRUM_AXES}
 
 
+@dataclass(frozen=True)
+class Peak:
+    """One peak of a :class:`Peaks`: its rank (1 = highest), frequency [Hz] and f / f_spin [1],
+    amplitude (in ``amplitude_unit``) and the frequency's 1-sigma uncertainty [Hz]."""
+
+    rank: int
+    frequency_hz: float
+    f_norm: float
+    amplitude: float
+    f_unc_hz: float
+    amplitude_unit: str
+
+    def __repr__(self) -> str:
+        return (f"Peak({self.rank}: {self.frequency_hz:.6g} Hz = {self.f_norm:.5g} f_spin, "
+                f"amplitude {self.amplitude:.4g} {self.amplitude_unit}, ±{self.f_unc_hz:.2g} Hz)")
+
+
+# A rate's unit for drawing: rad/s as the products hold it, or deg/s.
+RATE_SCALES = {"rad/s": 1.0, "deg/s": 180.0 / np.pi}
+
+
+def _rate_scale(rate_unit: str) -> float:
+    return RATE_SCALES[arguments.choice("rate_unit", rate_unit, tuple(RATE_SCALES))]
+
+
+def _axes(ax):
+    """``ax``, or the Axes of a new figure (matplotlib imported only when a record is drawn)."""
+    if ax is not None:
+        return ax
+    import matplotlib.pyplot as plt
+
+    return plt.subplots(figsize=(9.5, 3.8))[1]
+
+
 def _xarray():
     try:
         import xarray
@@ -124,6 +158,38 @@ class Spectrum:
         arguments.mapping("metadata", self.metadata, "the spectrum product's metadata (a dict)")
         if self.window is not None:
             guards.window_pair(self.window)
+
+    def __repr__(self) -> str:
+        f = self.frequency_hz
+        span = f"{f[0]:.4g}-{f[-1]:.4g} Hz" if f.size else "empty"
+        return (f"Spectrum({self.quantity} of wx, wy [{self.amplitude_unit}], {f.size} bins over {span}, "
+                f"resolution {self.resolution_hz:.4g} Hz, spin {self.spin_rate_hz:.6g} Hz, "
+                f"source {self.metadata.get('source', '?')})")
+
+    @property
+    def f_hz(self) -> np.ndarray:
+        """``frequency_hz`` under the product's column name [Hz]."""
+        return self.frequency_hz
+
+    def plot(self, ax=None, axis: str = "wx", rate_unit: str = "rad/s"):
+        """Draw ``amplitude[axis]`` against frequency [Hz] (log scale, f / f_spin on the top axis)
+        on ``ax`` (a matplotlib Axes; default a new figure's); returns the Axes. An amplitude
+        spectrum is drawn in ``rate_unit`` ("rad/s" or "deg/s"), a PSD in its own unit."""
+        arguments.choice("axis", axis, SPECTRUM_AXES)
+        scale = _rate_scale(rate_unit) if self.quantity == "amplitude" else 1.0
+        unit = rate_unit if self.quantity == "amplitude" else self.amplitude_unit
+        ax = _axes(ax)
+        keep = self.frequency_hz > 0
+        ax.semilogy(self.frequency_hz[keep], np.maximum(self.amplitude[axis][keep] * scale, 1e-30), lw=0.8, color="k",
+                    label=f"|{axis}|" if self.quantity == "amplitude" else f"PSD of {axis}")
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel(f"{'amplitude' if self.quantity == 'amplitude' else 'PSD'} [{unit}]")
+        spin = self.spin_rate_hz
+        top = ax.secondary_xaxis("top", functions=(lambda f: f / spin, lambda x: x * spin))
+        top.set_xlabel("frequency / spin rate [f/f_spin]")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(loc="upper right", fontsize=8)
+        return ax
 
     @classmethod
     def from_product(cls, table: pd.DataFrame, meta: dict[str, Any],
@@ -249,6 +315,48 @@ class Peaks:
 
     def __len__(self) -> int:
         return int(self.rank.size)
+
+    def __iter__(self):
+        """One :class:`Peak` per peak, highest first."""
+        for k in range(len(self)):
+            yield Peak(int(self.rank[k]), float(self.frequency_hz[k]), float(self.f_norm[k]),
+                       float(self.amplitude[k]), float(self.f_unc_hz[k]), self.amplitude_unit)
+
+    def __getitem__(self, k: int) -> Peak:
+        arguments.integer("k", k, min=-len(self), max=len(self) - 1)
+        return list(self)[k]
+
+    def __repr__(self) -> str:
+        shown = ", ".join(f"{p.frequency_hz:.5g} Hz ({p.f_norm:.4g} f_spin)" for p in list(self)[:3])
+        more = f", ... {len(self) - 3} more" if len(self) > 3 else ""
+        return (f"Peaks({len(self)} of {self.axis} [{self.amplitude_unit}], spin {self.spin_rate_hz:.6g} Hz: "
+                f"{shown}{more})")
+
+    @property
+    def f_hz(self) -> np.ndarray:
+        """``frequency_hz`` under the product's column name [Hz]."""
+        return self.frequency_hz
+
+    def plot(self, ax=None, rate_unit: str = "rad/s"):
+        """Draw the peaks as stems of amplitude against frequency [Hz], each with its rank, on ``ax``
+        (default a new figure's); returns the Axes. Amplitudes of an amplitude spectrum in
+        ``rate_unit`` ("rad/s" or "deg/s"), a PSD's in its own unit."""
+        scale = _rate_scale(rate_unit) if self.amplitude_unit == AMPLITUDE_UNITS["amplitude"] else 1.0
+        unit = rate_unit if self.amplitude_unit == AMPLITUDE_UNITS["amplitude"] else self.amplitude_unit
+        ax = _axes(ax)
+        amplitude = self.amplitude * scale
+        ax.vlines(self.frequency_hz, 0, amplitude, color="tab:orange", lw=1.5)
+        ax.plot(self.frequency_hz, amplitude, "v", color="tab:orange", ms=7)
+        for f, a, k in zip(self.frequency_hz, amplitude, self.rank):
+            ax.annotate(str(int(k)), (f, a), xytext=(4, 3), textcoords="offset points", fontsize=9)
+        ax.set_xlabel("frequency [Hz]")
+        ax.set_ylabel(f"peak amplitude of {self.axis} [{unit}]")
+        spin = self.spin_rate_hz
+        top = ax.secondary_xaxis("top", functions=(lambda f: f / spin, lambda x: x * spin))
+        top.set_xlabel("frequency / spin rate [f/f_spin]")
+        ax.set_ylim(bottom=0)
+        ax.grid(alpha=0.3)
+        return ax
 
     def to_frame(self) -> pd.DataFrame:
         """The peaks table, its columns in the document's order, as :func:`spinsail.pick_peaks` writes it."""
