@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import re
+from pathlib import Path
 
 import matplotlib.pyplot as plt
 import numpy as np
@@ -12,6 +13,7 @@ from matplotlib.text import Text
 from spinsail.pipeline.report import bands, figures
 from spinsail.pipeline.report.report import FIGURE_WORDS, MODE_DIAGRAM_WORDS
 
+ROOT = Path(__file__).resolve().parents[1]
 MODES = {"B0": 0.884, "B1": 1.50, "B2": 1.99}
 SPIN_HZ = 0.04
 
@@ -162,3 +164,26 @@ def test_the_spectrogram_amplitude_is_half_a_steady_sinusoids():
     x = 1e-3 * np.sin(2 * np.pi * 1.5 * SPIN_HZ * t)
     tc, rows, amp = figures.spectrogram_data(t, x, wz, 3.0)
     assert np.nanmax(amp) == pytest.approx(0.5e-3, rel=0.1)  # the rows fall between the bins
+
+
+def test_a_campaign_chooses_the_figures_rate_unit_and_the_captions_follow(tmp_path):
+    from spinsail.pipeline.campaign.campaign import load_campaign
+    from spinsail.pipeline.report.report import figure_words
+
+    text = (ROOT / "data" / "ikaros" / "campaign.toml").read_text(encoding="utf-8")
+    assert load_campaign(ROOT / "data" / "ikaros" / "campaign.toml").figure_rate_unit == "deg/s"
+    edited = tmp_path / "campaign.toml"
+    for name in ("ikaros.toml", "mpm_scenarios.toml"):
+        (tmp_path / name).write_bytes((ROOT / "sim" / "configs" / name).read_bytes())
+    for name in (ROOT / "data" / "ikaros").iterdir():
+        if name.name != "campaign.toml":
+            (tmp_path / name.name).write_bytes(name.read_bytes())
+    edited.write_text(text.replace('[campaign]\n', '[campaign]\nfigure_rate_unit = "rad/s"\n', 1)
+                      .replace("../../sim/configs/", ""), encoding="utf-8")
+    assert load_campaign(edited).figure_rate_unit == "rad/s"
+    words = figure_words("rad/s")
+    assert "[rad/s]" in words["rates"][1] and "deg/s" not in words["rates"][1] + words["spectra"][1]
+    edited.write_text(text.replace('[campaign]\n', '[campaign]\nfigure_rate_unit = "rpm"\n', 1)
+                      .replace("../../sim/configs/", ""), encoding="utf-8")
+    with pytest.raises(Exception, match="figure_rate_unit"):
+        load_campaign(edited)

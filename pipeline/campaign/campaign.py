@@ -19,6 +19,7 @@ from typing import Any
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import input_file
+from spinsail.core.schemas import FIGURE_RATE_UNITS
 from spinsail.core.tomlfile import read_toml
 from spinsail.core.tomltable import Table, unknown_key
 from spinsail.pipeline.analysis import windows
@@ -153,6 +154,7 @@ class Campaign:
     preset: str
     presets: tuple[str, ...]
     track: TrackSpec | None = None  # [track]: None, no tracking
+    figure_rate_unit: str = FIGURE_RATE_UNITS[0]  # the unit of rates and their spectra in the figures
 
     def event(self, name: str) -> CampaignEvent:
         for e in self.events:
@@ -163,7 +165,7 @@ class Campaign:
 
 # ---- strict reading (spinsail.core.tomltable: the one validator of every TOML input) ---------------
 
-CAMPAIGN_KEYS = ("name", "craft", "scenarios", "citation")
+CAMPAIGN_KEYS = ("name", "craft", "scenarios", "citation", "figure_rate_unit")
 TELEMETRY_KEYS = ("raw", "mapping", "canonical")
 EVENT_KEYS = ("name", "kind", "telemetry", "time", "window_start_s", "window_duration_s", "axis", "table", "title",
               "max_gap_s", "max_missing", "modal", "mpm", "reference", "expected_line")
@@ -364,6 +366,7 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
     craft = _file(head, "craft", folder, "config")
     scenarios = _file(head, "scenarios", folder, "scenarios") if head.has("scenarios") else DEFAULT_SCENARIOS
     citation = head.text("citation", "")
+    rate_unit = head.string("figure_rate_unit", FIGURE_RATE_UNITS[0], choices=FIGURE_RATE_UNITS)
     head.done(CAMPAIGN_KEYS)
 
     m = top.table("matching", {})
@@ -437,7 +440,7 @@ def load_campaign_variants(path: str | os.PathLike, preset: str | None = None) -
     preset_names = tuple(presets.names(checked=True))
     top.done(TOP_KEYS)
     campaign = Campaign(path, name, craft, scenarios, citation, sources, tuple(events), matching, fmm_rows,
-                        fmm_citation, preset or "", preset_names, track)
+                        fmm_citation, preset or "", preset_names, track, rate_unit)
     # Every preset is checked, chosen or not: a broken one must not wait for the day it is chosen.
     applied = {name: _apply_preset(campaign, presets.table(name)) for name in preset_names}
     if preset is not None and preset not in preset_names:

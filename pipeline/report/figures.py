@@ -21,6 +21,7 @@ from scipy import signal  # noqa: E402
 
 from spinsail.core.atomic import atomic_path  # noqa: E402
 from spinsail.core.errors import InputError  # noqa: E402
+from spinsail.core.schemas import FIGURE_RATE_UNITS  # noqa: E402
 from spinsail.core.inputs import input_file  # noqa: E402
 from spinsail.ingest.canonical import read_telemetry  # noqa: E402
 from spinsail.ingest.canonical import source_label as canonical_label  # noqa: E402
@@ -32,8 +33,8 @@ from spinsail.sim import fmm  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
 # The unit rates and their spectra are drawn in: one unit across an event's figures.
-RATE_UNITS = {"deg/s": RAD_TO_DEG, "rad/s": 1.0}
-DEFAULT_RATE_UNIT = "deg/s"
+RATE_UNITS = dict(zip(FIGURE_RATE_UNITS, (RAD_TO_DEG, 1.0)))
+DEFAULT_RATE_UNIT = FIGURE_RATE_UNITS[0]
 # A spacing beyond this multiple of the median is a data gap: lines break there.
 GAP_FACTOR = 1.5
 # A spectrogram segment that holds a data gap longer than this many spin periods is left blank:

@@ -540,11 +540,12 @@ def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: P
     tolerance = c.matching.model_tolerance
 
     figures: list = []
+    words_of = figure_words(c.figure_rate_unit)
     for p in products:
-        order = list(FIGURE_WORDS)
+        order = list(words_of)
         for png in sorted(p.figures, key=lambda f: order.index(next(k for k in order if f.stem.startswith(k)))):
-            kind = next(k for k in FIGURE_WORDS if png.stem.startswith(k))
-            words, caption = FIGURE_WORDS[kind]
+            kind = next(k for k in words_of if png.stem.startswith(k))
+            words, caption = words_of[kind]
             telemetry = f" Telemetry: {telemetry_of[p.event.name]}." if kind != "sail_mesh" else ""
             figures.append(Figure(f"{p.event.title}: {words.lower() if kind != 'sail_mesh' else words}",
                                   f"{caption} Event: {p.event.title.lower()}.{telemetry}", png.read_bytes()))

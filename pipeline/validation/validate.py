@@ -391,7 +391,8 @@ def figure_stages(c: Campaign, p: EventProducts, out: Path, timing: EventTime | 
     result = [Stage("figures", f"figures {e.name}", figures_step.event_figures,
                     {"title": e.title, "telemetry": telemetry_files, "spectrum_files": spectrum_files,
                      "modes": modes, "rates_png": rates, "spectra_png": spectra, "spectrogram_png": spectrograms,
-                     "event_t_s": event_times, "peak_files": peak_files, "member_spectra": members},
+                     "event_t_s": event_times, "peak_files": peak_files, "member_spectra": members,
+                     "rate_unit": c.figure_rate_unit},
                     tuple(telemetry_files[:1] + spectrum_files[:1] + telemetry_files[1:] + spectrum_files[1:]
                           + peak_files + members[1:]) + (c.craft,),
                     (rates, spectra, spectrograms))]

@@ -18,11 +18,13 @@ DRAWING = threading.Lock()  # one figure at a time in this process
 
 def event_figures(title: str, telemetry: Sequence[Path], spectrum_files: Sequence[Path], modes: dict[str, float],
                   rates_png: Path, spectra_png: Path, spectrogram_png: Path, event_t_s: Sequence[float | None],
-                  peak_files: Sequence[Path], member_spectra: Sequence[Path]) -> None:
+                  peak_files: Sequence[Path], member_spectra: Sequence[Path],
+                  rate_unit: str = figures.DEFAULT_RATE_UNIT) -> None:
     """:func:`spinsail.pipeline.report.figures.event_figures`, one drawing at a time."""
     with DRAWING:
         figures.event_figures(title, telemetry, spectrum_files, modes, rates_png, spectra_png, event_t_s,
-                              spectrogram_png=spectrogram_png, peak_files=peak_files, member_spectra=member_spectra)
+                              spectrogram_png=spectrogram_png, peak_files=peak_files, member_spectra=member_spectra,
+                              rate_unit=rate_unit)
 
 
 def mesh_figure(snapshots: Path, dest: Path, title: str) -> None:

@@ -26,6 +26,8 @@ WINDOW_COLUMNS = {
 }
 
 SPECTRUM_AXES = ("wx", "wy")
+# The units figures may draw rates and their spectra in (one for both), the first the default.
+FIGURE_RATE_UNITS = ("deg/s", "rad/s")
 # A spectrum's method -> the quantity it gives: an amplitude spectrum [rad/s] or a PSD [(rad/s)^2/Hz].
 SPECTRUM_QUANTITIES = {"fft": "amplitude", "welch": "psd"}
 
