@@ -5,7 +5,7 @@
 quarantine file beside it.
 """
 
-from spinsail.ingest.canonical import make_metadata, read_metadata, read_telemetry, write_telemetry
+from spinsail.core.telemetry import make_metadata, read_metadata, read_telemetry, write_telemetry
 from spinsail.core.errors import InputError
 from spinsail.ingest.mapping import Mapping, load_mapping
 from spinsail.ingest.raw_to_canonical import IngestResult, ingest_file, quarantine_path

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from spinsail.ingest.canonical import DEFAULT_SOURCE, SOURCES
+from spinsail.core.telemetry import DEFAULT_SOURCE, SOURCES
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.tomltable import Table

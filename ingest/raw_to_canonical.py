@@ -8,7 +8,7 @@ from pathlib import Path
 
 from spinsail.core import arguments
 from spinsail.core.atomic import atomic_paths, refuse_overwrite_of_inputs, sha256_of
-from spinsail.ingest.canonical import make_metadata, source_label, write_telemetry
+from spinsail.core.telemetry import make_metadata, source_label, write_telemetry
 from spinsail.ingest.clean import clean
 from spinsail.ingest.timescales import utc_stamps
 from spinsail.core.telemetry import UTC_COLUMN

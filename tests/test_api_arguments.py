@@ -17,7 +17,7 @@ import pytest
 
 import spinsail
 from spinsail.core import arguments
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.ingest.mapping import Mapping
 from spinsail.pipeline.analysis.events import Event
 from spinsail.pipeline.campaign.campaign import Matching

@@ -62,7 +62,7 @@ def test_no_default_claims_flight_data(tmp_path):
     source, and every label says so; flight is only what a user declares."""
     from click.testing import CliRunner
 
-    from spinsail.ingest.canonical import source_label
+    from spinsail.core.telemetry import source_label
     from spinsail.pipeline.cli import main
 
     t, wx, wy, wz = _synthetic()

@@ -19,7 +19,7 @@ import numpy as np
 import pandas as pd
 import pytest
 
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.orchestration.runner import stamp_path
 from spinsail.pipeline.validation.validate import run_campaign

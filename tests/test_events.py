@@ -13,7 +13,7 @@ import pytest
 from click.testing import CliRunner
 
 from spinsail.core.errors import InputError
-from spinsail.ingest.canonical import make_metadata, read_telemetry, write_telemetry
+from spinsail.core.telemetry import make_metadata, read_telemetry, write_telemetry
 from spinsail.pipeline.analysis.events import _uniform, detect_events, parse_catalogue, spin_steps
 from spinsail.pipeline.cli import main
 

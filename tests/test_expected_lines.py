@@ -16,7 +16,7 @@ import pandas as pd
 import pytest
 from click.testing import CliRunner
 
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.pipeline.campaign.campaign import load_campaign
 from spinsail.pipeline.cli import main
 from spinsail.pipeline.validation.validate import run_campaign

@@ -18,7 +18,7 @@ from hypothesis import strategies as st
 
 from spinsail.ingest import InputError, Mapping, ingest_file, load_mapping, quarantine_path, read_telemetry
 from spinsail.core.atomic import atomic_path
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.pipeline.cli import main
 
 DEG = math.pi / 180.0

@@ -142,7 +142,7 @@ def test_sim_imports_nothing_of_ingest():
     ("def f():\n    from spinsail.sim import fmm\n", "spinsail.ingest.readers", 1),
     ("from spinsail.core.errors import InputError\n", "spinsail.ingest.readers", 0),
     ("from spinsail.sim.fmm import modes\n", "spinsail.pipeline.cli.fmm_cmd", 0),
-    ("from spinsail.ingest.canonical import write_telemetry\n", "spinsail.sim.mpm.stage", 1),
+    ("from spinsail.ingest.raw_to_canonical import ingest_file\n", "spinsail.sim.mpm.stage", 1),
     ("import spinsail.sim.surrogate\n", "spinsail.ingest.raw_to_canonical", 1),
     ("from spinsail.core.telemetry import write_telemetry\n", "spinsail.sim.mpm.stage", 0),
     ("from spinsail.sim.mpm import stage\n", "spinsail.sim.surrogate", 0),

@@ -11,7 +11,7 @@ import pandas as pd
 import pyarrow.parquet as pq
 
 from spinsail.core import products, provenance
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.pipeline.orchestration.runner import Runner, Stage, why_stale
 
 

@@ -18,7 +18,7 @@ import pandas as pd
 import pytest
 
 from spinsail.core.errors import InputError
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.pipeline.orchestration import runner
 from spinsail.pipeline.orchestration.runner import Runner, Stage, plan, why_stale
 from spinsail.pipeline.validation.validate import run_campaign

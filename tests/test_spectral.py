@@ -14,7 +14,7 @@ from click.testing import CliRunner
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from spinsail.ingest.canonical import make_metadata, write_telemetry
+from spinsail.core.telemetry import make_metadata, write_telemetry
 from spinsail.pipeline.analysis import modal, peaks, spectrum, windows
 from spinsail.pipeline.analysis.chain import read_spectrum, read_window
 from spinsail.pipeline.cli import main

@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.analysis.chain import read_window
 from spinsail.pipeline.cli import main
 from spinsail.sim import surrogate

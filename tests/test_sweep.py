@@ -19,7 +19,7 @@ import pyarrow.dataset as ds
 import pytest
 from click.testing import CliRunner
 
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.telemetry import read_telemetry
 from spinsail.core.errors import InputError
 from spinsail.pipeline.campaign import sweep as sweep_module
 from spinsail.pipeline.campaign.sweep import (LOCK_NAME, SUMMARY_UNITS, check_sweep, execute_run,

@@ -35,7 +35,7 @@ from spinsail.core.products import json_safe, read_product, write_parquet
 from spinsail.core.schemas import (PEAK_COLUMNS, SPECTRUM_AXES, SPECTRUM_QUANTITIES, WINDOW_COLUMNS, peak_units,
                                    spectrum_columns)
 from spinsail.core.telemetry import DEFAULT_SOURCE, SOURCES, make_metadata
-from spinsail.ingest.canonical import read_telemetry, source_label
+from spinsail.core.telemetry import read_telemetry, source_label
 from spinsail.pipeline.analysis import guards, modal, windows
 from spinsail.pipeline.analysis.guards import TELEMETRY_COLUMNS
 from spinsail.pipeline.analysis.events import Event

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from spinsail.ingest.canonical import read_metadata
+from spinsail.core.telemetry import read_metadata
 from spinsail.ingest.raw_to_canonical import quarantine_path
 from spinsail.pipeline.campaign.campaign import Campaign, CampaignEvent
 from spinsail.pipeline.campaign.ensemble import REFERENCE, member_path

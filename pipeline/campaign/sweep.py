@@ -86,7 +86,7 @@ from spinsail.core.inputs import read_input
 from spinsail.core.products import write_parquet
 from spinsail.core.tomlfile import parse_toml, read_toml
 from spinsail.core.tomltable import suggest
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare.match import assign_modes
 from spinsail.pipeline.orchestration.cluster import TaskFailed

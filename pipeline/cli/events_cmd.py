@@ -7,7 +7,7 @@ from pathlib import Path
 import click
 
 from spinsail.core.errors import InputError
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.analysis import guards
 from spinsail.pipeline.analysis.events import (DEFAULT_HALF_WINDOW_S, candidates_to_events, detect_events,
                                                load_catalogue, utc_after, write_catalogue)

@@ -12,7 +12,7 @@ from tqdm import tqdm
 
 from spinsail.core.errors import InputError
 from spinsail.core.tomlfile import read_toml
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.analysis import chain, guards
 from spinsail.pipeline.checks import mpm_analysis
 from spinsail.pipeline.checks import mpm_checks

@@ -8,7 +8,7 @@ from pathlib import Path
 import click
 import pandas as pd
 
-from spinsail.ingest.canonical import source_label
+from spinsail.core.telemetry import source_label
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.analysis.peaks import DEFAULT_FLOOR_FACTOR, DEFAULT_MAX_PEAKS, DEFAULT_REL_PROMINENCE
 from spinsail.pipeline.cli.params import FRACTION, NONNEGATIVE, POSITIVE, count, echo_json, option

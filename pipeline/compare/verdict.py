@@ -32,7 +32,7 @@ import pandas as pd
 
 from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.ingest.canonical import source_label
+from spinsail.core.telemetry import source_label
 from spinsail.pipeline.compare import match
 from spinsail.pipeline.compare import tables
 

@@ -23,8 +23,8 @@ from spinsail.core.atomic import atomic_path  # noqa: E402
 from spinsail.core.errors import InputError  # noqa: E402
 from spinsail.core.schemas import FIGURE_RATE_UNITS  # noqa: E402
 from spinsail.core.inputs import input_file  # noqa: E402
-from spinsail.ingest.canonical import read_telemetry  # noqa: E402
-from spinsail.ingest.canonical import source_label as canonical_label  # noqa: E402
+from spinsail.core.telemetry import read_telemetry  # noqa: E402
+from spinsail.core.telemetry import source_label as canonical_label  # noqa: E402
 from spinsail.pipeline.analysis import guards  # noqa: E402
 from spinsail.pipeline.analysis.chain import read_peaks, read_spectrum  # noqa: E402
 from spinsail.pipeline.compare import fmmtables  # noqa: E402
@@ -486,7 +486,7 @@ def sweep_modes(frame, keys: Sequence[str], name: str, mode_names: Sequence[str]
 
 
 def source_label(meta: dict) -> str:
-    """The label of a product's data in a figure: its source in words (spinsail.ingest.canonical.source_label)."""
+    """The label of a product's data in a figure: its source in words (spinsail.core.telemetry.source_label)."""
     return canonical_label(meta.get("source"))
 
 

@@ -13,7 +13,7 @@ import numpy as np
 
 from spinsail.core import products
 from spinsail.core.errors import InputError
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.analysis.chain import read_peaks, read_spectrum, read_window
 from spinsail.pipeline.report import figures
 

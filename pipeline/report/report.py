@@ -27,7 +27,7 @@ import pandas as pd
 from spinsail.core.atomic import sha256_of
 from spinsail.core.products import write_html
 from spinsail.core.provenance import provenance, provenance_lines
-from spinsail.ingest.canonical import source_label
+from spinsail.core.telemetry import source_label
 from spinsail.pipeline.campaign.ensemble_table import read_ensemble
 from spinsail.pipeline.orchestration.runner import code_hash
 from spinsail.pipeline.compare import tables

@@ -33,7 +33,7 @@ import numpy as np
 from spinsail.core import arguments
 from spinsail.core.errors import InputError
 from spinsail.core.inputs import output_folder
-from spinsail.ingest.canonical import read_metadata, read_telemetry
+from spinsail.core.telemetry import read_metadata, read_telemetry
 from spinsail.pipeline.analysis import chain, events, windows
 from spinsail.pipeline.campaign import ensemble
 from spinsail.pipeline.campaign.campaign import (DETECT, Campaign, CampaignEvent, load_campaign,

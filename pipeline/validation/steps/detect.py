@@ -5,7 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from spinsail.core.atomic import write_text
-from spinsail.ingest.canonical import read_telemetry
+from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.analysis import events
 
 

@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from spinsail.core.telemetry import DEFAULT_SOURCE
-from spinsail.ingest.canonical import source_label
+from spinsail.core.telemetry import source_label
 from spinsail.pipeline.analysis import chain
 from spinsail.pipeline.compare import match, tables
 

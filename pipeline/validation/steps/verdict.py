@@ -11,7 +11,7 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 from spinsail.core.errors import InputError
-from spinsail.ingest.canonical import source_label
+from spinsail.core.telemetry import source_label
 from spinsail.pipeline.campaign.ensemble_table import read_ensemble
 from spinsail.pipeline.compare import match, tables, verdict
 from spinsail.pipeline.validation.steps.match import lines_caption

@@ -2,7 +2,7 @@
 
 This module is the only code that knows the schema; it lives in the bottom layer so that
 every producer of telemetry (ingest, the MPM simulation, the surrogate) and every reader
-takes it from one place (``spinsail.ingest.canonical`` re-exports it). A canonical file holds
+takes it from this one place. A canonical file holds
 
 - columns ``t`` (float64, seconds since the dataset's epoch, strictly
   increasing) and ``wx``, ``wy``, ``wz`` (float64, rad/s, body frame), plus any
