@@ -152,6 +152,13 @@ def catalogue_events(doc: dict, where: str) -> list[Event]:
     return events
 
 
+def bundled_catalogue() -> Path:
+    """The installed IKAROS event catalogue (package data; the repository's data/ikaros/events.toml)."""
+    from importlib import resources
+
+    return Path(str(resources.files("spinsail.data.ikaros") / "events.toml"))
+
+
 def load_catalogue(path: str | os.PathLike) -> list[Event]:
     """Events of a catalogue TOML file (a regular file within its size limit, spinsail.core.inputs)."""
     return catalogue_events(read_toml(path, "event catalogue"), str(path))

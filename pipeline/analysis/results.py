@@ -17,7 +17,8 @@ import numpy as np
 import pandas as pd
 
 from spinsail.core import arguments
-from spinsail.core.schemas import SPECTRUM_AXES, SPECTRUM_QUANTITIES, spectrum_columns
+from spinsail.core.schemas import (FIGURE_RATE_SCALES, FIGURE_RATE_UNITS, SPECTRUM_AXES, SPECTRUM_QUANTITIES,
+                                   spectrum_columns)
 from spinsail.pipeline.analysis import guards
 
 XARRAY_HINT = "to_xarray() needs xarray: pip install 'spinsail[xarray]'"
@@ -53,12 +54,9 @@ class Peak:
                 f"amplitude {self.amplitude:.4g} {self.amplitude_unit}, ±{self.f_unc_hz:.2g} Hz)")
 
 
-# A rate's unit for drawing: rad/s as the products hold it, or deg/s.
-RATE_SCALES = {"rad/s": 1.0, "deg/s": 180.0 / np.pi}
-
-
 def _rate_scale(rate_unit: str) -> float:
-    return RATE_SCALES[arguments.choice("rate_unit", rate_unit, tuple(RATE_SCALES))]
+    """The factor from rad/s to ``rate_unit`` (one of the figures' units), refused otherwise."""
+    return FIGURE_RATE_SCALES[arguments.choice("rate_unit", rate_unit, FIGURE_RATE_UNITS)]
 
 
 def _axes(ax):

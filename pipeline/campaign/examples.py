@@ -17,6 +17,7 @@ from pathlib import Path
 
 from spinsail.core.atomic import atomic_paths
 from spinsail.core.errors import InputError
+from spinsail.pipeline.analysis.events import bundled_catalogue
 
 # example name -> (package holding its data files, package holding its configs)
 EXAMPLES = {"ikaros": ("spinsail.data.ikaros", "spinsail.sim.configs")}
@@ -36,7 +37,7 @@ IKAROS_CATALOGUE_HELP = "the bundled IKAROS catalogue, events.toml of `spinsail 
 
 def ikaros_catalogue() -> Path:
     """The installed IKAROS event catalogue's path (package data; the repository's data/ikaros/events.toml)."""
-    return Path(str(resources.files(EXAMPLES["ikaros"][0]) / "events.toml"))
+    return bundled_catalogue()
 
 
 @dataclass(frozen=True)

@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from spinsail.core.schemas import FIGURE_RATE_UNITS
 from spinsail.pipeline.cli import params
 
 
@@ -14,7 +15,7 @@ from spinsail.pipeline.cli import params
 @click.option("--out", type=click.Path(path_type=Path),
               help="The PNG to write [default: FILE's stem, _ and its kind, .png, in the current folder: "
                    "surrogate_deployment_window.png].")
-@click.option("--rate-unit", type=click.Choice(["deg/s", "rad/s"]), default="deg/s", show_default=True,
+@click.option("--rate-unit", type=click.Choice(FIGURE_RATE_UNITS), default=FIGURE_RATE_UNITS[0], show_default=True,
               help="The unit of rates and of their spectra's amplitudes.")
 @click.option("--json", "as_json", is_flag=True, help="Print what was written as JSON.")
 def plot(file: Path, out: Path | None, rate_unit: str, as_json: bool) -> None:
@@ -30,7 +31,7 @@ def plot(file: Path, out: Path | None, rate_unit: str, as_json: bool) -> None:
         raise click.BadParameter(f"{out}: give a .png file", param_hint="--out")
     kind = quicklook.kind_of(file)
     out = out if out is not None else Path.cwd() / f"{file.stem}_{kind.replace(' ', '_')}.png"
-    figures.save(quicklook.quick_look(file, rate_unit), out)
+    figures.save(quicklook.quick_look(file, rate_unit, kind), out)
     if as_json:
         params.echo_json({"plot": str(out), "kind": kind}, indent=2, sort_keys=True)
     else:

@@ -21,7 +21,7 @@ from scipy import signal  # noqa: E402
 
 from spinsail.core.atomic import atomic_path  # noqa: E402
 from spinsail.core.errors import InputError  # noqa: E402
-from spinsail.core.schemas import FIGURE_RATE_UNITS  # noqa: E402
+from spinsail.core.schemas import FIGURE_RATE_SCALES, FIGURE_RATE_UNITS  # noqa: E402
 from spinsail.core.inputs import input_file  # noqa: E402
 from spinsail.core.telemetry import read_telemetry  # noqa: E402
 from spinsail.core.telemetry import source_label as canonical_label  # noqa: E402
@@ -33,7 +33,7 @@ from spinsail.sim import fmm  # noqa: E402
 
 RAD_TO_DEG = 180.0 / np.pi
 # The unit rates and their spectra are drawn in: one unit across an event's figures.
-RATE_UNITS = dict(zip(FIGURE_RATE_UNITS, (RAD_TO_DEG, 1.0)))
+RATE_UNITS = FIGURE_RATE_SCALES
 DEFAULT_RATE_UNIT = FIGURE_RATE_UNITS[0]
 # A spacing beyond this multiple of the median is a data gap: lines break there.
 GAP_FACTOR = 1.5
@@ -575,27 +575,6 @@ def series_panels(t_s: np.ndarray, columns: Mapping[str, tuple[np.ndarray, str]]
         ax.grid(alpha=0.3)
     axes[-1, 0].set_xlabel("t [s]")
     axes[0, 0].set_title(title, fontsize=11)
-    fig.tight_layout()
-    return fig
-
-
-def peak_stems(f_hz: np.ndarray, amplitude: np.ndarray, rank: np.ndarray, spin_hz: float | None, unit: str,
-               title: str):
-    """A peaks table as stems of amplitude [``unit``] against frequency [Hz], each with its rank;
-    f / f_spin on the top axis when the spin rate is known."""
-    fig, ax = plt.subplots(figsize=(9.5, 3.6))
-    ax.vlines(f_hz, 0, amplitude, color="tab:orange", lw=1.5)
-    ax.plot(f_hz, amplitude, "v", color="tab:orange", ms=7)
-    for f, a, k in zip(f_hz, amplitude, rank):
-        ax.annotate(str(int(k)), (f, a), xytext=(4, 3), textcoords="offset points", fontsize=9)
-    ax.set_xlabel("frequency [Hz]")
-    ax.set_ylabel(f"peak amplitude [{unit}]")
-    if spin_hz:
-        top = ax.secondary_xaxis("top", functions=(lambda f: f / spin_hz, lambda x: x * spin_hz))
-        top.set_xlabel("frequency / spin rate [f/f_spin]")
-    ax.set_ylim(bottom=0)
-    ax.grid(alpha=0.3)
-    ax.set_title(title, fontsize=11)
     fig.tight_layout()
     return fig
 

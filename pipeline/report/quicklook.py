@@ -15,6 +15,7 @@ from spinsail.core import products
 from spinsail.core.errors import InputError
 from spinsail.core.telemetry import read_telemetry
 from spinsail.pipeline.analysis.chain import read_peaks, read_spectrum, read_window
+from spinsail.pipeline.analysis.results import Peaks
 from spinsail.pipeline.report import figures
 
 # What `spinsail plot` draws, by the kind of file.
@@ -39,17 +40,19 @@ def kind_of(path: Path) -> str:
     return kind
 
 
-def quick_look(path: str | Path, rate_unit: str = figures.DEFAULT_RATE_UNIT):
-    """The matplotlib Figure of the product at ``path`` (see KINDS); rates in ``rate_unit``."""
+def quick_look(path: str | Path, rate_unit: str = figures.DEFAULT_RATE_UNIT, kind: str | None = None):
+    """The matplotlib Figure of the product at ``path`` (see KINDS; ``kind`` if the caller has read
+    it already); rates in ``rate_unit``."""
     path = Path(path)
     figures.rate_scale(rate_unit)
-    kind = kind_of(path)
+    kind = kind_of(path) if kind is None else kind
     title = f"{path.name}"
     if kind == "peaks":
         frame, meta = read_peaks(path)
-        unit = (meta.get("columns") or {}).get("amplitude", "")
-        return figures.peak_stems(frame["f_hz"].to_numpy(), frame["amplitude"].to_numpy(), frame["rank"].to_numpy(),
-                                  meta.get("spin_rate_hz"), unit, f"{title}: {figures.source_label(meta)}")
+        ax = Peaks.from_product(frame, meta).plot(rate_unit=rate_unit)
+        ax.set_title(f"{title}: {figures.source_label(meta)}", fontsize=11)
+        ax.figure.tight_layout()
+        return ax.figure
     if kind == "mpm diagnostics":
         frame, meta = products.read_product(path, kind, HINT)
         units = meta.get("columns") or {}

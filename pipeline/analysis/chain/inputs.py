@@ -7,7 +7,6 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict
-from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -98,11 +97,9 @@ def _event_span(event: Any, epoch_utc: str | None) -> tuple[float, float]:
     """(start [s since the epoch], duration [s]) of ``event``'s analysis window: an Event, or the name of
     one in the bundled IKAROS catalogue (spinsail window's default)."""
     if isinstance(event, str):
-        from importlib import resources
+        from spinsail.pipeline.analysis.events import bundled_catalogue, load_catalogue
 
-        from spinsail.pipeline.analysis.events import load_catalogue
-
-        found = {e.name: e for e in load_catalogue(Path(str(resources.files("spinsail.data.ikaros") / "events.toml")))}
+        found = {e.name: e for e in load_catalogue(bundled_catalogue())}
         if event not in found:
             raise arguments.BadValue(f"event = {event!r}: not in the bundled catalogue ({', '.join(found)}); give "
                                      "one of those names or an Event (spinsail.pipeline.analysis.events)")

@@ -6,6 +6,8 @@ type and in which unit". Writers and readers in the stages take their schema fro
 
 from __future__ import annotations
 
+import math
+
 import pyarrow as pa
 
 # Canonical telemetry: required columns (extra channels keep their own units).
@@ -26,8 +28,10 @@ WINDOW_COLUMNS = {
 }
 
 SPECTRUM_AXES = ("wx", "wy")
-# The units figures may draw rates and their spectra in (one for both), the first the default.
-FIGURE_RATE_UNITS = ("deg/s", "rad/s")
+# The units figures may draw rates and their spectra in (one for both), the first the default, with
+# each one's factor from rad/s.
+FIGURE_RATE_SCALES = {"deg/s": 180.0 / math.pi, "rad/s": 1.0}
+FIGURE_RATE_UNITS = tuple(FIGURE_RATE_SCALES)
 # A spectrum's method -> the quantity it gives: an amplitude spectrum [rad/s] or a PSD [(rad/s)^2/Hz].
 SPECTRUM_QUANTITIES = {"fft": "amplitude", "welch": "psd"}
 
