@@ -1102,26 +1102,27 @@ def test_many_events_load_in_linear_time_and_beyond_the_limit_are_refused(files,
 
     d = files["dir"]
     head = _campaign_text(files).split("[[event]]")[0]
-    many = "".join(f'[[event]]\nname = "e{i}"\ntelemetry = "raw"\ntime = {i}.0\n' for i in range(20_000))
-    path = d / f"{next(_counter)}_campaign.toml"
-    text = head + many + '[preset.ci]\ndescription = "x"\n'
-    path.write_text(text, encoding="utf-8")
-    small = d / f"{next(_counter)}_campaign.toml"
-    small.write_text(_campaign_text(files), encoding="utf-8")
+
+    def campaign_of(n: int) -> Path:
+        many = "".join(f'[[event]]\nname = "e{i}"\ntelemetry = "raw"\ntime = {i}.0\n' for i in range(n))
+        out = d / f"{next(_counter)}_campaign.toml"
+        out.write_text(head + many + '[preset.ci]\ndescription = "x"\n', encoding="utf-8")
+        return out
+
+    small, path = campaign_of(2_000), campaign_of(20_000)
     _load_campaign_only(files, small)  # the command's modules imported: not part of what is measured
-    # The work against a floor every reader pays, both as this process's CPU time (other jobs on the
-    # machine do not count in it): parsing the TOML text. Reading the campaign checks each of its
-    # 20 000 events (keys, types, ranges, names, duplicates); that may cost as much again as the
-    # parse and a half more, not the many times a per-event file read or a duplicate check over the
-    # events read so far (quadratic) cost.
-    start = time.process_time()
-    tomllib.loads(text)
-    parse_s = time.process_time() - start
-    start = time.process_time()
-    r = _load_campaign_only(files, path)
-    cpu_s = time.process_time() - start
-    assert "no such telemetry file" in r.stderr, r.stderr  # the campaign itself was read
-    assert cpu_s < 4.0 * parse_s, (cpu_s, parse_s)
+    # Two sizes' work in one run, as this process's CPU time (other jobs on the machine do not count
+    # in it), the best of two rounds each: reading 10 times the events costs about 10 times as much
+    # when each event is checked once, and about 100 times when each is checked against the events
+    # read before it (a duplicate search, a file read per event over a growing list).
+    cpu = {}
+    for _ in range(2):
+        for p in (small, path):
+            start = time.process_time()
+            r = _load_campaign_only(files, p)
+            cpu[p] = min(cpu.get(p, math.inf), time.process_time() - start)
+            assert "no such telemetry file" in r.stderr, r.stderr  # the campaign itself was read
+    assert cpu[path] < 30.0 * cpu[small], cpu
     catalogue = d / f"{next(_counter)}_events.toml"
     catalogue.write_text("".join(f'[[event]]\nname = "e{i}"\nt = {i}.0\n' for i in range(6)), encoding="utf-8")
     monkeypatch.setattr(events, "MAX_EVENTS", 5)  # a catalogue's limit
