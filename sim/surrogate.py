@@ -189,11 +189,13 @@ class EventSpec:
         return self.event_t_s + self.excitation_s
 
 
-def _biases(x: float, y: float, z: float) -> tuple[Bias, Bias, Bias]:
+def _biases(x: float, y: float, z: float, drifting: bool = True) -> tuple[Bias, Bias, Bias]:
+    """Offsets x, y, z [deg/s] with each axis's slow wander; ``drifting``: and its linear drift."""
+    on = 1.0 if drifting else 0.0
     return (
-        Bias(x, 2.0e-8, 0.0004, 31_000.0, 0.3),
-        Bias(y, -1.5e-8, 0.0003, 27_000.0, 2.1),
-        Bias(z, 1.0e-8, 0.0002, 35_000.0, 4.0),
+        Bias(x, on * 2.0e-8, 0.0004, 31_000.0, 0.3),
+        Bias(y, on * -1.5e-8, 0.0003, 27_000.0, 2.1),
+        Bias(z, on * 1.0e-8, 0.0002, 35_000.0, 4.0),
     )
 
 
@@ -385,7 +387,9 @@ class LongRecordSpec:
     pulses_t_s: tuple[float, ...] = ()  # thruster pulse starts
     pulse_length_s: float = 3.0
     gaps: tuple[tuple[float, float], ...] = ()  # [start, end) with no rows
-    bias_deg_s: tuple[Bias, Bias, Bias] = field(default_factory=lambda: _biases(0.0012, -0.0008, 0.0015))
+    # Without the event files' linear drift: over months a linear bias drift would grow without bound (on wz,
+    # a false spin change that moves every f/f_spin), where a real gyro's bias stays bounded between calibrations.
+    bias_deg_s: tuple[Bias, Bias, Bias] = field(default_factory=lambda: _biases(0.0012, -0.0008, 0.0015, drifting=False))
     spacecraft: str = "IKAROS"
     row_group_s: float = DAY_S  # one row group of the Parquet file per this span
 
