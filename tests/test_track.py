@@ -26,7 +26,7 @@ STEP_T_S = 1.5 * DAY
 STEP_F_REL = 0.01  # B1 up by 1 %
 PULSE_T_S = 0.6 * DAY
 GAP = (2.2 * DAY, 2.2 * DAY + 600.0)
-JSON_KEYS = {"mode", "time_s", "before_f_norm", "before_f_norm_unc", "after_f_norm", "after_f_norm_unc"}
+JSON_KEYS = {"mode", "kind", "time_s", "before_f_norm", "before_f_norm_unc", "after_f_norm", "after_f_norm_unc"}
 
 
 def _record(path, **spec):
@@ -54,6 +54,7 @@ def test_a_one_percent_step_in_b1_is_found_within_two_hops_with_its_sign_and_siz
     b1 = [c for c in stepped["json"] if c["mode"] == "B1"]
     assert len(b1) == 1
     change = b1[0]
+    assert change["kind"] == "step"
     assert abs(change["time_s"] - STEP_T_S) <= 2 * stepped["meta"]["hop_s"]
     programmed = STEP_F_REL * change["before_f_norm"]
     size = change["after_f_norm"] - change["before_f_norm"]
@@ -69,7 +70,7 @@ def test_the_json_is_a_list_of_change_points_with_their_sigmas(stepped):
     assert isinstance(stepped["json"], list)
     for change in stepped["json"]:
         assert JSON_KEYS <= set(change)
-        assert all(isinstance(change[k], float) for k in JSON_KEYS - {"mode"})
+        assert all(isinstance(change[k], float) for k in JSON_KEYS - {"mode", "kind"})
         assert change["before_f_norm_unc"] > 0 and change["after_f_norm_unc"] > 0
 
 
@@ -148,6 +149,36 @@ def test_detect_changes_counts_only_runs_beyond_k_sigma():
         assert len(found) == expected
         if expected:
             assert found["window"].iloc[0] in (59, 60, 61)
+
+
+def _synthetic_tracks(values, hop_s=100.0, window_s=200.0):
+    n = len(values)
+    return pd.DataFrame({"window": np.arange(n), "t_s": hop_s * np.arange(n) + 0.5 * window_s,
+                         "start_s": hop_s * np.arange(n), "duration_s": window_s, "mode": "B1",
+                         "f_norm": values, "f_unc": 1e-4, "flags": ""})
+
+
+def test_a_step_after_a_slow_drift_is_found_against_the_windows_just_before_it():
+    """The track wanders away from its first reference, then steps back by 10 sigma: one drift, one step."""
+    rng = np.random.default_rng(11)
+    n = 400
+    level = 1.5 - np.minimum(np.arange(n), 250) * 0.015 / 250 + np.where(np.arange(n) >= 300, 0.02, 0.0)
+    found = tracking.detect_changes(_synthetic_tracks(level + 0.002 * rng.standard_normal(n)), overlap_factor=2.0)
+    steps = found[found["kind"] == "step"]
+    assert len(steps) == 1 and steps["window"].iloc[0] in (299, 300, 301)
+    assert steps["size_f_norm"].iloc[0] == pytest.approx(0.02, abs=3 * steps["size_f_norm_unc"].iloc[0])
+    drifts = found[found["kind"] == "drift"]
+    assert len(drifts) >= 1 and (drifts["size_f_norm"] < 0).all() and (drifts["window"] < 300).all()
+
+
+def test_a_slow_drift_is_reported_as_a_drift_and_a_steady_track_gives_nothing():
+    rng = np.random.default_rng(12)
+    n = 600
+    noise = 0.002 * rng.standard_normal(n)
+    assert tracking.detect_changes(_synthetic_tracks(1.5 + noise), overlap_factor=2.0).empty
+    ramp = 1.5 + 0.03 * np.arange(n) / n  # 15 sigma of one window over the record, 0.025 sigma a window
+    found = tracking.detect_changes(_synthetic_tracks(ramp + noise), overlap_factor=2.0)
+    assert len(found) >= 1 and set(found["kind"]) == {"drift"} and (found["size_f_norm"] > 0).all()
 
 
 def test_a_step_change_keeps_the_whirl_continuous():

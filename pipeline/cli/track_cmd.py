@@ -33,8 +33,8 @@ from spinsail.pipeline.cli import params
               help=f"Folder of the products: <name>.tracks.parquet, <name>.changes.csv, <name>.tracks.png "
                    f"[default: outputs/tracks {params.CWD}].")
 @click.option("--json", "as_json", is_flag=True,
-              help="Print the change points as JSON: a list of objects with mode, time_s, before_f_norm, "
-                   "after_f_norm and their sigmas.")
+              help="Print the change points as JSON: a list of objects with mode, kind (step or drift), time_s, "
+                   "before_f_norm, after_f_norm and their sigmas.")
 def track(telemetry, config, window_s, hop_s, k_sigma, m_windows, tolerance, max_gap_s, workers, scheduler,
           out_dir, as_json) -> None:
     """Follow the modes of canonical TELEMETRY through the whole record, window by window, and find where they change.
@@ -65,7 +65,7 @@ def track(telemetry, config, window_s, hop_s, k_sigma, m_windows, tolerance, max
     click.echo(f"tracks{label}: {meta['n_windows']} windows of {meta['window_s']:g} s every {meta['hop_s']:g} s; "
                f"flagged: {flagged}; {len(result.changes)} change point(s)")
     for c in result.change_records():
-        click.echo(f"  {c['mode']} at t = {c['time_s']:.0f} s: f/f_spin {c['before_f_norm']:.5f} ± "
+        click.echo(f"  {c['mode']} {c['kind']} at t = {c['time_s']:.0f} s: f/f_spin {c['before_f_norm']:.5f} ± "
                    f"{c['before_f_norm_unc']:.5f} -> {c['after_f_norm']:.5f} ± {c['after_f_norm_unc']:.5f} "
                    f"({c['size_sigma']:+.1f} sigma)")
     click.echo("  -> " + ", ".join(str(p) for p in paths))

@@ -16,8 +16,9 @@ For each window [start, start + window_s) of canonical telemetry, a hop apart
    nearest, within ``tolerance``, and each mode takes the highest of its lines
    (:func:`spinsail.pipeline.compare.match.assign_modes`, strategy "highest"); a mode without
    a line is ``missing`` in that window, never filled with another mode's line;
-4. change points: per mode, where f/f_spin leaves its reference by more than ``k_sigma``
-   sigma for ``m_windows`` consecutive tracked windows (:func:`detect_changes`).
+4. change points: per mode, where f/f_spin leaves the windows just before (a step) or its
+   reference since the start or the last change (a drift) by more than ``k_sigma`` sigma for
+   ``m_windows`` consecutive tracked windows (:func:`detect_changes`).
 
 Windows are identified in batches of consecutive windows, each batch reading only its own span
 of the file (:func:`spinsail.core.telemetry.read_telemetry_span`), so memory is bounded by the
@@ -58,9 +59,9 @@ SPIN_TOLERANCE = 1.0e-3  # largest change of the spin rate across a window, rela
 F_MAX_MARGIN = 1.25  # the band searched reaches this far above the highest mode
 EXTRA_LINES = 2  # pencil modes asked for beyond the tracked modes (a split line, a noise line)
 TRACK_MEMORY = 8  # tracked windows whose median is where a mode is expected next
-WINDOWS_PER_BATCH = 64
+WINDOWS_PER_BATCH = 64  # windows identified together from one read of the file
 MIN_WINDOW_SAMPLES = 64  # shorter windows resolve no mode
-MAX_WINDOWS = 1_000_000  # a year at 1 Hz with the default window has about 18 000  # windows identified together from one read of the file
+MAX_WINDOWS = 1_000_000  # a year at 1 Hz with the default window has about 18 000
 FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING = "thruster", "gap", "spin_change", "no_spin", "missing"
 FLAGS = (FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING)
 THRUSTER_COLUMN = "thruster_flag"
@@ -222,6 +223,28 @@ def identify_batch(path: str, meta: dict[str, Any], starts: list[float], window_
 
 # ---- following and change detection (pure) ------------------------------------------------------
 
+def with_damping_scatter(tracks: pd.DataFrame, neighbours: int = DEFAULT_REFERENCE_WINDOWS) -> pd.DataFrame:
+    """The tracks with each damping's 1 sigma raised to the scatter of the mode's damping around it.
+
+    A randomly excited mode's damping, from a window a few decay times long, scatters from
+    window to window far beyond the bound ``damping_unc`` starts with (docs/tracking.md). Per
+    mode, over its windows with a damping, the scatter at a window is 1.4826 times the median
+    absolute deviation of the ``neighbours`` such windows around it (a robust standard
+    deviation, the damping taken as steady over that span); ``damping_unc`` becomes the larger.
+    """
+    out = tracks.copy()
+    for _, g in out[np.isfinite(out["damping"])].groupby("mode", sort=False):
+        z = g.sort_values("t_s")["damping"]
+        r = min(neighbours, z.size)
+        if r < 3:
+            continue
+        blocks = np.lib.stride_tricks.sliding_window_view(z.to_numpy(), r)
+        scatter = np.std(blocks, axis=1, ddof=1)
+        centred = np.clip(np.arange(z.size) - r // 2, 0, blocks.shape[0] - 1)
+        out.loc[z.index, "damping_unc"] = np.maximum(out.loc[z.index, "damping_unc"].to_numpy(), scatter[centred])
+    return out
+
+
 def follow_modes(results: list[dict[str, Any]], modes: Mapping[str, float], tolerance: float = DEFAULT_TOLERANCE
                  ) -> pd.DataFrame:
     """The tracks: one row per window and mode (columns :data:`spinsail.core.schemas.TRACK_COLUMNS`).
@@ -280,79 +303,134 @@ def _split(x: np.ndarray, lo: int, hi: int, reach: int) -> int:
     return best
 
 
-def _confirmed(x: np.ndarray, u: np.ndarray, tc: np.ndarray, start: np.ndarray, end: np.ndarray, base: int, j: int,
-               k_sigma: float, m_windows: int, reference_windows: int, overlap_factor: float
-               ) -> tuple[int, dict[str, Any], int] | None:
-    """The change the run of windows from j points at, if its before and after means differ by more than
-    k_sigma times their difference's sigma: (first window of the new level, the change's record, first
-    window wholly after it); None otherwise."""
-    k = _split(x, max(base + reference_windows // 2, j - 1), j + m_windows, reference_windows)
-    t_change = 0.5 * (tc[k - 1] + tc[k])
-    before = np.nonzero((end <= t_change) & (np.arange(x.size) >= base))[0][-reference_windows:]
-    after_all = np.nonzero(start >= t_change)[0]
-    after = after_all[:reference_windows]
+def _change_record(kind: str, t_change: float, b: float, b_unc: float, a: float, a_unc: float, n_before: int,
+                   n_after: int) -> dict[str, Any]:
+    size_unc = math.hypot(a_unc, b_unc)
+    return {"kind": kind, "time_s": float(t_change), "before_f_norm": b, "before_f_norm_unc": b_unc,
+            "after_f_norm": a, "after_f_norm_unc": a_unc, "size_f_norm": a - b, "size_f_norm_unc": size_unc,
+            "size_sigma": (a - b) / size_unc if size_unc > 0 else math.inf, "n_before": n_before, "n_after": n_after}
+
+
+@dataclass(frozen=True)
+class _ModeTrack:
+    """One mode's tracked windows in time order, and the rule's settings (for :func:`detect_changes`)."""
+
+    x: np.ndarray  # f_norm [1]
+    u: np.ndarray  # its 1 sigma [1]
+    tc: np.ndarray  # window centres [s]
+    start: np.ndarray  # window starts [s]
+    end: np.ndarray  # window ends [s]
+    k_sigma: float
+    m_windows: int
+    reference_windows: int
+    overlap_factor: float
+
+
+def _confirmed_step(m: _ModeTrack, base: int, j: int) -> tuple[int, dict[str, Any], int] | None:
+    """The step the run of windows from j points at, if the means before and after it differ by more
+    than k_sigma times their difference's sigma: (first window of the new level, the change's record,
+    first window wholly after it); None otherwise."""
+    r = m.reference_windows
+    k = _split(m.x, max(base + r // 2, j - 1), j + m.m_windows, r)
+    t_change = 0.5 * (m.tc[k - 1] + m.tc[k])
+    before = np.nonzero((m.end <= t_change) & (np.arange(m.x.size) >= base))[0][-r:]
+    after_all = np.nonzero(m.start >= t_change)[0]
+    after = after_all[:r]
     if after.size < 2 or before.size < 2:
         return None
-    b, b_unc = _mean_and_sigma(x[before], u[before], overlap_factor)
-    a, a_unc = _mean_and_sigma(x[after], u[after], overlap_factor)
-    size_unc = math.hypot(a_unc, b_unc)
-    if not abs(a - b) > k_sigma * size_unc:
+    b, b_unc = _mean_and_sigma(m.x[before], m.u[before], m.overlap_factor)
+    a, a_unc = _mean_and_sigma(m.x[after], m.u[after], m.overlap_factor)
+    if not abs(a - b) > m.k_sigma * math.hypot(a_unc, b_unc):
         return None
-    return k, {"time_s": float(t_change), "before_f_norm": b, "before_f_norm_unc": b_unc, "after_f_norm": a,
-               "after_f_norm_unc": a_unc, "size_f_norm": a - b, "size_f_norm_unc": size_unc,
-               "size_sigma": (a - b) / size_unc if size_unc > 0 else math.inf,
-               "n_before": int(before.size), "n_after": int(after.size)}, int(after_all[0])
+    return k, _change_record("step", t_change, b, b_unc, a, a_unc, int(before.size), int(after.size)), int(after_all[0])
+
+
+def _confirmed_drift(m: _ModeTrack, base: int, j: int) -> tuple[int, dict[str, Any], int] | None:
+    """The move away from the reference (the first reference_windows windows from base) that the run
+    from j shows, if the mean of up to reference_windows windows from j differs from the reference's
+    by more than k_sigma times their difference's sigma: (j, the change's record, j); None otherwise."""
+    r = m.reference_windows
+    reference, after = np.arange(base, base + r), np.arange(j, min(j + r, m.x.size))
+    if after.size < 2:
+        return None
+    b, b_unc = _mean_and_sigma(m.x[reference], m.u[reference], m.overlap_factor)
+    a, a_unc = _mean_and_sigma(m.x[after], m.u[after], m.overlap_factor)
+    if not abs(a - b) > m.k_sigma * math.hypot(a_unc, b_unc):
+        return None
+    t_change = 0.5 * (m.tc[j] + m.tc[j + m.m_windows - 1])  # the middle of the run that crossed the level
+    return j, _change_record("drift", t_change, b, b_unc, a, a_unc, int(reference.size), int(after.size)), j
+
+
+def _mode_changes(m: _ModeTrack) -> list[tuple[int, dict[str, Any]]]:
+    """The change points of one mode: (index of the first window of the new level, record), in time order."""
+    r, w = m.reference_windows, m.m_windows
+    m_eff = max(w / m.overlap_factor, 1.0)
+    n_eff = max(r / m.overlap_factor, 1.0)
+    scale = m.k_sigma * MEDIAN_EFFICIENCY * math.sqrt(1.0 / m_eff + 1.0 / n_eff)
+    runs = np.median(np.lib.stride_tricks.sliding_window_view(m.x, w), axis=1)  # of x[j : j + w]
+    blocks = np.lib.stride_tricks.sliding_window_view(m.x, r)  # x[i : i + r]
+    ref = np.median(blocks, axis=1)
+    spread = np.maximum(1.4826 * np.median(np.abs(blocks - ref[:, np.newaxis]), axis=1),
+                        np.median(np.lib.stride_tricks.sliding_window_view(m.u, r), axis=1))
+    # The recent reference of run j: the r windows that end at or before window j starts (none overlaps it).
+    recent = np.searchsorted(m.end, m.start[: runs.size], side="right") - r
+    out = []
+    base = 0
+    while base + r + w <= m.x.size:
+        j_all = np.arange(base + r, runs.size)
+        i = recent[j_all]
+        step = (i >= base) & (np.abs(runs[j_all] - ref[np.maximum(i, 0)]) > scale * spread[np.maximum(i, 0)])
+        drift = np.abs(runs[j_all] - ref[base]) > scale * spread[base]
+        found = None
+        for n in np.nonzero(step | drift)[0]:
+            j = int(j_all[n])
+            found = _confirmed_step(m, base, j) if step[n] else None
+            if found is None and drift[n]:
+                found = _confirmed_drift(m, base, j)
+            if found is not None:
+                break
+        if found is None:
+            break
+        k, change, base = found
+        out.append((k, change))
+    return out
 
 
 def detect_changes(tracks: pd.DataFrame, k_sigma: float = DEFAULT_K_SIGMA, m_windows: int = DEFAULT_M_WINDOWS,
                    reference_windows: int = DEFAULT_REFERENCE_WINDOWS, overlap_factor: float = 1.0) -> pd.DataFrame:
     """Change points of each mode's f/f_spin (columns :data:`spinsail.core.schemas.CHANGE_COLUMNS`).
 
-    Per mode, over its tracked windows in time order (docs/tracking.md): the reference is the
-    median of the first ``reference_windows`` (after the start, or after the previous change)
-    and the scatter ``s`` of one window the larger of 1.4826 times their median absolute
-    deviation and their median sigma. A change is found where the median of ``m_windows``
-    consecutive windows is more than ``k_sigma`` times its own sigma from the reference:
-    ``|median - ref| > k_sigma 1.2533 s sqrt(1 / m_eff + 1 / n_eff)``, m_eff and n_eff the
-    windows counted as independent (``overlap_factor`` = window / hop overlapping windows as
-    one; 1.2533 = sqrt(pi / 2), the median's sigma over the mean's). A median, not a mean, so
-    that one stray line in the run does not make a change.
-    The change is then placed at the least-squares split of the values around that run; its
-    time is halfway between the centres of the windows either side of the split. The before
-    and after values are the means of up to ``reference_windows`` windows wholly before and
-    wholly after that time (:func:`_mean_and_sigma`), and the change is reported only if they
-    differ by more than ``k_sigma`` times their difference's sigma (else the search goes on
-    with the next run beyond the threshold); after a change the search goes on from the first
-    window wholly after it, with a new reference.
+    Per mode, over its tracked windows in time order (docs/tracking.md), with ``r`` =
+    ``reference_windows`` and ``m`` = ``m_windows``. A reference is the median of r windows and
+    its scatter ``s`` per window the larger of 1.4826 times their median absolute deviation and
+    their median sigma. A run, the median of m consecutive windows, is beyond a reference when
+    ``|run - ref| > k_sigma 1.2533 s sqrt(1 / m_eff + 1 / r_eff)``, m_eff and r_eff the windows
+    counted as independent (``overlap_factor`` = window / hop overlapping windows as one;
+    1.2533 = sqrt(pi / 2), the median's sigma over the mean's). A median, so that one stray line
+    in the run does not make a change. Two references, two kinds of change:
+
+    - ``step``: the run is beyond the r windows that end before it starts. The step is placed
+      at the least-squares split of the values around the run, its time halfway between the
+      centres of the windows either side; it is reported if the means of up to r windows wholly
+      before and wholly after that time differ by more than ``k_sigma`` times their
+      difference's sigma (:func:`_mean_and_sigma`).
+    - ``drift``: the run is beyond the first r windows after the start (or the previous change),
+      and the mean of up to r windows from the run differs from theirs by more than
+      ``k_sigma`` sigma: a move too slow for the step rule. Its time is the middle of the run.
+
+    Either way the search goes on after the change, with the reference set anew there.
     """
     out = []
-    m_eff = max(m_windows / overlap_factor, 1.0)
-    n_eff = max(reference_windows / overlap_factor, 1.0)
     for name, g in tracks[tracks["flags"] == ""].groupby("mode", sort=False):
         if len(g) < reference_windows + m_windows:
             continue
         g = g.sort_values("t_s")
-        x, u, tc = g["f_norm"].to_numpy(), g["f_unc"].to_numpy(), g["t_s"].to_numpy()
-        start, end, win = g["start_s"].to_numpy(), (g["start_s"] + g["duration_s"]).to_numpy(), g["window"].to_numpy()
-        runs = np.median(np.lib.stride_tricks.sliding_window_view(x, m_windows), axis=1)  # of x[j : j + m]
-        base = 0
-        while base + reference_windows + m_windows <= x.size:
-            ref_x = x[base:base + reference_windows]
-            ref = float(np.median(ref_x))
-            s = max(1.4826 * float(np.median(np.abs(ref_x - ref))), float(np.median(u[base:base + reference_windows])))
-            threshold = k_sigma * s * MEDIAN_EFFICIENCY * math.sqrt(1.0 / m_eff + 1.0 / n_eff)
-            beyond = base + reference_windows + np.nonzero(np.abs(runs[base + reference_windows:] - ref) > threshold)[0]
-            found = None
-            for j in beyond:
-                found = _confirmed(x, u, tc, start, end, base, int(j), k_sigma, m_windows, reference_windows,
-                                   overlap_factor)
-                if found is not None:
-                    break
-            if found is None:
-                break
-            k, change, after_first = found
-            out.append({"mode": name, "window": int(win[k]), **change})
-            base = after_first
+        m = _ModeTrack(x=g["f_norm"].to_numpy(), u=g["f_unc"].to_numpy(), tc=g["t_s"].to_numpy(),
+                       start=g["start_s"].to_numpy(), end=(g["start_s"] + g["duration_s"]).to_numpy(),
+                       k_sigma=k_sigma, m_windows=m_windows, reference_windows=reference_windows,
+                       overlap_factor=overlap_factor)
+        window = g["window"].to_numpy()
+        out += [{"mode": name, "window": int(window[k]), **change} for k, change in _mode_changes(m)]
     frame = pd.DataFrame(out, columns=list(CHANGE_COLUMNS))
     return frame.sort_values(["time_s", "mode"], kind="stable").reset_index(drop=True)
 
@@ -572,7 +650,7 @@ def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = N
             futures = client.map(identify_batch, [path] * len(batches), [meta] * len(batches), batches,
                                  window_s=window_s, modes=dict(modes), params=params, pure=False)
             results = [r for batch in client.gather(futures) for r in batch]
-    tracks = follow_modes(results, modes, params.tolerance)
+    tracks = with_damping_scatter(follow_modes(results, modes, params.tolerance), params.reference_windows)
     changes = detect_changes(tracks, params.k_sigma, params.m_windows, params.reference_windows,
                              overlap_factor=max(window_s / hop_s, 1.0))
     flagged = {flag: sum(flag in r["flags"] for r in results) for flag in FLAGS if flag != FLAG_MISSING}
@@ -601,8 +679,9 @@ def changes_header(result: Tracks) -> str:
     """The comment lines above the change-point CSV: what it is, its source, its rule and units."""
     p = result.metadata["params"]
     return (f"Change points of the mode tracks of {result.metadata['telemetry']} ({source_label(result.metadata['source'])}).\n"
-            f"Rule: the median of {p['m_windows']} consecutive windows beyond {p['k_sigma']:g} sigma of the reference, "
-            f"confirmed by the before/after means (docs/tracking.md).\n"
+            f"Rule: the median of {p['m_windows']} consecutive windows beyond {p['k_sigma']:g} sigma of the windows "
+            "just before it (a step) or of the reference since the start or the last change (a drift), confirmed by "
+            "the before/after means (docs/tracking.md).\n"
             "Units: " + ", ".join(f"{c} [{u}]" for c, u in CHANGE_COLUMNS.items() if u) + ".")
 
 

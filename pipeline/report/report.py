@@ -481,8 +481,9 @@ def pending_text(pending: Mapping[str, Sequence[str]]) -> str:
 
 
 TRACKS_NOTE = ("Each mode followed window by window through the whole record (docs/tracking.md): grey, windows "
-               "kept out (thruster pulse, gap, spin change); black lines, change points. A change point is a run of "
-               "windows beyond its threshold in sigma, confirmed by the means before and after it.")
+               "kept out (thruster pulse, gap, spin change); black lines, change points. A change point is a step (a run of "
+               "windows beyond its threshold in sigma from the windows just before it) or a drift (beyond the reference "
+               "since the start or the last change), each confirmed by the means before and after it.")
 
 
 def tracks_part(tracks: Sequence[tuple[str, Path, Path]]) -> Part:
@@ -493,7 +494,7 @@ def tracks_part(tracks: Sequence[tuple[str, Path, Path]]) -> Part:
         sections.append(Figure(f"Mode tracks: {source}", f"f / f_spin of each mode through {source}, over the FMM's "
                                                           "lines (dashed).", png.read_bytes()))
         shown = pd.DataFrame({
-            "Mode": frame["mode"], "Time [s]": frame["time_s"].map(lambda x: f"{x:.0f}"),
+            "Mode": frame["mode"], "Kind": frame["kind"], "Time [s]": frame["time_s"].map(lambda x: f"{x:.0f}"),
             "Before [f/f_spin]": [with_uncertainty(v, u) for v, u in zip(frame["before_f_norm"],
                                                                        frame["before_f_norm_unc"], strict=True)],
             "After [f/f_spin]": [with_uncertainty(v, u) for v, u in zip(frame["after_f_norm"],

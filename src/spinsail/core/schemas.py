@@ -110,6 +110,7 @@ TRACK_COLUMNS = {
 # Change points of the mode tracks (CSV): one row per change found.
 CHANGE_COLUMNS = {
     "mode": "",
+    "kind": "",  # step (against the windows just before) or drift (against the reference since the last change)
     "time_s": "s",  # between the last window before the change and the first beyond it
     "window": "1",  # the first window of the new level
     "before_f_norm": "1",
