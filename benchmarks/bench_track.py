@@ -5,7 +5,9 @@ Writes the long record (sim.surrogate.year_record, or a month with --quick) with
 ru_maxrss, is its own; the dask workers' peaks are read from them) and prints windows per
 second, peak memory and what was found: the step, and the false alarms (change points of the
 modes that did not change). A second record without any change, of the same length, gives the
-false-alarm count of a no-change record (--quick: a month). Prints BENCH lines at the end.
+false-alarm count of a no-change record (--quick: a month), and its damping against the programmed
+one: the median over the programmed value, and the share of windows whose 1 sigma reaches it.
+Prints BENCH lines at the end.
 
     python benchmarks/bench_track.py [--quick] [--workers 2] [--keep DIR]
 """
@@ -40,6 +42,7 @@ if __name__ == "__main__":
     else:
         result = track.track(sys.argv[1])
     seconds = time.perf_counter() - t0
+    result.tracks.to_parquet(sys.argv[3])
     print(json.dumps({"seconds": seconds, "n_windows": result.metadata["n_windows"],
                       "hop_s": result.metadata["hop_s"], "window_s": result.metadata["window_s"],
                       "changes": result.change_records(),
@@ -49,9 +52,25 @@ if __name__ == "__main__":
 
 
 def run_child(path: Path, workers: int) -> dict:
-    done = subprocess.run([sys.executable, "-c", CHILD, str(path), str(workers)], capture_output=True, text=True,
-                          check=True)
-    return json.loads(done.stdout.strip().splitlines()[-1])
+    tracks = path.with_suffix(".tracks.parquet")
+    done = subprocess.run([sys.executable, "-c", CHILD, str(path), str(workers), str(tracks)], capture_output=True,
+                          text=True, check=True)
+    return {**json.loads(done.stdout.strip().splitlines()[-1]), "tracks": tracks}
+
+
+def damping_figures(tracks: Path, spec) -> dict[str, tuple[float, float]]:
+    """Per mode: (median tracked damping over the programmed one, share of windows within 1 sigma of it)."""
+    import numpy as np
+    import pandas as pd
+
+    frame = pd.read_parquet(tracks)
+    out = {}
+    for m in spec.modes:
+        g = frame[(frame["mode"] == m.label) & np.isfinite(frame["damping"])]
+        if len(g):
+            out[m.label] = (float(g["damping"].median() / m.zeta),
+                            float((np.abs(g["damping"] - m.zeta) <= g["damping_unc"]).mean()))
+    return out
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -78,9 +97,10 @@ def main(argv: list[str] | None = None) -> None:
         r = results[name]
         print(f"{name}: {r['n_windows']} windows in {r['seconds']:.0f} s; changes: {r['changes']}", flush=True)
     step = results["step"]
-    b1 = [c for c in step["changes"] if c["mode"] == "B1"]
-    false_step = [c for c in step["changes"] if c["mode"] != "B1"] + b1[1:]
+    b1 = [c for c in step["changes"] if c["mode"] == "B1" and c["kind"] == "step"]
     found = b1[0] if b1 else None
+    false_step = [c for c in step["changes"] if c is not found]
+    damping = damping_figures(results["none"]["tracks"], records["none"][1])
     print(f"BENCH track_{tag}_windows {step['n_windows']} windows")
     print(f"BENCH track_{tag}_seconds {step['seconds']:.1f} s")
     print(f"BENCH track_{tag}_windows_per_s {step['n_windows'] / step['seconds']:.1f} windows/s")
@@ -97,6 +117,9 @@ def main(argv: list[str] | None = None) -> None:
     print(f"BENCH track_{tag}_false_alarms_step_record {len(false_step)} change points")
     print(f"BENCH track_{tag}_false_alarms_no_change {len(results['none']['changes'])} change points "
           f"({3 * results['none']['n_windows']} mode-windows)")
+    for mode, (ratio, covered) in damping.items():
+        print(f"BENCH track_{tag}_damping_{mode}_median_over_programmed {ratio:.2f} x")
+        print(f"BENCH track_{tag}_damping_{mode}_within_1_sigma {100 * covered:.0f} % of windows")
 
 
 if __name__ == "__main__":
