@@ -147,3 +147,20 @@ def test_window_refuses_an_event_of_another_telemetry_file(telemetry):
     r = run("window", telemetry["deployment"], "--event", "reorientation",
             "--catalogue", DATA / "events.toml")
     assert r.exit_code == 2 and "belongs to surrogate_reorientation.csv" in r.output
+
+
+def test_every_utc_to_t_conversion_counts_a_leap_second_as_t_does():
+    """t is elapsed SI seconds: an event given in UTC, an instant given to spinsail.spectrum and a candidate's
+    UTC label all count the leap second at the end of 2012-06-30 (one class of conversion, one rule)."""
+    from spinsail.pipeline.analysis import events
+    from spinsail.pipeline.analysis.chain.inputs import instant_s
+
+    epoch, utc = "2012-06-30T23:59:00Z", "2012-07-01T00:01:00Z"
+    event = events.Event("deployment", "deployment", None, utc, 60.0, 3600.0)
+    assert event.time_s(epoch) == 121.0
+    assert instant_s("start", utc, epoch) == 121.0
+    assert events.utc_after(epoch, 121.0) == "2012-07-01T00:01:00.000Z"
+    assert events.elapsed_s("2012-06-30T23:59:60.5Z", epoch, "event") == 60.5
+    assert instant_s("start", utc, "2012-06-30T23:59:60Z") == 61.0  # an epoch at the leap second: it, then 60 s
+    with pytest.raises(InputError, match="not an ISO 8601 UTC time"):
+        events.elapsed_s("2012-07-01T25:00:00Z", epoch, "event 'x'")

@@ -88,7 +88,7 @@ class Event:
             return self.t_s
         if epoch_utc is None:
             raise InputError(f"event {self.name!r}: given in UTC but the telemetry has no epoch_utc; give t instead")
-        return (parse_utc(self.utc, f"event {self.name!r}") - parse_utc(epoch_utc, "telemetry epoch_utc")).total_seconds()
+        return elapsed_s(self.utc, epoch_utc, f"event {self.name!r}")
 
 
 @dataclass(frozen=True)
@@ -113,9 +113,26 @@ def parse_utc(text: str, where: str) -> datetime:
     return stamp
 
 
+def elapsed_s(utc: str, epoch_utc: str, where: str) -> float:
+    """Seconds from ``epoch_utc`` to the UTC instant ``utc`` as the data's ``t`` counts them (elapsed
+    SI seconds: a leap second between the two counts; a ``23:59:60`` tag is the leap second itself)."""
+    from spinsail.ingest.timescales import parse_utc_epoch
+
+    instants = []
+    for text, name in ((utc, where), (epoch_utc, "telemetry epoch_utc")):
+        try:
+            instants.append(parse_utc_epoch(str(text))[0])
+        except ValueError:
+            raise InputError(f"{name}: {text!r} is not an ISO 8601 UTC time (e.g. 2010-06-09T07:40:00Z)") from None
+    return (instants[0] - instants[1]) / 1e9
+
+
 def utc_after(epoch_utc: str, t_s: float) -> str:
-    stamp = parse_utc(epoch_utc, "epoch_utc").timestamp() + t_s
-    return datetime.fromtimestamp(stamp, tz=timezone.utc).isoformat(timespec="milliseconds").replace("+00:00", "Z")
+    """The UTC instant ``t_s`` [elapsed SI s, as the data's ``t``] after ``epoch_utc``, ISO 8601 to the millisecond."""
+    from spinsail.ingest.timescales import utc_stamps
+
+    stamp = utc_stamps(np.array([float(t_s)]), epoch_utc).iloc[0]
+    return stamp.isoformat(timespec="milliseconds").replace("+00:00", "Z")
 
 
 def parse_catalogue(text: str, where: str) -> list[Event]:

@@ -59,7 +59,7 @@ def instant_s(name: str, value: Any, epoch_utc: str | None) -> float | None:
     if not epoch_utc:
         raise arguments.BadValue(f"{name} = {value!r}: a UTC instant, but the data carry no epoch_utc; give {name} "
                                  "in s as t counts, or the telemetry's metadata (meta) with its epoch_utc")
-    from spinsail.ingest.timescales import posix_to_tai_ns
+    from spinsail.ingest.timescales import parse_utc_epoch, posix_to_tai_ns
 
     try:
         stamp = pd.Timestamp(value)
@@ -69,9 +69,13 @@ def instant_s(name: str, value: Any, epoch_utc: str | None) -> float | None:
     if stamp is pd.NaT:
         raise arguments.BadValue(f"{name} = {value!r}: not a time; give a UTC instant or seconds")
     stamp = stamp.tz_localize("UTC") if stamp.tzinfo is None else stamp.tz_convert("UTC")
-    epoch = pd.Timestamp(epoch_utc.replace("Z", "+00:00")).tz_convert("UTC")
-    tai = posix_to_tai_ns(np.array([stamp.value, epoch.value], dtype=np.int64))
-    return float(tai[0] - tai[1]) / 1e9
+    try:
+        epoch_tai, _ = parse_utc_epoch(epoch_utc)  # the epoch may itself be a 23:59:60 tag
+    except ValueError:
+        raise arguments.BadValue(f"epoch_utc = {epoch_utc!r}: not an ISO 8601 UTC time; give the telemetry's "
+                                 "metadata as spinsail ingest writes it") from None
+    tai = int(posix_to_tai_ns(np.array([stamp.as_unit("ns").value], dtype=np.int64))[0])
+    return float(tai - epoch_tai) / 1e9
 
 
 def span_s(name: str, value: Any) -> float | None:
