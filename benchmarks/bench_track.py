@@ -5,8 +5,9 @@ Writes the long record (sim.surrogate.year_record, or a month with --quick) with
 ru_maxrss, is its own; the dask workers' peaks are read from them) and prints windows per
 second, peak memory and what was found: the step, and the false alarms (change points of the
 modes that did not change). A second record without any change, of the same length, gives the
-false-alarm count of a no-change record (--quick: a month), and its damping against the programmed
-one: the median over the programmed value, and the share of windows whose 1 sigma reaches it.
+false-alarm count of a no-change record (--quick: a month), and its dampings (a window's and a
+span's) against the programmed one: the median over the programmed value, and the share of
+windows (spans) whose 1 sigma reaches it.
 Prints BENCH lines at the end.
 
     python benchmarks/bench_track.py [--quick] [--workers 2] [--keep DIR]
@@ -58,18 +59,23 @@ def run_child(path: Path, workers: int) -> dict:
     return {**json.loads(done.stdout.strip().splitlines()[-1]), "tracks": tracks}
 
 
-def damping_figures(tracks: Path, spec) -> dict[str, tuple[float, float]]:
-    """Per mode: (median tracked damping over the programmed one, share of windows within 1 sigma of it)."""
+def damping_figures(tracks: Path, spec) -> dict[str, dict[str, float]]:
+    """Per mode and estimate (a window's ``damping``, a span's ``damping_span``): the median over the
+    programmed damping, and the share of windows (spans) whose 1 sigma reaches the programmed value."""
     import numpy as np
     import pandas as pd
 
     frame = pd.read_parquet(tracks)
     out = {}
     for m in spec.modes:
-        g = frame[(frame["mode"] == m.label) & np.isfinite(frame["damping"])]
-        if len(g):
-            out[m.label] = (float(g["damping"].median() / m.zeta),
-                            float((np.abs(g["damping"] - m.zeta) <= g["damping_unc"]).mean()))
+        mine = frame[frame["mode"] == m.label]
+        for column, rows in (("damping", mine), ("damping_span", mine.drop_duplicates(["damping_span"]))):
+            g = rows[np.isfinite(rows[column])]
+            if len(g):
+                out[f"{column}_{m.label}"] = {
+                    "median_over_programmed": float(g[column].median() / m.zeta),
+                    "within_1_sigma": float((np.abs(g[column] - m.zeta) <= g[f"{column}_unc"]).mean()),
+                    "count": len(g)}
     return out
 
 
@@ -117,9 +123,10 @@ def main(argv: list[str] | None = None) -> None:
     print(f"BENCH track_{tag}_false_alarms_step_record {len(false_step)} change points")
     print(f"BENCH track_{tag}_false_alarms_no_change {len(results['none']['changes'])} change points "
           f"({3 * results['none']['n_windows']} mode-windows)")
-    for mode, (ratio, covered) in damping.items():
-        print(f"BENCH track_{tag}_damping_{mode}_median_over_programmed {ratio:.2f} x")
-        print(f"BENCH track_{tag}_damping_{mode}_within_1_sigma {100 * covered:.0f} % of windows")
+    for name, d in damping.items():
+        what = "spans" if name.startswith("damping_span") else "windows"
+        print(f"BENCH track_{tag}_{name}_median_over_programmed {d['median_over_programmed']:.2f} x")
+        print(f"BENCH track_{tag}_{name}_within_1_sigma {100 * d['within_1_sigma']:.0f} % of {d['count']} {what}")
 
 
 if __name__ == "__main__":

@@ -22,6 +22,7 @@ from spinsail.ingest.mapping import Mapping
 from spinsail.pipeline.analysis.events import Event
 from spinsail.pipeline.campaign.campaign import Matching
 from spinsail.pipeline.compare.match import PeakSource, Reference
+from spinsail.pipeline.compare.track import MAX_DAMPING_WINDOWS
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIG = ROOT / "sim" / "configs" / "ikaros.toml"
@@ -479,7 +480,8 @@ def _api(p):
             "k_sigma": _number(below=arguments.SMALLEST_POSITIVE), "m_windows": _integer(1, arguments.MAX_COUNT),
             "reference_windows": _integer(2, arguments.MAX_COUNT), "max_gap_s": _number(below=0.0),
             "max_missing": _number(below=0.0, above_ok=True) | st.floats(1.01, 10),
-            "spin_tolerance": _number(below=arguments.SMALLEST_POSITIVE)}),
+            "spin_tolerance": _number(below=arguments.SMALLEST_POSITIVE),
+            "damping_windows": _integer(1, MAX_DAMPING_WINDOWS)}),
         "Tracks": (spinsail.Tracks, {f.name: getattr(tracked, f.name) for f in dataclasses.fields(tracked)}, {
             "tracks": _table_wrong(tracked.tracks), "changes": _table_wrong(tracked.changes),
             "modes": MODES_WRONG, "metadata": st.one_of(st.text(), st.just([1]), st.none())}),

@@ -105,12 +105,29 @@ def test_the_figure_is_written(stepped):
     assert (stepped["out"] / "stepped.tracks.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
 
-def test_a_record_without_a_change_gives_no_change_point(tmp_path):
-    tel = _record(tmp_path / "steady.parquet", duration_s=5 * DAY)
-    result = spinsail.track(tel)
-    assert result.metadata["n_windows"] > 5 * DAY / result.metadata["hop_s"] - 3
-    assert len(result.changes) == 0
-    assert (result.to_frame()["flags"] == "").mean() > 0.99
+@pytest.fixture(scope="module")
+def steady(tmp_path_factory):
+    """Five days without a change, tracked."""
+    return spinsail.track(_record(tmp_path_factory.mktemp("steady") / "steady.parquet", duration_s=5 * DAY))
+
+
+def test_a_record_without_a_change_gives_no_change_point(steady):
+    assert steady.metadata["n_windows"] > 5 * DAY / steady.metadata["hop_s"] - 3
+    assert len(steady.changes) == 0
+    assert (steady.to_frame()["flags"] == "").mean() > 0.99
+
+
+def test_the_span_damping_finds_the_programmed_damping_within_its_sigma(steady):
+    """The mean correlation of a span of 64 windows holds many decay times: its damping lies within 3 sigma
+    of the programmed one in every span, and the spans' median within a quarter of it."""
+    frame = steady.to_frame()
+    for m in surrogate.LongRecordSpec().modes:
+        spans = frame[(frame["mode"] == m.label) & np.isfinite(frame["damping_span"])].drop_duplicates("damping_span")
+        assert len(spans) >= 3
+        assert (np.abs(spans["damping_span"] - m.zeta) <= 3 * spans["damping_span_unc"]).all()
+        assert abs(spans["damping_span"].median() / m.zeta - 1) < 0.25
+        window_sigma = frame.loc[(frame["mode"] == m.label) & np.isfinite(frame["damping"]), "damping_unc"].median()
+        assert spans["damping_span_unc"].median() < window_sigma / 3
 
 
 def test_a_line_that_is_not_there_stays_missing_and_takes_no_neighbour(tmp_path):
@@ -227,6 +244,7 @@ def test_chunks_that_disagree_with_the_metadata_write_nothing(tmp_path):
     (["track", "{tel}", "--window-s", "1e9"], "shorter than one window"),
     (["track", "{tel}", "--hop-s", "0.01"], "--hop-s"),
     (["track", "{tel}", "--workers", "1", "--scheduler", "tcp://localhost:1"], "not both"),
+    (["track", "{tel}", "--damping-windows", "5000"], "damping_windows = 5000"),
 ])
 def test_bad_input_is_one_line_and_exit_2(tmp_path, args, words):
     tel = _record(tmp_path / "tiny.parquet", duration_s=8000.0)
@@ -278,6 +296,8 @@ def test_the_bundled_campaign_tracks_both_surrogate_records(tmp_path):
      'telemetry = ["surrogate_deployment"]\nk_sigma = -1', r"track\.k_sigma: must be > 0"),
     ('telemetry = ["surrogate_deployment", "surrogate_reorientation"]',
      'telemetry = ["surrogate_deployment"]\nwindow = 10', r"track\.window: unknown key; did you mean 'window_s'"),
+    ('telemetry = ["surrogate_deployment", "surrogate_reorientation"]',
+     'telemetry = ["surrogate_deployment"]\ndamping_windows = 0', r"track\.damping_windows"),
 ])
 def test_a_bad_track_section_is_refused_naming_its_key(tmp_path, old, new, words):
     import re
@@ -311,9 +331,8 @@ def test_each_batch_reads_only_its_own_span_of_the_file(tmp_path, monkeypatch):
         reads.append((len(frame), end_s - start_s))
         return frame
 
-    monkeypatch.setattr(tracking, "WINDOWS_PER_BATCH", 4)
     monkeypatch.setattr(tracking, "read_telemetry_span", counting)
-    result = tracking.track(tel)
+    result = tracking.track(tel, damping_windows=4)
     span = 3 * result.metadata["hop_s"] + result.metadata["window_s"]  # 4 windows a hop apart
     assert len(reads) >= math.ceil(result.metadata["n_windows"] / 4)
     assert all(length <= span for _, length in reads)

@@ -27,6 +27,7 @@ from spinsail.pipeline.analysis.events import (AXES, DEFAULT_WINDOW_DURATION_S, 
                                                MAX_EVENTS, Event, parse_utc)
 from spinsail.pipeline.campaign.ensemble import EnsembleSpec
 from spinsail.pipeline.compare import match
+from spinsail.pipeline.compare.track import MAX_DAMPING_WINDOWS
 from spinsail.pipeline.compare import verdict
 from spinsail.sim import fmm
 from spinsail.sim.mpm.scenario import (DEFAULT_SCENARIOS, MAX_ASYMMETRY_REL, MAX_TRANSVERSE_RATE_RAD_S, Scenario,
@@ -132,11 +133,13 @@ class TrackSpec:
     hop_s: float | None = None
     k_sigma: float | None = None
     m_windows: int | None = None
+    damping_windows: int | None = None
 
     def params(self) -> dict[str, Any]:
         """The keywords of TrackParams this section sets."""
         return {k: v for k, v in (("window_s", self.window_s), ("hop_s", self.hop_s), ("k_sigma", self.k_sigma),
-                                  ("m_windows", self.m_windows)) if v is not None}
+                                  ("m_windows", self.m_windows), ("damping_windows", self.damping_windows))
+                if v is not None}
 
 
 @dataclass(frozen=True)
@@ -196,7 +199,7 @@ MAX_F_HZ = 1e3
 MIN_SPAN_S = arguments.SMALLEST_POSITIVE
 MAX_SPAN_S = arguments.LARGEST
 TOP_KEYS = ("campaign", "matching", "telemetry", "event", "fmm_table", "preset", "track")
-TRACK_KEYS = ("telemetry", "window_s", "hop_s", "k_sigma", "m_windows")
+TRACK_KEYS = ("telemetry", "window_s", "hop_s", "k_sigma", "m_windows", "damping_windows")
 REFERENCE_SOURCES = match.REFERENCE_SOURCES
 OVERRIDE_KEYS = tuple(f.name for f in fields(Scenario) if f.name != "name")
 
@@ -315,7 +318,8 @@ def _track(t: Table, sources: dict[str, TelemetrySource]) -> TrackSpec:
             raise t.fail("telemetry", f"{n!r} is not a [telemetry.NAME]; sources: {', '.join(sources)}")
     spec = TrackSpec(tuple(dict.fromkeys(names)), t.number("window_s", None, positive=True),
                      t.number("hop_s", None, positive=True), t.number("k_sigma", None, positive=True),
-                     t.integer("m_windows", None, minimum=1, maximum=1000))
+                     t.integer("m_windows", None, minimum=1, maximum=1000),
+                     t.integer("damping_windows", None, minimum=1, maximum=MAX_DAMPING_WINDOWS))
     t.done(TRACK_KEYS)
     return spec
 

@@ -19,9 +19,12 @@ from spinsail.pipeline.cli import params
                help="Window length [s] [default: 128 periods of the lowest FMM mode at the record's spin rate].")
 @params.option("--hop-s", "hop_s", type=params.POSITIVE, help="Hop between window starts [s] [default: half a window].")
 @click.option("--k-sigma", type=params.POSITIVE, default=None,
-              help="A change needs f/f_spin this many sigma [1] from the reference [default: 4].")
+              help="A change needs f/f_spin this many sigma [1] from the windows just before (a step) or from the "
+                   "reference since the start or the last change (a drift) [default: 4].")
 @click.option("--m-windows", type=params.count(1), default=None,
               help="... over the median of this many consecutive windows [default: 8].")
+@click.option("--damping-windows", type=params.count(1), default=None,
+              help="Consecutive windows whose mean autocorrelation gives the span damping [default: 64].")
 @click.option("--tolerance", type=params.OPEN_FRACTION, default=None,
               help="Largest relative distance [1] of a mode's line from where the mode was [default: 0.08].")
 @params.option("--max-gap-s", "max_gap_s", type=params.NONNEGATIVE, default=None,
@@ -35,8 +38,8 @@ from spinsail.pipeline.cli import params
 @click.option("--json", "as_json", is_flag=True,
               help="Print the change points as JSON: a list of objects with mode, kind (step or drift), time_s, "
                    "before_f_norm, after_f_norm and their sigmas.")
-def track(telemetry, config, window_s, hop_s, k_sigma, m_windows, tolerance, max_gap_s, workers, scheduler,
-          out_dir, as_json) -> None:
+def track(telemetry, config, window_s, hop_s, k_sigma, m_windows, damping_windows, tolerance, max_gap_s, workers,
+          scheduler, out_dir, as_json) -> None:
     """Follow the modes of canonical TELEMETRY through the whole record, window by window, and find where they change.
 
     Windows with a thruster pulse, a long gap or a spin change are flagged and kept out of
@@ -50,7 +53,8 @@ def track(telemetry, config, window_s, hop_s, k_sigma, m_windows, tolerance, max
     for path in paths:
         guards.output_not_input(path, "--out-dir", [telemetry, config])
     keywords = {k: v for k, v in (("window_s", window_s), ("hop_s", hop_s), ("k_sigma", k_sigma),
-                                  ("m_windows", m_windows), ("tolerance", tolerance), ("max_gap_s", max_gap_s))
+                                  ("m_windows", m_windows), ("damping_windows", damping_windows),
+                                  ("tolerance", tolerance), ("max_gap_s", max_gap_s))
                 if v is not None}
     if scheduler is not None and workers:
         raise InputError("give --workers N or --scheduler ADDRESS, not both")

@@ -59,7 +59,11 @@ SPIN_TOLERANCE = 1.0e-3  # largest change of the spin rate across a window, rela
 F_MAX_MARGIN = 1.25  # the band searched reaches this far above the highest mode
 EXTRA_LINES = 2  # pencil modes asked for beyond the tracked modes (a split line, a noise line)
 TRACK_MEMORY = 8  # tracked windows whose median is where a mode is expected next
-WINDOWS_PER_BATCH = 64  # windows identified together from one read of the file
+# Consecutive windows whose autocorrelations are averaged for one span damping (and read from the file
+# together): at the default window, tens of decay times of a lightly damped mode, where one window holds a few.
+DEFAULT_DAMPING_WINDOWS = 64
+MAX_DAMPING_WINDOWS = 1024  # a span is read whole: its rows, not the record's, bound the memory
+LAG_FRACTION = 1.0 / 3.0  # of a window's lags in its autocorrelation (modal.ambient_modes' default)
 MIN_WINDOW_SAMPLES = 64  # shorter windows resolve no mode
 MAX_WINDOWS = 1_000_000  # a year at 1 Hz with the default window has about 18 000
 FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING = "thruster", "gap", "spin_change", "no_spin", "missing"
@@ -103,7 +107,8 @@ class TrackParams:
     tolerance : float
         Largest ``|f - f_last| / f_last`` [1] of the line a mode takes, f_last its last tracked f/f_spin.
     k_sigma : float
-        A change needs f/f_spin this many sigma from the reference [1] ...
+        A change needs f/f_spin this many sigma [1] from the windows just before (a step) or from
+        the reference since the start or the last change (a drift) ...
     m_windows : int
         ... in this many consecutive tracked windows.
     reference_windows : int
@@ -114,6 +119,9 @@ class TrackParams:
         A window with a larger share of missing samples [1] is flagged ``gap``.
     spin_tolerance : float
         A window whose spin rate changes by more than this share across it is flagged ``spin_change``.
+    damping_windows : int
+        Consecutive windows (a span) whose autocorrelations are averaged for the span damping
+        ``damping_span``; also the windows read from the file together.
 
     Examples
     --------
@@ -135,6 +143,7 @@ class TrackParams:
     max_gap_s: float = windows.DEFAULT_MAX_GAP_S
     max_missing: float = windows.DEFAULT_MAX_MISSING
     spin_tolerance: float = SPIN_TOLERANCE
+    damping_windows: int = DEFAULT_DAMPING_WINDOWS
 
     def __post_init__(self) -> None:
         arguments.optional(arguments.positive, "window_s", self.window_s, unit="s")
@@ -146,6 +155,7 @@ class TrackParams:
         arguments.non_negative("max_gap_s", self.max_gap_s, unit="s")
         arguments.fraction("max_missing", self.max_missing)
         arguments.positive("spin_tolerance", self.spin_tolerance, unit="(share of the spin rate)")
+        arguments.integer("damping_windows", self.damping_windows, min=1, max=MAX_DAMPING_WINDOWS)
 
 
 # ---- one window ----------------------------------------------------------------------------------
@@ -166,7 +176,8 @@ def identify_window(frame: pd.DataFrame, meta: dict[str, Any], start_s: float, w
     Returns a dict: ``start_s``, ``duration_s`` [s], ``spin_rate_hz`` [Hz] (nan where none),
     ``flags`` (list of str) and, for an unflagged window, ``lines``: arrays ``f_hz`` [Hz],
     ``f_unc_hz`` [Hz], ``amplitude``, ``amplitude_unc`` [rad/s], ``zeta``, ``zeta_unc`` [1]
-    (nan where the pencil has no mode beside the FFT peak).
+    (nan where the pencil has no mode beside the FFT peak), and ``correlation``, the window's
+    autocorrelation of wx over its first LAG_FRACTION of lags [(rad/s)^2] (for the span damping).
     """
     period = float(meta["sample_period_s"])
     t_all = frame["t"].to_numpy()
@@ -200,8 +211,10 @@ def identify_window(frame: pd.DataFrame, meta: dict[str, Any], start_s: float, w
     f_hz = table["f_hz"].to_numpy()
     f_unc = table["f_unc_hz"].to_numpy()
     zeta = np.full(f_hz.size, math.nan)
+    wx = window["wx"].to_numpy()
+    correlation = modal.autocorrelation(wx, max(2, int(LAG_FRACTION * wx.size)))
     if f_hz.size:
-        pencil = modal.ambient_modes(window["wx"].to_numpy(), period, f_max, len(modes) + EXTRA_LINES)
+        pencil = modal.estimate_modes(correlation, period, f_max, len(modes) + EXTRA_LINES)
         zeta = modal.match_modes(f_hz, np.maximum(3.0 * f_unc, float(smeta["resolution_hz"])), pencil)["mode_zeta"]
     floor = noise_floor(spectrum["amp_wx"].to_numpy())
     out["lines"] = {
@@ -210,18 +223,78 @@ def identify_window(frame: pd.DataFrame, meta: dict[str, Any], start_s: float, w
         # For one damped exponential in white noise the decay rate's Cramer-Rao bound is the angular
         # frequency's: sigma(zeta w) = sigma(w), so sigma(zeta) = sigma(f) / f.
         "zeta": zeta, "zeta_unc": np.where(np.isfinite(zeta), f_unc / np.maximum(f_hz, np.finfo(float).tiny), math.nan),
+        "correlation": correlation, "f_max_hz": f_max,
     }
     return out
 
 
+def span_poles(results: list[dict[str, Any]], period: float, n_modes: int) -> dict[str, np.ndarray]:
+    """The matrix pencil's modes of the mean autocorrelation of a span's identified windows.
+
+    ``results``: :func:`identify_window`'s dicts of consecutive windows; those without lines
+    (flagged) are left out. Returns arrays ``f_hz`` and ``zeta`` (empty when no window is left).
+    Averaging the correlations of many windows, each a few decay times long, before the pencil
+    gives the damping of many decay times (docs/tracking.md).
+    """
+    lines = [r["lines"] for r in results if r["lines"] is not None]
+    if not lines:
+        return {"f_hz": np.empty(0), "zeta": np.empty(0)}
+    n = min(x["correlation"].size for x in lines)
+    mean = np.mean([x["correlation"][:n] for x in lines], axis=0)
+    poles = modal.estimate_modes(mean, period, min(x["f_max_hz"] for x in lines), n_modes)
+    return {"f_hz": poles["f_hz"], "zeta": poles["zeta"]}
+
+
 def identify_batch(path: str, meta: dict[str, Any], starts: list[float], window_s: float,
-                   modes: Mapping[str, float], params: TrackParams) -> list[dict[str, Any]]:
-    """:func:`identify_window` of each window starting at ``starts`` [s], from one read of their span of ``path``."""
+                   modes: Mapping[str, float], params: TrackParams) -> dict[str, Any]:
+    """:func:`identify_window` of each window starting at ``starts`` [s] (a span), from one read of the
+    span of ``path``, and the span's poles (:func:`span_poles`): {"windows": [...], "span": {...}}.
+    The windows' correlations are dropped once the span's poles are taken."""
     frame = read_telemetry_span(path, starts[0], starts[-1] + window_s, meta=meta)
-    return [identify_window(frame, meta, s, window_s, modes, params) for s in starts]
+    results = [identify_window(frame, meta, s, window_s, modes, params) for s in starts]
+    span = {"first": 0, "n": len(results),
+            **span_poles(results, float(meta["sample_period_s"]), len(modes) + EXTRA_LINES)}
+    for r in results:
+        if r["lines"] is not None:
+            del r["lines"]["correlation"], r["lines"]["f_max_hz"]
+    return {"windows": results, "span": span}
 
 
 # ---- following and change detection (pure) ------------------------------------------------------
+
+def with_span_damping(tracks: pd.DataFrame, spans: list[dict[str, Any]], window_s: float, hop_s: float
+                      ) -> pd.DataFrame:
+    """The tracks with ``damping_span`` and its 1 sigma ``damping_span_unc`` on each tracked row.
+
+    ``spans``: per span of consecutive windows, ``first`` (its first window), ``n`` (its windows)
+    and its poles ``f_hz``, ``zeta`` (:func:`span_poles`). For each mode the span's pole nearest
+    the mode's median tracked frequency in the span, within max(3 f_unc, 1 / window_s), gives
+    the damping of every tracked row of the mode in the span; its sigma is the standard
+    deviation of the mode's window dampings in the span over the square root of the windows
+    counted as independent (n hop / window). NaN where no pole is near or fewer than two
+    windows have a damping.
+    """
+    out = tracks.copy()
+    out["damping_span"] = math.nan
+    out["damping_span_unc"] = math.nan
+    tracked = out[out["flags"] == ""]
+    for span in spans:
+        rows = tracked[(tracked["window"] >= span["first"]) & (tracked["window"] < span["first"] + span["n"])]
+        for _, g in rows.groupby("mode", sort=False):
+            zeta = g["damping"].to_numpy()
+            zeta = zeta[np.isfinite(zeta)]
+            if span["f_hz"].size == 0 or zeta.size < 2:
+                continue
+            f = float(np.median(g["f_hz"]))
+            tolerance = max(3.0 * float(np.median(g["f_unc"] * g["spin_rate_hz"])), 1.0 / window_s)
+            j = int(np.argmin(np.abs(span["f_hz"] - f)))
+            if abs(span["f_hz"][j] - f) > tolerance:
+                continue
+            independent = max(zeta.size * hop_s / window_s, 1.0)
+            out.loc[g.index, "damping_span"] = float(span["zeta"][j])
+            out.loc[g.index, "damping_span_unc"] = float(np.std(zeta, ddof=1)) / math.sqrt(independent)
+    return out
+
 
 def with_damping_scatter(tracks: pd.DataFrame, neighbours: int = DEFAULT_REFERENCE_WINDOWS) -> pd.DataFrame:
     """The tracks with each damping's 1 sigma raised to the scatter of the mode's damping around it.
@@ -506,7 +579,8 @@ class Tracks:
         cube = cube.reindex(index)
         shape = (times.size, len(names))
         variables = {}
-        for name in ("f_hz", "f_norm", "f_unc", "damping", "damping_unc", "amplitude", "amplitude_unc", "flags"):
+        for name in ("f_hz", "f_norm", "f_unc", "damping", "damping_unc", "damping_span", "damping_span_unc",
+                     "amplitude", "amplitude_unc", "flags"):
             values = cube[name].to_numpy().reshape(shape)
             variables[name] = (("t_s", "mode"), values.astype(str) if name == "flags" else values.astype(float),
                                {"units": TRACK_COLUMNS[name][1] or "1"} if name != "flags" else {})
@@ -640,17 +714,21 @@ def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = N
     if not starts:
         raise InputError(f"{path}: the record ({t_last - t_first + period:g} s) is shorter than one window "
                          f"({window_s:g} s); give a shorter --window-s")
-    batches = [starts[i:i + WINDOWS_PER_BATCH] for i in range(0, len(starts), WINDOWS_PER_BATCH)]
+    size = params.damping_windows
+    batches = [starts[i:i + size] for i in range(0, len(starts), size)]
     if workers == 0 and scheduler is None:
-        results = [r for b in batches for r in identify_batch(path, meta, b, window_s, modes, params)]
+        identified = [identify_batch(path, meta, b, window_s, modes, params) for b in batches]
     else:
         from spinsail.pipeline.orchestration.cluster import dask_client
 
         with dask_client(workers, scheduler) as client:
             futures = client.map(identify_batch, [path] * len(batches), [meta] * len(batches), batches,
                                  window_s=window_s, modes=dict(modes), params=params, pure=False)
-            results = [r for batch in client.gather(futures) for r in batch]
+            identified = client.gather(futures)
+    results = [r for batch in identified for r in batch["windows"]]
+    spans = [{**batch["span"], "first": k * size} for k, batch in enumerate(identified)]
     tracks = with_damping_scatter(follow_modes(results, modes, params.tolerance), params.reference_windows)
+    tracks = with_span_damping(tracks, spans, window_s, hop_s)
     changes = detect_changes(tracks, params.k_sigma, params.m_windows, params.reference_windows,
                              overlap_factor=max(window_s / hop_s, 1.0))
     flagged = {flag: sum(flag in r["flags"] for r in results) for flag in FLAGS if flag != FLAG_MISSING}

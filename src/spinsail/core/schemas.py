@@ -102,6 +102,8 @@ TRACK_COLUMNS = {
     "f_unc": (pa.float64(), "1"),  # 1 sigma of f_norm
     "damping": (pa.float64(), "1"),  # damping ratio (matrix pencil)
     "damping_unc": (pa.float64(), "1"),  # 1 sigma
+    "damping_span": (pa.float64(), "1"),  # damping ratio of the mean autocorrelation of the window's span
+    "damping_span_unc": (pa.float64(), "1"),  # 1 sigma
     "amplitude": (pa.float64(), "rad/s"),
     "amplitude_unc": (pa.float64(), "rad/s"),  # 1 sigma
     "flags": (pa.string(), ""),  # empty: tracked; else comma-separated: thruster, gap, spin_change, no_spin, missing
