@@ -301,9 +301,9 @@ def with_damping_scatter(tracks: pd.DataFrame, neighbours: int = DEFAULT_REFEREN
 
     A randomly excited mode's damping, from a window a few decay times long, scatters from
     window to window far beyond the bound ``damping_unc`` starts with (docs/tracking.md). Per
-    mode, over its windows with a damping, the scatter at a window is 1.4826 times the median
-    absolute deviation of the ``neighbours`` such windows around it (a robust standard
-    deviation, the damping taken as steady over that span); ``damping_unc`` becomes the larger.
+    mode, over its windows with a damping, the scatter at a window is the standard deviation of
+    the ``neighbours`` such windows around it (the damping taken as steady over that span; not a
+    robust spread, since the estimates have a long tail); ``damping_unc`` becomes the larger.
     """
     out = tracks.copy()
     for _, g in out[np.isfinite(out["damping"])].groupby("mode", sort=False):
