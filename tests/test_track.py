@@ -101,6 +101,16 @@ def test_the_tracks_parquet_carries_its_units(stepped):
     assert stepped["meta"]["product"] == "tracks" and stepped["meta"]["source"] == "surrogate"
 
 
+def test_a_tracks_file_without_a_column_is_refused_naming_it(stepped, tmp_path):
+    import pyarrow.parquet as pq
+
+    old = tmp_path / "old.tracks.parquet"
+    table = pq.read_table(stepped["out"] / "stepped.tracks.parquet")
+    pq.write_table(table.drop_columns(["damping_span", "damping_span_unc"]), old)
+    with pytest.raises(InputError, match=r"without the column\(s\) damping_span, damping_span_unc .* again"):
+        tracking.read_tracks(old)
+
+
 def test_the_figure_is_written(stepped):
     assert (stepped["out"] / "stepped.tracks.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
@@ -313,10 +323,14 @@ def test_the_report_part_shows_each_figure_and_change_table(stepped, tmp_path):
     empty = tmp_path / "none.changes.csv"
     empty.write_text(",".join(CHANGE_COLUMNS) + "\n", encoding="utf-8")
     png = stepped["out"] / "stepped.tracks.png"
-    part = tracks_part([("stepped", stepped["out"] / "stepped.changes.csv", png), ("steady", empty, png)])
+    parquet = stepped["out"] / "stepped.tracks.parquet"
+    part = tracks_part([("stepped", parquet, stepped["out"] / "stepped.changes.csv", png),
+                        ("steady", parquet, empty, png)])
     kinds = [type(s) for s in part.sections]
-    assert kinds == [Figure, Table, Figure, Table]
-    assert part.sections[1].frame["Mode"].tolist() == ["B1"] and part.sections[3].frame.empty
+    assert kinds == [Figure, Table, Table] * 2
+    summary = part.sections[1].frame
+    assert summary["Mode"].tolist() == ["B0", "B1", "B2"] and (summary["Spans"].astype(int) >= 1).all()
+    assert part.sections[2].frame["Mode"].tolist() == ["B1"] and part.sections[5].frame.empty
     assert "Mode tracks" in render("t", "b", [part])
 
 

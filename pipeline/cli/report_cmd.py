@@ -77,6 +77,6 @@ def report(campaign, preset, out_dir, notes, as_json) -> None:
     c, products, fmm_table, extra = collect_products(campaign, out_dir, preset)
     from spinsail.pipeline.campaign.catalog import report_path
 
-    tracks = [t for t in track_products(c, out_dir) if t[1].is_file() and t[2].is_file()]
+    tracks = [t for t in track_products(c, out_dir) if all(p.is_file() for p in t[1:])]
     dest = campaign_report(c, products, fmm_table, extra, report_path(out_dir), notes, tracks=tracks)
     _written({"campaign": c.name, "report": str(dest)}, as_json)

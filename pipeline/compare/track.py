@@ -789,4 +789,9 @@ def write_tracks(result: Tracks, tracks_path: str | os.PathLike, changes_path: s
 
 def read_tracks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:
     """A tracks Parquet (as :func:`write_tracks` writes it): (table, metadata)."""
-    return products.read_product(path, "tracks", "give a tracks file written by spinsail track")
+    frame, meta = products.read_product(path, "tracks", "give a tracks file written by spinsail track")
+    missing = [c for c in TRACK_COLUMNS if c not in frame.columns]
+    if missing:
+        raise InputError(f"{path}: a tracks file without the column(s) {', '.join(missing)} (an earlier spinsail "
+                         "wrote it); run spinsail track (or spinsail validate) again")
+    return frame, meta

@@ -486,13 +486,39 @@ TRACKS_NOTE = ("Each mode followed window by window through the whole record (do
                "since the start or the last change), each confirmed by the means before and after it.")
 
 
-def tracks_part(tracks: Sequence[tuple[str, Path, Path]]) -> Part:
-    """The report's part of the mode tracks: per telemetry source its figure and its change-point table."""
+def track_summary(tracks: pd.DataFrame) -> pd.DataFrame:
+    """Per mode of a tracks table: tracked windows, median f/f_spin and its windows' spread, and the
+    spans' damping (median of the spans, with the median of their sigmas)."""
+    rows = []
+    for mode, g in tracks.groupby("mode", sort=False):
+        tracked = g[g["flags"] == ""]
+        spans = tracked.drop_duplicates(["damping_span"])
+        spans = spans[spans["damping_span"].notna()]
+        rows.append({
+            "Mode": mode, "Tracked windows": f"{len(tracked)} of {len(g)}",
+            "f/f_spin (median ± spread)": (with_uncertainty(tracked["f_norm"].median(), tracked["f_norm"].std())
+                                           if len(tracked) > 1 else "—"),
+            "Damping ratio, span (median ± 1 sigma)": (with_uncertainty(spans["damping_span"].median(),
+                                                                        spans["damping_span_unc"].median())
+                                                       if len(spans) else "—"),
+            "Spans": str(len(spans))})
+    return pd.DataFrame(rows)
+
+
+def tracks_part(tracks: Sequence[tuple[str, Path, Path, Path]]) -> Part:
+    """The report's part of the mode tracks: per telemetry source its figure, its modes' summary and its
+    change-point table."""
+    from spinsail.pipeline.compare.track import read_tracks
+
     sections: list = []
-    for source, changes, png in tracks:
+    for source, parquet, changes, png in tracks:
         frame = pd.read_csv(changes, comment="#")
         sections.append(Figure(f"Mode tracks: {source}", f"f / f_spin of each mode through {source}, over the FMM's "
                                                           "lines (dashed).", png.read_bytes()))
+        sections.append(Table(f"Modes through {source}", "Spread: the standard deviation of the tracked windows' "
+                              "f/f_spin. Damping: the matrix pencil on the mean autocorrelation of each span of "
+                              "windows (docs/tracking.md); the median over the spans, with their median 1 sigma.",
+                              track_summary(read_tracks(parquet)[0])))
         shown = pd.DataFrame({
             "Mode": frame["mode"], "Kind": frame["kind"], "Time [s]": frame["time_s"].map(lambda x: f"{x:.0f}"),
             "Before [f/f_spin]": [with_uncertainty(v, u) for v, u in zip(frame["before_f_norm"],
@@ -508,12 +534,12 @@ def tracks_part(tracks: Sequence[tuple[str, Path, Path]]) -> Part:
 def campaign_report(c: Campaign, products: Sequence[EventProducts], fmm_table: Path | None,
                     extra_figures: Sequence[Path], dest: Path, notes: Sequence[str] = (),
                     pending: Mapping[str, Sequence[str]] | None = None,
-                    tracks: Sequence[tuple[str, Path, Path]] = ()) -> Path:
+                    tracks: Sequence[tuple[str, Path, Path, Path]] = ()) -> Path:
     """The campaign's self-contained HTML report: the answer, the figures, the mode tracks, the details.
 
     ``pending``: event -> the labels of its MPM members still running (a first report): those events'
     verdicts are shown without an MPM column, and the banner names the members. ``tracks``: per
-    telemetry source of the campaign's ``[track]``, (source, change-point CSV, tracks figure PNG).
+    telemetry source of the campaign's ``[track]``, (source, tracks Parquet, change-point CSV, tracks figure PNG).
     """
     pending = dict(pending or {})
     craft = load_config(c.craft)

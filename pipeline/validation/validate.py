@@ -421,9 +421,10 @@ def fmm_stages(c: Campaign, out: Path) -> tuple[list[Stage], Path | None, Path]:
     return result, fmm_table, diagram
 
 
-def track_products(c: Campaign, out: Path) -> list[tuple[str, Path, Path]]:
-    """(source, change-point CSV, tracks figure) of each telemetry source the campaign's ``[track]`` names."""
-    return [(name, *catalog.track_paths(out, name)[1:]) for name in (c.track.telemetry if c.track else ())]
+def track_products(c: Campaign, out: Path) -> list[tuple[str, Path, Path, Path]]:
+    """(source, tracks Parquet, change-point CSV, tracks figure) of each telemetry source the campaign's
+    ``[track]`` names."""
+    return [(name, *catalog.track_paths(out, name)) for name in (c.track.telemetry if c.track else ())]
 
 
 def track_stages(c: Campaign, out: Path) -> list[Stage]:
@@ -448,7 +449,7 @@ def report_stage(c: Campaign, out: Path, products: Sequence[EventProducts], fmm_
     inputs = [path for p in products for path in [p.verdict, p.table, p.ensemble, *p.figures] if path is not None]
     inputs += [diagram] + ([fmm_table] if fmm_table else []) + [c.craft, c.path]
     tracks = track_products(c, out)
-    inputs += [path for _, changes, png in tracks for path in (changes, png)]
+    inputs += [path for _, *paths in tracks for path in paths]
     label = "first report (while the MPM runs)" if pending is not None else "report"
     return Stage("report", label, campaign_report,
                  {"c": c, "products": list(products), "fmm_table": fmm_table, "extra_figures": [diagram],
