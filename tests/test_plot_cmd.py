@@ -12,6 +12,7 @@ from click.testing import CliRunner
 from spinsail.core.products import write_parquet
 from spinsail.pipeline.cli import main
 from spinsail.pipeline.report.quicklook import KINDS
+from spinsail.sim import surrogate
 from spinsail.sim.mpm.stage import DIAGNOSTICS_COLUMNS, DIAGNOSTICS_PRODUCT
 
 
@@ -37,6 +38,9 @@ def made(tmp_path_factory):
     diag = pd.DataFrame({name: np.linspace(0.0, 1.0, 5) for name in DIAGNOSTICS_COLUMNS})
     write_parquet(diag, {"product": DIAGNOSTICS_PRODUCT, "status": "complete"}, files["mpm diagnostics"],
                   DIAGNOSTICS_COLUMNS)
+    long = surrogate.write_long_record(d / "long.parquet", surrogate.LongRecordSpec(duration_s=40_000.0))
+    assert run("track", long, "--out-dir", d / "tracks").exit_code == 0
+    files["tracks"] = d / "tracks" / "long.tracks.parquet"
     return files
 
 

@@ -73,6 +73,7 @@ MEDIAN_EFFICIENCY = math.sqrt(math.pi / 2.0)  # sigma of a Gaussian sample's med
 # The rms of a noise bin's in-phase part over the median of its amplitude (a Rayleigh variable's median
 # is rms |N| sqrt(ln 2)): the 1 sigma of a line's amplitude from the spectrum's median floor.
 AMPLITUDE_SIGMA_PER_FLOOR = 1.0 / math.sqrt(2.0 * math.log(2.0))
+TRACK_COLOURS = ("tab:red", "tab:green", "tab:purple", "tab:blue", "tab:orange")  # of the modes, in order
 
 
 def bundled_config() -> Path:
@@ -598,9 +599,8 @@ class Tracks:
 
             ax = Figure(figsize=(9.0, 4.8)).subplots()
         day = 86_400.0
-        colours = ("tab:red", "tab:green", "tab:purple", "tab:blue", "tab:orange")
         for k, name in enumerate(self.modes):
-            colour = colours[k % len(colours)]
+            colour = TRACK_COLOURS[k % len(TRACK_COLOURS)]
             g = self.tracks[(self.tracks["mode"] == name) & (self.tracks["flags"] == "")]
             ax.errorbar(g["t_s"] / day, g["f_norm"], yerr=g["f_unc"], fmt=".", ms=2, lw=0.5, color=colour,
                         label=f"{name} tracked")
@@ -610,13 +610,52 @@ class Tracks:
             ax.axvspan(r["start_s"] / day, (r["start_s"] + r["duration_s"]) / day, color="0.85", lw=0, zorder=0)
         for _, c in self.changes.iterrows():
             ax.axvline(c["time_s"] / day, color="k", lw=1.0)
-            ax.annotate(f"{c['mode']} {c['size_f_norm']:+.4f}", (c["time_s"] / day, c["after_f_norm"]),
+            ax.annotate(f"{c['mode']} {c['kind']} {c['size_f_norm']:+.4f}", (c["time_s"] / day, c["after_f_norm"]),
                         fontsize=7, xytext=(3, 3), textcoords="offset points")
         label = source_label(self.metadata.get("source"))
         ax.set_xlabel("time since the telemetry epoch [days]")
         ax.set_ylabel("f / f_spin [1]")
         ax.set_title(f"Mode tracks ({label}); grey: flagged windows, black: change points", fontsize=9)
         ax.legend(fontsize=6, ncol=2, loc="best")
+        return ax
+
+    def figure(self):
+        """The tracks (:meth:`plot`) above the dampings (:meth:`plot_damping`) on one matplotlib Figure,
+        as ``spinsail track`` writes it."""
+        from matplotlib.figure import Figure
+
+        upper, lower = Figure(figsize=(9.0, 7.4), layout="constrained").subplots(2, 1, sharex=True,
+                                                                                height_ratios=(3, 2))
+        self.plot(ax=upper)
+        self.plot_damping(ax=lower)
+        upper.set_xlabel("")
+        return upper.figure
+
+    def plot_damping(self, ax=None):
+        """Each mode's damping ratio against time [days]: the windows' (dots) and the spans' (steps, with
+        their 1 sigma shaded); the Axes."""
+        if ax is None:
+            from matplotlib.figure import Figure
+
+            ax = Figure(figsize=(9.0, 3.2)).subplots()
+        day = 86_400.0
+        for k, name in enumerate(self.modes):
+            colour = TRACK_COLOURS[k % len(TRACK_COLOURS)]
+            g = self.tracks[(self.tracks["mode"] == name) & (self.tracks["flags"] == "")]
+            ax.plot(g["t_s"] / day, g["damping"], ".", ms=1.5, color=colour, alpha=0.35)
+            spans = g[g["damping_span"].notna()]
+            for _, s in spans.groupby("damping_span", sort=False):
+                lo, hi = s["start_s"].min() / day, (s["start_s"] + s["duration_s"]).max() / day
+                z, u = float(s["damping_span"].iloc[0]), float(s["damping_span_unc"].iloc[0])
+                ax.hlines(z, lo, hi, color=colour, lw=1.5)
+                ax.fill_between([lo, hi], z - u, z + u, color=colour, alpha=0.2, lw=0)
+            ax.plot([], [], color=colour, lw=1.5, label=f"{name} span damping (±1 sigma shaded); dots: windows")
+        if len(self.tracks) and np.isfinite(self.tracks["damping_span"]).any():
+            top = float(np.nanmax(self.tracks["damping_span"] + self.tracks["damping_span_unc"]))
+            ax.set_ylim(0.0, 2.0 * top)  # the windows' long tail would squash the spans
+        ax.set_xlabel("time since the telemetry epoch [days]")
+        ax.set_ylabel("damping ratio [1]")
+        ax.legend(fontsize=6, loc="upper right")
         return ax
 
 
@@ -777,14 +816,35 @@ def write_tracks(result: Tracks, tracks_path: str | os.PathLike, changes_path: s
     dests = [Path(tracks_path), Path(changes_path)] + ([Path(figure_path)] if figure_path is not None else [])
     table = products.to_arrow(result.tracks, result.metadata, TRACK_COLUMNS)
     text = products.csv_text(result.changes, header_comment=changes_header(result))
-    ax = result.plot() if figure_path is not None else None
+    figure = result.figure() if figure_path is not None else None
     with atomic_paths(*dests) as temps:
         pq.write_table(table, temps[0], compression="zstd")
         temps[1].write_text(text, encoding="utf-8")
-        if ax is not None:
+        if figure is not None:
             # Fixed metadata: the same tracks give the same bytes (no creation date).
-            ax.figure.savefig(temps[2], format="png", dpi=110, metadata={"Software": None})
+            figure.savefig(temps[2], format="png", dpi=110, metadata={"Software": None})
     return dests
+
+
+def changes_beside(tracks_path: str | os.PathLike) -> Path:
+    """The change-point CSV that :func:`write_tracks` writes beside a tracks Parquet (NAME.changes.csv)."""
+    path = Path(tracks_path)
+    return path.with_name(path.name.removesuffix(".parquet").removesuffix(".tracks") + ".changes.csv")
+
+
+def read_result(path: str | os.PathLike) -> Tracks:
+    """The :class:`Tracks` of a tracks Parquet and the change-point CSV beside it (none if it is absent)."""
+    frame, meta = read_tracks(path)
+    beside = changes_beside(path)
+    if beside.is_file():
+        changes = products.read_csv(beside, kind="a change-point table", hint="run spinsail track again",
+                                    columns=list(CHANGE_COLUMNS), missing="empty")
+    else:
+        changes = pd.DataFrame({c: [] for c in CHANGE_COLUMNS})
+    modes = meta.get("fmm_modes")
+    if not isinstance(modes, dict) or not modes:
+        raise InputError(f"{path}: no fmm_modes in its metadata; run spinsail track again")
+    return Tracks(tracks=frame, changes=changes[list(CHANGE_COLUMNS)], modes=modes, metadata=meta)
 
 
 def read_tracks(path: str | os.PathLike) -> tuple[pd.DataFrame, dict[str, Any]]:

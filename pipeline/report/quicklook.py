@@ -25,6 +25,8 @@ KINDS = {
     "spectrum": "a spectrum: |wx| (amplitude spectrum) or the PSD of wx and wy (Welch)",
     "peaks": "a peaks JSON: each peak's amplitude at its frequency, with its rank",
     "mpm diagnostics": "an MPM run's diagnostics: each quantity against time",
+    "tracks": "mode tracks (spinsail track): f/f_spin of each mode and the dampings against time, change points "
+              "from the change-point CSV beside it",
 }
 HINT = "give a product spinsail wrote: " + "; ".join(KINDS)
 
@@ -53,6 +55,10 @@ def quick_look(path: str | Path, rate_unit: str = figures.DEFAULT_RATE_UNIT, kin
         ax.set_title(f"{title}: {figures.source_label(meta)}", fontsize=11)
         ax.figure.tight_layout()
         return ax.figure
+    if kind == "tracks":
+        from spinsail.pipeline.compare.track import read_result
+
+        return read_result(path).figure()
     if kind == "mpm diagnostics":
         frame, meta = products.read_product(path, kind, HINT)
         units = meta.get("columns") or {}
