@@ -126,18 +126,17 @@ def autocorrelation(x: np.ndarray, n_lags: int) -> np.ndarray:
     return np.fft.irfft(power, 2 * n)[:n_lags] / (n - np.arange(n_lags))
 
 
-def ambient_modes(x: np.ndarray, dt: float, f_max_hz: float, n_modes: int, lag_fraction: float = 1.0 / 3.0,
-                  max_samples: int = DEFAULT_MAX_SAMPLES) -> dict[str, np.ndarray]:
-    """:func:`estimate_modes` of the autocorrelation of x over its first ``lag_fraction`` of lags.
+def ambient_correlation(x: np.ndarray, lag_fraction: float = 1.0 / 3.0) -> np.ndarray:
+    """The autocorrelation of x over its first ``lag_fraction`` of lags: what :func:`estimate_modes`
+    is run on for a randomly forced response.
 
     The natural excitation technique (James, Carne & Lauffer 1995): under random forcing the
     response's correlation function is a sum of the modes' free decays, with the modes' own
     frequencies and damping, where a pencil on the response itself sees a nearly undamped
     stretch of a random line. On a free decay the correlation keeps the poles too. The
-    amplitudes returned are the correlation's (unit of x squared), not the response's.
+    amplitudes a pencil finds in it are the correlation's (unit of x squared), not the response's.
     """
-    n_lags = max(2, int(lag_fraction * np.asarray(x).size))
-    return estimate_modes(autocorrelation(x, n_lags), dt, f_max_hz, n_modes, max_samples)
+    return autocorrelation(x, max(2, int(lag_fraction * np.asarray(x).size)))
 
 
 def match_modes(peak_f_hz: np.ndarray, tolerance_hz: np.ndarray, modes: dict[str, np.ndarray]

@@ -38,9 +38,9 @@ def fmm_sweep_path(out: Path) -> Path:
 
 def track_paths(out: Path, source: str) -> tuple[Path, Path, Path]:
     """The mode tracks of telemetry source ``source``: (tracks Parquet, change-point CSV, figure PNG)."""
-    stem = out / "tracks" / source
-    return stem.with_name(f"{source}.tracks.parquet"), stem.with_name(f"{source}.changes.csv"), \
-        stem.with_name(f"{source}.tracks.png")
+    from spinsail.pipeline.compare.track import product_paths
+
+    return product_paths(out / "tracks", source)
 
 
 def report_path(out: Path) -> Path:

@@ -49,7 +49,7 @@ def track(telemetry, config, window_s, hop_s, k_sigma, m_windows, damping_window
 
     out_dir = out_dir or Path("outputs/tracks")
     name = Path(telemetry).name.removesuffix(".parquet")
-    paths = [out_dir / f"{name}.tracks.parquet", out_dir / f"{name}.changes.csv", out_dir / f"{name}.tracks.png"]
+    paths = list(tracking.product_paths(out_dir, name))
     for path in paths:
         guards.output_not_input(path, "--out-dir", [telemetry, config])
     keywords = {k: v for k, v in (("window_s", window_s), ("hop_s", hop_s), ("k_sigma", k_sigma),

@@ -63,7 +63,6 @@ TRACK_MEMORY = 8  # tracked windows whose median is where a mode is expected nex
 # together): at the default window, tens of decay times of a lightly damped mode, where one window holds a few.
 DEFAULT_DAMPING_WINDOWS = 64
 MAX_DAMPING_WINDOWS = 1024  # a span is read whole: its rows, not the record's, bound the memory
-LAG_FRACTION = 1.0 / 3.0  # of a window's lags in its autocorrelation (modal.ambient_modes' default)
 MIN_WINDOW_SAMPLES = 64  # shorter windows resolve no mode
 MAX_WINDOWS = 1_000_000  # a year at 1 Hz with the default window has about 18 000
 FLAG_THRUSTER, FLAG_GAP, FLAG_SPIN, FLAG_NO_SPIN, FLAG_MISSING = "thruster", "gap", "spin_change", "no_spin", "missing"
@@ -178,7 +177,8 @@ def identify_window(frame: pd.DataFrame, meta: dict[str, Any], start_s: float, w
     ``flags`` (list of str) and, for an unflagged window, ``lines``: arrays ``f_hz`` [Hz],
     ``f_unc_hz`` [Hz], ``amplitude``, ``amplitude_unc`` [rad/s], ``zeta``, ``zeta_unc`` [1]
     (nan where the pencil has no mode beside the FFT peak), and ``correlation``, the window's
-    autocorrelation of wx over its first LAG_FRACTION of lags [(rad/s)^2] (for the span damping).
+    autocorrelation of wx (:func:`~spinsail.pipeline.analysis.modal.ambient_correlation`,
+    [(rad/s)^2]) for the span damping.
     """
     period = float(meta["sample_period_s"])
     t_all = frame["t"].to_numpy()
@@ -212,8 +212,7 @@ def identify_window(frame: pd.DataFrame, meta: dict[str, Any], start_s: float, w
     f_hz = table["f_hz"].to_numpy()
     f_unc = table["f_unc_hz"].to_numpy()
     zeta = np.full(f_hz.size, math.nan)
-    wx = window["wx"].to_numpy()
-    correlation = modal.autocorrelation(wx, max(2, int(LAG_FRACTION * wx.size)))
+    correlation = modal.ambient_correlation(window["wx"].to_numpy())
     if f_hz.size:
         pencil = modal.estimate_modes(correlation, period, f_max, len(modes) + EXTRA_LINES)
         zeta = modal.match_modes(f_hz, np.maximum(3.0 * f_unc, float(smeta["resolution_hz"])), pencil)["mode_zeta"]
@@ -249,26 +248,25 @@ def span_poles(results: list[dict[str, Any]], period: float, n_modes: int) -> di
 def identify_batch(path: str, meta: dict[str, Any], starts: list[float], window_s: float,
                    modes: Mapping[str, float], params: TrackParams) -> dict[str, Any]:
     """:func:`identify_window` of each window starting at ``starts`` [s] (a span), from one read of the
-    span of ``path``, and the span's poles (:func:`span_poles`): {"windows": [...], "span": {...}}.
+    span of ``path``, and the span's poles (:func:`span_poles`): {"windows": [...], "poles": {...}}.
     The windows' correlations are dropped once the span's poles are taken."""
     frame = read_telemetry_span(path, starts[0], starts[-1] + window_s, meta=meta)
     results = [identify_window(frame, meta, s, window_s, modes, params) for s in starts]
-    span = {"first": 0, "n": len(results),
-            **span_poles(results, float(meta["sample_period_s"]), len(modes) + EXTRA_LINES)}
+    poles = span_poles(results, float(meta["sample_period_s"]), len(modes) + EXTRA_LINES)
     for r in results:
         if r["lines"] is not None:
             del r["lines"]["correlation"], r["lines"]["f_max_hz"]
-    return {"windows": results, "span": span}
+    return {"windows": results, "poles": poles}
 
 
 # ---- following and change detection (pure) ------------------------------------------------------
 
-def with_span_damping(tracks: pd.DataFrame, spans: list[dict[str, Any]], window_s: float, hop_s: float
-                      ) -> pd.DataFrame:
+def with_span_damping(tracks: pd.DataFrame, poles: list[dict[str, np.ndarray]], span_windows: int, window_s: float,
+                      hop_s: float) -> pd.DataFrame:
     """The tracks with ``damping_span`` and its 1 sigma ``damping_span_unc`` on each tracked row.
 
-    ``spans``: per span of consecutive windows, ``first`` (its first window), ``n`` (its windows)
-    and its poles ``f_hz``, ``zeta`` (:func:`span_poles`). For each mode the span's pole nearest
+    ``poles``: per span, the ``span_windows`` consecutive windows from window k * span_windows,
+    its poles ``f_hz``, ``zeta`` (:func:`span_poles`). For each mode the span's pole nearest
     the mode's median tracked frequency in the span, within max(3 f_unc, 1 / window_s), gives
     the damping of every tracked row of the mode in the span; its sigma is the standard
     deviation of the mode's window dampings in the span over the square root of the windows
@@ -279,21 +277,20 @@ def with_span_damping(tracks: pd.DataFrame, spans: list[dict[str, Any]], window_
     out["damping_span"] = math.nan
     out["damping_span_unc"] = math.nan
     tracked = out[out["flags"] == ""]
-    for span in spans:
-        rows = tracked[(tracked["window"] >= span["first"]) & (tracked["window"] < span["first"] + span["n"])]
-        for _, g in rows.groupby("mode", sort=False):
-            zeta = g["damping"].to_numpy()
-            zeta = zeta[np.isfinite(zeta)]
-            if span["f_hz"].size == 0 or zeta.size < 2:
-                continue
-            f = float(np.median(g["f_hz"]))
-            tolerance = max(3.0 * float(np.median(g["f_unc"] * g["spin_rate_hz"])), 1.0 / window_s)
-            j = int(np.argmin(np.abs(span["f_hz"] - f)))
-            if abs(span["f_hz"][j] - f) > tolerance:
-                continue
-            independent = max(zeta.size * hop_s / window_s, 1.0)
-            out.loc[g.index, "damping_span"] = float(span["zeta"][j])
-            out.loc[g.index, "damping_span_unc"] = float(np.std(zeta, ddof=1)) / math.sqrt(independent)
+    for (k, _), g in tracked.groupby([tracked["window"] // span_windows, "mode"], sort=False):
+        span = poles[k]
+        zeta = g["damping"].to_numpy()
+        zeta = zeta[np.isfinite(zeta)]
+        if span["f_hz"].size == 0 or zeta.size < 2:
+            continue
+        f = float(np.median(g["f_hz"]))
+        tolerance = max(3.0 * float(np.median(g["f_unc"] * g["spin_rate_hz"])), 1.0 / window_s)
+        j = int(np.argmin(np.abs(span["f_hz"] - f)))
+        if abs(span["f_hz"][j] - f) > tolerance:
+            continue
+        independent = max(zeta.size * hop_s / window_s, 1.0)
+        out.loc[g.index, "damping_span"] = float(span["zeta"][j])
+        out.loc[g.index, "damping_span_unc"] = float(np.std(zeta, ddof=1)) / math.sqrt(independent)
     return out
 
 
@@ -377,14 +374,6 @@ def _split(x: np.ndarray, lo: int, hi: int, reach: int) -> int:
     return best
 
 
-def _change_record(kind: str, t_change: float, b: float, b_unc: float, a: float, a_unc: float, n_before: int,
-                   n_after: int) -> dict[str, Any]:
-    size_unc = math.hypot(a_unc, b_unc)
-    return {"kind": kind, "time_s": float(t_change), "before_f_norm": b, "before_f_norm_unc": b_unc,
-            "after_f_norm": a, "after_f_norm_unc": a_unc, "size_f_norm": a - b, "size_f_norm_unc": size_unc,
-            "size_sigma": (a - b) / size_unc if size_unc > 0 else math.inf, "n_before": n_before, "n_after": n_after}
-
-
 @dataclass(frozen=True)
 class _ModeTrack:
     """One mode's tracked windows in time order, and the rule's settings (for :func:`detect_changes`)."""
@@ -400,6 +389,21 @@ class _ModeTrack:
     overlap_factor: float
 
 
+def _confirmed(m: _ModeTrack, kind: str, t_change: float, before: np.ndarray, after: np.ndarray
+               ) -> dict[str, Any] | None:
+    """The change's record if the means of the windows ``before`` and ``after`` (indices) differ by more
+    than k_sigma times their difference's sigma (:func:`_mean_and_sigma`); None otherwise."""
+    b, b_unc = _mean_and_sigma(m.x[before], m.u[before], m.overlap_factor)
+    a, a_unc = _mean_and_sigma(m.x[after], m.u[after], m.overlap_factor)
+    size_unc = math.hypot(a_unc, b_unc)
+    if not abs(a - b) > m.k_sigma * size_unc:
+        return None
+    return {"kind": kind, "time_s": float(t_change), "before_f_norm": b, "before_f_norm_unc": b_unc,
+            "after_f_norm": a, "after_f_norm_unc": a_unc, "size_f_norm": a - b, "size_f_norm_unc": size_unc,
+            "size_sigma": (a - b) / size_unc if size_unc > 0 else math.inf,
+            "n_before": int(before.size), "n_after": int(after.size)}
+
+
 def _confirmed_step(m: _ModeTrack, base: int, j: int) -> tuple[int, dict[str, Any], int] | None:
     """The step the run of windows from j points at, if the means before and after it differ by more
     than k_sigma times their difference's sigma: (first window of the new level, the change's record,
@@ -412,11 +416,8 @@ def _confirmed_step(m: _ModeTrack, base: int, j: int) -> tuple[int, dict[str, An
     after = after_all[:r]
     if after.size < 2 or before.size < 2:
         return None
-    b, b_unc = _mean_and_sigma(m.x[before], m.u[before], m.overlap_factor)
-    a, a_unc = _mean_and_sigma(m.x[after], m.u[after], m.overlap_factor)
-    if not abs(a - b) > m.k_sigma * math.hypot(a_unc, b_unc):
-        return None
-    return k, _change_record("step", t_change, b, b_unc, a, a_unc, int(before.size), int(after.size)), int(after_all[0])
+    change = _confirmed(m, "step", t_change, before, after)
+    return None if change is None else (k, change, int(after_all[0]))
 
 
 def _confirmed_drift(m: _ModeTrack, base: int, j: int) -> tuple[int, dict[str, Any], int] | None:
@@ -427,12 +428,9 @@ def _confirmed_drift(m: _ModeTrack, base: int, j: int) -> tuple[int, dict[str, A
     reference, after = np.arange(base, base + r), np.arange(j, min(j + r, m.x.size))
     if after.size < 2:
         return None
-    b, b_unc = _mean_and_sigma(m.x[reference], m.u[reference], m.overlap_factor)
-    a, a_unc = _mean_and_sigma(m.x[after], m.u[after], m.overlap_factor)
-    if not abs(a - b) > m.k_sigma * math.hypot(a_unc, b_unc):
-        return None
     t_change = 0.5 * (m.tc[j] + m.tc[j + m.m_windows - 1])  # the middle of the run that crossed the level
-    return j, _change_record("drift", t_change, b, b_unc, a, a_unc, int(reference.size), int(after.size)), j
+    change = _confirmed(m, "drift", t_change, reference, after)
+    return None if change is None else (j, change, j)
 
 
 def _mode_changes(m: _ModeTrack) -> list[tuple[int, dict[str, Any]]]:
@@ -765,9 +763,8 @@ def track(telemetry: str | os.PathLike, *, modes: Mapping[str, float] | None = N
                                  window_s=window_s, modes=dict(modes), params=params, pure=False)
             identified = client.gather(futures)
     results = [r for batch in identified for r in batch["windows"]]
-    spans = [{**batch["span"], "first": k * size} for k, batch in enumerate(identified)]
     tracks = with_damping_scatter(follow_modes(results, modes, params.tolerance), params.reference_windows)
-    tracks = with_span_damping(tracks, spans, window_s, hop_s)
+    tracks = with_span_damping(tracks, [batch["poles"] for batch in identified], size, window_s, hop_s)
     changes = detect_changes(tracks, params.k_sigma, params.m_windows, params.reference_windows,
                              overlap_factor=max(window_s / hop_s, 1.0))
     flagged = {flag: sum(flag in r["flags"] for r in results) for flag in FLAGS if flag != FLAG_MISSING}
@@ -826,16 +823,17 @@ def write_tracks(result: Tracks, tracks_path: str | os.PathLike, changes_path: s
     return dests
 
 
-def changes_beside(tracks_path: str | os.PathLike) -> Path:
-    """The change-point CSV that :func:`write_tracks` writes beside a tracks Parquet (NAME.changes.csv)."""
-    path = Path(tracks_path)
-    return path.with_name(path.name.removesuffix(".parquet").removesuffix(".tracks") + ".changes.csv")
+def product_paths(folder: str | os.PathLike, name: str) -> tuple[Path, Path, Path]:
+    """The products of the tracks of NAME in ``folder``: (NAME.tracks.parquet, NAME.changes.csv, NAME.tracks.png)."""
+    folder = Path(folder)
+    return folder / f"{name}.tracks.parquet", folder / f"{name}.changes.csv", folder / f"{name}.tracks.png"
 
 
 def read_result(path: str | os.PathLike) -> Tracks:
     """The :class:`Tracks` of a tracks Parquet and the change-point CSV beside it (none if it is absent)."""
     frame, meta = read_tracks(path)
-    beside = changes_beside(path)
+    path = Path(path)
+    beside = product_paths(path.parent, path.name.removesuffix(".parquet").removesuffix(".tracks"))[1]
     if beside.is_file():
         changes = products.read_csv(beside, kind="a change-point table", hint="run spinsail track again",
                                     columns=list(CHANGE_COLUMNS), missing="empty")
